@@ -1,0 +1,317 @@
+//! Global assembly of the FE system into PETSc: sparsity pattern first (exact
+//! preallocation), then values. One [`Layout`] owns the offsets.
+//!
+//! Unknowns are node-interlaced: global dof = new_node·d + component, where
+//! `new_node` is the partition's renumbering, so rank r owns the dofs of its
+//! contiguous node range. Each rank integrates only the cells it owns; rows
+//! of nodes owned elsewhere travel in PETSc's stash at `MatAssemblyEnd`.
+//! Dirichlet conditions are removed symmetrically (`MatZeroRowsColumns`).
+use std::ops::Range;
+
+use crate::exact::Exact;
+use crate::fe::{self, quadrature, Material};
+use crate::mesh::{Csr, Mesh, MeshError};
+use crate::partition::Partition;
+use crate::petsc::{self, Int, Matrix, Vector};
+use crate::scene::{Data, Scene};
+
+#[derive(Debug, thiserror::Error)]
+pub enum AssemblyError {
+    #[error("the body is not held: the Dirichlet conditions leave {free} rigid-body mode(s) free (a floating body has no unique solution); add a `[[dirichlet]]` condition on enough boundaries/components")]
+    Floating { free: usize },
+    #[error("{key}: boundary \"{name}\" has no facets in this mesh")]
+    EmptyBoundary { key: String, name: String },
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error(transparent)]
+    Petsc(#[from] petsc::PetscError),
+}
+
+/// Which dofs this rank owns.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    pub dim: usize,
+    pub nodes: Range<usize>,
+    pub n_global_nodes: usize,
+}
+
+impl Layout {
+    pub fn new(mesh: &Mesh, part: &Partition, rank: usize) -> Layout {
+        Layout { dim: mesh.dim, nodes: part.owned_nodes(rank), n_global_nodes: mesh.n_nodes() }
+    }
+    pub fn local_dofs(&self) -> usize {
+        self.nodes.len() * self.dim
+    }
+    pub fn global_dofs(&self) -> usize {
+        self.n_global_nodes * self.dim
+    }
+}
+
+/// Cells owned by `rank`, in natural order.
+pub fn owned_cells(part: &Partition, rank: usize) -> Vec<u32> {
+    (0..part.cell_part.len() as u32).filter(|&c| part.cell_part[c as usize] == rank as u32).collect()
+}
+
+/// Per scalar row of this rank: nonzeros in the diagonal and off-diagonal
+/// blocks. Exact: a block row holds the node and its mesh neighbours.
+pub fn pattern(graph: &Csr, part: &Partition, layout: &Layout) -> (Vec<Int>, Vec<Int>) {
+    let d = layout.dim;
+    let mut dn = Vec::with_capacity(layout.local_dofs());
+    let mut on = Vec::with_capacity(layout.local_dofs());
+    for new in layout.nodes.clone() {
+        let old = part.old_of_new[new] as usize;
+        let mut diag = 1; // the node itself
+        let mut off = 0;
+        for &m in graph.row(old) {
+            if layout.nodes.contains(&(part.new_of_old[m as usize] as usize)) {
+                diag += 1;
+            } else {
+                off += 1;
+            }
+        }
+        for _ in 0..d {
+            dn.push((diag * d) as Int);
+            on.push((off * d) as Int);
+        }
+    }
+    (dn, on)
+}
+
+/// K_I from the owned cells. Returns the number of cells integrated.
+pub fn assemble_stiffness(
+    mesh: &Mesh,
+    part: &Partition,
+    cells: &[u32],
+    material: &Material,
+    a: &mut Matrix,
+) -> Result<usize, AssemblyError> {
+    let d = mesh.dim;
+    let nd = (d + 1) * d;
+    let mut ke = vec![0.0; nd * nd];
+    let mut x = [[0.0; 3]; 4];
+    let mut ids: [Int; 4] = [0; 4];
+    for &c in cells {
+        let c = c as usize;
+        mesh.cell_coords(c, &mut x);
+        fe::p1_stiffness(d, material, &x, &mut ke).ok_or(MeshError::Degenerate { cell: c, volume: 0.0 })?;
+        for (k, &n) in mesh.cell(c).iter().enumerate() {
+            ids[k] = part.new_of_old[n as usize] as Int;
+        }
+        a.add_blocked(&ids[..=d], &ids[..=d], &ke)?;
+    }
+    a.assemble()?;
+    Ok(cells.len())
+}
+
+fn data_at(data: &Data, exact: Option<&Exact>, x: &[f64; 3], f: impl Fn(&Exact, &[f64; 3]) -> [f64; 3]) -> [f64; 3] {
+    match data {
+        Data::Constant(v) => *v,
+        Data::Exact => f(exact.expect("validated: \"exact\" data needs [exact]"), x),
+    }
+}
+
+fn at_bary(x: &[[f64; 3]; 4], l: &[f64; 4], n: usize) -> [f64; 3] {
+    let mut p = [0.0; 3];
+    for a in 0..n {
+        for k in 0..3 {
+            p[k] += l[a] * x[a][k];
+        }
+    }
+    p
+}
+
+/// Body force and tractions: f_I on the owned cells and owned boundary facets
+/// (a facet belongs to the part of its first node).
+pub fn assemble_loads(
+    scene: &Scene,
+    mesh: &Mesh,
+    node_cells: &Csr,
+    part: &Partition,
+    rank: usize,
+    cells: &[u32],
+    b: &mut Vector,
+) -> Result<(), AssemblyError> {
+    let d = mesh.dim;
+    let m = &scene.material;
+    let ex = scene.exact.as_ref();
+    let mut idx: Vec<Int> = Vec::new();
+    let mut val: Vec<f64> = Vec::new();
+    if let Some(bf) = &scene.body_force {
+        let rule = quadrature::degree2(d);
+        let mut x = [[0.0; 3]; 4];
+        let mut g = [[0.0; 3]; 4];
+        for &c in cells {
+            let c = c as usize;
+            mesh.cell_coords(c, &mut x);
+            let vol = fe::p1_gradients(d, &x, &mut g).ok_or(MeshError::Degenerate { cell: c, volume: 0.0 })?;
+            let mut fe_ = [[0.0; 3]; 4];
+            for (l, w) in rule.points.iter().zip(&rule.weights) {
+                let p = at_bary(&x, l, d + 1);
+                let f = data_at(bf, ex, &p, |e, p| e.body_force(p, d, m));
+                for a in 0..=d {
+                    for i in 0..d {
+                        fe_[a][i] += w * vol * l[a] * f[i];
+                    }
+                }
+            }
+            for (a, &n) in mesh.cell(c).iter().enumerate() {
+                for i in 0..d {
+                    idx.push((part.new_of_old[n as usize] as usize * d + i) as Int);
+                    val.push(fe_[a][i]);
+                }
+            }
+        }
+    }
+    for (k, nm) in scene.neumann.iter().enumerate() {
+        let tag = mesh.boundary_id(&nm.boundary, &format!("neumann[{k}].boundary"))?;
+        let rule = quadrature::degree2(d - 1);
+        for f in 0..mesh.n_facets() {
+            if mesh.facet_tags[f] != tag || part.node_part[mesh.facet(f)[0] as usize] != rank as u32 {
+                continue;
+            }
+            let nodes = mesh.facet(f);
+            let mut x = [[0.0; 3]; 4];
+            for (a, &n) in nodes.iter().enumerate() {
+                x[a] = mesh.coords[n as usize];
+            }
+            let area = if d == 2 {
+                let t = crate::mesh::sub(x[1], x[0]);
+                crate::mesh::dot(t, t).sqrt()
+            } else {
+                let c = crate::mesh::cross(crate::mesh::sub(x[1], x[0]), crate::mesh::sub(x[2], x[0]));
+                0.5 * crate::mesh::dot(c, c).sqrt()
+            };
+            let normal = if nm.traction == Data::Exact { mesh.facet_normal(f, node_cells) } else { [0.0; 3] };
+            let mut fe_ = [[0.0; 3]; 3];
+            for (l, w) in rule.points.iter().zip(&rule.weights) {
+                let p = at_bary(&x, l, d);
+                let t = data_at(&nm.traction, ex, &p, |e, p| {
+                    let s = e.stress(p, d, m);
+                    let mut t = [0.0; 3];
+                    for i in 0..d {
+                        t[i] = (0..d).map(|j| s[i][j] * normal[j]).sum();
+                    }
+                    t
+                });
+                for a in 0..d {
+                    for i in 0..d {
+                        fe_[a][i] += w * area * l[a] * t[i];
+                    }
+                }
+            }
+            for (a, &n) in nodes.iter().enumerate() {
+                for i in 0..d {
+                    idx.push((part.new_of_old[n as usize] as usize * d + i) as Int);
+                    val.push(fe_[a][i]);
+                }
+            }
+        }
+    }
+    b.set_values(&idx, &val, true)?;
+    b.assemble()?;
+    Ok(())
+}
+
+/// A constrained dof: natural node, component, value.
+#[derive(Clone, Copy, Debug)]
+pub struct Constraint {
+    pub node: u32,
+    pub comp: u8,
+    pub value: f64,
+}
+
+/// All Dirichlet constraints (every rank computes the same list), checked to
+/// hold the body: the rigid-body modes restricted to the constrained dofs
+/// must have full rank.
+pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constraint>, AssemblyError> {
+    let d = mesh.dim;
+    let mut value: Vec<Option<f64>> = vec![None; mesh.n_nodes() * d];
+    for (k, dc) in scene.dirichlet.iter().enumerate() {
+        let key = format!("dirichlet[{k}].boundary");
+        let tag = mesh.boundary_id(&dc.boundary, &key)?;
+        let mut any = false;
+        for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
+            any = true;
+            for &n in mesh.facet(f) {
+                let x = mesh.coords[n as usize];
+                let u = data_at(&dc.value, scene.exact.as_ref(), &x, |e, p| e.displacement(p, d));
+                for &c in &dc.components {
+                    value[n as usize * d + c] = Some(u[c]);
+                }
+            }
+        }
+        if !any {
+            return Err(AssemblyError::EmptyBoundary { key, name: dc.boundary.clone() });
+        }
+    }
+    let list: Vec<Constraint> = value
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| v.map(|value| Constraint { node: (i / d) as u32, comp: (i % d) as u8, value }))
+        .collect();
+    let free = free_rigid_modes(mesh, &list);
+    if free > 0 {
+        return Err(AssemblyError::Floating { free });
+    }
+    Ok(list)
+}
+
+/// Number of rigid-body modes that the constrained dofs leave free: the
+/// rank deficiency of the Gram matrix of the modes on those dofs.
+pub fn free_rigid_modes(mesh: &Mesh, constrained: &[Constraint]) -> usize {
+    let d = mesh.dim;
+    let nm = if d == 2 { 3 } else { 6 };
+    let (lo, hi) = mesh.bounds();
+    let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
+    let l = (0..d).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max).max(f64::MIN_POSITIVE);
+    let mut g = vec![vec![0.0; nm]; nm];
+    for k in constrained {
+        let x = mesh.coords[k.node as usize];
+        let r: Vec<f64> = (0..3).map(|i| (x[i] - c[i]) / l).collect();
+        let mut m = vec![0.0; nm];
+        let i = k.comp as usize;
+        m[i] = 1.0; // translation i
+        if d == 2 {
+            m[2] = if i == 0 { -r[1] } else { r[0] };
+        } else {
+            // rotations about x, y, z: ω × r
+            let rot = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]];
+            for (q, row) in rot.iter().enumerate() {
+                m[3 + q] = row[i];
+            }
+        }
+        for a in 0..nm {
+            for b in 0..nm {
+                g[a][b] += m[a] * m[b];
+            }
+        }
+    }
+    // Rank by Gaussian elimination with full pivoting.
+    let scale = (0..nm).map(|a| g[a][a]).fold(0.0f64, f64::max);
+    let tol = 1e-10 * scale.max(f64::MIN_POSITIVE);
+    let mut rank = 0;
+    let mut rows: Vec<usize> = (0..nm).collect();
+    let mut cols: Vec<usize> = (0..nm).collect();
+    for _ in 0..nm {
+        let mut best = (0.0, 0, 0);
+        for (ri, &r) in rows.iter().enumerate() {
+            for (ci, &cc) in cols.iter().enumerate() {
+                if g[r][cc].abs() > best.0 {
+                    best = (g[r][cc].abs(), ri, ci);
+                }
+            }
+        }
+        if best.0 <= tol {
+            break;
+        }
+        let (pr, pc) = (rows.remove(best.1), cols.remove(best.2));
+        rank += 1;
+        for &r in &rows {
+            let f = g[r][pc] / g[pr][pc];
+            for &cc in &cols {
+                g[r][cc] -= f * g[pr][cc];
+            }
+        }
+    }
+    nm - rank
+}

@@ -1,0 +1,147 @@
+//! Manufactured solutions: an exact displacement u, from which the body
+//! force f = −div σ(u), the tractions σ(u)n and the Dirichlet data follow.
+//!
+//! * `linear`: u = u0 + G x — the patch test; f = 0, σ constant.
+//! * `trig`:   u = a φ(x), φ = Π_j sin(k_j x_j + c_j) over the dim coordinates.
+//!   With H = ∇∇φ: div σ = (λ+μ) H a + μ tr(H) a, so f = −[(λ+μ) H a + μ tr(H) a].
+use crate::fe::Material;
+use crate::scene::raw::RawExact;
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Exact {
+    Linear { offset: [f64; 3], gradient: [[f64; 3]; 3] },
+    Trig { amplitude: [f64; 3], wavenumber: [f64; 3], phase: [f64; 3] },
+}
+
+type Bad = (String, String, String);
+
+fn arr(key: &str, v: &Option<Vec<f64>>, default: [f64; 3]) -> Result<[f64; 3], Bad> {
+    match v {
+        None => Ok(default),
+        Some(x) if x.len() <= 3 && !x.is_empty() && x.iter().all(|t| t.is_finite()) => {
+            let mut o = [0.0; 3];
+            o[..x.len()].copy_from_slice(x);
+            Ok(o)
+        }
+        Some(x) => Err((key.into(), format!("{x:?}"), "give 2 or 3 finite numbers".into())),
+    }
+}
+
+pub(crate) fn from_raw(r: &RawExact) -> Result<Exact, Bad> {
+    match r.kind.as_str() {
+        "linear" => {
+            let mut g = [[0.0; 3]; 3];
+            if let Some(rows) = &r.gradient {
+                if rows.len() > 3 || rows.iter().any(|row| row.len() > 3) {
+                    return Err(("exact.gradient".into(), format!("{rows:?}"), "give a 2×2 or 3×3 matrix (rows)".into()));
+                }
+                for (i, row) in rows.iter().enumerate() {
+                    for (j, &x) in row.iter().enumerate() {
+                        g[i][j] = x;
+                    }
+                }
+            }
+            for k in ["amplitude", "wavenumber", "phase"] {
+                let given = match k {
+                    "amplitude" => r.amplitude.is_some(),
+                    "wavenumber" => r.wavenumber.is_some(),
+                    _ => r.phase.is_some(),
+                };
+                if given {
+                    return Err((format!("exact.{k}"), "given".into(), "a linear solution takes only offset and gradient".into()));
+                }
+            }
+            Ok(Exact::Linear { offset: arr("exact.offset", &r.offset, [0.0; 3])?, gradient: g })
+        }
+        "trig" => {
+            if r.gradient.is_some() || r.offset.is_some() {
+                return Err(("exact.gradient".into(), "given".into(), "a trig solution takes amplitude, wavenumber and phase".into()));
+            }
+            Ok(Exact::Trig {
+                amplitude: arr("exact.amplitude", &r.amplitude, [0.01, -0.02, 0.015])?,
+                wavenumber: arr("exact.wavenumber", &r.wavenumber, [1.3, 1.1, 0.9])?,
+                phase: arr("exact.phase", &r.phase, [0.3, 0.5, 0.7])?,
+            })
+        }
+        o => Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\" or \"trig\"".into())),
+    }
+}
+
+impl Exact {
+    /// Scalar factor φ, its gradient and Hessian (trig only).
+    fn phi(&self, x: &[f64; 3], dim: usize) -> (f64, [f64; 3], [[f64; 3]; 3]) {
+        let Exact::Trig { wavenumber: k, phase: c, .. } = self else { unreachable!("phi is for trig") };
+        let s: Vec<f64> = (0..dim).map(|j| (k[j] * x[j] + c[j]).sin()).collect();
+        let co: Vec<f64> = (0..dim).map(|j| (k[j] * x[j] + c[j]).cos()).collect();
+        let prod_except = |skip: &[usize]| (0..dim).filter(|j| !skip.contains(j)).map(|j| s[j]).product::<f64>();
+        let phi = prod_except(&[]);
+        let mut g = [0.0; 3];
+        let mut h = [[0.0; 3]; 3];
+        for j in 0..dim {
+            g[j] = k[j] * co[j] * prod_except(&[j]);
+            for l in 0..dim {
+                h[j][l] = if j == l { -k[j] * k[j] * phi } else { k[j] * k[l] * co[j] * co[l] * prod_except(&[j, l]) };
+            }
+        }
+        (phi, g, h)
+    }
+
+    pub fn displacement(&self, x: &[f64; 3], dim: usize) -> [f64; 3] {
+        let mut u = [0.0; 3];
+        match self {
+            Exact::Linear { offset, gradient } => {
+                for i in 0..dim {
+                    u[i] = offset[i] + (0..dim).map(|j| gradient[i][j] * x[j]).sum::<f64>();
+                }
+            }
+            Exact::Trig { amplitude, .. } => {
+                let (phi, _, _) = self.phi(x, dim);
+                for i in 0..dim {
+                    u[i] = amplitude[i] * phi;
+                }
+            }
+        }
+        u
+    }
+
+    /// G_ij = ∂u_i/∂x_j.
+    pub fn gradient(&self, x: &[f64; 3], dim: usize) -> [[f64; 3]; 3] {
+        let mut gr = [[0.0; 3]; 3];
+        match self {
+            Exact::Linear { gradient, .. } => {
+                for i in 0..dim {
+                    gr[i][..dim].copy_from_slice(&gradient[i][..dim]);
+                }
+            }
+            Exact::Trig { amplitude, .. } => {
+                let (_, g, _) = self.phi(x, dim);
+                for i in 0..dim {
+                    for j in 0..dim {
+                        gr[i][j] = amplitude[i] * g[j];
+                    }
+                }
+            }
+        }
+        gr
+    }
+
+    /// Cauchy stress σ(u(x)).
+    pub fn stress(&self, x: &[f64; 3], dim: usize, m: &Material) -> [[f64; 3]; 3] {
+        m.stress_of_gradient(&self.gradient(x, dim), dim)
+    }
+
+    /// f = −div σ(u).
+    pub fn body_force(&self, x: &[f64; 3], dim: usize, m: &Material) -> [f64; 3] {
+        let mut f = [0.0; 3];
+        if let Exact::Trig { amplitude: a, .. } = self {
+            let (_, _, h) = self.phi(x, dim);
+            let (lam, mu) = (m.lambda_eff(), m.mu);
+            let tr: f64 = (0..dim).map(|j| h[j][j]).sum();
+            for i in 0..dim {
+                let ha: f64 = (0..dim).map(|j| h[i][j] * a[j]).sum();
+                f[i] = -((lam + mu) * ha + mu * tr * a[i]);
+            }
+        }
+        f
+    }
+}

@@ -1,0 +1,142 @@
+//! P1 Lagrange elasticity on simplices (Ω_I): element stiffness K_e, loads,
+//! strains and stresses. Vector fields are interlaced: dof = node·d + component.
+//!
+//! With λ_a the barycentric coordinates (basis ψ_a) and constant gradients:
+//!
+//!   K_e[(a,i),(b,j)] = |T| ( λ ∂_iψ_a ∂_jψ_b + μ (δ_ij ∇ψ_a·∇ψ_b + ∂_jψ_a ∂_iψ_b) )
+//!
+//! λ is the effective Lamé constant (plane stress: 2λμ/(λ+2μ)).
+pub mod post;
+pub mod quadrature;
+
+/// Isotropic linear elastic material.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Material {
+    pub young: f64,
+    pub poisson: f64,
+    pub plane_stress: bool,
+    pub lambda: f64,
+    pub mu: f64,
+}
+
+impl Material {
+    pub fn new(young: f64, poisson: f64, plane_stress: bool) -> Material {
+        let lambda = young * poisson / ((1.0 + poisson) * (1.0 - 2.0 * poisson));
+        let mu = young / (2.0 * (1.0 + poisson));
+        Material { young, poisson, plane_stress, lambda, mu }
+    }
+
+    /// λ used in the in-plane constitutive law.
+    pub fn lambda_eff(&self) -> f64 {
+        if self.plane_stress {
+            2.0 * self.lambda * self.mu / (self.lambda + 2.0 * self.mu)
+        } else {
+            self.lambda
+        }
+    }
+
+    /// σ from a displacement gradient (in 2D the zz entry is the out-of-plane
+    /// stress of plane strain, 0 for plane stress).
+    pub fn stress_of_gradient(&self, g: &[[f64; 3]; 3], dim: usize) -> [[f64; 3]; 3] {
+        let lam = self.lambda_eff();
+        let tr: f64 = (0..dim).map(|i| g[i][i]).sum();
+        let mut s = [[0.0; 3]; 3];
+        for i in 0..dim {
+            for j in 0..dim {
+                s[i][j] = self.mu * (g[i][j] + g[j][i]);
+            }
+            s[i][i] += lam * tr;
+        }
+        if dim == 2 && !self.plane_stress {
+            s[2][2] = self.lambda * tr;
+        }
+        s
+    }
+}
+
+/// Gradients of the barycentric basis of a simplex and its measure.
+/// Returns `None` for a degenerate cell.
+#[inline]
+pub fn p1_gradients(dim: usize, x: &[[f64; 3]; 4], grads: &mut [[f64; 3]; 4]) -> Option<f64> {
+    if dim == 2 {
+        let (a, b) = ([x[1][0] - x[0][0], x[1][1] - x[0][1]], [x[2][0] - x[0][0], x[2][1] - x[0][1]]);
+        let det = a[0] * b[1] - a[1] * b[0];
+        if det.abs() <= f64::MIN_POSITIVE * 1e10 {
+            return None;
+        }
+        let inv = 1.0 / det;
+        // J = [a b] (columns); ∇ψ_1 = row 0 of J⁻¹, ∇ψ_2 = row 1.
+        grads[1] = [b[1] * inv, -b[0] * inv, 0.0];
+        grads[2] = [-a[1] * inv, a[0] * inv, 0.0];
+        grads[0] = [-grads[1][0] - grads[2][0], -grads[1][1] - grads[2][1], 0.0];
+        Some(0.5 * det.abs())
+    } else {
+        let e = |k: usize| [x[k][0] - x[0][0], x[k][1] - x[0][1], x[k][2] - x[0][2]];
+        let (a, b, c) = (e(1), e(2), e(3));
+        let bc = crate::mesh::cross(b, c);
+        let det = crate::mesh::dot(a, bc);
+        if det.abs() <= f64::MIN_POSITIVE * 1e10 {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let ca = crate::mesh::cross(c, a);
+        let ab = crate::mesh::cross(a, b);
+        // Rows of J⁻¹ are (b×c, c×a, a×b)/det.
+        for k in 0..3 {
+            grads[1][k] = bc[k] * inv;
+            grads[2][k] = ca[k] * inv;
+            grads[3][k] = ab[k] * inv;
+            grads[0][k] = -(grads[1][k] + grads[2][k] + grads[3][k]);
+        }
+        Some(det.abs() / 6.0)
+    }
+}
+
+/// The element stiffness, row-major ((d+1)d)², interlaced, as
+/// `MatSetValuesBlocked` expects. Returns the measure, `None` if degenerate.
+#[inline]
+pub fn p1_stiffness(dim: usize, m: &Material, x: &[[f64; 3]; 4], ke: &mut [f64]) -> Option<f64> {
+    let mut g = [[0.0; 3]; 4];
+    let vol = p1_gradients(dim, x, &mut g)?;
+    let n = dim + 1;
+    let nd = n * dim;
+    debug_assert!(ke.len() >= nd * nd);
+    let (lam, mu) = (m.lambda_eff() * vol, m.mu * vol);
+    for a in 0..n {
+        for b in 0..n {
+            let gg: f64 = (0..dim).map(|k| g[a][k] * g[b][k]).sum();
+            for i in 0..dim {
+                let row = (a * dim + i) * nd + b * dim;
+                for j in 0..dim {
+                    let mut v = lam * g[a][i] * g[b][j] + mu * g[a][j] * g[b][i];
+                    if i == j {
+                        v += mu * gg;
+                    }
+                    ke[row + j] = v;
+                }
+            }
+        }
+    }
+    Some(vol)
+}
+
+/// Constant displacement gradient of a P1 field on a cell: G_ij = Σ_a u_a,i ∂_jψ_a.
+pub fn p1_displacement_gradient(dim: usize, grads: &[[f64; 3]; 4], u: &[[f64; 3]; 4]) -> [[f64; 3]; 3] {
+    let mut gr = [[0.0; 3]; 3];
+    for a in 0..=dim {
+        for i in 0..dim {
+            for j in 0..dim {
+                gr[i][j] += u[a][i] * grads[a][j];
+            }
+        }
+    }
+    gr
+}
+
+/// Von Mises equivalent stress.
+pub fn von_mises(s: &[[f64; 3]; 3]) -> f64 {
+    let d = |a: f64, b: f64| (a - b) * (a - b);
+    (0.5 * (d(s[0][0], s[1][1]) + d(s[1][1], s[2][2]) + d(s[2][2], s[0][0]))
+        + 3.0 * (s[0][1] * s[0][1] + s[1][2] * s[1][2] + s[0][2] * s[0][2]))
+        .sqrt()
+}

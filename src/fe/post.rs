@@ -1,0 +1,99 @@
+//! Post-processing of a P1 solution on the owned cells: strains, stresses,
+//! von Mises, and error norms against an exact solution.
+use super::{p1_displacement_gradient, p1_gradients, quadrature, von_mises, Material};
+use crate::exact::Exact;
+use crate::mesh::Mesh;
+
+/// Symmetric tensor in XDMF `Tensor6` order: xx, xy, xz, yy, yz, zz.
+pub type Sym6 = [f64; 6];
+
+fn sym6(t: &[[f64; 3]; 3]) -> Sym6 {
+    [t[0][0], t[0][1], t[0][2], t[1][1], t[1][2], t[2][2]]
+}
+
+/// Per owned cell: strain, stress and von Mises stress.
+pub struct CellFields {
+    pub strain: Vec<Sym6>,
+    pub stress: Vec<Sym6>,
+    pub von_mises: Vec<f64>,
+}
+
+/// Squared norms summed over this rank's cells (sum over ranks, then sqrt).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ErrorSums {
+    pub l2: f64,
+    pub h1: f64,
+    pub exact_l2: f64,
+    pub exact_h1: f64,
+}
+
+/// `u(c)` gives the nodal displacements of cell c.
+pub fn cell_fields(mesh: &Mesh, cells: &[u32], m: &Material, u: impl Fn(usize) -> [[f64; 3]; 4]) -> CellFields {
+    let d = mesh.dim;
+    let mut out = CellFields {
+        strain: Vec::with_capacity(cells.len()),
+        stress: Vec::with_capacity(cells.len()),
+        von_mises: Vec::with_capacity(cells.len()),
+    };
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for &c in cells {
+        let c = c as usize;
+        mesh.cell_coords(c, &mut x);
+        p1_gradients(d, &x, &mut g);
+        let gr = p1_displacement_gradient(d, &g, &u(c));
+        let mut eps = [[0.0; 3]; 3];
+        for i in 0..d {
+            for j in 0..d {
+                eps[i][j] = 0.5 * (gr[i][j] + gr[j][i]);
+            }
+        }
+        if d == 2 && m.plane_stress {
+            let lam = m.lambda_eff();
+            eps[2][2] = -lam / (lam + 2.0 * m.mu) * (eps[0][0] + eps[1][1]);
+        }
+        let s = m.stress_of_gradient(&gr, d);
+        out.strain.push(sym6(&eps));
+        out.stress.push(sym6(&s));
+        out.von_mises.push(von_mises(&s));
+    }
+    out
+}
+
+/// ‖u − u_h‖²_L2 and |u − u_h|²_H1 (and the exact solution's) on the cells,
+/// with a Duffy rule exact to degree 5.
+pub fn error_sums(mesh: &Mesh, cells: &[u32], exact: &Exact, u: impl Fn(usize) -> [[f64; 3]; 4]) -> ErrorSums {
+    let d = mesh.dim;
+    let rule = quadrature::simplex(d, 4);
+    let mut s = ErrorSums::default();
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for &c in cells {
+        let c = c as usize;
+        mesh.cell_coords(c, &mut x);
+        let vol = p1_gradients(d, &x, &mut g).unwrap_or(0.0);
+        let uc = u(c);
+        let gh = p1_displacement_gradient(d, &g, &uc);
+        for (l, w) in rule.points.iter().zip(&rule.weights) {
+            let mut p = [0.0; 3];
+            let mut uh = [0.0; 3];
+            for a in 0..=d {
+                for k in 0..3 {
+                    p[k] += l[a] * x[a][k];
+                    uh[k] += l[a] * uc[a][k];
+                }
+            }
+            let ue = exact.displacement(&p, d);
+            let ge = exact.gradient(&p, d);
+            for i in 0..d {
+                s.l2 += w * vol * (ue[i] - uh[i]).powi(2);
+                s.exact_l2 += w * vol * ue[i].powi(2);
+                for j in 0..d {
+                    s.h1 += w * vol * (ge[i][j] - gh[i][j]).powi(2);
+                    s.exact_h1 += w * vol * ge[i][j].powi(2);
+                }
+            }
+        }
+    }
+    s
+}

@@ -1,0 +1,429 @@
+//! femfree: finite elements coupled with a meshfree method through an L²
+//! transfer operator, on PETSc and MPI.
+//!
+//! The data flow, in the order of the modules below and of [`run`]:
+//!
+//! scene (TOML) → mesh → METIS partition → assembly of K_I and f_I into
+//! PETSc (pattern first) → KSP solve → post-processing → HDF5 + XDMF + summary.
+//!
+//! All `unsafe` code lives in [`petsc`].
+#![deny(unsafe_code)]
+
+pub mod petsc;
+
+pub mod assembly;
+pub mod exact;
+pub mod fe;
+pub mod mesh;
+pub mod output;
+pub mod parallel;
+pub mod partition;
+pub mod scene;
+pub mod solve;
+pub mod summary;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use assembly::Layout;
+use parallel::Ctx;
+use petsc::{Int, Matrix, Stage, Vector};
+use summary::Summary;
+
+/// Every failure of a run. `Agreed` is an error that all ranks know about
+/// (see [`Ctx::agree`]); the others may be local to one rank.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Scene(#[from] scene::SceneError),
+    #[error(transparent)]
+    Mesh(#[from] mesh::MeshError),
+    #[error(transparent)]
+    Partition(#[from] partition::PartitionError),
+    #[error(transparent)]
+    Assembly(#[from] assembly::AssemblyError),
+    #[error(transparent)]
+    Solve(#[from] solve::SolveError),
+    #[error(transparent)]
+    Output(#[from] output::OutputError),
+    #[error(transparent)]
+    Petsc(#[from] petsc::PetscError),
+    #[error("{message}")]
+    Agreed { rank: usize, message: String },
+}
+
+impl Error {
+    /// True when every rank holds this error, so rank 0 may report it alone
+    /// and all ranks exit normally; otherwise the job must be aborted.
+    pub fn is_collective(&self) -> bool {
+        matches!(self, Error::Agreed { .. } | Error::Solve(solve::SolveError::Diverged { .. }))
+    }
+}
+
+/// What `femfree run` was asked to do.
+#[derive(Clone, Debug, Default)]
+pub struct RunArgs {
+    pub scene: PathBuf,
+    pub out: Option<PathBuf>,
+    pub set: Vec<String>,
+    pub quiet: bool,
+    /// PETSc options from the command line, inserted last so they win.
+    pub petsc: Vec<String>,
+}
+
+/// Rank-0 progress lines, one per phase, unless quiet.
+struct Progress {
+    on: bool,
+    t: Instant,
+}
+
+impl Progress {
+    fn phase(&mut self, ctx: &Ctx, name: &str, detail: impl FnOnce() -> String) -> f64 {
+        let dt = ctx.max(self.t.elapsed().as_secs_f64());
+        if self.on && ctx.rank == 0 {
+            println!("femfree: {name:<10} {dt:8.3} s  {}", detail());
+        }
+        self.t = Instant::now();
+        dt
+    }
+}
+
+/// Reads and validates a scene and its mesh (collective, no PETSc).
+pub fn prepare(ctx: &Ctx, args: &RunArgs) -> Result<(scene::Scene, mesh::Mesh), Error> {
+    let mut scene = ctx.agree(scene::load(&args.scene, &args.set).map_err(Error::from))?;
+    if let Some(o) = &args.out {
+        scene.output_dir = o.clone();
+    }
+    let mesh = ctx.agree(build_mesh(&scene))?;
+    Ok((scene, mesh))
+}
+
+fn build_mesh(scene: &scene::Scene) -> Result<mesh::Mesh, Error> {
+    let m = match &scene.mesh {
+        scene::MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
+        scene::MeshSpec::Gmsh { file } => mesh::read_gmsh(file)?,
+    };
+    // Degenerate cells are found here, on every rank alike, not mid-assembly.
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for c in 0..m.n_cells() {
+        m.cell_coords(c, &mut x);
+        if fe::p1_gradients(m.dim, &x, &mut g).is_none() {
+            return Err(mesh::MeshError::Degenerate { cell: c, volume: 0.0 }.into());
+        }
+    }
+    for (k, n) in scene.neumann.iter().enumerate() {
+        m.boundary_id(&n.boundary, &format!("neumann[{k}].boundary"))?;
+    }
+    Ok(m)
+}
+
+/// The effects this scene simulates (only these run).
+pub fn effects(scene: &scene::Scene) -> Vec<&'static str> {
+    let mut e = vec!["fe_elasticity"];
+    if scene.body_force.is_some() {
+        e.push("body_force");
+    }
+    if !scene.neumann.is_empty() {
+        e.push("traction");
+    }
+    if scene.exact.is_some() {
+        e.push("exact_error");
+    }
+    e
+}
+
+/// `femfree run`: the whole pipeline. Collective over `ctx`.
+pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
+    let t_total = Instant::now();
+    let mut pr = Progress { on: !args.quiet, t: Instant::now() };
+    let stages: Vec<Stage> = ["femfree mesh", "femfree partition", "femfree assemble", "femfree solve", "femfree output"]
+        .iter()
+        .map(|s| Stage::register(s))
+        .collect::<Result<_, _>>()?;
+
+    // scene → mesh
+    let g = stages[0].enter()?;
+    let (scene, mesh) = prepare(ctx, args)?;
+    ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
+    let constraints = ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map_err(Error::from))?;
+    let node_cells = mesh.node_cells();
+    let graph = mesh.node_graph(&node_cells);
+    drop(g);
+    let t_mesh = pr.phase(ctx, "mesh", || format!("{} nodes, {} cells ({}D)", mesh.n_nodes(), mesh.n_cells(), mesh.dim));
+
+    // → partition
+    let g = stages[1].enter()?;
+    let part = ctx.agree(partition::partition(&mesh, &graph, &ctx.world).map_err(Error::from))?;
+    let layout = Layout::new(&mesh, &part, ctx.rank);
+    let cells = assembly::owned_cells(&part, ctx.rank);
+    drop(g);
+    let t_part = pr.phase(ctx, "partition", || format!("METIS, {} parts, edge cut {}", part.parts, part.edge_cut));
+
+    // → assembly
+    let g = stages[2].enter()?;
+    let d = mesh.dim;
+    let (dn, on) = assembly::pattern(&graph, &part, &layout);
+    let mut a = Matrix::aij(layout.local_dofs(), d, &dn, &on)?;
+    assembly::assemble_stiffness(&mesh, &part, &cells, &scene.material, &mut a)?;
+    let mut b = Vector::mpi(layout.local_dofs(), d)?;
+    b.set_all(0.0)?;
+    assembly::assemble_loads(&scene, &mesh, &node_cells, &part, ctx.rank, &cells, &mut b)?;
+    let mut x = b.duplicate()?;
+    let (rows, vals): (Vec<Int>, Vec<f64>) = constraints
+        .iter()
+        .filter(|c| layout.nodes.contains(&(part.new_of_old[c.node as usize] as usize)))
+        .map(|c| ((part.new_of_old[c.node as usize] as usize * d + c.comp as usize) as Int, c.value))
+        .unzip();
+    x.set_values(&rows, &vals, false)?;
+    x.assemble()?;
+    let mut diag = b.duplicate()?;
+    a.diagonal(&mut diag)?;
+    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
+    let dscale = ctx.sum(dsum) / layout.global_dofs() as f64;
+    a.zero_rows_columns(&rows, dscale, &x, &mut b)?;
+    let mut coords = b.duplicate()?;
+    coords.with_local_mut(|s| {
+        for (i, new) in layout.nodes.clone().enumerate() {
+            let p = mesh.coords[part.old_of_new[new] as usize];
+            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+        }
+    })?;
+    a.set_rigid_body_near_null_space(&coords)?;
+    let mat_stats = a.stats()?;
+    drop(g);
+    let t_asm = pr
+        .phase(ctx, "assemble", || format!("{} dofs, {:.0} nonzeros, {} mallocs", layout.global_dofs(), mat_stats.nnz, mat_stats.mallocs));
+
+    // → solve
+    let g = stages[3].enter()?;
+    solve::configure(&scene.solver, &args.petsc)?;
+    let (report, st) = solve::solve(&a, &b, &mut x)?;
+    drop(g);
+    let t_solve = pr.phase(ctx, "solve", || {
+        format!(
+            "{} iterations of {}/{}, {} (residual {:.2e})",
+            report.iterations, report.ksp_type, report.pc_type, report.reason, report.residual
+        )
+    });
+
+    // → post-processing and output
+    let g = stages[4].enter()?;
+    let mut need: Vec<u32> = cells.iter().flat_map(|&c| mesh.cell(c as usize).iter().copied()).collect();
+    need.sort_unstable();
+    need.dedup();
+    let new_of_old = &part.new_of_old;
+    let idx: Vec<Int> = need.iter().flat_map(|&n| (0..d).map(move |k| (new_of_old[n as usize] as usize * d + k) as Int)).collect();
+    let vals = x.gather(&idx)?;
+    let mut slot = vec![u32::MAX; mesh.n_nodes()];
+    for (i, &n) in need.iter().enumerate() {
+        slot[n as usize] = i as u32;
+    }
+    let cell_u = |c: usize| {
+        let mut u = [[0.0; 3]; 4];
+        for (a_, &n) in mesh.cell(c).iter().enumerate() {
+            let s = slot[n as usize] as usize;
+            u[a_][..d].copy_from_slice(&vals[s * d..(s + 1) * d]);
+        }
+        u
+    };
+    let cf = fe::post::cell_fields(&mesh, &cells, &scene.material, cell_u);
+    let errors = scene.exact.as_ref().map(|e| {
+        let s = fe::post::error_sums(&mesh, &cells, e, cell_u);
+        let (l2, h1, el2, eh1) = (ctx.sum(s.l2).sqrt(), ctx.sum(s.h1).sqrt(), ctx.sum(s.exact_l2).sqrt(), ctx.sum(s.exact_h1).sqrt());
+        summary::ErrorNorms { l2, h1, l2_relative: l2 / el2.max(f64::MIN_POSITIVE), h1_relative: h1 / eh1.max(f64::MIN_POSITIVE) }
+    });
+    let vm_max = ctx.max(cf.von_mises.iter().copied().fold(0.0, f64::max));
+
+    let (nn, nc) = (mesh.n_nodes(), mesh.n_cells());
+    let mut disp = Vector::mpi_global(3 * nn, 3)?;
+    let mut nrank = Vector::mpi_global(nn, 1)?;
+    let mut strain = Vector::mpi_global(6 * nc, 6)?;
+    let mut stress = Vector::mpi_global(6 * nc, 6)?;
+    let mut vm = Vector::mpi_global(nc, 1)?;
+    let mut crank = Vector::mpi_global(nc, 1)?;
+    {
+        let mut di = Vec::with_capacity(layout.nodes.len() * 3);
+        let mut dv = Vec::with_capacity(layout.nodes.len() * 3);
+        x.with_local(|s| {
+            for (i, new) in layout.nodes.clone().enumerate() {
+                let old = part.old_of_new[new] as usize;
+                for k in 0..3 {
+                    di.push((old * 3 + k) as Int);
+                    dv.push(if k < d { s[i * d + k] } else { 0.0 });
+                }
+            }
+        })?;
+        disp.set_values(&di, &dv, false)?;
+        let ni: Vec<Int> = layout.nodes.clone().map(|new| part.old_of_new[new] as Int).collect();
+        nrank.set_values(&ni, &vec![ctx.rank as f64; ni.len()], false)?;
+        let ci6: Vec<Int> = cells.iter().flat_map(|&c| (0..6).map(move |k| (c as usize * 6 + k) as Int)).collect();
+        strain.set_values(&ci6, &cf.strain.concat(), false)?;
+        stress.set_values(&ci6, &cf.stress.concat(), false)?;
+        let ci: Vec<Int> = cells.iter().map(|&c| c as Int).collect();
+        vm.set_values(&ci, &cf.von_mises, false)?;
+        crank.set_values(&ci, &vec![ctx.rank as f64; ci.len()], false)?;
+        for v in [&mut disp, &mut nrank, &mut strain, &mut stress, &mut vm, &mut crank] {
+            v.assemble()?;
+        }
+    }
+    let u_norm = x.norm2()?;
+    let u_max = x.norm_inf()?;
+    let mut staging = ctx.agree(output::Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
+    let h5 = staging.part("fields.h5");
+    let xdmf_path = staging.part("fields.xdmf");
+    let summary_path = staging.part("summary.json");
+    let local = |v: &Vector| -> Result<(usize, Vec<f64>), Error> {
+        let (lo, _) = v.ownership_range()?;
+        let bs = if v.size()? == 3 * nn {
+            3
+        } else if v.size()? == 6 * nc && nc > 0 && v.size()? != nn {
+            6
+        } else {
+            1
+        };
+        Ok((lo / bs, v.with_local(|s| s.to_vec())?))
+    };
+    let (d0, dl) = local(&disp)?;
+    let (s0, sl) = local(&strain)?;
+    let (_, tl) = local(&stress)?;
+    let (v0, vl) = local(&vm)?;
+    let (r0, rl) = local(&nrank)?;
+    let (c0, cl) = local(&crank)?;
+    let rl: Vec<i32> = rl.iter().map(|&v| v as i32).collect();
+    let cl: Vec<i32> = cl.iter().map(|&v| v as i32).collect();
+    let nch = output::chunk(nn, ctx);
+    let cch = output::chunk(nc, ctx);
+    let coords_l: Vec<f64> = mesh.coords[nch.clone()].iter().flat_map(|p| p.iter().copied()).collect();
+    let k = d + 1;
+    let topo_l: Vec<i32> = mesh.cells[cch.start * k..cch.end * k].iter().map(|&n| n as i32).collect();
+    use output::Slab;
+    let w = output::write_h5(
+        ctx,
+        &h5,
+        &[
+            Slab { name: "geometry/coordinates", global_rows: nn, width: 3, start: nch.start, data: &coords_l },
+            Slab { name: "point/displacement", global_rows: nn, width: 3, start: d0, data: &dl },
+            Slab { name: "cell/strain", global_rows: nc, width: 6, start: s0, data: &sl },
+            Slab { name: "cell/stress", global_rows: nc, width: 6, start: s0, data: &tl },
+            Slab { name: "cell/von_mises", global_rows: nc, width: 1, start: v0, data: &vl },
+        ],
+        &[
+            Slab { name: "topology/cells", global_rows: nc, width: k, start: cch.start, data: &topo_l },
+            Slab { name: "point/rank", global_rows: nn, width: 1, start: r0, data: &rl },
+            Slab { name: "cell/rank", global_rows: nc, width: 1, start: c0, data: &cl },
+        ],
+    );
+    ctx.agree(w.map_err(Error::from))?;
+    drop(g);
+    let t_out = pr.phase(ctx, "output", || format!("{}", scene.output_dir.display()));
+    let rss = ctx.all_gather(parallel::peak_rss_bytes());
+    let summary = Summary::new(summary::Inputs {
+        ctx,
+        scene: &scene,
+        mesh: &mesh,
+        part: &part,
+        effects: effects(&scene),
+        mat: mat_stats,
+        report: &report,
+        times: summary::Times {
+            mesh: t_mesh,
+            partition: t_part,
+            assemble: t_asm,
+            solve_setup: ctx.max(st.setup),
+            solve: ctx.max(st.solve),
+            solve_phase: t_solve,
+            output: t_out,
+            total: ctx.max(t_total.elapsed().as_secs_f64()),
+        },
+        rss,
+        errors,
+        u_norm,
+        u_max,
+        vm_max,
+    });
+    let res = if ctx.rank == 0 {
+        std::fs::write(&xdmf_path, output::xdmf(d, nn, nc))
+            .and_then(|_| std::fs::write(&summary_path, serde_json::to_string_pretty(&summary).expect("summary serialises")))
+            .map_err(|e| output::OutputError::Write { path: scene.output_dir.clone(), msg: e.to_string() })
+            .and_then(|_| staging.commit())
+    } else {
+        staging.commit()
+    };
+    ctx.agree(res.map_err(Error::from))?;
+    if !args.quiet && ctx.rank == 0 {
+        if let Some(e) = &summary.error {
+            println!(
+                "femfree: error      L2 {:.6e} (relative {:.3e}), H1 {:.6e} (relative {:.3e})",
+                e.l2, e.l2_relative, e.h1, e.h1_relative
+            );
+        }
+        println!("femfree: wrote {}/fields.xdmf (open it in ParaView) and summary.json", scene.output_dir.display());
+    }
+    Ok(summary)
+}
+
+/// `femfree check`: validates the scene and mesh, prints sizes and a memory
+/// estimate, solves nothing (no PETSc).
+pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
+    let (scene, mesh) = prepare(ctx, args)?;
+    ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map(|_| ()).map_err(Error::from))?;
+    ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
+    let nc = mesh.node_cells();
+    let graph = mesh.node_graph(&nc);
+    let d = mesh.dim;
+    let dofs = mesh.n_nodes() * d;
+    let nnz = (graph.idx.len() + mesh.n_nodes()) * d * d;
+    // AIJ: 8 B value + 4 B column per nonzero; BoomerAMG hierarchy and CG
+    // vectors measured at about 2.5× the matrix on these meshes.
+    let matrix = nnz as f64 * 12.0;
+    let estimate = matrix * 3.5 + dofs as f64 * 8.0 * 12.0 + mesh.coords.len() as f64 * 24.0 + mesh.cells.len() as f64 * 8.0;
+    if ctx.rank == 0 {
+        println!("scene      {} ({})", scene.name, scene.path.display());
+        println!("mesh       {}D, {} nodes, {} cells, boundaries: {}", d, mesh.n_nodes(), mesh.n_cells(), mesh.boundary_names.join(", "));
+        println!("dofs       fe {dofs}, mf 0, lm 0, total {dofs}");
+        println!("nonzeros   {nnz} ({:.1} per row)", nnz as f64 / dofs as f64);
+        println!(
+            "memory     about {:.1} MiB in all ({:.0} B per dof), {:.1} MiB per rank on {} rank(s)",
+            estimate / 1048576.0,
+            estimate / dofs as f64,
+            estimate / 1048576.0 / ctx.size as f64,
+            ctx.size
+        );
+        println!("solver     {:?} (rtol {:e}, max_it {})", scene.solver.preset, scene.solver.rtol, scene.solver.max_it);
+        println!("effects    {}", effects(&scene).join(", "));
+        println!("output     {}", scene.output_dir.display());
+        println!("ok");
+    }
+    Ok(())
+}
+
+/// `femfree compare`: relative difference of the displacement of two runs.
+pub fn compare(ctx: &Ctx, a: &std::path::Path, b: &std::path::Path, tol: f64) -> Result<(), Error> {
+    let r = if ctx.rank == 0 {
+        (|| {
+            let ua = output::read_f64(&a.join("fields.h5"), "point/displacement")?;
+            let ub = output::read_f64(&b.join("fields.h5"), "point/displacement")?;
+            if ua.len() != ub.len() {
+                return Err(output::OutputError::Write {
+                    path: b.to_path_buf(),
+                    msg: format!("{} values against {} in {}: not the same mesh", ub.len(), ua.len(), a.display()),
+                });
+            }
+            let diff = ua.iter().zip(&ub).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+            let norm = ua.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+            let maxabs = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            println!("relative difference {:.3e} (max abs {:.3e}, {} values)", diff / norm, maxabs, ua.len());
+            if diff / norm > tol {
+                return Err(output::OutputError::Write {
+                    path: b.to_path_buf(),
+                    msg: format!("displacement differs from {} by {:.3e} relative, above --tol {tol:e}", a.display(), diff / norm),
+                });
+            }
+            Ok(())
+        })()
+    } else {
+        Ok(())
+    };
+    ctx.agree(r.map_err(Error::from))
+}

@@ -1,0 +1,139 @@
+//! The `femfree` command line. Run it under MPI:
+//! `mpirun -n 2 target/release/femfree run configs/fe_cube.toml`.
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use femfree::parallel::{self, Ctx};
+use femfree::{petsc, Error, RunArgs};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "femfree",
+    version,
+    about = "FE + meshfree (MLS) elasticity on PETSc and MPI",
+    after_help = "PETSc options (single dash, e.g. -ksp_monitor -log_view -pc_type gamg) may follow the \
+                  arguments; they reach PETSc's options database untouched and win over the scene's \
+                  solver settings. Run in parallel with: mpirun -n 2 target/release/femfree run SCENE"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Solve a scene and write fields.h5, fields.xdmf and summary.json.
+    Run {
+        /// The scene file (TOML), e.g. configs/fe_cube.toml.
+        scene: PathBuf,
+        /// Output folder (default: the scene's output.dir, else out/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a scene key, e.g. --set mesh.cells=[32,32,32] (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a scene and its mesh; print DOF counts and a memory estimate.
+    Check {
+        scene: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Compare the displacement of two finished runs (output folders).
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Fail (exit 1) when the relative difference exceeds this.
+        #[arg(long, default_value_t = 1e-10)]
+        tol: f64,
+    },
+}
+
+/// Splits argv into femfree's arguments and PETSc's: a PETSc option starts
+/// with a single dash and a letter; the words after it that do not start
+/// with a dash are its values.
+fn split_args(all: &[String]) -> (Vec<String>, Vec<String>) {
+    let mut ours = Vec::new();
+    let mut theirs = Vec::new();
+    let mut in_petsc = false;
+    for (i, a) in all.iter().enumerate() {
+        let petsc_opt = a.len() > 2 && a.starts_with('-') && !a.starts_with("--") && a.as_bytes()[1].is_ascii_alphabetic();
+        if i > 0 && petsc_opt {
+            in_petsc = true;
+            theirs.push(a.clone());
+        } else if in_petsc && !a.starts_with('-') {
+            theirs.push(a.clone());
+        } else {
+            in_petsc = false;
+            ours.push(a.clone());
+        }
+    }
+    (ours, theirs)
+}
+
+fn main() -> ExitCode {
+    let all: Vec<String> = std::env::args().collect();
+    let (ours, petsc_args) = split_args(&all);
+    let cli = match Cli::try_parse_from(&ours) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    let Some(universe) = mpi::initialize() else {
+        eprintln!("femfree: error: MPI could not be initialised");
+        return ExitCode::from(1);
+    };
+    parallel::install_panic_hook();
+    let ctx = Ctx::new(universe.world());
+    let code = match cli.cmd {
+        Cmd::Run { scene, out, set, quiet } => {
+            let mut pargs = vec![all[0].clone()];
+            pargs.extend(petsc_args.iter().cloned());
+            match petsc::Petsc::initialize(&pargs) {
+                Ok(guard) => {
+                    let args = RunArgs { scene, out, set, quiet, petsc: petsc_args };
+                    let r = femfree::run(&ctx, &args).map(|_| ());
+                    let code = report(&ctx, r);
+                    drop(guard);
+                    code
+                }
+                Err(e) => report(&ctx, Err(Error::from(e))),
+            }
+        }
+        Cmd::Check { scene, set } => {
+            let args = RunArgs { scene, set, ..Default::default() };
+            report(&ctx, femfree::check(&ctx, &args))
+        }
+        Cmd::Compare { a, b, tol } => report(&ctx, femfree::compare(&ctx, &a, &b, tol)),
+    };
+    drop(ctx);
+    drop(universe);
+    ExitCode::from(code)
+}
+
+/// One error line; a local error (not known to every rank) aborts the job.
+fn report(ctx: &Ctx, r: Result<(), Error>) -> u8 {
+    match r {
+        Ok(()) => 0,
+        Err(e) if e.is_collective() => {
+            if ctx.rank == 0 {
+                eprintln!("femfree: error: {e}");
+            }
+            1
+        }
+        Err(e) => {
+            eprintln!("femfree: error (rank {}): {e}", ctx.rank);
+            if ctx.size > 1 {
+                use mpi::traits::Communicator;
+                ctx.world.abort(1);
+            }
+            1
+        }
+    }
+}

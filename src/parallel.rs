@@ -1,0 +1,91 @@
+//! MPI helpers: agreeing on errors across ranks, reductions, and the panic
+//! hook that ends every rank.
+//!
+//! Every stage that can fail on some ranks only (bad data, I/O) ends with
+//! [`Ctx::agree`]: a collective that tells all ranks whether any rank failed
+//! and carries the first failing rank's message, so all ranks stop together
+//! with one message and nobody waits in a collective that never comes.
+use mpi::collective::SystemOperation;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+
+use crate::Error;
+
+pub struct Ctx {
+    pub world: SimpleCommunicator,
+    pub rank: usize,
+    pub size: usize,
+}
+
+impl Ctx {
+    pub fn new(world: SimpleCommunicator) -> Ctx {
+        let rank = world.rank() as usize;
+        let size = world.size() as usize;
+        Ctx { world, rank, size }
+    }
+
+    /// Collective: Ok on every rank if Ok on all, else `Error::Agreed` with the
+    /// lowest failing rank's message on every rank.
+    pub fn agree<T>(&self, r: Result<T, Error>) -> Result<T, Error> {
+        let mine = if r.is_err() { self.rank as i32 } else { self.size as i32 };
+        let mut first = 0i32;
+        self.world.all_reduce_into(&mine, &mut first, SystemOperation::min());
+        if first as usize == self.size {
+            return r;
+        }
+        let mut msg: Vec<u8> = match &r {
+            Err(e) if first as usize == self.rank => e.to_string().into_bytes(),
+            _ => Vec::new(),
+        };
+        let root = self.world.process_at_rank(first);
+        let mut len = msg.len() as u64;
+        root.broadcast_into(&mut len);
+        msg.resize(len as usize, 0);
+        root.broadcast_into(&mut msg[..]);
+        Err(Error::Agreed { rank: first as usize, message: String::from_utf8_lossy(&msg).into_owned() })
+    }
+
+    pub fn max(&self, x: f64) -> f64 {
+        let mut y = 0.0;
+        self.world.all_reduce_into(&x, &mut y, SystemOperation::max());
+        y
+    }
+
+    pub fn sum(&self, x: f64) -> f64 {
+        let mut y = 0.0;
+        self.world.all_reduce_into(&x, &mut y, SystemOperation::sum());
+        y
+    }
+
+    /// Values of every rank, on every rank.
+    pub fn all_gather(&self, x: f64) -> Vec<f64> {
+        let mut v = vec![0.0; self.size];
+        self.world.all_gather_into(&x, &mut v[..]);
+        v
+    }
+
+    pub fn barrier(&self) {
+        self.world.barrier();
+    }
+}
+
+/// A panic on any rank prints its message and aborts the whole MPI job.
+pub fn install_panic_hook() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        default(info);
+        eprintln!("femfree: internal error (a bug): aborting all ranks");
+        mpi::topology::SimpleCommunicator::world().abort(70);
+    }));
+}
+
+/// Peak resident memory of this process in bytes (VmHWM), 0 if unknown.
+pub fn peak_rss_bytes() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<f64>().ok()))
+        })
+        .map(|kb| kb * 1024.0)
+        .unwrap_or(0.0)
+}

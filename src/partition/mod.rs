@@ -1,0 +1,104 @@
+//! METIS partition of the FE mesh over the ranks.
+//!
+//! The nodal graph (nodes sharing a cell) is cut into `size` parts with
+//! `METIS_PartGraphKway` on rank 0 and broadcast, so every rank sees the same
+//! partition. Nodes are renumbered part by part (natural order inside a part),
+//! so rank r owns the contiguous range `node_start[r]..node_start[r+1]`.
+//! A cell belongs to the part of its first node (for box meshes, the lowest
+//! corner of its quad/hexahedron, so all cells of one hexahedron stay together).
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+
+use crate::mesh::{Csr, Mesh};
+
+#[derive(Debug, thiserror::Error)]
+pub enum PartitionError {
+    #[error("METIS could not partition the mesh into {parts} parts: {msg}")]
+    Metis { parts: usize, msg: String },
+    #[error("the mesh has {nodes} nodes, fewer than the {ranks} ranks; run on fewer ranks")]
+    TooSmall { nodes: usize, ranks: usize },
+}
+
+#[derive(Clone, Debug)]
+pub struct Partition {
+    pub parts: usize,
+    /// Part of each node (natural numbering).
+    pub node_part: Vec<u32>,
+    /// new = new_of_old[natural]; natural = old_of_new[new].
+    pub new_of_old: Vec<u32>,
+    pub old_of_new: Vec<u32>,
+    /// Rank r owns new node ids node_start[r]..node_start[r+1].
+    pub node_start: Vec<usize>,
+    /// Part of each cell (natural numbering).
+    pub cell_part: Vec<u32>,
+    /// Edges of the nodal graph cut by the partition.
+    pub edge_cut: usize,
+}
+
+impl Partition {
+    pub fn owned_nodes(&self, rank: usize) -> std::ops::Range<usize> {
+        self.node_start[rank]..self.node_start[rank + 1]
+    }
+}
+
+/// Partitions the nodal graph; collective over `comm`.
+pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
+    let parts = comm.size() as usize;
+    let n = mesh.n_nodes();
+    if n < parts {
+        return Err(PartitionError::TooSmall { nodes: n, ranks: parts });
+    }
+    let mut node_part = vec![0 as metis::Idx; n];
+    let mut status: i32 = 0;
+    let mut msg = String::new();
+    if parts > 1 && comm.rank() == 0 {
+        let xadj: Vec<metis::Idx> = graph.ptr.iter().map(|&p| p as metis::Idx).collect();
+        let adjncy: Vec<metis::Idx> = graph.idx.iter().map(|&p| p as metis::Idx).collect();
+        match metis::Graph::new(1, parts as metis::Idx, &xadj, &adjncy)
+            .map_err(|e| e.to_string())
+            .and_then(|g| g.part_kway(&mut node_part).map_err(|e| e.to_string()))
+        {
+            Ok(_) => {}
+            Err(e) => {
+                status = 1;
+                msg = e;
+            }
+        }
+    }
+    let root = comm.process_at_rank(0);
+    root.broadcast_into(&mut status);
+    if status != 0 {
+        return Err(PartitionError::Metis { parts, msg: if msg.is_empty() { "see rank 0".into() } else { msg } });
+    }
+    if parts > 1 {
+        root.broadcast_into(&mut node_part[..]);
+    }
+    let node_part: Vec<u32> = node_part.into_iter().map(|p| p as u32).collect();
+    let mut count = vec![0usize; parts + 1];
+    for &p in &node_part {
+        count[p as usize + 1] += 1;
+    }
+    for r in 0..parts {
+        count[r + 1] += count[r];
+    }
+    let node_start = count.clone();
+    let mut fill = count;
+    let mut new_of_old = vec![0u32; n];
+    let mut old_of_new = vec![0u32; n];
+    for (old, &p) in node_part.iter().enumerate() {
+        let new = fill[p as usize];
+        fill[p as usize] += 1;
+        new_of_old[old] = new as u32;
+        old_of_new[new] = old as u32;
+    }
+    let cell_part: Vec<u32> = (0..mesh.n_cells()).map(|c| node_part[mesh.cell(c)[0] as usize]).collect();
+    let mut edge_cut = 0;
+    for a in 0..n {
+        for &b in graph.row(a) {
+            if (b as usize) > a && node_part[a] != node_part[b as usize] {
+                edge_cut += 1;
+            }
+        }
+    }
+    Ok(Partition { parts, node_part, new_of_old, old_of_new, node_start, cell_part, edge_cut })
+}

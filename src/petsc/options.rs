@@ -1,0 +1,29 @@
+//! The PETSc options database.
+use super::error::chk;
+use super::{cstring, Result};
+use femfree_ffi as ffi;
+
+/// Global PETSc options (the database `-ksp_type` and friends are read from).
+pub struct Options;
+
+impl Options {
+    /// Inserts options written as on a command line (`-ksp_rtol 1e-8 -pc_type gamg`).
+    /// A later insertion of the same option wins.
+    pub fn insert(text: &str) -> Result<()> {
+        if text.trim().is_empty() {
+            return Ok(());
+        }
+        let c = cstring(text);
+        // SAFETY: the global database (NULL) and a NUL-terminated string.
+        unsafe { chk!(PetscOptionsInsertString(std::ptr::null_mut(), c.as_ptr())) }
+    }
+
+    /// True when `name` (with its leading dash) is set.
+    pub fn has(name: &str) -> Result<bool> {
+        let c = cstring(name);
+        let mut set = ffi::PETSC_FALSE;
+        // SAFETY: NULL database and prefix, a valid name, one bool written.
+        unsafe { chk!(PetscOptionsHasName(std::ptr::null_mut(), std::ptr::null(), c.as_ptr(), &mut set))? };
+        Ok(set == ffi::PETSC_TRUE)
+    }
+}

@@ -1,0 +1,317 @@
+//! Scenes: what to solve. Read in two stages: [`raw`] mirrors the TOML file
+//! (unknown keys are errors), [`validate`] turns it into a [`Scene`] with
+//! physical checks. Every error names the key, the value and what to do.
+pub mod raw;
+
+use std::path::{Path, PathBuf};
+
+use crate::exact::Exact;
+use crate::fe::Material;
+
+/// Errors of the scene stage.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("scene {path}: cannot read it ({source})")]
+    Unreadable { path: PathBuf, source: std::io::Error },
+    #[error("scene {path}, line {line}: {msg}")]
+    Syntax { path: PathBuf, line: usize, msg: String },
+    #[error("--set {arg}: {msg}")]
+    Override { arg: String, msg: String },
+    #[error("scene {path}: `{key}` = {value}: {why}")]
+    Invalid { path: PathBuf, key: String, value: String, why: String },
+}
+
+/// Data given either as a constant vector or as "exact" (from the exact solution).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Data {
+    Constant([f64; 3]),
+    Exact,
+}
+
+#[derive(Clone, Debug)]
+pub enum MeshSpec {
+    Box { min: [f64; 3], max: [f64; 3], cells: Vec<usize> },
+    Gmsh { file: PathBuf },
+}
+
+#[derive(Clone, Debug)]
+pub struct Dirichlet {
+    pub boundary: String,
+    pub components: Vec<usize>,
+    pub value: Data,
+}
+
+#[derive(Clone, Debug)]
+pub struct Neumann {
+    pub boundary: String,
+    pub traction: Data,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    Amg,
+    Gamg,
+    Direct,
+}
+
+#[derive(Clone, Debug)]
+pub struct Solver {
+    pub preset: Preset,
+    pub rtol: f64,
+    pub max_it: usize,
+    pub petsc: String,
+}
+
+/// A validated scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub path: PathBuf,
+    pub name: String,
+    pub dim: Option<usize>,
+    pub mesh: MeshSpec,
+    pub material: Material,
+    pub exact: Option<Exact>,
+    pub dirichlet: Vec<Dirichlet>,
+    pub neumann: Vec<Neumann>,
+    pub body_force: Option<Data>,
+    pub solver: Solver,
+    pub output_dir: PathBuf,
+}
+
+/// Reads a scene file, applies `--set key=value` overrides and validates it.
+pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Unreadable { path: path.to_path_buf(), source })?;
+    // First pass on the text itself, so file errors carry a line number.
+    let syntax = |e: toml::de::Error| {
+        let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1)).unwrap_or(0);
+        SceneError::Syntax { path: path.to_path_buf(), line, msg: e.message().trim().replace('\n', " ") }
+    };
+    let raw: raw::RawScene = toml::from_str(&text).map_err(syntax)?;
+    let raw = if overrides.is_empty() {
+        raw
+    } else {
+        let mut value: toml::Value = toml::from_str(&text).map_err(syntax)?;
+        for arg in overrides {
+            apply_override(&mut value, arg)?;
+        }
+        let ov = overrides.join(" ");
+        raw::RawScene::deserialize_value(value).map_err(|e| SceneError::Override { arg: ov, msg: e.message().trim().replace('\n', " ") })?
+    };
+    validate(path, raw)
+}
+
+impl raw::RawScene {
+    fn deserialize_value(v: toml::Value) -> Result<raw::RawScene, toml::de::Error> {
+        serde::Deserialize::deserialize(v)
+    }
+}
+
+/// `a.b.c=value`; the value is read as TOML (`4`, `[8,8]`, `"amg"`) and as a
+/// plain string when it is not valid TOML. Array elements by index: `dirichlet.0.value`.
+fn apply_override(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
+    let bad = |msg: &str| SceneError::Override { arg: arg.to_string(), msg: msg.to_string() };
+    let (key, val) = arg.split_once('=').ok_or_else(|| bad("expected key=value, e.g. --set mesh.cells=[8,8,8]"))?;
+    let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {val}")) {
+        Ok(mut t) => t.remove("v").expect("key v was just parsed"),
+        Err(_) => toml::Value::String(val.to_string()),
+    };
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    let mut cur = root;
+    for (i, p) in parts.iter().enumerate() {
+        let last = i + 1 == parts.len();
+        cur = match cur {
+            toml::Value::Table(t) => {
+                if last {
+                    t.insert(p.to_string(), parsed);
+                    return Ok(());
+                }
+                t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            }
+            toml::Value::Array(a) => {
+                let idx: usize = p.parse().map_err(|_| bad(&format!("`{p}` is not an index into the array before it")))?;
+                let len = a.len();
+                let slot = a.get_mut(idx).ok_or_else(|| bad(&format!("index {idx} is out of range (the array has {len} entries)")))?;
+                if last {
+                    *slot = parsed;
+                    return Ok(());
+                }
+                slot
+            }
+            _ => return Err(bad(&format!("`{}` is not a table", parts[..i].join(".")))),
+        };
+    }
+    Err(bad("empty key"))
+}
+
+struct V<'a> {
+    path: &'a Path,
+}
+
+impl V<'_> {
+    fn err(&self, key: &str, value: impl std::fmt::Display, why: impl Into<String>) -> SceneError {
+        SceneError::Invalid { path: self.path.to_path_buf(), key: key.into(), value: value.to_string(), why: why.into() }
+    }
+    fn vec3(&self, key: &str, v: &[f64], dim: usize) -> Result<[f64; 3], SceneError> {
+        if v.len() != dim {
+            return Err(self.err(key, format!("{v:?}"), format!("give {dim} numbers, one per coordinate")));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(self.err(key, format!("{v:?}"), "all entries must be finite numbers"));
+        }
+        let mut o = [0.0; 3];
+        o[..dim].copy_from_slice(v);
+        Ok(o)
+    }
+    fn data(&self, key: &str, v: &toml::Value, dim: usize, has_exact: bool) -> Result<Data, SceneError> {
+        match v {
+            toml::Value::String(s) if s == "exact" => {
+                if has_exact {
+                    Ok(Data::Exact)
+                } else {
+                    Err(self.err(key, "\"exact\"", "the scene has no [exact] solution to take it from; add one or give a vector"))
+                }
+            }
+            toml::Value::Array(a) => {
+                let nums: Option<Vec<f64>> = a.iter().map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64))).collect();
+                let nums = nums.ok_or_else(|| self.err(key, v, "expected numbers"))?;
+                Ok(Data::Constant(self.vec3(key, &nums, dim)?))
+            }
+            _ => Err(self.err(key, v, format!("expected \"exact\" or a vector of {dim} numbers"))),
+        }
+    }
+}
+
+fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
+    let v = V { path };
+    let (mesh, dim) = match r.mesh.kind.as_str() {
+        "box" => {
+            let cells =
+                r.mesh.cells.as_ref().ok_or_else(|| v.err("mesh.cells", "missing", "a box mesh needs cells = [nx, ny] or [nx, ny, nz]"))?;
+            let dim = cells.len();
+            if dim != 2 && dim != 3 {
+                return Err(v.err("mesh.cells", format!("{cells:?}"), "give 2 (2D) or 3 (3D) cell counts"));
+            }
+            if let Some(c) = cells.iter().find(|&&c| c < 1) {
+                return Err(v.err("mesh.cells", format!("{cells:?}"), format!("cell counts must be at least 1 (found {c})")));
+            }
+            if cells.iter().map(|&c| c as f64 + 1.0).product::<f64>() * dim as f64 > i32::MAX as f64 {
+                return Err(v.err("mesh.cells", format!("{cells:?}"), "too many unknowns for 32-bit PETSc indices"));
+            }
+            let min = v.vec3("mesh.min", r.mesh.min.as_deref().unwrap_or(&vec![0.0; dim]), dim)?;
+            let max = v.vec3("mesh.max", r.mesh.max.as_deref().unwrap_or(&vec![1.0; dim]), dim)?;
+            if (0..dim).any(|k| max[k] <= min[k]) {
+                return Err(v.err(
+                    "mesh.max",
+                    format!("{:?}", &max[..dim]),
+                    format!("must exceed mesh.min = {:?} in every coordinate", &min[..dim]),
+                ));
+            }
+            if r.mesh.file.is_some() {
+                return Err(v.err("mesh.file", "given", "a box mesh takes no file; use kind = \"gmsh\" to read one"));
+            }
+            (MeshSpec::Box { min, max, cells: cells.iter().map(|&c| c as usize).collect() }, Some(dim))
+        }
+        "gmsh" => {
+            let file =
+                r.mesh.file.as_ref().ok_or_else(|| v.err("mesh.file", "missing", "a gmsh mesh needs file = \"path/to/mesh.msh\""))?;
+            for (k, given) in
+                [("mesh.cells", r.mesh.cells.is_some()), ("mesh.min", r.mesh.min.is_some()), ("mesh.max", r.mesh.max.is_some())]
+            {
+                if given {
+                    return Err(v.err(k, "given", "a gmsh mesh takes only `file`"));
+                }
+            }
+            let p = PathBuf::from(file);
+            let p = if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p };
+            (MeshSpec::Gmsh { file: p }, None)
+        }
+        other => return Err(v.err("mesh.kind", format!("\"{other}\""), "expected \"box\" or \"gmsh\"")),
+    };
+    let m = &r.material;
+    if !(m.e > 0.0 && m.e.is_finite()) {
+        return Err(v.err("material.E", m.e, "Young's modulus must be a positive number"));
+    }
+    if !(m.nu > -1.0 && m.nu < 0.5) {
+        return Err(v.err(
+            "material.nu",
+            m.nu,
+            "Poisson's ratio must lie in (-1, 0.5); 0.5 is incompressible, which P1 elements cannot represent",
+        ));
+    }
+    let plane_stress = match (m.plane.as_deref(), dim) {
+        (None, _) | (Some("strain"), _) => false,
+        (Some("stress"), _) => true,
+        (Some(o), _) => return Err(v.err("material.plane", format!("\"{o}\""), "expected \"strain\" or \"stress\"")),
+    };
+    if m.plane.is_some() && dim == Some(3) {
+        return Err(v.err("material.plane", format!("{:?}", m.plane.as_deref().unwrap_or("")), "only 2D scenes take plane strain/stress"));
+    }
+    let material = Material::new(m.e, m.nu, plane_stress);
+    let ddim = dim.unwrap_or(3);
+    let exact = match &r.exact {
+        None => None,
+        Some(e) => Some(crate::exact::from_raw(e).map_err(|(key, value, why)| v.err(&key, value, why))?),
+    };
+    let has_exact = exact.is_some();
+    let mut dirichlet = Vec::new();
+    for (i, d) in r.dirichlet.iter().enumerate() {
+        let key = format!("dirichlet[{i}]");
+        let value = v.data(&format!("{key}.value"), &d.value, ddim_or(dim, &d.value), has_exact)?;
+        let components: Vec<usize> = match &d.components {
+            None => (0..ddim).collect(),
+            Some(c) => {
+                if c.is_empty() || c.iter().any(|&k| k < 0 || k >= ddim as i64) {
+                    return Err(v.err(&format!("{key}.components"), format!("{c:?}"), format!("components are 0..{}", ddim - 1)));
+                }
+                c.iter().map(|&k| k as usize).collect()
+            }
+        };
+        dirichlet.push(Dirichlet { boundary: d.boundary.clone(), components, value });
+    }
+    let mut neumann = Vec::new();
+    for (i, n) in r.neumann.iter().enumerate() {
+        let key = format!("neumann[{i}].traction");
+        neumann.push(Neumann { boundary: n.boundary.clone(), traction: v.data(&key, &n.traction, ddim_or(dim, &n.traction), has_exact)? });
+    }
+    let body_force = match &r.body_force {
+        None => None,
+        Some(b) => Some(v.data("body_force", b, ddim_or(dim, b), has_exact)?),
+    };
+    let preset = match r.solver.preset.as_deref().unwrap_or("amg") {
+        "amg" => Preset::Amg,
+        "gamg" => Preset::Gamg,
+        "direct" => Preset::Direct,
+        o => return Err(v.err("solver.preset", format!("\"{o}\""), "expected \"amg\" (CG + BoomerAMG), \"gamg\" or \"direct\" (MUMPS)")),
+    };
+    let rtol = r.solver.rtol.unwrap_or(1e-10);
+    if !(rtol > 0.0 && rtol < 1.0) {
+        return Err(v.err("solver.rtol", rtol, "the relative tolerance must lie in (0, 1)"));
+    }
+    let max_it = r.solver.max_it.unwrap_or(1000);
+    if max_it < 1 {
+        return Err(v.err("solver.max_it", max_it, "must be at least 1"));
+    }
+    let name =
+        r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
+    let output_dir = PathBuf::from(r.output.dir.clone().unwrap_or_else(|| format!("out/{name}")));
+    Ok(Scene {
+        path: path.to_path_buf(),
+        name,
+        dim,
+        mesh,
+        material,
+        exact,
+        dirichlet,
+        neumann,
+        body_force,
+        solver: Solver { preset, rtol, max_it: max_it as usize, petsc: r.solver.petsc.clone().unwrap_or_default() },
+        output_dir,
+    })
+}
+
+/// For a Gmsh scene the dimension is known only once the mesh is read; vector
+/// data then takes its length as given (checked against the mesh later).
+fn ddim_or(dim: Option<usize>, v: &toml::Value) -> usize {
+    dim.unwrap_or_else(|| v.as_array().map(|a| a.len()).filter(|&n| n == 2 || n == 3).unwrap_or(3))
+}

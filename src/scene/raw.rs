@@ -1,0 +1,82 @@
+//! Serde structs that mirror the scene file; every key is documented in
+//! `configs/README.md`. Physical checks happen in `super::validate`.
+use serde::Deserialize;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawScene {
+    pub name: Option<String>,
+    pub description: Option<String>,
+    pub mesh: RawMesh,
+    pub material: RawMaterial,
+    pub exact: Option<RawExact>,
+    #[serde(default)]
+    pub dirichlet: Vec<RawDirichlet>,
+    #[serde(default)]
+    pub neumann: Vec<RawNeumann>,
+    pub body_force: Option<toml::Value>,
+    #[serde(default)]
+    pub solver: RawSolver,
+    #[serde(default)]
+    pub output: RawOutput,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMesh {
+    pub kind: String,
+    pub min: Option<Vec<f64>>,
+    pub max: Option<Vec<f64>>,
+    pub cells: Option<Vec<i64>>,
+    pub file: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMaterial {
+    #[serde(rename = "E")]
+    pub e: f64,
+    pub nu: f64,
+    pub plane: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawExact {
+    pub kind: String,
+    pub amplitude: Option<Vec<f64>>,
+    pub wavenumber: Option<Vec<f64>>,
+    pub phase: Option<Vec<f64>>,
+    pub offset: Option<Vec<f64>>,
+    pub gradient: Option<Vec<Vec<f64>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawDirichlet {
+    pub boundary: String,
+    pub value: toml::Value,
+    pub components: Option<Vec<i64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNeumann {
+    pub boundary: String,
+    pub traction: toml::Value,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSolver {
+    pub preset: Option<String>,
+    pub rtol: Option<f64>,
+    pub max_it: Option<i64>,
+    pub petsc: Option<String>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawOutput {
+    pub dir: Option<String>,
+}

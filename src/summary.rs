@@ -1,0 +1,130 @@
+//! `summary.json`: the figures of one run, for scripts and studies.
+use serde::Serialize;
+
+use crate::mesh::Mesh;
+use crate::parallel::Ctx;
+use crate::partition::Partition;
+use crate::petsc::{MatStats, SolveReport};
+use crate::scene::Scene;
+
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct ErrorNorms {
+    pub l2: f64,
+    pub h1: f64,
+    pub l2_relative: f64,
+    pub h1_relative: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Times {
+    pub mesh: f64,
+    pub partition: f64,
+    pub assemble: f64,
+    pub solve_setup: f64,
+    pub solve: f64,
+    pub solve_phase: f64,
+    pub output: f64,
+    pub total: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Dofs {
+    pub fe: usize,
+    pub mf: usize,
+    pub lm: usize,
+    pub total: usize,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Memory {
+    pub peak_rss_bytes_per_rank: Vec<f64>,
+    pub peak_rss_bytes_max: f64,
+    pub bytes_per_dof: f64,
+    pub matrix_bytes: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Norms {
+    pub displacement_l2: f64,
+    pub displacement_max: f64,
+    pub von_mises_max: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    pub scene: String,
+    pub file: String,
+    pub ranks: usize,
+    pub dim: usize,
+    pub nodes: usize,
+    pub cells: usize,
+    pub dofs: Dofs,
+    pub nnz: f64,
+    pub mallocs: f64,
+    pub edge_cut: usize,
+    pub solver: String,
+    pub ksp_type: String,
+    pub pc_type: String,
+    pub iterations: usize,
+    pub converged: bool,
+    pub reason: String,
+    pub residual: f64,
+    pub time_s: Times,
+    pub memory: Memory,
+    pub norms: Norms,
+    pub error: Option<ErrorNorms>,
+    pub effects: Vec<&'static str>,
+}
+
+pub struct Inputs<'a> {
+    pub ctx: &'a Ctx,
+    pub scene: &'a Scene,
+    pub mesh: &'a Mesh,
+    pub part: &'a Partition,
+    pub effects: Vec<&'static str>,
+    pub mat: MatStats,
+    pub report: &'a SolveReport,
+    pub times: Times,
+    pub rss: Vec<f64>,
+    pub errors: Option<ErrorNorms>,
+    pub u_norm: f64,
+    pub u_max: f64,
+    pub vm_max: f64,
+}
+
+impl Summary {
+    pub fn new(i: Inputs) -> Summary {
+        let fe = i.mesh.n_nodes() * i.mesh.dim;
+        let max = i.rss.iter().copied().fold(0.0, f64::max);
+        let total: f64 = i.rss.iter().sum();
+        Summary {
+            scene: i.scene.name.clone(),
+            file: i.scene.path.display().to_string(),
+            ranks: i.ctx.size,
+            dim: i.mesh.dim,
+            nodes: i.mesh.n_nodes(),
+            cells: i.mesh.n_cells(),
+            dofs: Dofs { fe, mf: 0, lm: 0, total: fe },
+            nnz: i.mat.nnz,
+            mallocs: i.mat.mallocs,
+            edge_cut: i.part.edge_cut,
+            solver: format!("{:?}", i.scene.solver.preset).to_lowercase(),
+            ksp_type: i.report.ksp_type.clone(),
+            pc_type: i.report.pc_type.clone(),
+            iterations: i.report.iterations,
+            converged: i.report.converged,
+            reason: i.report.reason.clone(),
+            residual: i.report.residual,
+            time_s: i.times,
+            memory: Memory {
+                peak_rss_bytes_per_rank: i.rss,
+                peak_rss_bytes_max: max,
+                bytes_per_dof: total / fe as f64,
+                matrix_bytes: i.mat.memory_bytes,
+            },
+            norms: Norms { displacement_l2: i.u_norm, displacement_max: i.u_max, von_mises_max: i.vm_max },
+            error: i.errors,
+            effects: i.effects,
+        }
+    }
+}
