@@ -1,1 +1,320 @@
+//! MPI tests: the real `femfree` binary under `mpirun -n 1` and `-n 2`, on the
+//! shipped scenes, compared with tolerances (each run is its own process, as
+//! PETSc may be initialised once per process).
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
+use serde_json::Value;
+
+const FEMFREE: &str = env!("CARGO_BIN_EXE_femfree");
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+const HANG: Duration = Duration::from_secs(180);
+
+fn scene(name: &str) -> String {
+    format!("{ROOT}/configs/{name}.toml")
+}
+
+fn out_dir(test: &str) -> PathBuf {
+    let d = Path::new(ROOT).join("target/mpi-tests").join(test);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(d.parent().unwrap()).unwrap();
+    d
+}
+
+/// Runs `mpirun -n ranks femfree args…`, failing the test on a hang.
+fn mpirun(ranks: usize, args: &[&str]) -> Output {
+    let mut cmd = Command::new("mpirun");
+    cmd.args(["-n", &ranks.to_string(), "--oversubscribe", "--quiet", FEMFREE])
+        .args(args)
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let mut child = cmd.spawn().expect("mpirun must be installed (apt-get install openmpi-bin)");
+    let t = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if t.elapsed() > HANG {
+            let _ = child.kill();
+            panic!("femfree {args:?} on {ranks} ranks hung for {HANG:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn ok_run(ranks: usize, args: &[&str]) -> String {
+    let o = mpirun(ranks, args);
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "femfree {args:?} on {ranks} ranks failed:\n{text}");
+    text
+}
+
+/// Solves a scene; returns its summary.json.
+fn solve(ranks: usize, name: &str, out: &Path, sets: &[&str], extra: &[&str]) -> Value {
+    let sc = scene(name);
+    let mut args = vec!["run", sc.as_str(), "--quiet", "--out", out.to_str().unwrap()];
+    for s in sets {
+        args.push("--set");
+        args.push(s);
+    }
+    args.extend_from_slice(extra);
+    ok_run(ranks, &args);
+    summary(out)
+}
+
+fn summary(out: &Path) -> Value {
+    let t = std::fs::read_to_string(out.join("summary.json")).expect("summary.json written");
+    serde_json::from_str(&t).unwrap()
+}
+
+fn f(v: &Value, path: &str) -> f64 {
+    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or_else(|| panic!("{path} missing in {v}"))
+}
+
+#[test]
+fn patch_tests_reproduce_affine_fields_to_round_off() {
+    for name in ["fe_patch_2d", "fe_patch_3d"] {
+        for preset in ["amg", "gamg", "direct"] {
+            for ranks in [1, 2] {
+                let out = out_dir(&format!("patch-{name}-{preset}-{ranks}"));
+                let s = solve(ranks, name, &out, &[&format!("solver.preset=\"{preset}\"")], &[]);
+                let (l2, h1) = (f(&s, "error.l2_relative"), f(&s, "error.h1_relative"));
+                assert!(l2 < 1e-12 && h1 < 1e-10, "{name} {preset} on {ranks}: L2 {l2:e}, H1 {h1:e}");
+                assert_eq!(f(&s, "mallocs"), 0.0, "exact preallocation");
+            }
+        }
+    }
+}
+
+fn rate(e: &[f64], h: &[f64]) -> Vec<f64> {
+    e.windows(2).zip(h.windows(2)).map(|(e, h)| (e[0] / e[1]).ln() / (h[0] / h[1]).ln()).collect()
+}
+
+#[test]
+fn manufactured_solutions_converge_at_the_expected_rates() {
+    let reference_path = Path::new(ROOT).join("tests/reference/fe_mms.json");
+    let mut table = serde_json::Map::new();
+    for (name, sizes, dim) in [("fe_cube", vec![4usize, 8, 16, 32], 3), ("fe_plate_2d", vec![8, 16, 32, 64], 2)] {
+        let mut l2 = Vec::new();
+        let mut h1 = Vec::new();
+        let mut hs = Vec::new();
+        for &n in &sizes {
+            let cells = if dim == 3 { format!("mesh.cells=[{n},{n},{n}]") } else { format!("mesh.cells=[{n},{}]", n / 2) };
+            let out = out_dir(&format!("mms-{name}-{n}"));
+            let s = solve(2, name, &out, &[&cells, "solver.rtol=1e-12"], &[]);
+            l2.push(f(&s, "error.l2"));
+            h1.push(f(&s, "error.h1"));
+            hs.push(1.0 / n as f64);
+        }
+        let (rl2, rh1) = (rate(&l2, &hs), rate(&h1, &hs));
+        println!("{name}: L2 {l2:?} rates {rl2:?}; H1 {h1:?} rates {rh1:?}");
+        assert!(rl2.last().unwrap() > &1.9 && rh1.last().unwrap() > &0.95, "{name}: rates L2 {rl2:?}, H1 {rh1:?}");
+        table.insert(name.to_string(), serde_json::json!({ "cells": sizes, "l2": l2, "h1": h1, "rate_l2": rl2, "rate_h1": rh1 }));
+    }
+    if std::env::var_os("FEMFREE_WRITE_REFERENCE").is_some() {
+        std::fs::write(&reference_path, serde_json::to_string_pretty(&Value::Object(table)).unwrap()).unwrap();
+        return;
+    }
+    let reference: Value = serde_json::from_str(&std::fs::read_to_string(&reference_path).expect("reference table")).unwrap();
+    for (name, got) in &table {
+        for key in ["l2", "h1"] {
+            let want = reference[name][key].as_array().unwrap();
+            let got = got[key].as_array().unwrap();
+            for (g, w) in got.iter().zip(want) {
+                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
+                assert!((g - w).abs() <= 1e-6 * w, "{name} {key}: {g:e} against the stored {w:e}");
+            }
+        }
+    }
+}
+
+fn compare(a: &Path, b: &Path, tol: f64) -> f64 {
+    let text = ok_run(1, &["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--tol", &format!("{tol:e}")]);
+    let line = text.lines().find(|l| l.starts_with("relative difference")).expect("compare prints the difference");
+    line.split_whitespace().nth(2).unwrap().parse().unwrap()
+}
+
+#[test]
+fn one_and_two_ranks_give_the_same_solution() {
+    for (name, sets, preset, tol) in [
+        ("fe_cube", "mesh.cells=[12,12,12]", "direct", 1e-12),
+        ("fe_cube", "mesh.cells=[12,12,12]", "amg", 1e-10),
+        ("fe_cube", "mesh.cells=[12,12,12]", "gamg", 1e-10),
+        ("fe_plate_hole_2d", "solver.max_it=1000", "direct", 1e-12),
+        ("fe_plate_hole_2d", "solver.max_it=1000", "amg", 1e-10),
+        ("fe_cantilever_3d", "solver.max_it=1000", "amg", 1e-10),
+    ] {
+        let p = format!("solver.preset=\"{preset}\"");
+        let a = out_dir(&format!("ranks-{name}-{preset}-1"));
+        let b = out_dir(&format!("ranks-{name}-{preset}-2"));
+        let sa = solve(1, name, &a, &[sets, &p, "solver.rtol=1e-13"], &[]);
+        let sb = solve(2, name, &b, &[sets, &p, "solver.rtol=1e-13"], &[]);
+        assert_eq!((f(&sa, "ranks"), f(&sb, "ranks")), (1.0, 2.0));
+        let d = compare(&a, &b, tol);
+        println!("{name} {preset}: 1 vs 2 ranks differ by {d:e}");
+        // and iterative against the direct oracle
+        if preset != "direct" {
+            let o = Path::new(ROOT).join(format!("target/mpi-tests/ranks-{name}-direct-1"));
+            if o.exists() {
+                compare(&o, &b, 1e-9);
+            }
+        }
+    }
+}
+
+fn paraview(xdmf: &Path) -> Value {
+    let py = Path::new(ROOT).join("target/pyenv/bin/python");
+    assert!(py.exists(), "VTK's Python is needed to check what ParaView reads: run `bash .ci/test` once (it makes target/pyenv)");
+    let o = Command::new(py).arg(Path::new(ROOT).join("tests/paraview_check.py")).arg(xdmf).output().unwrap();
+    assert!(
+        o.status.success(),
+        "VTK could not read {}: {}{}",
+        xdmf.display(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
+    let mut n = 0;
+    for e in std::fs::read_dir(Path::new(ROOT).join("configs")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "toml") {
+            continue;
+        }
+        let name = p.file_stem().unwrap().to_str().unwrap().to_string();
+        let sets: &[&str] = if name.starts_with("bench") { &["mesh.cells=[8,8,8]"] } else { &[] };
+        for ranks in [1, 2] {
+            let out = out_dir(&format!("scene-{name}-{ranks}"));
+            let s = solve(ranks, &name, &out, sets, &[]);
+            assert_eq!(s["converged"], Value::Bool(true));
+            assert!(out.join("fields.h5").exists() && out.join("fields.xdmf").exists());
+            assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".part")));
+            let pv = paraview(&out.join("fields.xdmf"));
+            assert_eq!(pv["points"].as_f64(), s["nodes"].as_f64(), "{name}");
+            assert_eq!(pv["cells"].as_f64(), s["cells"].as_f64(), "{name}");
+            for a in ["displacement", "node_rank"] {
+                assert_eq!(pv["point"][a]["finite"], Value::Bool(true), "{name} {a}");
+            }
+            for a in ["strain", "stress", "von_mises", "cell_rank"] {
+                assert_eq!(pv["cell"][a]["finite"], Value::Bool(true), "{name} {a}");
+            }
+            assert!(
+                (pv["point"]["displacement"]["max_abs"].as_f64().unwrap() - f(&s, "norms.displacement_max")).abs()
+                    <= 1e-12 * f(&s, "norms.displacement_max")
+            );
+            assert_eq!(pv["cell"]["cell_rank"]["max_abs"].as_f64(), Some((ranks - 1) as f64), "every rank owns cells");
+            n += 1;
+        }
+    }
+    assert!(n >= 14);
+}
+
+#[test]
+fn kirsch_plate_concentrates_stress_three_times() {
+    let out = out_dir("kirsch");
+    let s = solve(2, "fe_plate_hole_2d", &out, &[], &[]);
+    let scf = f(&s, "norms.von_mises_max");
+    assert!((2.9..3.3).contains(&scf), "stress concentration {scf}");
+}
+
+#[test]
+fn petsc_options_reach_petsc_and_the_command_line_wins() {
+    let out = out_dir("petsc-options");
+    let s = solve(2, "fe_patch_3d", &out, &["solver.petsc=\"-ksp_type bcgs\""], &[]);
+    assert_eq!(s["ksp_type"], "bcgs", "scene options reach PETSc");
+    let s = solve(2, "fe_patch_3d", &out, &["solver.petsc=\"-ksp_type bcgs\""], &["-ksp_type", "gmres", "-pc_type", "gamg"]);
+    assert_eq!((s["ksp_type"].as_str(), s["pc_type"].as_str()), (Some("gmres"), Some("gamg")), "the command line wins");
+    let sc = scene("fe_patch_3d");
+    let text = ok_run(2, &["run", &sc, "--out", out.to_str().unwrap(), "-log_view"]);
+    for stage in ["femfree mesh", "femfree partition", "femfree assemble", "femfree solve", "femfree output"] {
+        assert!(text.contains(stage), "-log_view shows the stage `{stage}`");
+    }
+    assert!(text.contains("femfree: assemble") && text.contains("femfree: solve"), "progress lines");
+    let quiet = ok_run(2, &["run", &sc, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(!quiet.contains("femfree:"), "--quiet prints nothing: {quiet}");
+}
+
+/// A failing run: exit code ≠ 0, one `femfree: error` line, no panic, no hang,
+/// and no output folder.
+fn fails_cleanly(ranks: usize, args: &[&str], out: &Path, want: &[&str]) {
+    let o = mpirun(ranks, args);
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    let all = format!("{}{err}", String::from_utf8_lossy(&o.stdout));
+    assert!(!o.status.success(), "{args:?} should fail:\n{all}");
+    let lines: Vec<&str> = all.lines().filter(|l| l.contains("error")).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: exactly one error line, got:\n{all}");
+    assert!(lines[0].starts_with("femfree: error"), "{}", lines[0]);
+    assert!(!all.contains("panicked"), "{all}");
+    for w in want {
+        assert!(lines[0].contains(w), "`{}` should mention `{w}`", lines[0]);
+    }
+    assert!(!out.exists(), "{args:?} left {}", out.display());
+}
+
+#[test]
+fn bad_input_fails_cleanly_on_two_ranks() {
+    let dir = out_dir("bad-input");
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let base = std::fs::read_to_string(scene("fe_patch_3d")).unwrap().replace("dir = \"out/fe_patch_3d\"", "dir = \"unused\"");
+    let out = dir.join("result");
+    let o = out.to_str().unwrap();
+    let cases: Vec<(String, Vec<String>, Vec<&str>)> = vec![
+        (
+            write("unknown.toml", &base.replace("[material]", "[material]\ncolour = \"red\"")),
+            vec![],
+            vec!["unknown field `colour`", "line"],
+        ),
+        (write("type.toml", &base.replace("E = 210e3", "E = \"steel\"")), vec![], vec!["invalid type", "E = \"steel\""]),
+        (write("nu.toml", &base.replace("nu = 0.3", "nu = 0.5")), vec![], vec!["material.nu", "0.5"]),
+        (write("e.toml", &base.replace("E = 210e3", "E = 0.0")), vec![], vec!["material.E", "positive"]),
+        (scene("fe_cantilever_3d"), vec!["--set".into(), "dirichlet=[]".into()], vec!["floating", "rigid-body"]),
+        (
+            scene("fe_cantilever_3d"),
+            vec!["--set".into(), "dirichlet.0.boundary=\"xmn\"".into()],
+            vec!["dirichlet[0].boundary", "xmn", "xmin"],
+        ),
+        (
+            write("mesh.toml", "[mesh]\nkind = \"gmsh\"\nfile = \"nowhere.msh\"\n[material]\nE = 1.0\nnu = 0.3\n"),
+            vec![],
+            vec!["nowhere.msh", "cannot read"],
+        ),
+        (
+            write(
+                "junkmesh.toml",
+                &format!("[mesh]\nkind = \"gmsh\"\nfile = \"{}\"\n[material]\nE = 1.0\nnu = 0.3\n", write("junk.msh", "not a mesh\n")),
+            ),
+            vec![],
+            vec!["junk.msh", "not a Gmsh"],
+        ),
+        (scene("fe_patch_3d"), vec!["--out".into(), format!("{}/sub", write("a_file", "x"))], vec!["a_file", "not a folder"]),
+        (
+            scene("fe_patch_3d"),
+            vec!["-ksp_type".into(), "cg".into(), "-pc_type".into(), "none".into(), "-ksp_max_it".into(), "2".into()],
+            vec!["did not converge", "DIVERGED_ITS"],
+        ),
+    ];
+    for (sc, extra, want) in &cases {
+        let mut args: Vec<&str> = vec!["run", sc.as_str(), "--out", o];
+        if extra.first().is_some_and(|e| e == "--out") {
+            args = vec!["run", sc.as_str()];
+        }
+        args.extend(extra.iter().map(|s| s.as_str()));
+        fails_cleanly(2, &args, &out, want);
+    }
+    // `check` validates the same way without solving.
+    fails_cleanly(2, &["check", &cases[2].0], &out, &["material.nu"]);
+    let text = ok_run(2, &["check", &scene("fe_cube")]);
+    assert!(text.contains("dofs       fe 14739") && text.contains("memory") && text.ends_with("ok\n"), "{text}");
+}

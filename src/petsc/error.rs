@@ -50,7 +50,8 @@ unsafe extern "C" fn record(
             unsafe { ffi::PetscErrorMessage(n, &mut generic, std::ptr::null_mut()) };
             msg = text(generic);
         }
-        let msg = format!("{} [{} in {}:{}]", msg.trim(), text(fun), text(file), line);
+        let msg = msg.split_whitespace().collect::<Vec<_>>().join(" ");
+        let msg = format!("{msg} [{} in {}:{}]", text(fun), text(file), line);
         LAST.with(|l| *l.borrow_mut() = Some(msg));
     }
     n

@@ -45,7 +45,6 @@ impl<'m> Ksp<'m> {
             chk!(KSPCreate(comm_world(), &mut raw))?;
             let k = Ksp { raw, _op: PhantomData };
             chk!(KSPSetOperators(k.raw, a.raw, a.raw))?;
-            chk!(KSPSetInitialGuessNonzero(k.raw, ffi::PETSC_TRUE))?;
             chk!(KSPSetFromOptions(k.raw))?;
             Ok(k)
         }

@@ -84,8 +84,10 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
     let text = std::fs::read_to_string(path).map_err(|source| SceneError::Unreadable { path: path.to_path_buf(), source })?;
     // First pass on the text itself, so file errors carry a line number.
     let syntax = |e: toml::de::Error| {
-        let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1)).unwrap_or(0);
-        SceneError::Syntax { path: path.to_path_buf(), line, msg: e.message().trim().replace('\n', " ") }
+        let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1).unwrap_or(0);
+        let src = text.lines().nth(line.saturating_sub(1)).unwrap_or("").trim();
+        let msg = e.message().trim().replace('\n', " ");
+        SceneError::Syntax { path: path.to_path_buf(), line, msg: if src.is_empty() { msg } else { format!("`{src}`: {msg}") } }
     };
     let raw: raw::RawScene = toml::from_str(&text).map_err(syntax)?;
     let raw = if overrides.is_empty() {

@@ -1,0 +1,164 @@
+//! Pure numerics of the FE half (no MPI, no PETSc): element kernels,
+//! quadrature, manufactured solutions, rigid-body detection.
+use femfree::assembly::{free_rigid_modes, Constraint};
+use femfree::exact::Exact;
+use femfree::fe::{self, quadrature, Material};
+use femfree::mesh::box_mesh;
+
+fn tet() -> [[f64; 3]; 4] {
+    [[0.1, 0.0, 0.2], [1.3, 0.1, 0.0], [0.2, 0.9, 0.1], [0.3, 0.2, 1.1]]
+}
+fn tri() -> [[f64; 3]; 4] {
+    [[0.1, 0.0, 0.0], [1.3, 0.2, 0.0], [0.4, 0.9, 0.0], [0.0; 3]]
+}
+
+#[test]
+fn barycentric_gradients_reproduce_linear_functions() {
+    for (dim, x) in [(2, tri()), (3, tet())] {
+        let mut g = [[0.0; 3]; 4];
+        let vol = fe::p1_gradients(dim, &x, &mut g).unwrap();
+        assert!(vol > 0.0);
+        // Σ_a ∇ψ_a = 0 and Σ_a x_a ⊗ ∇ψ_a = I.
+        for k in 0..dim {
+            let s: f64 = (0..=dim).map(|a| g[a][k]).sum();
+            assert!(s.abs() < 1e-13);
+            for l in 0..dim {
+                let m: f64 = (0..=dim).map(|a| x[a][k] * g[a][l]).sum();
+                assert!((m - if k == l { 1.0 } else { 0.0 }).abs() < 1e-13, "dim {dim} ({k},{l}) = {m}");
+            }
+        }
+    }
+}
+
+#[test]
+fn element_stiffness_is_symmetric_and_annihilates_rigid_motions() {
+    let m = Material::new(210e3, 0.3, false);
+    for (dim, x) in [(2, tri()), (3, tet())] {
+        let n = (dim + 1) * dim;
+        let mut ke = vec![0.0; n * n];
+        fe::p1_stiffness(dim, &m, &x, &mut ke).unwrap();
+        let scale = ke.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        for i in 0..n {
+            for j in 0..n {
+                assert!((ke[i * n + j] - ke[j * n + i]).abs() < 1e-12 * scale);
+            }
+        }
+        // translations and the rotations ω × x
+        let mut modes: Vec<Vec<f64>> = (0..dim).map(|c| (0..n).map(|r| if r % dim == c { 1.0 } else { 0.0 }).collect()).collect();
+        let rot = |a: usize, c: usize| -> f64 {
+            let p = x[a];
+            match (dim, c) {
+                (2, 0) => -p[1],
+                (2, 1) => p[0],
+                _ => unreachable!(),
+            }
+        };
+        if dim == 2 {
+            modes.push((0..n).map(|r| rot(r / 2, r % 2)).collect());
+        } else {
+            for w in 0..3 {
+                let mut om = [0.0; 3];
+                om[w] = 1.0;
+                modes.push(
+                    (0..n)
+                        .map(|r| {
+                            let p = x[r / 3];
+                            let c = femfree::mesh::cross(om, p);
+                            c[r % 3]
+                        })
+                        .collect(),
+                );
+            }
+        }
+        for md in modes {
+            for i in 0..n {
+                let f: f64 = (0..n).map(|j| ke[i * n + j] * md[j]).sum();
+                assert!(f.abs() < 1e-11 * scale, "rigid mode gives force {f}");
+            }
+        }
+        // positive on a pure strain
+        let u: Vec<f64> = (0..n).map(|r| if r % dim == 0 { x[r / dim][0] } else { 0.0 }).collect();
+        let e: f64 = (0..n).map(|i| u[i] * (0..n).map(|j| ke[i * n + j] * u[j]).sum::<f64>()).sum();
+        assert!(e > 0.0);
+    }
+}
+
+#[test]
+fn duffy_rules_are_exact_to_their_degree() {
+    // ∫_T λ1^a λ2^b λ3^c = a! b! c! d! / (a+b+c+d)! |T| (normalised weights: × d!)
+    let fact = |n: u32| (1..=n).map(|k| k as f64).product::<f64>();
+    for dim in [2usize, 3] {
+        for n in [2usize, 3, 4] {
+            let deg = 2 * n - 1 - (dim - 1);
+            let r = quadrature::simplex(dim, n);
+            let wsum: f64 = r.weights.iter().sum();
+            assert!((wsum - 1.0).abs() < 1e-14);
+            for a in 0..=deg as u32 {
+                for b in 0..=(deg as u32 - a) {
+                    let c = if dim == 3 { deg as u32 - a - b } else { 0 };
+                    let q: f64 = r
+                        .points
+                        .iter()
+                        .zip(&r.weights)
+                        .map(|(p, w)| w * p[1].powi(a as i32) * p[2].powi(b as i32) * p[3].powi(c as i32))
+                        .sum();
+                    let exact = fact(a) * fact(b) * fact(c) * fact(dim as u32) / fact(a + b + c + dim as u32);
+                    assert!((q - exact).abs() < 1e-13, "dim {dim} n {n} ({a},{b},{c}): {q} vs {exact}");
+                }
+            }
+        }
+        let r = quadrature::degree2(dim);
+        let q: f64 = r.points.iter().zip(&r.weights).map(|(p, w)| w * p[1] * p[1]).sum();
+        assert!((q - 2.0 * fact(dim as u32) / fact(dim as u32 + 2)).abs() < 1e-14);
+    }
+}
+
+#[test]
+fn manufactured_body_force_is_minus_div_sigma() {
+    // Central differences of σ(u) against the closed-form f.
+    let ex = Exact::Trig { amplitude: [0.01, -0.02, 0.015], wavenumber: [1.3, 1.1, 0.9], phase: [0.3, 0.5, 0.7] };
+    for (dim, m) in
+        [(3usize, Material::new(1000.0, 0.3, false)), (2, Material::new(1000.0, 0.25, true)), (2, Material::new(5.0, 0.1, false))]
+    {
+        let x = [0.37, 0.61, 0.23];
+        let h = 1e-5;
+        let f = ex.body_force(&x, dim, &m);
+        for i in 0..dim {
+            let mut div = 0.0;
+            for j in 0..dim {
+                let (mut xp, mut xm) = (x, x);
+                xp[j] += h;
+                xm[j] -= h;
+                div += (ex.stress(&xp, dim, &m)[i][j] - ex.stress(&xm, dim, &m)[i][j]) / (2.0 * h);
+            }
+            assert!((f[i] + div).abs() < 1e-6 * (1.0 + f[i].abs()), "dim {dim} comp {i}: f {} vs -div σ {}", f[i], -div);
+        }
+    }
+}
+
+#[test]
+fn rigid_modes_left_free_by_the_constraints() {
+    let m = box_mesh([0.0; 3], [1.0; 3], &[2, 2, 2]);
+    let face = |tag: u32| -> Vec<u32> {
+        let mut v: Vec<u32> = (0..m.n_facets()).filter(|&f| m.facet_tags[f] == tag).flat_map(|f| m.facet(f).to_vec()).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let cons = |nodes: &[u32], comps: &[u8]| -> Vec<Constraint> {
+        nodes.iter().flat_map(|&n| comps.iter().map(move |&c| Constraint { node: n, comp: c, value: 0.0 })).collect()
+    };
+    assert_eq!(free_rigid_modes(&m, &[]), 6);
+    assert_eq!(free_rigid_modes(&m, &cons(&face(0), &[0, 1, 2])), 0, "a clamped face holds the body");
+    // x-component on x = 0 only: y, z translations and the rotation about x stay free
+    assert_eq!(free_rigid_modes(&m, &cons(&face(0), &[0])), 3);
+    // symmetry planes x=0 (ux), y=0 (uy), z=0 (uz) hold it
+    let mut c = cons(&face(0), &[0]);
+    c.extend(cons(&face(2), &[1]));
+    c.extend(cons(&face(4), &[2]));
+    assert_eq!(free_rigid_modes(&m, &c), 0);
+    let m2 = box_mesh([0.0; 3], [2.0, 1.0, 0.0], &[4, 2]);
+    let left: Vec<u32> = (0..m2.n_facets()).filter(|&f| m2.facet_tags[f] == 0).flat_map(|f| m2.facet(f).to_vec()).collect();
+    assert_eq!(free_rigid_modes(&m2, &cons(&left, &[0])), 1, "2D: ux on a line leaves uy free");
+    assert_eq!(free_rigid_modes(&m2, &cons(&left, &[0, 1])), 0);
+}

@@ -1,0 +1,119 @@
+//! Mesh generation and Gmsh import (no MPI, no PETSc).
+use femfree::fe;
+use femfree::mesh::{box_mesh, read_gmsh, Mesh};
+
+fn measure(m: &Mesh) -> (f64, Vec<f64>) {
+    let mut vol = 0.0;
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for c in 0..m.n_cells() {
+        m.cell_coords(c, &mut x);
+        vol += fe::p1_gradients(m.dim, &x, &mut g).expect("no degenerate cells");
+    }
+    let mut area = vec![0.0; m.boundary_names.len()];
+    for f in 0..m.n_facets() {
+        let p: Vec<[f64; 3]> = m.facet(f).iter().map(|&n| m.coords[n as usize]).collect();
+        let a = if m.dim == 2 {
+            let t = [p[1][0] - p[0][0], p[1][1] - p[0][1], 0.0];
+            (t[0] * t[0] + t[1] * t[1]).sqrt()
+        } else {
+            let u = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
+            let v = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
+            let c = femfree::mesh::cross(u, v);
+            0.5 * (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
+        };
+        area[m.facet_tags[f] as usize] += a;
+    }
+    (vol, area)
+}
+
+#[test]
+fn box_meshes_fill_the_box_and_name_its_faces() {
+    let m = box_mesh([0.0, 0.0, 0.0], [2.0, 1.0, 3.0], &[3, 2, 4]);
+    assert_eq!(m.n_nodes(), 4 * 3 * 5);
+    assert_eq!(m.n_cells(), 6 * 3 * 2 * 4);
+    let (vol, area) = measure(&m);
+    assert!((vol - 6.0).abs() < 1e-12);
+    let want = [3.0, 3.0, 6.0, 6.0, 2.0, 2.0];
+    for (a, w) in area.iter().zip(want) {
+        assert!((a - w).abs() < 1e-12, "{area:?}");
+    }
+    // Conforming: every interior face is shared by exactly two tets.
+    let mut faces = std::collections::HashMap::new();
+    for c in 0..m.n_cells() {
+        let n = m.cell(c);
+        for skip in 0..4 {
+            let mut f: Vec<u32> = (0..4).filter(|&k| k != skip).map(|k| n[k]).collect();
+            f.sort();
+            *faces.entry(f).or_insert(0) += 1;
+        }
+    }
+    let boundary = faces.values().filter(|&&k| k == 1).count();
+    assert!(faces.values().all(|&k| k <= 2));
+    assert_eq!(boundary, m.n_facets(), "boundary faces of the tets are exactly the named facets");
+    let m2 = box_mesh([0.0; 3], [2.0, 1.0, 0.0], &[4, 3]);
+    let (a2, l2) = measure(&m2);
+    assert!((a2 - 2.0).abs() < 1e-12);
+    assert_eq!(l2.len(), 4);
+    assert!((l2[0] - 1.0).abs() < 1e-12 && (l2[2] - 2.0).abs() < 1e-12);
+}
+
+#[test]
+fn normals_point_out_of_the_box() {
+    let m = box_mesh([0.0; 3], [1.0; 3], &[2, 2, 2]);
+    let nc = m.node_cells();
+    let want = [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]];
+    for f in 0..m.n_facets() {
+        let n = m.facet_normal(f, &nc);
+        let w = want[m.facet_tags[f] as usize];
+        assert!((0..3).all(|k| (n[k] - w[k]).abs() < 1e-12), "facet {f}: {n:?} vs {w:?}");
+    }
+}
+
+#[test]
+fn gmsh_plate_with_hole_is_read_with_its_physical_names() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/meshes/plate_hole_2d.msh");
+    let m = read_gmsh(&path).unwrap();
+    assert_eq!(m.dim, 2);
+    for b in ["bottom", "right", "top", "left", "hole"] {
+        assert!(m.boundary_names.iter().any(|n| n == b), "{b} missing in {:?}", m.boundary_names);
+    }
+    let (area, len) = measure(&m);
+    let exact = 100.0 - std::f64::consts::PI / 4.0;
+    assert!((area - exact).abs() < 2e-3, "area {area} vs {exact}");
+    let hole = len[m.boundary_names.iter().position(|n| n == "hole").unwrap()];
+    assert!((hole - std::f64::consts::PI / 2.0).abs() < 1e-3);
+    let right = len[m.boundary_names.iter().position(|n| n == "right").unwrap()];
+    assert!((right - 10.0).abs() < 1e-12);
+}
+
+#[test]
+fn gmsh_reader_handles_sparse_tags_and_rejects_bad_files() {
+    let dir = std::env::temp_dir().join(format!("femfree-gmsh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // two triangles, node tags 10/20/30/40, one physical line
+    let good = "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$PhysicalNames\n1\n1 7 \"left edge\"\n$EndPhysicalNames\n\
+$Entities\n0 1 1 0\n3 0 0 0 0 1 0 1 7 0\n1 0 0 0 1 1 0 0 0\n$EndEntities\n\
+$Nodes\n1 4 10 40\n2 1 0 4\n10\n20\n30\n40\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n$EndNodes\n\
+$Elements\n2 3 1 3\n1 3 1 1\n1 40 10\n2 1 2 2\n2 10 20 30\n3 10 30 40\n$EndElements\n";
+    let p = dir.join("good.msh");
+    std::fs::write(&p, good).unwrap();
+    let m = read_gmsh(&p).unwrap();
+    assert_eq!((m.n_nodes(), m.n_cells(), m.n_facets()), (4, 2, 1));
+    assert_eq!(m.boundary_names, vec!["left edge".to_string()]);
+    assert_eq!(m.facet(0), &[3, 0]);
+    for (name, text, want) in [
+        ("v2.msh", "$MeshFormat\n2.2 0 8\n$EndMeshFormat\n", "version 2.2 is not supported"),
+        ("bin.msh", "$MeshFormat\n4.1 1 8\n$EndMeshFormat\n", "binary"),
+        ("junk.msh", "hello\n", "not a Gmsh"),
+        ("trunc.msh", "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n1 2 1 2\n2 1 0 2\n1\n", "line"),
+    ] {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        let e = read_gmsh(&p).unwrap_err().to_string();
+        assert!(e.contains(want) && e.contains(name), "{name}: {e}");
+    }
+    let e = read_gmsh(&dir.join("missing.msh")).unwrap_err().to_string();
+    assert!(e.contains("cannot read") && e.contains("missing.msh"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,79 @@
+//! Scene files: every shipped scene validates, and bad input gives an error
+//! that names the key and says why (no MPI, no PETSc).
+use femfree::scene::{self, Data, MeshSpec, Preset};
+use std::path::{Path, PathBuf};
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs")
+}
+
+#[test]
+fn every_shipped_scene_validates() {
+    let mut n = 0;
+    for e in std::fs::read_dir(configs()).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            scene::load(&p, &[]).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 6, "found {n} scenes");
+}
+
+#[test]
+fn overrides_reach_any_key() {
+    let s = scene::load(
+        &configs().join("fe_cube.toml"),
+        &["mesh.cells=[4,5,6]".into(), "solver.preset=direct".into(), "material.nu=0.2".into(), "dirichlet.0.value=[0,0,0]".into()],
+    )
+    .unwrap();
+    match s.mesh {
+        MeshSpec::Box { cells, .. } => assert_eq!(cells, vec![4, 5, 6]),
+        _ => panic!("box expected"),
+    }
+    assert_eq!(s.solver.preset, Preset::Direct);
+    assert_eq!(s.material.poisson, 0.2);
+    assert_eq!(s.dirichlet[0].value, Data::Constant([0.0; 3]));
+}
+
+fn err_of(text: &str, overrides: &[&str]) -> String {
+    let dir = std::env::temp_dir().join(format!("femfree-scene-{}-{}", std::process::id(), text.len()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("bad.toml");
+    std::fs::write(&p, text).unwrap();
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let e = scene::load(&p, &o).expect_err("must fail").to_string();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(!e.contains('\n'), "one line: {e}");
+    e
+}
+
+const BASE: &str =
+    "[mesh]\nkind = \"box\"\ncells = [2, 2, 2]\n[material]\nE = 1.0\nnu = 0.3\n[[dirichlet]]\nboundary = \"xmin\"\nvalue = [0, 0, 0]\n";
+
+#[test]
+fn bad_input_names_key_value_and_reason() {
+    let cases: &[(&str, &[&str], &[&str])] = &[
+        (&format!("{BASE}colour = 3\n"), &[], &["line 10", "`colour = 3`", "unknown field `colour`"]),
+        (&BASE.replace("E = 1.0", "E = \"stiff\""), &[], &["line 5", "`E = \"stiff\"`", "invalid type"]),
+        (&BASE.replace("nu = 0.3", "nu = 0.5"), &[], &["material.nu", "0.5", "(-1, 0.5)"]),
+        (&BASE.replace("E = 1.0", "E = -2.0"), &[], &["material.E", "-2", "positive"]),
+        (&BASE.replace("cells = [2, 2, 2]", "cells = [2, 0, 2]"), &[], &["mesh.cells", "at least 1"]),
+        (&BASE.replace("\"box\"", "\"sphere\""), &[], &["mesh.kind", "\"box\" or \"gmsh\""]),
+        (&BASE.replace("[0, 0, 0]", "\"exact\""), &[], &["dirichlet[0].value", "no [exact]"]),
+        (&BASE.replace("[0, 0, 0]", "[0, 0]"), &[], &["dirichlet[0].value", "3 numbers"]),
+        (BASE, &["solver.preset=fast"], &["solver.preset", "\"fast\""]),
+        (BASE, &["mesh.cellz=3"], &["--set mesh.cellz=3", "unknown field `cellz`"]),
+        (BASE, &["novalue"], &["--set novalue", "key=value"]),
+        (BASE, &["solver.rtol=2"], &["solver.rtol", "(0, 1)"]),
+        (&format!("{BASE}[output]\ndir = 3\n"), &[], &["line 11", "`dir = 3`", "invalid type"]),
+    ];
+    for (text, ov, wants) in cases {
+        let e = err_of(text, ov);
+        for w in *wants {
+            assert!(e.contains(w), "error `{e}` should contain `{w}`");
+        }
+    }
+    let e = scene::load(Path::new("/nonexistent/scene.toml"), &[]).unwrap_err().to_string();
+    assert!(e.contains("/nonexistent/scene.toml") && e.contains("cannot read"), "{e}");
+}
