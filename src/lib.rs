@@ -27,7 +27,7 @@ use std::time::Instant;
 
 use assembly::Layout;
 use parallel::Ctx;
-use petsc::{Int, Matrix, Stage, Vector};
+use petsc::{Int, Stage, Vector};
 use summary::Summary;
 
 /// Every failure of a run. `Agreed` is an error that all ranks know about
@@ -63,7 +63,8 @@ impl Error {
 /// What `femfree run` was asked to do.
 #[derive(Clone, Debug, Default)]
 pub struct RunArgs {
-    pub scene: PathBuf,
+    /// The scene file; `None` runs the built-in default scene.
+    pub scene: Option<PathBuf>,
     pub out: Option<PathBuf>,
     pub set: Vec<String>,
     pub quiet: bool,
@@ -90,7 +91,11 @@ impl Progress {
 
 /// Reads and validates a scene and its mesh (collective, no PETSc).
 pub fn prepare(ctx: &Ctx, args: &RunArgs) -> Result<(scene::Scene, mesh::Mesh), Error> {
-    let mut scene = ctx.agree(scene::load(&args.scene, &args.set).map_err(Error::from))?;
+    let loaded = match &args.scene {
+        Some(p) => scene::load(p, &args.set),
+        None => scene::load_text(std::path::Path::new(scene::BUILTIN_PATH), scene::BUILTIN, &args.set),
+    };
+    let mut scene = ctx.agree(loaded.map_err(Error::from))?;
     if let Some(o) = &args.out {
         scene.output_dir = o.clone();
     }
@@ -163,9 +168,8 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     // → assembly
     let g = stages[2].enter()?;
     let d = mesh.dim;
-    let (dn, on) = assembly::pattern(&graph, &part, &layout);
-    let mut a = Matrix::aij(layout.local_dofs(), d, &dn, &on)?;
-    assembly::assemble_stiffness(&mesh, &part, &cells, &scene.material, &mut a)?;
+    let pattern = assembly::BlockPattern::new(&graph, &part, &layout);
+    let mut a = assembly::assemble_stiffness(&mesh, &part, &layout, &pattern, &node_cells, &scene.material)?;
     let mut b = Vector::mpi(layout.local_dofs(), d)?;
     b.set_all(0.0)?;
     assembly::assemble_loads(&scene, &mesh, &node_cells, &part, ctx.rank, &cells, &mut b)?;

@@ -25,8 +25,9 @@ struct Cli {
 enum Cmd {
     /// Solve a scene and write fields.h5, fields.xdmf and summary.json.
     Run {
-        /// The scene file (TOML), e.g. configs/fe_cube.toml.
-        scene: PathBuf,
+        /// The scene file (TOML), e.g. configs/fe_cube.toml; without it, the
+        /// built-in default scene (the 3D unit cube of configs/fe_cube.toml).
+        scene: Option<PathBuf>,
         /// Output folder (default: the scene's output.dir, else out/<scene name>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -39,7 +40,8 @@ enum Cmd {
     },
     /// Validate a scene and its mesh; print DOF counts and a memory estimate.
     Check {
-        scene: PathBuf,
+        /// The scene file; without it, the built-in default scene.
+        scene: Option<PathBuf>,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },

@@ -52,55 +52,136 @@ pub fn owned_cells(part: &Partition, rank: usize) -> Vec<u32> {
     (0..part.cell_part.len() as u32).filter(|&c| part.cell_part[c as usize] == rank as u32).collect()
 }
 
-/// Per scalar row of this rank: nonzeros in the diagonal and off-diagonal
-/// blocks. Exact: a block row holds the node and its mesh neighbours.
-pub fn pattern(graph: &Csr, part: &Partition, layout: &Layout) -> (Vec<Int>, Vec<Int>) {
-    let d = layout.dim;
-    let mut dn = Vec::with_capacity(layout.local_dofs());
-    let mut on = Vec::with_capacity(layout.local_dofs());
-    for new in layout.nodes.clone() {
-        let old = part.old_of_new[new] as usize;
-        let mut diag = 1; // the node itself
-        let mut off = 0;
-        for &m in graph.row(old) {
-            if layout.nodes.contains(&(part.new_of_old[m as usize] as usize)) {
-                diag += 1;
-            } else {
-                off += 1;
-            }
-        }
-        for _ in 0..d {
-            dn.push((diag * d) as Int);
-            on.push((off * d) as Int);
-        }
-    }
-    (dn, on)
+/// The block sparsity pattern of this rank's rows: block row r (new node
+/// `layout.nodes.start + r`) holds the sorted new ids of the node and its mesh
+/// neighbours, `cols[ptr[r]..ptr[r+1]]`. Computed before any value.
+#[derive(Clone, Debug)]
+pub struct BlockPattern {
+    pub ptr: Vec<usize>,
+    pub cols: Vec<u32>,
 }
 
-/// K_I from the owned cells. Returns the number of cells integrated.
+impl BlockPattern {
+    pub fn new(graph: &Csr, part: &Partition, layout: &Layout) -> BlockPattern {
+        let mut ptr = Vec::with_capacity(layout.nodes.len() + 1);
+        ptr.push(0);
+        let mut cols = Vec::new();
+        for new in layout.nodes.clone() {
+            let old = part.old_of_new[new] as usize;
+            let start = cols.len();
+            cols.push(new as u32);
+            cols.extend(graph.row(old).iter().map(|&m| part.new_of_old[m as usize]));
+            cols[start..].sort_unstable();
+            ptr.push(cols.len());
+        }
+        BlockPattern { ptr, cols }
+    }
+
+    /// Nonzeros (scalar) of this rank's rows.
+    pub fn nnz(&self, d: usize) -> usize {
+        self.cols.len() * d * d
+    }
+}
+
+/// This rank's rows of a matrix in CSR form: local row pointers, sorted
+/// global column indices, values.
+pub struct LocalCsr {
+    pub rowptr: Vec<Int>,
+    pub cols: Vec<Int>,
+    pub vals: Vec<f64>,
+}
+
+/// K_I for this rank's rows (owner-computes over the cells around its nodes)
+/// into our CSR arrays, then handed to PETSc in one call: the preallocation is
+/// exact by construction and no value travels between ranks.
 pub fn assemble_stiffness(
     mesh: &Mesh,
     part: &Partition,
-    cells: &[u32],
+    layout: &Layout,
+    pattern: &BlockPattern,
+    node_cells: &Csr,
     material: &Material,
-    a: &mut Matrix,
-) -> Result<usize, AssemblyError> {
-    let d = mesh.dim;
-    let nd = (d + 1) * d;
-    let mut ke = vec![0.0; nd * nd];
-    let mut x = [[0.0; 3]; 4];
-    let mut ids: [Int; 4] = [0; 4];
-    for &c in cells {
-        let c = c as usize;
-        mesh.cell_coords(c, &mut x);
-        fe::p1_stiffness(d, material, &x, &mut ke).ok_or(MeshError::Degenerate { cell: c, volume: 0.0 })?;
-        for (k, &n) in mesh.cell(c).iter().enumerate() {
-            ids[k] = part.new_of_old[n as usize] as Int;
-        }
-        a.add_blocked(&ids[..=d], &ids[..=d], &ke)?;
-    }
+) -> Result<Matrix, AssemblyError> {
+    let csr = stiffness_csr(mesh, part, layout, pattern, node_cells, material)?;
+    let mut a = Matrix::aij_from_csr(layout.local_dofs(), mesh.dim, &csr.rowptr, &csr.cols, &csr.vals)?;
     a.assemble()?;
-    Ok(cells.len())
+    Ok(a)
+}
+
+/// The values of K_I in this rank's rows (the kernel and the summation).
+///
+/// Row by row: for each owned node, the cells around it contribute their d
+/// rows of K_e, which land in one contiguous CSR row (cache-resident), so no
+/// scattered writes. Each rank computes the cell gradients of its halo too.
+pub fn stiffness_csr(
+    mesh: &Mesh,
+    part: &Partition,
+    layout: &Layout,
+    pattern: &BlockPattern,
+    node_cells: &Csr,
+    material: &Material,
+) -> Result<LocalCsr, AssemblyError> {
+    match mesh.dim {
+        2 => stiffness_csr_d::<2>(mesh, part, layout, pattern, node_cells, material),
+        _ => stiffness_csr_d::<3>(mesh, part, layout, pattern, node_cells, material),
+    }
+}
+
+fn stiffness_csr_d<const D: usize>(
+    mesh: &Mesh,
+    part: &Partition,
+    layout: &Layout,
+    pattern: &BlockPattern,
+    node_cells: &Csr,
+    material: &Material,
+) -> Result<LocalCsr, AssemblyError> {
+    let d = D;
+    let nd = (d + 1) * d;
+    let mut vals = vec![0.0; pattern.nnz(d)];
+    let mut rows = vec![0.0; d * nd];
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for (r, new) in layout.nodes.clone().enumerate() {
+        let old = part.old_of_new[new];
+        let (p0, p1) = (pattern.ptr[r], pattern.ptr[r + 1]);
+        let cols = &pattern.cols[p0..p1];
+        let width = (p1 - p0) * d;
+        let row_vals = &mut vals[d * d * p0..d * d * p1];
+        for &c in node_cells.row(old as usize) {
+            let c = c as usize;
+            let nodes = mesh.cell(c);
+            mesh.cell_coords(c, &mut x);
+            let vol = fe::p1_gradients(d, &x, &mut g).ok_or(MeshError::Degenerate { cell: c, volume: 0.0 })?;
+            let a = nodes.iter().position(|&n| n == old).expect("the cell holds its node");
+            fe::p1_stiffness_rows::<D>(material, &g, vol, a, &mut rows);
+            for (b, &nb) in nodes.iter().enumerate() {
+                let k = cols.binary_search(&part.new_of_old[nb as usize]).expect("the pattern holds every cell neighbour");
+                for i in 0..D {
+                    let dst = &mut row_vals[i * width + k * D..i * width + k * D + D];
+                    let src = &rows[i * nd + b * D..i * nd + b * D + D];
+                    for j in 0..D {
+                        dst[j] += src[j];
+                    }
+                }
+            }
+        }
+    }
+    let nrows = layout.local_dofs();
+    let mut rowptr: Vec<Int> = Vec::with_capacity(nrows + 1);
+    let mut cols: Vec<Int> = Vec::with_capacity(vals.len());
+    rowptr.push(0);
+    for r in 0..layout.nodes.len() {
+        let row = &pattern.cols[pattern.ptr[r]..pattern.ptr[r + 1]];
+        for _ in 0..d {
+            for &b in row {
+                for j in 0..d {
+                    cols.push((b as usize * d + j) as Int);
+                }
+            }
+            rowptr.push(cols.len() as Int);
+        }
+    }
+    Ok(LocalCsr { rowptr, cols, vals })
 }
 
 fn data_at(data: &Data, exact: Option<&Exact>, x: &[f64; 3], f: impl Fn(&Exact, &[f64; 3]) -> [f64; 3]) -> [f64; 3] {

@@ -120,6 +120,27 @@ pub fn p1_stiffness(dim: usize, m: &Material, x: &[[f64; 3]; 4], ke: &mut [f64])
     Some(vol)
 }
 
+/// The d rows of K_e that belong to node `a` (row-major d × (d+1)d), from
+/// the gradients and measure of the cell: the row-wise form of [`p1_stiffness`].
+#[inline(always)]
+pub fn p1_stiffness_rows<const D: usize>(m: &Material, g: &[[f64; 3]; 4], vol: f64, a: usize, out: &mut [f64]) {
+    let nd = (D + 1) * D;
+    let (lam, mu) = (m.lambda_eff() * vol, m.mu * vol);
+    let out = &mut out[..D * nd];
+    for b in 0..=D {
+        let mut gg = 0.0;
+        for k in 0..D {
+            gg += g[a][k] * g[b][k];
+        }
+        for i in 0..D {
+            let row = i * nd + b * D;
+            for j in 0..D {
+                out[row + j] = lam * g[a][i] * g[b][j] + mu * g[a][j] * g[b][i] + if i == j { mu * gg } else { 0.0 };
+            }
+        }
+    }
+}
+
 /// Constant displacement gradient of a P1 field on a cell: G_ij = Σ_a u_a,i ∂_jψ_a.
 pub fn p1_displacement_gradient(dim: usize, grads: &[[f64; 3]; 4], u: &[[f64; 3]; 4]) -> [[f64; 3]; 3] {
     let mut gr = [[0.0; 3]; 3];

@@ -19,16 +19,16 @@ pub struct MatStats {
 }
 
 impl Matrix {
-    /// A square AIJ matrix with `local` rows (and columns) on this rank,
-    /// block size `bs`, and exact preallocation: `d_nnz[i]`/`o_nnz[i]` nonzeros
-    /// of local row i in the diagonal/off-diagonal block. A nonzero outside
-    /// this pattern is an error (MAT_NEW_NONZERO_ALLOCATION_ERR).
-    pub fn aij(local: usize, bs: usize, d_nnz: &[Int], o_nnz: &[Int]) -> Result<Matrix> {
-        assert_eq!(d_nnz.len(), local, "one d_nnz per local row");
-        assert_eq!(o_nnz.len(), local, "one o_nnz per local row");
+    /// A square AIJ matrix built at once from this rank's rows in CSR form:
+    /// `rowptr` (local, from 0), sorted global column indices `cols`, values
+    /// `vals`. The pattern is exactly the given one; values are copied.
+    pub fn aij_from_csr(local: usize, bs: usize, rowptr: &[Int], cols: &[Int], vals: &[f64]) -> Result<Matrix> {
+        assert_eq!(rowptr.len(), local + 1, "one row pointer per local row, plus one");
+        assert_eq!(cols.len(), vals.len(), "one value per column index");
+        assert_eq!(*rowptr.last().unwrap_or(&0) as usize, cols.len(), "rowptr ends at nnz");
         let mut raw: ffi::Mat = std::ptr::null_mut();
-        // SAFETY: creates a new Mat; nnz arrays have one entry per local row and
-        // are copied by PETSc during preallocation.
+        // SAFETY: creates a new Mat; PETSc copies rowptr/cols/vals (sizes
+        // asserted above). Only the call matching the type (seq or mpi) acts.
         unsafe {
             chk!(MatCreate(comm_world(), &mut raw))?;
             let m = Matrix { raw };
@@ -36,29 +36,10 @@ impl Matrix {
             chk!(MatSetSizes(m.raw, n, n, ffi::PETSC_DETERMINE, ffi::PETSC_DETERMINE))?;
             chk!(MatSetBlockSize(m.raw, bs as Int))?;
             chk!(MatSetType(m.raw, ffi::MATAIJ.as_ptr().cast()))?;
-            chk!(MatSeqAIJSetPreallocation(m.raw, 0, d_nnz.as_ptr()))?;
-            chk!(MatMPIAIJSetPreallocation(m.raw, 0, d_nnz.as_ptr(), 0, o_nnz.as_ptr()))?;
+            chk!(MatSeqAIJSetPreallocationCSR(m.raw, rowptr.as_ptr(), cols.as_ptr(), vals.as_ptr()))?;
+            chk!(MatMPIAIJSetPreallocationCSR(m.raw, rowptr.as_ptr(), cols.as_ptr(), vals.as_ptr()))?;
             chk!(MatSetOption(m.raw, ffi::MAT_NEW_NONZERO_ALLOCATION_ERR, ffi::PETSC_TRUE))?;
             Ok(m)
-        }
-    }
-
-    /// Adds a dense block `vals` (row-major, (rows·bs)×(cols·bs)) at block
-    /// rows/cols given in global block indices. Rows owned elsewhere are sent
-    /// at [`Matrix::assemble`].
-    pub fn add_blocked(&mut self, rows: &[Int], cols: &[Int], vals: &[f64]) -> Result<()> {
-        // SAFETY: PETSc reads rows.len()*cols.len()*bs² values; the caller's
-        // contract (checked in debug builds by the assembler) sizes `vals` so.
-        unsafe {
-            chk!(MatSetValuesBlocked(
-                self.raw,
-                rows.len() as Int,
-                rows.as_ptr(),
-                cols.len() as Int,
-                cols.as_ptr(),
-                vals.as_ptr(),
-                ffi::ADD_VALUES
-            ))
         }
     }
 

@@ -82,6 +82,17 @@ pub struct Scene {
 /// Reads a scene file, applies `--set key=value` overrides and validates it.
 pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
     let text = std::fs::read_to_string(path).map_err(|source| SceneError::Unreadable { path: path.to_path_buf(), source })?;
+    load_text(path, &text, overrides)
+}
+
+/// The built-in default scene (`configs/fe_cube.toml`), used when `femfree
+/// run` is given no scene file.
+pub const BUILTIN: &str = include_str!("../../configs/fe_cube.toml");
+pub const BUILTIN_PATH: &str = "configs/fe_cube.toml (built-in)";
+
+/// Like [`load`], for scene text already in memory; `path` names it in errors.
+pub fn load_text(path: &Path, text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
+    let text = text.to_string();
     // First pass on the text itself, so file errors carry a line number.
     let syntax = |e: toml::de::Error| {
         let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1).unwrap_or(0);
