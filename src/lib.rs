@@ -409,9 +409,10 @@ pub fn compare(ctx: &Ctx, a: &std::path::Path, b: &std::path::Path, tol: f64) ->
             let ua = output::read_f64(&a.join("fields.h5"), "point/displacement")?;
             let ub = output::read_f64(&b.join("fields.h5"), "point/displacement")?;
             if ua.len() != ub.len() {
-                return Err(output::OutputError::Write {
-                    path: b.to_path_buf(),
-                    msg: format!("{} values against {} in {}: not the same mesh", ub.len(), ua.len(), a.display()),
+                return Err(output::OutputError::Differs {
+                    a: a.to_path_buf(),
+                    b: b.to_path_buf(),
+                    msg: format!("{} values against {}: not the same mesh", ub.len(), ua.len()),
                 });
             }
             let diff = ua.iter().zip(&ub).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
@@ -419,9 +420,10 @@ pub fn compare(ctx: &Ctx, a: &std::path::Path, b: &std::path::Path, tol: f64) ->
             let maxabs = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
             println!("relative difference {:.3e} (max abs {:.3e}, {} values)", diff / norm, maxabs, ua.len());
             if diff / norm > tol {
-                return Err(output::OutputError::Write {
-                    path: b.to_path_buf(),
-                    msg: format!("displacement differs from {} by {:.3e} relative, above --tol {tol:e}", a.display(), diff / norm),
+                return Err(output::OutputError::Differs {
+                    a: a.to_path_buf(),
+                    b: b.to_path_buf(),
+                    msg: format!("the displacement differs by {:.3e} relative, above --tol {tol:e}", diff / norm),
                 });
             }
             Ok(())

@@ -40,6 +40,7 @@ pub struct Memory {
     pub peak_rss_bytes_per_rank: Vec<f64>,
     pub peak_rss_bytes_max: f64,
     pub bytes_per_dof: f64,
+    /// AIJ storage of K: 8 B value + 4 B column index per nonzero, plus row pointers.
     pub matrix_bytes: f64,
 }
 
@@ -120,7 +121,7 @@ impl Summary {
                 peak_rss_bytes_per_rank: i.rss,
                 peak_rss_bytes_max: max,
                 bytes_per_dof: total / fe as f64,
-                matrix_bytes: i.mat.memory_bytes,
+                matrix_bytes: i.mat.nnz * 12.0 + (fe + i.ctx.size) as f64 * 4.0,
             },
             norms: Norms { displacement_l2: i.u_norm, displacement_max: i.u_max, von_mises_max: i.vm_max },
             error: i.errors,

@@ -24,6 +24,10 @@ pub enum OutputError {
     Unwritable { dir: PathBuf, why: String },
     #[error("writing {path}: {msg}")]
     Write { path: PathBuf, msg: String },
+    #[error("reading {path}: {msg}")]
+    Read { path: PathBuf, msg: String },
+    #[error("{b} differs from {a}: {msg}")]
+    Differs { a: PathBuf, b: PathBuf, msg: String },
 }
 
 fn werr(path: &Path, e: impl std::fmt::Display) -> OutputError {
@@ -191,7 +195,8 @@ pub fn chunk(n: usize, ctx: &Ctx) -> std::ops::Range<usize> {
 
 /// Reads a dataset of a finished run (for `femfree compare`).
 pub fn read_f64(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
-    let f = hdf5::File::open(path).map_err(|e| werr(path, e))?;
-    let ds = f.dataset(name).map_err(|e| werr(path, e))?;
-    ds.read_raw::<f64>().map_err(|e| werr(path, e))
+    let rerr = |e: hdf5::Error| OutputError::Read { path: path.to_path_buf(), msg: e.to_string() };
+    let f = hdf5::File::open(path).map_err(rerr)?;
+    let ds = f.dataset(name).map_err(rerr)?;
+    ds.read_raw::<f64>().map_err(rerr)
 }

@@ -24,10 +24,10 @@ pub struct Partition {
     pub parts: usize,
     /// Part of each node (natural numbering).
     pub node_part: Vec<u32>,
-    /// new = new_of_old[natural]; natural = old_of_new[new].
+    /// `new = new_of_old[natural]`, `natural = old_of_new[new]`.
     pub new_of_old: Vec<u32>,
     pub old_of_new: Vec<u32>,
-    /// Rank r owns new node ids node_start[r]..node_start[r+1].
+    /// Rank r owns the new node ids `node_start[r]..node_start[r+1]`.
     pub node_start: Vec<usize>,
     /// Part of each cell (natural numbering).
     pub cell_part: Vec<u32>,

@@ -1,8 +1,8 @@
 //! One checked path from `PetscErrorCode` to [`PetscError`].
 //!
 //! PETSc reports an error by calling the error handler at every level of its
-//! traceback. [`install_handler`] replaces PETSc's printing handler by one that
-//! records the first (innermost) message, so [`check`] can return it as data.
+//! traceback. `install_handler` replaces PETSc's printing handler by one that
+//! records the first (innermost) message, so `check` can return it as data.
 use std::cell::RefCell;
 use std::ffi::CStr;
 use std::os::raw::{c_char, c_int, c_void};
@@ -57,7 +57,7 @@ unsafe extern "C" fn record(
     n
 }
 
-/// Makes PETSc report errors through [`check`] instead of printing them.
+/// Makes PETSc report errors through `check` instead of printing them.
 pub(crate) fn install_handler() -> Result<(), PetscError> {
     // SAFETY: `record` has the signature PETSc expects and keeps no context.
     let code = unsafe { ffi::PetscPushErrorHandler(Some(record), std::ptr::null_mut()) };

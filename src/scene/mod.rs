@@ -1,5 +1,5 @@
 //! Scenes: what to solve. Read in two stages: [`raw`] mirrors the TOML file
-//! (unknown keys are errors), [`validate`] turns it into a [`Scene`] with
+//! (unknown keys are errors), `validate` turns it into a [`Scene`] with
 //! physical checks. Every error names the key, the value and what to do.
 pub mod raw;
 
