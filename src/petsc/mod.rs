@@ -69,15 +69,6 @@ impl Petsc {
         error::install_handler()?;
         Ok(Petsc { _not_send: std::marker::PhantomData })
     }
-
-    /// Peak resident memory of this process as PETSc measures it, in bytes
-    /// (0 unless `-memory_view` or `-log_view` turned on PETSc's tracking).
-    pub fn max_memory_usage() -> f64 {
-        let mut m = 0.0;
-        // SAFETY: writes one double.
-        let _ = unsafe { chk!(PetscMemoryGetMaximumUsage(&mut m)) };
-        m
-    }
 }
 
 impl Drop for Petsc {

@@ -17,13 +17,4 @@ impl Options {
         // SAFETY: the global database (NULL) and a NUL-terminated string.
         unsafe { chk!(PetscOptionsInsertString(std::ptr::null_mut(), c.as_ptr())) }
     }
-
-    /// True when `name` (with its leading dash) is set.
-    pub fn has(name: &str) -> Result<bool> {
-        let c = cstring(name);
-        let mut set = ffi::PETSC_FALSE;
-        // SAFETY: NULL database and prefix, a valid name, one bool written.
-        unsafe { chk!(PetscOptionsHasName(std::ptr::null_mut(), std::ptr::null(), c.as_ptr(), &mut set))? };
-        Ok(set == ffi::PETSC_TRUE)
-    }
 }

@@ -1,5 +1,6 @@
 //! Distributed and sequential vectors.
 use super::error::chk;
+use super::is::IndexSet;
 use super::{comm_self, comm_world, cstring, Int, Result};
 use femfree_ffi as ffi;
 
@@ -149,32 +150,20 @@ impl Vector {
         Ok(r)
     }
 
-    /// self += a * x (same layout).
-    pub fn axpy(&mut self, a: f64, x: &Vector) -> Result<()> {
-        // SAFETY: both handles valid, same layout (checked by PETSc).
-        unsafe { chk!(VecAXPY(self.raw, a, x.raw)) }
-    }
-
     /// Values at arbitrary global indices, owned anywhere (collective: every
     /// rank calls it, each with its own list).
     pub fn gather(&self, idx: &[Int]) -> Result<Vec<f64>> {
         let y = Vector::seq(idx.len())?;
-        let mut is: ffi::IS = std::ptr::null_mut();
+        let is = IndexSet::seq(idx)?;
         let mut sc: ffi::VecScatter = std::ptr::null_mut();
-        // SAFETY: the IS copies idx; scatter, IS and y are destroyed below
-        // (y by its Drop) on every path out of this block.
+        // SAFETY: all handles are valid; the scatter is destroyed on every path.
         let r = unsafe {
-            let r = (|| {
-                chk!(ISCreateGeneral(comm_self(), idx.len() as Int, idx.as_ptr(), ffi::PETSC_COPY_VALUES, &mut is))?;
-                chk!(VecScatterCreate(self.raw, is, y.raw, std::ptr::null_mut(), &mut sc))?;
+            let r = chk!(VecScatterCreate(self.raw, is.raw, y.raw, std::ptr::null_mut(), &mut sc)).and_then(|_| {
                 chk!(VecScatterBegin(sc, self.raw, y.raw, ffi::INSERT_VALUES, ffi::SCATTER_FORWARD))?;
                 chk!(VecScatterEnd(sc, self.raw, y.raw, ffi::INSERT_VALUES, ffi::SCATTER_FORWARD))
-            })();
+            });
             if !sc.is_null() {
                 ffi::VecScatterDestroy(&mut sc);
-            }
-            if !is.is_null() {
-                ffi::ISDestroy(&mut is);
             }
             r
         };
