@@ -24,7 +24,6 @@ pub use mat::{MatStats, Matrix};
 pub use options::Options;
 pub use vec::Vector;
 
-use error::chk;
 use femfree_ffi as ffi;
 use std::ffi::{c_char, c_int, CString};
 
