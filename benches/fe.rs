@@ -85,7 +85,7 @@ fn main() {
         let t = Instant::now();
         let csr = assembly::stiffness_csr(&mesh, &part, &layout, &pattern, &nc, &m).unwrap();
         best_sum = best_sum.min(t.elapsed().as_secs_f64());
-        let mut a = Matrix::aij_from_csr(layout.local_dofs(), 3, &csr.rowptr, &csr.cols, &csr.vals).unwrap();
+        let mut a = Matrix::aij_in_place(0, 3, csr.rowptr, csr.cols, csr.vals).unwrap();
         a.assemble().unwrap();
         best_insert = best_insert.min(t.elapsed().as_secs_f64());
         let s = a.stats().unwrap();
@@ -98,7 +98,7 @@ fn main() {
     println!("| figure | value |\n|---|---|");
     println!("| P1 kernel alone | {:.2} M tets/s |", nt as f64 / best_kernel / 1e6);
     println!("| kernel + summation into CSR rows | {:.2} M tets/s |", nt as f64 / best_sum / 1e6);
-    println!("| whole assembly (+ MatMPIAIJSetPreallocationCSR, MatAssembly) | {:.2} M tets/s |", nt as f64 / best_insert / 1e6);
+    println!("| whole assembly (+ MatCreateSeqAIJWithArrays, in place) | {:.2} M tets/s |", nt as f64 / best_insert / 1e6);
     println!("| block pattern | {:.3} s ({:.0} nonzeros, {} mallocs) |", best_pattern, nnz, mallocs);
     let r1 = run_scene(1, n);
     let r2 = run_scene(2, n);

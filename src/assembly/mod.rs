@@ -92,7 +92,7 @@ pub struct LocalCsr {
 }
 
 /// K_I for this rank's rows (owner-computes over the cells around its nodes)
-/// into our CSR arrays, then handed to PETSc in one call: the preallocation is
+/// into our CSR arrays, which PETSc then uses in place: the preallocation is
 /// exact by construction and no value travels between ranks.
 pub fn assemble_stiffness(
     mesh: &Mesh,
@@ -103,7 +103,7 @@ pub fn assemble_stiffness(
     material: &Material,
 ) -> Result<Matrix, AssemblyError> {
     let csr = stiffness_csr(mesh, part, layout, pattern, node_cells, material)?;
-    let mut a = Matrix::aij_from_csr(layout.local_dofs(), mesh.dim, &csr.rowptr, &csr.cols, &csr.vals)?;
+    let mut a = Matrix::aij_in_place(layout.nodes.start * mesh.dim, mesh.dim, csr.rowptr, csr.cols, csr.vals)?;
     a.assemble()?;
     Ok(a)
 }

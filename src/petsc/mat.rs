@@ -7,6 +7,19 @@ use femfree_ffi as ffi;
 /// An owned PETSc `Mat` of type AIJ with block size `bs`.
 pub struct Matrix {
     pub(crate) raw: ffi::Mat,
+    /// CSR arrays PETSc works on in place (see [`Matrix::aij_in_place`]);
+    /// dropped after `MatDestroy` (fields drop after `Drop::drop`).
+    _storage: Option<Box<CsrStorage>>,
+}
+
+/// The diagonal ("d") and off-diagonal ("o") CSR blocks of this rank's rows.
+struct CsrStorage {
+    di: Vec<Int>,
+    dj: Vec<Int>,
+    da: Vec<f64>,
+    oi: Vec<Int>,
+    oj: Vec<Int>,
+    oa: Vec<f64>,
 }
 
 /// Storage figures of an assembled matrix, summed over ranks.
@@ -19,25 +32,77 @@ pub struct MatStats {
 }
 
 impl Matrix {
-    /// A square AIJ matrix built at once from this rank's rows in CSR form:
-    /// `rowptr` (local, from 0), sorted global column indices `cols`, values
-    /// `vals`. The pattern is exactly the given one; values are copied.
-    pub fn aij_from_csr(local: usize, bs: usize, rowptr: &[Int], cols: &[Int], vals: &[f64]) -> Result<Matrix> {
-        assert_eq!(rowptr.len(), local + 1, "one row pointer per local row, plus one");
+    /// A square AIJ matrix on this rank's rows given in CSR form: `rowptr`
+    /// (local, from 0), sorted global column indices `cols`, values `vals`;
+    /// `first` is the global index of the first local row. PETSc works on the
+    /// arrays in place, without a copy (`MatCreateSeqAIJWithArrays` on one
+    /// rank; on several, `MatCreateMPIAIJWithSplitArrays` after splitting the
+    /// rows into their diagonal and off-diagonal blocks). The pattern is
+    /// exactly the given one.
+    pub fn aij_in_place(first: usize, bs: usize, rowptr: Vec<Int>, cols: Vec<Int>, vals: Vec<f64>) -> Result<Matrix> {
+        let local = rowptr.len() - 1;
         assert_eq!(cols.len(), vals.len(), "one value per column index");
         assert_eq!(*rowptr.last().unwrap_or(&0) as usize, cols.len(), "rowptr ends at nnz");
+        let mut size = 0;
+        // SAFETY: writes the communicator size.
+        unsafe { ffi::MPI_Comm_size(comm_world(), &mut size) };
+        let (lo, hi) = (first as Int, (first + local) as Int);
+        let st = if size == 1 {
+            CsrStorage { di: rowptr, dj: cols, da: vals, oi: Vec::new(), oj: Vec::new(), oa: Vec::new() }
+        } else {
+            let mut st = CsrStorage {
+                di: Vec::with_capacity(local + 1),
+                dj: Vec::with_capacity(cols.len()),
+                da: Vec::with_capacity(cols.len()),
+                oi: Vec::with_capacity(local + 1),
+                oj: Vec::new(),
+                oa: Vec::new(),
+            };
+            st.di.push(0);
+            st.oi.push(0);
+            for r in 0..local {
+                for k in rowptr[r] as usize..rowptr[r + 1] as usize {
+                    let c = cols[k];
+                    if (lo..hi).contains(&c) {
+                        st.dj.push(c - lo);
+                        st.da.push(vals[k]);
+                    } else {
+                        st.oj.push(c);
+                        st.oa.push(vals[k]);
+                    }
+                }
+                st.di.push(st.dj.len() as Int);
+                st.oi.push(st.oj.len() as Int);
+            }
+            st
+        };
+        let mut st = Box::new(st);
         let mut raw: ffi::Mat = std::ptr::null_mut();
-        // SAFETY: creates a new Mat; PETSc copies rowptr/cols/vals (sizes
-        // asserted above). Only the call matching the type (seq or mpi) acts.
+        let n = local as Int;
+        // SAFETY: PETSc keeps pointers into the boxed arrays, which live in
+        // the returned Matrix until after MatDestroy and are never touched
+        // from Rust again; their lengths match the row pointers (built above).
         unsafe {
-            chk!(MatCreate(comm_world(), &mut raw))?;
-            let m = Matrix { raw };
-            let n = local as Int;
-            chk!(MatSetSizes(m.raw, n, n, ffi::PETSC_DETERMINE, ffi::PETSC_DETERMINE))?;
+            if size == 1 {
+                chk!(MatCreateSeqAIJWithArrays(comm_world(), n, n, st.di.as_mut_ptr(), st.dj.as_mut_ptr(), st.da.as_mut_ptr(), &mut raw))?;
+            } else {
+                chk!(MatCreateMPIAIJWithSplitArrays(
+                    comm_world(),
+                    n,
+                    n,
+                    ffi::PETSC_DETERMINE,
+                    ffi::PETSC_DETERMINE,
+                    st.di.as_mut_ptr(),
+                    st.dj.as_mut_ptr(),
+                    st.da.as_mut_ptr(),
+                    st.oi.as_mut_ptr(),
+                    st.oj.as_mut_ptr(),
+                    st.oa.as_mut_ptr(),
+                    &mut raw
+                ))?;
+            }
+            let m = Matrix { raw, _storage: Some(st) };
             chk!(MatSetBlockSize(m.raw, bs as Int))?;
-            chk!(MatSetType(m.raw, ffi::MATAIJ.as_ptr().cast()))?;
-            chk!(MatSeqAIJSetPreallocationCSR(m.raw, rowptr.as_ptr(), cols.as_ptr(), vals.as_ptr()))?;
-            chk!(MatMPIAIJSetPreallocationCSR(m.raw, rowptr.as_ptr(), cols.as_ptr(), vals.as_ptr()))?;
             chk!(MatSetOption(m.raw, ffi::MAT_NEW_NONZERO_ALLOCATION_ERR, ffi::PETSC_TRUE))?;
             Ok(m)
         }
