@@ -24,8 +24,17 @@ fn out_dir(test: &str) -> PathBuf {
 
 /// Runs `mpirun -n ranks femfree args…`, failing the test on a hang.
 fn mpirun(ranks: usize, args: &[&str]) -> Output {
+    mpirun_env(ranks, args, &[])
+}
+
+fn mpirun_env(ranks: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
     let mut cmd = Command::new("mpirun");
-    cmd.args(["-n", &ranks.to_string(), "--oversubscribe", "--quiet", FEMFREE])
+    cmd.args(["-n", &ranks.to_string(), "--oversubscribe", "--quiet"]);
+    for (k, _) in env {
+        cmd.args(["-x", k]);
+    }
+    cmd.envs(env.iter().copied());
+    cmd.arg(FEMFREE)
         .args(args)
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
@@ -317,4 +326,25 @@ fn bad_input_fails_cleanly_on_two_ranks() {
     fails_cleanly(2, &["check", &cases[2].0], &out, &["material.nu"]);
     let text = ok_run(2, &["check", &scene("fe_cube")]);
     assert!(text.contains("dofs       fe 14739") && text.contains("memory") && text.ends_with("ok\n"), "{text}");
+}
+
+#[test]
+fn a_failure_on_one_rank_ends_every_rank() {
+    // Rank 1 fails alone while rank 0 is inside PETSc's collectives: the job
+    // must end (abort), with the message and a non-zero exit, not hang.
+    for kind in ["error", "panic"] {
+        let out = out_dir(&format!("fault-{kind}"));
+        let sc = scene("fe_cube");
+        let t = Instant::now();
+        let o = mpirun_env(
+            2,
+            &["run", &sc, "--quiet", "--out", out.to_str().unwrap()],
+            &[("FEMFREE_FAULT", kind), ("FEMFREE_FAULT_RANK", "1")],
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{kind}: must fail");
+        assert!(err.contains("injected fault") && err.contains("rank 1"), "{kind}: the message reaches the user: {err}");
+        assert!(t.elapsed() < Duration::from_secs(60), "{kind}: ended by abort, not by a time-out");
+        assert!(!out.exists(), "{kind}: no output folder");
+    }
 }

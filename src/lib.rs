@@ -201,6 +201,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
 
     // → solve
     let g = stages[3].enter()?;
+    parallel::injected_fault(ctx.rank)?;
     solve::configure(&scene.solver, &args.petsc)?;
     let (report, st) = solve::solve(&a, &b, &mut x)?;
     drop(g);

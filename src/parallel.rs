@@ -79,6 +79,26 @@ pub fn install_panic_hook() {
     }));
 }
 
+/// Fault injection for the tests of failure handling: with
+/// `FEMFREE_FAULT=panic|error` and `FEMFREE_FAULT_RANK=r`, rank r panics or
+/// fails alone just before the solve, while the other ranks enter PETSc's
+/// collectives. Every rank must still end, with the message.
+pub fn injected_fault(rank: usize) -> Result<(), Error> {
+    let (Ok(kind), Ok(r)) = (std::env::var("FEMFREE_FAULT"), std::env::var("FEMFREE_FAULT_RANK")) else {
+        return Ok(());
+    };
+    if r.parse::<usize>().ok() != Some(rank) {
+        return Ok(());
+    }
+    match kind.as_str() {
+        "panic" => panic!("injected fault (FEMFREE_FAULT=panic) on rank {rank}"),
+        _ => Err(Error::Output(crate::output::OutputError::Write {
+            path: "injected".into(),
+            msg: format!("injected fault (FEMFREE_FAULT={kind}) on rank {rank}"),
+        })),
+    }
+}
+
 /// Peak resident memory of this process in bytes (VmHWM), 0 if unknown.
 pub fn peak_rss_bytes() -> f64 {
     std::fs::read_to_string("/proc/self/status")
