@@ -1,0 +1,145 @@
+//! The particle cloud χ of Ω_II: positions x_i, dilatations ρ_i, and the
+//! k-d tree (kiddo) that finds the particles whose support holds a point.
+//!
+//! Clouds fill a box region as a regular lattice of spacing δ, a jittered
+//! lattice (seeded: runs repeat), or come from a file (`x y [z]` per line).
+//! ρ_i = factor × δ. The cloud is replicated on every rank, so ghost
+//! particles (supports reaching across ranks) are at hand everywhere.
+use std::path::{Path, PathBuf};
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rand::{Rng, SeedableRng};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ParticleError {
+    #[error("particle file {path}: cannot read it ({source}); check `meshfree.file`")]
+    Unreadable { path: PathBuf, source: std::io::Error },
+    #[error("particle file {path}, line {line}: {msg}")]
+    Syntax { path: PathBuf, line: usize, msg: String },
+    #[error(
+        "particle {index} at {pos:?} lies outside the meshfree region {min:?}..{max:?}; fix the file or `meshfree.min`/`meshfree.max`"
+    )]
+    Outside { index: usize, pos: [f64; 3], min: [f64; 3], max: [f64; 3] },
+    #[error("the meshfree region {min:?}..{max:?} holds no particles; check `meshfree.spacing` or the particle file")]
+    Empty { min: [f64; 3], max: [f64; 3] },
+}
+
+/// How the particles are placed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Placement {
+    Lattice,
+    Jittered { amount: f64, seed: u64 },
+    File(PathBuf),
+}
+
+pub struct Cloud {
+    pub dim: usize,
+    pub pos: Vec<[f64; 3]>,
+    pub rho: Vec<f64>,
+    pub spacing: f64,
+    rho_max: f64,
+    tree: ImmutableKdTree<f64, 3>,
+}
+
+impl Cloud {
+    pub fn build(
+        dim: usize,
+        min: [f64; 3],
+        max: [f64; 3],
+        spacing: f64,
+        factor: f64,
+        placement: &Placement,
+    ) -> Result<Cloud, ParticleError> {
+        let pos = match placement {
+            Placement::File(p) => read(p, dim, min, max)?,
+            _ => {
+                let n: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect();
+                let mut pos = Vec::new();
+                let nz = if dim == 3 { n[2] + 1 } else { 1 };
+                for k in 0..nz {
+                    for j in 0..=n[1] {
+                        for i in 0..=n[0] {
+                            let idx = [i, j, k];
+                            let mut x = [0.0; 3];
+                            for a in 0..dim {
+                                x[a] = min[a] + (max[a] - min[a]) * idx[a] as f64 / n[a] as f64;
+                            }
+                            pos.push(x);
+                        }
+                    }
+                }
+                if let Placement::Jittered { amount, seed } = placement {
+                    let mut rng = rand::rngs::StdRng::seed_from_u64(*seed);
+                    for x in &mut pos {
+                        for a in 0..dim {
+                            let h = (max[a] - min[a]) / n[a] as f64;
+                            // stay inside the region: boundary particles move along it only
+                            if x[a] > min[a] + 1e-12 * h && x[a] < max[a] - 1e-12 * h {
+                                x[a] += amount * h * (rng.gen::<f64>() - 0.5);
+                            }
+                        }
+                    }
+                }
+                pos
+            }
+        };
+        if pos.is_empty() {
+            return Err(ParticleError::Empty { min, max });
+        }
+        let rho = vec![factor * spacing; pos.len()];
+        let tree = ImmutableKdTree::new_from_slice(&pos);
+        Ok(Cloud { dim, rho_max: factor * spacing, pos, rho, spacing, tree })
+    }
+
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
+    /// Particles whose support holds x (|x − x_i| < ρ_i), unsorted, into `out`.
+    pub fn near(&self, x: &[f64; 3], out: &mut Vec<u32>) {
+        out.clear();
+        for nb in self.tree.within_unsorted::<SquaredEuclidean>(x, self.rho_max * self.rho_max) {
+            let i = nb.item as usize;
+            if nb.distance < self.rho[i] * self.rho[i] {
+                out.push(i as u32);
+            }
+        }
+    }
+}
+
+fn read(path: &Path, dim: usize, min: [f64; 3], max: [f64; 3]) -> Result<Vec<[f64; 3]>, ParticleError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ParticleError::Unreadable { path: path.to_path_buf(), source })?;
+    let mut pos = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        let l = l.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let v: Result<Vec<f64>, _> =
+            l.split(|c: char| c == ',' || c.is_whitespace()).filter(|t| !t.is_empty()).map(|t| t.parse::<f64>()).collect();
+        let v = v.map_err(|_| ParticleError::Syntax {
+            path: path.to_path_buf(),
+            line: i + 1,
+            msg: format!("expected {dim} numbers, found `{l}`"),
+        })?;
+        if v.len() != dim {
+            return Err(ParticleError::Syntax {
+                path: path.to_path_buf(),
+                line: i + 1,
+                msg: format!("expected {dim} numbers, found {}", v.len()),
+            });
+        }
+        let mut x = [0.0; 3];
+        x[..dim].copy_from_slice(&v);
+        let tol = 1e-12 * (0..dim).map(|k| max[k] - min[k]).fold(0.0, f64::max);
+        if (0..dim).any(|k| x[k] < min[k] - tol || x[k] > max[k] + tol) {
+            return Err(ParticleError::Outside { index: pos.len(), pos: x, min, max });
+        }
+        pos.push(x);
+    }
+    Ok(pos)
+}

@@ -1,0 +1,127 @@
+//! MLS shape functions: consistency to round-off, gradients against finite
+//! differences, and a clear error for a singular moment matrix.
+use femfree::mls::{euclidean, Basis, Mls, MlsError, Neighbour, Shape, Weight};
+use femfree::particles::{Cloud, Placement};
+
+fn nbrs(cloud: &Cloud, x: &[f64; 3]) -> Vec<Neighbour> {
+    let mut ids = Vec::new();
+    cloud.near(x, &mut ids);
+    ids.iter()
+        .map(|&i| {
+            let (dist, grad_dist) = euclidean(x, &cloud.pos[i as usize]);
+            Neighbour { index: i, pos: cloud.pos[i as usize], rho: cloud.rho[i as usize], dist, grad_dist }
+        })
+        .collect()
+}
+
+fn clouds() -> Vec<(usize, Cloud, &'static str)> {
+    let mut v = Vec::new();
+    for dim in [2usize, 3] {
+        let max = [1.0, 0.8, if dim == 3 { 0.6 } else { 0.0 }];
+        let min = [0.0, 0.0, 0.0];
+        let f = if dim == 2 { 2.6 } else { 2.4 };
+        v.push((dim, Cloud::build(dim, min, max, 0.1, f, &Placement::Lattice).unwrap(), "lattice"));
+        v.push((dim, Cloud::build(dim, min, max, 0.1, f + 0.4, &Placement::Jittered { amount: 0.4, seed: 3 }).unwrap(), "jittered"));
+    }
+    v
+}
+
+#[test]
+fn shape_functions_reproduce_their_basis_to_round_off() {
+    let points = [[0.43, 0.31, 0.27], [0.0, 0.0, 0.0], [0.97, 0.79, 0.6], [0.55, 0.05, 0.33]];
+    for (dim, cloud, kind) in clouds() {
+        for basis in [Basis::Linear, Basis::Quadratic] {
+            for weight in [Weight::Cubic, Weight::Quartic, Weight::Wendland] {
+                let mls = Mls { dim, weight, basis, min_rcond: 1e-12 };
+                let mut sh = Shape::default();
+                for x0 in points {
+                    let mut x = x0;
+                    if dim == 2 {
+                        x[2] = 0.0;
+                    }
+                    let nb = nbrs(&cloud, &x);
+                    mls.shape(&x, &nb, &mut sh).unwrap_or_else(|e| panic!("{dim}D {kind} {basis:?} {weight:?}: {e}"));
+                    let tag = format!("{dim}D {kind} {basis:?} {weight:?} at {x:?}");
+                    let sum: f64 = sh.phi.iter().sum();
+                    assert!((sum - 1.0).abs() < 1e-12, "{tag}: Σφ = {sum}");
+                    for k in 0..dim {
+                        let lin: f64 = sh.phi.iter().zip(&nb).map(|(p, b)| p * b.pos[k]).sum();
+                        assert!((lin - x[k]).abs() < 1e-12, "{tag}: Σφ x_{k} = {lin}");
+                        let g: f64 = sh.dphi.iter().map(|g| g[k]).sum();
+                        assert!(g.abs() < 1e-10, "{tag}: Σ∂φ = {g}");
+                        for l in 0..dim {
+                            let gl: f64 = sh.dphi.iter().zip(&nb).map(|(g, b)| g[l] * b.pos[k]).sum();
+                            let want = if k == l { 1.0 } else { 0.0 };
+                            assert!((gl - want).abs() < 1e-10, "{tag}: Σ x_{k} ∂_{l}φ = {gl}");
+                        }
+                        if basis == Basis::Quadratic {
+                            for l in 0..dim {
+                                let q: f64 = sh.phi.iter().zip(&nb).map(|(p, b)| p * b.pos[k] * b.pos[l]).sum();
+                                assert!((q - x[k] * x[l]).abs() < 1e-12, "{tag}: quadratic reproduction {q}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn gradients_match_finite_differences() {
+    for (dim, cloud, kind) in clouds() {
+        let mls = Mls { dim, weight: Weight::Quartic, basis: Basis::Linear, min_rcond: 1e-12 };
+        let x = [0.437, 0.318, if dim == 3 { 0.271 } else { 0.0 }];
+        let nb = nbrs(&cloud, &x);
+        let mut sh = Shape::default();
+        mls.shape(&x, &nb, &mut sh).unwrap();
+        let h = 1e-6;
+        for k in 0..dim {
+            let mut xp = x;
+            let mut xm = x;
+            xp[k] += h;
+            xm[k] -= h;
+            // the same neighbour set, distances recomputed at the shifted points
+            let at = |y: &[f64; 3]| {
+                let nbs: Vec<Neighbour> = nb
+                    .iter()
+                    .map(|b| {
+                        let (dist, grad_dist) = euclidean(y, &b.pos);
+                        Neighbour { dist, grad_dist, ..*b }
+                    })
+                    .collect();
+                let mut s = Shape::default();
+                mls.shape(y, &nbs, &mut s).unwrap();
+                s.phi
+            };
+            let (pp, pm) = (at(&xp), at(&xm));
+            for i in 0..nb.len() {
+                let fd = (pp[i] - pm[i]) / (2.0 * h);
+                assert!((fd - sh.dphi[i][k]).abs() < 1e-6, "{dim}D {kind}: ∂_{k}φ_{i} {} vs FD {fd}", sh.dphi[i][k]);
+            }
+        }
+    }
+}
+
+#[test]
+fn too_small_a_support_is_a_clear_error() {
+    let cloud = Cloud::build(2, [0.0; 3], [1.0, 1.0, 0.0], 0.1, 0.65, &Placement::Lattice).unwrap();
+    let mls = Mls { dim: 2, weight: Weight::Cubic, basis: Basis::Linear, min_rcond: 1e-12 };
+    let x = [0.52, 0.5, 0.0];
+    let nb = nbrs(&cloud, &x);
+    let e = mls.shape(&x, &nb, &mut Shape::default()).unwrap_err();
+    let MlsError::SingularMoment { neighbours, .. } = &e;
+    assert!(*neighbours < 3);
+    let msg = e.to_string();
+    assert!(msg.contains("singular") && msg.contains("dilatation") && msg.contains("0.52"), "{msg}");
+    // collinear supports: enough particles, all on one line
+    let line: Vec<Neighbour> = (0..5)
+        .map(|i| {
+            let p = [0.5 + 0.01 * i as f64, 0.5, 0.0];
+            let (dist, grad_dist) = euclidean(&x, &p);
+            Neighbour { index: i, pos: p, rho: 0.3, dist, grad_dist }
+        })
+        .collect();
+    let e = mls.shape(&x, &line, &mut Shape::default()).unwrap_err().to_string();
+    assert!(e.contains("5 particle(s)") && e.contains("rcond"), "{e}");
+}
