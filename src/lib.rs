@@ -12,6 +12,8 @@
 pub mod petsc;
 
 pub mod assembly;
+pub mod crack;
+pub mod efg;
 pub mod exact;
 pub mod fe;
 pub mod mesh;
@@ -20,6 +22,7 @@ pub mod output;
 pub mod parallel;
 pub mod particles;
 pub mod partition;
+mod run_mf;
 pub mod scene;
 pub mod solve;
 pub mod summary;
@@ -50,6 +53,10 @@ pub enum Error {
     Output(#[from] output::OutputError),
     #[error(transparent)]
     Petsc(#[from] petsc::PetscError),
+    #[error(transparent)]
+    Particles(#[from] particles::ParticleError),
+    #[error(transparent)]
+    Mls(#[from] mls::MlsError),
     #[error("{message}")]
     Agreed { rank: usize, message: String },
 }
@@ -75,13 +82,13 @@ pub struct RunArgs {
 }
 
 /// Rank-0 progress lines, one per phase, unless quiet.
-struct Progress {
-    on: bool,
-    t: Instant,
+pub(crate) struct Progress {
+    pub(crate) on: bool,
+    pub(crate) t: Instant,
 }
 
 impl Progress {
-    fn phase(&mut self, ctx: &Ctx, name: &str, detail: impl FnOnce() -> String) -> f64 {
+    pub(crate) fn phase(&mut self, ctx: &Ctx, name: &str, detail: impl FnOnce() -> String) -> f64 {
         let dt = ctx.max(self.t.elapsed().as_secs_f64());
         if self.on && ctx.rank == 0 {
             println!("femfree: {name:<10} {dt:8.3} s  {}", detail());
@@ -93,6 +100,13 @@ impl Progress {
 
 /// Reads and validates a scene and its mesh (collective, no PETSc).
 pub fn prepare(ctx: &Ctx, args: &RunArgs) -> Result<(scene::Scene, mesh::Mesh), Error> {
+    let scene = load_scene(ctx, args)?;
+    let mesh = ctx.agree(build_mesh(&scene))?;
+    Ok((scene, mesh))
+}
+
+/// Reads and validates the scene (collective, no PETSc).
+pub fn load_scene(ctx: &Ctx, args: &RunArgs) -> Result<scene::Scene, Error> {
     let loaded = match &args.scene {
         Some(p) => scene::load(p, &args.set),
         None => scene::load_text(std::path::Path::new(scene::BUILTIN_PATH), scene::BUILTIN, &args.set),
@@ -101,12 +115,11 @@ pub fn prepare(ctx: &Ctx, args: &RunArgs) -> Result<(scene::Scene, mesh::Mesh), 
     if let Some(o) = &args.out {
         scene.output_dir = o.clone();
     }
-    let mesh = ctx.agree(build_mesh(&scene))?;
-    Ok((scene, mesh))
+    Ok(scene)
 }
 
 fn build_mesh(scene: &scene::Scene) -> Result<mesh::Mesh, Error> {
-    let m = match &scene.mesh {
+    let m = match scene.mesh.as_ref().expect("an FE scene") {
         scene::MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
         scene::MeshSpec::Gmsh { file } => mesh::read_gmsh(file)?,
     };
@@ -127,7 +140,23 @@ fn build_mesh(scene: &scene::Scene) -> Result<mesh::Mesh, Error> {
 
 /// The effects this scene simulates (only these run).
 pub fn effects(scene: &scene::Scene) -> Vec<&'static str> {
-    let mut e = vec!["fe_elasticity"];
+    let mut e = vec![];
+    if scene.mesh.is_some() {
+        e.push("fe_elasticity");
+    }
+    if let Some(mf) = &scene.meshfree {
+        e.push("mls_elasticity");
+        e.push("nitsche_dirichlet");
+        if matches!(mf.placement, particles::Placement::Jittered { .. }) {
+            e.push("jittered_particles");
+        }
+    }
+    for c in &scene.cracks {
+        e.push(match c.criterion {
+            crack::Criterion::Visibility => "crack_visibility",
+            crack::Criterion::Diffraction => "crack_diffraction",
+        });
+    }
     if scene.body_force.is_some() {
         e.push("body_force");
     }
@@ -149,10 +178,15 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
         .map(|s| Stage::register(s))
         .collect::<Result<_, _>>()?;
 
-    // scene → mesh
+    // scene → mesh (or → particles: a scene without a mesh is plain meshfree)
     let g = stages[0].enter()?;
-    let (scene, mesh) = prepare(ctx, args)?;
+    let scene = load_scene(ctx, args)?;
     ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
+    if scene.meshfree.is_some() {
+        drop(g);
+        return run_mf::run(ctx, args, scene, &stages, pr, t_total);
+    }
+    let mesh = ctx.agree(build_mesh(&scene))?;
     let constraints = ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map_err(Error::from))?;
     let node_cells = mesh.node_cells();
     let graph = mesh.node_graph(&node_cells);
@@ -308,6 +342,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     let w = output::write_h5(
         ctx,
         &h5,
+        &["geometry", "topology", "point", "cell"],
         &[
             Slab { name: "geometry/coordinates", global_rows: nn, width: 3, start: nch.start, data: &coords_l },
             Slab { name: "point/displacement", global_rows: nn, width: 3, start: d0, data: &dl },
@@ -328,8 +363,15 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     let summary = Summary::new(summary::Inputs {
         ctx,
         scene: &scene,
-        mesh: &mesh,
-        part: &part,
+        sizes: summary::Sizes {
+            dim: mesh.dim,
+            nodes: mesh.n_nodes(),
+            cells: mesh.n_cells(),
+            fe_dofs: layout.global_dofs(),
+            edge_cut: part.edge_cut,
+            ..Default::default()
+        },
+        probes: Vec::new(),
         effects: effects(&scene),
         mat: mat_stats,
         report: &report,
@@ -373,9 +415,13 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
 /// `femfree check`: validates the scene and mesh, prints sizes and a memory
 /// estimate, solves nothing (no PETSc).
 pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
-    let (scene, mesh) = prepare(ctx, args)?;
-    ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map(|_| ()).map_err(Error::from))?;
+    let scene = load_scene(ctx, args)?;
     ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
+    if scene.meshfree.is_some() {
+        return run_mf::check(ctx, &scene);
+    }
+    let mesh = ctx.agree(build_mesh(&scene))?;
+    ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map(|_| ()).map_err(Error::from))?;
     let nc = mesh.node_cells();
     let graph = mesh.node_graph(&nc);
     let d = mesh.dim;
@@ -409,8 +455,12 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
 pub fn compare(ctx: &Ctx, a: &std::path::Path, b: &std::path::Path, tol: f64) -> Result<(), Error> {
     let r = if ctx.rank == 0 {
         (|| {
-            let ua = output::read_f64(&a.join("fields.h5"), "point/displacement")?;
-            let ub = output::read_f64(&b.join("fields.h5"), "point/displacement")?;
+            // FE nodes, else meshfree particles
+            let read = |dir: &std::path::Path| {
+                let f = dir.join("fields.h5");
+                output::read_f64(&f, "point/displacement").or_else(|_| output::read_f64(&f, "particles/displacement"))
+            };
+            let (ua, ub) = (read(a)?, read(b)?);
             if ua.len() != ub.len() {
                 return Err(output::OutputError::Differs {
                     a: a.to_path_buf(),

@@ -1,9 +1,7 @@
 //! `summary.json`: the figures of one run, for scripts and studies.
 use serde::Serialize;
 
-use crate::mesh::Mesh;
 use crate::parallel::Ctx;
-use crate::partition::Partition;
 use crate::petsc::{MatStats, SolveReport};
 use crate::scene::Scene;
 
@@ -75,13 +73,41 @@ pub struct Summary {
     pub norms: Norms,
     pub error: Option<ErrorNorms>,
     pub effects: Vec<&'static str>,
+    /// Particles of the meshfree region (0 without one).
+    pub particles: usize,
+    /// Crack visibility tests, summed over ranks (0 for a scene without a crack).
+    pub visibility_tests: u64,
+    /// Quadrature points integrated, summed over ranks (meshfree).
+    pub quadrature_points: u64,
+    pub probes: Vec<Probe>,
+}
+
+/// The displacement at a probe point of the scene.
+#[derive(Debug, Clone, Serialize)]
+pub struct Probe {
+    pub point: [f64; 3],
+    pub displacement: [f64; 3],
+}
+
+/// Sizes of the discretisation, for the summary.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Sizes {
+    pub dim: usize,
+    pub nodes: usize,
+    pub cells: usize,
+    pub particles: usize,
+    pub fe_dofs: usize,
+    pub mf_dofs: usize,
+    pub edge_cut: usize,
+    pub visibility_tests: u64,
+    pub quadrature_points: u64,
 }
 
 pub struct Inputs<'a> {
     pub ctx: &'a Ctx,
     pub scene: &'a Scene,
-    pub mesh: &'a Mesh,
-    pub part: &'a Partition,
+    pub sizes: Sizes,
+    pub probes: Vec<Probe>,
     pub effects: Vec<&'static str>,
     pub mat: MatStats,
     pub report: &'a SolveReport,
@@ -95,20 +121,21 @@ pub struct Inputs<'a> {
 
 impl Summary {
     pub fn new(i: Inputs) -> Summary {
-        let fe = i.mesh.n_nodes() * i.mesh.dim;
+        let z = i.sizes;
+        let fe = z.fe_dofs + z.mf_dofs;
         let max = i.rss.iter().copied().fold(0.0, f64::max);
         let total: f64 = i.rss.iter().sum();
         Summary {
             scene: i.scene.name.clone(),
             file: i.scene.path.display().to_string(),
             ranks: i.ctx.size,
-            dim: i.mesh.dim,
-            nodes: i.mesh.n_nodes(),
-            cells: i.mesh.n_cells(),
-            dofs: Dofs { fe, mf: 0, lm: 0, total: fe },
+            dim: z.dim,
+            nodes: z.nodes,
+            cells: z.cells,
+            dofs: Dofs { fe: z.fe_dofs, mf: z.mf_dofs, lm: 0, total: fe },
             nnz: i.mat.nnz,
             mallocs: i.mat.mallocs,
-            edge_cut: i.part.edge_cut,
+            edge_cut: z.edge_cut,
             solver: format!("{:?}", i.scene.solver.preset).to_lowercase(),
             ksp_type: i.report.ksp_type.clone(),
             pc_type: i.report.pc_type.clone(),
@@ -126,6 +153,10 @@ impl Summary {
             norms: Norms { displacement_l2: i.u_norm, displacement_max: i.u_max, von_mises_max: i.vm_max },
             error: i.errors,
             effects: i.effects,
+            particles: z.particles,
+            visibility_tests: z.visibility_tests,
+            quadrature_points: z.quadrature_points,
+            probes: i.probes,
         }
     }
 }

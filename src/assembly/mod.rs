@@ -37,7 +37,11 @@ pub struct Layout {
 
 impl Layout {
     pub fn new(mesh: &Mesh, part: &Partition, rank: usize) -> Layout {
-        Layout { dim: mesh.dim, nodes: part.owned_nodes(rank), n_global_nodes: mesh.n_nodes() }
+        Layout::of(mesh.dim, part, rank)
+    }
+    /// The layout of any partitioned set of nodes (mesh nodes or particles).
+    pub fn of(dim: usize, part: &Partition, rank: usize) -> Layout {
+        Layout { dim, nodes: part.owned_nodes(rank), n_global_nodes: part.node_part.len() }
     }
     pub fn local_dofs(&self) -> usize {
         self.nodes.len() * self.dim
@@ -340,14 +344,25 @@ pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constrain
 /// Number of rigid-body modes that the constrained dofs leave free: the
 /// rank deficiency of the Gram matrix of the modes on those dofs.
 pub fn free_rigid_modes(mesh: &Mesh, constrained: &[Constraint]) -> usize {
-    let d = mesh.dim;
+    free_rigid_modes_at(mesh.dim, &mesh.coords, constrained)
+}
+
+/// [`free_rigid_modes`] for any point set (`Constraint::node` indexes `coords`).
+pub fn free_rigid_modes_at(d: usize, coords: &[[f64; 3]], constrained: &[Constraint]) -> usize {
     let nm = if d == 2 { 3 } else { 6 };
-    let (lo, hi) = mesh.bounds();
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for x in coords {
+        for k in 0..3 {
+            lo[k] = lo[k].min(x[k]);
+            hi[k] = hi[k].max(x[k]);
+        }
+    }
     let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
     let l = (0..d).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max).max(f64::MIN_POSITIVE);
     let mut g = vec![vec![0.0; nm]; nm];
     for k in constrained {
-        let x = mesh.coords[k.node as usize];
+        let x = coords[k.node as usize];
         let r: Vec<f64> = (0..3).map(|i| (x[i] - c[i]) / l).collect();
         let mut m = vec![0.0; nm];
         let i = k.comp as usize;

@@ -124,9 +124,9 @@ pub struct Slab<'a, T> {
 }
 
 /// Writes datasets collectively into a new HDF5 file with MPI-IO.
-pub fn write_h5(ctx: &Ctx, path: &Path, f64s: &[Slab<f64>], i32s: &[Slab<i32>]) -> Result<(), OutputError> {
+pub fn write_h5(ctx: &Ctx, path: &Path, groups: &[&str], f64s: &[Slab<f64>], i32s: &[Slab<i32>]) -> Result<(), OutputError> {
     let file = hdf5::File::with_options().with_fapl(|p| p.mpio(ctx.world.as_raw(), None)).create(path).map_err(|e| werr(path, e))?;
-    for g in ["geometry", "topology", "point", "cell"] {
+    for g in groups {
         file.create_group(g).map_err(|e| werr(path, e))?;
     }
     fn one<T: hdf5::H5Type>(file: &hdf5::File, path: &Path, s: &Slab<T>) -> Result<(), OutputError> {
@@ -182,6 +182,29 @@ pub fn xdmf(dim: usize, nodes: usize, cells: usize) -> String {
     s.push_str(&attr("stress", "Tensor6", "Cell", item(format!("{cells} 6"), "Float", 8, "/cell/stress")));
     s.push_str(&attr("von_mises", "Scalar", "Cell", item(format!("{cells}"), "Float", 8, "/cell/von_mises")));
     s.push_str(&attr("cell_rank", "Scalar", "Cell", item(format!("{cells}"), "Int", 4, "/cell/rank")));
+    s.push_str("    </Grid>\n  </Domain>\n</Xdmf>\n");
+    s
+}
+
+/// The XDMF description of a particle cloud in `fields.h5` (a Polyvertex grid).
+pub fn xdmf_particles(n: usize) -> String {
+    let item = |dims: String, ty: &str, prec: u8, path: &str| {
+        format!("<DataItem Dimensions=\"{dims}\" NumberType=\"{ty}\" Precision=\"{prec}\" Format=\"HDF\">fields.h5:{path}</DataItem>")
+    };
+    let attr = |name: &str, kind: &str, di: String| {
+        format!("      <Attribute Name=\"{name}\" AttributeType=\"{kind}\" Center=\"Node\">\n        {di}\n      </Attribute>\n")
+    };
+    let mut s = String::new();
+    s.push_str("<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n<Xdmf Version=\"2.0\">\n  <Domain>\n    <Grid Name=\"particles\" GridType=\"Uniform\">\n");
+    s.push_str(&format!("      <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{n}\" NodesPerElement=\"1\"/>\n"));
+    s.push_str(&format!(
+        "      <Geometry GeometryType=\"XYZ\">\n        {}\n      </Geometry>\n",
+        item(format!("{n} 3"), "Float", 8, "/particles/coordinates")
+    ));
+    s.push_str(&attr("displacement", "Vector", item(format!("{n} 3"), "Float", 8, "/particles/displacement")));
+    s.push_str(&attr("stress", "Tensor6", item(format!("{n} 6"), "Float", 8, "/particles/stress")));
+    s.push_str(&attr("von_mises", "Scalar", item(format!("{n}"), "Float", 8, "/particles/von_mises")));
+    s.push_str(&attr("particle_rank", "Scalar", item(format!("{n}"), "Int", 4, "/particles/rank")));
     s.push_str("    </Grid>\n  </Domain>\n</Xdmf>\n");
     s
 }

@@ -29,7 +29,7 @@ pub struct Partition {
     pub old_of_new: Vec<u32>,
     /// Rank r owns the new node ids `node_start[r]..node_start[r+1]`.
     pub node_start: Vec<usize>,
-    /// Part of each cell (natural numbering).
+    /// Part of each cell (natural numbering; FE meshes only).
     pub cell_part: Vec<u32>,
     /// Edges of the nodal graph cut by the partition.
     pub edge_cut: usize,
@@ -41,10 +41,18 @@ impl Partition {
     }
 }
 
-/// Partitions the nodal graph; collective over `comm`.
+/// Partitions the nodal graph of the FE mesh; collective over `comm`.
 pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
+    let mut p = partition_graph(graph, None, comm)?;
+    p.cell_part = (0..mesh.n_cells()).map(|c| p.node_part[mesh.cell(c)[0] as usize]).collect();
+    Ok(p)
+}
+
+/// Partitions any graph (vertex weights optional: the work per vertex) into
+/// one part per rank, with METIS on rank 0, broadcast; collective.
+pub fn partition_graph(graph: &Csr, vwgt: Option<&[i32]>, comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
     let parts = comm.size() as usize;
-    let n = mesh.n_nodes();
+    let n = graph.ptr.len() - 1;
     if n < parts {
         return Err(PartitionError::TooSmall { nodes: n, ranks: parts });
     }
@@ -54,15 +62,14 @@ pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<
     if parts > 1 && comm.rank() == 0 {
         let xadj: Vec<metis::Idx> = graph.ptr.iter().map(|&p| p as metis::Idx).collect();
         let adjncy: Vec<metis::Idx> = graph.idx.iter().map(|&p| p as metis::Idx).collect();
-        match metis::Graph::new(1, parts as metis::Idx, &xadj, &adjncy)
-            .map_err(|e| e.to_string())
-            .and_then(|g| g.part_kway(&mut node_part).map_err(|e| e.to_string()))
-        {
-            Ok(_) => {}
-            Err(e) => {
-                status = 1;
-                msg = e;
-            }
+        let w: Vec<metis::Idx> = vwgt.map(|w| w.iter().map(|&x| x.max(1) as metis::Idx).collect()).unwrap_or_default();
+        let r = metis::Graph::new(1, parts as metis::Idx, &xadj, &adjncy).map_err(|e| e.to_string()).and_then(|g| {
+            let g = if w.is_empty() { g } else { g.set_vwgt(&w) };
+            g.part_kway(&mut node_part).map_err(|e| e.to_string())
+        });
+        if let Err(e) = r {
+            status = 1;
+            msg = e;
         }
     }
     let root = comm.process_at_rank(0);
@@ -91,7 +98,6 @@ pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<
         new_of_old[old] = new as u32;
         old_of_new[new] = old as u32;
     }
-    let cell_part: Vec<u32> = (0..mesh.n_cells()).map(|c| node_part[mesh.cell(c)[0] as usize]).collect();
     let mut edge_cut = 0;
     for a in 0..n {
         for &b in graph.row(a) {
@@ -100,5 +106,5 @@ pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<
             }
         }
     }
-    Ok(Partition { parts, node_part, new_of_old, old_of_new, node_start, cell_part, edge_cut })
+    Ok(Partition { parts, node_part, new_of_old, old_of_new, node_start, cell_part: Vec::new(), edge_cut })
 }

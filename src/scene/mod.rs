@@ -34,6 +34,23 @@ pub enum MeshSpec {
     Gmsh { file: PathBuf },
 }
 
+/// The meshfree region Ω_II and its discretisation.
+#[derive(Clone, Debug)]
+pub struct MeshfreeSpec {
+    pub dim: usize,
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    pub spacing: f64,
+    pub placement: crate::particles::Placement,
+    pub dilatation: f64,
+    pub weight: crate::mls::Weight,
+    pub basis: crate::mls::Basis,
+    pub cells: Vec<usize>,
+    pub gauss: usize,
+    pub nitsche: f64,
+    pub min_rcond: f64,
+}
+
 #[derive(Clone, Debug)]
 pub struct Dirichlet {
     pub boundary: String,
@@ -69,7 +86,12 @@ pub struct Scene {
     pub path: PathBuf,
     pub name: String,
     pub dim: Option<usize>,
-    pub mesh: MeshSpec,
+    /// The FE mesh (Ω_I), when the scene has one.
+    pub mesh: Option<MeshSpec>,
+    /// The meshfree region (Ω_II), when the scene has one.
+    pub meshfree: Option<MeshfreeSpec>,
+    pub cracks: Vec<crate::crack::Crack>,
+    pub probes: Vec<[f64; 3]>,
     pub material: Material,
     pub exact: Option<Exact>,
     pub dirichlet: Vec<Dirichlet>,
@@ -197,49 +219,93 @@ impl V<'_> {
 
 fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let v = V { path };
-    let (mesh, dim) = match r.mesh.kind.as_str() {
-        "box" => {
-            let cells =
-                r.mesh.cells.as_ref().ok_or_else(|| v.err("mesh.cells", "missing", "a box mesh needs cells = [nx, ny] or [nx, ny, nz]"))?;
-            let dim = cells.len();
-            if dim != 2 && dim != 3 {
-                return Err(v.err("mesh.cells", format!("{cells:?}"), "give 2 (2D) or 3 (3D) cell counts"));
-            }
-            if let Some(c) = cells.iter().find(|&&c| c < 1) {
-                return Err(v.err("mesh.cells", format!("{cells:?}"), format!("cell counts must be at least 1 (found {c})")));
-            }
-            if cells.iter().map(|&c| c as f64 + 1.0).product::<f64>() * dim as f64 > i32::MAX as f64 {
-                return Err(v.err("mesh.cells", format!("{cells:?}"), "too many unknowns for 32-bit PETSc indices"));
-            }
-            let min = v.vec3("mesh.min", r.mesh.min.as_deref().unwrap_or(&vec![0.0; dim]), dim)?;
-            let max = v.vec3("mesh.max", r.mesh.max.as_deref().unwrap_or(&vec![1.0; dim]), dim)?;
-            if (0..dim).any(|k| max[k] <= min[k]) {
-                return Err(v.err(
-                    "mesh.max",
-                    format!("{:?}", &max[..dim]),
-                    format!("must exceed mesh.min = {:?} in every coordinate", &min[..dim]),
-                ));
-            }
-            if r.mesh.file.is_some() {
-                return Err(v.err("mesh.file", "given", "a box mesh takes no file; use kind = \"gmsh\" to read one"));
-            }
-            (MeshSpec::Box { min, max, cells: cells.iter().map(|&c| c as usize).collect() }, Some(dim))
-        }
-        "gmsh" => {
-            let file =
-                r.mesh.file.as_ref().ok_or_else(|| v.err("mesh.file", "missing", "a gmsh mesh needs file = \"path/to/mesh.msh\""))?;
-            for (k, given) in
-                [("mesh.cells", r.mesh.cells.is_some()), ("mesh.min", r.mesh.min.is_some()), ("mesh.max", r.mesh.max.is_some())]
-            {
-                if given {
-                    return Err(v.err(k, "given", "a gmsh mesh takes only `file`"));
+    let (mesh, dim) = match r.mesh.as_ref().map(|m| m.kind.as_str()) {
+        None => (None, None),
+        Some(kind) => {
+            let rm = r.mesh.as_ref().expect("some");
+            match kind {
+                "box" => {
+                    let cells = rm
+                        .cells
+                        .as_ref()
+                        .ok_or_else(|| v.err("mesh.cells", "missing", "a box mesh needs cells = [nx, ny] or [nx, ny, nz]"))?;
+                    let dim = cells.len();
+                    if dim != 2 && dim != 3 {
+                        return Err(v.err("mesh.cells", format!("{cells:?}"), "give 2 (2D) or 3 (3D) cell counts"));
+                    }
+                    if let Some(c) = cells.iter().find(|&&c| c < 1) {
+                        return Err(v.err("mesh.cells", format!("{cells:?}"), format!("cell counts must be at least 1 (found {c})")));
+                    }
+                    if cells.iter().map(|&c| c as f64 + 1.0).product::<f64>() * dim as f64 > i32::MAX as f64 {
+                        return Err(v.err("mesh.cells", format!("{cells:?}"), "too many unknowns for 32-bit PETSc indices"));
+                    }
+                    let min = v.vec3("mesh.min", rm.min.as_deref().unwrap_or(&vec![0.0; dim]), dim)?;
+                    let max = v.vec3("mesh.max", rm.max.as_deref().unwrap_or(&vec![1.0; dim]), dim)?;
+                    if (0..dim).any(|k| max[k] <= min[k]) {
+                        return Err(v.err(
+                            "mesh.max",
+                            format!("{:?}", &max[..dim]),
+                            format!("must exceed mesh.min = {:?} in every coordinate", &min[..dim]),
+                        ));
+                    }
+                    if rm.file.is_some() {
+                        return Err(v.err("mesh.file", "given", "a box mesh takes no file; use kind = \"gmsh\" to read one"));
+                    }
+                    (Some(MeshSpec::Box { min, max, cells: cells.iter().map(|&c| c as usize).collect() }), Some(dim))
                 }
+                "gmsh" => {
+                    let file =
+                        rm.file.as_ref().ok_or_else(|| v.err("mesh.file", "missing", "a gmsh mesh needs file = \"path/to/mesh.msh\""))?;
+                    for (k, given) in [("mesh.cells", rm.cells.is_some()), ("mesh.min", rm.min.is_some()), ("mesh.max", rm.max.is_some())] {
+                        if given {
+                            return Err(v.err(k, "given", "a gmsh mesh takes only `file`"));
+                        }
+                    }
+                    let p = PathBuf::from(file);
+                    let p = if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p };
+                    (Some(MeshSpec::Gmsh { file: p }), None)
+                }
+                other => return Err(v.err("mesh.kind", format!("\"{other}\""), "expected \"box\" or \"gmsh\"")),
             }
-            let p = PathBuf::from(file);
-            let p = if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p };
-            (MeshSpec::Gmsh { file: p }, None)
         }
-        other => return Err(v.err("mesh.kind", format!("\"{other}\""), "expected \"box\" or \"gmsh\"")),
+    };
+    let meshfree = match &r.meshfree {
+        None => None,
+        Some(mf) => Some(meshfree_spec(&v, path, mf)?),
+    };
+    let dim = match (&mesh, &meshfree) {
+        (Some(_), Some(_)) => {
+            return Err(v.err(
+                "meshfree",
+                "given with [mesh]",
+                "coupled FE + meshfree scenes are not available yet (issue 4); give either [mesh] or [meshfree]",
+            ))
+        }
+        (None, None) => return Err(v.err("mesh", "missing", "a scene needs a [mesh] (finite elements) or a [meshfree] region")),
+        (None, Some(mf)) => Some(mf.dim),
+        _ => dim,
+    };
+    if r.mesh.is_some() && !r.crack.is_empty() {
+        return Err(v.err("crack", "given with [mesh]", "cracks live in the meshfree region; add a [meshfree] region around them"));
+    }
+    let mut cracks = Vec::new();
+    for (i, c) in r.crack.iter().enumerate() {
+        let mf = meshfree.as_ref().expect("checked above");
+        let key = format!("crack[{i}].points");
+        let pts: Vec<[f64; 3]> = c.points.iter().map(|p| v.vec3(&key, p, mf.dim)).collect::<Result<_, _>>()?;
+        let criterion = match c.criterion.as_deref().unwrap_or("visibility") {
+            "visibility" => crate::crack::Criterion::Visibility,
+            "diffraction" => crate::crack::Criterion::Diffraction,
+            o => return Err(v.err(&format!("crack[{i}].criterion"), format!("\"{o}\""), "expected \"visibility\" or \"diffraction\"")),
+        };
+        cracks.push(
+            crate::crack::Crack::new(i, mf.dim, pts, criterion, mf.min, mf.max)
+                .map_err(|e| v.err(&key, format!("{:?}", c.points), e.to_string()))?,
+        );
+    }
+    let probes: Vec<[f64; 3]> = match &r.probes {
+        None => Vec::new(),
+        Some(ps) => ps.iter().map(|p| v.vec3("probes", p, dim.unwrap_or(p.len()))).collect::<Result<_, _>>()?,
     };
     let m = &r.material;
     if !(m.e > 0.0 && m.e.is_finite()) {
@@ -313,6 +379,9 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         name,
         dim,
         mesh,
+        meshfree,
+        cracks,
+        probes,
         material,
         exact,
         dirichlet,
@@ -327,4 +396,88 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
 /// data then takes its length as given (checked against the mesh later).
 fn ddim_or(dim: Option<usize>, v: &toml::Value) -> usize {
     dim.unwrap_or_else(|| v.as_array().map(|a| a.len()).filter(|&n| n == 2 || n == 3).unwrap_or(3))
+}
+
+fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpec, SceneError> {
+    use crate::mls::{Basis, Weight};
+    use crate::particles::Placement;
+    let dim = r.min.len();
+    if dim != 2 && dim != 3 {
+        return Err(v.err("meshfree.min", format!("{:?}", r.min), "give 2 (2D) or 3 (3D) coordinates"));
+    }
+    let min = v.vec3("meshfree.min", &r.min, dim)?;
+    let max = v.vec3("meshfree.max", &r.max, dim)?;
+    if (0..dim).any(|k| max[k] <= min[k]) {
+        return Err(v.err("meshfree.max", format!("{:?}", r.max), format!("must exceed meshfree.min = {:?} in every coordinate", r.min)));
+    }
+    let size = (0..dim).map(|k| max[k] - min[k]).fold(f64::INFINITY, f64::min);
+    if !(r.spacing > 0.0 && r.spacing <= size) {
+        return Err(v.err(
+            "meshfree.spacing",
+            r.spacing,
+            format!("the particle spacing must lie in (0, {size}], the region's smallest side"),
+        ));
+    }
+    let placement = match r.particles.as_deref().unwrap_or("lattice") {
+        "lattice" => Placement::Lattice,
+        "jittered" => {
+            let amount = r.jitter.unwrap_or(0.3);
+            if !(0.0..1.0).contains(&amount) {
+                return Err(v.err("meshfree.jitter", amount, "the jitter is a fraction of the spacing in [0, 1)"));
+            }
+            Placement::Jittered { amount, seed: r.seed.unwrap_or(1) }
+        }
+        "file" => {
+            let f = r.file.as_ref().ok_or_else(|| v.err("meshfree.file", "missing", "particles = \"file\" needs file = \"path\""))?;
+            let p = PathBuf::from(f);
+            Placement::File(if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p })
+        }
+        o => return Err(v.err("meshfree.particles", format!("\"{o}\""), "expected \"lattice\", \"jittered\" or \"file\"")),
+    };
+    let dilatation = r.dilatation.unwrap_or(2.5);
+    if !(dilatation > 0.0 && dilatation.is_finite()) {
+        return Err(v.err("meshfree.dilatation", dilatation, "the support radius factor ρ/δ must be positive (about 2 to 4)"));
+    }
+    let weight = match r.weight.as_deref().unwrap_or("quartic") {
+        "cubic" => Weight::Cubic,
+        "quartic" => Weight::Quartic,
+        "wendland" => Weight::Wendland,
+        o => return Err(v.err("meshfree.weight", format!("\"{o}\""), "expected \"cubic\", \"quartic\" or \"wendland\"")),
+    };
+    let basis = match r.basis.as_deref().unwrap_or("linear") {
+        "linear" => Basis::Linear,
+        "quadratic" => Basis::Quadratic,
+        o => return Err(v.err("meshfree.basis", format!("\"{o}\""), "expected \"linear\" or \"quadratic\"")),
+    };
+    let cells: Vec<usize> = match &r.cells {
+        None => (0..dim).map(|k| ((max[k] - min[k]) / r.spacing).round().max(1.0) as usize).collect(),
+        Some(c) if c.len() == dim && c.iter().all(|&x| x >= 1) => c.iter().map(|&x| x as usize).collect(),
+        Some(c) => return Err(v.err("meshfree.cells", format!("{c:?}"), format!("give {dim} background cell counts, each at least 1"))),
+    };
+    let gauss = r.gauss.unwrap_or(4);
+    if !(1..=12).contains(&gauss) {
+        return Err(v.err("meshfree.gauss", gauss, "Gauss points per direction must lie in 1..=12"));
+    }
+    let nitsche = r.nitsche.unwrap_or(100.0);
+    if !(nitsche > 0.0) {
+        return Err(v.err("meshfree.nitsche", nitsche, "Nitsche's factor α must be positive (β = α(λ+2μ)/h)"));
+    }
+    let min_rcond = r.min_rcond.unwrap_or(1e-12);
+    if !(min_rcond > 0.0 && min_rcond < 1.0) {
+        return Err(v.err("meshfree.min_rcond", min_rcond, "must lie in (0, 1)"));
+    }
+    Ok(MeshfreeSpec {
+        dim,
+        min,
+        max,
+        spacing: r.spacing,
+        placement,
+        dilatation,
+        weight,
+        basis,
+        cells,
+        gauss: gauss as usize,
+        nitsche,
+        min_rcond,
+    })
 }

@@ -7,7 +7,11 @@ use serde::Deserialize;
 pub struct RawScene {
     pub name: Option<String>,
     pub description: Option<String>,
-    pub mesh: RawMesh,
+    pub mesh: Option<RawMesh>,
+    pub meshfree: Option<RawMeshfree>,
+    #[serde(default)]
+    pub crack: Vec<RawCrack>,
+    pub probes: Option<Vec<Vec<f64>>>,
     pub material: RawMaterial,
     pub exact: Option<RawExact>,
     #[serde(default)]
@@ -79,4 +83,30 @@ pub struct RawSolver {
 #[serde(deny_unknown_fields)]
 pub struct RawOutput {
     pub dir: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMeshfree {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+    pub spacing: f64,
+    pub particles: Option<String>,
+    pub jitter: Option<f64>,
+    pub seed: Option<u64>,
+    pub file: Option<String>,
+    pub dilatation: Option<f64>,
+    pub weight: Option<String>,
+    pub basis: Option<String>,
+    pub cells: Option<Vec<i64>>,
+    pub gauss: Option<i64>,
+    pub nitsche: Option<f64>,
+    pub min_rcond: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawCrack {
+    pub points: Vec<Vec<f64>>,
+    pub criterion: Option<String>,
 }

@@ -1,0 +1,174 @@
+//! Cracks in the meshfree region: a polyline in 2D, a planar polygon in 3D.
+//!
+//! * Visibility: particle i does not influence x when the segment x_i → x
+//!   crosses the crack; its weight there is zero (the crack faces are then
+//!   traction-free: no stiffness couples the two sides).
+//! * Diffraction (2D): a blocked ray bends around the nearer crack tip x_c,
+//!   d = ((s1 + s2)/s0)^2 s0 with s0 = |x − x_i|, s1 = |x_i − x_c|,
+//!   s2 = |x − x_c| (Organ et al. 1996), which is continuous around the tip.
+//!
+//! Only scenes with a crack build one; `tests()` counts the segment tests run.
+use std::cell::Cell;
+
+use crate::mesh::{cross, dot, sub};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Criterion {
+    Visibility,
+    Diffraction,
+}
+
+#[derive(Clone, Debug)]
+pub struct Crack {
+    pub points: Vec<[f64; 3]>,
+    pub criterion: Criterion,
+    /// 3D: unit normal and two in-plane axes of the polygon.
+    frame: Option<([f64; 3], [f64; 3], [f64; 3])>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CrackError {
+    #[error("crack[{index}].points: {why}")]
+    Shape { index: usize, why: String },
+    #[error("crack[{index}].points: point {point:?} lies outside the meshfree region {min:?}..{max:?}")]
+    Outside { index: usize, point: [f64; 3], min: [f64; 3], max: [f64; 3] },
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+impl Crack {
+    pub fn new(
+        index: usize,
+        dim: usize,
+        points: Vec<[f64; 3]>,
+        criterion: Criterion,
+        min: [f64; 3],
+        max: [f64; 3],
+    ) -> Result<Crack, CrackError> {
+        let bad = |why: &str| CrackError::Shape { index, why: why.to_string() };
+        for p in &points {
+            let tol = 1e-12 * norm(sub(max, min));
+            if (0..dim).any(|k| p[k] < min[k] - tol || p[k] > max[k] + tol) {
+                return Err(CrackError::Outside { index, point: *p, min, max });
+            }
+        }
+        let frame = if dim == 2 {
+            if points.len() < 2 {
+                return Err(bad("a 2D crack needs at least 2 points (a polyline)"));
+            }
+            None
+        } else {
+            if points.len() < 3 {
+                return Err(bad("a 3D crack needs at least 3 points (a planar polygon)"));
+            }
+            let n = cross(sub(points[1], points[0]), sub(points[2], points[0]));
+            if norm(n) == 0.0 {
+                return Err(bad("the first three points are collinear"));
+            }
+            let n = [n[0] / norm(n), n[1] / norm(n), n[2] / norm(n)];
+            let scale = norm(sub(points[1], points[0]));
+            if points.iter().any(|p| dot(sub(*p, points[0]), n).abs() > 1e-9 * scale) {
+                return Err(bad("the polygon is not planar"));
+            }
+            let e1 = sub(points[1], points[0]);
+            let e1 = [e1[0] / norm(e1), e1[1] / norm(e1), e1[2] / norm(e1)];
+            Some((n, e1, cross(n, e1)))
+        };
+        if criterion == Criterion::Diffraction && dim == 3 {
+            return Err(bad("diffraction is implemented in 2D only; use criterion = \"visibility\" in 3D"));
+        }
+        Ok(Crack { points, criterion, frame })
+    }
+
+    /// True when the segment a → b crosses the crack.
+    fn blocks(&self, a: &[f64; 3], b: &[f64; 3]) -> bool {
+        match self.frame {
+            None => self.points.windows(2).any(|s| segments_cross(a, b, &s[0], &s[1])),
+            Some((n, e1, e2)) => {
+                let p0 = self.points[0];
+                let (da, db) = (dot(sub(*a, p0), n), dot(sub(*b, p0), n));
+                if da * db >= 0.0 {
+                    return false;
+                }
+                let t = da / (da - db);
+                let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])];
+                let uv = |p: [f64; 3]| (dot(sub(p, p0), e1), dot(sub(p, p0), e2));
+                let (qu, qv) = uv(q);
+                // crossing number of the polygon's edges
+                let k = self.points.len();
+                let mut inside = false;
+                for i in 0..k {
+                    let (ui, vi) = uv(self.points[i]);
+                    let (uj, vj) = uv(self.points[(i + 1) % k]);
+                    if (vi > qv) != (vj > qv) && qu < ui + (qv - vi) * (uj - ui) / (vj - vi) {
+                        inside = !inside;
+                    }
+                }
+                inside
+            }
+        }
+    }
+}
+
+fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {
+    (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+}
+
+fn segments_cross(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> bool {
+    orient(c, d, a) * orient(c, d, b) < 0.0 && orient(a, b, c) * orient(a, b, d) < 0.0
+}
+
+/// All cracks of a scene, with a count of the segment tests made.
+#[derive(Debug, Default)]
+pub struct Cracks {
+    pub list: Vec<Crack>,
+    tests: Cell<u64>,
+}
+
+impl Cracks {
+    pub fn new(list: Vec<Crack>) -> Cracks {
+        Cracks { list, tests: Cell::new(0) }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.list.is_empty()
+    }
+
+    /// Visibility tests run so far on this rank.
+    pub fn tests(&self) -> u64 {
+        self.tests.get()
+    }
+
+    /// The distance from particle x_i to x and its gradient in x, as the
+    /// cracks let it be seen; `None` when a crack hides x_i from x.
+    pub fn distance(&self, x: &[f64; 3], xi: &[f64; 3]) -> Option<(f64, [f64; 3])> {
+        let (s0, g0) = crate::mls::euclidean(x, xi);
+        for c in &self.list {
+            self.tests.set(self.tests.get() + 1);
+            if !c.blocks(xi, x) {
+                continue;
+            }
+            if c.criterion == Criterion::Visibility {
+                return None;
+            }
+            // diffraction around the nearer end of the polyline
+            let tip = [c.points[0], *c.points.last().expect("at least 2 points")]
+                .into_iter()
+                .min_by(|p, q| (norm(sub(*xi, *p)) + norm(sub(*x, *p))).total_cmp(&(norm(sub(*xi, *q)) + norm(sub(*x, *q)))))
+                .expect("two tips");
+            let s1 = norm(sub(*xi, tip));
+            let (s2, g2) = crate::mls::euclidean(x, &tip);
+            if s0 == 0.0 {
+                return None;
+            }
+            let t = s1 + s2;
+            let d = t * t / s0;
+            let g = [0, 1, 2].map(|k| 2.0 * t / s0 * g2[k] - t * t / (s0 * s0) * g0[k]);
+            return Some((d, g));
+        }
+        Some((s0, g0))
+    }
+}

@@ -1,0 +1,446 @@
+//! Element-free Galerkin elasticity on the particle cloud (Ω_II).
+//!
+//! K_II and f_II are integrated on a background grid of cells with tensor
+//! Gauss–Legendre rules (`meshfree.gauss` points per direction). With MLS
+//! shape functions φ_I (no Kronecker-delta property), Dirichlet conditions are
+//! imposed weakly by Nitsche's method, with M the diagonal mask of the held
+//! components and β = α (λ + 2μ) / h (α = `meshfree.nitsche`, h the cell size):
+//!
+//!   a(u,v) += ∫_Γ_D −v·M σ(u)n − u·M σ(v)n + β u·M v,
+//!   f(v)   += ∫_Γ_D −g·M σ(v)n + β g·M v,
+//!
+//! which is consistent (an exact solution satisfies it), so the patch test
+//! holds up to the quadrature error. Tractions and body forces as for FE.
+//!
+//! Owner computes: a rank integrates every quadrature point that sees one of
+//! its particles, and keeps only its particles' rows, so nothing crosses
+//! ranks. The pattern (particle pairs sharing a quadrature point) is computed
+//! in a first pass, the values in a second.
+use crate::assembly::{BlockPattern, Layout, LocalCsr};
+use crate::crack::Cracks;
+use crate::exact::Exact;
+use crate::fe::quadrature::gauss_legendre;
+use crate::fe::Material;
+use crate::mls::{Mls, MlsError, Neighbour, Shape};
+use crate::particles::Cloud;
+use crate::partition::Partition;
+use crate::petsc::Int;
+use crate::scene::Data;
+
+/// The background integration grid over the meshfree box.
+#[derive(Clone, Debug)]
+pub struct Background {
+    pub dim: usize,
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    pub n: [usize; 3],
+    gp: Vec<f64>,
+    gw: Vec<f64>,
+}
+
+/// The boundary names of the meshfree box, as for box meshes.
+pub const FACES: [&str; 6] = ["xmin", "xmax", "ymin", "ymax", "zmin", "zmax"];
+
+impl Background {
+    pub fn new(dim: usize, min: [f64; 3], max: [f64; 3], cells: &[usize], gauss: usize) -> Background {
+        let mut n = [1; 3];
+        n[..dim].copy_from_slice(&cells[..dim]);
+        let (gp, gw) = gauss_legendre(gauss);
+        Background { dim, min, max, n, gp, gw }
+    }
+    pub fn n_cells(&self) -> usize {
+        self.n[0] * self.n[1] * self.n[2]
+    }
+    pub fn h(&self, k: usize) -> f64 {
+        (self.max[k] - self.min[k]) / self.n[k] as f64
+    }
+    /// The smallest cell size (Nitsche's h).
+    pub fn h_min(&self) -> f64 {
+        (0..self.dim).map(|k| self.h(k)).fold(f64::INFINITY, f64::min)
+    }
+    fn ijk(&self, c: usize) -> [usize; 3] {
+        [c % self.n[0], (c / self.n[0]) % self.n[1], c / (self.n[0] * self.n[1])]
+    }
+    fn index(&self, i: [usize; 3]) -> usize {
+        i[0] + self.n[0] * (i[1] + self.n[1] * i[2])
+    }
+    /// Marks the cells that meet the box lo..hi.
+    pub fn mark_box(&self, lo: [f64; 3], hi: [f64; 3], mark: &mut [bool]) {
+        let mut r = [(0usize, 0usize); 3];
+        for k in 0..3 {
+            if k >= self.dim {
+                r[k] = (0, 0);
+                continue;
+            }
+            let h = self.h(k);
+            let a = ((lo[k] - self.min[k]) / h).floor().max(0.0) as usize;
+            let b = (((hi[k] - self.min[k]) / h).floor() as isize).clamp(0, self.n[k] as isize - 1) as usize;
+            r[k] = (a.min(self.n[k] - 1), b);
+        }
+        for k in r[2].0..=r[2].1 {
+            for j in r[1].0..=r[1].1 {
+                for i in r[0].0..=r[0].1 {
+                    mark[self.index([i, j, k])] = true;
+                }
+            }
+        }
+    }
+    /// Gauss points of cell c (position, weight).
+    pub fn volume_points(&self, c: usize, out: &mut Vec<([f64; 3], f64)>) {
+        out.clear();
+        let ijk = self.ijk(c);
+        let g = self.gp.len();
+        let nz = if self.dim == 3 { g } else { 1 };
+        for q in 0..nz {
+            for b in 0..g {
+                for a in 0..g {
+                    let idx = [a, b, q];
+                    let mut x = [0.0; 3];
+                    let mut w = 1.0;
+                    for k in 0..self.dim {
+                        let h = self.h(k);
+                        x[k] = self.min[k] + h * (ijk[k] as f64 + self.gp[idx[k]]);
+                        w *= h * self.gw[idx[k]];
+                    }
+                    out.push((x, w));
+                }
+            }
+        }
+    }
+    /// Gauss points on face `f` (0..2d, as `FACES`) of cell c, if c lies on it.
+    pub fn face_points(&self, c: usize, f: usize, out: &mut Vec<([f64; 3], f64)>) -> bool {
+        out.clear();
+        let ijk = self.ijk(c);
+        let axis = f / 2;
+        let on = if f % 2 == 0 { ijk[axis] == 0 } else { ijk[axis] == self.n[axis] - 1 };
+        if !on {
+            return false;
+        }
+        let others: Vec<usize> = (0..self.dim).filter(|&k| k != axis).collect();
+        let g = self.gp.len();
+        let count = g.pow(others.len() as u32);
+        for t in 0..count {
+            let mut x = [0.0; 3];
+            x[axis] = if f % 2 == 0 { self.min[axis] } else { self.max[axis] };
+            let mut w = 1.0;
+            let mut rem = t;
+            for &k in &others {
+                let a = rem % g;
+                rem /= g;
+                let h = self.h(k);
+                x[k] = self.min[k] + h * (ijk[k] as f64 + self.gp[a]);
+                w *= h * self.gw[a];
+            }
+            out.push((x, w));
+        }
+        true
+    }
+}
+
+/// What a quadrature point integrates.
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Volume,
+    /// Nitsche on face f, condition k of the scene.
+    Dirichlet {
+        f: usize,
+        k: usize,
+    },
+    /// Traction on face f, condition k of the scene.
+    Neumann {
+        f: usize,
+        k: usize,
+    },
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Qp {
+    x: [f64; 3],
+    w: f64,
+    kind: Kind,
+}
+
+/// A meshfree discretisation: MLS on a cloud, cracks, background grid.
+pub struct Efg<'a> {
+    pub mls: Mls,
+    pub cloud: &'a Cloud,
+    pub cracks: &'a Cracks,
+    pub bg: &'a Background,
+}
+
+/// Boundary data of a meshfree scene, by face.
+pub struct Bc<'a> {
+    pub dirichlet: Vec<(usize, Vec<usize>, &'a Data)>,
+    pub neumann: Vec<(usize, &'a Data)>,
+    pub body_force: Option<&'a Data>,
+    pub exact: Option<&'a Exact>,
+    pub material: &'a Material,
+    pub nitsche: f64,
+}
+
+impl Efg<'_> {
+    /// The particles that see x (k-d tree, then the cracks), with distances.
+    pub fn neighbours(&self, x: &[f64; 3], ids: &mut Vec<u32>, out: &mut Vec<Neighbour>) {
+        self.cloud.near(x, ids);
+        out.clear();
+        for &i in ids.iter() {
+            let xi = self.cloud.pos[i as usize];
+            let rho = self.cloud.rho[i as usize];
+            let seen = if self.cracks.is_empty() { Some(crate::mls::euclidean(x, &xi)) } else { self.cracks.distance(x, &xi) };
+            if let Some((dist, grad_dist)) = seen {
+                if dist < rho {
+                    out.push(Neighbour { index: i, pos: xi, rho, dist, grad_dist });
+                }
+            }
+        }
+    }
+
+    /// u_h(x) and ∇u_h(x) from particle coefficients `u(i)`.
+    pub fn evaluate(&self, x: &[f64; 3], u: impl Fn(u32) -> [f64; 3], ws: &mut Workspace) -> Result<([f64; 3], [[f64; 3]; 3]), MlsError> {
+        self.neighbours(x, &mut ws.ids, &mut ws.nbrs);
+        self.mls.shape(x, &ws.nbrs, &mut ws.shape)?;
+        let d = self.mls.dim;
+        let mut val = [0.0; 3];
+        let mut grad = [[0.0; 3]; 3];
+        for (n, nb) in ws.nbrs.iter().enumerate() {
+            let ui = u(nb.index);
+            for i in 0..d {
+                val[i] += ws.shape.phi[n] * ui[i];
+                for j in 0..d {
+                    grad[i][j] += ws.shape.dphi[n][j] * ui[i];
+                }
+            }
+        }
+        Ok((val, grad))
+    }
+}
+
+/// Reused buffers for neighbour search and shape functions.
+#[derive(Default)]
+pub struct Workspace {
+    ids: Vec<u32>,
+    nbrs: Vec<Neighbour>,
+    shape: Shape,
+}
+
+/// This rank's rows of K_II and f_II, and what it cost.
+pub struct MfLocal {
+    pub k: LocalCsr,
+    pub f: Vec<f64>,
+    pub quadrature_points: usize,
+    pub pattern_nnz: usize,
+}
+
+fn outward(f: usize) -> [f64; 3] {
+    let mut n = [0.0; 3];
+    n[f / 2] = if f % 2 == 0 { -1.0 } else { 1.0 };
+    n
+}
+
+/// Assembles this rank's rows (pure Rust: call through `Ctx::agree`, since a
+/// singular moment matrix may show on one rank only).
+pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result<MfLocal, MlsError> {
+    let d = efg.mls.dim;
+    let bg = efg.bg;
+    let cloud = efg.cloud;
+    // the cells whose points see one of this rank's particles
+    let mut mark = vec![false; bg.n_cells()];
+    for new in layout.nodes.clone() {
+        let i = part.old_of_new[new] as usize;
+        let (x, r) = (cloud.pos[i], cloud.rho[i]);
+        bg.mark_box([x[0] - r, x[1] - r, x[2] - r], [x[0] + r, x[1] + r, x[2] + r], &mut mark);
+    }
+    let mut qps: Vec<Qp> = Vec::new();
+    let mut buf = Vec::new();
+    for c in (0..bg.n_cells()).filter(|&c| mark[c]) {
+        bg.volume_points(c, &mut buf);
+        qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Volume }));
+        for (k, (f, _, _)) in bc.dirichlet.iter().enumerate() {
+            if bg.face_points(c, *f, &mut buf) {
+                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Dirichlet { f: *f, k } }));
+            }
+        }
+        for (k, (f, _)) in bc.neumann.iter().enumerate() {
+            if bg.face_points(c, *f, &mut buf) {
+                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Neumann { f: *f, k } }));
+            }
+        }
+    }
+    // pass 1: neighbour lists, then the pattern of the owned rows
+    let mut ws = Workspace::default();
+    let mut lists: Vec<u32> = Vec::new();
+    let mut lptr = vec![0usize];
+    let own = |i: u32| layout.nodes.contains(&(part.new_of_old[i as usize] as usize));
+    let mut rows: Vec<Vec<u32>> = vec![Vec::new(); layout.nodes.len()];
+    for q in &qps {
+        efg.neighbours(&q.x, &mut ws.ids, &mut ws.nbrs);
+        let start = lists.len();
+        lists.extend(ws.nbrs.iter().map(|n| n.index));
+        lptr.push(lists.len());
+        let here = &lists[start..];
+        for &i in here.iter().filter(|&&i| own(i)) {
+            let r = part.new_of_old[i as usize] as usize - layout.nodes.start;
+            rows[r].extend(here.iter().map(|&j| part.new_of_old[j as usize]));
+        }
+    }
+    let mut ptr = vec![0usize];
+    let mut cols = Vec::new();
+    for (r, mut row) in rows.into_iter().enumerate() {
+        row.push((layout.nodes.start + r) as u32);
+        row.sort_unstable();
+        row.dedup();
+        cols.extend_from_slice(&row);
+        ptr.push(cols.len());
+    }
+    let pattern = BlockPattern { ptr, cols };
+    // pass 2: values
+    let m = bc.material;
+    let (lam, mu) = (m.lambda_eff(), m.mu);
+    let beta = bc.nitsche * (lam + 2.0 * mu) / bg.h_min();
+    let mut vals = vec![0.0; pattern.nnz(d)];
+    let mut f = vec![0.0; layout.local_dofs()];
+    let mut shape = Shape::default();
+    let mut nbrs: Vec<Neighbour> = Vec::new();
+    let mut slots: Vec<usize> = Vec::new();
+    for (qi, q) in qps.iter().enumerate() {
+        let ids = &lists[lptr[qi]..lptr[qi + 1]];
+        nbrs.clear();
+        for &i in ids {
+            let xi = cloud.pos[i as usize];
+            let (dist, grad_dist) = if efg.cracks.is_empty() {
+                crate::mls::euclidean(&q.x, &xi)
+            } else {
+                efg.cracks.distance(&q.x, &xi).expect("seen in pass 1")
+            };
+            nbrs.push(Neighbour { index: i, pos: xi, rho: cloud.rho[i as usize], dist, grad_dist });
+        }
+        efg.mls.shape(&q.x, &nbrs, &mut shape)?;
+        let (phi, g) = (&shape.phi, &shape.dphi);
+        let nn = nbrs.len();
+        // traction of φ_J e_j on a face with normal n: t(J,j)_k
+        let trac = |jn: usize, j: usize, n: &[f64; 3], k: usize| -> f64 {
+            let gn: f64 = (0..d).map(|l| g[jn][l] * n[l]).sum();
+            lam * g[jn][j] * n[k] + mu * (if k == j { gn } else { 0.0 } + n[j] * g[jn][k])
+        };
+        for (a, nb) in nbrs.iter().enumerate() {
+            if !own(nb.index) {
+                continue;
+            }
+            let r = part.new_of_old[nb.index as usize] as usize - layout.nodes.start;
+            let (p0, p1) = (pattern.ptr[r], pattern.ptr[r + 1]);
+            let rowc = &pattern.cols[p0..p1];
+            let width = (p1 - p0) * d;
+            slots.clear();
+            slots.extend(nbrs.iter().map(|b| rowc.binary_search(&part.new_of_old[b.index as usize]).expect("pattern from pass 1")));
+            let row_vals = &mut vals[d * d * p0..d * d * p1];
+            let w = q.w;
+            match q.kind {
+                Kind::Volume => {
+                    for b in 0..nn {
+                        let gg: f64 = (0..d).map(|k| g[a][k] * g[b][k]).sum();
+                        for i in 0..d {
+                            let dst = i * width + slots[b] * d;
+                            for j in 0..d {
+                                let mut v = lam * g[a][i] * g[b][j] + mu * g[a][j] * g[b][i];
+                                if i == j {
+                                    v += mu * gg;
+                                }
+                                row_vals[dst + j] += w * v;
+                            }
+                        }
+                    }
+                    if let Some(bf) = bc.body_force {
+                        let fv = match bf {
+                            Data::Constant(v) => *v,
+                            Data::Exact => bc.exact.expect("validated").body_force(&q.x, d, m),
+                        };
+                        for i in 0..d {
+                            f[r * d + i] += w * phi[a] * fv[i];
+                        }
+                    }
+                }
+                Kind::Dirichlet { f: face, k } => {
+                    let n = outward(face);
+                    let (_, comps, data) = &bc.dirichlet[k];
+                    let mask: [f64; 3] = [0, 1, 2].map(|c| if comps.contains(&c) { 1.0 } else { 0.0 });
+                    for b in 0..nn {
+                        for i in 0..d {
+                            let dst = i * width + slots[b] * d;
+                            for j in 0..d {
+                                let mut v = -phi[a] * mask[i] * trac(b, j, &n, i) - phi[b] * mask[j] * trac(a, i, &n, j);
+                                if i == j {
+                                    v += beta * phi[a] * phi[b] * mask[i];
+                                }
+                                row_vals[dst + j] += w * v;
+                            }
+                        }
+                    }
+                    let gv = match data {
+                        Data::Constant(v) => *v,
+                        Data::Exact => bc.exact.expect("validated").displacement(&q.x, d),
+                    };
+                    for i in 0..d {
+                        let tg: f64 = (0..d).map(|kk| trac(a, i, &n, kk) * mask[kk] * gv[kk]).sum();
+                        f[r * d + i] += w * (-tg + beta * phi[a] * mask[i] * gv[i]);
+                    }
+                }
+                Kind::Neumann { f: face, k } => {
+                    let t = match bc.neumann[k].1 {
+                        Data::Constant(v) => *v,
+                        Data::Exact => {
+                            let s = bc.exact.expect("validated").stress(&q.x, d, m);
+                            let n = outward(face);
+                            [0, 1, 2].map(|i| (0..d).map(|j| s[i][j] * n[j]).sum())
+                        }
+                    };
+                    for i in 0..d {
+                        f[r * d + i] += w * phi[a] * t[i];
+                    }
+                }
+            }
+        }
+    }
+    let mut rowptr: Vec<Int> = Vec::with_capacity(layout.local_dofs() + 1);
+    let mut scols: Vec<Int> = Vec::with_capacity(vals.len());
+    rowptr.push(0);
+    for r in 0..layout.nodes.len() {
+        let row = &pattern.cols[pattern.ptr[r]..pattern.ptr[r + 1]];
+        for _ in 0..d {
+            for &b in row {
+                for j in 0..d {
+                    scols.push((b as usize * d + j) as Int);
+                }
+            }
+            rowptr.push(scols.len() as Int);
+        }
+    }
+    Ok(MfLocal { pattern_nnz: vals.len(), k: LocalCsr { rowptr, cols: scols, vals }, f, quadrature_points: qps.len() })
+}
+
+/// The particle graph for METIS: i ~ j when one lies in the other's support;
+/// vertex weights = support sizes (the work of a particle's rows).
+pub fn particle_graph(cloud: &Cloud) -> (crate::mesh::Csr, Vec<i32>) {
+    let n = cloud.len();
+    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
+    let mut ids = Vec::new();
+    for i in 0..n {
+        cloud.near(&cloud.pos[i], &mut ids);
+        for &j in &ids {
+            if j as usize != i {
+                adj[i].push(j);
+                adj[j as usize].push(i as u32);
+            }
+        }
+    }
+    let mut ptr = vec![0usize];
+    let mut idx = Vec::new();
+    let mut w = Vec::with_capacity(n);
+    for mut a in adj {
+        a.sort_unstable();
+        a.dedup();
+        w.push(a.len() as i32 + 1);
+        idx.extend_from_slice(&a);
+        ptr.push(idx.len());
+    }
+    (crate::mesh::Csr { ptr, idx }, w)
+}
