@@ -206,23 +206,40 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
             assert!(out.join("fields.h5").exists() && out.join("fields.xdmf").exists());
             assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".part")));
             let pv = paraview(&out.join("fields.xdmf"));
-            assert_eq!(pv["points"].as_f64(), s["nodes"].as_f64(), "{name}");
-            assert_eq!(pv["cells"].as_f64(), s["cells"].as_f64(), "{name}");
-            for a in ["displacement", "node_rank"] {
-                assert_eq!(pv["point"][a]["finite"], Value::Bool(true), "{name} {a}");
+            if name.starts_with("mf_") {
+                assert_eq!(pv["points"].as_f64(), s["particles"].as_f64(), "{name}");
+                for a in ["displacement", "stress", "von_mises", "particle_rank"] {
+                    assert_eq!(pv["point"][a]["finite"], Value::Bool(true), "{name} {a}");
+                }
+                assert_eq!(pv["point"]["particle_rank"]["max_abs"].as_f64(), Some((ranks - 1) as f64), "every rank owns particles");
+                assert_eq!(s["dofs"]["fe"].as_f64(), Some(0.0));
+                let cracked = name.contains("crack");
+                assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
+                assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
+            } else {
+                assert_eq!(pv["points"].as_f64(), s["nodes"].as_f64(), "{name}");
+                assert_eq!(pv["cells"].as_f64(), s["cells"].as_f64(), "{name}");
+                for a in ["displacement", "node_rank"] {
+                    assert_eq!(pv["point"][a]["finite"], Value::Bool(true), "{name} {a}");
+                }
+                for a in ["strain", "stress", "von_mises", "cell_rank"] {
+                    assert_eq!(pv["cell"][a]["finite"], Value::Bool(true), "{name} {a}");
+                }
+                assert!(
+                    (pv["point"]["displacement"]["max_abs"].as_f64().unwrap() - f(&s, "norms.displacement_max")).abs()
+                        <= 1e-12 * f(&s, "norms.displacement_max")
+                );
+                assert_eq!(pv["cell"]["cell_rank"]["max_abs"].as_f64(), Some((ranks - 1) as f64), "every rank owns cells");
+                assert_eq!(s["visibility_tests"].as_f64(), Some(0.0), "no crack code in an FE scene");
+                assert!(
+                    !s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("mls")),
+                    "{name}: no meshfree code"
+                );
             }
-            for a in ["strain", "stress", "von_mises", "cell_rank"] {
-                assert_eq!(pv["cell"][a]["finite"], Value::Bool(true), "{name} {a}");
-            }
-            assert!(
-                (pv["point"]["displacement"]["max_abs"].as_f64().unwrap() - f(&s, "norms.displacement_max")).abs()
-                    <= 1e-12 * f(&s, "norms.displacement_max")
-            );
-            assert_eq!(pv["cell"]["cell_rank"]["max_abs"].as_f64(), Some((ranks - 1) as f64), "every rank owns cells");
             n += 1;
         }
     }
-    assert!(n >= 14);
+    assert!(n >= 22);
 }
 
 #[test]
@@ -346,5 +363,125 @@ fn a_failure_on_one_rank_ends_every_rank() {
         assert!(err.contains("injected fault") && err.contains("rank 1"), "{kind}: the message reaches the user: {err}");
         assert!(t.elapsed() < Duration::from_secs(60), "{kind}: ended by abort, not by a time-out");
         assert!(!out.exists(), "{kind}: no output folder");
+    }
+}
+
+#[test]
+fn meshfree_patch_test_error_is_the_quadrature_error() {
+    // The affine field is in the MLS space and Nitsche is consistent: what is
+    // left is the quadrature error of K_II, which falls with the Gauss order.
+    let mut errs = Vec::new();
+    for gauss in [2, 4, 6, 8] {
+        let out = out_dir(&format!("mf-patch-{gauss}"));
+        let s = solve(2, "mf_patch_2d", &out, &[&format!("meshfree.gauss={gauss}")], &[]);
+        errs.push(f(&s, "error.l2_relative"));
+    }
+    println!("mf_patch_2d: relative L2 error for 2, 4, 6, 8 Gauss points per direction: {errs:?}");
+    assert!(errs.windows(2).all(|w| w[1] < w[0]), "falls with the Gauss order: {errs:?}");
+    assert!(errs[3] < 1e-6 && errs[0] / errs[3] > 100.0, "{errs:?}");
+    // on a regular lattice with cells matching the spacing it is far smaller
+    let out = out_dir("mf-patch-lattice");
+    let s = solve(1, "mf_patch_2d", &out, &["meshfree.particles=\"lattice\"", "meshfree.gauss=8"], &[]);
+    println!("lattice: {:e}", f(&s, "error.l2_relative"));
+    assert!(f(&s, "error.l2_relative") < 1e-6);
+}
+
+#[test]
+fn meshfree_manufactured_solutions_converge() {
+    let reference_path = Path::new(ROOT).join("tests/reference/mf_mms.json");
+    let mut table = serde_json::Map::new();
+    for (name, spacings) in [("mf_plate_2d", vec![0.2, 0.1, 0.05, 0.025]), ("mf_cube_3d", vec![0.25, 0.125, 1.0 / 12.0])] {
+        let (mut l2, mut h1) = (Vec::new(), Vec::new());
+        for &h in &spacings {
+            let out = out_dir(&format!("mf-mms-{name}-{h}"));
+            let s = solve(2, name, &out, &[&format!("meshfree.spacing={h}"), "solver.rtol=1e-12"], &[]);
+            l2.push(f(&s, "error.l2"));
+            h1.push(f(&s, "error.h1"));
+        }
+        let (rl2, rh1) = (rate(&l2, &spacings), rate(&h1, &spacings));
+        println!("{name}: L2 {l2:?} rates {rl2:?}; H1 {h1:?} rates {rh1:?}");
+        assert!(rl2.iter().all(|&r| r > 1.8) && rh1.iter().all(|&r| r > 0.9), "{name}: rates L2 {rl2:?}, H1 {rh1:?}");
+        table.insert(name.to_string(), serde_json::json!({ "spacing": spacings, "l2": l2, "h1": h1, "rate_l2": rl2, "rate_h1": rh1 }));
+    }
+    if std::env::var_os("FEMFREE_WRITE_REFERENCE").is_some() {
+        std::fs::write(&reference_path, serde_json::to_string_pretty(&Value::Object(table)).unwrap()).unwrap();
+        return;
+    }
+    let reference: Value = serde_json::from_str(&std::fs::read_to_string(&reference_path).expect("reference table")).unwrap();
+    for (name, got) in &table {
+        for key in ["l2", "h1"] {
+            for (g, w) in got[key].as_array().unwrap().iter().zip(reference[name][key].as_array().unwrap()) {
+                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
+                assert!((g - w).abs() <= 1e-6 * w, "{name} {key}: {g:e} against the stored {w:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn meshfree_one_and_two_ranks_agree() {
+    for (name, preset, tol) in
+        [("mf_plate_2d", "direct", 1e-12), ("mf_plate_2d", "amg", 1e-10), ("mf_cube_3d", "gamg", 1e-10), ("mf_crack_2d", "direct", 1e-12)]
+    {
+        let p = format!("solver.preset=\"{preset}\"");
+        let a = out_dir(&format!("mf-ranks-{name}-{preset}-1"));
+        let b = out_dir(&format!("mf-ranks-{name}-{preset}-2"));
+        solve(1, name, &a, &[&p, "solver.rtol=1e-13"], &[]);
+        solve(2, name, &b, &[&p, "solver.rtol=1e-13"], &[]);
+        let d = compare(&a, &b, tol);
+        println!("{name} {preset}: 1 vs 2 ranks differ by {d:e}");
+    }
+}
+
+#[test]
+fn mode_one_crack_opens_behind_the_tip_only() {
+    for criterion in ["visibility", "diffraction"] {
+        let out = out_dir(&format!("crack-{criterion}"));
+        let s = solve(2, "mf_crack_2d", &out, &[&format!("crack.0.criterion=\"{criterion}\"")], &[]);
+        let uy = |k: usize| s["probes"][k]["displacement"][1].as_f64().unwrap();
+        let behind = uy(0) - uy(1);
+        let ahead = (uy(2) - uy(3)).abs();
+        println!("{criterion}: opening behind the tip {behind:e}, jump ahead {ahead:e}");
+        assert!(behind > 0.0, "{criterion}: the crack opens");
+        assert!(ahead < 0.02 * behind, "{criterion}: continuous ahead of the tip ({ahead:e} vs {behind:e})");
+        assert!(f(&s, "visibility_tests") > 0.0);
+    }
+}
+
+#[test]
+fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
+    let dir = out_dir("bad-mf");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("result");
+    let o = out.to_str().unwrap();
+    let file = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let outside = file("outside.txt", "0.1 0.1\n0.5 0.5\n2.5 0.5\n");
+    let empty = file("empty.txt", "# no particles\n");
+    let sc = scene("mf_plate_2d");
+    let cr = scene("mf_crack_2d");
+    let cases: Vec<(&str, Vec<String>, Vec<&str>)> = vec![
+        (&sc, vec!["meshfree.dilatation=0.9".into()], vec!["singular", "dilatation", "rcond"]),
+        (
+            &sc,
+            vec!["meshfree.particles=\"file\"".into(), format!("meshfree.file=\"{outside}\"")],
+            vec!["outside the meshfree region", "[2.5, 0.5, 0.0]"],
+        ),
+        (&sc, vec!["meshfree.particles=\"file\"".into(), format!("meshfree.file=\"{empty}\"")], vec!["no particles"]),
+        (&cr, vec!["crack.0.points=[[0.0, 0.5], [1.5, 0.5]]".into()], vec!["crack[0].points", "outside the meshfree region"]),
+        (&sc, vec!["meshfree.weight=\"gauss\"".into()], vec!["meshfree.weight", "quartic"]),
+        (&sc, vec!["dirichlet=[]".into()], vec!["floating"]),
+        (&sc, vec!["mesh={kind=\"box\", cells=[2,2]}".into()], vec!["issue 4"]),
+    ];
+    for (scene_file, sets, want) in &cases {
+        let mut args: Vec<&str> = vec!["run", scene_file, "--out", o];
+        for s in sets {
+            args.push("--set");
+            args.push(s);
+        }
+        fails_cleanly(2, &args, &out, want);
     }
 }

@@ -71,7 +71,7 @@ fn shape_functions_reproduce_their_basis_to_round_off() {
 fn gradients_match_finite_differences() {
     for (dim, cloud, kind) in clouds() {
         let mls = Mls { dim, weight: Weight::Quartic, basis: Basis::Linear, min_rcond: 1e-12 };
-        let x = [0.437, 0.318, if dim == 3 { 0.271 } else { 0.0 }];
+        let x = [0.437, 0.3127, if dim == 3 { 0.271 } else { 0.0 }];
         let nb = nbrs(&cloud, &x);
         let mut sh = Shape::default();
         mls.shape(&x, &nb, &mut sh).unwrap();

@@ -28,7 +28,7 @@ fn overrides_reach_any_key() {
     )
     .unwrap();
     match s.mesh {
-        MeshSpec::Box { cells, .. } => assert_eq!(cells, vec![4, 5, 6]),
+        Some(MeshSpec::Box { cells, .. }) => assert_eq!(cells, vec![4, 5, 6]),
         _ => panic!("box expected"),
     }
     assert_eq!(s.solver.preset, Preset::Direct);

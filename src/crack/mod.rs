@@ -3,7 +3,8 @@
 //! * Visibility: particle i does not influence x when the segment x_i → x
 //!   crosses the crack; its weight there is zero (the crack faces are then
 //!   traction-free: no stiffness couples the two sides).
-//! * Diffraction (2D): a blocked ray bends around the nearer crack tip x_c,
+//! * Diffraction (2D): a blocked ray bends around the nearer crack tip x_c
+//!   (an end of the polyline inside the region; an end on its boundary is a mouth),
 //!   d = ((s1 + s2)/s0)^2 s0 with s0 = |x − x_i|, s1 = |x_i − x_c|,
 //!   s2 = |x − x_c| (Organ et al. 1996), which is continuous around the tip.
 //!
@@ -25,6 +26,9 @@ pub struct Crack {
     pub criterion: Criterion,
     /// 3D: unit normal and two in-plane axes of the polygon.
     frame: Option<([f64; 3], [f64; 3], [f64; 3])>,
+    /// 2D: the polyline's ends inside the region (an end on the region's
+    /// boundary is a crack mouth, not a tip).
+    tips: Vec<[f64; 3]>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -77,10 +81,13 @@ impl Crack {
             let e1 = [e1[0] / norm(e1), e1[1] / norm(e1), e1[2] / norm(e1)];
             Some((n, e1, cross(n, e1)))
         };
+        let on_boundary = |p: &[f64; 3]| (0..dim).any(|k| (p[k] - min[k]).abs() < 1e-12 || (p[k] - max[k]).abs() < 1e-12);
+        let tips =
+            if dim == 2 { [points[0], points[points.len() - 1]].into_iter().filter(|p| !on_boundary(p)).collect() } else { Vec::new() };
         if criterion == Criterion::Diffraction && dim == 3 {
             return Err(bad("diffraction is implemented in 2D only; use criterion = \"visibility\" in 3D"));
         }
-        Ok(Crack { points, criterion, frame })
+        Ok(Crack { points, criterion, frame, tips })
     }
 
     /// True when the segment a → b crosses the crack.
@@ -154,11 +161,12 @@ impl Cracks {
             if c.criterion == Criterion::Visibility {
                 return None;
             }
-            // diffraction around the nearer end of the polyline
-            let tip = [c.points[0], *c.points.last().expect("at least 2 points")]
-                .into_iter()
-                .min_by(|p, q| (norm(sub(*xi, *p)) + norm(sub(*x, *p))).total_cmp(&(norm(sub(*xi, *q)) + norm(sub(*x, *q)))))
-                .expect("two tips");
+            // diffraction around the nearer tip inside the region
+            let tip = c
+                .tips
+                .iter()
+                .copied()
+                .min_by(|p, q| (norm(sub(*xi, *p)) + norm(sub(*x, *p))).total_cmp(&(norm(sub(*xi, *q)) + norm(sub(*x, *q)))))?;
             let s1 = norm(sub(*xi, tip));
             let (s2, g2) = crate::mls::euclidean(x, &tip);
             if s0 == 0.0 {

@@ -112,7 +112,7 @@ impl Background {
         out.clear();
         let ijk = self.ijk(c);
         let axis = f / 2;
-        let on = if f % 2 == 0 { ijk[axis] == 0 } else { ijk[axis] == self.n[axis] - 1 };
+        let on = if f.is_multiple_of(2) { ijk[axis] == 0 } else { ijk[axis] == self.n[axis] - 1 };
         if !on {
             return false;
         }
@@ -121,7 +121,7 @@ impl Background {
         let count = g.pow(others.len() as u32);
         for t in 0..count {
             let mut x = [0.0; 3];
-            x[axis] = if f % 2 == 0 { self.min[axis] } else { self.max[axis] };
+            x[axis] = if f.is_multiple_of(2) { self.min[axis] } else { self.max[axis] };
             let mut w = 1.0;
             let mut rem = t;
             for &k in &others {
@@ -229,11 +229,16 @@ pub struct MfLocal {
     pub f: Vec<f64>,
     pub quadrature_points: usize,
     pub pattern_nnz: usize,
+    /// Seconds spent in: neighbour search and pattern (pass 1), shape
+    /// functions (pass 2), and adding the values into the rows (pass 2).
+    pub seconds: [f64; 3],
+    /// Values added into the rows (Σ over points of owned × all neighbours × d²).
+    pub values_added: u64,
 }
 
 fn outward(f: usize) -> [f64; 3] {
     let mut n = [0.0; 3];
-    n[f / 2] = if f % 2 == 0 { -1.0 } else { 1.0 };
+    n[f / 2] = if f.is_multiple_of(2) { -1.0 } else { 1.0 };
     n
 }
 
@@ -267,32 +272,45 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         }
     }
     // pass 1: neighbour lists, then the pattern of the owned rows
+    let t1 = std::time::Instant::now();
     let mut ws = Workspace::default();
     let mut lists: Vec<u32> = Vec::new();
     let mut lptr = vec![0usize];
     let own = |i: u32| layout.nodes.contains(&(part.new_of_old[i as usize] as usize));
-    let mut rows: Vec<Vec<u32>> = vec![Vec::new(); layout.nodes.len()];
+    // the points each owned particle sees (transposed lists)
+    let mut seen: Vec<Vec<u32>> = vec![Vec::new(); layout.nodes.len()];
     for q in &qps {
         efg.neighbours(&q.x, &mut ws.ids, &mut ws.nbrs);
-        let start = lists.len();
         lists.extend(ws.nbrs.iter().map(|n| n.index));
         lptr.push(lists.len());
-        let here = &lists[start..];
-        for &i in here.iter().filter(|&&i| own(i)) {
-            let r = part.new_of_old[i as usize] as usize - layout.nodes.start;
-            rows[r].extend(here.iter().map(|&j| part.new_of_old[j as usize]));
+        let qi = (lptr.len() - 2) as u32;
+        for nb in ws.nbrs.iter().filter(|n| own(n.index)) {
+            seen[part.new_of_old[nb.index as usize] as usize - layout.nodes.start].push(qi);
         }
     }
+    // row r: the union of the lists of its points (stamped, then sorted)
+    let mut stamp = vec![u32::MAX; cloud.len()];
     let mut ptr = vec![0usize];
-    let mut cols = Vec::new();
-    for (r, mut row) in rows.into_iter().enumerate() {
-        row.push((layout.nodes.start + r) as u32);
-        row.sort_unstable();
-        row.dedup();
-        cols.extend_from_slice(&row);
+    let mut cols: Vec<u32> = Vec::new();
+    for (r, pts) in seen.iter().enumerate() {
+        let start = cols.len();
+        let me = (layout.nodes.start + r) as u32;
+        cols.push(me);
+        stamp[part.old_of_new[me as usize] as usize] = r as u32;
+        for &qi in pts {
+            for &j in &lists[lptr[qi as usize]..lptr[qi as usize + 1]] {
+                if stamp[j as usize] != r as u32 {
+                    stamp[j as usize] = r as u32;
+                    cols.push(part.new_of_old[j as usize]);
+                }
+            }
+        }
+        cols[start..].sort_unstable();
         ptr.push(cols.len());
     }
     let pattern = BlockPattern { ptr, cols };
+    let t_pass1 = t1.elapsed().as_secs_f64();
+    let (mut t_shape, mut t_add, mut values_added) = (0.0, 0.0, 0u64);
     // pass 2: values
     let m = bc.material;
     let (lam, mu) = (m.lambda_eff(), m.mu);
@@ -314,7 +332,10 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             };
             nbrs.push(Neighbour { index: i, pos: xi, rho: cloud.rho[i as usize], dist, grad_dist });
         }
+        let ts = std::time::Instant::now();
         efg.mls.shape(&q.x, &nbrs, &mut shape)?;
+        t_shape += ts.elapsed().as_secs_f64();
+        let ta = std::time::Instant::now();
         let (phi, g) = (&shape.phi, &shape.dphi);
         let nn = nbrs.len();
         // traction of φ_J e_j on a face with normal n: t(J,j)_k
@@ -333,21 +354,13 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             slots.clear();
             slots.extend(nbrs.iter().map(|b| rowc.binary_search(&part.new_of_old[b.index as usize]).expect("pattern from pass 1")));
             let row_vals = &mut vals[d * d * p0..d * d * p1];
+            values_added += (nn * d * d) as u64;
             let w = q.w;
             match q.kind {
                 Kind::Volume => {
-                    for b in 0..nn {
-                        let gg: f64 = (0..d).map(|k| g[a][k] * g[b][k]).sum();
-                        for i in 0..d {
-                            let dst = i * width + slots[b] * d;
-                            for j in 0..d {
-                                let mut v = lam * g[a][i] * g[b][j] + mu * g[a][j] * g[b][i];
-                                if i == j {
-                                    v += mu * gg;
-                                }
-                                row_vals[dst + j] += w * v;
-                            }
-                        }
+                    match d {
+                        2 => add_volume::<2>(row_vals, width, &slots, g, a, w, lam, mu),
+                        _ => add_volume::<3>(row_vals, width, &slots, g, a, w, lam, mu),
                     }
                     if let Some(bf) = bc.body_force {
                         let fv = match bf {
@@ -399,6 +412,7 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
                 }
             }
         }
+        t_add += ta.elapsed().as_secs_f64();
     }
     let mut rowptr: Vec<Int> = Vec::with_capacity(layout.local_dofs() + 1);
     let mut scols: Vec<Int> = Vec::with_capacity(vals.len());
@@ -414,7 +428,35 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             rowptr.push(scols.len() as Int);
         }
     }
-    Ok(MfLocal { pattern_nnz: vals.len(), k: LocalCsr { rowptr, cols: scols, vals }, f, quadrature_points: qps.len() })
+    Ok(MfLocal {
+        pattern_nnz: vals.len(),
+        k: LocalCsr { rowptr, cols: scols, vals },
+        f,
+        quadrature_points: qps.len(),
+        seconds: [t_pass1, t_shape, t_add],
+        values_added,
+    })
+}
+
+/// w K_ab for one point: row particle a against every neighbour b (slot =
+/// its position in a's row), as in FE: λ ∂_iφ_a ∂_jφ_b + μ (∂_jφ_a ∂_iφ_b + δ_ij ∇φ_a·∇φ_b).
+#[inline(always)]
+fn add_volume<const D: usize>(row_vals: &mut [f64], width: usize, slots: &[usize], g: &[[f64; 3]], a: usize, w: f64, lam: f64, mu: f64) {
+    let ga = g[a];
+    for (b, &slot) in slots.iter().enumerate() {
+        let gb = g[b];
+        let mut gg = 0.0;
+        for k in 0..D {
+            gg += ga[k] * gb[k];
+        }
+        for i in 0..D {
+            let dst = i * width + slot * D;
+            let row = &mut row_vals[dst..dst + D];
+            for j in 0..D {
+                row[j] += w * (lam * ga[i] * gb[j] + mu * ga[j] * gb[i] + if i == j { mu * gg } else { 0.0 });
+            }
+        }
+    }
 }
 
 /// The particle graph for METIS: i ~ j when one lies in the other's support;

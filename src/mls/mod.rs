@@ -11,8 +11,9 @@
 //! faer's Cholesky at every evaluation point and its 1-norm condition is
 //! checked: a singular or ill-conditioned A is an error naming the point, the
 //! neighbour count and rcond — never a silent inverse.
-use faer::linalg::solvers::DenseSolveCore;
-use faer::{Mat, Side};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt;
+use faer::{MatMut, MatRef, Par};
 
 /// Kernel w(r), r = distance / ρ, compactly supported on [0, 1].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -100,14 +101,16 @@ pub struct Mls {
 }
 
 /// Shape functions and gradients at one point, in the neighbours' order;
-/// reused from point to point (no allocation once warm, besides faer's).
-#[derive(Default, Clone, Debug)]
+/// reused from point to point: no allocation once warm (faer factorises in
+/// place on stack arrays, with its scratch memory kept here).
+#[derive(Default)]
 pub struct Shape {
     pub phi: Vec<f64>,
     pub dphi: Vec<[f64; 3]>,
     p: Vec<f64>,
     w: Vec<f64>,
     dw: Vec<[f64; 3]>,
+    scratch: Option<MemBuffer>,
 }
 
 impl Mls {
@@ -158,15 +161,42 @@ impl Mls {
                 }
             }
         }
-        let am = Mat::from_fn(m, m, |r, c| a[r * m + c]);
-        let inv = am.llt(Side::Lower).map_err(|_| singular(0.0))?.inverse();
+        // faer: Cholesky in place, then A⁻¹ = L⁻ᵀ L⁻¹ (lower half, mirrored)
+        let scratch = out.scratch.get_or_insert_with(|| {
+            MemBuffer::new(
+                llt::factor::cholesky_in_place_scratch::<f64>(10, Par::Seq, Default::default())
+                    .or(llt::inverse::inverse_scratch::<f64>(10, Par::Seq)),
+            )
+        });
+        let stack = MemStack::new(scratch);
+        let mut l = [0.0; 100];
+        l[..m * m].copy_from_slice(&a[..m * m]);
+        let lm = MatMut::from_column_major_slice_mut(&mut l[..m * m], m, m);
+        let reg = llt::factor::LltRegularization { dynamic_regularization_delta: 0.0, dynamic_regularization_epsilon: 0.0 };
+        llt::factor::cholesky_in_place(lm, reg, Par::Seq, stack, Default::default()).map_err(|_| singular(0.0))?;
+        let mut invb = [0.0; 100];
+        llt::inverse::inverse(
+            MatMut::from_column_major_slice_mut(&mut invb[..m * m], m, m),
+            MatRef::from_column_major_slice(&l[..m * m], m, m),
+            Par::Seq,
+            stack,
+        );
+        for c in 0..m {
+            for r in 0..c {
+                invb[c * m + r] = invb[r * m + c];
+            }
+        }
+        let inv = |r: usize, c: usize| invb[c * m + r];
         let norm1 = |f: &dyn Fn(usize, usize) -> f64| (0..m).map(|c| (0..m).map(|r| f(r, c).abs()).sum::<f64>()).fold(0.0, f64::max);
-        let rcond = 1.0 / (norm1(&|r, c| a[r * m + c]) * norm1(&|r, c| inv[(r, c)]));
-        if !(rcond >= self.min_rcond) {
+        let rcond = 1.0 / (norm1(&|r, c| a[r * m + c]) * norm1(&inv));
+        if rcond.is_nan() || rcond < self.min_rcond {
             return Err(singular(rcond));
         }
         // γ = A⁻¹ e_1; ∂_k γ = A⁻¹ (e_{1+k}/s − ∂_k A γ)
-        let gamma: Vec<f64> = (0..m).map(|r| inv[(r, 0)]).collect();
+        let mut gamma = [0.0; 10];
+        for r in 0..m {
+            gamma[r] = inv(r, 0);
+        }
         let mut dgamma = [[0.0; 10]; 3];
         for k in 0..d {
             let mut rhs = [0.0; 10];
@@ -175,7 +205,7 @@ impl Mls {
             }
             rhs[1 + k] += 1.0 / s;
             for r in 0..m {
-                dgamma[k][r] = (0..m).map(|c| inv[(r, c)] * rhs[c]).sum();
+                dgamma[k][r] = (0..m).map(|c| inv(r, c) * rhs[c]).sum();
             }
         }
         for i in 0..n {

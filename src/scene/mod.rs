@@ -459,7 +459,7 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
         return Err(v.err("meshfree.gauss", gauss, "Gauss points per direction must lie in 1..=12"));
     }
     let nitsche = r.nitsche.unwrap_or(100.0);
-    if !(nitsche > 0.0) {
+    if nitsche.is_nan() || nitsche <= 0.0 {
         return Err(v.err("meshfree.nitsche", nitsche, "Nitsche's factor α must be positive (β = α(λ+2μ)/h)"));
     }
     let min_rcond = r.min_rcond.unwrap_or(1e-12);
