@@ -99,6 +99,24 @@ fn patch_tests_reproduce_affine_fields_to_round_off() {
     }
 }
 
+/// Error tables are regression tests: compared with the stored one to 1e-6
+/// relative (`FEMFREE_WRITE_REFERENCE=1` writes it anew instead).
+fn against_reference(path: &Path, table: serde_json::Map<String, Value>) {
+    if std::env::var_os("FEMFREE_WRITE_REFERENCE").is_some() {
+        std::fs::write(path, serde_json::to_string_pretty(&Value::Object(table)).unwrap()).unwrap();
+        return;
+    }
+    let reference: Value = serde_json::from_str(&std::fs::read_to_string(path).expect("reference table")).unwrap();
+    for (name, got) in &table {
+        for key in ["l2", "h1"] {
+            for (g, w) in got[key].as_array().unwrap().iter().zip(reference[name][key].as_array().unwrap()) {
+                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
+                assert!((g - w).abs() <= 1e-6 * w, "{name} {key}: {g:e} against the stored {w:e}");
+            }
+        }
+    }
+}
+
 fn rate(e: &[f64], h: &[f64]) -> Vec<f64> {
     e.windows(2).zip(h.windows(2)).map(|(e, h)| (e[0] / e[1]).ln() / (h[0] / h[1]).ln()).collect()
 }
@@ -124,21 +142,7 @@ fn manufactured_solutions_converge_at_the_expected_rates() {
         assert!(rl2.last().unwrap() > &1.9 && rh1.last().unwrap() > &0.95, "{name}: rates L2 {rl2:?}, H1 {rh1:?}");
         table.insert(name.to_string(), serde_json::json!({ "cells": sizes, "l2": l2, "h1": h1, "rate_l2": rl2, "rate_h1": rh1 }));
     }
-    if std::env::var_os("FEMFREE_WRITE_REFERENCE").is_some() {
-        std::fs::write(&reference_path, serde_json::to_string_pretty(&Value::Object(table)).unwrap()).unwrap();
-        return;
-    }
-    let reference: Value = serde_json::from_str(&std::fs::read_to_string(&reference_path).expect("reference table")).unwrap();
-    for (name, got) in &table {
-        for key in ["l2", "h1"] {
-            let want = reference[name][key].as_array().unwrap();
-            let got = got[key].as_array().unwrap();
-            for (g, w) in got.iter().zip(want) {
-                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
-                assert!((g - w).abs() <= 1e-6 * w, "{name} {key}: {g:e} against the stored {w:e}");
-            }
-        }
-    }
+    against_reference(&reference_path, table);
 }
 
 fn compare(a: &Path, b: &Path, tol: f64) -> f64 {
@@ -403,19 +407,7 @@ fn meshfree_manufactured_solutions_converge() {
         assert!(rl2.iter().all(|&r| r > 1.8) && rh1.iter().all(|&r| r > 0.9), "{name}: rates L2 {rl2:?}, H1 {rh1:?}");
         table.insert(name.to_string(), serde_json::json!({ "spacing": spacings, "l2": l2, "h1": h1, "rate_l2": rl2, "rate_h1": rh1 }));
     }
-    if std::env::var_os("FEMFREE_WRITE_REFERENCE").is_some() {
-        std::fs::write(&reference_path, serde_json::to_string_pretty(&Value::Object(table)).unwrap()).unwrap();
-        return;
-    }
-    let reference: Value = serde_json::from_str(&std::fs::read_to_string(&reference_path).expect("reference table")).unwrap();
-    for (name, got) in &table {
-        for key in ["l2", "h1"] {
-            for (g, w) in got[key].as_array().unwrap().iter().zip(reference[name][key].as_array().unwrap()) {
-                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
-                assert!((g - w).abs() <= 1e-6 * w, "{name} {key}: {g:e} against the stored {w:e}");
-            }
-        }
-    }
+    against_reference(&reference_path, table);
 }
 
 #[test]

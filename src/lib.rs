@@ -391,9 +391,25 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
         u_max,
         vm_max,
     });
+    finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf(d, nn, nc), &summary_path, &summary)?;
+    Ok(summary)
+}
+
+/// Writes the XDMF and the summary (rank 0), renames every part into place
+/// and reports (collective).
+pub(crate) fn finish(
+    ctx: &Ctx,
+    args: &RunArgs,
+    scene: &scene::Scene,
+    staging: output::Staging,
+    xdmf_path: &std::path::Path,
+    xdmf: String,
+    summary_path: &std::path::Path,
+    summary: &Summary,
+) -> Result<(), Error> {
     let res = if ctx.rank == 0 {
-        std::fs::write(&xdmf_path, output::xdmf(d, nn, nc))
-            .and_then(|_| std::fs::write(&summary_path, serde_json::to_string_pretty(&summary).expect("summary serialises")))
+        std::fs::write(xdmf_path, xdmf)
+            .and_then(|_| std::fs::write(summary_path, serde_json::to_string_pretty(summary).expect("summary serialises")))
             .map_err(|e| output::OutputError::Write { path: scene.output_dir.clone(), msg: e.to_string() })
             .and_then(|_| staging.commit())
     } else {
@@ -409,7 +425,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
         }
         println!("femfree: wrote {}/fields.xdmf (open it in ParaView) and summary.json", scene.output_dir.display());
     }
-    Ok(summary)
+    Ok(())
 }
 
 /// `femfree check`: validates the scene and mesh, prints sizes and a memory

@@ -261,24 +261,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         u_max,
         vm_max,
     });
-    let res = if ctx.rank == 0 {
-        std::fs::write(&xdmf_path, output::xdmf_particles(n))
-            .and_then(|_| std::fs::write(&summary_path, serde_json::to_string_pretty(&summary).expect("summary serialises")))
-            .map_err(|e| output::OutputError::Write { path: scene.output_dir.clone(), msg: e.to_string() })
-            .and_then(|_| staging.commit())
-    } else {
-        staging.commit()
-    };
-    ctx.agree(res.map_err(Error::from))?;
-    if !args.quiet && ctx.rank == 0 {
-        if let Some(e) = &summary.error {
-            println!(
-                "femfree: error      L2 {:.6e} (relative {:.3e}), H1 {:.6e} (relative {:.3e})",
-                e.l2, e.l2_relative, e.h1, e.h1_relative
-            );
-        }
-        println!("femfree: wrote {}/fields.xdmf (open it in ParaView) and summary.json", scene.output_dir.display());
-    }
+    crate::finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf_particles(n), &summary_path, &summary)?;
     Ok(summary)
 }
 

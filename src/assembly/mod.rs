@@ -85,6 +85,27 @@ impl BlockPattern {
     pub fn nnz(&self, d: usize) -> usize {
         self.cols.len() * d * d
     }
+
+    /// The scalar CSR of this pattern with d×d blocks, around `vals` laid out
+    /// row by row (scalar row r·d+i holds its blocks' row i, block by block).
+    pub fn into_csr(&self, d: usize, vals: Vec<f64>) -> LocalCsr {
+        let rows = self.ptr.len() - 1;
+        let mut rowptr: Vec<Int> = Vec::with_capacity(rows * d + 1);
+        let mut cols: Vec<Int> = Vec::with_capacity(vals.len());
+        rowptr.push(0);
+        for r in 0..rows {
+            let row = &self.cols[self.ptr[r]..self.ptr[r + 1]];
+            for _ in 0..d {
+                for &b in row {
+                    for j in 0..d {
+                        cols.push((b as usize * d + j) as Int);
+                    }
+                }
+                rowptr.push(cols.len() as Int);
+            }
+        }
+        LocalCsr { rowptr, cols, vals }
+    }
 }
 
 /// This rank's rows of a matrix in CSR form: local row pointers, sorted
@@ -170,22 +191,7 @@ fn stiffness_csr_d<const D: usize>(
             }
         }
     }
-    let nrows = layout.local_dofs();
-    let mut rowptr: Vec<Int> = Vec::with_capacity(nrows + 1);
-    let mut cols: Vec<Int> = Vec::with_capacity(vals.len());
-    rowptr.push(0);
-    for r in 0..layout.nodes.len() {
-        let row = &pattern.cols[pattern.ptr[r]..pattern.ptr[r + 1]];
-        for _ in 0..d {
-            for &b in row {
-                for j in 0..d {
-                    cols.push((b as usize * d + j) as Int);
-                }
-            }
-            rowptr.push(cols.len() as Int);
-        }
-    }
-    Ok(LocalCsr { rowptr, cols, vals })
+    Ok(pattern.into_csr(d, vals))
 }
 
 fn data_at(data: &Data, exact: Option<&Exact>, x: &[f64; 3], f: impl Fn(&Exact, &[f64; 3]) -> [f64; 3]) -> [f64; 3] {

@@ -24,7 +24,6 @@ use crate::fe::Material;
 use crate::mls::{Mls, MlsError, Neighbour, Shape};
 use crate::particles::Cloud;
 use crate::partition::Partition;
-use crate::petsc::Int;
 use crate::scene::Data;
 
 /// The background integration grid over the meshfree box.
@@ -414,23 +413,9 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         }
         t_add += ta.elapsed().as_secs_f64();
     }
-    let mut rowptr: Vec<Int> = Vec::with_capacity(layout.local_dofs() + 1);
-    let mut scols: Vec<Int> = Vec::with_capacity(vals.len());
-    rowptr.push(0);
-    for r in 0..layout.nodes.len() {
-        let row = &pattern.cols[pattern.ptr[r]..pattern.ptr[r + 1]];
-        for _ in 0..d {
-            for &b in row {
-                for j in 0..d {
-                    scols.push((b as usize * d + j) as Int);
-                }
-            }
-            rowptr.push(scols.len() as Int);
-        }
-    }
     Ok(MfLocal {
         pattern_nnz: vals.len(),
-        k: LocalCsr { rowptr, cols: scols, vals },
+        k: pattern.into_csr(d, vals),
         f,
         quadrature_points: qps.len(),
         seconds: [t_pass1, t_shape, t_add],
