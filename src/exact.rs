@@ -71,19 +71,42 @@ impl Exact {
     /// Scalar factor φ, its gradient and Hessian (trig only).
     fn phi(&self, x: &[f64; 3], dim: usize) -> (f64, [f64; 3], [[f64; 3]; 3]) {
         let Exact::Trig { wavenumber: k, phase: c, .. } = self else { unreachable!("phi is for trig") };
-        let s: Vec<f64> = (0..dim).map(|j| (k[j] * x[j] + c[j]).sin()).collect();
-        let co: Vec<f64> = (0..dim).map(|j| (k[j] * x[j] + c[j]).cos()).collect();
-        let prod_except = |skip: &[usize]| (0..dim).filter(|j| !skip.contains(j)).map(|j| s[j]).product::<f64>();
-        let phi = prod_except(&[]);
+        let mut s = [1.0; 3];
+        let mut co = [0.0; 3];
+        for j in 0..dim {
+            (s[j], co[j]) = (k[j] * x[j] + c[j]).sin_cos();
+        }
+        // products of the sines over the coordinates other than `skip`
+        let prod_except = |a: usize, b: usize| (0..dim).filter(|&j| j != a && j != b).map(|j| s[j]).product::<f64>();
+        let phi = prod_except(usize::MAX, usize::MAX);
         let mut g = [0.0; 3];
         let mut h = [[0.0; 3]; 3];
         for j in 0..dim {
-            g[j] = k[j] * co[j] * prod_except(&[j]);
+            g[j] = k[j] * co[j] * prod_except(j, usize::MAX);
             for l in 0..dim {
-                h[j][l] = if j == l { -k[j] * k[j] * phi } else { k[j] * k[l] * co[j] * co[l] * prod_except(&[j, l]) };
+                h[j][l] = if j == l { -k[j] * k[j] * phi } else { k[j] * k[l] * co[j] * co[l] * prod_except(j, l) };
             }
         }
         (phi, g, h)
+    }
+
+    /// u(x) and its gradient G_ij = ∂u_i/∂x_j together.
+    pub fn value_and_gradient(&self, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
+        match self {
+            Exact::Linear { .. } => (self.displacement(x, dim), self.gradient(x, dim)),
+            Exact::Trig { amplitude, .. } => {
+                let (phi, g, _) = self.phi(x, dim);
+                let mut u = [0.0; 3];
+                let mut gr = [[0.0; 3]; 3];
+                for i in 0..dim {
+                    u[i] = amplitude[i] * phi;
+                    for j in 0..dim {
+                        gr[i][j] = amplitude[i] * g[j];
+                    }
+                }
+                (u, gr)
+            }
+        }
     }
 
     pub fn displacement(&self, x: &[f64; 3], dim: usize) -> [f64; 3] {

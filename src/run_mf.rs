@@ -154,7 +154,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
                 bg.volume_points(c, &mut pts);
                 for &(p, w) in &pts {
                     let (uh, gh) = efg.evaluate(&p, coef, &mut ws)?;
-                    let (ue, ge) = (ex.displacement(&p, d), ex.gradient(&p, d));
+                    let (ue, ge) = ex.value_and_gradient(&p, d);
                     for i in 0..d {
                         errs.l2 += w * (ue[i] - uh[i]).powi(2);
                         errs.exact_l2 += w * ue[i].powi(2);
@@ -245,16 +245,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         effects: crate::effects(&scene),
         mat: mat_stats,
         report: &report,
-        times: summary::Times {
-            mesh: t_mesh,
-            partition: t_part,
-            assemble: t_asm,
-            solve_setup: ctx.max(st.setup),
-            solve: ctx.max(st.solve),
-            solve_phase: t_solve,
-            output: t_out,
-            total: ctx.max(t_total.elapsed().as_secs_f64()),
-        },
+        times: summary::Times::new(ctx, [t_mesh, t_part, t_asm, t_solve, t_out], st, t_total),
         rss,
         errors,
         u_norm,

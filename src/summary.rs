@@ -25,6 +25,23 @@ pub struct Times {
     pub total: f64,
 }
 
+impl Times {
+    /// Phase times (already max over ranks: mesh, partition, assemble, solve,
+    /// output), the solver's own split and the run's start (collective).
+    pub fn new(ctx: &Ctx, phases: [f64; 5], solve: crate::solve::SolveTimes, start: std::time::Instant) -> Times {
+        Times {
+            mesh: phases[0],
+            partition: phases[1],
+            assemble: phases[2],
+            solve_setup: ctx.max(solve.setup),
+            solve: ctx.max(solve.solve),
+            solve_phase: phases[3],
+            output: phases[4],
+            total: ctx.max(start.elapsed().as_secs_f64()),
+        }
+    }
+}
+
 #[derive(Debug, Serialize)]
 pub struct Dofs {
     pub fe: usize,

@@ -83,8 +83,7 @@ pub fn error_sums(mesh: &Mesh, cells: &[u32], exact: &Exact, u: impl Fn(usize) -
                     uh[k] += l[a] * uc[a][k];
                 }
             }
-            let ue = exact.displacement(&p, d);
-            let ge = exact.gradient(&p, d);
+            let (ue, ge) = exact.value_and_gradient(&p, d);
             for i in 0..d {
                 s.l2 += w * vol * (ue[i] - uh[i]).powi(2);
                 s.exact_l2 += w * vol * ue[i].powi(2);
