@@ -12,6 +12,7 @@
 pub mod petsc;
 
 pub mod assembly;
+pub mod coupling;
 pub mod crack;
 pub mod efg;
 pub mod exact;

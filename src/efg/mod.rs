@@ -194,6 +194,15 @@ impl Efg<'_> {
         }
     }
 
+    /// The nonzero shape functions at x as (particle, φ).
+    pub fn shape_values(&self, x: &[f64; 3], ws: &mut Workspace, out: &mut Vec<(u32, f64)>) -> Result<(), MlsError> {
+        self.neighbours(x, &mut ws.ids, &mut ws.nbrs);
+        self.mls.shape(x, &ws.nbrs, &mut ws.shape)?;
+        out.clear();
+        out.extend(ws.nbrs.iter().zip(&ws.shape.phi).map(|(n, &p)| (n.index, p)));
+        Ok(())
+    }
+
     /// u_h(x) and ∇u_h(x) from particle coefficients `u(i)`.
     pub fn evaluate(&self, x: &[f64; 3], u: impl Fn(u32) -> [f64; 3], ws: &mut Workspace) -> Result<([f64; 3], [[f64; 3]; 3]), MlsError> {
         self.neighbours(x, &mut ws.ids, &mut ws.nbrs);

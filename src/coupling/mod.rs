@@ -1,0 +1,210 @@
+//! The coupling of Ω_I (FE) and Ω_II (MLS) on the overlap Ξ, method.md §3–4:
+//! the element-aligned overlap band, the energy weights α_I + α_II = 1, the
+//! coupling matrices
+//!
+//!   M_sp = ∫_Ξ ψ_s ψ_p   (multiplier × FE),   R_sa = ∫_Ξ ψ_s φ_a   (multiplier × MLS),
+//!
+//! and the transfer operator π = M⁻¹R, the L² projection of the meshfree field
+//! onto the FE space on Ξ. This module is the serial core that issue 4's
+//! saddle-point solve builds on; it is not yet wired into `femfree run`.
+use crate::efg::{Efg, Workspace};
+use crate::fe::{p1_gradients, quadrature};
+use crate::mesh::{Csr, Mesh};
+use crate::mls::MlsError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CouplingError {
+    #[error("the meshfree region {min:?}..{max:?} holds no whole FE element: the overlap Ξ is empty; enlarge [meshfree] or refine [mesh]")]
+    EmptyOverlap { min: [f64; 3], max: [f64; 3] },
+    #[error("the overlap needs at least one element layer (got {0})")]
+    NoLayers(usize),
+    #[error(transparent)]
+    Mls(#[from] MlsError),
+}
+
+/// The overlap Ξ: whole FE cells inside the meshfree box, in layers counted
+/// from the box's boundary; cells deeper than `layers` are removed from Ω_I.
+#[derive(Clone, Debug)]
+pub struct Overlap {
+    /// FE cells of Ξ.
+    pub cells: Vec<u32>,
+    /// Per FE cell: true when it lies in the meshfree core (not in Ω_I).
+    pub removed: Vec<bool>,
+    /// FE nodes of Ξ (the multiplier nodes N_h(Ξ)), sorted.
+    pub nodes: Vec<u32>,
+    /// Per FE node: α_I, the FE energy weight (1 outside the meshfree box,
+    /// ramping linearly to 0 at the inner boundary of the band).
+    pub alpha_fe: Vec<f64>,
+}
+
+fn inside(x: &[f64; 3], min: &[f64; 3], max: &[f64; 3], dim: usize) -> bool {
+    let tol = 1e-12 * (0..dim).map(|k| max[k] - min[k]).fold(0.0, f64::max);
+    (0..dim).all(|k| x[k] >= min[k] - tol && x[k] <= max[k] + tol)
+}
+
+/// Builds Ξ with `layers` element layers inside the box `min..max`.
+pub fn overlap(mesh: &Mesh, node_cells: &Csr, min: [f64; 3], max: [f64; 3], layers: usize) -> Result<Overlap, CouplingError> {
+    if layers == 0 {
+        return Err(CouplingError::NoLayers(layers));
+    }
+    let d = mesh.dim;
+    let n = mesh.n_nodes();
+    let inner: Vec<bool> =
+        (0..mesh.n_cells()).map(|c| mesh.cell(c).iter().all(|&v| inside(&mesh.coords[v as usize], &min, &max, d))).collect();
+    // node layer: 0 on nodes touched by an outside cell, then one more per cell layer
+    let mut layer = vec![usize::MAX; n];
+    for c in (0..mesh.n_cells()).filter(|&c| !inner[c]) {
+        for &v in mesh.cell(c) {
+            layer[v as usize] = 0;
+        }
+    }
+    for k in 0..layers {
+        for v in 0..n {
+            if layer[v] != k {
+                continue;
+            }
+            for &c in node_cells.row(v) {
+                if inner[c as usize] {
+                    for &w in mesh.cell(c as usize) {
+                        if layer[w as usize] == usize::MAX {
+                            layer[w as usize] = k + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut cells = Vec::new();
+    let mut removed = vec![false; mesh.n_cells()];
+    for c in (0..mesh.n_cells()).filter(|&c| inner[c]) {
+        // a band cell has a node in layers 0..layers (it touches the band's outer part)
+        let lowest = mesh.cell(c).iter().map(|&v| layer[v as usize]).min().unwrap_or(usize::MAX);
+        if lowest < layers {
+            cells.push(c as u32);
+        } else {
+            removed[c] = true;
+        }
+    }
+    if cells.is_empty() {
+        return Err(CouplingError::EmptyOverlap { min, max });
+    }
+    let mut nodes: Vec<u32> = cells.iter().flat_map(|&c| mesh.cell(c as usize).iter().copied()).collect();
+    nodes.sort_unstable();
+    nodes.dedup();
+    let alpha_fe = (0..n)
+        .map(|v| match layer[v] {
+            usize::MAX => 0.0,
+            k => 1.0 - (k.min(layers) as f64) / layers as f64,
+        })
+        .collect();
+    Ok(Overlap { cells, removed, nodes, alpha_fe })
+}
+
+/// A sparse matrix as rows of (column, value), for the serial coupling core.
+#[derive(Clone, Debug, Default)]
+pub struct Rows {
+    pub rows: Vec<Vec<(u32, f64)>>,
+}
+
+impl Rows {
+    fn add(&mut self, r: usize, c: u32, v: f64) {
+        let row = &mut self.rows[r];
+        match row.binary_search_by_key(&c, |e| e.0) {
+            Ok(k) => row[k].1 += v,
+            Err(k) => row.insert(k, (c, v)),
+        }
+    }
+    pub fn mul(&self, x: &[f64]) -> Vec<f64> {
+        self.rows.iter().map(|r| r.iter().map(|&(c, v)| v * x[c as usize]).sum()).collect()
+    }
+}
+
+/// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`): the P1 mass
+/// matrix of the band, exactly (|T|/((d+1)(d+2)) (1 + δ_ab)).
+pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
+    let d = mesh.dim;
+    let mut m = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
+    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node") as u32;
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for &c in &ov.cells {
+        mesh.cell_coords(c as usize, &mut x);
+        let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
+        let k = vol / ((d + 1) * (d + 2)) as f64;
+        let cell = mesh.cell(c as usize);
+        for &a in cell {
+            for &b in cell {
+                m.add(pos(a) as usize, pos(b), if a == b { 2.0 * k } else { k });
+            }
+        }
+    }
+    m
+}
+
+/// R (Ξ nodes × particles): ∫_Ξ ψ_s φ_a with a Duffy rule of `n` points per
+/// direction on each band cell (φ_a is rational: the rule sets the error).
+pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, CouplingError> {
+    let d = mesh.dim;
+    let rule = quadrature::simplex(d, n);
+    let mut r = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
+    let mut ws = Workspace::default();
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    let mut phi = Vec::new();
+    for &c in &ov.cells {
+        mesh.cell_coords(c as usize, &mut x);
+        let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
+        let cell = mesh.cell(c as usize);
+        for (l, w) in rule.points.iter().zip(&rule.weights) {
+            let mut p = [0.0; 3];
+            for a in 0..=d {
+                for k in 0..3 {
+                    p[k] += l[a] * x[a][k];
+                }
+            }
+            efg.shape_values(&p, &mut ws, &mut phi)?;
+            for (a, &s) in cell.iter().enumerate() {
+                let row = ov.nodes.binary_search(&s).expect("a band node");
+                for &(i, v) in &phi {
+                    r.add(row, i, w * vol * l[a] * v);
+                }
+            }
+        }
+    }
+    Ok(r)
+}
+
+/// π u = M⁻¹ (R u): FE nodal values on Ξ of the L² projection of the
+/// meshfree field with coefficients `u` (one component). Conjugate gradients
+/// on the mass matrix, Jacobi-preconditioned, to `tol` relative.
+pub fn transfer(m: &Rows, r: &Rows, u: &[f64], tol: f64) -> Vec<f64> {
+    let b = r.mul(u);
+    let n = b.len();
+    let diag: Vec<f64> =
+        m.rows.iter().enumerate().map(|(i, row)| row.iter().find(|e| e.0 as usize == i).map(|e| e.1).unwrap_or(1.0)).collect();
+    let mut x = vec![0.0; n];
+    let mut res = b.clone();
+    let mut z: Vec<f64> = res.iter().zip(&diag).map(|(a, d)| a / d).collect();
+    let mut p = z.clone();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let bnorm = dot(&b, &b).sqrt().max(f64::MIN_POSITIVE);
+    let mut rz = dot(&res, &z);
+    for _ in 0..10 * n + 100 {
+        if dot(&res, &res).sqrt() <= tol * bnorm {
+            break;
+        }
+        let q = m.mul(&p);
+        let alpha = rz / dot(&p, &q);
+        for i in 0..n {
+            x[i] += alpha * p[i];
+            res[i] -= alpha * q[i];
+        }
+        z = res.iter().zip(&diag).map(|(a, d)| a / d).collect();
+        let rz1 = dot(&res, &z);
+        for i in 0..n {
+            p[i] = z[i] + rz1 / rz * p[i];
+        }
+        rz = rz1;
+    }
+    x
+}
