@@ -237,17 +237,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
         .phase(ctx, "assemble", || format!("{} dofs, {:.0} nonzeros, {} mallocs", layout.global_dofs(), mat_stats.nnz, mat_stats.mallocs));
 
     // → solve
-    let g = stages[3].enter()?;
-    parallel::injected_fault(ctx.rank)?;
-    solve::configure(&scene.solver, &args.petsc)?;
-    let (report, st) = solve::solve(&a, &b, &mut x)?;
-    drop(g);
-    let t_solve = pr.phase(ctx, "solve", || {
-        format!(
-            "{} iterations of {}/{}, {} (residual {:.2e})",
-            report.iterations, report.ksp_type, report.pc_type, report.reason, report.residual
-        )
-    });
+    let (report, st, t_solve) = solve_stage(ctx, args, &scene, stages[3], &mut pr, &a, &b, &mut x)?;
 
     // → post-processing and output
     let g = stages[4].enter()?;
@@ -385,6 +375,31 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     });
     finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf(d, nn, nc), &summary_path, &summary)?;
     Ok(summary)
+}
+
+/// The solve phase of every pipeline: options, KSP, the progress line.
+pub(crate) fn solve_stage(
+    ctx: &Ctx,
+    args: &RunArgs,
+    scene: &scene::Scene,
+    stage: Stage,
+    pr: &mut Progress,
+    a: &petsc::Matrix,
+    b: &Vector,
+    x: &mut Vector,
+) -> Result<(petsc::SolveReport, solve::SolveTimes, f64), Error> {
+    let g = stage.enter()?;
+    parallel::injected_fault(ctx.rank)?;
+    solve::configure(&scene.solver, &args.petsc)?;
+    let (report, st) = solve::solve(a, b, x)?;
+    drop(g);
+    let t = pr.phase(ctx, "solve", || {
+        format!(
+            "{} iterations of {}/{}, {} (residual {:.2e})",
+            report.iterations, report.ksp_type, report.pc_type, report.reason, report.residual
+        )
+    });
+    Ok((report, st, t))
 }
 
 /// Writes the XDMF and the summary (rank 0), renames every part into place

@@ -13,7 +13,7 @@ use crate::particles::Cloud;
 use crate::petsc::{Int, Matrix, Stage, Vector};
 use crate::scene::Scene;
 use crate::summary::{self, Summary};
-use crate::{mesh, output, partition, solve, Error, Progress, RunArgs};
+use crate::{mesh, output, partition, Error, Progress, RunArgs};
 
 fn face_id(name: &str, dim: usize, key: &str) -> Result<usize, Error> {
     FACES[..2 * dim].iter().position(|f| *f == name).ok_or_else(|| {
@@ -114,17 +114,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         )
     });
 
-    let g = stages[3].enter()?;
-    crate::parallel::injected_fault(ctx.rank)?;
-    solve::configure(&scene.solver, &args.petsc)?;
-    let (report, st) = solve::solve(&a, &b, &mut x)?;
-    drop(g);
-    let t_solve = pr.phase(ctx, "solve", || {
-        format!(
-            "{} iterations of {}/{}, {} (residual {:.2e})",
-            report.iterations, report.ksp_type, report.pc_type, report.reason, report.residual
-        )
-    });
+    let (report, st, t_solve) = crate::solve_stage(ctx, args, &scene, stages[3], &mut pr, &a, &b, &mut x)?;
 
     // post-processing: the cloud is replicated, so every rank takes all coefficients
     let g = stages[4].enter()?;
