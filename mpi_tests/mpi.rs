@@ -252,6 +252,10 @@ fn kirsch_plate_concentrates_stress_three_times() {
     let s = solve(2, "fe_plate_hole_2d", &out, &[], &[]);
     let scf = f(&s, "norms.von_mises_max");
     assert!((2.9..3.3).contains(&scf), "stress concentration {scf}");
+    let out = out_dir("kirsch-3d");
+    let s = solve(2, "fe_plate_hole_3d", &out, &[], &[]);
+    let scf = f(&s, "norms.von_mises_max");
+    assert!((2.8..3.3).contains(&scf), "3D stress concentration {scf}");
 }
 
 #[test]

@@ -117,3 +117,20 @@ $Elements\n2 3 1 3\n1 3 1 1\n1 40 10\n2 1 2 2\n2 10 20 30\n3 10 30 40\n$EndEleme
     assert!(e.contains("cannot read") && e.contains("missing.msh"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn gmsh_3d_plate_with_hole_is_read_with_its_physical_names() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/meshes/plate_hole_3d.msh");
+    let m = read_gmsh(&path).unwrap();
+    assert_eq!(m.dim, 3);
+    for b in ["left", "bottom", "right", "top", "back", "front", "hole"] {
+        assert!(m.boundary_names.iter().any(|n| n == b), "{b} missing in {:?}", m.boundary_names);
+    }
+    let (vol, area) = measure(&m);
+    let exact = 100.0 - std::f64::consts::PI / 4.0;
+    assert!((vol - exact).abs() < 0.02, "volume {vol} vs {exact} (faceted hole)");
+    let right = area[m.boundary_names.iter().position(|n| n == "right").unwrap()];
+    assert!((right - 10.0).abs() < 1e-9, "right face area {right}");
+    let hole = area[m.boundary_names.iter().position(|n| n == "hole").unwrap()];
+    assert!((hole - std::f64::consts::PI / 2.0).abs() < 0.02, "hole area {hole}");
+}
