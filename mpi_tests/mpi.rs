@@ -210,7 +210,15 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
             assert!(out.join("fields.h5").exists() && out.join("fields.xdmf").exists());
             assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".part")));
             let pv = paraview(&out.join("fields.xdmf"));
-            if name.starts_with("mf_") {
+            if name.starts_with("coupled_") {
+                assert_eq!(pv["points"].as_f64(), s["nodes"].as_f64(), "{name}: the FE grid comes first");
+                for a in ["displacement", "lambda", "alpha_fe"] {
+                    assert_eq!(pv["point"][a]["finite"], Value::Bool(true), "{name} {a}");
+                }
+                assert!(f(&s, "dofs.fe") > 0.0 && f(&s, "dofs.mf") > 0.0 && f(&s, "dofs.lm") > 0.0);
+                assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{name}: π reproduces linear fields");
+                assert!(s["effects"].as_array().unwrap().iter().any(|e| e == "coupling_ramp"));
+            } else if name.starts_with("mf_") {
                 assert_eq!(pv["points"].as_f64(), s["particles"].as_f64(), "{name}");
                 for a in ["displacement", "stress", "von_mises", "particle_rank"] {
                     assert_eq!(pv["point"][a]["finite"], Value::Bool(true), "{name} {a}");
@@ -459,6 +467,7 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
     let empty = file("empty.txt", "# no particles\n");
     let sc = scene("mf_plate_2d");
     let cr = scene("mf_crack_2d");
+    let cp = scene("coupled_patch_2d");
     let cases: Vec<(&str, Vec<String>, Vec<&str>)> = vec![
         (&sc, vec!["meshfree.dilatation=0.9".into()], vec!["singular", "dilatation", "rcond"]),
         (
@@ -470,7 +479,13 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         (&cr, vec!["crack.0.points=[[0.0, 0.5], [1.5, 0.5]]".into()], vec!["crack[0].points", "outside the meshfree region"]),
         (&sc, vec!["meshfree.weight=\"gauss\"".into()], vec!["meshfree.weight", "quartic"]),
         (&sc, vec!["dirichlet=[]".into()], vec!["floating"]),
-        (&sc, vec!["mesh={kind=\"box\", cells=[2,2]}".into()], vec!["issue 4"]),
+        (&cp, vec!["meshfree.min=[0.0, 0.25]".into()], vec!["reaches the boundary of the FE mesh"]),
+        (&cp, vec!["solver.preset=\"amg\"".into()], vec!["solver.preset", "direct"]),
+        (
+            &cp,
+            vec!["meshfree.min=[0.51, 0.26]".into(), "meshfree.max=[0.6, 0.3]".into(), "meshfree.spacing=0.02".into()],
+            vec!["overlap", "empty"],
+        ),
     ];
     for (scene_file, sets, want) in &cases {
         let mut args: Vec<&str> = vec!["run", scene_file, "--out", o];
@@ -480,4 +495,64 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         }
         fails_cleanly(2, &args, &out, want);
     }
+}
+
+fn coupled_errors(s: &Value) -> (f64, f64) {
+    (f(s, "coupling.error_fe.l2_relative"), f(s, "coupling.error_mf.l2_relative"))
+}
+
+#[test]
+fn coupled_patch_test_and_the_energy_weights() {
+    // The affine field is in both spaces; what the coupled solve leaves is
+    // where σ∇α_I is not in the multiplier space: at the band's corners, where
+    // ∇α_I jumps (method.md §3 proves exactness for constant ∇α only). The
+    // paper's unweighted energy and α = ½ leave far more.
+    let mut fe = Vec::new();
+    for weights in ["ramp", "half", "none"] {
+        let out = out_dir(&format!("coupled-patch-{weights}"));
+        let s = solve(2, "coupled_patch_2d", &out, &[&format!("coupling.weights=\"{weights}\"")], &[]);
+        let (e_fe, e_mf) = coupled_errors(&s);
+        println!("{weights}: relative L2 error FE {e_fe:e}, MLS {e_mf:e}");
+        assert!(f(&s, "coupling.pi_reproduction_error") < 1e-13);
+        fe.push(e_fe);
+    }
+    assert!(fe[0] * 5.0 < fe[1] && fe[1] * 5.0 < fe[2], "ramp < half < none: {fe:?}");
+    let out = out_dir("coupled-patch-fine");
+    let s = solve(2, "coupled_patch_2d", &out, &["mesh.cells=[32,16]", "coupling.layers=4"], &[]);
+    let (e_fine, _) = coupled_errors(&s);
+    println!("ramp, h/2 (same band width): FE {e_fine:e}");
+    assert!(e_fine * 10.0 < fe[0], "the corner error shrinks under refinement: {e_fine:e} vs {:e}", fe[0]);
+    // 1 vs 2 ranks, whole solution (FE, MLS and multipliers)
+    let a = out_dir("coupled-patch-1");
+    solve(1, "coupled_patch_2d", &a, &[], &[]);
+    compare(&a, &out_dir_keep("coupled-patch-ramp"), 1e-12);
+}
+
+fn out_dir_keep(test: &str) -> PathBuf {
+    Path::new(ROOT).join("target/mpi-tests").join(test)
+}
+
+#[test]
+fn coupled_manufactured_solution_converges_on_both_sides() {
+    let (mut fe, mut mf, mut hs) = (Vec::new(), Vec::new(), Vec::new());
+    for n in [1usize, 2, 4] {
+        let out = out_dir(&format!("coupled-mms-{n}"));
+        let s = solve(
+            2,
+            "coupled_mms_2d",
+            &out,
+            &[
+                &format!("mesh.cells=[{},{}]", 16 * n, 8 * n),
+                &format!("meshfree.spacing={}", 0.0625 / n as f64),
+                &format!("coupling.layers={}", 2 * n),
+            ],
+            &[],
+        );
+        fe.push(f(&s, "coupling.error_fe.l2"));
+        mf.push(f(&s, "coupling.error_mf.l2"));
+        hs.push(1.0 / n as f64);
+    }
+    let (rfe, rmf) = (rate(&fe, &hs), rate(&mf, &hs));
+    println!("coupled_mms_2d: FE L2 {fe:?} rates {rfe:?}; MLS L2 {mf:?} rates {rmf:?}");
+    assert!(rfe.iter().all(|&r| r > 1.8) && rmf.iter().all(|&r| r > 1.8), "FE {rfe:?}, MLS {rmf:?}");
 }

@@ -23,6 +23,7 @@ pub mod output;
 pub mod parallel;
 pub mod particles;
 pub mod partition;
+mod run_coupled;
 mod run_mf;
 pub mod scene;
 pub mod solve;
@@ -58,6 +59,8 @@ pub enum Error {
     Particles(#[from] particles::ParticleError),
     #[error(transparent)]
     Mls(#[from] mls::MlsError),
+    #[error(transparent)]
+    Coupling(#[from] coupling::CouplingError),
     #[error("{message}")]
     Agreed { rank: usize, message: String },
 }
@@ -119,7 +122,7 @@ pub fn load_scene(ctx: &Ctx, args: &RunArgs) -> Result<scene::Scene, Error> {
     Ok(scene)
 }
 
-fn build_mesh(scene: &scene::Scene) -> Result<mesh::Mesh, Error> {
+pub(crate) fn build_mesh(scene: &scene::Scene) -> Result<mesh::Mesh, Error> {
     let m = match scene.mesh.as_ref().expect("an FE scene") {
         scene::MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
         scene::MeshSpec::Gmsh { file } => mesh::read_gmsh(file)?,
@@ -152,6 +155,14 @@ pub fn effects(scene: &scene::Scene) -> Vec<&'static str> {
             e.push("jittered_particles");
         }
     }
+    if let Some(c) = &scene.coupling {
+        e.push(match c.weights {
+            scene::Weights::Ramp => "coupling_ramp",
+            scene::Weights::Half => "coupling_half",
+            scene::Weights::None => "coupling_unweighted",
+        });
+        e.retain(|x| *x != "nitsche_dirichlet");
+    }
     for c in &scene.cracks {
         e.push(match c.criterion {
             crack::Criterion::Visibility => "crack_visibility",
@@ -183,6 +194,10 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     let g = stages[0].enter()?;
     let scene = load_scene(ctx, args)?;
     ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
+    if scene.coupling.is_some() {
+        drop(g);
+        return run_coupled::run(ctx, args, scene, &stages, pr, t_total);
+    }
     if scene.meshfree.is_some() {
         drop(g);
         return run_mf::run(ctx, args, scene, &stages, pr, t_total);
@@ -440,7 +455,7 @@ pub(crate) fn finish(
 pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
     let scene = load_scene(ctx, args)?;
     ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
-    if scene.meshfree.is_some() {
+    if scene.meshfree.is_some() && scene.mesh.is_none() {
         return run_mf::check(ctx, &scene);
     }
     let mesh = ctx.agree(build_mesh(&scene))?;

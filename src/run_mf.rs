@@ -54,6 +54,7 @@ fn boundary<'a>(scene: &'a Scene, cloud: &Cloud) -> Result<Bc<'a>, Error> {
         exact: scene.exact.as_ref(),
         material: &scene.material,
         nitsche: mf.nitsche,
+        alpha: None,
     })
 }
 

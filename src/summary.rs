@@ -97,6 +97,21 @@ pub struct Summary {
     /// Quadrature points integrated, summed over ranks (meshfree).
     pub quadrature_points: u64,
     pub probes: Vec<Probe>,
+    /// Coupled scenes: the figures of the glue.
+    pub coupling: Option<CouplingFigures>,
+}
+
+/// The overlap, the transfer operator and the error on each side.
+#[derive(Debug, Clone, Serialize)]
+pub struct CouplingFigures {
+    pub layers: usize,
+    pub weights: crate::scene::Weights,
+    pub overlap_cells: usize,
+    pub multiplier_nodes: usize,
+    /// max |π g − g| at the multiplier nodes for g = 1 and g = x_k.
+    pub pi_reproduction_error: f64,
+    pub error_fe: Option<ErrorNorms>,
+    pub error_mf: Option<ErrorNorms>,
 }
 
 /// The displacement at a probe point of the scene.
@@ -174,6 +189,7 @@ impl Summary {
             visibility_tests: z.visibility_tests,
             quadrature_points: z.quadrature_points,
             probes: i.probes,
+            coupling: None,
         }
     }
 }

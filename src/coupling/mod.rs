@@ -6,7 +6,7 @@
 //!
 //! and the transfer operator π = M⁻¹R, the L² projection of the meshfree field
 //! onto the FE space on Ξ. This module is the serial core that issue 4's
-//! saddle-point solve builds on; it is not yet wired into `femfree run`.
+//! saddle-point solve (`run_coupled`) builds on.
 use crate::efg::{Efg, Workspace};
 use crate::fe::{p1_gradients, quadrature};
 use crate::mesh::{Csr, Mesh};
@@ -16,6 +16,8 @@ use crate::mls::MlsError;
 pub enum CouplingError {
     #[error("the meshfree region {min:?}..{max:?} holds no whole FE element: the overlap Ξ is empty; enlarge [meshfree] or refine [mesh]")]
     EmptyOverlap { min: [f64; 3], max: [f64; 3] },
+    #[error("the meshfree region {min:?}..{max:?} reaches the boundary of the FE mesh; coupled scenes need it strictly inside (a meshfree region on the boundary is not supported yet)")]
+    TouchesBoundary { min: [f64; 3], max: [f64; 3] },
     #[error("the overlap needs at least one element layer (got {0})")]
     NoLayers(usize),
     #[error(transparent)]

@@ -167,6 +167,9 @@ pub struct Efg<'a> {
     pub bg: &'a Background,
 }
 
+/// A weight function of position (α_II for coupled scenes).
+pub type Weight<'a> = dyn Fn(&[f64; 3]) -> f64 + 'a;
+
 /// Boundary data of a meshfree scene, by face.
 pub struct Bc<'a> {
     pub dirichlet: Vec<(usize, Vec<usize>, &'a Data)>,
@@ -175,6 +178,8 @@ pub struct Bc<'a> {
     pub exact: Option<&'a Exact>,
     pub material: &'a Material,
     pub nitsche: f64,
+    /// Energy weight α_II(x) of the volume terms (coupled scenes); 1 if None.
+    pub alpha: Option<&'a Weight<'a>>,
 }
 
 impl Efg<'_> {
@@ -346,6 +351,10 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         let ta = std::time::Instant::now();
         let (phi, g) = (&shape.phi, &shape.dphi);
         let nn = nbrs.len();
+        let wq = match (q.kind, bc.alpha) {
+            (Kind::Volume, Some(alpha)) => q.w * alpha(&q.x),
+            _ => q.w,
+        };
         // traction of φ_J e_j on a face with normal n: t(J,j)_k
         let trac = |jn: usize, j: usize, n: &[f64; 3], k: usize| -> f64 {
             let gn: f64 = (0..d).map(|l| g[jn][l] * n[l]).sum();
@@ -363,7 +372,7 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             slots.extend(nbrs.iter().map(|b| rowc.binary_search(&part.new_of_old[b.index as usize]).expect("pattern from pass 1")));
             let row_vals = &mut vals[d * d * p0..d * d * p1];
             values_added += (nn * d * d) as u64;
-            let w = q.w;
+            let w = wq;
             match q.kind {
                 Kind::Volume => {
                     match d {

@@ -34,6 +34,26 @@ pub enum MeshSpec {
     Gmsh { file: PathBuf },
 }
 
+/// Energy weights on the overlap (method.md §3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Weights {
+    /// α_I ramps linearly from 1 to 0 across the band (the default: the
+    /// coupled patch test holds).
+    Ramp,
+    /// α_I = α_II = ½ on the band (comparison).
+    Half,
+    /// No weighting (the paper as printed: the overlap counts twice).
+    None,
+}
+
+/// How Ω_I and Ω_II are glued.
+#[derive(Clone, Copy, Debug)]
+pub struct Coupling {
+    pub layers: usize,
+    pub weights: Weights,
+}
+
 /// The meshfree region Ω_II and its discretisation.
 #[derive(Clone, Debug)]
 pub struct MeshfreeSpec {
@@ -91,6 +111,8 @@ pub struct Scene {
     /// The meshfree region (Ω_II), when the scene has one.
     pub meshfree: Option<MeshfreeSpec>,
     pub cracks: Vec<crate::crack::Crack>,
+    /// The coupling, when the scene has both a mesh and a meshfree region.
+    pub coupling: Option<Coupling>,
     pub probes: Vec<[f64; 3]>,
     pub material: Material,
     pub exact: Option<Exact>,
@@ -274,20 +296,53 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         Some(mf) => Some(meshfree_spec(&v, path, mf)?),
     };
     let dim = match (&mesh, &meshfree) {
-        (Some(_), Some(_)) => {
-            return Err(v.err(
-                "meshfree",
-                "given with [mesh]",
-                "coupled FE + meshfree scenes are not available yet (issue 4); give either [mesh] or [meshfree]",
-            ))
+        (Some(_), Some(mf)) => {
+            if dim.is_some_and(|d| d != mf.dim) {
+                return Err(v.err(
+                    "meshfree.min",
+                    format!("{:?}", &mf.min[..mf.dim]),
+                    "the meshfree region must have the dimension of the mesh",
+                ));
+            }
+            Some(mf.dim)
         }
         (None, None) => return Err(v.err("mesh", "missing", "a scene needs a [mesh] (finite elements) or a [meshfree] region")),
         (None, Some(mf)) => Some(mf.dim),
         _ => dim,
     };
-    if r.mesh.is_some() && !r.crack.is_empty() {
-        return Err(v.err("crack", "given with [mesh]", "cracks live in the meshfree region; add a [meshfree] region around them"));
+    if r.mesh.is_some() && r.meshfree.is_none() && !r.crack.is_empty() {
+        return Err(v.err("crack", "given with [mesh] alone", "cracks live in the meshfree region; add a [meshfree] region around them"));
     }
+    let coupling = match (&r.coupling, mesh.is_some() && meshfree.is_some()) {
+        (None, false) => None,
+        (Some(_), false) => return Err(v.err("coupling", "given", "[coupling] needs both a [mesh] and a [meshfree] region")),
+        (c, true) => {
+            let layers = c.as_ref().and_then(|c| c.layers).unwrap_or(1);
+            if !(1..=64).contains(&layers) {
+                return Err(v.err("coupling.layers", layers, "the overlap is 1 to 64 element layers wide"));
+            }
+            let weights = match c.as_ref().and_then(|c| c.weights.as_deref()).unwrap_or("ramp") {
+                "ramp" => Weights::Ramp,
+                "half" => Weights::Half,
+                "none" => Weights::None,
+                o => {
+                    return Err(v.err(
+                        "coupling.weights",
+                        format!("\"{o}\""),
+                        "expected \"ramp\" (the default), \"half\" or \"none\" (the paper as printed)",
+                    ))
+                }
+            };
+            if r.solver.preset.as_deref() != Some("direct") {
+                return Err(v.err(
+                    "solver.preset",
+                    format!("{:?}", r.solver.preset.as_deref().unwrap_or("amg")),
+                    "coupled scenes are saddle points: use preset = \"direct\" (MUMPS) until the fieldsplit/Schur solver lands",
+                ));
+            }
+            Some(Coupling { layers: layers as usize, weights })
+        }
+    };
     let mut cracks = Vec::new();
     for (i, c) in r.crack.iter().enumerate() {
         let mf = meshfree.as_ref().expect("checked above");
@@ -381,6 +436,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         mesh,
         meshfree,
         cracks,
+        coupling,
         probes,
         material,
         exact,

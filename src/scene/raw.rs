@@ -9,6 +9,7 @@ pub struct RawScene {
     pub description: Option<String>,
     pub mesh: Option<RawMesh>,
     pub meshfree: Option<RawMeshfree>,
+    pub coupling: Option<RawCoupling>,
     #[serde(default)]
     pub crack: Vec<RawCrack>,
     pub probes: Option<Vec<Vec<f64>>>,
@@ -109,4 +110,11 @@ pub struct RawMeshfree {
 pub struct RawCrack {
     pub points: Vec<Vec<f64>>,
     pub criterion: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawCoupling {
+    pub layers: Option<i64>,
+    pub weights: Option<String>,
 }

@@ -1,0 +1,691 @@
+//! The coupled pipeline (a scene with a `[mesh]` and a `[meshfree]` box):
+//! FE on Ω_I, EFG on Ω_II, glued on the overlap Ξ by Lagrange multipliers
+//! (method.md §3–4):
+//!
+//!   [ K_I   0     Mᵀ ] [u_I ]   [f_I ]
+//!   [ 0     K_II −Rᵀ ] [u_II] = [f_II]
+//!   [ M    −R     0  ] [λ   ]   [0   ]
+//!
+//! with K_I, f_I weighted by α_I and K_II, f_II by α_II = 1 − α_I.
+//! One block layout owns the offsets: rank r holds, contiguously, its FE
+//! dofs, its particle dofs and its multiplier dofs (multiplier node s belongs
+//! to the owner of FE node s). Each rank builds its own rows (owner computes)
+//! and PETSc works on them in place. The saddle point is solved by MUMPS here;
+//! the fieldsplit/Schur solver is issue 4's next step.
+use std::time::Instant;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+use crate::assembly::{self, Layout};
+use crate::coupling::{self, Overlap};
+use crate::crack::Cracks;
+use crate::efg::{self, Background, Bc, Efg, Workspace};
+use crate::fe::{self, quadrature};
+use crate::mesh::Mesh;
+use crate::mls::Mls;
+use crate::parallel::Ctx;
+use crate::particles::Cloud;
+use crate::partition::{self, Partition};
+use crate::petsc::{Int, Matrix, Stage, Vector};
+use crate::scene::{Data, Scene, Weights};
+use crate::summary::{self, Summary};
+use crate::{output, Error, Progress, RunArgs};
+
+/// The FE mesh with the meshfree core removed, and the map back.
+fn reduce(mesh: &Mesh, removed: &[bool]) -> Mesh {
+    let mut map = vec![u32::MAX; mesh.n_nodes()];
+    let mut coords = Vec::new();
+    let mut cells = Vec::new();
+    for c in (0..mesh.n_cells()).filter(|&c| !removed[c]) {
+        for &v in mesh.cell(c) {
+            if map[v as usize] == u32::MAX {
+                map[v as usize] = coords.len() as u32;
+                coords.push(mesh.coords[v as usize]);
+            }
+            cells.push(map[v as usize]);
+        }
+    }
+    let mut facets = Vec::new();
+    let mut facet_tags = Vec::new();
+    for f in 0..mesh.n_facets() {
+        if mesh.facet(f).iter().all(|&v| map[v as usize] != u32::MAX) {
+            facets.extend(mesh.facet(f).iter().map(|&v| map[v as usize]));
+            facet_tags.push(mesh.facet_tags[f]);
+        }
+    }
+    Mesh { dim: mesh.dim, coords, cells, facets, facet_tags, boundary_names: mesh.boundary_names.clone() }
+}
+
+/// Finds the FE cell of the meshfree box that holds a point, to evaluate α_I.
+struct Locator<'a> {
+    mesh: &'a Mesh,
+    cells: Vec<u32>,
+    tree: ImmutableKdTree<f64, 3>,
+    radius: f64,
+}
+
+impl<'a> Locator<'a> {
+    fn new(mesh: &'a Mesh, cells: Vec<u32>) -> Locator<'a> {
+        let mut radius: f64 = 0.0;
+        let cent: Vec<[f64; 3]> = cells
+            .iter()
+            .map(|&c| {
+                let nodes = mesh.cell(c as usize);
+                let mut m = [0.0; 3];
+                for &v in nodes {
+                    for k in 0..3 {
+                        m[k] += mesh.coords[v as usize][k] / nodes.len() as f64;
+                    }
+                }
+                for &v in nodes {
+                    let x = mesh.coords[v as usize];
+                    radius = radius.max(((x[0] - m[0]).powi(2) + (x[1] - m[1]).powi(2) + (x[2] - m[2]).powi(2)).sqrt());
+                }
+                m
+            })
+            .collect();
+        Locator { mesh, tree: ImmutableKdTree::new_from_slice(&cent), cells, radius: radius * 1.000001 }
+    }
+
+    /// The cell holding x and x's barycentric coordinates in it.
+    fn find(&self, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
+        let d = self.mesh.dim;
+        let mut best: Option<(f64, u32, [f64; 4])> = None;
+        let mut xs = [[0.0; 3]; 4];
+        let mut g = [[0.0; 3]; 4];
+        for nb in self.tree.within_unsorted::<SquaredEuclidean>(x, self.radius * self.radius) {
+            let c = self.cells[nb.item as usize];
+            self.mesh.cell_coords(c as usize, &mut xs);
+            fe::p1_gradients(d, &xs, &mut g)?;
+            let mut l = [0.0; 4];
+            for a in 1..=d {
+                l[a] = (0..d).map(|k| g[a][k] * (x[k] - xs[0][k])).sum();
+            }
+            l[0] = 1.0 - l[1..=d].iter().sum::<f64>();
+            let worst = l[..=d].iter().copied().fold(f64::INFINITY, f64::min);
+            if best.is_none_or(|b| worst > b.0) {
+                best = Some((worst, c, l));
+            }
+        }
+        best.filter(|b| b.0 > -1e-9).map(|b| (b.1, b.2))
+    }
+}
+
+/// Rows being built: (column, value) per local scalar row, merged at the end.
+struct RowSet {
+    rows: Vec<Vec<(Int, f64)>>,
+}
+
+impl RowSet {
+    fn add(&mut self, r: usize, c: Int, v: f64) {
+        self.rows[r].push((c, v));
+    }
+    fn into_csr(self) -> (Vec<Int>, Vec<Int>, Vec<f64>) {
+        let mut rowptr = vec![0 as Int];
+        let (mut cols, mut vals) = (Vec::new(), Vec::new());
+        for mut row in self.rows {
+            row.sort_unstable_by_key(|e| e.0);
+            let start = cols.len();
+            for (c, v) in row {
+                if cols.len() > start && *cols.last().expect("non-empty") == c {
+                    *vals.last_mut().expect("non-empty") += v;
+                } else {
+                    cols.push(c);
+                    vals.push(v);
+                }
+            }
+            rowptr.push(cols.len() as Int);
+        }
+        (rowptr, cols, vals)
+    }
+}
+
+/// The global numbering of the three fields.
+struct Blocks {
+    d: usize,
+    base: Vec<usize>,
+    n_fe: Vec<usize>,
+    fe_start: Vec<usize>,
+    mf_start: Vec<usize>,
+    /// Global dof of component 0 of band node k (position in `ov.nodes`).
+    lm: Vec<usize>,
+}
+
+impl Blocks {
+    fn fe(&self, fe_part: &Partition, p_new: usize, c: usize) -> Int {
+        let r = fe_part.node_part[fe_part.old_of_new[p_new] as usize] as usize;
+        (self.base[r] + (p_new - self.fe_start[r]) * self.d + c) as Int
+    }
+    fn mf(&self, mf_part: &Partition, a_new: usize, c: usize) -> Int {
+        let r = mf_part.node_part[mf_part.old_of_new[a_new] as usize] as usize;
+        (self.base[r] + self.n_fe[r] * self.d + (a_new - self.mf_start[r]) * self.d + c) as Int
+    }
+}
+
+pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut pr: Progress, t_total: Instant) -> Result<Summary, Error> {
+    let mf = scene.meshfree.clone().expect("coupled");
+    let cp = scene.coupling.expect("coupled");
+    let d = mf.dim;
+    let g = stages[0].enter()?;
+    let full = ctx.agree(crate::build_mesh(&scene))?;
+    let full_nc = full.node_cells();
+    let (lo, hi) = full.bounds();
+    let touches = (0..d).any(|k| mf.min[k] <= lo[k] + 1e-12 || mf.max[k] >= hi[k] - 1e-12);
+    ctx.agree(if touches { Err(Error::Coupling(coupling::CouplingError::TouchesBoundary { min: mf.min, max: mf.max })) } else { Ok(()) })?;
+    let ov_full = ctx.agree(coupling::overlap(&full, &full_nc, mf.min, mf.max, cp.layers).map_err(Error::Coupling))?;
+    let mesh = reduce(&full, &ov_full.removed);
+    let node_cells = mesh.node_cells();
+    let ov: Overlap = ctx.agree(coupling::overlap(&mesh, &node_cells, mf.min, mf.max, cp.layers).map_err(Error::Coupling))?;
+    let constraints = ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map_err(Error::from))?;
+    let graph = mesh.node_graph(&node_cells);
+    let cloud = ctx.agree(Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement).map_err(Error::from))?;
+    let cracks = Cracks::new(scene.cracks.clone());
+    let bg = Background::new(d, mf.min, mf.max, &mf.cells, mf.gauss);
+    let efg =
+        Efg { mls: Mls { dim: d, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond }, cloud: &cloud, cracks: &cracks, bg: &bg };
+    // α_I at a point of the meshfree box, from the full mesh's cells inside it
+    let inner: Vec<u32> =
+        (0..full.n_cells() as u32).filter(|&c| ov_full.removed[c as usize] || ov_full.cells.binary_search(&c).is_ok()).collect();
+    let band_full: std::collections::HashSet<u32> = ov_full.cells.iter().copied().collect();
+    let loc = Locator::new(&full, inner);
+    let alpha_i = |x: &[f64; 3]| -> f64 {
+        match cp.weights {
+            Weights::None => 1.0,
+            Weights::Half => match loc.find(x) {
+                Some((c, _)) if band_full.contains(&c) => 0.5,
+                Some(_) => 0.0,
+                None => 1.0,
+            },
+            Weights::Ramp => match loc.find(x) {
+                Some((c, l)) => full.cell(c as usize).iter().zip(&l).map(|(&v, w)| w * ov_full.alpha_fe[v as usize]).sum(),
+                None => 1.0,
+            },
+        }
+    };
+    let alpha_ii = |x: &[f64; 3]| -> f64 {
+        match cp.weights {
+            Weights::None => 1.0,
+            _ => 1.0 - alpha_i(x),
+        }
+    };
+    drop(g);
+    let t_mesh = pr.phase(ctx, "mesh", || {
+        format!(
+            "{} FE nodes, {} cells ({} in Ξ, {} removed); {} particles",
+            mesh.n_nodes(),
+            mesh.n_cells(),
+            ov.cells.len(),
+            full.n_cells() - mesh.n_cells(),
+            cloud.len()
+        )
+    });
+
+    let g = stages[1].enter()?;
+    let fe_part = ctx.agree(partition::partition(&mesh, &graph, &ctx.world).map_err(Error::from))?;
+    let (pgraph, pw) = efg::particle_graph(&cloud);
+    let mf_part = ctx.agree(partition::partition_graph(&pgraph, Some(&pw), &ctx.world).map_err(Error::from))?;
+    let fe_layout = Layout::new(&mesh, &fe_part, ctx.rank);
+    let mf_layout = Layout::of(d, &mf_part, ctx.rank);
+    // multiplier nodes, owned with their FE node, ordered by its new id
+    let size = ctx.size;
+    let mut lm_order: Vec<(usize, usize)> =
+        ov.nodes.iter().enumerate().map(|(k, &s)| (fe_part.new_of_old[s as usize] as usize, k)).collect();
+    lm_order.sort_unstable();
+    let owner_fe = |p_new: usize| (0..size).find(|&r| fe_part.node_start[r + 1] > p_new).expect("in range");
+    let mut n_lm = vec![0usize; size];
+    for &(p, _) in &lm_order {
+        n_lm[owner_fe(p)] += 1;
+    }
+    let n_fe: Vec<usize> = (0..size).map(|r| fe_part.node_start[r + 1] - fe_part.node_start[r]).collect();
+    let n_mf: Vec<usize> = (0..size).map(|r| mf_part.node_start[r + 1] - mf_part.node_start[r]).collect();
+    let mut base = vec![0usize; size + 1];
+    for r in 0..size {
+        base[r + 1] = base[r] + (n_fe[r] + n_mf[r] + n_lm[r]) * d;
+    }
+    let mut lm = vec![0usize; ov.nodes.len()];
+    let mut seen = vec![0usize; size];
+    for &(p, k) in &lm_order {
+        let r = owner_fe(p);
+        lm[k] = base[r] + (n_fe[r] + n_mf[r] + seen[r]) * d;
+        seen[r] += 1;
+    }
+    let bl = Blocks {
+        d,
+        base: base.clone(),
+        n_fe: n_fe.clone(),
+        fe_start: fe_part.node_start.clone(),
+        mf_start: mf_part.node_start.clone(),
+        lm,
+    };
+    let me = ctx.rank;
+    let local_rows = (n_fe[me] + n_mf[me] + n_lm[me]) * d;
+    let row_of = |global: Int| -> Option<usize> {
+        let g = global as usize;
+        (g >= base[me] && g < base[me + 1]).then(|| g - base[me])
+    };
+    drop(g);
+    let t_part = pr.phase(ctx, "partition", || format!("METIS: FE edge cut {}, particle edge cut {}", fe_part.edge_cut, mf_part.edge_cut));
+
+    let g = stages[2].enter()?;
+    let m = &scene.material;
+    let mut rs = RowSet { rows: vec![Vec::new(); local_rows] };
+    let mut rhs = vec![0.0; local_rows];
+    let band: std::collections::HashSet<u32> = ov.cells.iter().copied().collect();
+    let cell_alpha = |c: usize| -> f64 {
+        match cp.weights {
+            Weights::None => 1.0,
+            Weights::Half => {
+                if band.contains(&(c as u32)) {
+                    0.5
+                } else {
+                    1.0
+                }
+            }
+            Weights::Ramp => mesh.cell(c).iter().map(|&v| ov.alpha_fe[v as usize]).sum::<f64>() / (d + 1) as f64,
+        }
+    };
+    // K_I (α-weighted) and f_I, rows of the owned FE nodes
+    let nd = (d + 1) * d;
+    let mut ke = vec![0.0; nd * nd];
+    let mut xs = [[0.0; 3]; 4];
+    let mut gr = [[0.0; 3]; 4];
+    let fe_cells: Vec<u32> = (0..mesh.n_cells() as u32)
+        .filter(|&c| mesh.cell(c as usize).iter().any(|&v| fe_layout.nodes.contains(&(fe_part.new_of_old[v as usize] as usize))))
+        .collect();
+    let rule2 = quadrature::degree2(d);
+    for &c in &fe_cells {
+        let c = c as usize;
+        mesh.cell_coords(c, &mut xs);
+        let vol = fe::p1_stiffness(d, m, &xs, &mut ke).ok_or(crate::mesh::MeshError::Degenerate { cell: c, volume: 0.0 })?;
+        fe::p1_gradients(d, &xs, &mut gr);
+        let al = cell_alpha(c);
+        let nodes = mesh.cell(c);
+        let ids: Vec<usize> = nodes.iter().map(|&v| fe_part.new_of_old[v as usize] as usize).collect();
+        for a in 0..=d {
+            for i in 0..d {
+                let Some(r) = row_of(bl.fe(&fe_part, ids[a], i)) else { continue };
+                for b in 0..=d {
+                    for j in 0..d {
+                        rs.add(r, bl.fe(&fe_part, ids[b], j), al * ke[(a * d + i) * nd + b * d + j]);
+                    }
+                }
+                if let Some(bf) = &scene.body_force {
+                    for (l, w) in rule2.points.iter().zip(&rule2.weights) {
+                        let mut p = [0.0; 3];
+                        for q in 0..=d {
+                            for k in 0..3 {
+                                p[k] += l[q] * xs[q][k];
+                            }
+                        }
+                        let f = match bf {
+                            Data::Constant(v) => v[i],
+                            Data::Exact => scene.exact.as_ref().expect("validated").body_force(&p, d, m)[i],
+                        };
+                        let alp = match cp.weights {
+                            Weights::Ramp => nodes.iter().zip(l).map(|(&v, lw)| lw * ov.alpha_fe[v as usize]).sum::<f64>(),
+                            _ => al,
+                        };
+                        rhs[r] += w * vol * l[a] * f * alp;
+                    }
+                }
+            }
+        }
+    }
+    // tractions on the FE boundary (α_I = 1 there: the meshfree box is interior)
+    {
+        let mut b = Vector::mpi(fe_layout.local_dofs(), d)?;
+        b.set_all(0.0)?;
+        let no_body = Scene { body_force: None, ..scene.clone() };
+        let owned_cells = assembly::owned_cells(&fe_part, me);
+        assembly::assemble_loads(&no_body, &mesh, &node_cells, &fe_part, me, &owned_cells, &mut b)?;
+        b.with_local(|s| {
+            for (k, v) in s.iter().enumerate() {
+                let p_new = fe_layout.nodes.start + k / d;
+                let r = row_of(bl.fe(&fe_part, p_new, k % d)).expect("own row");
+                rhs[r] += v;
+            }
+        })?;
+    }
+    // M (exact P1 mass on Ξ): rows of owned FE nodes (Mᵀ) and owned multipliers (M)
+    let pos = |v: u32| ov.nodes.binary_search(&v).expect("band node");
+    for &c in &ov.cells {
+        mesh.cell_coords(c as usize, &mut xs);
+        let vol = fe::p1_gradients(d, &xs, &mut gr).expect("validated");
+        let k = vol / ((d + 1) * (d + 2)) as f64;
+        let nodes = mesh.cell(c as usize);
+        for &s in nodes {
+            for &p in nodes {
+                let v = if s == p { 2.0 * k } else { k };
+                let pn = fe_part.new_of_old[p as usize] as usize;
+                for i in 0..d {
+                    let lm_row = (bl.lm[pos(s)] + i) as Int;
+                    let fe_col = bl.fe(&fe_part, pn, i);
+                    if let Some(r) = row_of(lm_row) {
+                        rs.add(r, fe_col, v);
+                    }
+                    if let Some(r) = row_of(fe_col) {
+                        rs.add(r, lm_row, v);
+                    }
+                }
+            }
+        }
+    }
+    // −R and −Rᵀ on the band: rows of owned multipliers and owned particles
+    let rule = quadrature::simplex(d, 3);
+    let mut ws = Workspace::default();
+    let mut phi = Vec::new();
+    let r_res = (|| -> Result<(), crate::mls::MlsError> {
+        for &c in &ov.cells {
+            mesh.cell_coords(c as usize, &mut xs);
+            let vol = fe::p1_gradients(d, &xs, &mut gr).expect("validated");
+            let nodes = mesh.cell(c as usize);
+            for (l, w) in rule.points.iter().zip(&rule.weights) {
+                let mut p = [0.0; 3];
+                for q in 0..=d {
+                    for k in 0..3 {
+                        p[k] += l[q] * xs[q][k];
+                    }
+                }
+                efg.shape_values(&p, &mut ws, &mut phi)?;
+                for (q, &s) in nodes.iter().enumerate() {
+                    for &(a, v) in &phi {
+                        let val = -w * vol * l[q] * v;
+                        let an = mf_part.new_of_old[a as usize] as usize;
+                        for i in 0..d {
+                            let lm_row = (bl.lm[pos(s)] + i) as Int;
+                            let mf_col = bl.mf(&mf_part, an, i);
+                            if let Some(r) = row_of(lm_row) {
+                                rs.add(r, mf_col, val);
+                            }
+                            if let Some(r) = row_of(mf_col) {
+                                rs.add(r, lm_row, val);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    })();
+    ctx.agree(r_res.map_err(Error::from))?;
+    // K_II, f_II (α_II-weighted), rows of the owned particles
+    let bc = Bc {
+        dirichlet: Vec::new(),
+        neumann: Vec::new(),
+        body_force: scene.body_force.as_ref(),
+        exact: scene.exact.as_ref(),
+        material: m,
+        nitsche: mf.nitsche,
+        alpha: Some(&alpha_ii),
+    };
+    let local = ctx.agree(efg::assemble(&efg, &bc, &mf_part, &mf_layout).map_err(Error::from))?;
+    for r in 0..mf_layout.local_dofs() {
+        let a_new = mf_layout.nodes.start + r / d;
+        let row = row_of(bl.mf(&mf_part, a_new, r % d)).expect("own row");
+        for k in local.k.rowptr[r] as usize..local.k.rowptr[r + 1] as usize {
+            let col = local.k.cols[k] as usize;
+            rs.add(row, bl.mf(&mf_part, col / d, col % d), local.k.vals[k]);
+        }
+        rhs[row] += local.f[r];
+    }
+    let (rowptr, cols, vals) = rs.into_csr();
+    let mut a = Matrix::aij_in_place(base[me], d, rowptr, cols, vals)?;
+    a.assemble()?;
+    let mut b = Vector::mpi(local_rows, d)?;
+    b.with_local_mut(|s| s.copy_from_slice(&rhs))?;
+    let mut x = b.duplicate()?;
+    let (drows, dvals): (Vec<Int>, Vec<f64>) = constraints
+        .iter()
+        .filter_map(|c| {
+            let pn = fe_part.new_of_old[c.node as usize] as usize;
+            let gi = bl.fe(&fe_part, pn, c.comp as usize);
+            row_of(gi).map(|_| (gi, c.value))
+        })
+        .unzip();
+    x.set_values(&drows, &dvals, false)?;
+    x.assemble()?;
+    let mut diag = b.duplicate()?;
+    a.diagonal(&mut diag)?;
+    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
+    let dscale = ctx.sum(dsum) / ((base[size]) as f64);
+    a.zero_rows_columns(&drows, dscale.max(f64::MIN_POSITIVE), &x, &mut b)?;
+    let mat_stats = a.stats()?;
+    drop(g);
+    let n_lm_total: usize = n_lm.iter().sum();
+    let t_asm = pr.phase(ctx, "assemble", || {
+        format!(
+            "{} dofs (FE {}, MLS {}, λ {}), {:.0} nonzeros",
+            base[size],
+            mesh.n_nodes() * d,
+            cloud.len() * d,
+            n_lm_total * d,
+            mat_stats.nnz
+        )
+    });
+
+    let (report, st, t_solve) = crate::solve_stage(ctx, args, &scene, stages[3], &mut pr, &a, &b, &mut x)?;
+
+    // post-processing: all values on every rank (mesh and cloud are replicated)
+    let g = stages[4].enter()?;
+    let all: Vec<Int> = (0..base[size] as Int).collect();
+    let xs_all = x.gather(&all)?;
+    let u_fe = |v: usize| -> [f64; 3] {
+        let pn = fe_part.new_of_old[v] as usize;
+        let mut u = [0.0; 3];
+        for c in 0..d {
+            u[c] = xs_all[bl.fe(&fe_part, pn, c) as usize];
+        }
+        u
+    };
+    let coef = |i: u32| -> [f64; 3] {
+        let an = mf_part.new_of_old[i as usize] as usize;
+        let mut u = [0.0; 3];
+        for c in 0..d {
+            u[c] = xs_all[bl.mf(&mf_part, an, c) as usize];
+        }
+        u
+    };
+    let lam_at = |k: usize| -> [f64; 3] {
+        let mut u = [0.0; 3];
+        for c in 0..d {
+            u[c] = xs_all[bl.lm[k] + c];
+        }
+        u
+    };
+    let cells_mine: Vec<u32> = assembly::owned_cells(&fe_part, me);
+    let cell_u = |c: usize| {
+        let mut u = [[0.0; 3]; 4];
+        for (k, &v) in mesh.cell(c).iter().enumerate() {
+            u[k] = u_fe(v as usize);
+        }
+        u
+    };
+    let cf = fe::post::cell_fields(&mesh, &cells_mine, m, cell_u);
+    // errors: FE on Ω_I, MLS on Ω_II, each weighted by its α (the energy's split)
+    let post = (|| -> Result<_, Error> {
+        let mut e_fe = fe::post::ErrorSums::default();
+        let mut e_mf = fe::post::ErrorSums::default();
+        if let Some(ex) = &scene.exact {
+            e_fe = fe::post::error_sums(&mesh, &cells_mine, ex, cell_u);
+            let mut pts = Vec::new();
+            for c in (0..bg.n_cells()).filter(|c| c % size == me) {
+                bg.volume_points(c, &mut pts);
+                for &(p, w0) in &pts {
+                    // α_II-weighted, as the energy is
+                    let w = w0 * alpha_ii(&p);
+                    let (uh, gh) = efg.evaluate(&p, coef, &mut ws)?;
+                    let (ue, ge) = ex.value_and_gradient(&p, d);
+                    for i in 0..d {
+                        e_mf.l2 += w * (ue[i] - uh[i]).powi(2);
+                        e_mf.exact_l2 += w * ue[i].powi(2);
+                        for j in 0..d {
+                            e_mf.h1 += w * (ge[i][j] - gh[i][j]).powi(2);
+                            e_mf.exact_h1 += w * ge[i][j].powi(2);
+                        }
+                    }
+                }
+            }
+        }
+        let mut owned = Vec::new();
+        for new in mf_layout.nodes.clone() {
+            let i = mf_part.old_of_new[new];
+            let (u, gg) = efg.evaluate(&cloud.pos[i as usize], coef, &mut ws)?;
+            let s = m.stress_of_gradient(&gg, d);
+            owned.push((i, u, [s[0][0], s[0][1], s[0][2], s[1][1], s[1][2], s[2][2]], fe::von_mises(&s)));
+        }
+        let mut probes = Vec::new();
+        if me == 0 {
+            for p in &scene.probes {
+                let u = if (0..d).all(|k| p[k] > mf.min[k] && p[k] < mf.max[k]) {
+                    efg.evaluate(p, coef, &mut ws)?.0
+                } else {
+                    let l = Locator::new(&mesh, (0..mesh.n_cells() as u32).collect());
+                    match l.find(p) {
+                        Some((c, bw)) => {
+                            let mut u = [0.0; 3];
+                            for (k, &v) in mesh.cell(c as usize).iter().enumerate() {
+                                let uv = u_fe(v as usize);
+                                for q in 0..3 {
+                                    u[q] += bw[k] * uv[q];
+                                }
+                            }
+                            u
+                        }
+                        None => [f64::NAN; 3],
+                    }
+                };
+                probes.push(summary::Probe { point: *p, displacement: u });
+            }
+        }
+        // π reproduction: the L² projection of the MLS interpolant of 1 and x_k
+        let mut pi_err: f64 = 0.0;
+        if me == 0 {
+            let mm = coupling::mass(&mesh, &ov);
+            let rr = coupling::coupling(&mesh, &ov, &efg, 3)?;
+            for field in 0..=d {
+                let gf = |x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
+                let u: Vec<f64> = cloud.pos.iter().map(gf).collect();
+                let pu = coupling::transfer(&mm, &rr, &u, 1e-15);
+                pi_err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(&mesh.coords[s as usize])).abs()).fold(pi_err, f64::max);
+            }
+        }
+        Ok((e_fe, e_mf, owned, probes, pi_err))
+    })();
+    let (e_fe, e_mf, owned, probes, pi_err) = ctx.agree(post)?;
+    let norms = |e: &fe::post::ErrorSums| {
+        let (l2, h1, el2, eh1) = (ctx.sum(e.l2).sqrt(), ctx.sum(e.h1).sqrt(), ctx.sum(e.exact_l2).sqrt(), ctx.sum(e.exact_h1).sqrt());
+        summary::ErrorNorms { l2, h1, l2_relative: l2 / el2.max(f64::MIN_POSITIVE), h1_relative: h1 / eh1.max(f64::MIN_POSITIVE) }
+    };
+    let (err_fe, err_mf) = (norms(&e_fe), norms(&e_mf));
+    let errors = scene.exact.as_ref().map(|_| summary::ErrorNorms {
+        l2: err_fe.l2.hypot(err_mf.l2),
+        h1: err_fe.h1.hypot(err_mf.h1),
+        l2_relative: err_fe.l2_relative.max(err_mf.l2_relative),
+        h1_relative: err_fe.h1_relative.max(err_mf.h1_relative),
+    });
+    let vm_max = ctx.max(cf.von_mises.iter().chain(owned.iter().map(|o| &o.3)).copied().fold(0.0, f64::max));
+
+    // output: the FE grid (with λ and α_I) and the particles, natural order
+    let (nn, nc, np) = (mesh.n_nodes(), mesh.n_cells(), cloud.len());
+    let mut staging = ctx.agree(output::Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
+    let h5 = staging.part("fields.h5");
+    let xdmf_path = staging.part("fields.xdmf");
+    let summary_path = staging.part("summary.json");
+    let nch = output::chunk(nn, ctx);
+    let cch = output::chunk(nc, ctx);
+    let pch = output::chunk(np, ctx);
+    let mut lam_node = vec![[0.0; 3]; nn];
+    for (k, &s) in ov.nodes.iter().enumerate() {
+        lam_node[s as usize] = lam_at(k);
+    }
+    let coords_l: Vec<f64> = mesh.coords[nch.clone()].iter().flat_map(|p| p.iter().copied()).collect();
+    let disp_l: Vec<f64> = nch.clone().flat_map(u_fe).collect();
+    let lam_l: Vec<f64> = nch.clone().flat_map(|v| lam_node[v]).collect();
+    let alpha_l: Vec<f64> = nch.clone().map(|v| ov.alpha_fe[v]).collect();
+    let rank_l: Vec<i32> = nch.clone().map(|v| fe_part.node_part[v] as i32).collect();
+    let k1 = d + 1;
+    let topo_l: Vec<i32> = mesh.cells[cch.start * k1..cch.end * k1].iter().map(|&n| n as i32).collect();
+    // cell fields come from the cells' owners: recompute the chunk here (replicated data)
+    let cch_cells: Vec<u32> = cch.clone().map(|c| c as u32).collect();
+    let cfc = fe::post::cell_fields(&mesh, &cch_cells, m, cell_u);
+    let strain_l: Vec<f64> = cfc.strain.concat();
+    let stress_l: Vec<f64> = cfc.stress.concat();
+    let crank_l: Vec<i32> = cch.clone().map(|c| fe_part.cell_part[c] as i32).collect();
+    let pcoords_l: Vec<f64> = cloud.pos[pch.clone()].iter().flat_map(|p| p.iter().copied()).collect();
+    let mut pws = Workspace::default();
+    let pev = (|| -> Result<Vec<f64>, crate::mls::MlsError> {
+        let mut v = Vec::new();
+        for i in pch.clone() {
+            v.extend(efg.evaluate(&cloud.pos[i], coef, &mut pws)?.0);
+        }
+        Ok(v)
+    })();
+    let pdisp_l = ctx.agree(pev.map_err(Error::from))?;
+    let prank_l: Vec<i32> = pch.clone().map(|i| mf_part.node_part[i] as i32).collect();
+    use output::Slab;
+    let w = output::write_h5(
+        ctx,
+        &h5,
+        &["geometry", "topology", "point", "cell", "particles"],
+        &[
+            Slab { name: "geometry/coordinates", global_rows: nn, width: 3, start: nch.start, data: &coords_l },
+            Slab { name: "point/displacement", global_rows: nn, width: 3, start: nch.start, data: &disp_l },
+            Slab { name: "point/lambda", global_rows: nn, width: 3, start: nch.start, data: &lam_l },
+            Slab { name: "point/alpha", global_rows: nn, width: 1, start: nch.start, data: &alpha_l },
+            Slab { name: "cell/strain", global_rows: nc, width: 6, start: cch.start, data: &strain_l },
+            Slab { name: "cell/stress", global_rows: nc, width: 6, start: cch.start, data: &stress_l },
+            Slab { name: "cell/von_mises", global_rows: nc, width: 1, start: cch.start, data: &cfc.von_mises },
+            Slab { name: "particles/coordinates", global_rows: np, width: 3, start: pch.start, data: &pcoords_l },
+            Slab { name: "particles/displacement", global_rows: np, width: 3, start: pch.start, data: &pdisp_l },
+        ],
+        &[
+            Slab { name: "topology/cells", global_rows: nc, width: k1, start: cch.start, data: &topo_l },
+            Slab { name: "point/rank", global_rows: nn, width: 1, start: nch.start, data: &rank_l },
+            Slab { name: "cell/rank", global_rows: nc, width: 1, start: cch.start, data: &crank_l },
+            Slab { name: "particles/rank", global_rows: np, width: 1, start: pch.start, data: &prank_l },
+        ],
+    );
+    ctx.agree(w.map_err(Error::from))?;
+    drop(g);
+    let t_out = pr.phase(ctx, "output", || format!("{}", scene.output_dir.display()));
+    let rss = ctx.all_gather(crate::parallel::peak_rss_bytes());
+    let u_norm = x.norm2()?;
+    let mut summary = Summary::new(summary::Inputs {
+        ctx,
+        scene: &scene,
+        sizes: summary::Sizes {
+            dim: d,
+            nodes: nn,
+            cells: nc,
+            particles: np,
+            fe_dofs: nn * d,
+            mf_dofs: np * d,
+            edge_cut: fe_part.edge_cut + mf_part.edge_cut,
+            visibility_tests: ctx.sum(cracks.tests() as f64) as u64,
+            quadrature_points: ctx.sum(local.quadrature_points as f64) as u64,
+        },
+        probes,
+        effects: crate::effects(&scene),
+        mat: mat_stats,
+        report: &report,
+        times: summary::Times::new(ctx, [t_mesh, t_part, t_asm, t_solve, t_out], st, t_total),
+        rss,
+        errors,
+        u_norm,
+        u_max: ctx.max(disp_l.iter().chain(&pdisp_l).fold(0.0f64, |a, b| a.max(b.abs()))),
+        vm_max,
+    });
+    summary.dofs.lm = n_lm_total * d;
+    summary.dofs.total = base[size];
+    summary.coupling = Some(summary::CouplingFigures {
+        layers: cp.layers,
+        weights: cp.weights,
+        overlap_cells: ov.cells.len(),
+        multiplier_nodes: ov.nodes.len(),
+        pi_reproduction_error: pi_err,
+        error_fe: scene.exact.as_ref().map(|_| err_fe),
+        error_mf: scene.exact.as_ref().map(|_| err_mf),
+    });
+    crate::finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf_coupled(d, nn, nc, np), &summary_path, &summary)?;
+    Ok(summary)
+}
