@@ -479,7 +479,7 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         (&cr, vec!["crack.0.points=[[0.0, 0.5], [1.5, 0.5]]".into()], vec!["crack[0].points", "outside the meshfree region"]),
         (&sc, vec!["meshfree.weight=\"gauss\"".into()], vec!["meshfree.weight", "quartic"]),
         (&sc, vec!["dirichlet=[]".into()], vec!["floating"]),
-        (&cp, vec!["meshfree.min=[0.0, 0.25]".into()], vec!["reaches the boundary of the FE mesh"]),
+        (&cp, vec!["meshfree.max=[2.5, 1.0]".into()], vec!["outside the FE mesh"]),
         (&cp, vec!["solver.preset=\"amg\"".into()], vec!["solver.preset", "direct"]),
         (
             &cp,
@@ -503,29 +503,34 @@ fn coupled_errors(s: &Value) -> (f64, f64) {
 
 #[test]
 fn coupled_patch_test_and_the_energy_weights() {
-    // The affine field is in both spaces; what the coupled solve leaves is
-    // where σ∇α_I is not in the multiplier space: at the band's corners, where
-    // ∇α_I jumps (method.md §3 proves exactness for constant ∇α only). The
-    // paper's unweighted energy and α = ½ leave far more.
-    let mut fe = Vec::new();
-    for weights in ["ramp", "half", "none"] {
+    // Planar overlap, ramp weights: the affine field is reproduced up to the
+    // quadrature error of K_II and R, which falls as the Gauss order rises.
+    let mut ramp = Vec::new();
+    for gauss in [4, 6, 8] {
+        let out = out_dir(&format!("coupled-patch-g{gauss}"));
+        let s = solve(2, "coupled_patch_2d", &out, &[&format!("meshfree.gauss={gauss}")], &[]);
+        let (e_fe, e_mf) = coupled_errors(&s);
+        println!("ramp, {gauss} Gauss points: relative L2 error FE {e_fe:e}, MLS {e_mf:e}");
+        assert!(f(&s, "coupling.pi_reproduction_error") < 1e-13);
+        ramp.push((e_fe, e_mf));
+    }
+    assert!(ramp.windows(2).all(|w| w[1].0 < w[0].0 && w[1].1 < w[0].1), "falls with the order: {ramp:?}");
+    assert!(ramp[1].0 < 1e-6 && ramp[1].1 < 1e-6, "≤ 1e-6 at the default order: {:?}", ramp[1]);
+    // α = ½ and no weighting (the paper as printed) leave a traction that the
+    // multipliers cannot carry
+    let mut other = Vec::new();
+    for weights in ["half", "none"] {
         let out = out_dir(&format!("coupled-patch-{weights}"));
         let s = solve(2, "coupled_patch_2d", &out, &[&format!("coupling.weights=\"{weights}\"")], &[]);
-        let (e_fe, e_mf) = coupled_errors(&s);
-        println!("{weights}: relative L2 error FE {e_fe:e}, MLS {e_mf:e}");
-        assert!(f(&s, "coupling.pi_reproduction_error") < 1e-13);
-        fe.push(e_fe);
+        let (e_fe, _) = coupled_errors(&s);
+        println!("{weights}: relative L2 error FE {e_fe:e}");
+        other.push(e_fe);
     }
-    assert!(fe[0] * 5.0 < fe[1] && fe[1] * 5.0 < fe[2], "ramp < half < none: {fe:?}");
-    let out = out_dir("coupled-patch-fine");
-    let s = solve(2, "coupled_patch_2d", &out, &["mesh.cells=[32,16]", "coupling.layers=4"], &[]);
-    let (e_fine, _) = coupled_errors(&s);
-    println!("ramp, h/2 (same band width): FE {e_fine:e}");
-    assert!(e_fine * 10.0 < fe[0], "the corner error shrinks under refinement: {e_fine:e} vs {:e}", fe[0]);
+    assert!(ramp[1].0 * 100.0 < other[0] && other[0] * 5.0 < other[1], "ramp ≪ half < none: {:?} {other:?}", ramp[1]);
     // 1 vs 2 ranks, whole solution (FE, MLS and multipliers)
     let a = out_dir("coupled-patch-1");
     solve(1, "coupled_patch_2d", &a, &[], &[]);
-    compare(&a, &out_dir_keep("coupled-patch-ramp"), 1e-12);
+    compare(&a, &out_dir_keep("coupled-patch-g6"), 1e-12);
 }
 
 fn out_dir_keep(test: &str) -> PathBuf {

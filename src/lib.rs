@@ -224,7 +224,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     let mut a = assembly::assemble_stiffness(&mesh, &part, &layout, &pattern, &node_cells, &scene.material)?;
     let mut b = Vector::mpi(layout.local_dofs(), d)?;
     b.set_all(0.0)?;
-    assembly::assemble_loads(&scene, &mesh, &node_cells, &part, ctx.rank, &cells, &mut b)?;
+    assembly::assemble_loads(&scene, &mesh, &node_cells, &part, ctx.rank, &cells, None, &mut b)?;
     let mut x = b.duplicate()?;
     let (rows, vals): (Vec<Int>, Vec<f64>) = constraints
         .iter()

@@ -10,7 +10,9 @@
 //! One block layout owns the offsets: rank r holds, contiguously, its FE
 //! dofs, its particle dofs and its multiplier dofs (multiplier node s belongs
 //! to the owner of FE node s). Each rank builds its own rows (owner computes)
-//! and PETSc works on them in place. The saddle point is solved by MUMPS here;
+//! and PETSc works on them in place. Where the meshfree box reaches the domain
+//! boundary (a planar overlap), its faces there take the scene's conditions
+//! (Nitsche, tractions), weighted by α_II. The saddle point is solved by MUMPS here;
 //! the fieldsplit/Schur solver is issue 4's next step.
 use std::time::Instant;
 
@@ -27,7 +29,7 @@ use crate::parallel::Ctx;
 use crate::particles::Cloud;
 use crate::partition::{self, Partition};
 use crate::petsc::{Int, Matrix, Stage, Vector};
-use crate::scene::{Data, Scene, Weights};
+use crate::scene::{Scene, Weights};
 use crate::summary::{self, Summary};
 use crate::{output, Error, Progress, RunArgs};
 
@@ -170,13 +172,24 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let full = ctx.agree(crate::build_mesh(&scene))?;
     let full_nc = full.node_cells();
     let (lo, hi) = full.bounds();
-    let touches = (0..d).any(|k| mf.min[k] <= lo[k] + 1e-12 || mf.max[k] >= hi[k] - 1e-12);
-    ctx.agree(if touches { Err(Error::Coupling(coupling::CouplingError::TouchesBoundary { min: mf.min, max: mf.max })) } else { Ok(()) })?;
+    let outside = (0..d).any(|k| mf.min[k] < lo[k] - 1e-12 || mf.max[k] > hi[k] + 1e-12);
+    ctx.agree(if outside { Err(Error::Coupling(coupling::CouplingError::OutsideMesh { min: mf.min, max: mf.max })) } else { Ok(()) })?;
     let ov_full = ctx.agree(coupling::overlap(&full, &full_nc, mf.min, mf.max, cp.layers).map_err(Error::Coupling))?;
     let mesh = reduce(&full, &ov_full.removed);
     let node_cells = mesh.node_cells();
     let ov: Overlap = ctx.agree(coupling::overlap(&mesh, &node_cells, mf.min, mf.max, cp.layers).map_err(Error::Coupling))?;
-    let constraints = ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map_err(Error::from))?;
+    // FE Dirichlet data on the boundaries the FE mesh still has (a boundary
+    // wholly inside the meshfree box is held by Nitsche on the MLS side)
+    let fe_scene = Scene {
+        dirichlet: scene
+            .dirichlet
+            .iter()
+            .filter(|c| mesh.boundary_id(&c.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t)))
+            .cloned()
+            .collect(),
+        ..scene.clone()
+    };
+    let constraints = ctx.agree(assembly::dirichlet_constraints(&fe_scene, &mesh).map_err(Error::from))?;
     let graph = mesh.node_graph(&node_cells);
     let cloud = ctx.agree(Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement).map_err(Error::from))?;
     let cracks = Cracks::new(scene.cracks.clone());
@@ -292,12 +305,10 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let fe_cells: Vec<u32> = (0..mesh.n_cells() as u32)
         .filter(|&c| mesh.cell(c as usize).iter().any(|&v| fe_layout.nodes.contains(&(fe_part.new_of_old[v as usize] as usize))))
         .collect();
-    let rule2 = quadrature::degree2(d);
     for &c in &fe_cells {
         let c = c as usize;
         mesh.cell_coords(c, &mut xs);
-        let vol = fe::p1_stiffness(d, m, &xs, &mut ke).ok_or(crate::mesh::MeshError::Degenerate { cell: c, volume: 0.0 })?;
-        fe::p1_gradients(d, &xs, &mut gr);
+        fe::p1_stiffness(d, m, &xs, &mut ke).ok_or(crate::mesh::MeshError::Degenerate { cell: c, volume: 0.0 })?;
         let al = cell_alpha(c);
         let nodes = mesh.cell(c);
         let ids: Vec<usize> = nodes.iter().map(|&v| fe_part.new_of_old[v as usize] as usize).collect();
@@ -309,35 +320,15 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
                         rs.add(r, bl.fe(&fe_part, ids[b], j), al * ke[(a * d + i) * nd + b * d + j]);
                     }
                 }
-                if let Some(bf) = &scene.body_force {
-                    for (l, w) in rule2.points.iter().zip(&rule2.weights) {
-                        let mut p = [0.0; 3];
-                        for q in 0..=d {
-                            for k in 0..3 {
-                                p[k] += l[q] * xs[q][k];
-                            }
-                        }
-                        let f = match bf {
-                            Data::Constant(v) => v[i],
-                            Data::Exact => scene.exact.as_ref().expect("validated").body_force(&p, d, m)[i],
-                        };
-                        let alp = match cp.weights {
-                            Weights::Ramp => nodes.iter().zip(l).map(|(&v, lw)| lw * ov.alpha_fe[v as usize]).sum::<f64>(),
-                            _ => al,
-                        };
-                        rhs[r] += w * vol * l[a] * f * alp;
-                    }
-                }
             }
         }
     }
-    // tractions on the FE boundary (α_I = 1 there: the meshfree box is interior)
+    // f_I: body force and tractions, weighted by α_I
     {
         let mut b = Vector::mpi(fe_layout.local_dofs(), d)?;
         b.set_all(0.0)?;
-        let no_body = Scene { body_force: None, ..scene.clone() };
         let owned_cells = assembly::owned_cells(&fe_part, me);
-        assembly::assemble_loads(&no_body, &mesh, &node_cells, &fe_part, me, &owned_cells, &mut b)?;
+        assembly::assemble_loads(&scene, &mesh, &node_cells, &fe_part, me, &owned_cells, Some(&alpha_i), &mut b)?;
         b.with_local(|s| {
             for (k, v) in s.iter().enumerate() {
                 let p_new = fe_layout.nodes.start + k / d;
@@ -371,7 +362,8 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         }
     }
     // −R and −Rᵀ on the band: rows of owned multipliers and owned particles
-    let rule = quadrature::simplex(d, 3);
+    // φ is rational and δ may be below h: the rule follows meshfree.gauss
+    let rule = quadrature::simplex(d, mf.gauss.max(3));
     let mut ws = Workspace::default();
     let mut phi = Vec::new();
     let r_res = (|| -> Result<(), crate::mls::MlsError> {
@@ -409,9 +401,19 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     })();
     ctx.agree(r_res.map_err(Error::from))?;
     // K_II, f_II (α_II-weighted), rows of the owned particles
+    // the meshfree box's faces on the domain boundary take the scene's conditions there
+    let on_face = |f: usize| {
+        let k = f / 2;
+        if f.is_multiple_of(2) {
+            (mf.min[k] - lo[k]).abs() < 1e-12
+        } else {
+            (mf.max[k] - hi[k]).abs() < 1e-12
+        }
+    };
+    let face_of = |name: &str| efg::FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_face(f));
     let bc = Bc {
-        dirichlet: Vec::new(),
-        neumann: Vec::new(),
+        dirichlet: scene.dirichlet.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.components.clone(), &c.value))).collect(),
+        neumann: scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, &c.traction))).collect(),
         body_force: scene.body_force.as_ref(),
         exact: scene.exact.as_ref(),
         material: m,

@@ -212,7 +212,8 @@ fn at_bary(x: &[[f64; 3]; 4], l: &[f64; 4], n: usize) -> [f64; 3] {
 }
 
 /// Body force and tractions: f_I on the owned cells and owned boundary facets
-/// (a facet belongs to the part of its first node).
+/// (a facet belongs to the part of its first node), optionally weighted by
+/// an energy weight α(x) (coupled scenes).
 pub fn assemble_loads(
     scene: &Scene,
     mesh: &Mesh,
@@ -220,8 +221,10 @@ pub fn assemble_loads(
     part: &Partition,
     rank: usize,
     cells: &[u32],
+    alpha: Option<&crate::efg::Weight>,
     b: &mut Vector,
 ) -> Result<(), AssemblyError> {
+    let wt = |p: &[f64; 3]| alpha.map_or(1.0, |a| a(p));
     let d = mesh.dim;
     let m = &scene.material;
     let ex = scene.exact.as_ref();
@@ -241,7 +244,7 @@ pub fn assemble_loads(
                 let f = data_at(bf, ex, &p, |e, p| e.body_force(p, d, m));
                 for a in 0..=d {
                     for i in 0..d {
-                        fe_[a][i] += w * vol * l[a] * f[i];
+                        fe_[a][i] += w * vol * l[a] * f[i] * wt(&p);
                     }
                 }
             }
@@ -286,7 +289,7 @@ pub fn assemble_loads(
                 });
                 for a in 0..d {
                     for i in 0..d {
-                        fe_[a][i] += w * area * l[a] * t[i];
+                        fe_[a][i] += w * area * l[a] * t[i] * wt(&p);
                     }
                 }
             }

@@ -16,8 +16,8 @@ use crate::mls::MlsError;
 pub enum CouplingError {
     #[error("the meshfree region {min:?}..{max:?} holds no whole FE element: the overlap Ξ is empty; enlarge [meshfree] or refine [mesh]")]
     EmptyOverlap { min: [f64; 3], max: [f64; 3] },
-    #[error("the meshfree region {min:?}..{max:?} reaches the boundary of the FE mesh; coupled scenes need it strictly inside (a meshfree region on the boundary is not supported yet)")]
-    TouchesBoundary { min: [f64; 3], max: [f64; 3] },
+    #[error("the meshfree region {min:?}..{max:?} reaches outside the FE mesh; keep it inside the mesh's bounding box")]
+    OutsideMesh { min: [f64; 3], max: [f64; 3] },
     #[error("the overlap needs at least one element layer (got {0})")]
     NoLayers(usize),
     #[error(transparent)]

@@ -178,7 +178,7 @@ pub struct Bc<'a> {
     pub exact: Option<&'a Exact>,
     pub material: &'a Material,
     pub nitsche: f64,
-    /// Energy weight α_II(x) of the volume terms (coupled scenes); 1 if None.
+    /// Energy weight α_II(x) of all terms (coupled scenes); 1 if None.
     pub alpha: Option<&'a Weight<'a>>,
 }
 
@@ -351,10 +351,8 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         let ta = std::time::Instant::now();
         let (phi, g) = (&shape.phi, &shape.dphi);
         let nn = nbrs.len();
-        let wq = match (q.kind, bc.alpha) {
-            (Kind::Volume, Some(alpha)) => q.w * alpha(&q.x),
-            _ => q.w,
-        };
+        // α_II weights the whole energy: volume and boundary terms alike
+        let wq = bc.alpha.map_or(q.w, |alpha| q.w * alpha(&q.x));
         // traction of φ_J e_j on a face with normal n: t(J,j)_k
         let trac = |jn: usize, j: usize, n: &[f64; 3], k: usize| -> f64 {
             let gn: f64 = (0..d).map(|l| g[jn][l] * n[l]).sum();
