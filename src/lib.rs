@@ -231,13 +231,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
         .filter(|c| layout.nodes.contains(&(part.new_of_old[c.node as usize] as usize)))
         .map(|c| ((part.new_of_old[c.node as usize] as usize * d + c.comp as usize) as Int, c.value))
         .unzip();
-    x.set_values(&rows, &vals, false)?;
-    x.assemble()?;
-    let mut diag = b.duplicate()?;
-    a.diagonal(&mut diag)?;
-    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
-    let dscale = ctx.sum(dsum) / layout.global_dofs() as f64;
-    a.zero_rows_columns(&rows, dscale, &x, &mut b)?;
+    apply_dirichlet(ctx, &mut a, &mut b, &mut x, &rows, &vals, layout.global_dofs())?;
     let mut coords = b.duplicate()?;
     coords.with_local_mut(|s| {
         for (i, new) in layout.nodes.clone().enumerate() {
@@ -390,6 +384,28 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     });
     finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf(d, nn, nc), &summary_path, &summary)?;
     Ok(summary)
+}
+
+/// Dirichlet values (global rows owned here) into x, then removed
+/// symmetrically from A and b with the mean |diagonal| on their rows, which
+/// keeps the matrix's scale for the preconditioner (collective).
+pub(crate) fn apply_dirichlet(
+    ctx: &Ctx,
+    a: &mut petsc::Matrix,
+    b: &mut Vector,
+    x: &mut Vector,
+    rows: &[Int],
+    vals: &[f64],
+    global_rows: usize,
+) -> Result<(), Error> {
+    x.set_values(rows, vals, false)?;
+    x.assemble()?;
+    let mut diag = b.duplicate()?;
+    a.diagonal(&mut diag)?;
+    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
+    let dscale = (ctx.sum(dsum) / global_rows as f64).max(f64::MIN_POSITIVE);
+    a.zero_rows_columns(rows, dscale, x, b)?;
+    Ok(())
 }
 
 /// The solve phase of every pipeline: options, KSP, the progress line.

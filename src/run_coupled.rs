@@ -444,13 +444,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
             row_of(gi).map(|_| (gi, c.value))
         })
         .unzip();
-    x.set_values(&drows, &dvals, false)?;
-    x.assemble()?;
-    let mut diag = b.duplicate()?;
-    a.diagonal(&mut diag)?;
-    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
-    let dscale = ctx.sum(dsum) / ((base[size]) as f64);
-    a.zero_rows_columns(&drows, dscale.max(f64::MIN_POSITIVE), &x, &mut b)?;
+    crate::apply_dirichlet(ctx, &mut a, &mut b, &mut x, &drows, &dvals, base[size])?;
     let mat_stats = a.stats()?;
     drop(g);
     let n_lm_total: usize = n_lm.iter().sum();
@@ -509,24 +503,8 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         let mut e_mf = fe::post::ErrorSums::default();
         if let Some(ex) = &scene.exact {
             e_fe = fe::post::error_sums(&mesh, &cells_mine, ex, cell_u);
-            let mut pts = Vec::new();
-            for c in (0..bg.n_cells()).filter(|c| c % size == me) {
-                bg.volume_points(c, &mut pts);
-                for &(p, w0) in &pts {
-                    // α_II-weighted, as the energy is
-                    let w = w0 * alpha_ii(&p);
-                    let (uh, gh) = efg.evaluate(&p, coef, &mut ws)?;
-                    let (ue, ge) = ex.value_and_gradient(&p, d);
-                    for i in 0..d {
-                        e_mf.l2 += w * (ue[i] - uh[i]).powi(2);
-                        e_mf.exact_l2 += w * ue[i].powi(2);
-                        for j in 0..d {
-                            e_mf.h1 += w * (ge[i][j] - gh[i][j]).powi(2);
-                            e_mf.exact_h1 += w * ge[i][j].powi(2);
-                        }
-                    }
-                }
-            }
+            // α_II-weighted, as the energy is
+            e_mf = efg::error_sums(&efg, (0..bg.n_cells()).filter(|c| c % size == me), ex, coef, Some(&alpha_ii), &mut ws)?;
         }
         let mut owned = Vec::new();
         for new in mf_layout.nodes.clone() {

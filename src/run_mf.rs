@@ -138,25 +138,10 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
             let s = m.stress_of_gradient(&gr, d);
             owned.push((i, u, [s[0][0], s[0][1], s[0][2], s[1][1], s[1][2], s[2][2]], crate::fe::von_mises(&s)));
         }
-        let mut errs = crate::fe::post::ErrorSums::default();
-        if let Some(ex) = &scene.exact {
-            let mut pts = Vec::new();
-            for c in (0..bg.n_cells()).filter(|c| c % ctx.size == ctx.rank) {
-                bg.volume_points(c, &mut pts);
-                for &(p, w) in &pts {
-                    let (uh, gh) = efg.evaluate(&p, coef, &mut ws)?;
-                    let (ue, ge) = ex.value_and_gradient(&p, d);
-                    for i in 0..d {
-                        errs.l2 += w * (ue[i] - uh[i]).powi(2);
-                        errs.exact_l2 += w * ue[i].powi(2);
-                        for j in 0..d {
-                            errs.h1 += w * (ge[i][j] - gh[i][j]).powi(2);
-                            errs.exact_h1 += w * ge[i][j].powi(2);
-                        }
-                    }
-                }
-            }
-        }
+        let errs = match &scene.exact {
+            Some(ex) => efg::error_sums(&efg, (0..bg.n_cells()).filter(|c| c % ctx.size == ctx.rank), ex, coef, None, &mut ws)?,
+            None => crate::fe::post::ErrorSums::default(),
+        };
         let mut probes = Vec::new();
         if ctx.rank == 0 {
             for p in &scene.probes {

@@ -228,6 +228,38 @@ impl Efg<'_> {
     }
 }
 
+/// ‖u − u_h‖², |u − u_h|²_H1 (and the exact solution's) over the Gauss points
+/// of the background cells `cells`, optionally weighted by α(x).
+pub fn error_sums(
+    efg: &Efg,
+    cells: impl Iterator<Item = usize>,
+    exact: &Exact,
+    coef: impl Fn(u32) -> [f64; 3] + Copy,
+    weight: Option<&Weight>,
+    ws: &mut Workspace,
+) -> Result<crate::fe::post::ErrorSums, MlsError> {
+    let d = efg.mls.dim;
+    let mut e = crate::fe::post::ErrorSums::default();
+    let mut pts = Vec::new();
+    for c in cells {
+        efg.bg.volume_points(c, &mut pts);
+        for &(p, w0) in &pts {
+            let w = weight.map_or(w0, |a| w0 * a(&p));
+            let (uh, gh) = efg.evaluate(&p, coef, ws)?;
+            let (ue, ge) = exact.value_and_gradient(&p, d);
+            for i in 0..d {
+                e.l2 += w * (ue[i] - uh[i]).powi(2);
+                e.exact_l2 += w * ue[i].powi(2);
+                for j in 0..d {
+                    e.h1 += w * (ge[i][j] - gh[i][j]).powi(2);
+                    e.exact_h1 += w * ge[i][j].powi(2);
+                }
+            }
+        }
+    }
+    Ok(e)
+}
+
 /// Reused buffers for neighbour search and shape functions.
 #[derive(Default)]
 pub struct Workspace {
