@@ -232,14 +232,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
         .map(|c| ((part.new_of_old[c.node as usize] as usize * d + c.comp as usize) as Int, c.value))
         .unzip();
     apply_dirichlet(ctx, &mut a, &mut b, &mut x, &rows, &vals, layout.global_dofs())?;
-    let mut coords = b.duplicate()?;
-    coords.with_local_mut(|s| {
-        for (i, new) in layout.nodes.clone().enumerate() {
-            let p = mesh.coords[part.old_of_new[new] as usize];
-            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
-        }
-    })?;
-    a.set_rigid_body_near_null_space(&coords)?;
+    rigid_body_modes(&mut a, &b, &layout, &part, &mesh.coords)?;
     let mat_stats = a.stats()?;
     drop(g);
     let t_asm = pr
@@ -384,6 +377,27 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     });
     finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf(d, nn, nc), &summary_path, &summary)?;
     Ok(summary)
+}
+
+/// Attaches the rigid-body modes of this rank's nodes (or particles) as the
+/// near-null space of `a`, whose rows follow `layout` (collective).
+pub(crate) fn rigid_body_modes(
+    a: &mut petsc::Matrix,
+    like: &Vector,
+    layout: &Layout,
+    part: &partition::Partition,
+    positions: &[[f64; 3]],
+) -> Result<(), Error> {
+    let d = layout.dim;
+    let mut coords = like.duplicate()?;
+    coords.with_local_mut(|s| {
+        for (i, new) in layout.nodes.clone().enumerate() {
+            let p = positions[part.old_of_new[new] as usize];
+            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+        }
+    })?;
+    a.set_rigid_body_near_null_space(&coords)?;
+    Ok(())
 }
 
 /// Dirichlet values (global rows owned here) into x, then removed

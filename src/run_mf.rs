@@ -95,14 +95,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let mut b = Vector::mpi(layout.local_dofs(), d)?;
     b.with_local_mut(|s| s.copy_from_slice(&local.f))?;
     let mut x = b.duplicate()?;
-    let mut coords = b.duplicate()?;
-    coords.with_local_mut(|s| {
-        for (i, new) in layout.nodes.clone().enumerate() {
-            let p = cloud.pos[part.old_of_new[new] as usize];
-            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
-        }
-    })?;
-    a.set_rigid_body_near_null_space(&coords)?;
+    crate::rigid_body_modes(&mut a, &b, &layout, &part, &cloud.pos)?;
     let mat_stats = a.stats()?;
     drop(g);
     let t_asm = pr.phase(ctx, "assemble", || {
