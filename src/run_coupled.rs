@@ -22,7 +22,7 @@ use crate::assembly::{self, Layout};
 use crate::coupling::{self, Overlap};
 use crate::crack::Cracks;
 use crate::efg::{self, Background, Bc, Efg, Workspace};
-use crate::fe::{self, quadrature};
+use crate::fe;
 use crate::mesh::Mesh;
 use crate::mls::Mls;
 use crate::parallel::Ctx;
@@ -301,7 +301,6 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let nd = (d + 1) * d;
     let mut ke = vec![0.0; nd * nd];
     let mut xs = [[0.0; 3]; 4];
-    let mut gr = [[0.0; 3]; 4];
     let fe_cells: Vec<u32> = (0..mesh.n_cells() as u32)
         .filter(|&c| mesh.cell(c as usize).iter().any(|&v| fe_layout.nodes.contains(&(fe_part.new_of_old[v as usize] as usize))))
         .collect();
@@ -339,66 +338,34 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     }
     // M (exact P1 mass on Ξ): rows of owned FE nodes (Mᵀ) and owned multipliers (M)
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("band node");
-    for &c in &ov.cells {
-        mesh.cell_coords(c as usize, &mut xs);
-        let vol = fe::p1_gradients(d, &xs, &mut gr).expect("validated");
-        let k = vol / ((d + 1) * (d + 2)) as f64;
-        let nodes = mesh.cell(c as usize);
-        for &s in nodes {
-            for &p in nodes {
-                let v = if s == p { 2.0 * k } else { k };
-                let pn = fe_part.new_of_old[p as usize] as usize;
-                for i in 0..d {
-                    let lm_row = (bl.lm[pos(s)] + i) as Int;
-                    let fe_col = bl.fe(&fe_part, pn, i);
-                    if let Some(r) = row_of(lm_row) {
-                        rs.add(r, fe_col, v);
-                    }
-                    if let Some(r) = row_of(fe_col) {
-                        rs.add(r, lm_row, v);
-                    }
-                }
+    coupling::for_each_m(&mesh, &ov, |s, p, v| {
+        let pn = fe_part.new_of_old[p as usize] as usize;
+        for i in 0..d {
+            let lm_row = (bl.lm[pos(s)] + i) as Int;
+            let fe_col = bl.fe(&fe_part, pn, i);
+            if let Some(r) = row_of(lm_row) {
+                rs.add(r, fe_col, v);
+            }
+            if let Some(r) = row_of(fe_col) {
+                rs.add(r, lm_row, v);
             }
         }
-    }
-    // −R and −Rᵀ on the band: rows of owned multipliers and owned particles
+    });
+    // −R and −Rᵀ on the band: rows of owned multipliers and owned particles;
     // φ is rational and δ may be below h: the rule follows meshfree.gauss
-    let rule = quadrature::simplex(d, mf.gauss.max(3));
-    let mut ws = Workspace::default();
-    let mut phi = Vec::new();
-    let r_res = (|| -> Result<(), crate::mls::MlsError> {
-        for &c in &ov.cells {
-            mesh.cell_coords(c as usize, &mut xs);
-            let vol = fe::p1_gradients(d, &xs, &mut gr).expect("validated");
-            let nodes = mesh.cell(c as usize);
-            for (l, w) in rule.points.iter().zip(&rule.weights) {
-                let mut p = [0.0; 3];
-                for q in 0..=d {
-                    for k in 0..3 {
-                        p[k] += l[q] * xs[q][k];
-                    }
-                }
-                efg.shape_values(&p, &mut ws, &mut phi)?;
-                for (q, &s) in nodes.iter().enumerate() {
-                    for &(a, v) in &phi {
-                        let val = -w * vol * l[q] * v;
-                        let an = mf_part.new_of_old[a as usize] as usize;
-                        for i in 0..d {
-                            let lm_row = (bl.lm[pos(s)] + i) as Int;
-                            let mf_col = bl.mf(&mf_part, an, i);
-                            if let Some(r) = row_of(lm_row) {
-                                rs.add(r, mf_col, val);
-                            }
-                            if let Some(r) = row_of(mf_col) {
-                                rs.add(r, lm_row, val);
-                            }
-                        }
-                    }
-                }
+    let r_res = coupling::for_each_r(&mesh, &ov, &efg, mf.gauss.max(3), |s, a, v| {
+        let an = mf_part.new_of_old[a as usize] as usize;
+        for i in 0..d {
+            let lm_row = (bl.lm[pos(s)] + i) as Int;
+            let mf_col = bl.mf(&mf_part, an, i);
+            if let Some(r) = row_of(lm_row) {
+                rs.add(r, mf_col, -v);
+            }
+            if let Some(r) = row_of(mf_col) {
+                rs.add(r, lm_row, -v);
             }
         }
-        Ok(())
-    })();
+    });
     ctx.agree(r_res.map_err(Error::from))?;
     // K_II, f_II (α_II-weighted), rows of the owned particles
     // the meshfree box's faces on the domain boundary take the scene's conditions there
@@ -498,6 +465,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     };
     let cf = fe::post::cell_fields(&mesh, &cells_mine, m, cell_u);
     // errors: FE on Ω_I, MLS on Ω_II, each weighted by its α (the energy's split)
+    let mut ws = Workspace::default();
     let post = (|| -> Result<_, Error> {
         let mut e_fe = fe::post::ErrorSums::default();
         let mut e_mf = fe::post::ErrorSums::default();

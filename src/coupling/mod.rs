@@ -121,12 +121,10 @@ impl Rows {
     }
 }
 
-/// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`): the P1 mass
-/// matrix of the band, exactly (|T|/((d+1)(d+2)) (1 + δ_ab)).
-pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
+/// Visits every entry of M: `f(s, p, ∫_T ψ_s ψ_p)` per band cell T, with s and
+/// p FE node ids (the exact P1 mass: |T|/((d+1)(d+2)) (1 + δ_sp)).
+pub fn for_each_m(mesh: &Mesh, ov: &Overlap, mut f: impl FnMut(u32, u32, f64)) {
     let d = mesh.dim;
-    let mut m = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
-    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node") as u32;
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
     for &c in &ov.cells {
@@ -134,21 +132,20 @@ pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
         let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
         let k = vol / ((d + 1) * (d + 2)) as f64;
         let cell = mesh.cell(c as usize);
-        for &a in cell {
-            for &b in cell {
-                m.add(pos(a) as usize, pos(b), if a == b { 2.0 * k } else { k });
+        for &s in cell {
+            for &p in cell {
+                f(s, p, if s == p { 2.0 * k } else { k });
             }
         }
     }
-    m
 }
 
-/// R (Ξ nodes × particles): ∫_Ξ ψ_s φ_a with a Duffy rule of `n` points per
-/// direction on each band cell (φ_a is rational: the rule sets the error).
-pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, CouplingError> {
+/// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per Gauss point of a
+/// Duffy rule with `n` points per direction on each band cell (φ_a is
+/// rational: the rule sets the error), s an FE node id, a a particle.
+pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
     let d = mesh.dim;
     let rule = quadrature::simplex(d, n);
-    let mut r = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
     let mut ws = Workspace::default();
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
@@ -166,13 +163,27 @@ pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, 
             }
             efg.shape_values(&p, &mut ws, &mut phi)?;
             for (a, &s) in cell.iter().enumerate() {
-                let row = ov.nodes.binary_search(&s).expect("a band node");
                 for &(i, v) in &phi {
-                    r.add(row, i, w * vol * l[a] * v);
+                    f(s, i, w * vol * l[a] * v);
                 }
             }
         }
     }
+    Ok(())
+}
+
+/// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`).
+pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
+    let mut m = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
+    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
+    for_each_m(mesh, ov, |s, p, v| m.add(pos(s), pos(p) as u32, v));
+    m
+}
+
+/// R (Ξ nodes × particles): ∫_Ξ ψ_s φ_a, see [`for_each_r`].
+pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, CouplingError> {
+    let mut r = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
+    for_each_r(mesh, ov, efg, n, |s, a, v| r.add(ov.nodes.binary_search(&s).expect("a band node"), a, v))?;
     Ok(r)
 }
 
