@@ -96,6 +96,8 @@ fn main() {
         .header("wrapper.h")
         .allowlist_function("(Petsc|Vec|Mat|KSP|PC|IS|ISLocalToGlobalMapping|MatNullSpace)[A-Za-z0-9_]*")
         .allowlist_var("(PETSC|MAT|VEC|KSP|PC|IS)[A-Z0-9_]*")
+        // PetscFree() is a macro over this pointer (arrays PETSc hands out)
+        .allowlist_var("PetscTrFree")
         .allowlist_type("(Petsc|Vec|Mat|KSP|PC|IS|InsertMode|ScatterMode|NormType)[A-Za-z0-9_]*")
         // MPI comes from mpi-sys: a communicator from rsmpi is passed unchanged.
         .blocklist_type("(MPI|MPIX|PMPI|ompi|opal)_.*")

@@ -29,7 +29,8 @@ use crate::parallel::Ctx;
 use crate::particles::Cloud;
 use crate::partition::{self, Partition};
 use crate::petsc::{Int, Matrix, Stage, Vector};
-use crate::scene::{Scene, Weights};
+use crate::scene::{Preset, Scene, Weights};
+use crate::solve;
 use crate::summary::{self, Summary};
 use crate::{output, Error, Progress, RunArgs};
 
@@ -338,16 +339,25 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     }
     // M (exact P1 mass on Ξ): rows of owned FE nodes (Mᵀ) and owned multipliers (M)
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("band node");
+    let u_rows = (n_fe[me] + n_mf[me]) * d;
+    // the constraint rows scaled by E/h² so that both block rows have the
+    // stiffness's units (λ = scale · the unknowns of its rows): residual
+    // norms then weigh both, and units drop out of the iteration counts
+    let h_band = coupling::band_h(&mesh, &ov);
+    let scale = m.young / (h_band * h_band);
+    // the lumped multiplier mass ∫ψ_s on the owned multiplier rows (Schur preconditioner)
+    let mut lumped = vec![0.0; n_lm[me] * d];
     coupling::for_each_m(&mesh, &ov, |s, p, v| {
         let pn = fe_part.new_of_old[p as usize] as usize;
         for i in 0..d {
             let lm_row = (bl.lm[pos(s)] + i) as Int;
             let fe_col = bl.fe(&fe_part, pn, i);
             if let Some(r) = row_of(lm_row) {
-                rs.add(r, fe_col, v);
+                rs.add(r, fe_col, scale * v);
+                lumped[r - u_rows] += scale * v;
             }
             if let Some(r) = row_of(fe_col) {
-                rs.add(r, lm_row, v);
+                rs.add(r, lm_row, scale * v);
             }
         }
     });
@@ -359,10 +369,10 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
             let lm_row = (bl.lm[pos(s)] + i) as Int;
             let mf_col = bl.mf(&mf_part, an, i);
             if let Some(r) = row_of(lm_row) {
-                rs.add(r, mf_col, -v);
+                rs.add(r, mf_col, -scale * v);
             }
             if let Some(r) = row_of(mf_col) {
-                rs.add(r, lm_row, -v);
+                rs.add(r, lm_row, -scale * v);
             }
         }
     });
@@ -426,7 +436,76 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         )
     });
 
-    let (report, st, t_solve) = crate::solve_stage(ctx, args, &scene, stages[3], &mut pr, &a, &b, &mut x)?;
+    let (report, st, t_solve, saddle) = if scene.solver.preset == Preset::Schur {
+        // the λ space alone (the Schur complement's rows): E·A_Ξ, A_Ξ the H¹(Ξ) Gram
+        let lm_first: Vec<usize> = (0..=size).map(|r| n_lm[..r].iter().sum::<usize>() * d).collect();
+        let lm_space = |k: usize, i: usize| -> Int {
+            let g = bl.lm[k] + i;
+            let r = (0..size).find(|&r| base[r + 1] > g).expect("in range");
+            (lm_first[r] + g - base[r] - (n_fe[r] + n_mf[r]) * d) as Int
+        };
+        let mut ax = RowSet { rows: vec![Vec::new(); n_lm[me] * d] };
+        let l = coupling::band_diameter(&mesh, &ov);
+        coupling::for_each_h1(&mesh, &ov, l, |s, p, v| {
+            let (ks, kp) = (pos(s), pos(p));
+            for i in 0..d {
+                if let Some(r) = row_of((bl.lm[ks] + i) as Int) {
+                    ax.add(r - u_rows, lm_space(kp, i), m.young * v);
+                }
+            }
+        });
+        let mut u_coords: Vec<[f64; 3]> = fe_layout.nodes.clone().map(|n| mesh.coords[fe_part.old_of_new[n] as usize]).collect();
+        u_coords.extend(mf_layout.nodes.clone().map(|n| cloud.pos[mf_part.old_of_new[n] as usize]));
+        let spec = solve::saddle::Saddle {
+            dim: d,
+            first: base[me],
+            n_u: u_rows,
+            u_first: (0..me).map(|r| (n_fe[r] + n_mf[r]) * d).sum(),
+            n_fe: n_fe[me] * d,
+            band_fe_rows: {
+                let mut r: Vec<usize> = ov
+                    .nodes
+                    .iter()
+                    .filter_map(|&v| {
+                        let pn = fe_part.new_of_old[v as usize] as usize;
+                        fe_layout.nodes.contains(&pn).then(|| (pn - fe_layout.nodes.start) * d)
+                    })
+                    .flat_map(|r0| r0..r0 + d)
+                    .collect();
+                r.sort_unstable();
+                r
+            },
+            n_lm: n_lm[me] * d,
+            lm_first: lm_first[me],
+            u_coords: &u_coords,
+            lumped: &lumped,
+            a_xi: ax.into_csr(),
+            // γ = augment · E/h² in the unscaled system
+            gamma: scene.solver.augment,
+            nest: scene.solver.nest,
+        };
+        let g = stages[3].enter()?;
+        crate::parallel::injected_fault(ctx.rank)?;
+        solve::configure(&scene.solver, &args.petsc)?;
+        let (rep, st) = solve::saddle::solve(&a, &b, &mut x, spec)?;
+        drop(g);
+        let t = pr.phase(ctx, "solve", || {
+            format!(
+                "{} iterations of {}/{} ({} inner: {:?}), {} (residual {:.2e})",
+                rep.outer.iterations,
+                rep.outer.ksp_type,
+                rep.outer.pc_type,
+                rep.matrix,
+                rep.split_iterations,
+                rep.outer.reason,
+                rep.outer.residual
+            )
+        });
+        (rep.outer.clone(), st, t, Some(rep))
+    } else {
+        let (r, st, t) = crate::solve_stage(ctx, args, &scene, stages[3], &mut pr, &a, &b, &mut x)?;
+        (r, st, t, None)
+    };
 
     // post-processing: all values on every rank (mesh and cloud are replicated)
     let g = stages[4].enter()?;
@@ -451,7 +530,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let lam_at = |k: usize| -> [f64; 3] {
         let mut u = [0.0; 3];
         for c in 0..d {
-            u[c] = xs_all[bl.lm[k] + c];
+            u[c] = scale * xs_all[bl.lm[k] + c];
         }
         u
     };
@@ -633,6 +712,13 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         pi_reproduction_error: pi_err,
         error_fe: scene.exact.as_ref().map(|_| err_fe),
         error_mf: scene.exact.as_ref().map(|_| err_mf),
+        saddle: saddle.map(|r| summary::SaddleFigures {
+            outer_iterations: r.outer.iterations,
+            split_iterations: r.split_iterations.clone(),
+            split_iterations_per_outer: r.split_iterations.iter().map(|&n| n as f64 / r.outer.iterations.max(1) as f64).collect(),
+            gamma: r.gamma * scale,
+            matrix: r.matrix,
+        }),
     });
     crate::finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf_coupled(d, nn, nc, np), &summary_path, &summary)?;
     Ok(summary)

@@ -112,6 +112,20 @@ pub struct CouplingFigures {
     pub pi_reproduction_error: f64,
     pub error_fe: Option<ErrorNorms>,
     pub error_mf: Option<ErrorNorms>,
+    /// The iterative saddle-point solve (preset "schur"); absent for MUMPS.
+    pub saddle: Option<SaddleFigures>,
+}
+
+/// Iterations of the fieldsplit/Schur solve.
+#[derive(Debug, Clone, Serialize)]
+pub struct SaddleFigures {
+    pub outer_iterations: usize,
+    /// Total iterations of the u split's and the λ split's (Schur) solvers.
+    pub split_iterations: Vec<usize>,
+    pub split_iterations_per_outer: Vec<f64>,
+    /// γ of the augmented Lagrangian.
+    pub gamma: f64,
+    pub matrix: &'static str,
 }
 
 /// The displacement at a probe point of the scene.

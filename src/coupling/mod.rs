@@ -140,6 +140,57 @@ pub fn for_each_m(mesh: &Mesh, ov: &Overlap, mut f: impl FnMut(u32, u32, f64)) {
     }
 }
 
+/// Visits every entry of the H¹(Ξ) Gram of the FE basis on Ξ (method.md §5):
+/// `f(s, p, ∫_T ∇ψ_s·∇ψ_p + L⁻² ψ_s ψ_p)` per band cell T.
+pub fn for_each_h1(mesh: &Mesh, ov: &Overlap, l: f64, mut f: impl FnMut(u32, u32, f64)) {
+    let d = mesh.dim;
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for &c in &ov.cells {
+        mesh.cell_coords(c as usize, &mut x);
+        let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
+        let k = vol / ((d + 1) * (d + 2)) as f64 / (l * l);
+        let cell = mesh.cell(c as usize);
+        for (a, &s) in cell.iter().enumerate() {
+            for (b, &p) in cell.iter().enumerate() {
+                let grad: f64 = (0..d).map(|i| g[a][i] * g[b][i]).sum::<f64>() * vol;
+                f(s, p, grad + if s == p { 2.0 * k } else { k });
+            }
+        }
+    }
+}
+
+/// The band's mesh size: h with |T| = h^d / d! (the Kuhn cells of a cube of
+/// side h), from the mean cell volume.
+pub fn band_h(mesh: &Mesh, ov: &Overlap) -> f64 {
+    let d = mesh.dim;
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    let vol: f64 = ov
+        .cells
+        .iter()
+        .map(|&c| {
+            mesh.cell_coords(c as usize, &mut x);
+            p1_gradients(d, &x, &mut g).expect("validated mesh")
+        })
+        .sum();
+    let fact = (1..=d).product::<usize>() as f64;
+    (fact * vol / ov.cells.len().max(1) as f64).powf(1.0 / d as f64)
+}
+
+/// The diameter of Ξ's bounding box (the length L of the H¹(Ξ) norm).
+pub fn band_diameter(mesh: &Mesh, ov: &Overlap) -> f64 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for &s in &ov.nodes {
+        for k in 0..mesh.dim {
+            lo[k] = lo[k].min(mesh.coords[s as usize][k]);
+            hi[k] = hi[k].max(mesh.coords[s as usize][k]);
+        }
+    }
+    (0..mesh.dim).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+}
+
 /// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per Gauss point of a
 /// Duffy rule with `n` points per direction on each band cell (φ_a is
 /// rational: the rule sets the error), s an FE node id, a a particle.

@@ -3,6 +3,7 @@ use std::ffi::CStr;
 use std::marker::PhantomData;
 
 use super::error::chk;
+use super::is::IndexSet;
 use super::mat::Matrix;
 use super::vec::Vector;
 use super::{comm_world, Int, Result};
@@ -50,6 +51,94 @@ impl<'m> Ksp<'m> {
         }
     }
 
+    /// A solver for a 2×2 saddle point `a`: if the options make the PC a
+    /// PCFIELDSPLIT, its splits are the two named index sets, and
+    /// `schur_pre` is the matrix the Schur complement's preconditioner is
+    /// built from (PC_FIELDSPLIT_SCHUR_PRE_USER).
+    pub fn saddle(a: &'m Matrix, splits: [(&str, &IndexSet); 2], schur_pre: &'m Matrix) -> Result<Ksp<'m>> {
+        let k = Ksp::new(a)?;
+        // SAFETY: valid handles; the PC references the ISs and the matrix;
+        // on a PC that is not a fieldsplit these calls do nothing.
+        unsafe {
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(k.raw, &mut pc))?;
+            for (name, is) in splits {
+                let n = super::cstring(name);
+                chk!(PCFieldSplitSetIS(pc, n.as_ptr(), is.raw))?;
+            }
+            chk!(PCFieldSplitSetSchurPre(pc, ffi::PC_FIELDSPLIT_SCHUR_PRE_USER, schur_pre.raw))?;
+        }
+        Ok(k)
+    }
+
+    /// After [`Ksp::set_up`]: if split `which`'s preconditioner is itself a
+    /// PCFIELDSPLIT (from the options), gives it the two named index sets, in
+    /// the numbering of that split. Returns whether it did.
+    pub fn nest_splits(&mut self, which: usize, splits: [(&str, &IndexSet); 2]) -> Result<bool> {
+        // SAFETY: valid handles; the sub-KSP array is freed as in
+        // split_iterations; the inner PC is not set up yet (PETSc sets the
+        // split solvers up at their first solve), so its splits may be set.
+        unsafe {
+            let Some(sub) = self.sub_ksp(which)? else { return Ok(false) };
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(sub, &mut pc))?;
+            if !is_fieldsplit(pc) {
+                return Ok(false);
+            }
+            for (name, is) in splits {
+                let n = super::cstring(name);
+                chk!(PCFieldSplitSetIS(pc, n.as_ptr(), is.raw))?;
+            }
+            Ok(true)
+        }
+    }
+
+    /// The KSP of split `which` when the PC is a set-up PCFIELDSPLIT.
+    ///
+    /// # Safety
+    /// The handle returned is owned by the PC: valid while `self` is.
+    unsafe fn sub_ksp(&self, which: usize) -> Result<Option<ffi::KSP>> {
+        // SAFETY: valid handle; the array PETSc returns holds n handles.
+        unsafe {
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(self.raw, &mut pc))?;
+            if !is_fieldsplit(pc) {
+                return Ok(None);
+            }
+            let mut n: Int = 0;
+            let mut subs: *mut ffi::KSP = std::ptr::null_mut();
+            chk!(PCFieldSplitGetSubKSP(pc, &mut n, &mut subs))?;
+            let k = (which < n as usize).then(|| *subs.add(which));
+            petsc_free(subs.cast())?;
+            Ok(k)
+        }
+    }
+
+    /// Total iterations of each split's solver so far (empty when the PC is
+    /// not a set-up PCFIELDSPLIT).
+    pub fn split_iterations(&self) -> Result<Vec<usize>> {
+        // SAFETY: valid handles; the array PETSc returns is freed below;
+        // the sub-KSPs stay owned by the PC.
+        unsafe {
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(self.raw, &mut pc))?;
+            if !is_fieldsplit(pc) {
+                return Ok(Vec::new());
+            }
+            let mut n: Int = 0;
+            let mut subs: *mut ffi::KSP = std::ptr::null_mut();
+            chk!(PCFieldSplitGetSubKSP(pc, &mut n, &mut subs))?;
+            let mut out = Vec::with_capacity(n as usize);
+            for i in 0..n as usize {
+                let mut its: Int = 0;
+                chk!(KSPGetTotalIterations(*subs.add(i), &mut its))?;
+                out.push(its as usize);
+            }
+            petsc_free(subs.cast())?;
+            Ok(out)
+        }
+    }
+
     /// Builds the preconditioner (collective); timed apart from the solve.
     pub fn set_up(&mut self) -> Result<()> {
         // SAFETY: valid handle.
@@ -84,6 +173,33 @@ impl<'m> Ksp<'m> {
                 ksp_type: owned(kt),
                 pc_type: owned(pt),
             })
+        }
+    }
+}
+
+/// Whether `pc` is a PCFIELDSPLIT.
+///
+/// # Safety
+/// `pc` must be a valid PC handle.
+unsafe fn is_fieldsplit(pc: ffi::PC) -> bool {
+    let mut pt: *const std::os::raw::c_char = std::ptr::null();
+    // SAFETY: valid handle (caller); PETSc returns a static string or null.
+    unsafe { ffi::PCGetType(pc, &mut pt) == 0 && !pt.is_null() && CStr::from_ptr(pt).to_bytes() == b"fieldsplit" }
+}
+
+/// PetscFree() (a macro over the `PetscTrFree` pointer).
+///
+/// # Safety
+/// `p` must come from PETSc's allocator (or be null).
+unsafe fn petsc_free(p: *mut std::os::raw::c_void) -> Result<()> {
+    // SAFETY: PetscTrFree is set by PetscInitialize and only read after; p
+    // is PETSc's (caller).
+    unsafe {
+        match ffi::PetscTrFree {
+            Some(free) if !p.is_null() => {
+                super::error::check(free(p, line!() as i32, c"petsc_free".as_ptr(), c"ksp.rs".as_ptr()), "PetscFree", file!(), line!())
+            }
+            _ => Ok(()),
         }
     }
 }

@@ -1,5 +1,6 @@
 //! Distributed sparse matrices (MPIAIJ with a block size).
 use super::error::chk;
+use super::is::IndexSet;
 use super::vec::Vector;
 use super::{comm_world, Int, Result};
 use femfree_ffi as ffi;
@@ -148,6 +149,75 @@ impl Matrix {
             ffi::MatNullSpaceDestroy(&mut nsp);
             r
         }
+    }
+
+    /// A matrix PETSc made and owns the storage of.
+    fn owned(raw: ffi::Mat) -> Matrix {
+        Matrix { raw, _storage: None }
+    }
+
+    /// The block of the given rows and columns: each rank lists its own rows
+    /// and the columns of its diagonal part (collective).
+    pub fn sub(&self, rows: &IndexSet, cols: &IndexSet) -> Result<Matrix> {
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: handles valid; a new Mat is written.
+        unsafe { chk!(MatCreateSubMatrix(self.raw, rows.raw, cols.raw, ffi::MAT_INITIAL_MATRIX, &mut raw))? };
+        Ok(Matrix::owned(raw))
+    }
+
+    /// Rows scaled: A ← diag(l) A.
+    pub fn scale_rows(&mut self, l: &Vector) -> Result<()> {
+        // SAFETY: handles valid; a null right vector means no column scaling.
+        unsafe { chk!(MatDiagonalScale(self.raw, l.raw, std::ptr::null_mut())) }
+    }
+
+    /// Rows and columns scaled: A ← diag(l) A diag(l).
+    pub fn scale_rows_columns(&mut self, l: &Vector) -> Result<()> {
+        // SAFETY: handles valid; the same vector scales both sides.
+        unsafe { chk!(MatDiagonalScale(self.raw, l.raw, l.raw)) }
+    }
+
+    /// Selfᵀ · other, a new matrix (collective).
+    pub fn transpose_mat_mult(&self, other: &Matrix) -> Result<Matrix> {
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: handles valid; PETSC_DEFAULT fill estimate; a new Mat is written.
+        unsafe { chk!(MatTransposeMatMult(self.raw, other.raw, ffi::MAT_INITIAL_MATRIX, ffi::PETSC_DEFAULT as f64, &mut raw))? };
+        Ok(Matrix::owned(raw))
+    }
+
+    /// self ← self + a·x, with x's pattern merged in (collective). Only for
+    /// matrices PETSc owns the storage of: ours in place keep their pattern.
+    pub fn axpy(&mut self, a: f64, x: &Matrix) -> Result<()> {
+        assert!(self._storage.is_none(), "axpy changes the pattern: not on a matrix built in place");
+        // SAFETY: handles valid; PETSc replaces our Mat's contents in place.
+        unsafe { chk!(MatAXPY(self.raw, a, x.raw, ffi::DIFFERENT_NONZERO_PATTERN)) }
+    }
+
+    /// The 2×2 block matrix [a00 a01; a10 a11] (MatNest; a missing block is
+    /// zero). Each rank's rows are its rows of block row 0, then of block row
+    /// 1: the layout of the monolithic matrix. The blocks are referenced, not
+    /// copied.
+    pub fn nest(blocks: [[Option<&Matrix>; 2]; 2]) -> Result<Matrix> {
+        let mats: Vec<ffi::Mat> = blocks.iter().flatten().map(|b| b.map_or(std::ptr::null_mut(), |m| m.raw)).collect();
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: four handles (or null) in row-major order; null IS lists
+        // make the contiguous per-rank layout; PETSc references the blocks.
+        unsafe { chk!(MatCreateNest(comm_world(), 2, std::ptr::null(), 2, std::ptr::null(), mats.as_ptr(), &mut raw))? };
+        Ok(Matrix::owned(raw))
+    }
+
+    /// The same operator as one AIJ matrix (collective).
+    pub fn to_aij(&self) -> Result<Matrix> {
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: handle valid; MATAIJ is a NUL-terminated static string.
+        unsafe { chk!(MatConvert(self.raw, ffi::MATAIJ.as_ptr().cast(), ffi::MAT_INITIAL_MATRIX, &mut raw))? };
+        Ok(Matrix::owned(raw))
+    }
+
+    /// Sets the block size (rows and columns).
+    pub fn set_block_size(&mut self, bs: usize) -> Result<()> {
+        // SAFETY: valid handle.
+        unsafe { chk!(MatSetBlockSize(self.raw, bs as Int)) }
     }
 
     /// Storage statistics summed over ranks (collective).

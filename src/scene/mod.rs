@@ -90,6 +90,8 @@ pub enum Preset {
     Amg,
     Gamg,
     Direct,
+    /// FGMRES + PCFIELDSPLIT Schur on the coupled saddle point.
+    Schur,
 }
 
 #[derive(Clone, Debug)]
@@ -98,6 +100,10 @@ pub struct Solver {
     pub rtol: f64,
     pub max_it: usize,
     pub petsc: String,
+    /// γ of the augmented Lagrangian, in units of E / h_Ξ² (coupled, schur).
+    pub augment: f64,
+    /// The saddle point as one AIJ matrix (false) or a MatNest (true).
+    pub nest: bool,
 }
 
 /// A validated scene.
@@ -333,11 +339,11 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
                     ))
                 }
             };
-            if r.solver.preset.as_deref() != Some("direct") {
+            if let Some(p @ ("amg" | "gamg")) = r.solver.preset.as_deref() {
                 return Err(v.err(
                     "solver.preset",
-                    format!("{:?}", r.solver.preset.as_deref().unwrap_or("amg")),
-                    "coupled scenes are saddle points: use preset = \"direct\" (MUMPS) until the fieldsplit/Schur solver lands",
+                    format!("\"{p}\""),
+                    "coupled scenes are saddle points: use \"schur\" (FGMRES + fieldsplit, the default) or \"direct\" (MUMPS)",
                 ));
             }
             Some(Coupling { layers: layers as usize, weights })
@@ -412,11 +418,34 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         None => None,
         Some(b) => Some(v.data("body_force", b, ddim_or(dim, b), has_exact)?),
     };
-    let preset = match r.solver.preset.as_deref().unwrap_or("amg") {
+    let preset = match r.solver.preset.as_deref().unwrap_or(if coupling.is_some() { "schur" } else { "amg" }) {
         "amg" => Preset::Amg,
         "gamg" => Preset::Gamg,
         "direct" => Preset::Direct,
-        o => return Err(v.err("solver.preset", format!("\"{o}\""), "expected \"amg\" (CG + BoomerAMG), \"gamg\" or \"direct\" (MUMPS)")),
+        "schur" if coupling.is_some() => Preset::Schur,
+        "schur" => {
+            return Err(v.err(
+                "solver.preset",
+                "\"schur\"",
+                "the Schur fieldsplit solves coupled saddle points; this scene has no [coupling]: use \"amg\", \"gamg\" or \"direct\"",
+            ))
+        }
+        o => {
+            return Err(v.err(
+                "solver.preset",
+                format!("\"{o}\""),
+                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\"",
+            ))
+        }
+    };
+    let augment = r.solver.augment.unwrap_or(100.0);
+    if !(augment.is_finite() && augment > 0.0) {
+        return Err(v.err("solver.augment", augment, "γ of the augmented Lagrangian (in E/h²) must be positive"));
+    }
+    let nest = match r.solver.matrix.as_deref().unwrap_or("aij") {
+        "aij" => false,
+        "nest" => true,
+        o => return Err(v.err("solver.matrix", format!("\"{o}\""), "expected \"aij\" (one matrix) or \"nest\" (MatNest of the blocks)")),
     };
     let rtol = r.solver.rtol.unwrap_or(1e-10);
     if !(rtol > 0.0 && rtol < 1.0) {
@@ -443,7 +472,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         dirichlet,
         neumann,
         body_force,
-        solver: Solver { preset, rtol, max_it: max_it as usize, petsc: r.solver.petsc.clone().unwrap_or_default() },
+        solver: Solver { preset, rtol, max_it: max_it as usize, petsc: r.solver.petsc.clone().unwrap_or_default(), augment, nest },
         output_dir,
     })
 }

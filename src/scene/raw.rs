@@ -78,6 +78,8 @@ pub struct RawSolver {
     pub rtol: Option<f64>,
     pub max_it: Option<i64>,
     pub petsc: Option<String>,
+    pub augment: Option<f64>,
+    pub matrix: Option<String>,
 }
 
 #[derive(Debug, Default, Deserialize)]

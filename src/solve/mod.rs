@@ -4,6 +4,8 @@
 //! `solver.petsc`, and options on the command line win over both (they are
 //! inserted last). The preconditioner sees block size d and the rigid-body
 //! near-null space (BoomerAMG nodal coarsening, GAMG's smoothed aggregation).
+pub mod saddle;
+
 use crate::petsc::{self, Ksp, Matrix, Options, SolveReport, Vector};
 use crate::scene::{Preset, Solver};
 
@@ -24,6 +26,10 @@ pub fn preset_options(p: Preset) -> &'static str {
         Preset::Amg => "-ksp_type cg -pc_type hypre -pc_hypre_type boomeramg -pc_hypre_boomeramg_nodal_coarsen 6 -pc_hypre_boomeramg_strong_threshold 0.5 -pc_hypre_boomeramg_coarsen_type HMIS -pc_hypre_boomeramg_interp_type ext+i -pc_hypre_boomeramg_P_max 4 -pc_hypre_boomeramg_agg_nl 1",
         Preset::Gamg => "-ksp_type cg -pc_type gamg -pc_gamg_type agg -pc_gamg_agg_nsmooths 1 -mg_levels_ksp_type chebyshev -mg_levels_pc_type jacobi",
         Preset::Direct => "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type mumps",
+        // saddle.rs: splits u and lm, the Schur preconditioner is the matrix
+        // P (applied by PCMAT); u is split again: FE by one BoomerAMG V-cycle,
+        // the (small, AMG-hostile) meshfree block by MUMPS Cholesky
+        Preset::Schur => "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type fieldsplit -fieldsplit_u_pc_fieldsplit_type symmetric_multiplicative -fieldsplit_u_fieldsplit_fe_ksp_type preonly -fieldsplit_u_fieldsplit_fe_pc_type hypre -fieldsplit_u_fieldsplit_fe_pc_hypre_type boomeramg -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_nodal_coarsen 6 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_strong_threshold 0.5 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_interp_type ext+i -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_P_max 4 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_agg_nl 1 -fieldsplit_u_fieldsplit_mf_ksp_type preonly -fieldsplit_u_fieldsplit_mf_pc_type cholesky -fieldsplit_u_fieldsplit_mf_pc_factor_mat_solver_type mumps -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat",
     }
 }
 

@@ -1,0 +1,149 @@
+//! The coupled saddle point solved iteratively, method.md §6:
+//!
+//!   [ A   Bᵀ ] [u]   [f]        A = blkdiag(K_I, K_II),  B = [M  −R]
+//!   [ B   0  ] [λ] = [0]
+//!
+//! - **Augmented Lagrangian.** The meshfree patch usually floats, so K_II and
+//!   A are singular and a Schur complement on A does not exist. Since B u = 0
+//!   at the solution, A_γ = A + γ Bᵀ W⁻¹ B (W the lumped multiplier mass)
+//!   gives the same solution and is SPD. With B's rows scaled by E/h_Ξ²
+//!   (run_coupled), γ = `augment` makes the added term as stiff as K at the
+//!   mesh scale; the formulas below hold in the scaled system unchanged.
+//! - **Splits.** u (FE and particles, block size d, rigid-body near-null
+//!   space) and λ, index sets from the block layout.
+//! - **Schur preconditioner.** S_γ = −B A_γ⁻¹ Bᵀ. By Sherman–Morrison–
+//!   Woodbury (B A_γ⁻¹ Bᵀ)⁻¹ = (B A⁻¹ Bᵀ)⁻¹ + γ W⁻¹, and B A⁻¹ Bᵀ behaves
+//!   like M (E A_Ξ)⁻¹ M (A_Ξ the H¹(Ξ) Gram, the inf-sup norm of §5). So
+//!   S_γ⁻¹ ≈ P = −W⁻¹ (E A_Ξ + γ W) W⁻¹, a sparse matrix that the λ split
+//!   applies as its preconditioner (PCMAT): spectrally equivalent under
+//!   refinement, unlike `selfp` (A₁₁ = 0 here).
+//! - **Matrix kind.** The blocks are PETSc submatrices of the assembled
+//!   monolithic system (Dirichlet conditions already in), joined as a MatNest
+//!   or converted to one AIJ.
+use super::{SolveError, SolveTimes};
+use crate::petsc::{IndexSet, Int, Ksp, Matrix, SolveReport, Vector};
+
+/// This rank's part of the saddle point and the data of its preconditioner.
+pub struct Saddle<'a> {
+    pub dim: usize,
+    /// Global index of this rank's first row; u rows come first, then λ rows.
+    pub first: usize,
+    pub n_u: usize,
+    pub n_lm: usize,
+    /// First row of this rank in the λ space alone (the Schur complement's).
+    pub lm_first: usize,
+    /// First u row of this rank in the u space alone (the u split's).
+    pub u_first: usize,
+    /// This rank's FE rows among its u rows (they come first).
+    pub n_fe: usize,
+    /// This rank's FE rows on Ξ (offsets among its u rows, sorted): the
+    /// meshfree sub-split takes them too (overlapping Schwarz, below).
+    pub band_fe_rows: Vec<usize>,
+    /// Positions of this rank's u nodes (FE nodes, then particles), in order.
+    pub u_coords: &'a [[f64; 3]],
+    /// Lumped multiplier mass ∫_Ξ ψ_s per local λ row.
+    pub lumped: &'a [f64],
+    /// E·A_Ξ on this rank's λ rows: CSR with λ-space global columns.
+    pub a_xi: (Vec<Int>, Vec<Int>, Vec<f64>),
+    /// γ of the augmented Lagrangian.
+    pub gamma: f64,
+    /// Join the blocks as MatNest (true) or one AIJ (false).
+    pub nest: bool,
+}
+
+/// What the iterative saddle-point solve did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SaddleReport {
+    pub outer: SolveReport,
+    /// Total iterations of the u split's and the λ split's solvers.
+    pub split_iterations: Vec<usize>,
+    pub gamma: f64,
+    pub matrix: &'static str,
+}
+
+/// Solves the augmented saddle point `a x = b` (a assembled, Dirichlet rows
+/// eliminated) with the options in PETSc's database (collective).
+pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), SolveError> {
+    let t0 = std::time::Instant::now();
+    let d = s.dim;
+    let is_u = IndexSet::stride(s.first, s.n_u, d)?;
+    let is_lm = IndexSet::stride(s.first + s.n_u, s.n_lm, d)?;
+    let mut k = a.sub(&is_u, &is_u)?;
+    let bb = a.sub(&is_lm, &is_u)?;
+    let bt = a.sub(&is_u, &is_lm)?;
+    // γ Bᵀ W⁻¹ B = γ CᵀC with C = W^{-1/2} B
+    let mut w_isqrt = Vector::mpi(s.n_lm, d)?;
+    w_isqrt.with_local_mut(|v| {
+        for (o, w) in v.iter_mut().zip(s.lumped) {
+            *o = 1.0 / w.sqrt();
+        }
+    })?;
+    let mut c = a.sub(&is_lm, &is_u)?;
+    c.scale_rows(&w_isqrt)?;
+    let ctc = c.transpose_mat_mult(&c)?;
+    drop(c);
+    k.axpy(s.gamma, &ctc)?;
+    drop(ctc);
+    k.set_block_size(d)?;
+    let mut coords = Vector::mpi(s.n_u, d)?;
+    coords.with_local_mut(|v| {
+        for (i, p) in s.u_coords.iter().enumerate() {
+            v[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+        }
+    })?;
+    k.set_rigid_body_near_null_space(&coords)?;
+    is_u.set_rigid_body_near_null_space(&coords)?;
+    // P = −W⁻¹ (E A_Ξ + γ W) W⁻¹ on the λ space
+    let (rowptr, cols, mut vals) = s.a_xi;
+    for r in 0..s.n_lm {
+        for j in rowptr[r] as usize..rowptr[r + 1] as usize {
+            if cols[j] as usize == s.lm_first + r {
+                vals[j] += s.gamma * s.lumped[r];
+            }
+            vals[j] = -vals[j];
+        }
+    }
+    let mut p = Matrix::aij_in_place(s.lm_first, d, rowptr, cols, vals)?;
+    p.assemble()?;
+    let mut w_inv = Vector::mpi(s.n_lm, d)?;
+    w_inv.with_local_mut(|v| {
+        for (o, w) in v.iter_mut().zip(s.lumped) {
+            *o = 1.0 / w;
+        }
+    })?;
+    p.scale_rows_columns(&w_inv)?;
+    let nest = Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?;
+    let op = if s.nest { nest } else { nest.to_aij()? };
+    let mut ksp = Ksp::saddle(&op, [("u", &is_u), ("lm", &is_lm)], &p)?;
+    ksp.set_up()?;
+    // a fieldsplit on u (the default) splits it into FE and particles
+    let is_fe = IndexSet::stride(s.u_first, s.n_fe, d)?;
+    let mf_rows: Vec<Int> = s.band_fe_rows.iter().copied().chain(s.n_fe..s.n_u).map(|r| (s.u_first + r) as Int).collect();
+    let is_mf = IndexSet::general(&mf_rows, d)?;
+    let mut fe_coords = Vector::mpi(s.n_fe, d)?;
+    fe_coords.with_local_mut(|v| {
+        for (i, p) in s.u_coords[..s.n_fe / d].iter().enumerate() {
+            v[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+        }
+    })?;
+    is_fe.set_rigid_body_near_null_space(&fe_coords)?;
+    ksp.nest_splits(0, [("fe", &is_fe), ("mf", &is_mf)])?;
+    let setup = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let rep = ksp.solve(b, x)?;
+    let solve = t1.elapsed().as_secs_f64();
+    if !rep.converged {
+        return Err(SolveError::Diverged {
+            reason: rep.reason.clone(),
+            iterations: rep.iterations,
+            residual: rep.residual,
+            ksp: rep.ksp_type.clone(),
+            pc: rep.pc_type.clone(),
+        });
+    }
+    let split_iterations = ksp.split_iterations()?;
+    Ok((
+        SaddleReport { outer: rep, split_iterations, gamma: s.gamma, matrix: if s.nest { "nest" } else { "aij" } },
+        SolveTimes { setup, solve },
+    ))
+}
