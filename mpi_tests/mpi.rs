@@ -210,7 +210,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
             assert!(out.join("fields.h5").exists() && out.join("fields.xdmf").exists());
             assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".part")));
             let pv = paraview(&out.join("fields.xdmf"));
-            if name.starts_with("coupled_") {
+            if name.starts_with("coupled_") || name.starts_with("crack_") {
                 assert_eq!(pv["points"].as_f64(), s["nodes"].as_f64(), "{name}: the FE grid comes first");
                 for a in ["displacement", "lambda", "alpha_fe"] {
                     assert_eq!(pv["point"][a]["finite"], Value::Bool(true), "{name} {a}");
@@ -218,6 +218,11 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert!(f(&s, "dofs.fe") > 0.0 && f(&s, "dofs.mf") > 0.0 && f(&s, "dofs.lm") > 0.0);
                 assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{name}: π reproduces linear fields");
                 assert!(s["effects"].as_array().unwrap().iter().any(|e| e == "coupling_ramp"));
+                assert_eq!(pv["point"]["blended"]["finite"], Value::Bool(true), "{name} blended");
+                let cracked = name.starts_with("crack_");
+                assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
+                assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
+                assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: coupled scenes solve by fieldsplit/Schur");
             } else if name.starts_with("mf_") {
                 assert_eq!(pv["points"].as_f64(), s["particles"].as_f64(), "{name}");
                 for a in ["displacement", "stress", "von_mises", "particle_rank"] {
@@ -468,6 +473,8 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
     let sc = scene("mf_plate_2d");
     let cr = scene("mf_crack_2d");
     let cp = scene("coupled_patch_2d");
+    let ck = scene("crack_plate_2d");
+    let fc = scene("fe_cube");
     let cases: Vec<(&str, Vec<String>, Vec<&str>)> = vec![
         (&sc, vec!["meshfree.dilatation=0.9".into()], vec!["singular", "dilatation", "rcond"]),
         (
@@ -480,7 +487,10 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         (&sc, vec!["meshfree.weight=\"gauss\"".into()], vec!["meshfree.weight", "quartic"]),
         (&sc, vec!["dirichlet=[]".into()], vec!["floating"]),
         (&cp, vec!["meshfree.max=[2.5, 1.0]".into()], vec!["outside the FE mesh"]),
-        (&cp, vec!["solver.preset=\"amg\"".into()], vec!["solver.preset", "direct"]),
+        (&cp, vec!["solver.preset=\"amg\"".into()], vec!["solver.preset", "schur", "direct"]),
+        (&ck, vec!["crack.0.points=[[0.0, 1.0], [0.95, 1.0]]".into()], vec!["crack[0]", "crosses the overlap"]),
+        (&ck, vec!["coupling.layers=0".into()], vec!["coupling.layers"]),
+        (&fc, vec!["solver.preset=\"schur\"".into()], vec!["solver.preset", "no [coupling]"]),
         (
             &cp,
             vec!["meshfree.min=[0.51, 0.26]".into(), "meshfree.max=[0.6, 0.3]".into(), "meshfree.spacing=0.02".into()],
@@ -508,7 +518,7 @@ fn coupled_patch_test_and_the_energy_weights() {
     let mut ramp = Vec::new();
     for gauss in [4, 6, 8] {
         let out = out_dir(&format!("coupled-patch-g{gauss}"));
-        let s = solve(2, "coupled_patch_2d", &out, &[&format!("meshfree.gauss={gauss}")], &[]);
+        let s = solve(2, "coupled_patch_2d", &out, &[&format!("meshfree.gauss={gauss}"), "solver.rtol=1e-12"], &[]);
         let (e_fe, e_mf) = coupled_errors(&s);
         println!("ramp, {gauss} Gauss points: relative L2 error FE {e_fe:e}, MLS {e_mf:e}");
         assert!(f(&s, "coupling.pi_reproduction_error") < 1e-13);
@@ -527,10 +537,33 @@ fn coupled_patch_test_and_the_energy_weights() {
         other.push(e_fe);
     }
     assert!(ramp[1].0 * 100.0 < other[0] && other[0] * 5.0 < other[1], "ramp ≪ half < none: {:?} {other:?}", ramp[1]);
+    // λ = σ ∇α_I (method.md §3): constant on the planar band, here
+    // ∇α_I = (−1/w, 0) with w = 2 layers × h = 0.25; checked on the multiplier
+    // nodes clear of the Dirichlet boundary ymin (where both sides hold the
+    // condition and λ carries a boundary mode, see README "Limits")
+    let h5 = out_dir_keep("coupled-patch-g6").join("fields.h5");
+    let read = |n: &str| femfree::output::read_f64(&h5, n).unwrap();
+    let (xyz, lam) = (read("geometry/coordinates"), read("point/lambda"));
+    let (e, nu) = (70e3, 0.33);
+    let (lame, mu) = (e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu)));
+    let (exx, eyy, exy) = (1e-3, 2e-3, 0.5 * (-4e-4 + 6e-4));
+    let want = [-4.0 * (lame * (exx + eyy) + 2.0 * mu * exx), -4.0 * 2.0 * mu * exy];
+    let mut worst: f64 = 0.0;
+    let mut n = 0;
+    for (p, l) in xyz.chunks(3).zip(lam.chunks(3)) {
+        if (l[0] != 0.0 || l[1] != 0.0) && p[1] > 0.2 {
+            worst = worst.max(((l[0] - want[0]).powi(2) + (l[1] - want[1]).powi(2)).sqrt() / want[0].hypot(want[1]));
+            n += 1;
+        }
+    }
+    println!("λ = σ∇α_I on {n} multiplier nodes: worst relative deviation {worst:e}");
+    assert!(n >= 20 && worst < 2e-3, "{n} nodes, {worst:e}");
     // 1 vs 2 ranks, whole solution (FE, MLS and multipliers)
     let a = out_dir("coupled-patch-1");
-    solve(1, "coupled_patch_2d", &a, &[], &[]);
-    compare(&a, &out_dir_keep("coupled-patch-g6"), 1e-12);
+    solve(1, "coupled_patch_2d", &a, &["solver.rtol=1e-13"], &[]);
+    let b = out_dir("coupled-patch-2");
+    solve(2, "coupled_patch_2d", &b, &["solver.rtol=1e-13"], &[]);
+    compare(&a, &b, 1e-10);
 }
 
 fn out_dir_keep(test: &str) -> PathBuf {
@@ -560,4 +593,75 @@ fn coupled_manufactured_solution_converges_on_both_sides() {
     let (rfe, rmf) = (rate(&fe, &hs), rate(&mf, &hs));
     println!("coupled_mms_2d: FE L2 {fe:?} rates {rfe:?}; MLS L2 {mf:?} rates {rmf:?}");
     assert!(rfe.iter().all(|&r| r > 1.8) && rmf.iter().all(|&r| r > 1.8), "FE {rfe:?}, MLS {rmf:?}");
+}
+
+#[test]
+fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
+    // coupled_mms_2d: the meshfree box is interior, so K_II floats (no
+    // Dirichlet boundary of its own): the augmented Lagrangian handles it
+    let (mut its, mut exact_u, mut selfp) = (Vec::new(), Vec::new(), Vec::new());
+    let opts = |f: &str| format!("{ROOT}/configs/solvers/{f}.opts");
+    for n in [1usize, 2, 4] {
+        let sets = [
+            format!("mesh.cells=[{},{}]", 16 * n, 8 * n),
+            format!("meshfree.spacing={}", 0.0625 / n as f64),
+            format!("coupling.layers={}", 2 * n),
+        ];
+        let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+        let it = out_dir(&format!("schur-{n}"));
+        let s = solve(2, "coupled_mms_2d", &it, &sets, &[]);
+        assert_eq!(s["coupling"]["saddle"]["matrix"], "aij");
+        its.push(f(&s, "coupling.saddle.outer_iterations"));
+        let d = out_dir(&format!("schur-direct-{n}"));
+        solve(2, "coupled_mms_2d", &d, &[&sets[..], &["solver.preset=\"direct\""]].concat(), &[]);
+        let diff = compare(&it, &d, 1e-8);
+        println!("n = {n}: fieldsplit/Schur vs MUMPS {diff:e}");
+        let x = out_dir(&format!("schur-exact-u-{n}"));
+        let s = solve(2, "coupled_mms_2d", &x, &sets, &["-options_file", &opts("schur_exact_u")]);
+        exact_u.push(f(&s, "coupling.saddle.outer_iterations"));
+        if n == 4 {
+            let p = out_dir("schur-selfp");
+            let s = solve(2, "coupled_mms_2d", &p, &sets, &["-options_file", &opts("schur_selfp")]);
+            selfp.push(f(&s, "coupling.saddle.outer_iterations"));
+            let m = out_dir("schur-nest");
+            let s = solve(2, "coupled_mms_2d", &m, &[&sets[..], &["solver.matrix=\"nest\""]].concat(), &[]);
+            assert_eq!(s["coupling"]["saddle"]["matrix"], "nest");
+            compare(&m, &it, 1e-9);
+        }
+    }
+    println!("outer iterations: default {its:?}, u exact {exact_u:?}, selfp at n = 4 {selfp:?}");
+    // the Schur preconditioner P is h-robust: with u solved exactly the
+    // outer count is flat
+    assert!(exact_u.iter().all(|&i| i <= 8.0), "{exact_u:?}");
+    // the default u preconditioner (overlapping FE | meshfree+Ξ Schwarz) lets
+    // the count grow, measured 1.35× per refinement (README)
+    assert!(its.windows(2).all(|w| w[1] <= 1.6 * w[0]) && its[2] <= 2.2 * its[0], "{its:?}");
+    // selfp is not spectrally equivalent here (A11 = 0)
+    assert!(selfp[0] > 3.0 * its[2], "selfp {selfp:?} vs {its:?}");
+}
+
+#[test]
+fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
+    // edge crack: the faces open behind the tip, not ahead of it; 1 vs 2 ranks
+    let a = out_dir("crack-plate-1");
+    let b = out_dir("crack-plate-2");
+    let sa = solve(1, "crack_plate_2d", &a, &["solver.rtol=1e-13"], &[]);
+    let sb = solve(2, "crack_plate_2d", &b, &["solver.rtol=1e-13"], &[]);
+    compare(&a, &b, 1e-9);
+    let uy = |s: &Value, k: usize| s["probes"][k]["displacement"][1].as_f64().unwrap();
+    let (behind, ahead) = (uy(&sa, 0) - uy(&sa, 1), uy(&sa, 2) - uy(&sa, 3));
+    println!("crack_plate_2d: opening behind the tip {behind:e}, ahead {ahead:e}");
+    assert!(behind > 20.0 * ahead.abs() && behind > 0.0, "{behind:e} {ahead:e}");
+    assert!((uy(&sa, 0) - uy(&sb, 0)).abs() < 1e-9 * uy(&sa, 0).abs());
+    // a long plate with the meshfree box at one end: on 2 ranks one of them
+    // owns no multiplier node; the answer is the same as on 1 rank
+    let sets = ["mesh.max=[6.0,1.0]", "mesh.cells=[48,8]"];
+    let c = out_dir("no-overlap-1");
+    let d = out_dir("no-overlap-2");
+    solve(1, "coupled_mms_2d", &c, &[&sets[..], &["solver.rtol=1e-13"]].concat(), &[]);
+    let s = solve(2, "coupled_mms_2d", &d, &[&sets[..], &["solver.rtol=1e-13"]].concat(), &[]);
+    let per_rank: Vec<f64> = s["coupling"]["multiplier_nodes_per_rank"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    println!("multiplier nodes per rank: {per_rank:?}");
+    assert!(per_rank.contains(&0.0), "{per_rank:?}");
+    compare(&c, &d, 1e-9);
 }

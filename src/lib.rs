@@ -523,28 +523,41 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
 pub fn compare(ctx: &Ctx, a: &std::path::Path, b: &std::path::Path, tol: f64) -> Result<(), Error> {
     let r = if ctx.rank == 0 {
         (|| {
-            // FE nodes, else meshfree particles
-            let read = |dir: &std::path::Path| {
-                let f = dir.join("fields.h5");
-                output::read_f64(&f, "point/displacement").or_else(|_| output::read_f64(&f, "particles/displacement"))
-            };
-            let (ua, ub) = (read(a)?, read(b)?);
-            if ua.len() != ub.len() {
-                return Err(output::OutputError::Differs {
-                    a: a.to_path_buf(),
-                    b: b.to_path_buf(),
-                    msg: format!("{} values against {}: not the same mesh", ub.len(), ua.len()),
-                });
+            // every displacement field both runs wrote (FE nodes, particles);
+            // the multipliers are printed, not judged: at nodes where both
+            // sides hold a Dirichlet condition they are not unique (README)
+            let mut worst: Option<(f64, f64, usize, &str)> = None;
+            for name in ["point/displacement", "particles/displacement", "point/lambda"] {
+                let (fa, fb) = (a.join("fields.h5"), b.join("fields.h5"));
+                let (Ok(ua), Ok(ub)) = (output::read_f64(&fa, name), output::read_f64(&fb, name)) else { continue };
+                if ua.len() != ub.len() {
+                    return Err(output::OutputError::Differs {
+                        a: a.to_path_buf(),
+                        b: b.to_path_buf(),
+                        msg: format!("{name}: {} values against {}: not the same discretisation", ub.len(), ua.len()),
+                    });
+                }
+                let diff = ua.iter().zip(&ub).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+                let norm = ua.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+                let maxabs = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+                println!("{name}: relative difference {:.3e} (max abs {maxabs:.3e}, {} values)", diff / norm, ua.len());
+                if name != "point/lambda" && worst.is_none_or(|w| diff / norm > w.0) {
+                    worst = Some((diff / norm, maxabs, ua.len(), name));
+                }
             }
-            let diff = ua.iter().zip(&ub).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
-            let norm = ua.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
-            let maxabs = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-            println!("relative difference {:.3e} (max abs {:.3e}, {} values)", diff / norm, maxabs, ua.len());
-            if diff / norm > tol {
+            let Some((rel, maxabs, n, name)) = worst else {
                 return Err(output::OutputError::Differs {
                     a: a.to_path_buf(),
                     b: b.to_path_buf(),
-                    msg: format!("the displacement differs by {:.3e} relative, above --tol {tol:e}", diff / norm),
+                    msg: "no displacement field in both fields.h5".into(),
+                });
+            };
+            println!("relative difference {rel:.3e} (max abs {maxabs:.3e}, {n} values, {name})");
+            if rel > tol {
+                return Err(output::OutputError::Differs {
+                    a: a.to_path_buf(),
+                    b: b.to_path_buf(),
+                    msg: format!("{name} differs by {rel:.3e} relative, above --tol {tol:e}"),
                 });
             }
             Ok(())

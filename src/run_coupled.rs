@@ -194,6 +194,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let graph = mesh.node_graph(&node_cells);
     let cloud = ctx.agree(Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement).map_err(Error::from))?;
     let cracks = Cracks::new(scene.cracks.clone());
+    ctx.agree(coupling::check_cracks(&mesh, &ov, &cracks).map_err(Error::Coupling))?;
     let bg = Background::new(d, mf.min, mf.max, &mf.cells, mf.gauss);
     let efg =
         Efg { mls: Mls { dim: d, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond }, cloud: &cloud, cracks: &cracks, bg: &bg };
@@ -648,6 +649,42 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         Ok(v)
     })();
     let pdisp_l = ctx.agree(pev.map_err(Error::from))?;
+    // the blended displacement α_I u_I + α_II u_II: at the FE nodes (u_II
+    // by MLS on Ξ) and at the particles (u_I by the FE cell of Ξ holding them)
+    let band_loc = Locator::new(&mesh, ov.cells.clone());
+    type Blended = (Vec<f64>, Vec<f64>, Vec<f64>);
+    let bl_ev = (|| -> Result<Blended, crate::mls::MlsError> {
+        let mut fe_b = Vec::with_capacity(nch.len() * 3);
+        for v in nch.clone() {
+            let (a, ui) = (ov.alpha_fe[v], u_fe(v));
+            let uii =
+                if a < 1.0 && ov.nodes.binary_search(&(v as u32)).is_ok() { efg.evaluate(&mesh.coords[v], coef, &mut pws)?.0 } else { ui };
+            fe_b.extend((0..3).map(|k| a * ui[k] + (1.0 - a) * uii[k]));
+        }
+        let (mut p_a, mut p_b) = (Vec::with_capacity(pch.len()), Vec::with_capacity(pch.len() * 3));
+        for (j, i) in pch.clone().enumerate() {
+            let x = &cloud.pos[i];
+            let a2 = alpha_ii(x);
+            let uii = [pdisp_l[3 * j], pdisp_l[3 * j + 1], pdisp_l[3 * j + 2]];
+            let ui = match band_loc.find(x) {
+                Some((c, bw)) if a2 < 1.0 => {
+                    let mut u = [0.0; 3];
+                    for (k, &v) in mesh.cell(c as usize).iter().enumerate() {
+                        let uv = u_fe(v as usize);
+                        for q in 0..3 {
+                            u[q] += bw[k] * uv[q];
+                        }
+                    }
+                    u
+                }
+                _ => uii,
+            };
+            p_a.push(a2);
+            p_b.extend((0..3).map(|k| (1.0 - a2) * ui[k] + a2 * uii[k]));
+        }
+        Ok((fe_b, p_a, p_b))
+    })();
+    let (blend_l, palpha_l, pblend_l) = ctx.agree(bl_ev.map_err(Error::from))?;
     let prank_l: Vec<i32> = pch.clone().map(|i| mf_part.node_part[i] as i32).collect();
     use output::Slab;
     let w = output::write_h5(
@@ -659,11 +696,14 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
             Slab { name: "point/displacement", global_rows: nn, width: 3, start: nch.start, data: &disp_l },
             Slab { name: "point/lambda", global_rows: nn, width: 3, start: nch.start, data: &lam_l },
             Slab { name: "point/alpha", global_rows: nn, width: 1, start: nch.start, data: &alpha_l },
+            Slab { name: "point/blended", global_rows: nn, width: 3, start: nch.start, data: &blend_l },
             Slab { name: "cell/strain", global_rows: nc, width: 6, start: cch.start, data: &strain_l },
             Slab { name: "cell/stress", global_rows: nc, width: 6, start: cch.start, data: &stress_l },
             Slab { name: "cell/von_mises", global_rows: nc, width: 1, start: cch.start, data: &cfc.von_mises },
             Slab { name: "particles/coordinates", global_rows: np, width: 3, start: pch.start, data: &pcoords_l },
             Slab { name: "particles/displacement", global_rows: np, width: 3, start: pch.start, data: &pdisp_l },
+            Slab { name: "particles/alpha", global_rows: np, width: 1, start: pch.start, data: &palpha_l },
+            Slab { name: "particles/blended", global_rows: np, width: 3, start: pch.start, data: &pblend_l },
         ],
         &[
             Slab { name: "topology/cells", global_rows: nc, width: k1, start: cch.start, data: &topo_l },
@@ -709,6 +749,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         weights: cp.weights,
         overlap_cells: ov.cells.len(),
         multiplier_nodes: ov.nodes.len(),
+        multiplier_nodes_per_rank: n_lm.clone(),
         pi_reproduction_error: pi_err,
         error_fe: scene.exact.as_ref().map(|_| err_fe),
         error_mf: scene.exact.as_ref().map(|_| err_mf),

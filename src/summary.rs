@@ -108,6 +108,8 @@ pub struct CouplingFigures {
     pub weights: crate::scene::Weights,
     pub overlap_cells: usize,
     pub multiplier_nodes: usize,
+    /// Multiplier nodes each rank owns (a rank may own none of Ξ).
+    pub multiplier_nodes_per_rank: Vec<usize>,
     /// max |π g − g| at the multiplier nodes for g = 1 and g = x_k.
     pub pi_reproduction_error: f64,
     pub error_fe: Option<ErrorNorms>,

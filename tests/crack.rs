@@ -58,3 +58,25 @@ fn diffraction_bends_rays_around_the_tip_continuously() {
         assert!((fd - g[k]).abs() < 1e-6, "∂_{k} d = {} vs FD {fd}", g[k]);
     }
 }
+
+#[test]
+fn a_crack_meets_the_cells_it_crosses_touches_or_runs_along() {
+    let c = Crack::new(0, 2, vec![[0.0, 0.5, 0.0], [0.5, 0.5, 0.0]], Criterion::Visibility, MIN, MAX).unwrap();
+    let tri = |a: [f64; 2], b: [f64; 2], d: [f64; 2]| [[a[0], a[1], 0.0], [b[0], b[1], 0.0], [d[0], d[1], 0.0]];
+    assert!(c.cuts(&tri([0.2, 0.4], [0.3, 0.4], [0.25, 0.6])), "crossed");
+    assert!(c.cuts(&tri([0.4, 0.4], [0.6, 0.4], [0.6, 0.6])), "holds the tip");
+    assert!(c.cuts(&tri([0.1, 0.5], [0.2, 0.5], [0.15, 0.6])), "runs along an edge");
+    assert!(c.cuts(&tri([0.5, 0.5], [0.6, 0.4], [0.6, 0.6])), "touches a vertex");
+    assert!(!c.cuts(&tri([0.6, 0.4], [0.7, 0.4], [0.7, 0.6])), "ahead of the tip");
+    assert!(!c.cuts(&tri([0.1, 0.6], [0.2, 0.6], [0.15, 0.7])), "above");
+    let sq = vec![[0.0, 0.0, 0.5], [0.5, 0.0, 0.5], [0.5, 1.0, 0.5], [0.0, 1.0, 0.5]];
+    let p = Crack::new(0, 3, sq, Criterion::Visibility, MIN, MAX).unwrap();
+    let tet = [[0.2, 0.2, 0.4], [0.3, 0.2, 0.4], [0.2, 0.3, 0.4], [0.2, 0.2, 0.6]];
+    assert!(p.cuts(&tet), "crossed");
+    let on = [[0.2, 0.2, 0.5], [0.3, 0.2, 0.5], [0.2, 0.3, 0.5], [0.2, 0.2, 0.6]];
+    assert!(p.cuts(&on), "a face on the crack");
+    let beside = [[0.7, 0.2, 0.4], [0.8, 0.2, 0.4], [0.7, 0.3, 0.4], [0.7, 0.2, 0.6]];
+    assert!(!p.cuts(&beside), "beside the polygon");
+    let above = [[0.2, 0.2, 0.6], [0.3, 0.2, 0.6], [0.2, 0.3, 0.6], [0.2, 0.2, 0.7]];
+    assert!(!p.cuts(&above), "above the plane");
+}

@@ -20,6 +20,8 @@ pub enum CouplingError {
     OutsideMesh { min: [f64; 3], max: [f64; 3] },
     #[error("the overlap needs at least one element layer (got {0})")]
     NoLayers(usize),
+    #[error("crack[{index}] crosses the overlap Ξ (FE cell {cell} near {at:?}): the multipliers would glue its faces shut; keep the crack inside the meshfree core (enlarge [meshfree] or lower coupling.layers)")]
+    CrackInOverlap { index: usize, cell: u32, at: [f64; 3] },
     #[error(transparent)]
     Mls(#[from] MlsError),
 }
@@ -119,6 +121,27 @@ impl Rows {
     pub fn mul(&self, x: &[f64]) -> Vec<f64> {
         self.rows.iter().map(|r| r.iter().map(|&(c, v)| v * x[c as usize]).sum()).collect()
     }
+}
+
+/// Refuses a crack that cuts a cell of Ξ (the glue would close it).
+pub fn check_cracks(mesh: &Mesh, ov: &Overlap, cracks: &crate::crack::Cracks) -> Result<(), CouplingError> {
+    let k = mesh.dim + 1;
+    let mut x = [[0.0; 3]; 4];
+    for &c in &ov.cells {
+        mesh.cell_coords(c as usize, &mut x);
+        for (index, cr) in cracks.list.iter().enumerate() {
+            if cr.cuts(&x[..k]) {
+                let mut at = [0.0; 3];
+                for v in &x[..k] {
+                    for (a, b) in at.iter_mut().zip(v) {
+                        *a += b / k as f64;
+                    }
+                }
+                return Err(CouplingError::CrackInOverlap { index, cell: c, at });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Visits every entry of M: `f(s, p, ∫_T ψ_s ψ_p)` per band cell T, with s and

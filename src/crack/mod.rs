@@ -120,6 +120,83 @@ impl Crack {
     }
 }
 
+impl Crack {
+    /// True when the crack meets the closed simplex with these vertices (3 in
+    /// 2D, 4 in 3D): crossing it, touching it, or running along its faces.
+    pub fn cuts(&self, verts: &[[f64; 3]]) -> bool {
+        let n = verts.len();
+        let size = (1..n).map(|i| norm(sub(verts[i], verts[0]))).fold(0.0, f64::max);
+        let eps = 1e-9 * size;
+        match self.frame {
+            None => {
+                let inside = |p: &[f64; 3]| {
+                    let s: Vec<f64> = (0..3).map(|i| orient(&verts[i], &verts[(i + 1) % 3], p)).collect();
+                    s.iter().all(|&x| x >= -eps * size) || s.iter().all(|&x| x <= eps * size)
+                };
+                self.points.iter().any(inside)
+                    || self.points.windows(2).any(|s| (0..3).any(|i| segments_meet(&s[0], &s[1], &verts[i], &verts[(i + 1) % 3], eps)))
+            }
+            Some((nrm, e1, e2)) => {
+                let p0 = self.points[0];
+                let in_polygon = |q: [f64; 3]| {
+                    let uv = |p: [f64; 3]| (dot(sub(p, p0), e1), dot(sub(p, p0), e2));
+                    let (qu, qv) = uv(q);
+                    let k = self.points.len();
+                    let mut inside = false;
+                    for i in 0..k {
+                        let (ui, vi) = uv(self.points[i]);
+                        let (uj, vj) = uv(self.points[(i + 1) % k]);
+                        if (vi > qv) != (vj > qv) && qu < ui + (qv - vi) * (uj - ui) / (vj - vi) {
+                            inside = !inside;
+                        }
+                    }
+                    inside
+                };
+                let dist: Vec<f64> = verts.iter().map(|v| dot(sub(*v, p0), nrm)).collect();
+                // the points where the tet's closed edges meet the plane
+                for i in 0..n {
+                    if dist[i].abs() <= eps && in_polygon(verts[i]) {
+                        return true;
+                    }
+                    for j in i + 1..n {
+                        if dist[i] * dist[j] < 0.0 {
+                            let t = dist[i] / (dist[i] - dist[j]);
+                            let q = [0, 1, 2].map(|k| verts[i][k] + t * (verts[j][k] - verts[i][k]));
+                            if in_polygon(q) {
+                                return true;
+                            }
+                        }
+                    }
+                }
+                self.points.iter().any(|p| in_tet(verts, p))
+            }
+        }
+    }
+}
+
+/// p inside the closed tetrahedron v.
+fn in_tet(v: &[[f64; 3]], p: &[f64; 3]) -> bool {
+    let vol = |a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3]| dot(cross(sub(b, a), sub(c, a)), sub(d, a));
+    let s = [vol(*p, v[1], v[2], v[3]), vol(v[0], *p, v[2], v[3]), vol(v[0], v[1], *p, v[3]), vol(v[0], v[1], v[2], *p)];
+    s.iter().all(|&x| x >= 0.0) || s.iter().all(|&x| x <= 0.0)
+}
+
+/// The closed segments a–b and c–d meet (crossing, touching, or overlapping
+/// when collinear), up to eps.
+fn segments_meet(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], eps: f64) -> bool {
+    let l = norm(sub(*b, *a)).max(norm(sub(*d, *c))).max(f64::MIN_POSITIVE);
+    let tol = eps * l;
+    let (o1, o2, o3, o4) = (orient(c, d, a), orient(c, d, b), orient(a, b, c), orient(a, b, d));
+    if o1.abs() <= tol && o2.abs() <= tol {
+        // collinear: overlap of the projections on the longer direction
+        let k = if (b[0] - a[0]).abs() + (d[0] - c[0]).abs() >= (b[1] - a[1]).abs() + (d[1] - c[1]).abs() { 0 } else { 1 };
+        let (lo1, hi1) = (a[k].min(b[k]), a[k].max(b[k]));
+        let (lo2, hi2) = (c[k].min(d[k]), c[k].max(d[k]));
+        return lo1 <= hi2 + eps && lo2 <= hi1 + eps;
+    }
+    o1 * o2 <= tol * tol && o3 * o4 <= tol * tol
+}
+
 fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {
     (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
 }

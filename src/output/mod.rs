@@ -219,16 +219,19 @@ pub fn xdmf_coupled(dim: usize, nodes: usize, cells: usize, particles: usize) ->
         format!("<DataItem Dimensions=\"{dims}\" NumberType=\"{ty}\" Precision=\"{prec}\" Format=\"HDF\">fields.h5:{path}</DataItem>")
     };
     let extra = format!(
-        "      <Attribute Name=\"lambda\" AttributeType=\"Vector\" Center=\"Node\">\n        {}\n      </Attribute>\n      <Attribute Name=\"alpha_fe\" AttributeType=\"Scalar\" Center=\"Node\">\n        {}\n      </Attribute>\n",
+        "      <Attribute Name=\"lambda\" AttributeType=\"Vector\" Center=\"Node\">\n        {}\n      </Attribute>\n      <Attribute Name=\"alpha_fe\" AttributeType=\"Scalar\" Center=\"Node\">\n        {}\n      </Attribute>\n      <Attribute Name=\"blended\" AttributeType=\"Vector\" Center=\"Node\">\n        {}\n      </Attribute>\n",
         item(format!("{nodes} 3"), "Float", 8, "/point/lambda"),
-        item(format!("{nodes}"), "Float", 8, "/point/alpha")
+        item(format!("{nodes}"), "Float", 8, "/point/alpha"),
+        item(format!("{nodes} 3"), "Float", 8, "/point/blended")
     );
     let fe_grid = fe[start..end].replacen("    </Grid>\n", &format!("{extra}    </Grid>\n"), 1);
     let p = format!(
-        "    <Grid Name=\"particles\" GridType=\"Uniform\">\n      <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{particles}\" NodesPerElement=\"1\"/>\n      <Geometry GeometryType=\"XYZ\">\n        {}\n      </Geometry>\n      <Attribute Name=\"displacement\" AttributeType=\"Vector\" Center=\"Node\">\n        {}\n      </Attribute>\n      <Attribute Name=\"particle_rank\" AttributeType=\"Scalar\" Center=\"Node\">\n        {}\n      </Attribute>\n    </Grid>\n",
+        "    <Grid Name=\"particles\" GridType=\"Uniform\">\n      <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{particles}\" NodesPerElement=\"1\"/>\n      <Geometry GeometryType=\"XYZ\">\n        {}\n      </Geometry>\n      <Attribute Name=\"displacement\" AttributeType=\"Vector\" Center=\"Node\">\n        {}\n      </Attribute>\n      <Attribute Name=\"particle_rank\" AttributeType=\"Scalar\" Center=\"Node\">\n        {}\n      </Attribute>\n      <Attribute Name=\"alpha_mf\" AttributeType=\"Scalar\" Center=\"Node\">\n        {}\n      </Attribute>\n      <Attribute Name=\"blended\" AttributeType=\"Vector\" Center=\"Node\">\n        {}\n      </Attribute>\n    </Grid>\n",
         item(format!("{particles} 3"), "Float", 8, "/particles/coordinates"),
         item(format!("{particles} 3"), "Float", 8, "/particles/displacement"),
-        item(format!("{particles}"), "Int", 4, "/particles/rank")
+        item(format!("{particles}"), "Int", 4, "/particles/rank"),
+        item(format!("{particles}"), "Float", 8, "/particles/alpha"),
+        item(format!("{particles} 3"), "Float", 8, "/particles/blended")
     );
     format!(
         "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n<Xdmf Version=\"2.0\">\n  <Domain>\n  <Grid Name=\"coupled\" GridType=\"Collection\" CollectionType=\"Spatial\">\n{fe_grid}{p}  </Grid>\n  </Domain>\n</Xdmf>\n"
