@@ -490,6 +490,7 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         (&cp, vec!["solver.preset=\"amg\"".into()], vec!["solver.preset", "schur", "direct"]),
         (&ck, vec!["crack.0.points=[[0.0, 1.0], [0.95, 1.0]]".into()], vec!["crack[0]", "crosses the overlap"]),
         (&ck, vec!["coupling.layers=0".into()], vec!["coupling.layers"]),
+        (&ck, vec!["meshfree.spacing=0.03636363636363636".into()], vec!["lies on crack[0]", "[0.0, 1.0, 0.0]"]),
         (&fc, vec!["solver.preset=\"schur\"".into()], vec!["solver.preset", "no [coupling]"]),
         (
             &cp,

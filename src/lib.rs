@@ -61,6 +61,8 @@ pub enum Error {
     Mls(#[from] mls::MlsError),
     #[error(transparent)]
     Coupling(#[from] coupling::CouplingError),
+    #[error(transparent)]
+    Crack(#[from] crack::CrackError),
     #[error("{message}")]
     Agreed { rank: usize, message: String },
 }

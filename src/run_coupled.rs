@@ -194,6 +194,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let graph = mesh.node_graph(&node_cells);
     let cloud = ctx.agree(Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement).map_err(Error::from))?;
     let cracks = Cracks::new(scene.cracks.clone());
+    ctx.agree(cracks.check_particles(&cloud.pos, mf.spacing).map_err(Error::from))?;
     ctx.agree(coupling::check_cracks(&mesh, &ov, &cracks).map_err(Error::Coupling))?;
     let bg = Background::new(d, mf.min, mf.max, &mf.cells, mf.gauss);
     let efg =

@@ -64,6 +64,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let g = stages[0].enter()?;
     let cloud = ctx.agree(Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement).map_err(Error::from))?;
     let cracks = Cracks::new(scene.cracks.clone());
+    ctx.agree(cracks.check_particles(&cloud.pos, mf.spacing).map_err(Error::from))?;
     let bg = Background::new(d, mf.min, mf.max, &mf.cells, mf.gauss);
     let bc = ctx.agree(boundary(&scene, &cloud))?;
     let efg =
@@ -234,6 +235,7 @@ pub(crate) fn check(ctx: &Ctx, scene: &Scene) -> Result<(), Error> {
     let cloud = ctx.agree(Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement).map_err(Error::from))?;
     ctx.agree(boundary(scene, &cloud).map(|_| ()))?;
     let cracks = Cracks::new(scene.cracks.clone());
+    ctx.agree(cracks.check_particles(&cloud.pos, mf.spacing).map_err(Error::from))?;
     let bg = Background::new(d, mf.min, mf.max, &mf.cells, mf.gauss);
     let efg =
         Efg { mls: Mls { dim: d, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond }, cloud: &cloud, cracks: &cracks, bg: &bg };

@@ -35,6 +35,8 @@ pub struct Crack {
 pub enum CrackError {
     #[error("crack[{index}].points: {why}")]
     Shape { index: usize, why: String },
+    #[error("particle {particle} at {point:?} lies on crack[{index}] (within {tol:.1e}): it would see both faces and bridge the crack; shift the cloud (meshfree.spacing, or the region) so that no particle sits on a crack")]
+    ParticleOnCrack { index: usize, particle: usize, point: [f64; 3], tol: f64 },
     #[error("crack[{index}].points: point {point:?} lies outside the meshfree region {min:?}..{max:?}")]
     Outside { index: usize, point: [f64; 3], min: [f64; 3], max: [f64; 3] },
 }
@@ -88,6 +90,33 @@ impl Crack {
             return Err(bad("diffraction is implemented in 2D only; use criterion = \"visibility\" in 3D"));
         }
         Ok(Crack { points, criterion, frame, tips })
+    }
+
+    /// The distance from p to the crack (2D polyline; 3D polygon: the
+    /// distance to its plane inside it, infinite outside).
+    fn distance_to(&self, p: &[f64; 3]) -> f64 {
+        match self.frame {
+            None => self
+                .points
+                .windows(2)
+                .map(|s| {
+                    let (ab, ap) = (sub(s[1], s[0]), sub(*p, s[0]));
+                    let t = (dot(ap, ab) / dot(ab, ab).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                    norm(sub(ap, [ab[0] * t, ab[1] * t, ab[2] * t]))
+                })
+                .fold(f64::INFINITY, f64::min),
+            Some((n, _, _)) => {
+                let d = dot(sub(*p, self.points[0]), n);
+                let q = [p[0] - d * n[0], p[1] - d * n[1], p[2] - d * n[2]];
+                let a = [q[0] + n[0], q[1] + n[1], q[2] + n[2]];
+                let b = [q[0] - n[0], q[1] - n[1], q[2] - n[2]];
+                if self.blocks(&a, &b) {
+                    d.abs()
+                } else {
+                    f64::INFINITY
+                }
+            }
+        }
     }
 
     /// True when the segment a → b crosses the crack.
@@ -219,6 +248,20 @@ impl Cracks {
 
     pub fn is_empty(&self) -> bool {
         self.list.is_empty()
+    }
+
+    /// Refuses a particle lying on a crack (closer than 1e-6 δ): visibility
+    /// is undefined for it, and it would glue the faces.
+    pub fn check_particles(&self, pos: &[[f64; 3]], spacing: f64) -> Result<(), CrackError> {
+        let tol = 1e-6 * spacing;
+        for (index, c) in self.list.iter().enumerate() {
+            for (particle, p) in pos.iter().enumerate() {
+                if c.distance_to(p) <= tol {
+                    return Err(CrackError::ParticleOnCrack { index, particle, point: *p, tol });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Visibility tests run so far on this rank.
