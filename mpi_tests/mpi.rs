@@ -666,3 +666,88 @@ fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     assert!(per_rank.contains(&0.0), "{per_rank:?}");
     compare(&c, &d, 1e-9);
 }
+
+#[test]
+fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
+    let out = out_dir("study-convergence");
+    std::fs::create_dir_all(&out).unwrap();
+    // the shipped study at two levels
+    let shipped = std::fs::read_to_string(format!("{ROOT}/configs/studies/convergence_coupled_2d.toml")).unwrap();
+    let small = shipped.replace("levels = [1, 2, 4, 8]", "levels = [1, 2]").replace("\"../", &format!("\"{ROOT}/configs/"));
+    assert_ne!(small, shipped, "the shipped study has levels = [1, 2, 4, 8]");
+    let file = out.join("study.toml");
+    std::fs::write(&file, small).unwrap();
+    let dir = out.join("result");
+    let args = ["study", "convergence", file.to_str().unwrap(), "--out", dir.to_str().unwrap()];
+    let text = ok_run(2, &args);
+    assert!(text.contains("ETA"), "progress with an ETA on rank 0:\n{text}");
+    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 7, "a header and one row per run:\n{csv}");
+    let head: Vec<&str> = lines[0].split(',').collect();
+    for c in [
+        "series",
+        "level",
+        "set",
+        "dofs",
+        "iterations",
+        "l2_rel",
+        "h1_rel",
+        "l2_mf_rel",
+        "t_assemble",
+        "t_solve",
+        "t_total",
+        "status",
+        "pareto",
+    ] {
+        assert!(head.contains(&c), "column {c} in {head:?}");
+    }
+    let col = |row: &str, name: &str| -> String {
+        // split outside quotes
+        let (mut out, mut cur, mut q) = (Vec::new(), String::new(), false);
+        for ch in row.chars() {
+            match ch {
+                '"' => q = !q,
+                ',' if !q => out.push(std::mem::take(&mut cur)),
+                c => cur.push(c),
+            }
+        }
+        out.push(cur);
+        out[head.iter().position(|h| *h == name).unwrap()].clone()
+    };
+    for row in &lines[1..] {
+        assert_eq!(col(row, "status"), "ok", "{row}");
+    }
+    // error falls at rate ≈ 2 in every series; the coupled error lies between
+    let err =
+        |s: &str| -> Vec<f64> { lines[1..].iter().filter(|r| col(r, "series") == s).map(|r| col(r, "l2_rel").parse().unwrap()).collect() };
+    for s in ["coupled", "all-FE", "all-meshfree"] {
+        let e = err(s);
+        let rate = (e[0] / e[1]).log2();
+        println!("{s}: L2 {e:?}, rate {rate:.2}");
+        assert!(rate > 1.6, "{s}: {e:?}");
+    }
+    assert!(err("all-meshfree")[1] < err("coupled")[1] && err("coupled")[1] < err("all-FE")[1], "meshfree < coupled < FE");
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("★") && report.contains("Observed L² rates") && report.contains("cheapest run"), "{report}");
+    for p in ["error_vs_dofs.svg", "error_vs_time.svg"] {
+        let svg = std::fs::read_to_string(dir.join(p)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("polyline") && svg.trim_end().ends_with("</svg>"), "{p}");
+    }
+    // again: every run is found finished and not redone
+    let t = Instant::now();
+    ok_run(2, &args);
+    let csv2 = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    assert!(csv2.lines().skip(1).all(|r| col(r, "status") == "resumed"), "{csv2}");
+    println!("resumed study in {:?}", t.elapsed());
+    // a broken expression is a clear error before any solve
+    let bad = out.join("bad.toml");
+    std::fs::write(&bad, std::fs::read_to_string(&file).unwrap().replace("{16*k}", "{16*x}")).unwrap();
+    let bad_out = out.join("bad-result");
+    fails_cleanly(
+        2,
+        &["study", "convergence", bad.to_str().unwrap(), "--out", bad_out.to_str().unwrap()],
+        &bad_out,
+        &["{16*x}", "`x` is neither k nor a number"],
+    );
+}

@@ -6,6 +6,9 @@
 //! scene (TOML) → mesh → METIS partition → assembly of K_I and f_I into
 //! PETSc (pattern first) → KSP solve → post-processing → HDF5 + XDMF + summary.
 //!
+//! Coupled scenes (`run_coupled`) add the overlap, M and R and solve the
+//! saddle point (`solve::saddle`); `study` sweeps whole runs.
+//!
 //! All `unsafe` code lives in [`petsc`].
 #![deny(unsafe_code)]
 
@@ -27,6 +30,7 @@ mod run_coupled;
 mod run_mf;
 pub mod scene;
 pub mod solve;
+pub mod study;
 pub mod summary;
 
 use std::path::PathBuf;
@@ -63,6 +67,8 @@ pub enum Error {
     Coupling(#[from] coupling::CouplingError),
     #[error(transparent)]
     Crack(#[from] crack::CrackError),
+    #[error(transparent)]
+    Study(#[from] study::StudyError),
     #[error("{message}")]
     Agreed { rank: usize, message: String },
 }

@@ -45,6 +45,20 @@ enum Cmd {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Run a study: a sweep of real solves; writes DIR/results.csv,
+    /// DIR/report.md and SVG plots, and resumes where a previous call stopped.
+    Study {
+        /// What to study.
+        kind: StudyKind,
+        /// The study file (TOML), e.g. configs/studies/convergence_coupled_2d.toml.
+        file: PathBuf,
+        /// Output folder (default: out/study-<file name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Compare the displacement of two finished runs (output folders).
     Compare {
         a: PathBuf,
@@ -53,6 +67,13 @@ enum Cmd {
         #[arg(long, default_value_t = 1e-10)]
         tol: f64,
     },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum StudyKind {
+    /// Accuracy against time: error, DOFs, iterations and time per phase
+    /// over refinement levels of several series (coupled, all-FE, all-MLS).
+    Convergence,
 }
 
 /// Splits argv into femfree's arguments and PETSc's: a PETSc option starts
@@ -111,6 +132,29 @@ fn main() -> ExitCode {
         Cmd::Check { scene, set } => {
             let args = RunArgs { scene, set, ..Default::default() };
             report(&ctx, femfree::check(&ctx, &args))
+        }
+        Cmd::Study { kind: StudyKind::Convergence, file, out, quiet } => {
+            let mut pargs = vec![all[0].clone()];
+            pargs.extend(petsc_args.iter().cloned());
+            match petsc::Petsc::initialize(&pargs) {
+                Ok(guard) => {
+                    let out = out.unwrap_or_else(|| {
+                        PathBuf::from(format!(
+                            "out/study-{}",
+                            file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+                        ))
+                    });
+                    let r = femfree::study::convergence(&ctx, &file, &out, quiet, &petsc_args).map(|_| {
+                        if ctx.rank == 0 {
+                            println!("femfree: wrote {} (results.csv, report.md, error_vs_dofs.svg, error_vs_time.svg)", out.display());
+                        }
+                    });
+                    let code = report(&ctx, r);
+                    drop(guard);
+                    code
+                }
+                Err(e) => report(&ctx, Err(Error::from(e))),
+            }
         }
         Cmd::Compare { a, b, tol } => report(&ctx, femfree::compare(&ctx, &a, &b, tol)),
     };

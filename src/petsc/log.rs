@@ -8,12 +8,18 @@ use femfree_ffi as ffi;
 pub struct Stage(ffi::PetscLogStage);
 
 impl Stage {
-    /// Registers a stage (collective; call in the same order on every rank).
+    /// Registers a stage, or finds it when an earlier run of this process
+    /// (a study) registered it (collective; same order on every rank).
     pub fn register(name: &str) -> Result<Stage> {
         let c = cstring(name);
-        let mut s: ffi::PetscLogStage = 0;
-        // SAFETY: PETSc copies the name; one int written.
-        unsafe { chk!(PetscLogStageRegister(c.as_ptr(), &mut s))? };
+        let mut s: ffi::PetscLogStage = -1;
+        // SAFETY: PETSc copies the name; one int written each call.
+        unsafe {
+            chk!(PetscLogStageGetId(c.as_ptr(), &mut s))?;
+            if s < 0 {
+                chk!(PetscLogStageRegister(c.as_ptr(), &mut s))?;
+            }
+        }
         Ok(Stage(s))
     }
 

@@ -170,10 +170,16 @@ impl raw::RawScene {
     }
 }
 
-/// `a.b.c=value`; the value is read as TOML (`4`, `[8,8]`, `"amg"`) and as a
+/// `a.b.c=value` (or `!key`, which removes a top-level key); the value is read as TOML (`4`, `[8,8]`, `"amg"`) and as a
 /// plain string when it is not valid TOML. Array elements by index: `dirichlet.0.value`.
 fn apply_override(root: &mut toml::Value, arg: &str) -> Result<(), SceneError> {
     let bad = |msg: &str| SceneError::Override { arg: arg.to_string(), msg: msg.to_string() };
+    // `!key`: removes a top-level key (a study turns a coupled scene into
+    // plain FE with `!meshfree !coupling`)
+    if let Some(key) = arg.strip_prefix('!') {
+        let t = root.as_table_mut().ok_or_else(|| bad("the scene is not a table"))?;
+        return t.remove(key.trim()).map(|_| ()).ok_or_else(|| bad(&format!("the scene has no top-level key `{}` to remove", key.trim())));
+    }
     let (key, val) = arg.split_once('=').ok_or_else(|| bad("expected key=value, e.g. --set mesh.cells=[8,8,8]"))?;
     let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {val}")) {
         Ok(mut t) => t.remove("v").expect("key v was just parsed"),

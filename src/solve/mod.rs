@@ -33,9 +33,10 @@ pub fn preset_options(p: Preset) -> &'static str {
     }
 }
 
-/// Puts the scene's solver options into PETSc's database, then the command
-/// line's again so that they win.
+/// Puts the scene's solver options into an emptied PETSc database, then the
+/// command line's again so that they win.
 pub fn configure(s: &Solver, command_line: &[String]) -> Result<(), petsc::PetscError> {
+    Options::clear()?;
     Options::insert(preset_options(s.preset))?;
     Options::insert(&format!("-ksp_rtol {:e} -ksp_max_it {}", s.rtol, s.max_it))?;
     Options::insert(&s.petsc)?;

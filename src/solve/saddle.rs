@@ -1,7 +1,9 @@
 //! The coupled saddle point solved iteratively, method.md §6:
 //!
-//!   [ A   Bᵀ ] [u]   [f]        A = blkdiag(K_I, K_II),  B = [M  −R]
-//!   [ B   0  ] [λ] = [0]
+//! ```text
+//! [ A   Bᵀ ] [u]   [f]        A = blkdiag(K_I, K_II),  B = [M  −R]
+//! [ B   0  ] [λ] = [0]
+//! ```
 //!
 //! - **Augmented Lagrangian.** The meshfree patch usually floats, so K_II and
 //!   A are singular and a Schur complement on A does not exist. Since B u = 0

@@ -1,0 +1,387 @@
+//! `femfree study convergence FILE --out DIR`: what accuracy costs in time.
+//!
+//! A study file names series (a scene and its `--set` overrides, written with
+//! `{…}` expressions in the refinement level k) and the levels to run. Every
+//! run is a real solve, in this MPI job, one after the other; each writes its
+//! own output folder under `DIR/runs/`. Then rank 0 writes
+//!
+//! - `DIR/results.csv`: one row per run, every parameter and every figure;
+//! - `DIR/report.md`: the table, the observed rates per series, the Pareto
+//!   front of error against time, and the cheapest run reaching each target;
+//! - `DIR/error_vs_dofs.svg`, `DIR/error_vs_time.svg`.
+//!
+//! A run whose folder already holds its `summary.json` and the same
+//! parameters (`params.json`) is not redone: an interrupted study resumes.
+pub mod plot;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::parallel::Ctx;
+use crate::{Error, RunArgs};
+
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    #[error("cannot read the study file {path}: {msg}")]
+    Unreadable { path: PathBuf, msg: String },
+    #[error("{path}: {msg}; see configs/studies/README.md")]
+    Invalid { path: PathBuf, msg: String },
+    #[error("{path}: series `{series}`, set `{set}`: {msg}")]
+    Expression { path: PathBuf, series: String, set: String, msg: String },
+    #[error("cannot write {path}: {msg}")]
+    Write { path: PathBuf, msg: String },
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStudy {
+    title: Option<String>,
+    levels: Vec<f64>,
+    /// Target relative L² errors for the "cheapest run" table (default: the
+    /// decades the runs span).
+    targets: Option<Vec<f64>>,
+    series: Vec<RawSeries>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSeries {
+    label: String,
+    /// Scene file, relative to the study file.
+    scene: String,
+    #[serde(default)]
+    set: Vec<String>,
+    /// Top-level tables removed from the scene (e.g. `["meshfree",
+    /// "coupling"]` turns a coupled scene into plain FE).
+    #[serde(default)]
+    remove: Vec<String>,
+}
+
+/// One run's figures (a CSV row).
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub series: String,
+    pub level: f64,
+    pub set: String,
+    pub dim: f64,
+    pub dofs: f64,
+    pub dofs_fe: f64,
+    pub dofs_mf: f64,
+    pub dofs_lm: f64,
+    pub iterations: f64,
+    pub l2_rel: f64,
+    pub h1_rel: f64,
+    pub l2_fe_rel: f64,
+    pub l2_mf_rel: f64,
+    pub t: [f64; 7],
+    pub rss: f64,
+    pub status: String,
+}
+
+const PHASES: [&str; 7] = ["mesh", "partition", "assemble", "solve_setup", "solve", "output", "total"];
+
+/// Evaluates `{…}` in a `--set` template: `k`, `N`, `N*k`, `k*N`, `N/k`, `k/N`.
+fn expand(template: &str, k: f64) -> Result<String, String> {
+    let mut out = String::new();
+    let mut rest = template;
+    while let Some(i) = rest.find('{') {
+        out += &rest[..i];
+        let j = rest[i..].find('}').ok_or("an unclosed `{`")? + i;
+        let e = rest[i + 1..j].replace(' ', "");
+        let term = |s: &str| -> Result<f64, String> {
+            if s == "k" {
+                Ok(k)
+            } else {
+                s.parse::<f64>().map_err(|_| format!("`{s}` is neither k nor a number"))
+            }
+        };
+        let v = if let Some((a, b)) = e.split_once('*') {
+            term(a)? * term(b)?
+        } else if let Some((a, b)) = e.split_once('/') {
+            term(a)? / term(b)?
+        } else {
+            term(&e)?
+        };
+        out += &if v.fract() == 0.0 && v.abs() < 1e15 { format!("{}", v as i64) } else { format!("{v:?}") };
+        rest = &rest[j + 1..];
+    }
+    Ok(out + rest)
+}
+
+fn num(v: &Value, path: &str) -> f64 {
+    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
+}
+
+fn row_of(series: &str, level: f64, set: &[String], s: &Value, status: String) -> Row {
+    let coupled = s["coupling"].is_object();
+    Row {
+        series: series.to_string(),
+        level,
+        set: set.join(" "),
+        dim: num(s, "dim"),
+        dofs: num(s, "dofs.total"),
+        dofs_fe: num(s, "dofs.fe"),
+        dofs_mf: num(s, "dofs.mf"),
+        dofs_lm: num(s, "dofs.lm"),
+        iterations: num(s, "iterations"),
+        l2_rel: num(s, "error.l2_relative"),
+        h1_rel: num(s, "error.h1_relative"),
+        l2_fe_rel: if coupled { num(s, "coupling.error_fe.l2_relative") } else { f64::NAN },
+        l2_mf_rel: if coupled { num(s, "coupling.error_mf.l2_relative") } else { f64::NAN },
+        t: PHASES.map(|p| num(s, &format!("time_s.{p}"))),
+        rss: num(s, "memory.peak_rss_bytes_max"),
+        status,
+    }
+}
+
+/// Writes `text` to `path` through a temporary name.
+fn write_file(path: &Path, text: &str) -> Result<(), StudyError> {
+    let tmp = path.with_extension(format!("{}.part", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| StudyError::Write { path: path.to_path_buf(), msg: e.to_string() })
+}
+
+/// Runs the study (collective); rank 0 writes its files.
+pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) -> Result<Vec<Row>, Error> {
+    let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() });
+    let text = ctx.agree(text.map_err(Error::from))?;
+    let invalid = |msg: String| StudyError::Invalid { path: file.to_path_buf(), msg };
+    let st: RawStudy = ctx.agree(toml::from_str(&text).map_err(|e| Error::from(invalid(e.message().trim().to_string()))))?;
+    let bad = if st.levels.is_empty() || st.levels.iter().any(|k| !(k.is_finite() && *k > 0.0)) {
+        Some(format!("levels = {:?}: give one or more positive refinement levels", st.levels))
+    } else if st.series.is_empty() {
+        Some("no [[series]]: give at least one scene to run".into())
+    } else {
+        None
+    };
+    ctx.agree(bad.map_or(Ok(()), |m| Err(Error::from(invalid(m)))))?;
+    let base = file.parent().unwrap_or(Path::new("."));
+    // every run's overrides, checked before the first solve
+    let mut plan = Vec::new();
+    for s in &st.series {
+        let scene = base.join(&s.scene);
+        for &k in &st.levels {
+            let mut sets = Vec::new();
+            for t in &s.set {
+                let e = expand(t, k).map_err(|msg| StudyError::Expression {
+                    path: file.to_path_buf(),
+                    series: s.label.clone(),
+                    set: t.clone(),
+                    msg,
+                });
+                sets.push(ctx.agree(e.map_err(Error::from))?);
+            }
+            sets.extend(s.remove.iter().map(|r| format!("!{r}")));
+            plan.push((s.label.clone(), k, scene.clone(), sets));
+        }
+    }
+    let runs_dir = out.join("runs");
+    let mk = if ctx.rank == 0 {
+        std::fs::create_dir_all(&runs_dir).map_err(|e| Error::from(StudyError::Write { path: runs_dir.clone(), msg: e.to_string() }))
+    } else {
+        Ok(())
+    };
+    ctx.agree(mk)?;
+    let t0 = Instant::now();
+    let (mut rows, mut solved, mut solve_time) = (Vec::new(), 0usize, 0.0);
+    for (i, (label, k, scene, sets)) in plan.iter().enumerate() {
+        let dir = runs_dir.join(format!("{label}-k{k}"));
+        let params = json!({ "scene": scene, "set": sets });
+        let done = std::fs::read_to_string(dir.join("params.json")).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok())
+            == Some(params.clone())
+            && dir.join("summary.json").exists();
+        // rank 0 decides, so that all ranks take the same branch
+        let done = ctx.sum(if ctx.rank == 0 && done { 1.0 } else { 0.0 }) > 0.0;
+        let t_run = Instant::now();
+        let (summary, status) = if done {
+            let t = std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default();
+            (serde_json::from_str(&t).unwrap_or(Value::Null), "resumed".to_string())
+        } else {
+            if ctx.rank == 0 && dir.exists() {
+                let _ = std::fs::remove_dir_all(&dir);
+            }
+            let args =
+                RunArgs { scene: Some(scene.clone()), out: Some(dir.clone()), set: sets.clone(), quiet: true, petsc: petsc.to_vec() };
+            match crate::run(ctx, &args) {
+                Ok(s) => {
+                    let v = serde_json::to_value(&s).expect("summary serialises");
+                    if ctx.rank == 0 {
+                        ctx_write(&dir.join("params.json"), &serde_json::to_string_pretty(&params).expect("json"))?;
+                    }
+                    solved += 1;
+                    solve_time += t_run.elapsed().as_secs_f64();
+                    (v, "ok".to_string())
+                }
+                // a diverged solve is a result of the study, recorded
+                Err(e) if e.is_collective() => (Value::Null, format!("failed: {e}")),
+                Err(e) => return Err(e),
+            }
+        };
+        let row = row_of(label, *k, sets, &summary, status);
+        if ctx.rank == 0 && !quiet {
+            let left = plan.len() - i - 1;
+            let eta = if solved > 0 { solve_time / solved as f64 * left as f64 } else { 0.0 };
+            let w = 24;
+            let fill = (i + 1) * w / plan.len();
+            eprintln!(
+                "study: [{}{}] {}/{} {label} k={k}: {:.0} DOF, L² {:.3e}, {:.2} s ({}); elapsed {:.0} s, ETA {:.0} s",
+                "#".repeat(fill),
+                "-".repeat(w - fill),
+                i + 1,
+                plan.len(),
+                row.dofs,
+                row.l2_rel,
+                row.t[6],
+                row.status,
+                t0.elapsed().as_secs_f64(),
+                eta
+            );
+        }
+        rows.push(row);
+    }
+    if ctx.rank == 0 {
+        let title = st.title.clone().unwrap_or_else(|| "Accuracy against time".into());
+        let w = (|| -> Result<(), StudyError> {
+            write_file(&out.join("results.csv"), &csv(&rows))?;
+            write_file(&out.join("report.md"), &report(&title, file, &rows, st.targets.as_deref()))?;
+            let (by_dofs, by_time) = plots(&title, &rows);
+            write_file(&out.join("error_vs_dofs.svg"), &by_dofs)?;
+            write_file(&out.join("error_vs_time.svg"), &by_time)
+        })();
+        ctx.agree(w.map_err(Error::from))?;
+    } else {
+        ctx.agree(Ok(()))?;
+    }
+    Ok(rows)
+}
+
+fn ctx_write(path: &Path, text: &str) -> Result<(), Error> {
+    write_file(path, text).map_err(Error::from)
+}
+
+fn csv(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "series,level,set,dim,dofs,dofs_fe,dofs_mf,dofs_lm,iterations,l2_rel,h1_rel,l2_fe_rel,l2_mf_rel,t_mesh,t_partition,t_assemble,t_setup,t_solve,t_output,t_total,peak_rss_bytes,status,pareto\n",
+    );
+    let front = pareto(rows);
+    for (i, r) in rows.iter().enumerate() {
+        let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
+        let mut f = vec![q(&r.series), r.level.to_string(), q(&r.set), r.dim.to_string()];
+        f.extend([r.dofs, r.dofs_fe, r.dofs_mf, r.dofs_lm, r.iterations].iter().map(|x| x.to_string()));
+        f.extend([r.l2_rel, r.h1_rel, r.l2_fe_rel, r.l2_mf_rel].iter().chain(&r.t).map(|x| format!("{x:e}")));
+        f.extend([r.rss.to_string(), q(&r.status), front.contains(&i).to_string()]);
+        s += &(f.join(",") + "\n");
+    }
+    s
+}
+
+/// Indices of the runs no other run beats in both error and time.
+pub fn pareto(rows: &[Row]) -> Vec<usize> {
+    let ok = |r: &Row| r.l2_rel.is_finite() && r.t[6].is_finite();
+    (0..rows.len())
+        .filter(|&i| ok(&rows[i]))
+        .filter(|&i| {
+            !rows.iter().any(|o| {
+                ok(o) && o.l2_rel <= rows[i].l2_rel && o.t[6] <= rows[i].t[6] && (o.l2_rel < rows[i].l2_rel || o.t[6] < rows[i].t[6])
+            })
+        })
+        .collect()
+}
+
+/// Observed L² rates in h between consecutive levels of a series:
+/// −d Δlog e / Δlog N.
+pub fn rates(rows: &[Row], series: &str) -> Vec<f64> {
+    let s: Vec<&Row> = rows.iter().filter(|r| r.series == series && r.l2_rel.is_finite()).collect();
+    s.windows(2).map(|w| -w[0].dim * (w[1].l2_rel / w[0].l2_rel).ln() / (w[1].dofs / w[0].dofs).ln()).collect()
+}
+
+fn series_names(rows: &[Row]) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for r in rows {
+        if !v.contains(&r.series) {
+            v.push(r.series.clone());
+        }
+    }
+    v
+}
+
+fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> String {
+    let front = pareto(rows);
+    let mut s = format!(
+        "# {title}\n\nStudy file `{}`; {} runs. Relative L² errors against the exact solution (for coupled runs the larger of the FE error on Ω_I and the α_II-weighted meshfree error on Ω_II); times are wall-clock, maximum over ranks. ★ marks the Pareto front (no run is both more accurate and cheaper).\n\n",
+        file.display(),
+        rows.len()
+    );
+    s += "| series | k | DOF (FE / MLS / λ) | iterations | L² rel | H¹ rel | L² on Ω_II | assemble s | solve s | total s | |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for (i, r) in rows.iter().enumerate() {
+        s += &format!(
+            "| {} | {} | {} ({} / {} / {}) | {} | {:.3e} | {:.3e} | {} | {:.3} | {:.3} | {:.3} | {} |\n",
+            r.series,
+            r.level,
+            r.dofs,
+            r.dofs_fe,
+            r.dofs_mf,
+            r.dofs_lm,
+            r.iterations,
+            r.l2_rel,
+            r.h1_rel,
+            if r.l2_mf_rel.is_finite() { format!("{:.3e}", r.l2_mf_rel) } else { "–".into() },
+            r.t[2],
+            r.t[3] + r.t[4],
+            r.t[6],
+            if front.contains(&i) {
+                "★"
+            } else if r.status.starts_with("failed") {
+                &r.status
+            } else {
+                ""
+            }
+        );
+    }
+    s += "\n## Observed L² rates (in h, from DOFs)\n\n| series | rates |\n|---|---|\n";
+    for n in series_names(rows) {
+        let r: Vec<String> = rates(rows, &n).iter().map(|x| format!("{x:.2}")).collect();
+        s += &format!("| {n} | {} |\n", r.join(", "));
+    }
+    let errs: Vec<f64> = rows.iter().map(|r| r.l2_rel).filter(|e| e.is_finite() && *e > 0.0).collect();
+    let targets: Vec<f64> = match targets {
+        Some(t) => t.to_vec(),
+        None => {
+            let (lo, hi) = (errs.iter().copied().fold(f64::INFINITY, f64::min), errs.iter().copied().fold(0.0, f64::max));
+            if errs.is_empty() {
+                Vec::new()
+            } else {
+                (lo.log10().ceil() as i32..=hi.log10().floor() as i32).rev().map(|e| 10f64.powi(e)).collect()
+            }
+        }
+    };
+    s += "\n## The cheapest run reaching each target error\n\n| target L² rel | run | DOF | total s |\n|---|---|---|---|\n";
+    for t in targets {
+        let best = rows.iter().filter(|r| r.l2_rel <= t && r.t[6].is_finite()).min_by(|a, b| a.t[6].total_cmp(&b.t[6]));
+        s += &match best {
+            Some(r) => format!("| {t:.0e} | {} k = {} | {} | {:.3} |\n", r.series, r.level, r.dofs, r.t[6]),
+            None => format!("| {t:.0e} | none reaches it | | |\n"),
+        };
+    }
+    s += "\nPlots: `error_vs_dofs.svg`, `error_vs_time.svg`. Every figure: `results.csv`.\n";
+    s
+}
+
+fn plots(title: &str, rows: &[Row]) -> (String, String) {
+    let names = series_names(rows);
+    let by = |x: &dyn Fn(&Row) -> f64| -> Vec<plot::Series> {
+        names
+            .iter()
+            .map(|n| plot::Series { label: n, points: rows.iter().filter(|r| &r.series == n).map(|r| (x(r), r.l2_rel)).collect() })
+            .collect()
+    };
+    let front: Vec<(f64, f64)> = pareto(rows).iter().map(|&i| (rows[i].t[6], rows[i].l2_rel)).collect();
+    (
+        plot::loglog(title, "degrees of freedom", "relative L² error", &by(&|r| r.dofs), &[]),
+        plot::loglog(title, "wall time of the run (s)", "relative L² error", &by(&|r| r.t[6]), &front),
+    )
+}

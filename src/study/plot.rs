@@ -1,0 +1,100 @@
+//! Log–log line plots as SVG, small and dependency-free: decade ticks, one
+//! polyline with markers per series, a legend, and optional ringed points
+//! (the Pareto front).
+
+/// One series of (x, y) points, both > 0.
+pub struct Series<'a> {
+    pub label: &'a str,
+    pub points: Vec<(f64, f64)>,
+}
+
+const COLOURS: [&str; 6] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf"];
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// The decade range [10^lo, 10^hi] holding all values.
+fn decades(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for x in v.filter(|x| x.is_finite() && *x > 0.0) {
+        lo = lo.min(x.log10());
+        hi = hi.max(x.log10());
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let (lo, hi) = (lo.floor(), hi.ceil());
+    (lo, if hi > lo { hi } else { lo + 1.0 })
+}
+
+/// A log–log plot: `series` as lines, `ringed` points marked with rings.
+pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series], ringed: &[(f64, f64)]) -> String {
+    let (w, h) = (640.0, 440.0);
+    let (l, r, t, b) = (80.0, 170.0, 40.0, 60.0);
+    let (pw, ph) = (w - l - r, h - t - b);
+    let (x0, x1) = decades(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
+    let (y0, y1) = decades(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
+    let px = |x: f64| l + (x.log10() - x0) / (x1 - x0) * pw;
+    let py = |y: f64| t + ph - (y.log10() - y0) / (y1 - y0) * ph;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>\n<text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">{}</text>\n",
+        l + pw / 2.0,
+        esc(title)
+    );
+    // grid and decade ticks
+    for e in (x0 as i32)..=(x1 as i32) {
+        let x = px(10f64.powi(e));
+        s += &format!("<line x1=\"{x:.1}\" y1=\"{t}\" x2=\"{x:.1}\" y2=\"{}\" stroke=\"#ddd\"/>\n", t + ph);
+        s += &format!("<text x=\"{x:.1}\" y=\"{}\" text-anchor=\"middle\">1e{e}</text>\n", t + ph + 18.0);
+    }
+    for e in (y0 as i32)..=(y1 as i32) {
+        let y = py(10f64.powi(e));
+        s += &format!("<line x1=\"{l}\" y1=\"{y:.1}\" x2=\"{}\" y2=\"{y:.1}\" stroke=\"#ddd\"/>\n", l + pw);
+        s += &format!("<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">1e{e}</text>\n", l - 6.0, y + 4.0);
+    }
+    s += &format!("<rect x=\"{l}\" y=\"{t}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"black\"/>\n");
+    s += &format!("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", l + pw / 2.0, h - 18.0, esc(xlabel));
+    s += &format!(
+        "<text x=\"18\" y=\"{}\" text-anchor=\"middle\" transform=\"rotate(-90 18 {})\">{}</text>\n",
+        t + ph / 2.0,
+        t + ph / 2.0,
+        esc(ylabel)
+    );
+    for (i, se) in series.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let pts: Vec<(f64, f64)> =
+            se.points.iter().copied().filter(|p| p.0 > 0.0 && p.1 > 0.0 && p.0.is_finite() && p.1.is_finite()).collect();
+        let path: Vec<String> = pts.iter().map(|p| format!("{:.1},{:.1}", px(p.0), py(p.1))).collect();
+        s += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"2\"/>\n", path.join(" "));
+        for p in &pts {
+            s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3.5\" fill=\"{c}\"/>\n", px(p.0), py(p.1));
+        }
+        let ly = t + 16.0 + 20.0 * i as f64;
+        s += &format!(
+            "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{c}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{}</text>\n",
+            l + pw + 12.0,
+            l + pw + 36.0,
+            l + pw + 42.0,
+            ly + 4.0,
+            esc(se.label)
+        );
+    }
+    if !ringed.is_empty() {
+        for p in ringed.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0) {
+            s += &format!(
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"7\" fill=\"none\" stroke=\"black\" stroke-width=\"1.5\"/>\n",
+                px(p.0),
+                py(p.1)
+            );
+        }
+        let ly = t + 16.0 + 20.0 * series.len() as f64;
+        s += &format!(
+            "<circle cx=\"{}\" cy=\"{ly}\" r=\"7\" fill=\"none\" stroke=\"black\" stroke-width=\"1.5\"/><text x=\"{}\" y=\"{}\">Pareto front</text>\n",
+            l + pw + 24.0,
+            l + pw + 42.0,
+            ly + 4.0
+        );
+    }
+    s + "</svg>\n"
+}
