@@ -4,6 +4,11 @@
 //! * `linear`: u = u0 + G x — the patch test; f = 0, σ constant.
 //! * `trig`:   u = a φ(x), φ = Π_j sin(k_j x_j + c_j) over the dim coordinates.
 //!   With H = ∇∇φ: div σ = (λ+μ) H a + μ tr(H) a, so f = −[(λ+μ) H a + μ tr(H) a].
+//! * `mode_i` (2D): Williams' near-tip field of a straight crack along −x from
+//!   the tip, stress intensity K_I, in polar (r, θ) about the tip:
+//!   u = K_I/(2μ) √(r/2π) (cos(θ/2)(κ − 1 + 2 sin²(θ/2)), sin(θ/2)(κ + 1 − 2 cos²(θ/2))),
+//!   κ = 3 − 4ν (plane strain) or (3 − ν)/(1 + ν) (plane stress); f = 0 and the
+//!   crack faces are traction-free. ∇u is singular (r^{-1/2}) at the tip.
 use crate::fe::Material;
 use crate::scene::raw::RawExact;
 
@@ -11,6 +16,7 @@ use crate::scene::raw::RawExact;
 pub enum Exact {
     Linear { offset: [f64; 3], gradient: [[f64; 3]; 3] },
     Trig { amplitude: [f64; 3], wavenumber: [f64; 3], phase: [f64; 3] },
+    ModeI { tip: [f64; 3], k1: f64, mu: f64, kappa: f64 },
 }
 
 type Bad = (String, String, String);
@@ -27,8 +33,26 @@ fn arr(key: &str, v: &Option<Vec<f64>>, default: [f64; 3]) -> Result<[f64; 3], B
     }
 }
 
-pub(crate) fn from_raw(r: &RawExact) -> Result<Exact, Bad> {
+pub(crate) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result<Exact, Bad> {
+    if r.kind != "mode_i" && (r.tip.is_some() || r.k1.is_some()) {
+        return Err(("exact.tip".into(), "given".into(), "tip and k1 belong to kind = \"mode_i\"".into()));
+    }
     match r.kind.as_str() {
+        "mode_i" => {
+            if dim == Some(3) {
+                return Err(("exact.kind".into(), "\"mode_i\"".into(), "the mode-I crack-tip field is 2D; use a 2D scene".into()));
+            }
+            if r.gradient.is_some() || r.offset.is_some() || r.amplitude.is_some() || r.wavenumber.is_some() || r.phase.is_some() {
+                return Err(("exact.kind".into(), "\"mode_i\"".into(), "a mode-I field takes only tip and k1".into()));
+            }
+            let k1 = r.k1.unwrap_or(1.0);
+            if !(k1.is_finite() && k1 != 0.0) {
+                return Err(("exact.k1".into(), format!("{k1}"), "the stress intensity must be finite and non-zero".into()));
+            }
+            let nu = m.poisson;
+            let kappa = if m.plane_stress { (3.0 - nu) / (1.0 + nu) } else { 3.0 - 4.0 * nu };
+            Ok(Exact::ModeI { tip: arr("exact.tip", &r.tip, [0.0; 3])?, k1, mu: m.mu, kappa })
+        }
         "linear" => {
             let mut g = [[0.0; 3]; 3];
             if let Some(rows) = &r.gradient {
@@ -63,11 +87,36 @@ pub(crate) fn from_raw(r: &RawExact) -> Result<Exact, Bad> {
                 phase: arr("exact.phase", &r.phase, [0.3, 0.5, 0.7])?,
             })
         }
-        o => Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\" or \"trig\"".into())),
+        o => Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\", \"trig\" or \"mode_i\"".into())),
     }
 }
 
 impl Exact {
+    /// Mode I: u and ∇u at x (2D).
+    fn mode_i(&self, x: &[f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+        let Exact::ModeI { tip, k1, mu, kappa } = *self else { unreachable!("mode_i is for ModeI") };
+        let (dx, dy) = (x[0] - tip[0], x[1] - tip[1]);
+        let r = dx.hypot(dy);
+        let th = dy.atan2(dx);
+        let (s, c) = (0.5 * th).sin_cos();
+        let cc = k1 / (2.0 * mu * (2.0 * std::f64::consts::PI).sqrt());
+        let (gx, gy) = (cc * c * (kappa - 1.0 + 2.0 * s * s), cc * s * (kappa + 1.0 - 2.0 * c * c));
+        let dgx = cc * (-0.5 * s * (kappa - 1.0 + 2.0 * s * s) + 2.0 * s * c * c);
+        let dgy = cc * (0.5 * c * (kappa + 1.0 - 2.0 * c * c) + 2.0 * c * s * s);
+        let sr = r.sqrt();
+        let u = [sr * gx, sr * gy, 0.0];
+        let mut g = [[0.0; 3]; 3];
+        if r > 0.0 {
+            let (ct, st) = (th.cos(), th.sin());
+            // f = √r g(θ): ∂x f = cosθ g/(2√r) − sinθ g'/√r, ∂y f = sinθ g/(2√r) + cosθ g'/√r
+            for (i, (gi, dgi)) in [(gx, dgx), (gy, dgy)].into_iter().enumerate() {
+                g[i][0] = (ct * gi * 0.5 - st * dgi) / sr;
+                g[i][1] = (st * gi * 0.5 + ct * dgi) / sr;
+            }
+        }
+        (u, g)
+    }
+
     /// Scalar factor φ, its gradient and Hessian (trig only).
     fn phi(&self, x: &[f64; 3], dim: usize) -> (f64, [f64; 3], [[f64; 3]; 3]) {
         let Exact::Trig { wavenumber: k, phase: c, .. } = self else { unreachable!("phi is for trig") };
@@ -94,6 +143,7 @@ impl Exact {
     pub fn value_and_gradient(&self, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
         match self {
             Exact::Linear { .. } => (self.displacement(x, dim), self.gradient(x, dim)),
+            Exact::ModeI { .. } => self.mode_i(x),
             Exact::Trig { amplitude, .. } => {
                 let (phi, g, _) = self.phi(x, dim);
                 let mut u = [0.0; 3];
@@ -123,6 +173,7 @@ impl Exact {
                     u[i] = amplitude[i] * phi;
                 }
             }
+            Exact::ModeI { .. } => u = self.mode_i(x).0,
         }
         u
     }
@@ -144,6 +195,7 @@ impl Exact {
                     }
                 }
             }
+            Exact::ModeI { .. } => gr = self.mode_i(x).1,
         }
         gr
     }

@@ -606,11 +606,15 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         summary::ErrorNorms { l2, h1, l2_relative: l2 / el2.max(f64::MIN_POSITIVE), h1_relative: h1 / eh1.max(f64::MIN_POSITIVE) }
     };
     let (err_fe, err_mf) = (norms(&e_fe), norms(&e_mf));
-    let errors = scene.exact.as_ref().map(|_| summary::ErrorNorms {
-        l2: err_fe.l2.hypot(err_mf.l2),
-        h1: err_fe.h1.hypot(err_mf.h1),
-        l2_relative: err_fe.l2_relative.max(err_mf.l2_relative),
-        h1_relative: err_fe.h1_relative.max(err_mf.h1_relative),
+    // the whole domain's error: α_I + α_II = 1, so the two weighted parts add
+    // up to the norms over Ω (error and exact solution alike)
+    let exact_norm = |l2: bool| {
+        let part = |e: &fe::post::ErrorSums| if l2 { e.exact_l2 } else { e.exact_h1 };
+        (ctx.sum(part(&e_fe)) + ctx.sum(part(&e_mf))).sqrt().max(f64::MIN_POSITIVE)
+    };
+    let errors = scene.exact.as_ref().map(|_| {
+        let (l2, h1) = (err_fe.l2.hypot(err_mf.l2), err_fe.h1.hypot(err_mf.h1));
+        summary::ErrorNorms { l2, h1, l2_relative: l2 / exact_norm(true), h1_relative: h1 / exact_norm(false) }
     });
     let vm_max = ctx.max(cf.von_mises.iter().chain(owned.iter().map(|o| &o.3)).copied().fold(0.0, f64::max));
 

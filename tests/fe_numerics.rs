@@ -162,3 +162,48 @@ fn rigid_modes_left_free_by_the_constraints() {
     assert_eq!(free_rigid_modes(&m2, &cons(&left, &[0])), 1, "2D: ux on a line leaves uy free");
     assert_eq!(free_rigid_modes(&m2, &cons(&left, &[0, 1])), 0);
 }
+
+#[test]
+fn the_mode_i_field_is_in_equilibrium_with_traction_free_faces() {
+    for m in [Material::new(1000.0, 0.3, false), Material::new(70.0, 0.25, true)] {
+        let nu = m.poisson;
+        let kappa = if m.plane_stress { (3.0 - nu) / (1.0 + nu) } else { 3.0 - 4.0 * nu };
+        let ex = Exact::ModeI { tip: [0.1, -0.2, 0.0], k1: 2.0, mu: m.mu, kappa };
+        let h = 1e-6;
+        for x in [[0.4, 0.1, 0.0], [-0.3, 0.25, 0.0], [-0.5, -0.05, 0.0], [0.2, -0.6, 0.0]] {
+            // ∇u against central differences of u
+            let g = ex.gradient(&x, 2);
+            for j in 0..2 {
+                let (mut xp, mut xm) = (x, x);
+                xp[j] += h;
+                xm[j] -= h;
+                let (up, um) = (ex.displacement(&xp, 2), ex.displacement(&xm, 2));
+                for i in 0..2 {
+                    let fd = (up[i] - um[i]) / (2.0 * h);
+                    assert!((g[i][j] - fd).abs() < 1e-6 * (1.0 + fd.abs()), "∂u{i}/∂x{j} at {x:?}: {} vs {fd}", g[i][j]);
+                }
+            }
+            // div σ = 0 (no body force)
+            let s = 1e-4;
+            for i in 0..2 {
+                let mut div = 0.0;
+                for j in 0..2 {
+                    let (mut xp, mut xm) = (x, x);
+                    xp[j] += s;
+                    xm[j] -= s;
+                    div += (ex.stress(&xp, 2, &m)[i][j] - ex.stress(&xm, 2, &m)[i][j]) / (2.0 * s);
+                }
+                let scale = ex.stress(&x, 2, &m)[i][i].abs() / 0.1;
+                assert!(div.abs() < 1e-5 * scale, "div σ_{i} = {div} at {x:?}");
+            }
+            assert_eq!(ex.body_force(&x, 2, &m), [0.0; 3]);
+        }
+        // the crack faces (y = tip_y ± 0, x < tip_x) carry no traction σ·(0, ±1)
+        for sgn in [1.0, -1.0] {
+            let st = ex.stress(&[-0.4, -0.2 + sgn * 1e-12, 0.0], 2, &m);
+            let open = ex.displacement(&[-0.4, -0.2 + sgn * 1e-12, 0.0], 2)[1];
+            assert!(st[1][1].abs() < 1e-9 && st[0][1].abs() < 1e-9, "{st:?}");
+            assert!(sgn * open > 0.0, "the faces open: {open}");
+        }
+    }
+}

@@ -86,6 +86,24 @@ impl Crack {
         let on_boundary = |p: &[f64; 3]| (0..dim).any(|k| (p[k] - min[k]).abs() < 1e-12 || (p[k] - max[k]).abs() < 1e-12);
         let tips =
             if dim == 2 { [points[0], points[points.len() - 1]].into_iter().filter(|p| !on_boundary(p)).collect() } else { Vec::new() };
+        // a mouth on the region's boundary is pushed out a little along its
+        // segment: a ray between two boundary points (particles and Nitsche
+        // points lie there) that passes through the mouth itself is then
+        // blocked, not missed by the strict crossing test
+        let mut points = points;
+        if dim == 2 {
+            let eps = 1e-6 * norm(sub(max, min));
+            let n = points.len();
+            for (end, next) in [(0, 1), (n - 1, n - 2)] {
+                if on_boundary(&points[end]) {
+                    let t = sub(points[end], points[next]);
+                    let l = norm(t);
+                    for k in 0..3 {
+                        points[end][k] += eps * t[k] / l;
+                    }
+                }
+            }
+        }
         if criterion == Criterion::Diffraction && dim == 3 {
             return Err(bad("diffraction is implemented in 2D only; use criterion = \"visibility\" in 3D"));
         }

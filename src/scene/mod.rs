@@ -397,7 +397,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let ddim = dim.unwrap_or(3);
     let exact = match &r.exact {
         None => None,
-        Some(e) => Some(crate::exact::from_raw(e).map_err(|(key, value, why)| v.err(&key, value, why))?),
+        Some(e) => Some(crate::exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
     };
     let has_exact = exact.is_some();
     let mut dirichlet = Vec::new();

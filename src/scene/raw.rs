@@ -54,6 +54,8 @@ pub struct RawExact {
     pub phase: Option<Vec<f64>>,
     pub offset: Option<Vec<f64>>,
     pub gradient: Option<Vec<Vec<f64>>>,
+    pub tip: Option<Vec<f64>>,
+    pub k1: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -83,32 +83,81 @@ pub struct Row {
 
 const PHASES: [&str; 7] = ["mesh", "partition", "assemble", "solve_setup", "solve", "output", "total"];
 
-/// Evaluates `{…}` in a `--set` template: `k`, `N`, `N*k`, `k*N`, `N/k`, `k/N`.
+/// Evaluates `{…}` in a `--set` template: arithmetic in k with numbers,
+/// `+ - * /` and parentheses, e.g. `{16*k}`, `{0.0625/k}`, `{1/(20*k+1)}`.
 fn expand(template: &str, k: f64) -> Result<String, String> {
     let mut out = String::new();
     let mut rest = template;
     while let Some(i) = rest.find('{') {
         out += &rest[..i];
         let j = rest[i..].find('}').ok_or("an unclosed `{`")? + i;
-        let e = rest[i + 1..j].replace(' ', "");
-        let term = |s: &str| -> Result<f64, String> {
-            if s == "k" {
-                Ok(k)
-            } else {
-                s.parse::<f64>().map_err(|_| format!("`{s}` is neither k nor a number"))
-            }
-        };
-        let v = if let Some((a, b)) = e.split_once('*') {
-            term(a)? * term(b)?
-        } else if let Some((a, b)) = e.split_once('/') {
-            term(a)? / term(b)?
-        } else {
-            term(&e)?
-        };
+        let e: Vec<char> = rest[i + 1..j].chars().filter(|c| !c.is_whitespace()).collect();
+        let mut pos = 0;
+        let v = expr(&e, &mut pos, k)?;
+        if pos != e.len() {
+            return Err(format!("unexpected `{}` in `{}`", e[pos..].iter().collect::<String>(), e.iter().collect::<String>()));
+        }
         out += &if v.fract() == 0.0 && v.abs() < 1e15 { format!("{}", v as i64) } else { format!("{v:?}") };
         rest = &rest[j + 1..];
     }
     Ok(out + rest)
+}
+
+/// expr := term (('+' | '-') term)*
+fn expr(e: &[char], pos: &mut usize, k: f64) -> Result<f64, String> {
+    let mut v = term(e, pos, k)?;
+    while *pos < e.len() && (e[*pos] == '+' || e[*pos] == '-') {
+        let op = e[*pos];
+        *pos += 1;
+        let w = term(e, pos, k)?;
+        v = if op == '+' { v + w } else { v - w };
+    }
+    Ok(v)
+}
+
+/// term := atom (('*' | '/') atom)*
+fn term(e: &[char], pos: &mut usize, k: f64) -> Result<f64, String> {
+    let mut v = atom(e, pos, k)?;
+    while *pos < e.len() && (e[*pos] == '*' || e[*pos] == '/') {
+        let op = e[*pos];
+        *pos += 1;
+        let w = atom(e, pos, k)?;
+        v = if op == '*' { v * w } else { v / w };
+    }
+    Ok(v)
+}
+
+/// atom := number | 'k' | '(' expr ')' | '-' atom
+fn atom(e: &[char], pos: &mut usize, k: f64) -> Result<f64, String> {
+    match e.get(*pos) {
+        Some('(') => {
+            *pos += 1;
+            let v = expr(e, pos, k)?;
+            if e.get(*pos) != Some(&')') {
+                return Err("a `(` without its `)`".into());
+            }
+            *pos += 1;
+            Ok(v)
+        }
+        Some('-') => {
+            *pos += 1;
+            Ok(-atom(e, pos, k)?)
+        }
+        Some('k') => {
+            *pos += 1;
+            Ok(k)
+        }
+        Some(c) if c.is_ascii_digit() || *c == '.' => {
+            let start = *pos;
+            while *pos < e.len() && (e[*pos].is_ascii_digit() || e[*pos] == '.' || e[*pos] == 'e') {
+                *pos += 1;
+            }
+            let t: String = e[start..*pos].iter().collect();
+            t.parse::<f64>().map_err(|_| format!("`{t}` is not a number"))
+        }
+        Some(c) => Err(format!("`{c}` is neither k nor a number")),
+        None => Err("an expression ends too early".into()),
+    }
 }
 
 fn num(v: &Value, path: &str) -> f64 {
@@ -312,7 +361,7 @@ fn series_names(rows: &[Row]) -> Vec<String> {
 fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> String {
     let front = pareto(rows);
     let mut s = format!(
-        "# {title}\n\nStudy file `{}`; {} runs. Relative L² errors against the exact solution (for coupled runs the larger of the FE error on Ω_I and the α_II-weighted meshfree error on Ω_II); times are wall-clock, maximum over ranks. ★ marks the Pareto front (no run is both more accurate and cheaper).\n\n",
+        "# {title}\n\nStudy file `{}`; {} runs. Relative errors against the exact solution over the whole domain (coupled runs: the α_I-weighted FE error and the α_II-weighted meshfree error add up, as α_I + α_II = 1); \"L² on Ω_II\" is the meshfree part alone, relative to the exact solution's α_II-weighted norm; times are wall-clock, maximum over ranks. ★ marks the Pareto front (no run is both more accurate and cheaper).\n\n",
         file.display(),
         rows.len()
     );
@@ -384,4 +433,45 @@ fn plots(title: &str, rows: &[Row]) -> (String, String) {
         plot::loglog(title, "degrees of freedom", "relative L² error", &by(&|r| r.dofs), &[]),
         plot::loglog(title, "wall time of the run (s)", "relative L² error", &by(&|r| r.t[6]), &front),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_templates_are_evaluated_in_k() {
+        assert_eq!(expand("mesh.cells=[{16*k},{8*k}]", 2.0).unwrap(), "mesh.cells=[32,16]");
+        assert_eq!(expand("meshfree.spacing={0.0625/k}", 4.0).unwrap(), "meshfree.spacing=0.015625");
+        assert_eq!(expand("s={1/(20*k+1)}", 1.0).unwrap(), format!("s={:?}", 1.0 / 21.0));
+        assert_eq!(expand("a={-2*(k-1)} b={k}", 3.0).unwrap(), "a=-4 b=3");
+        assert_eq!(expand("no template", 3.0).unwrap(), "no template");
+        assert!(expand("{16*x}", 1.0).unwrap_err().contains("`x` is neither k nor a number"));
+        assert!(expand("{(k+1}", 1.0).unwrap_err().contains("without its `)`"));
+        assert!(expand("{k", 1.0).unwrap_err().contains("unclosed"));
+    }
+
+    #[test]
+    fn the_pareto_front_keeps_the_runs_nothing_beats() {
+        let row = |e: f64, t: f64| Row {
+            series: "s".into(),
+            level: 1.0,
+            set: String::new(),
+            dim: 2.0,
+            dofs: 1.0,
+            dofs_fe: 0.0,
+            dofs_mf: 0.0,
+            dofs_lm: 0.0,
+            iterations: 1.0,
+            l2_rel: e,
+            h1_rel: e,
+            l2_fe_rel: f64::NAN,
+            l2_mf_rel: f64::NAN,
+            t: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, t],
+            rss: 0.0,
+            status: "ok".into(),
+        };
+        let rows = vec![row(1e-2, 1.0), row(1e-3, 2.0), row(2e-3, 3.0), row(1e-4, 10.0), row(f64::NAN, 0.1)];
+        assert_eq!(pareto(&rows), vec![0, 1, 3]);
+    }
 }
