@@ -654,6 +654,24 @@ fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     println!("crack_plate_2d: opening behind the tip {behind:e}, ahead {ahead:e}");
     assert!(behind > 20.0 * ahead.abs() && behind > 0.0, "{behind:e} {ahead:e}");
     assert!((uy(&sa, 0) - uy(&sb, 0)).abs() < 1e-9 * uy(&sa, 0).abs());
+    // the exact mode-I field: coupled, and all-meshfree (its crack mouth lies
+    // on the boundary, where Nitsche holds the exact data: rays along the
+    // boundary through the mouth must be blocked)
+    let m = out_dir("mode-i");
+    let s = solve(2, "crack_mode_i_2d", &m, &[], &[]);
+    let mm = out_dir("mode-i-mf");
+    let sets = [
+        "meshfree.min=[-1.0,-1.0]",
+        "meshfree.max=[1.0,1.0]",
+        "meshfree.spacing=0.04878048780487805",
+        "solver.preset=\"direct\"",
+        "!mesh",
+        "!coupling",
+    ];
+    let smf = solve(2, "crack_mode_i_2d", &mm, &sets, &[]);
+    let (ec, em) = (f(&s, "error.l2_relative"), f(&smf, "error.l2_relative"));
+    println!("mode I: relative L2 error coupled {ec:e}, all-meshfree {em:e}");
+    assert!(ec < 2e-2 && em < 1.5e-2, "{ec:e} {em:e}");
     // a long plate with the meshfree box at one end: on 2 ranks one of them
     // owns no multiplier node; the answer is the same as on 1 rank
     let sets = ["mesh.max=[6.0,1.0]", "mesh.cells=[48,8]"];
