@@ -769,3 +769,59 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
         &["{16*x}", "`x` is neither k nor a number"],
     );
 }
+
+#[test]
+fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
+    let out = out_dir("study-infsup");
+    std::fs::create_dir_all(&out).unwrap();
+    let shipped = std::fs::read_to_string(format!("{ROOT}/configs/studies/infsup.toml")).unwrap();
+    let small = shipped.replace("levels = [1, 2, 3, 4]", "levels = [1, 2, 3]").replace("\"../", &format!("\"{ROOT}/configs/"));
+    assert_ne!(small, shipped, "the shipped study has levels = [1, 2, 3, 4]");
+    let file = out.join("infsup.toml");
+    std::fs::write(&file, small).unwrap();
+    let dir = out.join("result");
+    let args = ["study", "infsup", file.to_str().unwrap(), "--out", dir.to_str().unwrap()];
+    ok_run(2, &args);
+    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 4 * 3, "{csv}");
+    let head: Vec<&str> = lines[0].split(',').collect();
+    let at = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    // labels carry no commas: split on commas after the two quoted fields
+    let fields = |row: &str| -> Vec<String> {
+        let (mut out, mut cur, mut q) = (Vec::new(), String::new(), false);
+        for ch in row.chars() {
+            match ch {
+                '"' => q = !q,
+                ',' if !q => out.push(std::mem::take(&mut cur)),
+                c => cur.push(c),
+            }
+        }
+        out.push(cur);
+        out
+    };
+    let rows: Vec<Vec<String>> = lines[1..].iter().map(|r| fields(r)).collect();
+    let num = |r: &Vec<String>, n: &str| r[at(n)].parse::<f64>().unwrap();
+    let betas: Vec<f64> = rows.iter().map(|r| num(r, "beta")).collect();
+    let (lo, hi) = (betas.iter().copied().fold(f64::INFINITY, f64::min), betas.iter().copied().fold(0.0, f64::max));
+    println!("paper β over h and δ/h ∈ [1/4, 2]: {lo:.4} … {hi:.4}");
+    // the theorem: bounded below, independent of h and of δ/h
+    assert!(lo > 0.6 && hi / lo < 1.1, "{betas:?}");
+    // the L² norm of λ: β ∝ h in every series
+    for s in 0..4 {
+        let r = &rows[3 * s..3 * s + 3];
+        let (b0, b2) = (num(&r[0], "beta_l2"), num(&r[2], "beta_l2"));
+        let (h0, h2) = (num(&r[0], "h"), num(&r[2], "h"));
+        let slope = (b0 / b2).ln() / (h0 / h2).ln();
+        println!("{}: L² β slope {slope:.2}", r[0][0]);
+        assert!(slope > 0.85, "{slope}");
+        assert!(r.iter().all(|x| x[at("status")] == "ok"));
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("Slopes of log β"), "{report}");
+    assert!(std::fs::read_to_string(dir.join("beta_vs_h.svg")).unwrap().contains("polyline"));
+    // again: every test reused
+    ok_run(2, &args);
+    let csv2 = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    assert!(csv2.lines().skip(1).all(|r| r.ends_with("\"resumed\"")), "{csv2}");
+}

@@ -26,7 +26,7 @@ pub mod output;
 pub mod parallel;
 pub mod particles;
 pub mod partition;
-mod run_coupled;
+pub(crate) mod run_coupled;
 mod run_mf;
 pub mod scene;
 pub mod solve;
@@ -69,6 +69,8 @@ pub enum Error {
     Crack(#[from] crack::CrackError),
     #[error(transparent)]
     Study(#[from] study::StudyError),
+    #[error(transparent)]
+    InfSup(#[from] study::infsup::InfSupError),
     #[error("{message}")]
     Agreed { rank: usize, message: String },
 }

@@ -74,6 +74,10 @@ enum StudyKind {
     /// Accuracy against time: error, DOFs, iterations and time per phase
     /// over refinement levels of several series (coupled, all-FE, all-MLS).
     Convergence,
+    /// The discrete inf-sup constant β_h (dense Chapelle–Bathe test) over
+    /// refinements: the paper's multiplier norm against the L² norm and
+    /// pointwise collocation.
+    Infsup,
 }
 
 /// Splits argv into femfree's arguments and PETSc's: a PETSc option starts
@@ -133,7 +137,7 @@ fn main() -> ExitCode {
             let args = RunArgs { scene, set, ..Default::default() };
             report(&ctx, femfree::check(&ctx, &args))
         }
-        Cmd::Study { kind: StudyKind::Convergence, file, out, quiet } => {
+        Cmd::Study { kind, file, out, quiet } => {
             let mut pargs = vec![all[0].clone()];
             pargs.extend(petsc_args.iter().cloned());
             match petsc::Petsc::initialize(&pargs) {
@@ -144,11 +148,18 @@ fn main() -> ExitCode {
                             file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
                         ))
                     });
-                    let r = femfree::study::convergence(&ctx, &file, &out, quiet, &petsc_args).map(|_| {
-                        if ctx.rank == 0 {
-                            println!("femfree: wrote {} (results.csv, report.md, error_vs_dofs.svg, error_vs_time.svg)", out.display());
+                    let (r, files) = match kind {
+                        StudyKind::Convergence => (
+                            femfree::study::convergence(&ctx, &file, &out, quiet, &petsc_args).map(|_| ()),
+                            "results.csv, report.md, error_vs_dofs.svg, error_vs_time.svg",
+                        ),
+                        StudyKind::Infsup => {
+                            (femfree::study::infsup(&ctx, &file, &out, quiet).map(|_| ()), "results.csv, report.md, beta_vs_h.svg")
                         }
-                    });
+                    };
+                    if r.is_ok() && ctx.rank == 0 {
+                        println!("femfree: wrote {} ({files})", out.display());
+                    }
                     let code = report(&ctx, r);
                     drop(guard);
                     code

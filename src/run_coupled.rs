@@ -165,20 +165,49 @@ impl Blocks {
     }
 }
 
+/// The coupled discretisation's geometry, the same on every rank: the full
+/// mesh and its Ξ, the FE mesh of Ω_I (the meshfree core removed) and its Ξ,
+/// the particles, the cracks and the background cells.
+pub(crate) struct Geometry {
+    pub full: Mesh,
+    pub ov_full: Overlap,
+    pub mesh: Mesh,
+    pub ov: Overlap,
+    pub cloud: Cloud,
+    pub cracks: Cracks,
+    pub bg: Background,
+}
+
+/// Builds [`Geometry`] and checks it: the box inside the mesh, Ξ not empty,
+/// no crack cutting Ξ, no particle on a crack.
+pub(crate) fn geometry(scene: &Scene) -> Result<Geometry, Error> {
+    let mf = scene.meshfree.as_ref().expect("coupled");
+    let cp = scene.coupling.as_ref().expect("coupled");
+    let d = mf.dim;
+    let full = crate::build_mesh(scene)?;
+    let (lo, hi) = full.bounds();
+    if (0..d).any(|k| mf.min[k] < lo[k] - 1e-12 || mf.max[k] > hi[k] + 1e-12) {
+        return Err(Error::Coupling(coupling::CouplingError::OutsideMesh { min: mf.min, max: mf.max }));
+    }
+    let ov_full = coupling::overlap(&full, &full.node_cells(), mf.min, mf.max, cp.layers)?;
+    let mesh = reduce(&full, &ov_full.removed);
+    let ov = coupling::overlap(&mesh, &mesh.node_cells(), mf.min, mf.max, cp.layers)?;
+    let cloud = Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement)?;
+    let cracks = Cracks::new(scene.cracks.clone());
+    cracks.check_particles(&cloud.pos, mf.spacing)?;
+    coupling::check_cracks(&mesh, &ov, &cracks)?;
+    let bg = Background::new(d, mf.min, mf.max, &mf.cells, mf.gauss);
+    Ok(Geometry { full, ov_full, mesh, ov, cloud, cracks, bg })
+}
+
 pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut pr: Progress, t_total: Instant) -> Result<Summary, Error> {
     let mf = scene.meshfree.clone().expect("coupled");
     let cp = scene.coupling.expect("coupled");
     let d = mf.dim;
     let g = stages[0].enter()?;
-    let full = ctx.agree(crate::build_mesh(&scene))?;
-    let full_nc = full.node_cells();
+    let Geometry { full, ov_full, mesh, ov, cloud, cracks, bg } = ctx.agree(geometry(&scene))?;
     let (lo, hi) = full.bounds();
-    let outside = (0..d).any(|k| mf.min[k] < lo[k] - 1e-12 || mf.max[k] > hi[k] + 1e-12);
-    ctx.agree(if outside { Err(Error::Coupling(coupling::CouplingError::OutsideMesh { min: mf.min, max: mf.max })) } else { Ok(()) })?;
-    let ov_full = ctx.agree(coupling::overlap(&full, &full_nc, mf.min, mf.max, cp.layers).map_err(Error::Coupling))?;
-    let mesh = reduce(&full, &ov_full.removed);
     let node_cells = mesh.node_cells();
-    let ov: Overlap = ctx.agree(coupling::overlap(&mesh, &node_cells, mf.min, mf.max, cp.layers).map_err(Error::Coupling))?;
     // FE Dirichlet data on the boundaries the FE mesh still has (a boundary
     // wholly inside the meshfree box is held by Nitsche on the MLS side)
     let fe_scene = Scene {
@@ -192,11 +221,6 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     };
     let constraints = ctx.agree(assembly::dirichlet_constraints(&fe_scene, &mesh).map_err(Error::from))?;
     let graph = mesh.node_graph(&node_cells);
-    let cloud = ctx.agree(Cloud::build(d, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement).map_err(Error::from))?;
-    let cracks = Cracks::new(scene.cracks.clone());
-    ctx.agree(cracks.check_particles(&cloud.pos, mf.spacing).map_err(Error::from))?;
-    ctx.agree(coupling::check_cracks(&mesh, &ov, &cracks).map_err(Error::Coupling))?;
-    let bg = Background::new(d, mf.min, mf.max, &mf.cells, mf.gauss);
     let efg =
         Efg { mls: Mls { dim: d, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond }, cloud: &cloud, cracks: &cracks, bg: &bg };
     // α_I at a point of the meshfree box, from the full mesh's cells inside it

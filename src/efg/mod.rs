@@ -208,6 +208,15 @@ impl Efg<'_> {
         Ok(())
     }
 
+    /// The nonzero shape functions at x with their gradients.
+    pub fn shape_gradients(&self, x: &[f64; 3], ws: &mut Workspace, out: &mut Vec<(u32, f64, [f64; 3])>) -> Result<(), MlsError> {
+        self.neighbours(x, &mut ws.ids, &mut ws.nbrs);
+        self.mls.shape(x, &ws.nbrs, &mut ws.shape)?;
+        out.clear();
+        out.extend(ws.nbrs.iter().enumerate().map(|(n, nb)| (nb.index, ws.shape.phi[n], ws.shape.dphi[n])));
+        Ok(())
+    }
+
     /// u_h(x) and ∇u_h(x) from particle coefficients `u(i)`.
     pub fn evaluate(&self, x: &[f64; 3], u: impl Fn(u32) -> [f64; 3], ws: &mut Workspace) -> Result<([f64; 3], [[f64; 3]; 3]), MlsError> {
         self.neighbours(x, &mut ws.ids, &mut ws.nbrs);

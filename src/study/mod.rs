@@ -12,6 +12,7 @@
 //!
 //! A run whose folder already holds its `summary.json` and the same
 //! parameters (`params.json`) is not redone: an interrupted study resumes.
+pub mod infsup;
 pub mod plot;
 
 use std::path::{Path, PathBuf};
@@ -194,8 +195,11 @@ fn write_file(path: &Path, text: &str) -> Result<(), StudyError> {
         .map_err(|e| StudyError::Write { path: path.to_path_buf(), msg: e.to_string() })
 }
 
-/// Runs the study (collective); rank 0 writes its files.
-pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) -> Result<Vec<Row>, Error> {
+type Plan = Vec<(String, f64, PathBuf, Vec<String>)>;
+
+/// Reads a study file and expands every run's overrides, before any solve
+/// (collective: every rank reads it).
+fn plan(ctx: &Ctx, file: &Path) -> Result<(RawStudy, Plan), Error> {
     let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() });
     let text = ctx.agree(text.map_err(Error::from))?;
     let invalid = |msg: String| StudyError::Invalid { path: file.to_path_buf(), msg };
@@ -209,7 +213,6 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
     };
     ctx.agree(bad.map_or(Ok(()), |m| Err(Error::from(invalid(m)))))?;
     let base = file.parent().unwrap_or(Path::new("."));
-    // every run's overrides, checked before the first solve
     let mut plan = Vec::new();
     for s in &st.series {
         let scene = base.join(&s.scene);
@@ -228,6 +231,30 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
             plan.push((s.label.clone(), k, scene.clone(), sets));
         }
     }
+    Ok((st, plan))
+}
+
+/// A series label as a file name: letters, digits, `-` and `.` kept, the
+/// rest `_`.
+fn slug(label: &str) -> String {
+    label.chars().map(|c| if c.is_alphanumeric() || c == '-' || c == '.' { c } else { '_' }).collect()
+}
+
+fn progress_line(i: usize, n: usize, what: &str, t0: Instant, eta: f64) {
+    let w = 24;
+    let fill = (i + 1) * w / n;
+    eprintln!(
+        "study: [{}{}] {}/{n} {what}; elapsed {:.0} s, ETA {eta:.0} s",
+        "#".repeat(fill),
+        "-".repeat(w - fill),
+        i + 1,
+        t0.elapsed().as_secs_f64()
+    );
+}
+
+/// Runs the study (collective); rank 0 writes its files.
+pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) -> Result<Vec<Row>, Error> {
+    let (st, plan) = plan(ctx, file)?;
     let runs_dir = out.join("runs");
     let mk = if ctx.rank == 0 {
         std::fs::create_dir_all(&runs_dir).map_err(|e| Error::from(StudyError::Write { path: runs_dir.clone(), msg: e.to_string() }))
@@ -238,7 +265,7 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
     let t0 = Instant::now();
     let (mut rows, mut solved, mut solve_time) = (Vec::new(), 0usize, 0.0);
     for (i, (label, k, scene, sets)) in plan.iter().enumerate() {
-        let dir = runs_dir.join(format!("{label}-k{k}"));
+        let dir = runs_dir.join(format!("{}-k{k}", slug(label)));
         let params = json!({ "scene": scene, "set": sets });
         let done = std::fs::read_to_string(dir.join("params.json")).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok())
             == Some(params.clone())
@@ -274,21 +301,8 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
         if ctx.rank == 0 && !quiet {
             let left = plan.len() - i - 1;
             let eta = if solved > 0 { solve_time / solved as f64 * left as f64 } else { 0.0 };
-            let w = 24;
-            let fill = (i + 1) * w / plan.len();
-            eprintln!(
-                "study: [{}{}] {}/{} {label} k={k}: {:.0} DOF, L² {:.3e}, {:.2} s ({}); elapsed {:.0} s, ETA {:.0} s",
-                "#".repeat(fill),
-                "-".repeat(w - fill),
-                i + 1,
-                plan.len(),
-                row.dofs,
-                row.l2_rel,
-                row.t[6],
-                row.status,
-                t0.elapsed().as_secs_f64(),
-                eta
-            );
+            let what = format!("{label} k={k}: {:.0} DOF, L² {:.3e}, {:.2} s ({})", row.dofs, row.l2_rel, row.t[6], row.status);
+            progress_line(i, plan.len(), &what, t0, eta);
         }
         rows.push(row);
     }
@@ -306,6 +320,215 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
         ctx.agree(Ok(()))?;
     }
     Ok(rows)
+}
+
+/// One inf-sup test (a CSV row).
+#[derive(Clone, Debug)]
+pub struct InfSupRow {
+    pub series: String,
+    pub level: f64,
+    pub set: String,
+    pub r: infsup::InfSup,
+    pub seconds: f64,
+    pub status: String,
+}
+
+/// `femfree study infsup`: β_h for every run of the plan (computed on rank
+/// 0, dense), then results.csv, report.md and beta_vs_h.svg. Finished tests
+/// (`runs/<series>-k<level>.json` with the same parameters) are reused.
+pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<InfSupRow>, Error> {
+    let (st, plan) = plan(ctx, file)?;
+    let runs_dir = out.join("runs");
+    let mk = if ctx.rank == 0 {
+        std::fs::create_dir_all(&runs_dir).map_err(|e| Error::from(StudyError::Write { path: runs_dir.clone(), msg: e.to_string() }))
+    } else {
+        Ok(())
+    };
+    ctx.agree(mk)?;
+    let t0 = Instant::now();
+    let (mut rows, mut done_time, mut done_n) = (Vec::new(), 0.0, 0usize);
+    for (i, (label, k, scene_path, sets)) in plan.iter().enumerate() {
+        let file_json = runs_dir.join(format!("{}-k{k}.json", slug(label)));
+        let params = json!({ "scene": scene_path, "set": sets });
+        let r = if ctx.rank == 0 {
+            let t = Instant::now();
+            let old = std::fs::read_to_string(&file_json).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok());
+            match old.filter(|o| o["params"] == params) {
+                Some(o) => {
+                    let f = |n: &str| o["result"][n].as_f64().unwrap_or(f64::NAN);
+                    let r = infsup::InfSup {
+                        h: f("h"),
+                        delta: f("delta"),
+                        n_fe: f("n_fe") as usize,
+                        n_mf: f("n_mf") as usize,
+                        n_lm: f("n_lm") as usize,
+                        beta: f("beta"),
+                        beta_l2: f("beta_l2"),
+                        beta_collocation: f("beta_collocation"),
+                    };
+                    Ok((r, f("seconds"), "resumed".to_string()))
+                }
+                None => (|| {
+                    let scene = crate::scene::load(scene_path, sets)?;
+                    if scene.coupling.is_none() {
+                        return Err(Error::from(StudyError::Invalid {
+                            path: file.to_path_buf(),
+                            msg: format!("series `{label}`: the inf-sup test needs a coupled scene ([mesh], [meshfree] and [coupling])"),
+                        }));
+                    }
+                    let r = infsup::compute(&scene)?;
+                    let secs = t.elapsed().as_secs_f64();
+                    let res = json!({ "h": r.h, "delta": r.delta, "n_fe": r.n_fe, "n_mf": r.n_mf, "n_lm": r.n_lm, "beta": r.beta,
+                        "beta_l2": r.beta_l2, "beta_collocation": r.beta_collocation, "seconds": secs });
+                    ctx_write(&file_json, &serde_json::to_string_pretty(&json!({ "params": params, "result": res })).expect("json"))?;
+                    Ok((r, secs, "ok".to_string()))
+                })(),
+            }
+        } else {
+            Ok((
+                infsup::InfSup { h: 0.0, delta: 0.0, n_fe: 0, n_mf: 0, n_lm: 0, beta: 0.0, beta_l2: 0.0, beta_collocation: 0.0 },
+                0.0,
+                String::new(),
+            ))
+        };
+        let (r, seconds, status) = ctx.agree(r)?;
+        if status == "ok" {
+            done_time += seconds;
+            done_n += 1;
+        }
+        if ctx.rank == 0 && !quiet {
+            let eta = if done_n > 0 { done_time / done_n as f64 * (plan.len() - i - 1) as f64 } else { 0.0 };
+            let what = format!(
+                "{label} k={k}: {} multipliers, β {:.4}, β_L² {:.4}, β_coll {:.4}, {seconds:.2} s ({status})",
+                r.n_lm, r.beta, r.beta_l2, r.beta_collocation
+            );
+            progress_line(i, plan.len(), &what, t0, eta);
+        }
+        rows.push(InfSupRow { series: label.clone(), level: *k, set: sets.join(" "), r, seconds, status });
+    }
+    let w = if ctx.rank == 0 {
+        let title = st.title.clone().unwrap_or_else(|| "The discrete inf-sup constant".into());
+        (|| -> Result<(), StudyError> {
+            write_file(&out.join("results.csv"), &infsup_csv(&rows))?;
+            write_file(&out.join("report.md"), &infsup_report(&title, file, &rows))?;
+            write_file(&out.join("beta_vs_h.svg"), &infsup_plot(&title, &rows))
+        })()
+        .map_err(Error::from)
+    } else {
+        Ok(())
+    };
+    ctx.agree(w)?;
+    Ok(rows)
+}
+
+fn infsup_csv(rows: &[InfSupRow]) -> String {
+    let mut s = String::from("series,level,set,h,delta,delta_over_h,n_fe,n_mf,n_lm,beta,beta_l2,beta_collocation,seconds,status\n");
+    for r in rows {
+        let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
+        let x = &r.r;
+        s += &format!(
+            "{},{},{},{:e},{:e},{:e},{},{},{},{:e},{:e},{:e},{:e},{}\n",
+            q(&r.series),
+            r.level,
+            q(&r.set),
+            x.h,
+            x.delta,
+            x.delta / x.h,
+            x.n_fe,
+            x.n_mf,
+            x.n_lm,
+            x.beta,
+            x.beta_l2,
+            x.beta_collocation,
+            r.seconds,
+            q(&r.status)
+        );
+    }
+    s
+}
+
+/// Least-squares slope of log y against log x.
+pub fn loglog_slope(p: &[(f64, f64)]) -> f64 {
+    let q: Vec<(f64, f64)> = p.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0).map(|(x, y)| (x.ln(), y.ln())).collect();
+    let n = q.len() as f64;
+    if q.len() < 2 {
+        return f64::NAN;
+    }
+    let (mx, my) = (q.iter().map(|p| p.0).sum::<f64>() / n, q.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxy: f64 = q.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = q.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    sxy / sxx
+}
+
+fn infsup_report(title: &str, file: &Path, rows: &[InfSupRow]) -> String {
+    let mut s = format!(
+        "# {title}\n\nStudy file `{}`; {} tests. β_h = √σ_min of B X_V⁻¹ Bᵀ m = σ X_M m (method.md §5), one displacement component, dense. \"paper\": the multipliers of the FE basis on Ξ in the (H¹(Ξ))' norm; \"L²\": the same in the L² norm; \"collocation\": u_I = u_II pointwise at the multiplier nodes.\n\n",
+        file.display(),
+        rows.len()
+    );
+    s += "| series | k | h | δ/h | FE / MLS / λ | β paper | β L² | β collocation | s |\n|---|---|---|---|---|---|---|---|---|\n";
+    for r in rows {
+        let x = &r.r;
+        s += &format!(
+            "| {} | {} | {:.4} | {:.3} | {} / {} / {} | {:.4} | {:.4} | {:.4} | {:.2} |\n",
+            r.series,
+            r.level,
+            x.h,
+            x.delta / x.h,
+            x.n_fe,
+            x.n_mf,
+            x.n_lm,
+            x.beta,
+            x.beta_l2,
+            x.beta_collocation,
+            r.seconds
+        );
+    }
+    s += "\n## Slopes of log β against log h (0: flat, 1: β ∝ h)\n\n| series | paper | L² | collocation | paper β min / max |\n|---|---|---|---|---|\n";
+    let mut names: Vec<&str> = Vec::new();
+    for r in rows {
+        if !names.contains(&r.series.as_str()) {
+            names.push(&r.series);
+        }
+    }
+    for n in names {
+        let sel: Vec<&InfSupRow> = rows.iter().filter(|r| r.series == n).collect();
+        let sl = |f: &dyn Fn(&infsup::InfSup) -> f64| loglog_slope(&sel.iter().map(|r| (r.r.h, f(&r.r))).collect::<Vec<_>>());
+        let (lo, hi) = sel.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| (a.min(r.r.beta), b.max(r.r.beta)));
+        s += &format!(
+            "| {n} | {:.2} | {:.2} | {:.2} | {lo:.4} / {hi:.4} |\n",
+            sl(&|x| x.beta),
+            sl(&|x| x.beta_l2),
+            sl(&|x| x.beta_collocation)
+        );
+    }
+    s += "\nPlot: `beta_vs_h.svg`. Every figure: `results.csv`.\n";
+    s
+}
+
+fn infsup_plot(title: &str, rows: &[InfSupRow]) -> String {
+    let mut names: Vec<String> = Vec::new();
+    for r in rows {
+        if !names.contains(&r.series) {
+            names.push(r.series.clone());
+        }
+    }
+    let mut labels = Vec::new();
+    for n in &names {
+        for v in ["paper", "L²", "collocation"] {
+            labels.push(format!("{n}: {v}"));
+        }
+    }
+    let mut series = Vec::new();
+    for (i, n) in names.iter().enumerate() {
+        let sel: Vec<&InfSupRow> = rows.iter().filter(|r| &r.series == n).collect();
+        for (j, f) in
+            [|x: &infsup::InfSup| x.beta, |x: &infsup::InfSup| x.beta_l2, |x: &infsup::InfSup| x.beta_collocation].iter().enumerate()
+        {
+            series.push(plot::Series { label: &labels[3 * i + j], points: sel.iter().map(|r| (r.r.h, f(&r.r))).collect() });
+        }
+    }
+    plot::loglog(title, "mesh size h on Ξ", "β_h", &series, &[])
 }
 
 fn ctx_write(path: &Path, text: &str) -> Result<(), Error> {
