@@ -825,3 +825,29 @@ fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
     let csv2 = std::fs::read_to_string(dir.join("results.csv")).unwrap();
     assert!(csv2.lines().skip(1).all(|r| r.ends_with("\"resumed\"")), "{csv2}");
 }
+
+#[test]
+fn the_hard_cases_stay_stable_or_fail_clearly() {
+    let out = out_dir("study-hardcases");
+    let file = format!("{ROOT}/configs/studies/hardcases.toml");
+    let text = ok_run(2, &["study", "hardcases", &file, "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(text.contains("wrote"), "{text}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let n = std::fs::read_to_string(&file).unwrap().matches("[[case]]").count();
+    assert!(n >= 15 && report.contains(&format!("{n} of {n} cases pass")), "{report}");
+    println!("{report}");
+    // a case whose expectation is not met fails the study, with one line
+    let dir = out_dir("study-hardcases-bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        format!("[[case]]\nname = \"too few iterations allowed\"\nscene = \"{ROOT}/configs/coupled_mms_2d.toml\"\nmax_iterations = 3\n"),
+    )
+    .unwrap();
+    let o = mpirun(2, &["study", "hardcases", bad.to_str().unwrap(), "--out", dir.join("r").to_str().unwrap(), "--quiet"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("1 of 1 hard cases failed"), "{err}");
+    let r = std::fs::read_to_string(dir.join("r/report.md")).unwrap();
+    assert!(r.contains("FAILED") && r.contains("iterations > 3"), "{r}");
+}

@@ -79,7 +79,10 @@ impl Error {
     /// True when every rank holds this error, so rank 0 may report it alone
     /// and all ranks exit normally; otherwise the job must be aborted.
     pub fn is_collective(&self) -> bool {
-        matches!(self, Error::Agreed { .. } | Error::Solve(solve::SolveError::Diverged { .. }))
+        matches!(
+            self,
+            Error::Agreed { .. } | Error::Solve(solve::SolveError::Diverged { .. }) | Error::Study(study::StudyError::CasesFailed { .. })
+        )
     }
 }
 
@@ -529,39 +532,48 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
     Ok(())
 }
 
+/// The largest relative difference between two finished runs' displacement
+/// fields (FE nodes and particles, whichever both wrote), with its max abs,
+/// size and field; the multipliers are printed when `print`, not judged: at
+/// nodes where both sides hold a Dirichlet condition they are not unique
+/// (README).
+pub fn displacement_difference(
+    a: &std::path::Path,
+    b: &std::path::Path,
+    print: bool,
+) -> Result<(f64, f64, usize, &'static str), output::OutputError> {
+    let mut worst: Option<(f64, f64, usize, &'static str)> = None;
+    for name in ["point/displacement", "particles/displacement", "point/lambda"] {
+        let (fa, fb) = (a.join("fields.h5"), b.join("fields.h5"));
+        let (Ok(ua), Ok(ub)) = (output::read_f64(&fa, name), output::read_f64(&fb, name)) else { continue };
+        if ua.len() != ub.len() {
+            return Err(output::OutputError::Differs {
+                a: a.to_path_buf(),
+                b: b.to_path_buf(),
+                msg: format!("{name}: {} values against {}: not the same discretisation", ub.len(), ua.len()),
+            });
+        }
+        let diff = ua.iter().zip(&ub).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+        let norm = ua.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+        let maxabs = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        if print {
+            println!("{name}: relative difference {:.3e} (max abs {maxabs:.3e}, {} values)", diff / norm, ua.len());
+        }
+        if name != "point/lambda" && worst.is_none_or(|w| diff / norm > w.0) {
+            worst = Some((diff / norm, maxabs, ua.len(), name));
+        }
+    }
+    worst.ok_or_else(|| output::OutputError::Differs {
+        a: a.to_path_buf(),
+        b: b.to_path_buf(),
+        msg: "no displacement field in both fields.h5".into(),
+    })
+}
+
 /// `femfree compare`: relative difference of the displacement of two runs.
 pub fn compare(ctx: &Ctx, a: &std::path::Path, b: &std::path::Path, tol: f64) -> Result<(), Error> {
     let r = if ctx.rank == 0 {
-        (|| {
-            // every displacement field both runs wrote (FE nodes, particles);
-            // the multipliers are printed, not judged: at nodes where both
-            // sides hold a Dirichlet condition they are not unique (README)
-            let mut worst: Option<(f64, f64, usize, &str)> = None;
-            for name in ["point/displacement", "particles/displacement", "point/lambda"] {
-                let (fa, fb) = (a.join("fields.h5"), b.join("fields.h5"));
-                let (Ok(ua), Ok(ub)) = (output::read_f64(&fa, name), output::read_f64(&fb, name)) else { continue };
-                if ua.len() != ub.len() {
-                    return Err(output::OutputError::Differs {
-                        a: a.to_path_buf(),
-                        b: b.to_path_buf(),
-                        msg: format!("{name}: {} values against {}: not the same discretisation", ub.len(), ua.len()),
-                    });
-                }
-                let diff = ua.iter().zip(&ub).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
-                let norm = ua.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
-                let maxabs = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-                println!("{name}: relative difference {:.3e} (max abs {maxabs:.3e}, {} values)", diff / norm, ua.len());
-                if name != "point/lambda" && worst.is_none_or(|w| diff / norm > w.0) {
-                    worst = Some((diff / norm, maxabs, ua.len(), name));
-                }
-            }
-            let Some((rel, maxabs, n, name)) = worst else {
-                return Err(output::OutputError::Differs {
-                    a: a.to_path_buf(),
-                    b: b.to_path_buf(),
-                    msg: "no displacement field in both fields.h5".into(),
-                });
-            };
+        displacement_difference(a, b, true).and_then(|(rel, maxabs, n, name)| {
             println!("relative difference {rel:.3e} (max abs {maxabs:.3e}, {n} values, {name})");
             if rel > tol {
                 return Err(output::OutputError::Differs {
@@ -571,7 +583,7 @@ pub fn compare(ctx: &Ctx, a: &std::path::Path, b: &std::path::Path, tol: f64) ->
                 });
             }
             Ok(())
-        })()
+        })
     } else {
         Ok(())
     };

@@ -78,6 +78,10 @@ enum StudyKind {
     /// refinements: the paper's multiplier norm against the L² norm and
     /// pointwise collocation.
     Infsup,
+    /// The stability suite: each case stays stable (converged, bounded
+    /// iterations, finite, equal to MUMPS, error bounded) or fails with the
+    /// expected message; exits 1 when a case does neither.
+    Hardcases,
 }
 
 /// Splits argv into femfree's arguments and PETSc's: a PETSc option starts
@@ -155,6 +159,9 @@ fn main() -> ExitCode {
                         ),
                         StudyKind::Infsup => {
                             (femfree::study::infsup(&ctx, &file, &out, quiet).map(|_| ()), "results.csv, report.md, beta_vs_h.svg")
+                        }
+                        StudyKind::Hardcases => {
+                            (femfree::study::hardcases::run(&ctx, &file, &out, quiet, &petsc_args).map(|_| ()), "results.csv, report.md")
                         }
                     };
                     if r.is_ok() && ctx.rank == 0 {

@@ -371,6 +371,11 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     // norms then weigh both, and units drop out of the iteration counts
     let h_band = coupling::band_h(&mesh, &ov);
     let scale = m.young / (h_band * h_band);
+    // Ω_II may be stiffer or softer (meshfree.E): its own material
+    let m_ii = crate::fe::Material::new(mf.young.unwrap_or(m.young), m.poisson, m.plane_stress);
+    let m_ii = &m_ii;
+    // the Schur preconditioner's stiffness: S ~ (1/E_I + 1/E_II) M A⁻¹ M / 2
+    let e_schur = 2.0 * m.young * m_ii.young / (m.young + m_ii.young);
     // the lumped multiplier mass ∫ψ_s on the owned multiplier rows (Schur preconditioner)
     let mut lumped = vec![0.0; n_lm[me] * d];
     coupling::for_each_m(&mesh, &ov, |s, p, v| {
@@ -419,7 +424,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         neumann: scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, &c.traction))).collect(),
         body_force: scene.body_force.as_ref(),
         exact: scene.exact.as_ref(),
-        material: m,
+        material: m_ii,
         nitsche: mf.nitsche,
         alpha: Some(&alpha_ii),
     };
@@ -476,7 +481,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
             let (ks, kp) = (pos(s), pos(p));
             for i in 0..d {
                 if let Some(r) = row_of((bl.lm[ks] + i) as Int) {
-                    ax.add(r - u_rows, lm_space(kp, i), m.young * v);
+                    ax.add(r - u_rows, lm_space(kp, i), e_schur * v);
                 }
             }
         });
@@ -583,7 +588,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         for new in mf_layout.nodes.clone() {
             let i = mf_part.old_of_new[new];
             let (u, gg) = efg.evaluate(&cloud.pos[i as usize], coef, &mut ws)?;
-            let s = m.stress_of_gradient(&gg, d);
+            let s = m_ii.stress_of_gradient(&gg, d);
             owned.push((i, u, [s[0][0], s[0][1], s[0][2], s[1][1], s[1][2], s[2][2]], fe::von_mises(&s)));
         }
         let mut probes = Vec::new();

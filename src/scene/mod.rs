@@ -69,6 +69,8 @@ pub struct MeshfreeSpec {
     pub gauss: usize,
     pub nitsche: f64,
     pub min_rcond: f64,
+    /// Young's modulus of Ω_II in a coupled scene (default: material.E).
+    pub young: Option<f64>,
 }
 
 #[derive(Clone, Debug)]
@@ -325,6 +327,13 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     if r.mesh.is_some() && r.meshfree.is_none() && !r.crack.is_empty() {
         return Err(v.err("crack", "given with [mesh] alone", "cracks live in the meshfree region; add a [meshfree] region around them"));
     }
+    if meshfree.as_ref().is_some_and(|m| m.young.is_some()) && mesh.is_none() {
+        return Err(v.err(
+            "meshfree.E",
+            "given",
+            "meshfree.E sets Ω_II's stiffness in a coupled scene; a meshfree-only scene takes material.E",
+        ));
+    }
     let coupling = match (&r.coupling, mesh.is_some() && meshfree.is_some()) {
         (None, false) => None,
         (Some(_), false) => return Err(v.err("coupling", "given", "[coupling] needs both a [mesh] and a [meshfree] region")),
@@ -557,7 +566,13 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
     if !(min_rcond > 0.0 && min_rcond < 1.0) {
         return Err(v.err("meshfree.min_rcond", min_rcond, "must lie in (0, 1)"));
     }
+    if let Some(e) = r.young {
+        if !(e.is_finite() && e > 0.0) {
+            return Err(v.err("meshfree.E", e, "Young's modulus of the meshfree region must be positive"));
+        }
+    }
     Ok(MeshfreeSpec {
+        young: r.young,
         dim,
         min,
         max,

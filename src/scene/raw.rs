@@ -107,6 +107,8 @@ pub struct RawMeshfree {
     pub gauss: Option<i64>,
     pub nitsche: Option<f64>,
     pub min_rcond: Option<f64>,
+    #[serde(rename = "E")]
+    pub young: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

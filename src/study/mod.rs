@@ -12,6 +12,7 @@
 //!
 //! A run whose folder already holds its `summary.json` and the same
 //! parameters (`params.json`) is not redone: an interrupted study resumes.
+pub mod hardcases;
 pub mod infsup;
 pub mod plot;
 
@@ -34,6 +35,8 @@ pub enum StudyError {
     Expression { path: PathBuf, series: String, set: String, msg: String },
     #[error("cannot write {path}: {msg}")]
     Write { path: PathBuf, msg: String },
+    #[error("{failed} of {total} hard cases failed; see {report}")]
+    CasesFailed { failed: usize, total: usize, report: PathBuf },
 }
 
 #[derive(Debug, Deserialize)]

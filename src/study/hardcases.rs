@@ -1,0 +1,209 @@
+//! `femfree study hardcases FILE`: the stability suite. Each case is a real
+//! run with expectations. It must either stay stable or fail with the
+//! expected clear message, never NaN and never a silent wrong answer:
+//! - converged, with iterations under a bound;
+//! - finite fields;
+//! - optionally equal to a MUMPS solve of the same case (the oracle);
+//! - optionally an error bound (patch test kept);
+//! - optionally the same iterations and error as another case (units
+//!   scaled);
+//! - or, instead, a failure whose message holds a given text.
+//!
+//! Output: `results.csv` and `report.md` (case, iterations, error, oracle
+//! difference, verdict).
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use serde_json::Value;
+
+use super::{slug, write_file, StudyError};
+use crate::parallel::Ctx;
+use crate::{Error, RunArgs};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSuite {
+    title: Option<String>,
+    case: Vec<RawCase>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCase {
+    name: String,
+    scene: String,
+    #[serde(default)]
+    set: Vec<String>,
+    /// Outer iterations allowed (default 1000).
+    max_iterations: Option<usize>,
+    /// Relative L² error allowed (scenes with an exact solution).
+    max_l2: Option<f64>,
+    /// Compare with MUMPS on the whole system (relative displacement).
+    oracle: Option<f64>,
+    /// The case whose iterations and error this one must repeat.
+    same_as: Option<String>,
+    /// The run must fail, its message holding this text.
+    fails_with: Option<String>,
+}
+
+/// One case's outcome (a CSV row).
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub name: String,
+    pub iterations: f64,
+    pub l2_rel: f64,
+    pub oracle_diff: f64,
+    pub verdict: String,
+    pub ok: bool,
+}
+
+fn num(v: &Value, path: &str) -> f64 {
+    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
+}
+
+/// Runs the suite (collective); rank 0 writes its files. Returns the
+/// outcomes; the caller fails when one is not ok.
+pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) -> Result<Vec<Outcome>, Error> {
+    let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() });
+    let text = ctx.agree(text.map_err(Error::from))?;
+    let suite: RawSuite = ctx.agree(
+        toml::from_str(&text)
+            .map_err(|e| Error::from(StudyError::Invalid { path: file.to_path_buf(), msg: e.message().trim().to_string() })),
+    )?;
+    let base = file.parent().unwrap_or(Path::new("."));
+    let runs = out.join("runs");
+    let mk = if ctx.rank == 0 {
+        std::fs::create_dir_all(&runs).map_err(|e| Error::from(StudyError::Write { path: runs.clone(), msg: e.to_string() }))
+    } else {
+        Ok(())
+    };
+    ctx.agree(mk)?;
+    let mut outcomes: Vec<Outcome> = Vec::new();
+    let mut summaries: Vec<(String, Value)> = Vec::new();
+    for (i, c) in suite.case.iter().enumerate() {
+        let scene = base.join(&c.scene);
+        let dir = runs.join(slug(&c.name));
+        let solve = |dir: PathBuf, extra: &[String]| -> Result<Result<Value, String>, Error> {
+            if ctx.rank == 0 && dir.exists() {
+                let _ = std::fs::remove_dir_all(&dir);
+            }
+            let mut set = c.set.clone();
+            set.extend_from_slice(extra);
+            let args = RunArgs { scene: Some(scene.clone()), out: Some(dir), set, quiet: true, petsc: petsc.to_vec() };
+            match crate::run(ctx, &args) {
+                Ok(s) => Ok(Ok(serde_json::to_value(&s).expect("summary serialises"))),
+                Err(e) if e.is_collective() => Ok(Err(e.to_string())),
+                Err(e) => Err(e),
+            }
+        };
+        let res = solve(dir.clone(), &[])?;
+        let (mut its, mut l2, mut od) = (f64::NAN, f64::NAN, f64::NAN);
+        let mut why: Vec<String> = Vec::new();
+        match (&res, &c.fails_with) {
+            (Err(msg), Some(want)) if msg.contains(want.as_str()) => {}
+            (Err(msg), Some(want)) => why.push(format!("failed, but without `{want}`: {msg}")),
+            (Err(msg), None) => why.push(format!("failed: {msg}")),
+            (Ok(_), Some(want)) => why.push(format!("ran, but should have failed with `{want}`")),
+            (Ok(s), None) => {
+                its = num(s, "coupling.saddle.outer_iterations");
+                if its.is_nan() {
+                    its = num(s, "iterations");
+                }
+                l2 = num(s, "error.l2_relative");
+                let finite = num(s, "norms.displacement_l2").is_finite() && num(s, "norms.displacement_max").is_finite();
+                if !finite {
+                    why.push("non-finite displacement".into());
+                }
+                if its > c.max_iterations.unwrap_or(1000) as f64 {
+                    why.push(format!("{its} iterations > {}", c.max_iterations.unwrap_or(1000)));
+                }
+                if let Some(m) = c.max_l2 {
+                    if l2.is_nan() || l2 > m {
+                        why.push(format!("L² error {l2:.3e} > {m:e}"));
+                    }
+                }
+                if let Some(tol) = c.oracle {
+                    let odir = runs.join(format!("{}-mumps", slug(&c.name)));
+                    match solve(odir.clone(), &["solver.preset=\"direct\"".to_string()])? {
+                        Ok(_) => {
+                            let d = if ctx.rank == 0 {
+                                crate::displacement_difference(&dir, &odir, false).map(|d| d.0).map_err(Error::from)
+                            } else {
+                                Ok(0.0)
+                            };
+                            od = ctx.max(ctx.agree(d)?);
+                            if od.is_nan() || od > tol {
+                                why.push(format!("differs from MUMPS by {od:.2e} > {tol:e}"));
+                            }
+                        }
+                        Err(msg) => why.push(format!("the MUMPS oracle failed: {msg}")),
+                    }
+                }
+                if let Some(other) = &c.same_as {
+                    match summaries.iter().find(|(n, _)| n == other) {
+                        Some((_, o)) => {
+                            let mut oi = num(o, "coupling.saddle.outer_iterations");
+                            if oi.is_nan() {
+                                oi = num(o, "iterations");
+                            }
+                            let ol2 = num(o, "error.l2_relative");
+                            if (oi - its).abs() > 2.0 {
+                                why.push(format!("{its} iterations against {oi} for `{other}`"));
+                            }
+                            let d = (l2 - ol2).abs();
+                            if d.is_nan() || d > 1e-6 * ol2.abs() {
+                                why.push(format!("L² error {l2:.6e} against {ol2:.6e} for `{other}`"));
+                            }
+                        }
+                        None => why.push(format!("same_as = `{other}`: no earlier case of that name")),
+                    }
+                }
+            }
+        }
+        if let Ok(s) = &res {
+            summaries.push((c.name.clone(), s.clone()));
+        }
+        let ok = why.is_empty();
+        let verdict = if !ok {
+            format!("FAILED: {}", why.join("; "))
+        } else if c.fails_with.is_some() {
+            "clear error".into()
+        } else {
+            "stable".into()
+        };
+        if ctx.rank == 0 && !quiet {
+            super::progress_line(i, suite.case.len(), &format!("{}: {verdict}", c.name), std::time::Instant::now(), 0.0);
+        }
+        outcomes.push(Outcome { name: c.name.clone(), iterations: its, l2_rel: l2, oracle_diff: od, verdict, ok });
+    }
+    let w = if ctx.rank == 0 {
+        let title = suite.title.clone().unwrap_or_else(|| "Hard cases".into());
+        (|| -> Result<(), StudyError> {
+            let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
+            let mut csv = String::from("case,iterations,l2_rel,oracle_diff,ok,verdict\n");
+            let mut md = format!(
+                "# {title}\n\nSuite `{}`: {} of {} cases pass. Each case stays stable (converged, iterations bounded, finite, equal to MUMPS where an oracle is asked for, error bounded where given) or fails with the expected clear message.\n\n| case | iterations | L² rel | vs MUMPS | verdict |\n|---|---|---|---|---|\n",
+                file.display(),
+                outcomes.iter().filter(|o| o.ok).count(),
+                outcomes.len()
+            );
+            let f = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x:.3e}") };
+            for o in &outcomes {
+                csv += &format!("{},{},{:e},{:e},{},{}\n", q(&o.name), o.iterations, o.l2_rel, o.oracle_diff, o.ok, q(&o.verdict));
+                let its = if o.iterations.is_nan() { "–".to_string() } else { format!("{}", o.iterations) };
+                md += &format!("| {} | {its} | {} | {} | {} |\n", o.name, f(o.l2_rel), f(o.oracle_diff), o.verdict);
+            }
+            write_file(&out.join("results.csv"), &csv)?;
+            write_file(&out.join("report.md"), &md)
+        })()
+        .map_err(Error::from)
+    } else {
+        Ok(())
+    };
+    ctx.agree(w)?;
+    let failed = outcomes.iter().filter(|o| !o.ok).count();
+    if failed > 0 {
+        return Err(Error::from(StudyError::CasesFailed { failed, total: outcomes.len(), report: out.join("report.md") }));
+    }
+    Ok(outcomes)
+}
