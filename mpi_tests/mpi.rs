@@ -851,3 +851,45 @@ fn the_hard_cases_stay_stable_or_fail_clearly() {
     let r = std::fs::read_to_string(dir.join("r/report.md")).unwrap();
     assert!(r.contains("FAILED") && r.contains("iterations > 3"), "{r}");
 }
+
+#[test]
+fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
+    let out = out_dir("study-scaling");
+    std::fs::create_dir_all(&out).unwrap();
+    let file = out.join("scaling.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = [1, 2]\nstrong = [\"mesh.cells=[8,8,8]\"]\nweak = [\"mesh.cells=[{{8*k}},8,8]\"]\nsizes = [4, 8, 16]\nsize_set = [\"mesh.cells=[{{k}},{{k}},{{k}}]\"]\nparts = [2, 4, 8, 16, 1024]\npartition_set = [\"mesh.cells=[8,8,8]\"]\n"
+        ),
+    )
+    .unwrap();
+    let dir = out.join("result");
+    // a plain process: the study starts mpirun itself
+    let o = Command::new(FEMFREE)
+        .args(["study", "scaling", file.to_str().unwrap(), "--out", dir.to_str().unwrap()])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{text}");
+    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2 + 2 + 3, "{csv}");
+    assert!(rows.iter().all(|r| r.ends_with("\"ok\"")), "{csv}");
+    assert!(rows.iter().any(|r| r.starts_with("strong,2,")) && rows.iter().any(|r| r.starts_with("weak,2,")), "{csv}");
+    let parts = std::fs::read_to_string(dir.join("partition.csv")).unwrap();
+    let p: Vec<Vec<f64>> = parts.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    // 729 nodes: 1024 parts is more than nodes, skipped
+    assert_eq!(p.iter().map(|r| r[0]).collect::<Vec<_>>(), vec![2.0, 4.0, 8.0, 16.0], "{parts}");
+    assert!(p.windows(2).all(|w| w[1][1] > w[0][1]), "the edge cut grows with P: {parts}");
+    assert!(p.iter().all(|r| r[2] < 1.1), "METIS balances the nodes: {parts}");
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for h in ["Strong scaling", "Weak scaling", "Fitted exponents", "Partition quality", "model efficiency"] {
+        assert!(report.contains(h), "{h}:\n{report}");
+    }
+    for f in ["time_vs_ranks.svg", "time_vs_dofs.svg", "partition.svg"] {
+        assert!(std::fs::read_to_string(dir.join(f)).unwrap().contains("polyline"), "{f}");
+    }
+}

@@ -82,6 +82,10 @@ enum StudyKind {
     /// iterations, finite, equal to MUMPS, error bounded) or fails with the
     /// expected message; exits 1 when a case does neither.
     Hardcases,
+    /// Strong and weak scaling and cost against size from `mpirun -n P
+    /// femfree run` runs, and METIS partition quality up to P = 1024. Run
+    /// this one as a plain process, without mpirun.
+    Scaling,
 }
 
 /// Splits argv into femfree's arguments and PETSc's: a PETSc option starts
@@ -116,6 +120,25 @@ fn main() -> ExitCode {
             return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
         }
     };
+    // the scaling study launches its own mpirun jobs: no MPI in this process
+    if let Cmd::Study { kind: StudyKind::Scaling, file, out, quiet } = &cli.cmd {
+        let out = out.clone().unwrap_or_else(|| {
+            PathBuf::from(format!("out/study-{}", file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()))
+        });
+        return match femfree::study::scaling::run(file, &out, *quiet) {
+            Ok(_) => {
+                println!(
+                    "femfree: wrote {} (results.csv, partition.csv, report.md, time_vs_ranks.svg, time_vs_dofs.svg, partition.svg)",
+                    out.display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("femfree: error: {e}");
+                ExitCode::from(1)
+            }
+        };
+    }
     let Some(universe) = mpi::initialize() else {
         eprintln!("femfree: error: MPI could not be initialised");
         return ExitCode::from(1);
@@ -163,6 +186,7 @@ fn main() -> ExitCode {
                         StudyKind::Hardcases => {
                             (femfree::study::hardcases::run(&ctx, &file, &out, quiet, &petsc_args).map(|_| ()), "results.csv, report.md")
                         }
+                        StudyKind::Scaling => unreachable!("run before MPI starts"),
                     };
                     if r.is_ok() && ctx.rank == 0 {
                         println!("femfree: wrote {} ({files})", out.display());

@@ -15,6 +15,7 @@
 pub mod hardcases;
 pub mod infsup;
 pub mod plot;
+pub mod scaling;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

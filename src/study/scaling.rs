@@ -1,0 +1,369 @@
+//! `femfree study scaling FILE --out DIR`: strong scaling, weak scaling and
+//! cost against size from real runs, each its own `mpirun -n P femfree run`
+//! (so this driver runs as one plain process, without mpirun), plus the
+//! METIS partition quality of the largest scene for P parts up to 1024 and
+//! the communication and load-imbalance model it implies.
+//!
+//! Outputs: `results.csv` (one row per run), `partition.csv` (one row per P),
+//! `report.md`, `time_vs_ranks.svg`, `time_vs_dofs.svg`, `partition.svg`.
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use super::{expand, loglog_slope, plot, slug, write_file, StudyError};
+use crate::Error;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScaling {
+    title: Option<String>,
+    /// Scene file, relative to the study file.
+    scene: String,
+    /// Rank counts for strong and weak scaling.
+    ranks: Vec<usize>,
+    /// Overrides of the fixed problem of strong scaling.
+    #[serde(default)]
+    strong: Vec<String>,
+    /// Overrides of weak scaling, `{…}` evaluated with k = the rank count.
+    #[serde(default)]
+    weak: Vec<String>,
+    /// Levels k of the cost-against-size series, and its overrides.
+    #[serde(default)]
+    sizes: Vec<f64>,
+    #[serde(default)]
+    size_set: Vec<String>,
+    /// Ranks of the cost-against-size runs (default 1).
+    size_ranks: Option<usize>,
+    /// Part counts of the partition-quality table, and the overrides of the
+    /// scene partitioned.
+    #[serde(default)]
+    parts: Vec<usize>,
+    #[serde(default)]
+    partition_set: Vec<String>,
+}
+
+/// One run (a CSV row).
+#[derive(Clone, Debug)]
+pub struct RunRow {
+    pub series: &'static str,
+    pub ranks: usize,
+    pub level: f64,
+    pub set: String,
+    pub dofs: f64,
+    pub iterations: f64,
+    /// mesh, partition, assemble, setup, solve, output, total (s).
+    pub t: [f64; 7],
+    pub rss: f64,
+    pub status: String,
+}
+
+/// Partition quality for P parts.
+#[derive(Clone, Debug)]
+pub struct PartRow {
+    pub parts: usize,
+    pub edge_cut: usize,
+    pub imbalance: f64,
+    pub halo_max: usize,
+    pub halo_mean: f64,
+    pub neighbours_max: usize,
+}
+
+const PHASES: [&str; 7] = ["mesh", "partition", "assemble", "solve_setup", "solve", "output", "total"];
+
+fn num(v: &Value, path: &str) -> f64 {
+    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
+}
+
+fn invalid(file: &Path, msg: String) -> Error {
+    Error::from(StudyError::Invalid { path: file.to_path_buf(), msg })
+}
+
+/// One `mpirun -n ranks femfree run` (or its finished folder, when it holds
+/// the same parameters).
+fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) -> Result<(Value, String), Error> {
+    let params = json!({ "scene": scene, "set": sets, "ranks": ranks });
+    let old = std::fs::read_to_string(dir.join("params.json")).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok());
+    if old.as_ref() == Some(&params) {
+        if let Ok(t) = std::fs::read_to_string(dir.join("summary.json")) {
+            if let Ok(v) = serde_json::from_str(&t) {
+                return Ok((v, "resumed".into()));
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+    let mut cmd = Command::new("mpirun");
+    cmd.args(["-n", &ranks.to_string(), "--oversubscribe", "--quiet"]).arg(exe).arg("run").arg(scene).args(["--quiet", "--out"]).arg(dir);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    // as root (CI), Open MPI needs both; harmless otherwise
+    cmd.env("OMPI_ALLOW_RUN_AS_ROOT", "1").env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+    let o = cmd.output().map_err(|e| StudyError::Invalid {
+        path: scene.to_path_buf(),
+        msg: format!("cannot start mpirun ({e}); install openmpi-bin, and run `femfree study scaling` itself without mpirun"),
+    })?;
+    if !o.status.success() {
+        let err = String::from_utf8_lossy(&o.stderr);
+        let line = err.lines().find(|l| l.contains("error")).unwrap_or("see its output").to_string();
+        return Ok((Value::Null, format!("failed: {line}")));
+    }
+    let v: Value = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| StudyError::Write { path: dir.to_path_buf(), msg: "the run wrote no summary.json".into() })?;
+    write_file(&dir.join("params.json"), &serde_json::to_string_pretty(&params).expect("json"))?;
+    Ok((v, "ok".into()))
+}
+
+fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: &Value, status: String) -> RunRow {
+    RunRow {
+        series,
+        ranks,
+        level,
+        set: sets.join(" "),
+        dofs: num(v, "dofs.total"),
+        iterations: num(v, "iterations"),
+        t: PHASES.map(|p| num(v, &format!("time_s.{p}"))),
+        rss: num(v, "memory.peak_rss_bytes_max"),
+        status,
+    }
+}
+
+/// METIS on the scene's nodal graph for each P: edge cut, load imbalance
+/// (max/mean nodes per part), halo (off-part neighbour nodes per part) and
+/// neighbour parts.
+fn partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(usize, Vec<PartRow>), Error> {
+    let mesh = crate::build_mesh(scene)?;
+    let g = mesh.node_graph(&mesh.node_cells());
+    let n = g.ptr.len() - 1;
+    let xadj: Vec<metis::Idx> = g.ptr.iter().map(|&p| p as metis::Idx).collect();
+    let adjncy: Vec<metis::Idx> = g.idx.iter().map(|&p| p as metis::Idx).collect();
+    let mut out = Vec::new();
+    for &p in parts.iter().filter(|&&p| p >= 2 && p <= n) {
+        let mut part = vec![0 as metis::Idx; n];
+        metis::Graph::new(1, p as metis::Idx, &xadj, &adjncy)
+            .map_err(|e| e.to_string())
+            .and_then(|gr| gr.part_kway(&mut part).map_err(|e| e.to_string()))
+            .map_err(|msg| crate::partition::PartitionError::Metis { parts: p, msg })?;
+        let mut load = vec![0usize; p];
+        let mut halo: Vec<std::collections::HashSet<u32>> = vec![Default::default(); p];
+        let mut nbr: Vec<std::collections::HashSet<u32>> = vec![Default::default(); p];
+        let mut cut = 0usize;
+        for v in 0..n {
+            let pv = part[v] as usize;
+            load[pv] += 1;
+            for &w in &g.idx[g.ptr[v]..g.ptr[v + 1]] {
+                let pw = part[w as usize] as usize;
+                if pw != pv {
+                    cut += 1;
+                    halo[pv].insert(w);
+                    nbr[pv].insert(pw as u32);
+                }
+            }
+        }
+        let mean = n as f64 / p as f64;
+        out.push(PartRow {
+            parts: p,
+            edge_cut: cut / 2,
+            imbalance: *load.iter().max().unwrap_or(&0) as f64 / mean,
+            halo_max: halo.iter().map(|h| h.len()).max().unwrap_or(0),
+            halo_mean: halo.iter().map(|h| h.len()).sum::<usize>() as f64 / p as f64,
+            neighbours_max: nbr.iter().map(|h| h.len()).max().unwrap_or(0),
+        });
+    }
+    Ok((n, out))
+}
+
+/// Runs the scaling study from one plain process.
+pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<PartRow>), Error> {
+    let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() })?;
+    let st: RawScaling = toml::from_str(&text).map_err(|e| invalid(file, e.message().trim().to_string()))?;
+    if st.ranks.is_empty() || st.ranks.contains(&0) {
+        return Err(invalid(file, format!("ranks = {:?}: give rank counts ≥ 1", st.ranks)));
+    }
+    let scene = file.parent().unwrap_or(Path::new(".")).join(&st.scene);
+    let exe = std::env::current_exe().map_err(|e| invalid(file, format!("cannot find the femfree binary: {e}")))?;
+    let runs = out.join("runs");
+    std::fs::create_dir_all(&runs).map_err(|e| StudyError::Write { path: runs.clone(), msg: e.to_string() })?;
+    let ex = |t: &[String], k: f64| -> Result<Vec<String>, Error> {
+        t.iter().map(|s| expand(s, k).map_err(|m| invalid(file, format!("`{s}`: {m}")))).collect()
+    };
+    // the plan: (series, ranks, level, sets)
+    let mut plan: Vec<(&'static str, usize, f64, Vec<String>)> = Vec::new();
+    for &p in &st.ranks {
+        plan.push(("strong", p, 1.0, ex(&st.strong, 1.0)?));
+    }
+    if !st.weak.is_empty() {
+        for &p in &st.ranks {
+            plan.push(("weak", p, p as f64, ex(&st.weak, p as f64)?));
+        }
+    }
+    for &k in &st.sizes {
+        plan.push(("size", st.size_ranks.unwrap_or(1), k, ex(&st.size_set, k)?));
+    }
+    let t0 = Instant::now();
+    let mut rows = Vec::new();
+    for (i, (series, p, k, sets)) in plan.iter().enumerate() {
+        let dir = runs.join(slug(&format!("{series}-p{p}-k{k}")));
+        let (v, status) = run_one(&exe, &scene, *p, sets, &dir)?;
+        let r = row(series, *p, *k, sets, &v, status);
+        if !quiet {
+            super::progress_line(
+                i,
+                plan.len(),
+                &format!("{series} on {p} ranks, k={k}: {:.0} DOF, {:.2} s ({})", r.dofs, r.t[6], r.status),
+                t0,
+                0.0,
+            );
+        }
+        rows.push(r);
+    }
+    let parts = if st.parts.is_empty() {
+        (0, Vec::new())
+    } else {
+        let sc = crate::scene::load(&scene, &ex(&st.partition_set, 1.0)?)?;
+        if sc.mesh.is_none() {
+            return Err(invalid(file, "the partition-quality table needs a scene with a [mesh]".into()));
+        }
+        partition_quality(&sc, &st.parts)?
+    };
+    let title = st.title.clone().unwrap_or_else(|| "Scaling".into());
+    write_file(&out.join("results.csv"), &runs_csv(&rows))?;
+    write_file(&out.join("partition.csv"), &parts_csv(&parts.1))?;
+    write_file(&out.join("report.md"), &report(&title, file, &rows, parts.0, &parts.1))?;
+    let (a, b, c) = plots(&title, &rows, &parts.1);
+    write_file(&out.join("time_vs_ranks.svg"), &a)?;
+    write_file(&out.join("time_vs_dofs.svg"), &b)?;
+    write_file(&out.join("partition.svg"), &c)?;
+    Ok((rows, parts.1))
+}
+
+fn runs_csv(rows: &[RunRow]) -> String {
+    let mut s = String::from(
+        "series,ranks,level,set,dofs,iterations,t_mesh,t_partition,t_assemble,t_setup,t_solve,t_output,t_total,peak_rss_bytes,status\n",
+    );
+    for r in rows {
+        let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
+        let t: Vec<String> = r.t.iter().map(|x| format!("{x:e}")).collect();
+        s += &format!(
+            "{},{},{},{},{},{},{},{},{}\n",
+            r.series,
+            r.ranks,
+            r.level,
+            q(&r.set),
+            r.dofs,
+            r.iterations,
+            t.join(","),
+            r.rss,
+            q(&r.status)
+        );
+    }
+    s
+}
+
+fn parts_csv(p: &[PartRow]) -> String {
+    let mut s = String::from("parts,edge_cut,imbalance,halo_max,halo_mean,neighbours_max\n");
+    for r in p {
+        s += &format!("{},{},{:.4},{},{:.1},{}\n", r.parts, r.edge_cut, r.imbalance, r.halo_max, r.halo_mean, r.neighbours_max);
+    }
+    s
+}
+
+/// The model of a large machine: per iteration, compute ∝ the largest part
+/// (t_node per node, from the 1-rank strong run), plus a halo exchange per
+/// SpMV of α per neighbour and β per byte (d = 3 doubles per halo node).
+const ALPHA: f64 = 2e-6;
+const BETA: f64 = 1e-9;
+
+fn report(title: &str, file: &Path, rows: &[RunRow], nodes: usize, parts: &[PartRow]) -> String {
+    let mut s = format!(
+        "# {title}\n\nStudy file `{}`. Each run is `mpirun -n P femfree run`; times are wall-clock, maximum over ranks.\n\n",
+        file.display()
+    );
+    let names = ["mesh", "partition", "assemble", "setup", "solve", "output", "total"];
+    for (series, head) in [("strong", "Strong scaling (fixed problem)"), ("weak", "Weak scaling (problem ∝ ranks)")] {
+        let sel: Vec<&RunRow> = rows.iter().filter(|r| r.series == series).collect();
+        if sel.is_empty() {
+            continue;
+        }
+        s += &format!("## {head}\n\n| ranks | DOF | iterations | assemble s | setup s | solve s | total s | speed-up (total) | efficiency | peak RSS / rank |\n|---|---|---|---|---|---|---|---|---|---|\n");
+        let t1 = sel[0].t[6];
+        for r in &sel {
+            let (sp, eff) = if series == "strong" { (t1 / r.t[6], t1 / r.t[6] / r.ranks as f64) } else { (f64::NAN, t1 / r.t[6]) };
+            s += &format!(
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.2} | {:.0} MB |\n",
+                r.ranks,
+                r.dofs,
+                r.iterations,
+                r.t[2],
+                r.t[3],
+                r.t[4],
+                r.t[6],
+                if sp.is_nan() { "–".into() } else { format!("{sp:.2}×") },
+                eff,
+                r.rss / 1e6
+            );
+        }
+        s += "\n";
+    }
+    let size: Vec<&RunRow> = rows.iter().filter(|r| r.series == "size").collect();
+    if !size.is_empty() {
+        s += "## Cost against size\n\n| DOF | iterations | assemble s | setup s | solve s | total s |\n|---|---|---|---|---|---|\n";
+        for r in &size {
+            s += &format!("| {} | {} | {:.4} | {:.4} | {:.4} | {:.4} |\n", r.dofs, r.iterations, r.t[2], r.t[3], r.t[4], r.t[6]);
+        }
+        let span = size.last().map(|r| r.dofs).unwrap_or(1.0) / size[0].dofs.max(1.0);
+        s += &format!("\nFitted exponents p in time ∝ N^p (over {:.1} decades of DOFs):\n\n| phase | p |\n|---|---|\n", span.log10());
+        for (j, n) in names.iter().enumerate() {
+            let p = loglog_slope(&size.iter().map(|r| (r.dofs, r.t[j])).collect::<Vec<_>>());
+            s += &format!("| {n} | {p:.2} |\n");
+        }
+        s += "\n";
+    }
+    if !parts.is_empty() {
+        // time per node and iteration of the solve, from the 1-rank strong run
+        let base = rows.iter().find(|r| r.series == "strong" && r.ranks == 1);
+        let t_node = base.map(|r| r.t[4] / (r.iterations.max(1.0) * r.dofs / 3.0)).unwrap_or(f64::NAN);
+        s += &format!(
+            "## Partition quality (METIS, {nodes} nodes) and the model it implies\n\nModel per solver iteration on P ranks: compute = t_node × (largest part), t_node = {t_node:.2e} s from the 1-rank strong run; communication = one halo exchange per SpMV, α = {ALPHA:e} s per neighbour + β = {BETA:e} s per byte (3 doubles per halo node). Efficiency = (compute on 1 rank / P) / (compute + communication).\n\n| P | edge cut | load max/mean | halo max | halo mean | neighbours max | model efficiency |\n|---|---|---|---|---|---|---|\n"
+        );
+        for r in parts {
+            let compute = t_node * r.imbalance * nodes as f64 / r.parts as f64;
+            let comm = ALPHA * r.neighbours_max as f64 + BETA * 24.0 * r.halo_max as f64;
+            let eff = (t_node * nodes as f64 / r.parts as f64) / (compute + comm);
+            s += &format!(
+                "| {} | {} | {:.3} | {} | {:.1} | {} | {:.2} |\n",
+                r.parts, r.edge_cut, r.imbalance, r.halo_max, r.halo_mean, r.neighbours_max, eff
+            );
+        }
+        s += "\nThe halo grows like (N/P)^((d−1)/d) while the work per part falls like N/P: past the P where the two meet, more ranks stop paying (the efficiency column).\n";
+    }
+    s += "\nFiles: `results.csv`, `partition.csv`, `time_vs_ranks.svg`, `time_vs_dofs.svg`, `partition.svg`.\n";
+    s
+}
+
+fn plots(title: &str, rows: &[RunRow], parts: &[PartRow]) -> (String, String, String) {
+    let names = ["assemble", "setup", "solve", "total"];
+    let idx = [2usize, 3, 4, 6];
+    let strong: Vec<&RunRow> = rows.iter().filter(|r| r.series == "strong").collect();
+    let size: Vec<&RunRow> = rows.iter().filter(|r| r.series == "size").collect();
+    let mk = |sel: &[&RunRow], x: &dyn Fn(&RunRow) -> f64| -> Vec<plot::Series> {
+        names.iter().zip(idx).map(|(n, j)| plot::Series { label: n, points: sel.iter().map(|r| (x(r), r.t[j])).collect() }).collect()
+    };
+    let a = plot::loglog(title, "ranks", "time (s)", &mk(&strong, &|r| r.ranks as f64), &[]);
+    let b = plot::loglog(title, "degrees of freedom", "time (s)", &mk(&size, &|r| r.dofs), &[]);
+    let c = plot::loglog(
+        title,
+        "parts P",
+        "count",
+        &[
+            plot::Series { label: "edge cut", points: parts.iter().map(|r| (r.parts as f64, r.edge_cut as f64)).collect() },
+            plot::Series { label: "halo max", points: parts.iter().map(|r| (r.parts as f64, r.halo_max as f64)).collect() },
+        ],
+        &[],
+    );
+    (a, b, c)
+}
