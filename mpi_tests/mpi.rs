@@ -685,16 +685,37 @@ fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     compare(&c, &d, 1e-9);
 }
 
+/// The fields of a CSV row, split outside double quotes.
+fn csv_fields(row: &str) -> Vec<String> {
+    let (mut out, mut cur, mut q) = (Vec::new(), String::new(), false);
+    for ch in row.chars() {
+        match ch {
+            '"' => q = !q,
+            ',' if !q => out.push(std::mem::take(&mut cur)),
+            c => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+/// A shipped study file with fewer levels (`from` → `to`), written into
+/// `out` with its scene paths made absolute.
+fn small_study(out: &Path, name: &str, from: &str, to: &str) -> PathBuf {
+    std::fs::create_dir_all(out).unwrap();
+    let shipped = std::fs::read_to_string(format!("{ROOT}/configs/studies/{name}.toml")).unwrap();
+    let small = shipped.replace(from, to).replace("\"../", &format!("\"{ROOT}/configs/"));
+    assert!(shipped.contains(from), "the shipped study has {from}");
+    let file = out.join(format!("{name}.toml"));
+    std::fs::write(&file, small).unwrap();
+    file
+}
+
 #[test]
 fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
     let out = out_dir("study-convergence");
-    std::fs::create_dir_all(&out).unwrap();
     // the shipped study at two levels
-    let shipped = std::fs::read_to_string(format!("{ROOT}/configs/studies/convergence_coupled_2d.toml")).unwrap();
-    let small = shipped.replace("levels = [1, 2, 4, 8]", "levels = [1, 2]").replace("\"../", &format!("\"{ROOT}/configs/"));
-    assert_ne!(small, shipped, "the shipped study has levels = [1, 2, 4, 8]");
-    let file = out.join("study.toml");
-    std::fs::write(&file, small).unwrap();
+    let file = small_study(&out, "convergence_coupled_2d", "levels = [1, 2, 4, 8]", "levels = [1, 2]");
     let dir = out.join("result");
     let args = ["study", "convergence", file.to_str().unwrap(), "--out", dir.to_str().unwrap()];
     let text = ok_run(2, &args);
@@ -720,19 +741,7 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
     ] {
         assert!(head.contains(&c), "column {c} in {head:?}");
     }
-    let col = |row: &str, name: &str| -> String {
-        // split outside quotes
-        let (mut out, mut cur, mut q) = (Vec::new(), String::new(), false);
-        for ch in row.chars() {
-            match ch {
-                '"' => q = !q,
-                ',' if !q => out.push(std::mem::take(&mut cur)),
-                c => cur.push(c),
-            }
-        }
-        out.push(cur);
-        out[head.iter().position(|h| *h == name).unwrap()].clone()
-    };
+    let col = |row: &str, name: &str| -> String { csv_fields(row)[head.iter().position(|h| *h == name).unwrap()].clone() };
     for row in &lines[1..] {
         assert_eq!(col(row, "status"), "ok", "{row}");
     }
@@ -773,12 +782,7 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
 #[test]
 fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
     let out = out_dir("study-infsup");
-    std::fs::create_dir_all(&out).unwrap();
-    let shipped = std::fs::read_to_string(format!("{ROOT}/configs/studies/infsup.toml")).unwrap();
-    let small = shipped.replace("levels = [1, 2, 3, 4]", "levels = [1, 2, 3]").replace("\"../", &format!("\"{ROOT}/configs/"));
-    assert_ne!(small, shipped, "the shipped study has levels = [1, 2, 3, 4]");
-    let file = out.join("infsup.toml");
-    std::fs::write(&file, small).unwrap();
+    let file = small_study(&out, "infsup", "levels = [1, 2, 3, 4]", "levels = [1, 2, 3]");
     let dir = out.join("result");
     let args = ["study", "infsup", file.to_str().unwrap(), "--out", dir.to_str().unwrap()];
     ok_run(2, &args);
@@ -787,20 +791,7 @@ fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
     assert_eq!(lines.len(), 1 + 4 * 3, "{csv}");
     let head: Vec<&str> = lines[0].split(',').collect();
     let at = |name: &str| head.iter().position(|h| *h == name).unwrap();
-    // labels carry no commas: split on commas after the two quoted fields
-    let fields = |row: &str| -> Vec<String> {
-        let (mut out, mut cur, mut q) = (Vec::new(), String::new(), false);
-        for ch in row.chars() {
-            match ch {
-                '"' => q = !q,
-                ',' if !q => out.push(std::mem::take(&mut cur)),
-                c => cur.push(c),
-            }
-        }
-        out.push(cur);
-        out
-    };
-    let rows: Vec<Vec<String>> = lines[1..].iter().map(|r| fields(r)).collect();
+    let rows: Vec<Vec<String>> = lines[1..].iter().map(|r| csv_fields(r)).collect();
     let num = |r: &Vec<String>, n: &str| r[at(n)].parse::<f64>().unwrap();
     let betas: Vec<f64> = rows.iter().map(|r| num(r, "beta")).collect();
     let (lo, hi) = (betas.iter().copied().fold(f64::INFINITY, f64::min), betas.iter().copied().fold(0.0, f64::max));

@@ -316,10 +316,7 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     }
     let u_norm = x.norm2()?;
     let u_max = x.norm_inf()?;
-    let mut staging = ctx.agree(output::Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
-    let h5 = staging.part("fields.h5");
-    let xdmf_path = staging.part("fields.xdmf");
-    let summary_path = staging.part("summary.json");
+    let (staging, [h5, xdmf_path, summary_path]) = stage_outputs(ctx, &scene)?;
     let local = |v: &Vector| -> Result<(usize, Vec<f64>), Error> {
         let (lo, _) = v.ownership_range()?;
         let bs = if v.size()? == 3 * nn {
@@ -458,6 +455,14 @@ pub(crate) fn solve_stage(
         )
     });
     Ok((report, st, t))
+}
+
+/// Starts the run's output folder: the staged names of `fields.h5`,
+/// `fields.xdmf` and `summary.json` (collective).
+pub(crate) fn stage_outputs(ctx: &Ctx, scene: &scene::Scene) -> Result<(output::Staging, [std::path::PathBuf; 3]), Error> {
+    let mut staging = ctx.agree(output::Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
+    let parts = ["fields.h5", "fields.xdmf", "summary.json"].map(|n| staging.part(n));
+    Ok((staging, parts))
 }
 
 /// Writes the XDMF and the summary (rank 0), renames every part into place

@@ -378,7 +378,10 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     let e_schur = 2.0 * m.young * m_ii.young / (m.young + m_ii.young);
     // the lumped multiplier mass ∫ψ_s on the owned multiplier rows (Schur preconditioner)
     let mut lumped = vec![0.0; n_lm[me] * d];
+    // the scalar M and R as assembled, kept for the π reproduction check
+    let (mut m_xi, mut r_xi) = (coupling::Rows::new(ov.nodes.len()), coupling::Rows::new(ov.nodes.len()));
     coupling::for_each_m(&mesh, &ov, |s, p, v| {
+        m_xi.add(pos(s), pos(p) as u32, v);
         let pn = fe_part.new_of_old[p as usize] as usize;
         for i in 0..d {
             let lm_row = (bl.lm[pos(s)] + i) as Int;
@@ -395,6 +398,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     // −R and −Rᵀ on the band: rows of owned multipliers and owned particles;
     // φ is rational and δ may be below h: the rule follows meshfree.gauss
     let r_res = coupling::for_each_r(&mesh, &ov, &efg, mf.gauss.max(3), |s, a, v| {
+        r_xi.add(pos(s), a, v);
         let an = mf_part.new_of_old[a as usize] as usize;
         for i in 0..d {
             let lm_row = (bl.lm[pos(s)] + i) as Int;
@@ -618,12 +622,10 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         // π reproduction: the L² projection of the MLS interpolant of 1 and x_k
         let mut pi_err: f64 = 0.0;
         if me == 0 {
-            let mm = coupling::mass(&mesh, &ov);
-            let rr = coupling::coupling(&mesh, &ov, &efg, 3)?;
             for field in 0..=d {
                 let gf = |x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
                 let u: Vec<f64> = cloud.pos.iter().map(gf).collect();
-                let pu = coupling::transfer(&mm, &rr, &u, 1e-15);
+                let pu = coupling::transfer(&m_xi, &r_xi, &u, 1e-15);
                 pi_err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(&mesh.coords[s as usize])).abs()).fold(pi_err, f64::max);
             }
         }
@@ -649,10 +651,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
 
     // output: the FE grid (with λ and α_I) and the particles, natural order
     let (nn, nc, np) = (mesh.n_nodes(), mesh.n_cells(), cloud.len());
-    let mut staging = ctx.agree(output::Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
-    let h5 = staging.part("fields.h5");
-    let xdmf_path = staging.part("fields.xdmf");
-    let summary_path = staging.part("summary.json");
+    let (staging, [h5, xdmf_path, summary_path]) = crate::stage_outputs(ctx, &scene)?;
     let nch = output::chunk(nn, ctx);
     let cch = output::chunk(nc, ctx);
     let pch = output::chunk(np, ctx);

@@ -170,10 +170,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     }
     let u_norm = x.norm2()?;
     let u_max = disp.norm_inf()?;
-    let mut staging = ctx.agree(output::Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
-    let h5 = staging.part("fields.h5");
-    let xdmf_path = staging.part("fields.xdmf");
-    let summary_path = staging.part("summary.json");
+    let (staging, [h5, xdmf_path, summary_path]) = crate::stage_outputs(ctx, &scene)?;
     let (d0, _) = disp.ownership_range()?;
     let (v0, _) = vm.ownership_range()?;
     let dl = disp.with_local(|s| s.to_vec())?;

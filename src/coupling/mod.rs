@@ -111,7 +111,13 @@ pub struct Rows {
 }
 
 impl Rows {
-    fn add(&mut self, r: usize, c: u32, v: f64) {
+    /// n empty rows.
+    pub fn new(n: usize) -> Rows {
+        Rows { rows: vec![Vec::new(); n] }
+    }
+
+    /// Adds v at (r, c).
+    pub fn add(&mut self, r: usize, c: u32, v: f64) {
         let row = &mut self.rows[r];
         match row.binary_search_by_key(&c, |e| e.0) {
             Ok(k) => row[k].1 += v,
@@ -144,43 +150,36 @@ pub fn check_cracks(mesh: &Mesh, ov: &Overlap, cracks: &crate::crack::Cracks) ->
     Ok(())
 }
 
-/// Visits every entry of M: `f(s, p, ∫_T ψ_s ψ_p)` per band cell T, with s and
-/// p FE node ids (the exact P1 mass: |T|/((d+1)(d+2)) (1 + δ_sp)).
-pub fn for_each_m(mesh: &Mesh, ov: &Overlap, mut f: impl FnMut(u32, u32, f64)) {
+/// Visits `f(s, p, ∫_T a ∇ψ_s·∇ψ_p + b ψ_s ψ_p)` for every P1 cell T of
+/// `cells` (exact: the P1 mass is |T|/((d+1)(d+2)) (1 + δ_sp)).
+pub fn for_each_p1(mesh: &Mesh, cells: impl IntoIterator<Item = u32>, a: f64, b: f64, mut f: impl FnMut(u32, u32, f64)) {
     let d = mesh.dim;
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
-    for &c in &ov.cells {
+    for c in cells {
         mesh.cell_coords(c as usize, &mut x);
         let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
-        let k = vol / ((d + 1) * (d + 2)) as f64;
+        let k = b * vol / ((d + 1) * (d + 2)) as f64;
         let cell = mesh.cell(c as usize);
-        for &s in cell {
-            for &p in cell {
-                f(s, p, if s == p { 2.0 * k } else { k });
+        for (i, &s) in cell.iter().enumerate() {
+            for (j, &p) in cell.iter().enumerate() {
+                let grad = if a == 0.0 { 0.0 } else { a * vol * (0..d).map(|q| g[i][q] * g[j][q]).sum::<f64>() };
+                f(s, p, grad + if s == p { 2.0 * k } else { k });
             }
         }
     }
 }
 
+/// Visits every entry of M: `f(s, p, ∫_T ψ_s ψ_p)` per band cell T, with s and
+/// p FE node ids.
+pub fn for_each_m(mesh: &Mesh, ov: &Overlap, f: impl FnMut(u32, u32, f64)) {
+    for_each_p1(mesh, ov.cells.iter().copied(), 0.0, 1.0, f);
+}
+
 /// Visits every entry of the H¹(Ξ) Gram of the FE basis on Ξ (method.md §5):
 /// `f(s, p, ∫_T ∇ψ_s·∇ψ_p + L⁻² ψ_s ψ_p)` per band cell T.
-pub fn for_each_h1(mesh: &Mesh, ov: &Overlap, l: f64, mut f: impl FnMut(u32, u32, f64)) {
-    let d = mesh.dim;
-    let mut x = [[0.0; 3]; 4];
-    let mut g = [[0.0; 3]; 4];
-    for &c in &ov.cells {
-        mesh.cell_coords(c as usize, &mut x);
-        let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
-        let k = vol / ((d + 1) * (d + 2)) as f64 / (l * l);
-        let cell = mesh.cell(c as usize);
-        for (a, &s) in cell.iter().enumerate() {
-            for (b, &p) in cell.iter().enumerate() {
-                let grad: f64 = (0..d).map(|i| g[a][i] * g[b][i]).sum::<f64>() * vol;
-                f(s, p, grad + if s == p { 2.0 * k } else { k });
-            }
-        }
-    }
+pub fn for_each_h1(mesh: &Mesh, ov: &Overlap, l: f64, f: impl FnMut(u32, u32, f64)) {
+    for_each_p1(mesh, ov.cells.iter().copied(), 1.0, 1.0 / (l * l), f);
 }
 
 /// The band's mesh size: h with |T| = h^d / d! (the Kuhn cells of a cube of
@@ -248,7 +247,7 @@ pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, mut f: impl Fn
 
 /// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`).
 pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
-    let mut m = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
+    let mut m = Rows::new(ov.nodes.len());
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
     for_each_m(mesh, ov, |s, p, v| m.add(pos(s), pos(p) as u32, v));
     m
@@ -256,7 +255,7 @@ pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
 
 /// R (Ξ nodes × particles): ∫_Ξ ψ_s φ_a, see [`for_each_r`].
 pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, CouplingError> {
-    let mut r = Rows { rows: vec![Vec::new(); ov.nodes.len()] };
+    let mut r = Rows::new(ov.nodes.len());
     for_each_r(mesh, ov, efg, n, |s, a, v| r.add(ov.nodes.binary_search(&s).expect("a band node"), a, v))?;
     Ok(r)
 }

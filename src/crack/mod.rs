@@ -125,10 +125,7 @@ impl Crack {
                 .fold(f64::INFINITY, f64::min),
             Some((n, _, _)) => {
                 let d = dot(sub(*p, self.points[0]), n);
-                let q = [p[0] - d * n[0], p[1] - d * n[1], p[2] - d * n[2]];
-                let a = [q[0] + n[0], q[1] + n[1], q[2] + n[2]];
-                let b = [q[0] - n[0], q[1] - n[1], q[2] - n[2]];
-                if self.blocks(&a, &b) {
+                if self.in_polygon([p[0] - d * n[0], p[1] - d * n[1], p[2] - d * n[2]]) {
                     d.abs()
                 } else {
                     f64::INFINITY
@@ -141,33 +138,37 @@ impl Crack {
     fn blocks(&self, a: &[f64; 3], b: &[f64; 3]) -> bool {
         match self.frame {
             None => self.points.windows(2).any(|s| segments_cross(a, b, &s[0], &s[1])),
-            Some((n, e1, e2)) => {
+            Some((n, _, _)) => {
                 let p0 = self.points[0];
                 let (da, db) = (dot(sub(*a, p0), n), dot(sub(*b, p0), n));
                 if da * db >= 0.0 {
                     return false;
                 }
                 let t = da / (da - db);
-                let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])];
-                let uv = |p: [f64; 3]| (dot(sub(p, p0), e1), dot(sub(p, p0), e2));
-                let (qu, qv) = uv(q);
-                // crossing number of the polygon's edges
-                let k = self.points.len();
-                let mut inside = false;
-                for i in 0..k {
-                    let (ui, vi) = uv(self.points[i]);
-                    let (uj, vj) = uv(self.points[(i + 1) % k]);
-                    if (vi > qv) != (vj > qv) && qu < ui + (qv - vi) * (uj - ui) / (vj - vi) {
-                        inside = !inside;
-                    }
-                }
-                inside
+                self.in_polygon([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])])
             }
         }
     }
-}
 
-impl Crack {
+    /// 3D: whether q, a point of the polygon's plane, lies inside it
+    /// (crossing number of the polygon's edges in the in-plane frame).
+    fn in_polygon(&self, q: [f64; 3]) -> bool {
+        let Some((_, e1, e2)) = self.frame else { return false };
+        let p0 = self.points[0];
+        let uv = |p: [f64; 3]| (dot(sub(p, p0), e1), dot(sub(p, p0), e2));
+        let (qu, qv) = uv(q);
+        let k = self.points.len();
+        let mut inside = false;
+        for i in 0..k {
+            let (ui, vi) = uv(self.points[i]);
+            let (uj, vj) = uv(self.points[(i + 1) % k]);
+            if (vi > qv) != (vj > qv) && qu < ui + (qv - vi) * (uj - ui) / (vj - vi) {
+                inside = !inside;
+            }
+        }
+        inside
+    }
+
     /// True when the crack meets the closed simplex with these vertices (3 in
     /// 2D, 4 in 3D): crossing it, touching it, or running along its faces.
     pub fn cuts(&self, verts: &[[f64; 3]]) -> bool {
@@ -183,33 +184,19 @@ impl Crack {
                 self.points.iter().any(inside)
                     || self.points.windows(2).any(|s| (0..3).any(|i| segments_meet(&s[0], &s[1], &verts[i], &verts[(i + 1) % 3], eps)))
             }
-            Some((nrm, e1, e2)) => {
+            Some((nrm, _, _)) => {
                 let p0 = self.points[0];
-                let in_polygon = |q: [f64; 3]| {
-                    let uv = |p: [f64; 3]| (dot(sub(p, p0), e1), dot(sub(p, p0), e2));
-                    let (qu, qv) = uv(q);
-                    let k = self.points.len();
-                    let mut inside = false;
-                    for i in 0..k {
-                        let (ui, vi) = uv(self.points[i]);
-                        let (uj, vj) = uv(self.points[(i + 1) % k]);
-                        if (vi > qv) != (vj > qv) && qu < ui + (qv - vi) * (uj - ui) / (vj - vi) {
-                            inside = !inside;
-                        }
-                    }
-                    inside
-                };
                 let dist: Vec<f64> = verts.iter().map(|v| dot(sub(*v, p0), nrm)).collect();
                 // the points where the tet's closed edges meet the plane
                 for i in 0..n {
-                    if dist[i].abs() <= eps && in_polygon(verts[i]) {
+                    if dist[i].abs() <= eps && self.in_polygon(verts[i]) {
                         return true;
                     }
                     for j in i + 1..n {
                         if dist[i] * dist[j] < 0.0 {
                             let t = dist[i] / (dist[i] - dist[j]);
                             let q = [0, 1, 2].map(|k| verts[i][k] + t * (verts[j][k] - verts[i][k]));
-                            if in_polygon(q) {
+                            if self.in_polygon(q) {
                                 return true;
                             }
                         }

@@ -165,6 +165,14 @@ impl Matrix {
         Ok(Matrix::owned(raw))
     }
 
+    /// A copy, values and pattern (collective).
+    pub fn copy(&self) -> Result<Matrix> {
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: handle valid; a new Mat owning its storage is written.
+        unsafe { chk!(MatDuplicate(self.raw, ffi::MAT_COPY_VALUES, &mut raw))? };
+        Ok(Matrix::owned(raw))
+    }
+
     /// Rows scaled: A ← diag(l) A.
     pub fn scale_rows(&mut self, l: &Vector) -> Result<()> {
         // SAFETY: handles valid; a null right vector means no column scaling.

@@ -57,6 +57,12 @@ pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector) -> Result<(SolveReport, Sol
     let t0 = std::time::Instant::now();
     let mut ksp = Ksp::new(a)?;
     ksp.set_up()?;
+    run(&mut ksp, b, x, t0)
+}
+
+/// Solves with a set-up KSP; the set-up time runs from `t0`. A diverged
+/// solve is an error.
+pub(crate) fn run(ksp: &mut Ksp, b: &Vector, x: &mut Vector, t0: std::time::Instant) -> Result<(SolveReport, SolveTimes), SolveError> {
     let setup = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let rep = ksp.solve(b, x)?;

@@ -80,19 +80,14 @@ pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(Saddl
             *o = 1.0 / w.sqrt();
         }
     })?;
-    let mut c = a.sub(&is_lm, &is_u)?;
+    let mut c = bb.copy()?;
     c.scale_rows(&w_isqrt)?;
     let ctc = c.transpose_mat_mult(&c)?;
     drop(c);
     k.axpy(s.gamma, &ctc)?;
     drop(ctc);
     k.set_block_size(d)?;
-    let mut coords = Vector::mpi(s.n_u, d)?;
-    coords.with_local_mut(|v| {
-        for (i, p) in s.u_coords.iter().enumerate() {
-            v[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
-        }
-    })?;
+    let coords = coordinates(&s.u_coords[..s.n_u / d], d)?;
     k.set_rigid_body_near_null_space(&coords)?;
     is_u.set_rigid_body_near_null_space(&coords)?;
     // P = −W⁻¹ (E A_Ξ + γ W) W⁻¹ on the λ space
@@ -122,30 +117,20 @@ pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(Saddl
     let is_fe = IndexSet::stride(s.u_first, s.n_fe, d)?;
     let mf_rows: Vec<Int> = s.band_fe_rows.iter().copied().chain(s.n_fe..s.n_u).map(|r| (s.u_first + r) as Int).collect();
     let is_mf = IndexSet::general(&mf_rows, d)?;
-    let mut fe_coords = Vector::mpi(s.n_fe, d)?;
-    fe_coords.with_local_mut(|v| {
-        for (i, p) in s.u_coords[..s.n_fe / d].iter().enumerate() {
-            v[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+    is_fe.set_rigid_body_near_null_space(&coordinates(&s.u_coords[..s.n_fe / d], d)?)?;
+    ksp.nest_splits(0, [("fe", &is_fe), ("mf", &is_mf)])?;
+    let (rep, times) = super::run(&mut ksp, b, x, t0)?;
+    let split_iterations = ksp.split_iterations()?;
+    Ok((SaddleReport { outer: rep, split_iterations, gamma: s.gamma, matrix: if s.nest { "nest" } else { "aij" } }, times))
+}
+
+/// The nodes' positions as a vector of block size d, this rank's part.
+fn coordinates(points: &[[f64; 3]], d: usize) -> Result<Vector, crate::petsc::PetscError> {
+    let mut v = Vector::mpi(points.len() * d, d)?;
+    v.with_local_mut(|s| {
+        for (i, p) in points.iter().enumerate() {
+            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
         }
     })?;
-    is_fe.set_rigid_body_near_null_space(&fe_coords)?;
-    ksp.nest_splits(0, [("fe", &is_fe), ("mf", &is_mf)])?;
-    let setup = t0.elapsed().as_secs_f64();
-    let t1 = std::time::Instant::now();
-    let rep = ksp.solve(b, x)?;
-    let solve = t1.elapsed().as_secs_f64();
-    if !rep.converged {
-        return Err(SolveError::Diverged {
-            reason: rep.reason.clone(),
-            iterations: rep.iterations,
-            residual: rep.residual,
-            ksp: rep.ksp_type.clone(),
-            pc: rep.pc_type.clone(),
-        });
-    }
-    let split_iterations = ksp.split_iterations()?;
-    Ok((
-        SaddleReport { outer: rep, split_iterations, gamma: s.gamma, matrix: if s.nest { "nest" } else { "aij" } },
-        SolveTimes { setup, solve },
-    ))
+    Ok(v)
 }

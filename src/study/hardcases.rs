@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use serde_json::Value;
 
-use super::{slug, write_file, StudyError};
+use super::{make_dir, num, quote, slug, write_file, StudyError};
 use crate::parallel::Ctx;
 use crate::{Error, RunArgs};
 
@@ -57,8 +57,14 @@ pub struct Outcome {
     pub ok: bool,
 }
 
-fn num(v: &Value, path: &str) -> f64 {
-    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
+/// The outer iterations of a coupled Schur solve, else the KSP's.
+fn iterations(s: &Value) -> f64 {
+    let outer = num(s, "coupling.saddle.outer_iterations");
+    if outer.is_nan() {
+        num(s, "iterations")
+    } else {
+        outer
+    }
 }
 
 /// Runs the suite (collective); rank 0 writes its files. Returns the
@@ -72,12 +78,7 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
     )?;
     let base = file.parent().unwrap_or(Path::new("."));
     let runs = out.join("runs");
-    let mk = if ctx.rank == 0 {
-        std::fs::create_dir_all(&runs).map_err(|e| Error::from(StudyError::Write { path: runs.clone(), msg: e.to_string() }))
-    } else {
-        Ok(())
-    };
-    ctx.agree(mk)?;
+    make_dir(ctx, &runs)?;
     let mut outcomes: Vec<Outcome> = Vec::new();
     let mut summaries: Vec<(String, Value)> = Vec::new();
     for (i, c) in suite.case.iter().enumerate() {
@@ -105,10 +106,7 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
             (Err(msg), None) => why.push(format!("failed: {msg}")),
             (Ok(_), Some(want)) => why.push(format!("ran, but should have failed with `{want}`")),
             (Ok(s), None) => {
-                its = num(s, "coupling.saddle.outer_iterations");
-                if its.is_nan() {
-                    its = num(s, "iterations");
-                }
+                its = iterations(s);
                 l2 = num(s, "error.l2_relative");
                 let finite = num(s, "norms.displacement_l2").is_finite() && num(s, "norms.displacement_max").is_finite();
                 if !finite {
@@ -142,10 +140,7 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
                 if let Some(other) = &c.same_as {
                     match summaries.iter().find(|(n, _)| n == other) {
                         Some((_, o)) => {
-                            let mut oi = num(o, "coupling.saddle.outer_iterations");
-                            if oi.is_nan() {
-                                oi = num(o, "iterations");
-                            }
+                            let oi = iterations(o);
                             let ol2 = num(o, "error.l2_relative");
                             if (oi - its).abs() > 2.0 {
                                 why.push(format!("{its} iterations against {oi} for `{other}`"));
@@ -179,7 +174,6 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
     let w = if ctx.rank == 0 {
         let title = suite.title.clone().unwrap_or_else(|| "Hard cases".into());
         (|| -> Result<(), StudyError> {
-            let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
             let mut csv = String::from("case,iterations,l2_rel,oracle_diff,ok,verdict\n");
             let mut md = format!(
                 "# {title}\n\nSuite `{}`: {} of {} cases pass. Each case stays stable (converged, iterations bounded, finite, equal to MUMPS where an oracle is asked for, error bounded where given) or fails with the expected clear message.\n\n| case | iterations | L² rel | vs MUMPS | verdict |\n|---|---|---|---|---|\n",
@@ -189,7 +183,7 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
             );
             let f = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x:.3e}") };
             for o in &outcomes {
-                csv += &format!("{},{},{:e},{:e},{},{}\n", q(&o.name), o.iterations, o.l2_rel, o.oracle_diff, o.ok, q(&o.verdict));
+                csv += &format!("{},{},{:e},{:e},{},{}\n", quote(&o.name), o.iterations, o.l2_rel, o.oracle_diff, o.ok, quote(&o.verdict));
                 let its = if o.iterations.is_nan() { "–".to_string() } else { format!("{}", o.iterations) };
                 md += &format!("| {} | {its} | {} | {} | {} |\n", o.name, f(o.l2_rel), f(o.oracle_diff), o.verdict);
             }

@@ -18,14 +18,13 @@ use faer::{Mat, Par, Side};
 
 use crate::coupling;
 use crate::efg::{Efg, Workspace};
-use crate::fe::p1_gradients;
 use crate::mls::Mls;
 use crate::run_coupled::{geometry, Geometry};
 use crate::scene::Scene;
 use crate::Error;
 
 /// β_h of one discretisation, with its sizes.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct InfSup {
     pub h: f64,
     pub delta: f64,
@@ -83,19 +82,7 @@ pub fn compute(scene: &Scene) -> Result<InfSup, Error> {
     let (n_i, n_p, n_l) = (mesh.n_nodes(), cloud.len(), ov.nodes.len());
     // G_I: P1 H¹ Gram on Ω_I
     let mut g_i = Mat::<f64>::zeros(n_i, n_i);
-    let (mut x, mut g) = ([[0.0; 3]; 4], [[0.0; 3]; 4]);
-    for c in 0..mesh.n_cells() {
-        mesh.cell_coords(c, &mut x);
-        let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
-        let k = vol / ((d + 1) * (d + 2)) as f64 * il2;
-        let cell = mesh.cell(c);
-        for (a, &p) in cell.iter().enumerate() {
-            for (b, &q) in cell.iter().enumerate() {
-                let grad: f64 = (0..d).map(|i| g[a][i] * g[b][i]).sum::<f64>() * vol;
-                g_i[(p as usize, q as usize)] += grad + if a == b { 2.0 * k } else { k };
-            }
-        }
-    }
+    coupling::for_each_p1(&mesh, 0..mesh.n_cells() as u32, 1.0, il2, |p, q, v| g_i[(p as usize, q as usize)] += v);
     // G_II: MLS H¹ Gram on the meshfree box, background-cell quadrature
     let mut g_ii = Mat::<f64>::zeros(n_p, n_p);
     let (mut ws, mut pts, mut sh) = (Workspace::default(), Vec::new(), Vec::new());

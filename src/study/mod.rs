@@ -165,10 +165,6 @@ fn atom(e: &[char], pos: &mut usize, k: f64) -> Result<f64, String> {
     }
 }
 
-fn num(v: &Value, path: &str) -> f64 {
-    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
-}
-
 fn row_of(series: &str, level: f64, set: &[String], s: &Value, status: String) -> Row {
     let coupled = s["coupling"].is_object();
     Row {
@@ -260,12 +256,7 @@ fn progress_line(i: usize, n: usize, what: &str, t0: Instant, eta: f64) {
 pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) -> Result<Vec<Row>, Error> {
     let (st, plan) = plan(ctx, file)?;
     let runs_dir = out.join("runs");
-    let mk = if ctx.rank == 0 {
-        std::fs::create_dir_all(&runs_dir).map_err(|e| Error::from(StudyError::Write { path: runs_dir.clone(), msg: e.to_string() }))
-    } else {
-        Ok(())
-    };
-    ctx.agree(mk)?;
+    make_dir(ctx, &runs_dir)?;
     let t0 = Instant::now();
     let (mut rows, mut solved, mut solve_time) = (Vec::new(), 0usize, 0.0);
     for (i, (label, k, scene, sets)) in plan.iter().enumerate() {
@@ -343,12 +334,7 @@ pub struct InfSupRow {
 pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<InfSupRow>, Error> {
     let (st, plan) = plan(ctx, file)?;
     let runs_dir = out.join("runs");
-    let mk = if ctx.rank == 0 {
-        std::fs::create_dir_all(&runs_dir).map_err(|e| Error::from(StudyError::Write { path: runs_dir.clone(), msg: e.to_string() }))
-    } else {
-        Ok(())
-    };
-    ctx.agree(mk)?;
+    make_dir(ctx, &runs_dir)?;
     let t0 = Instant::now();
     let (mut rows, mut done_time, mut done_n) = (Vec::new(), 0.0, 0usize);
     for (i, (label, k, scene_path, sets)) in plan.iter().enumerate() {
@@ -357,21 +343,13 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
         let r = if ctx.rank == 0 {
             let t = Instant::now();
             let old = std::fs::read_to_string(&file_json).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok());
-            match old.filter(|o| o["params"] == params) {
-                Some(o) => {
-                    let f = |n: &str| o["result"][n].as_f64().unwrap_or(f64::NAN);
-                    let r = infsup::InfSup {
-                        h: f("h"),
-                        delta: f("delta"),
-                        n_fe: f("n_fe") as usize,
-                        n_mf: f("n_mf") as usize,
-                        n_lm: f("n_lm") as usize,
-                        beta: f("beta"),
-                        beta_l2: f("beta_l2"),
-                        beta_collocation: f("beta_collocation"),
-                    };
-                    Ok((r, f("seconds"), "resumed".to_string()))
-                }
+            // a record with the same parameters that still reads is reused
+            let done = old.filter(|o| o["params"] == params).and_then(|o| {
+                let r: infsup::InfSup = serde_json::from_value(o["result"].clone()).ok()?;
+                Some((r, o["seconds"].as_f64()?))
+            });
+            match done {
+                Some((r, secs)) => Ok((r, secs, "resumed".to_string())),
                 None => (|| {
                     let scene = crate::scene::load(scene_path, sets)?;
                     if scene.coupling.is_none() {
@@ -382,9 +360,8 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
                     }
                     let r = infsup::compute(&scene)?;
                     let secs = t.elapsed().as_secs_f64();
-                    let res = json!({ "h": r.h, "delta": r.delta, "n_fe": r.n_fe, "n_mf": r.n_mf, "n_lm": r.n_lm, "beta": r.beta,
-                        "beta_l2": r.beta_l2, "beta_collocation": r.beta_collocation, "seconds": secs });
-                    ctx_write(&file_json, &serde_json::to_string_pretty(&json!({ "params": params, "result": res })).expect("json"))?;
+                    let rec = json!({ "params": params, "result": r, "seconds": secs });
+                    ctx_write(&file_json, &serde_json::to_string_pretty(&rec).expect("json"))?;
                     Ok((r, secs, "ok".to_string()))
                 })(),
             }
@@ -428,13 +405,12 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
 fn infsup_csv(rows: &[InfSupRow]) -> String {
     let mut s = String::from("series,level,set,h,delta,delta_over_h,n_fe,n_mf,n_lm,beta,beta_l2,beta_collocation,seconds,status\n");
     for r in rows {
-        let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
         let x = &r.r;
         s += &format!(
             "{},{},{},{:e},{:e},{:e},{},{},{},{:e},{:e},{:e},{:e},{}\n",
-            q(&r.series),
+            quote(&r.series),
             r.level,
-            q(&r.set),
+            quote(&r.set),
             x.h,
             x.delta,
             x.delta / x.h,
@@ -445,7 +421,7 @@ fn infsup_csv(rows: &[InfSupRow]) -> String {
             x.beta_l2,
             x.beta_collocation,
             r.seconds,
-            q(&r.status)
+            quote(&r.status)
         );
     }
     s
@@ -489,13 +465,7 @@ fn infsup_report(title: &str, file: &Path, rows: &[InfSupRow]) -> String {
         );
     }
     s += "\n## Slopes of log β against log h (0: flat, 1: β ∝ h)\n\n| series | paper | L² | collocation | paper β min / max |\n|---|---|---|---|---|\n";
-    let mut names: Vec<&str> = Vec::new();
-    for r in rows {
-        if !names.contains(&r.series.as_str()) {
-            names.push(&r.series);
-        }
-    }
-    for n in names {
+    for n in series_names(rows.iter().map(|r| &r.series)) {
         let sel: Vec<&InfSupRow> = rows.iter().filter(|r| r.series == n).collect();
         let sl = |f: &dyn Fn(&infsup::InfSup) -> f64| loglog_slope(&sel.iter().map(|r| (r.r.h, f(&r.r))).collect::<Vec<_>>());
         let (lo, hi) = sel.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| (a.min(r.r.beta), b.max(r.r.beta)));
@@ -511,12 +481,7 @@ fn infsup_report(title: &str, file: &Path, rows: &[InfSupRow]) -> String {
 }
 
 fn infsup_plot(title: &str, rows: &[InfSupRow]) -> String {
-    let mut names: Vec<String> = Vec::new();
-    for r in rows {
-        if !names.contains(&r.series) {
-            names.push(r.series.clone());
-        }
-    }
+    let names = series_names(rows.iter().map(|r| &r.series));
     let mut labels = Vec::new();
     for n in &names {
         for v in ["paper", "L²", "collocation"] {
@@ -545,11 +510,10 @@ fn csv(rows: &[Row]) -> String {
     );
     let front = pareto(rows);
     for (i, r) in rows.iter().enumerate() {
-        let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
-        let mut f = vec![q(&r.series), r.level.to_string(), q(&r.set), r.dim.to_string()];
+        let mut f = vec![quote(&r.series), r.level.to_string(), quote(&r.set), r.dim.to_string()];
         f.extend([r.dofs, r.dofs_fe, r.dofs_mf, r.dofs_lm, r.iterations].iter().map(|x| x.to_string()));
         f.extend([r.l2_rel, r.h1_rel, r.l2_fe_rel, r.l2_mf_rel].iter().chain(&r.t).map(|x| format!("{x:e}")));
-        f.extend([r.rss.to_string(), q(&r.status), front.contains(&i).to_string()]);
+        f.extend([r.rss.to_string(), quote(&r.status), front.contains(&i).to_string()]);
         s += &(f.join(",") + "\n");
     }
     s
@@ -575,14 +539,35 @@ pub fn rates(rows: &[Row], series: &str) -> Vec<f64> {
     s.windows(2).map(|w| -w[0].dim * (w[1].l2_rel / w[0].l2_rel).ln() / (w[1].dofs / w[0].dofs).ln()).collect()
 }
 
-fn series_names(rows: &[Row]) -> Vec<String> {
+/// The distinct labels, in order of first appearance.
+fn series_names<'a>(labels: impl IntoIterator<Item = &'a String>) -> Vec<String> {
     let mut v: Vec<String> = Vec::new();
-    for r in rows {
-        if !v.contains(&r.series) {
-            v.push(r.series.clone());
+    for l in labels {
+        if !v.contains(l) {
+            v.push(l.clone());
         }
     }
     v
+}
+
+/// A CSV field in double quotes.
+pub(super) fn quote(t: &str) -> String {
+    format!("\"{}\"", t.replace('"', "\"\""))
+}
+
+/// A number of a summary by its dotted path; NaN when absent.
+pub(super) fn num(v: &Value, path: &str) -> f64 {
+    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
+}
+
+/// Makes `dir` on rank 0 (collective: every rank learns the outcome).
+fn make_dir(ctx: &Ctx, dir: &Path) -> Result<(), Error> {
+    let mk = if ctx.rank == 0 {
+        std::fs::create_dir_all(dir).map_err(|e| Error::from(StudyError::Write { path: dir.to_path_buf(), msg: e.to_string() }))
+    } else {
+        Ok(())
+    };
+    ctx.agree(mk)
 }
 
 fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> String {
@@ -619,7 +604,7 @@ fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> St
         );
     }
     s += "\n## Observed L² rates (in h, from DOFs)\n\n| series | rates |\n|---|---|\n";
-    for n in series_names(rows) {
+    for n in series_names(rows.iter().map(|r| &r.series)) {
         let r: Vec<String> = rates(rows, &n).iter().map(|x| format!("{x:.2}")).collect();
         s += &format!("| {n} | {} |\n", r.join(", "));
     }
@@ -648,7 +633,7 @@ fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> St
 }
 
 fn plots(title: &str, rows: &[Row]) -> (String, String) {
-    let names = series_names(rows);
+    let names = series_names(rows.iter().map(|r| &r.series));
     let by = |x: &dyn Fn(&Row) -> f64| -> Vec<plot::Series> {
         names
             .iter()

@@ -13,7 +13,7 @@ use std::time::Instant;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use super::{expand, loglog_slope, plot, slug, write_file, StudyError};
+use super::{expand, loglog_slope, num, plot, quote, slug, write_file, StudyError};
 use crate::Error;
 
 #[derive(Debug, Deserialize)]
@@ -72,10 +72,6 @@ pub struct PartRow {
 }
 
 const PHASES: [&str; 7] = ["mesh", "partition", "assemble", "solve_setup", "solve", "output", "total"];
-
-fn num(v: &Value, path: &str) -> f64 {
-    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
-}
 
 fn invalid(file: &Path, msg: String) -> Error {
     Error::from(StudyError::Invalid { path: file.to_path_buf(), msg })
@@ -246,19 +242,18 @@ fn runs_csv(rows: &[RunRow]) -> String {
         "series,ranks,level,set,dofs,iterations,t_mesh,t_partition,t_assemble,t_setup,t_solve,t_output,t_total,peak_rss_bytes,status\n",
     );
     for r in rows {
-        let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
         let t: Vec<String> = r.t.iter().map(|x| format!("{x:e}")).collect();
         s += &format!(
             "{},{},{},{},{},{},{},{},{}\n",
             r.series,
             r.ranks,
             r.level,
-            q(&r.set),
+            quote(&r.set),
             r.dofs,
             r.iterations,
             t.join(","),
             r.rss,
-            q(&r.status)
+            quote(&r.status)
         );
     }
     s
