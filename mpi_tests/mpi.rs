@@ -760,6 +760,8 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
     for p in ["error_vs_dofs.svg", "error_vs_time.svg"] {
         let svg = std::fs::read_to_string(dir.join(p)).unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("polyline") && svg.trim_end().ends_with("</svg>"), "{p}");
+        let png = std::fs::read(dir.join(p).with_extension("png")).unwrap();
+        assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "{p}: the PNG copy");
     }
     // again: every run is found finished and not redone
     let t = Instant::now();
@@ -808,9 +810,40 @@ fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
         assert!(slope > 0.85, "{slope}");
         assert!(r.iter().all(|x| x[at("status")] == "ok"));
     }
+    // multipliers from the finer side: more of them than FE nodes in Ξ
+    // (δ < h), and the FE half alone cannot carry them (β = 0); the paper's
+    // multipliers it carries with β bounded below
+    for r in &rows {
+        assert!(num(r, "beta_fe_half") > 0.45, "{r:?}");
+        if num(r, "delta_over_h") < 0.5 {
+            assert!(num(r, "n_lm_mf") > num(r, "n_lm") && num(r, "beta_meshfree_fe_half") < 1e-6, "{r:?}");
+        }
+        // κ of the Schur complement in the paper's norm stays small
+        assert!(num(r, "kappa") > 1.0 && num(r, "kappa") < 10.0, "{r:?}");
+    }
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(report.contains("Slopes of log β"), "{report}");
     assert!(std::fs::read_to_string(dir.join("beta_vs_h.svg")).unwrap().contains("polyline"));
+    let png = std::fs::read(dir.join("beta_vs_h.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 10_000, "{} bytes", png.len());
+    // Lanczos (sparse factors) gives the dense test's β and κ
+    let lz = out.join("lanczos.toml");
+    std::fs::write(&lz, std::fs::read_to_string(&file).unwrap().replace("levels = [1, 2, 3]", "levels = [2]\nmethod = \"lanczos\""))
+        .unwrap();
+    let lz_dir = out.join("lanczos");
+    ok_run(1, &["study", "infsup", lz.to_str().unwrap(), "--out", lz_dir.to_str().unwrap(), "--quiet"]);
+    let lcsv = std::fs::read_to_string(lz_dir.join("results.csv")).unwrap();
+    let lrows: Vec<Vec<String>> = lcsv.lines().skip(1).map(csv_fields).collect();
+    assert_eq!(lrows.len(), 4, "{lcsv}");
+    for (s, l) in lrows.iter().enumerate() {
+        let d = &rows[3 * s + 1];
+        assert_eq!(l[at("method")], "lanczos");
+        assert_eq!(d[at("method")], "dense");
+        for f in ["beta", "kappa", "beta_l2", "beta_collocation", "beta_fe_half"] {
+            let (a, b) = (num(l, f), num(d, f));
+            assert!((a - b).abs() <= 1e-6 * b.abs(), "{f}: Lanczos {a} against dense {b}");
+        }
+    }
     // again: every test reused
     ok_run(2, &args);
     let csv2 = std::fs::read_to_string(dir.join("results.csv")).unwrap();
@@ -882,5 +915,6 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     }
     for f in ["time_vs_ranks.svg", "time_vs_dofs.svg", "partition.svg"] {
         assert!(std::fs::read_to_string(dir.join(f)).unwrap().contains("polyline"), "{f}");
+        assert!(std::fs::read(dir.join(f).with_extension("png")).unwrap().starts_with(b"\x89PNG"), "{f}: the PNG copy");
     }
 }

@@ -128,7 +128,7 @@ fn main() -> ExitCode {
         return match femfree::study::scaling::run(file, &out, *quiet) {
             Ok(_) => {
                 println!(
-                    "femfree: wrote {} (results.csv, partition.csv, report.md, time_vs_ranks.svg, time_vs_dofs.svg, partition.svg)",
+                    "femfree: wrote {} (results.csv, partition.csv, report.md, time_vs_ranks, time_vs_dofs, partition as .svg and .png)",
                     out.display()
                 );
                 ExitCode::SUCCESS
@@ -178,11 +178,12 @@ fn main() -> ExitCode {
                     let (r, files) = match kind {
                         StudyKind::Convergence => (
                             femfree::study::convergence(&ctx, &file, &out, quiet, &petsc_args).map(|_| ()),
-                            "results.csv, report.md, error_vs_dofs.svg, error_vs_time.svg",
+                            "results.csv, report.md, error_vs_dofs, error_vs_time (and condition_vs_dofs) as .svg and .png",
                         ),
-                        StudyKind::Infsup => {
-                            (femfree::study::infsup(&ctx, &file, &out, quiet).map(|_| ()), "results.csv, report.md, beta_vs_h.svg")
-                        }
+                        StudyKind::Infsup => (
+                            femfree::study::infsup(&ctx, &file, &out, quiet).map(|_| ()),
+                            "results.csv, report.md, beta_vs_h.svg, beta_vs_h.png",
+                        ),
                         StudyKind::Hardcases => {
                             (femfree::study::hardcases::run(&ctx, &file, &out, quiet, &petsc_args).map(|_| ()), "results.csv, report.md")
                         }

@@ -85,6 +85,9 @@ pub struct Summary {
     pub converged: bool,
     pub reason: String,
     pub residual: f64,
+    /// σ_max/σ_min of the preconditioned operator, estimated by the Krylov
+    /// solver (absent for a direct solve).
+    pub condition_estimate: Option<f64>,
     pub time_s: Times,
     pub memory: Memory,
     pub norms: Norms,
@@ -191,6 +194,7 @@ impl Summary {
             converged: i.report.converged,
             reason: i.report.reason.clone(),
             residual: i.report.residual,
+            condition_estimate: i.report.condition(),
             time_s: i.times,
             memory: Memory {
                 peak_rss_bytes_per_rank: i.rss,

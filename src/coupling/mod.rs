@@ -127,6 +127,36 @@ impl Rows {
     pub fn mul(&self, x: &[f64]) -> Vec<f64> {
         self.rows.iter().map(|r| r.iter().map(|&(c, v)| v * x[c as usize]).sum()).collect()
     }
+    /// Adds a row of (column, value) sorted by column to row `r` (a merge).
+    pub fn add_sorted(&mut self, r: usize, add: &[(u32, f64)]) {
+        let old = std::mem::take(&mut self.rows[r]);
+        let mut out = Vec::with_capacity(old.len() + add.len());
+        let (mut i, mut j) = (0, 0);
+        while i < old.len() || j < add.len() {
+            if j == add.len() || (i < old.len() && old[i].0 < add[j].0) {
+                out.push(old[i]);
+                i += 1;
+            } else if i == old.len() || add[j].0 < old[i].0 {
+                out.push(add[j]);
+                j += 1;
+            } else {
+                out.push((old[i].0, old[i].1 + add[j].1));
+                i += 1;
+                j += 1;
+            }
+        }
+        self.rows[r] = out;
+    }
+    /// Rowsᵀ x, with `n` columns.
+    pub fn mul_t(&self, x: &[f64], n: usize) -> Vec<f64> {
+        let mut y = vec![0.0; n];
+        for (r, row) in self.rows.iter().enumerate() {
+            for &(c, v) in row {
+                y[c as usize] += v * x[r];
+            }
+        }
+        y
+    }
 }
 
 /// Refuses a crack that cuts a cell of Ξ (the glue would close it).
@@ -213,17 +243,20 @@ pub fn band_diameter(mesh: &Mesh, ov: &Overlap) -> f64 {
     (0..mesh.dim).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
 }
 
-/// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per Gauss point of a
-/// Duffy rule with `n` points per direction on each band cell (φ_a is
-/// rational: the rule sets the error), s an FE node id, a a particle.
-pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
+/// Visits the points of a Duffy rule with `n` points per direction on each
+/// of `cells` (band cells): `f(cell nodes, barycentric coordinates (= ψ of
+/// the nodes), x, weight × |T|)`.
+pub fn for_each_band_point<E>(
+    mesh: &Mesh,
+    cells: &[u32],
+    n: usize,
+    mut f: impl FnMut(&[u32], &[f64], &[f64; 3], f64) -> Result<(), E>,
+) -> Result<(), E> {
     let d = mesh.dim;
     let rule = quadrature::simplex(d, n);
-    let mut ws = Workspace::default();
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
-    let mut phi = Vec::new();
-    for &c in &ov.cells {
+    for &c in cells {
         mesh.cell_coords(c as usize, &mut x);
         let vol = p1_gradients(d, &x, &mut g).expect("validated mesh");
         let cell = mesh.cell(c as usize);
@@ -234,15 +267,27 @@ pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, mut f: impl Fn
                     p[k] += l[a] * x[a][k];
                 }
             }
-            efg.shape_values(&p, &mut ws, &mut phi)?;
-            for (a, &s) in cell.iter().enumerate() {
-                for &(i, v) in &phi {
-                    f(s, i, w * vol * l[a] * v);
-                }
-            }
+            f(cell, &l[..=d], &p, w * vol)?;
         }
     }
     Ok(())
+}
+
+/// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per Gauss point of a
+/// Duffy rule with `n` points per direction on each band cell (φ_a is
+/// rational: the rule sets the error), s an FE node id, a a particle.
+pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
+    let mut ws = Workspace::default();
+    let mut phi = Vec::new();
+    for_each_band_point(mesh, &ov.cells, n, |cell, psi, p, w| {
+        efg.shape_values(p, &mut ws, &mut phi)?;
+        for (&s, &l) in cell.iter().zip(psi) {
+            for &(i, v) in &phi {
+                f(s, i, w * l * v);
+            }
+        }
+        Ok(())
+    })
 }
 
 /// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`).

@@ -25,6 +25,18 @@ pub struct SolveReport {
     pub residual: f64,
     pub ksp_type: String,
     pub pc_type: String,
+    /// The extreme singular values of the preconditioned operator, from the
+    /// Krylov solver's Hessenberg (GMRES) or Lanczos (CG) matrix; None for
+    /// solvers that give no estimate (preonly).
+    pub sigma: Option<(f64, f64)>,
+}
+
+impl SolveReport {
+    /// σ_max/σ_min of the preconditioned operator (an estimate, from the
+    /// Krylov space of the solve).
+    pub fn condition(&self) -> Option<f64> {
+        self.sigma.filter(|s| s.0 > 0.0 && s.1 > 0.0).map(|(lo, hi)| hi / lo)
+    }
 }
 
 fn owned(s: *const std::os::raw::c_char) -> String {
@@ -47,6 +59,9 @@ impl<'m> Ksp<'m> {
             let k = Ksp { raw, _op: PhantomData };
             chk!(KSPSetOperators(k.raw, a.raw, a.raw))?;
             chk!(KSPSetFromOptions(k.raw))?;
+            // before KSPSetUp: GMRES keeps its Hessenberg matrix, CG its
+            // Lanczos coefficients, for the condition estimate of the report
+            chk!(KSPSetComputeSingularValues(k.raw, ffi::PETSC_TRUE))?;
             Ok(k)
         }
     }
@@ -164,6 +179,8 @@ impl<'m> Ksp<'m> {
             chk!(KSPGetPC(self.raw, &mut pc))?;
             let mut pt: *const std::os::raw::c_char = std::ptr::null();
             chk!(PCGetType(pc, &mut pt))?;
+            let (mut smax, mut smin) = (0.0, 0.0);
+            chk!(KSPComputeExtremeSingularValues(self.raw, &mut smax, &mut smin))?;
             Ok(SolveReport {
                 iterations: its as usize,
                 converged: reason > 0,
@@ -172,6 +189,7 @@ impl<'m> Ksp<'m> {
                 residual: res,
                 ksp_type: owned(kt),
                 pc_type: owned(pt),
+                sigma: (smin > 0.0 && smax > 0.0 && its > 0).then_some((smin, smax)),
             })
         }
     }

@@ -51,6 +51,8 @@ struct RawCase {
 pub struct Outcome {
     pub name: String,
     pub iterations: f64,
+    /// σ_max/σ_min of the preconditioned operator (Krylov estimate).
+    pub condition: f64,
     pub l2_rel: f64,
     pub oracle_diff: f64,
     pub verdict: String,
@@ -98,7 +100,7 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
             }
         };
         let res = solve(dir.clone(), &[])?;
-        let (mut its, mut l2, mut od) = (f64::NAN, f64::NAN, f64::NAN);
+        let (mut its, mut l2, mut od, mut cond) = (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
         let mut why: Vec<String> = Vec::new();
         match (&res, &c.fails_with) {
             (Err(msg), Some(want)) if msg.contains(want.as_str()) => {}
@@ -107,6 +109,7 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
             (Ok(_), Some(want)) => why.push(format!("ran, but should have failed with `{want}`")),
             (Ok(s), None) => {
                 its = iterations(s);
+                cond = num(s, "condition_estimate");
                 l2 = num(s, "error.l2_relative");
                 let finite = num(s, "norms.displacement_l2").is_finite() && num(s, "norms.displacement_max").is_finite();
                 if !finite {
@@ -169,23 +172,32 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
         if ctx.rank == 0 && !quiet {
             super::progress_line(i, suite.case.len(), &format!("{}: {verdict}", c.name), std::time::Instant::now(), 0.0);
         }
-        outcomes.push(Outcome { name: c.name.clone(), iterations: its, l2_rel: l2, oracle_diff: od, verdict, ok });
+        outcomes.push(Outcome { name: c.name.clone(), iterations: its, condition: cond, l2_rel: l2, oracle_diff: od, verdict, ok });
     }
     let w = if ctx.rank == 0 {
         let title = suite.title.clone().unwrap_or_else(|| "Hard cases".into());
         (|| -> Result<(), StudyError> {
-            let mut csv = String::from("case,iterations,l2_rel,oracle_diff,ok,verdict\n");
+            let mut csv = String::from("case,iterations,condition,l2_rel,oracle_diff,ok,verdict\n");
             let mut md = format!(
-                "# {title}\n\nSuite `{}`: {} of {} cases pass. Each case stays stable (converged, iterations bounded, finite, equal to MUMPS where an oracle is asked for, error bounded where given) or fails with the expected clear message.\n\n| case | iterations | L² rel | vs MUMPS | verdict |\n|---|---|---|---|---|\n",
+                "# {title}\n\nSuite `{}`: {} of {} cases pass. Each case stays stable (converged, iterations bounded, finite, equal to MUMPS where an oracle is asked for, error bounded where given) or fails with the expected clear message.\n\nThe condition column is σ_max/σ_min of the preconditioned operator, estimated by the outer Krylov solver.\n\n| case | iterations | condition | L² rel | vs MUMPS | verdict |\n|---|---|---|---|---|---|\n",
                 file.display(),
                 outcomes.iter().filter(|o| o.ok).count(),
                 outcomes.len()
             );
             let f = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x:.3e}") };
             for o in &outcomes {
-                csv += &format!("{},{},{:e},{:e},{},{}\n", quote(&o.name), o.iterations, o.l2_rel, o.oracle_diff, o.ok, quote(&o.verdict));
+                csv += &format!(
+                    "{},{},{:e},{:e},{:e},{},{}\n",
+                    quote(&o.name),
+                    o.iterations,
+                    o.condition,
+                    o.l2_rel,
+                    o.oracle_diff,
+                    o.ok,
+                    quote(&o.verdict)
+                );
                 let its = if o.iterations.is_nan() { "–".to_string() } else { format!("{}", o.iterations) };
-                md += &format!("| {} | {its} | {} | {} | {} |\n", o.name, f(o.l2_rel), f(o.oracle_diff), o.verdict);
+                md += &format!("| {} | {its} | {} | {} | {} | {} |\n", o.name, f(o.condition), f(o.l2_rel), f(o.oracle_diff), o.verdict);
             }
             write_file(&out.join("results.csv"), &csv)?;
             write_file(&out.join("report.md"), &md)

@@ -8,7 +8,7 @@
 //! - `DIR/results.csv`: one row per run, every parameter and every figure;
 //! - `DIR/report.md`: the table, the observed rates per series, the Pareto
 //!   front of error against time, and the cheapest run reaching each target;
-//! - `DIR/error_vs_dofs.svg`, `DIR/error_vs_time.svg`.
+//! - `DIR/error_vs_dofs.svg`, `DIR/error_vs_time.svg`, and each as `.png`.
 //!
 //! A run whose folder already holds its `summary.json` and the same
 //! parameters (`params.json`) is not redone: an interrupted study resumes.
@@ -48,6 +48,8 @@ struct RawStudy {
     /// Target relative L² errors for the "cheapest run" table (default: the
     /// decades the runs span).
     targets: Option<Vec<f64>>,
+    /// The inf-sup study's eigensolver (default `auto`).
+    method: Option<infsup::Method>,
     series: Vec<RawSeries>,
 }
 
@@ -77,6 +79,8 @@ pub struct Row {
     pub dofs_mf: f64,
     pub dofs_lm: f64,
     pub iterations: f64,
+    /// σ_max/σ_min of the preconditioned operator (Krylov estimate).
+    pub condition: f64,
     pub l2_rel: f64,
     pub h1_rel: f64,
     pub l2_fe_rel: f64,
@@ -177,6 +181,7 @@ fn row_of(series: &str, level: f64, set: &[String], s: &Value, status: String) -
         dofs_mf: num(s, "dofs.mf"),
         dofs_lm: num(s, "dofs.lm"),
         iterations: num(s, "iterations"),
+        condition: num(s, "condition_estimate"),
         l2_rel: num(s, "error.l2_relative"),
         h1_rel: num(s, "error.h1_relative"),
         l2_fe_rel: if coupled { num(s, "coupling.error_fe.l2_relative") } else { f64::NAN },
@@ -188,11 +193,20 @@ fn row_of(series: &str, level: f64, set: &[String], s: &Value, status: String) -
 }
 
 /// Writes `text` to `path` through a temporary name.
-fn write_file(path: &Path, text: &str) -> Result<(), StudyError> {
+fn write_file(path: &Path, text: impl AsRef<[u8]>) -> Result<(), StudyError> {
     let tmp = path.with_extension(format!("{}.part", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
     std::fs::write(&tmp, text)
         .and_then(|_| std::fs::rename(&tmp, path))
         .map_err(|e| StudyError::Write { path: path.to_path_buf(), msg: e.to_string() })
+}
+
+/// Writes a plot as `NAME.svg` and, rasterised, `NAME.png` (`path` names
+/// the SVG).
+fn write_plot(path: &Path, svg: &str) -> Result<(), StudyError> {
+    write_file(path, svg)?;
+    let png = path.with_extension("png");
+    let bytes = plot::png(svg).map_err(|e| StudyError::Write { path: png.clone(), msg: e.to_string() })?;
+    write_file(&png, bytes)
 }
 
 type Plan = Vec<(String, f64, PathBuf, Vec<String>)>;
@@ -304,11 +318,14 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
     if ctx.rank == 0 {
         let title = st.title.clone().unwrap_or_else(|| "Accuracy against time".into());
         let w = (|| -> Result<(), StudyError> {
-            write_file(&out.join("results.csv"), &csv(&rows))?;
-            write_file(&out.join("report.md"), &report(&title, file, &rows, st.targets.as_deref()))?;
+            write_file(&out.join("results.csv"), csv(&rows))?;
+            write_file(&out.join("report.md"), report(&title, file, &rows, st.targets.as_deref()))?;
             let (by_dofs, by_time) = plots(&title, &rows);
-            write_file(&out.join("error_vs_dofs.svg"), &by_dofs)?;
-            write_file(&out.join("error_vs_time.svg"), &by_time)
+            write_plot(&out.join("error_vs_dofs.svg"), &by_dofs)?;
+            if rows.iter().any(|r| r.condition.is_finite()) {
+                write_plot(&out.join("condition_vs_dofs.svg"), &condition_plot(&title, &rows))?;
+            }
+            write_plot(&out.join("error_vs_time.svg"), &by_time)
         })();
         ctx.agree(w.map_err(Error::from))?;
     } else {
@@ -339,7 +356,8 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
     let (mut rows, mut done_time, mut done_n) = (Vec::new(), 0.0, 0usize);
     for (i, (label, k, scene_path, sets)) in plan.iter().enumerate() {
         let file_json = runs_dir.join(format!("{}-k{k}.json", slug(label)));
-        let params = json!({ "scene": scene_path, "set": sets });
+        let method = st.method.unwrap_or(infsup::Method::Auto);
+        let params = json!({ "scene": scene_path, "set": sets, "method": method });
         let r = if ctx.rank == 0 {
             let t = Instant::now();
             let old = std::fs::read_to_string(&file_json).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok());
@@ -358,7 +376,7 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
                             msg: format!("series `{label}`: the inf-sup test needs a coupled scene ([mesh], [meshfree] and [coupling])"),
                         }));
                     }
-                    let r = infsup::compute(&scene)?;
+                    let r = infsup::compute(&scene, method)?;
                     let secs = t.elapsed().as_secs_f64();
                     let rec = json!({ "params": params, "result": r, "seconds": secs });
                     ctx_write(&file_json, &serde_json::to_string_pretty(&rec).expect("json"))?;
@@ -366,11 +384,7 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
                 })(),
             }
         } else {
-            Ok((
-                infsup::InfSup { h: 0.0, delta: 0.0, n_fe: 0, n_mf: 0, n_lm: 0, beta: 0.0, beta_l2: 0.0, beta_collocation: 0.0 },
-                0.0,
-                String::new(),
-            ))
+            Ok((infsup::InfSup::default(), 0.0, String::new()))
         };
         let (r, seconds, status) = ctx.agree(r)?;
         if status == "ok" {
@@ -380,8 +394,8 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
         if ctx.rank == 0 && !quiet {
             let eta = if done_n > 0 { done_time / done_n as f64 * (plan.len() - i - 1) as f64 } else { 0.0 };
             let what = format!(
-                "{label} k={k}: {} multipliers, β {:.4}, β_L² {:.4}, β_coll {:.4}, {seconds:.2} s ({status})",
-                r.n_lm, r.beta, r.beta_l2, r.beta_collocation
+                "{label} k={k}: {} multipliers, β {:.4}, β_L² {:.4}, β_coll {:.4}, β_mf {:.4}, {seconds:.2} s ({status})",
+                r.n_lm, r.beta, r.beta_l2, r.beta_collocation, r.beta_meshfree
             );
             progress_line(i, plan.len(), &what, t0, eta);
         }
@@ -390,9 +404,9 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
     let w = if ctx.rank == 0 {
         let title = st.title.clone().unwrap_or_else(|| "The discrete inf-sup constant".into());
         (|| -> Result<(), StudyError> {
-            write_file(&out.join("results.csv"), &infsup_csv(&rows))?;
-            write_file(&out.join("report.md"), &infsup_report(&title, file, &rows))?;
-            write_file(&out.join("beta_vs_h.svg"), &infsup_plot(&title, &rows))
+            write_file(&out.join("results.csv"), infsup_csv(&rows))?;
+            write_file(&out.join("report.md"), infsup_report(&title, file, &rows))?;
+            write_plot(&out.join("beta_vs_h.svg"), &infsup_plot(&title, &rows))
         })()
         .map_err(Error::from)
     } else {
@@ -403,26 +417,22 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
 }
 
 fn infsup_csv(rows: &[InfSupRow]) -> String {
-    let mut s = String::from("series,level,set,h,delta,delta_over_h,n_fe,n_mf,n_lm,beta,beta_l2,beta_collocation,seconds,status\n");
+    let mut s = String::from(
+        "series,level,set,h,delta,delta_over_h,n_fe,n_mf,n_lm,n_lm_mf,method,beta,kappa,beta_l2,beta_collocation,beta_meshfree,beta_fe_half,beta_meshfree_fe_half,iterations,seconds,status\n",
+    );
     for r in rows {
         let x = &r.r;
-        s += &format!(
-            "{},{},{},{:e},{:e},{:e},{},{},{},{:e},{:e},{:e},{:e},{}\n",
-            quote(&r.series),
-            r.level,
-            quote(&r.set),
-            x.h,
-            x.delta,
-            x.delta / x.h,
-            x.n_fe,
-            x.n_mf,
-            x.n_lm,
-            x.beta,
-            x.beta_l2,
-            x.beta_collocation,
-            r.seconds,
-            quote(&r.status)
+        let mut f = vec![quote(&r.series), r.level.to_string(), quote(&r.set)];
+        f.extend([x.h, x.delta, x.delta / x.h].iter().map(|v| format!("{v:e}")));
+        f.extend([x.n_fe, x.n_mf, x.n_lm, x.n_lm_mf].iter().map(|v| v.to_string()));
+        f.push(x.method.clone());
+        f.extend(
+            [x.beta, x.kappa, x.beta_l2, x.beta_collocation, x.beta_meshfree, x.beta_fe_half, x.beta_meshfree_fe_half]
+                .iter()
+                .map(|v| format!("{v:e}")),
         );
+        f.extend([x.iterations.to_string(), format!("{:e}", r.seconds), quote(&r.status)]);
+        s += &(f.join(",") + "\n");
     }
     s
 }
@@ -440,17 +450,29 @@ pub fn loglog_slope(p: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
+/// The four couplings of the inf-sup study: label and field.
+type Field = fn(&infsup::InfSup) -> f64;
+const INFSUP_VARIANTS: [(&str, Field); 6] = [
+    ("paper", |x| x.beta),
+    ("L²", |x| x.beta_l2),
+    ("collocation", |x| x.beta_collocation),
+    ("meshfree side", |x| x.beta_meshfree),
+    ("paper, FE half", |x| x.beta_fe_half),
+    ("meshfree side, FE half", |x| x.beta_meshfree_fe_half),
+];
+
 fn infsup_report(title: &str, file: &Path, rows: &[InfSupRow]) -> String {
     let mut s = format!(
-        "# {title}\n\nStudy file `{}`; {} tests. β_h = √σ_min of B X_V⁻¹ Bᵀ m = σ X_M m (method.md §5), one displacement component, dense. \"paper\": the multipliers of the FE basis on Ξ in the (H¹(Ξ))' norm; \"L²\": the same in the L² norm; \"collocation\": u_I = u_II pointwise at the multiplier nodes.\n\n",
+        "# {title}\n\nStudy file `{}`; {} tests. β_h = √σ_min of B X_V⁻¹ Bᵀ m = σ X_M m (method.md §5), one displacement component, dense or by Lanczos (column \"how\"; steps in brackets). \"paper\": the multipliers of the FE basis on Ξ in the (H¹(Ξ))' norm; κ = σ_max/σ_min, the condition number of the Schur complement preconditioned by X_M; \"L²\": the same in the L² norm; \"collocation\": u_I = u_II pointwise at the multiplier nodes; \"meshfree side\": multipliers from the MLS shape functions of the particles in Ξ (λ_mf of them); \"FE half\": the sup over the FE space alone, the constraint the coarse side must carry.\n\n",
         file.display(),
         rows.len()
     );
-    s += "| series | k | h | δ/h | FE / MLS / λ | β paper | β L² | β collocation | s |\n|---|---|---|---|---|---|---|---|---|\n";
+    s += "| series | k | h | δ/h | FE / MLS / λ / λ_mf | β paper | κ | β L² | β collocation | β meshfree side | β paper, FE half | β meshfree side, FE half | how | s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for r in rows {
         let x = &r.r;
+        let how = if x.iterations > 0 { format!("{} ({})", x.method, x.iterations) } else { x.method.clone() };
         s += &format!(
-            "| {} | {} | {:.4} | {:.3} | {} / {} / {} | {:.4} | {:.4} | {:.4} | {:.2} |\n",
+            "| {} | {} | {:.4} | {:.3} | {} / {} / {} / {} | {:.4} | {:.2} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2e} | {how} | {:.2} |\n",
             r.series,
             r.level,
             x.h,
@@ -458,43 +480,40 @@ fn infsup_report(title: &str, file: &Path, rows: &[InfSupRow]) -> String {
             x.n_fe,
             x.n_mf,
             x.n_lm,
+            x.n_lm_mf,
             x.beta,
+            x.kappa,
             x.beta_l2,
             x.beta_collocation,
+            x.beta_meshfree,
+            x.beta_fe_half,
+            x.beta_meshfree_fe_half,
             r.seconds
         );
     }
-    s += "\n## Slopes of log β against log h (0: flat, 1: β ∝ h)\n\n| series | paper | L² | collocation | paper β min / max |\n|---|---|---|---|---|\n";
+    s += "\n## Slopes of log β against log h (0: flat, 1: β ∝ h)\n\n| series | paper | L² | collocation | meshfree side | paper, FE half | meshfree side, FE half | paper β min / max |\n|---|---|---|---|---|---|---|---|\n";
     for n in series_names(rows.iter().map(|r| &r.series)) {
         let sel: Vec<&InfSupRow> = rows.iter().filter(|r| r.series == n).collect();
-        let sl = |f: &dyn Fn(&infsup::InfSup) -> f64| loglog_slope(&sel.iter().map(|r| (r.r.h, f(&r.r))).collect::<Vec<_>>());
+        let sl = |f: fn(&infsup::InfSup) -> f64| loglog_slope(&sel.iter().map(|r| (r.r.h, f(&r.r))).collect::<Vec<_>>());
         let (lo, hi) = sel.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| (a.min(r.r.beta), b.max(r.r.beta)));
-        s += &format!(
-            "| {n} | {:.2} | {:.2} | {:.2} | {lo:.4} / {hi:.4} |\n",
-            sl(&|x| x.beta),
-            sl(&|x| x.beta_l2),
-            sl(&|x| x.beta_collocation)
-        );
+        let slopes: Vec<String> = INFSUP_VARIANTS.iter().map(|(_, f)| format!("{:.2}", sl(*f))).collect();
+        s += &format!("| {n} | {} | {lo:.4} / {hi:.4} |\n", slopes.join(" | "));
     }
-    s += "\nPlot: `beta_vs_h.svg`. Every figure: `results.csv`.\n";
+    s += "\nPlot: `beta_vs_h.svg` and `.png`. Every figure: `results.csv`.\n";
     s
 }
 
 fn infsup_plot(title: &str, rows: &[InfSupRow]) -> String {
     let names = series_names(rows.iter().map(|r| &r.series));
-    let mut labels = Vec::new();
-    for n in &names {
-        for v in ["paper", "L²", "collocation"] {
-            labels.push(format!("{n}: {v}"));
-        }
-    }
+    let labels: Vec<String> = names.iter().flat_map(|n| INFSUP_VARIANTS.iter().map(move |(v, _)| format!("{n}: {v}"))).collect();
     let mut series = Vec::new();
     for (i, n) in names.iter().enumerate() {
         let sel: Vec<&InfSupRow> = rows.iter().filter(|r| &r.series == n).collect();
-        for (j, f) in
-            [|x: &infsup::InfSup| x.beta, |x: &infsup::InfSup| x.beta_l2, |x: &infsup::InfSup| x.beta_collocation].iter().enumerate()
-        {
-            series.push(plot::Series { label: &labels[3 * i + j], points: sel.iter().map(|r| (r.r.h, f(&r.r))).collect() });
+        for (j, (_, f)) in INFSUP_VARIANTS.iter().enumerate() {
+            series.push(plot::Series {
+                label: &labels[INFSUP_VARIANTS.len() * i + j],
+                points: sel.iter().map(|r| (r.r.h, f(&r.r))).collect(),
+            });
         }
     }
     plot::loglog(title, "mesh size h on Ξ", "β_h", &series, &[])
@@ -506,13 +525,13 @@ fn ctx_write(path: &Path, text: &str) -> Result<(), Error> {
 
 fn csv(rows: &[Row]) -> String {
     let mut s = String::from(
-        "series,level,set,dim,dofs,dofs_fe,dofs_mf,dofs_lm,iterations,l2_rel,h1_rel,l2_fe_rel,l2_mf_rel,t_mesh,t_partition,t_assemble,t_setup,t_solve,t_output,t_total,peak_rss_bytes,status,pareto\n",
+        "series,level,set,dim,dofs,dofs_fe,dofs_mf,dofs_lm,iterations,condition,l2_rel,h1_rel,l2_fe_rel,l2_mf_rel,t_mesh,t_partition,t_assemble,t_setup,t_solve,t_output,t_total,peak_rss_bytes,status,pareto\n",
     );
     let front = pareto(rows);
     for (i, r) in rows.iter().enumerate() {
         let mut f = vec![quote(&r.series), r.level.to_string(), quote(&r.set), r.dim.to_string()];
         f.extend([r.dofs, r.dofs_fe, r.dofs_mf, r.dofs_lm, r.iterations].iter().map(|x| x.to_string()));
-        f.extend([r.l2_rel, r.h1_rel, r.l2_fe_rel, r.l2_mf_rel].iter().chain(&r.t).map(|x| format!("{x:e}")));
+        f.extend([r.condition, r.l2_rel, r.h1_rel, r.l2_fe_rel, r.l2_mf_rel].iter().chain(&r.t).map(|x| format!("{x:e}")));
         f.extend([r.rss.to_string(), quote(&r.status), front.contains(&i).to_string()]);
         s += &(f.join(",") + "\n");
     }
@@ -577,10 +596,10 @@ fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> St
         file.display(),
         rows.len()
     );
-    s += "| series | k | DOF (FE / MLS / λ) | iterations | L² rel | H¹ rel | L² on Ω_II | assemble s | solve s | total s | |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "| series | k | DOF (FE / MLS / λ) | iterations | κ est. | L² rel | H¹ rel | L² on Ω_II | assemble s | solve s | total s | |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (i, r) in rows.iter().enumerate() {
         s += &format!(
-            "| {} | {} | {} ({} / {} / {}) | {} | {:.3e} | {:.3e} | {} | {:.3} | {:.3} | {:.3} | {} |\n",
+            "| {} | {} | {} ({} / {} / {}) | {} | {} | {:.3e} | {:.3e} | {} | {:.3} | {:.3} | {:.3} | {} |\n",
             r.series,
             r.level,
             r.dofs,
@@ -588,6 +607,7 @@ fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> St
             r.dofs_mf,
             r.dofs_lm,
             r.iterations,
+            if r.condition.is_finite() { format!("{:.3}", r.condition) } else { "–".into() },
             r.l2_rel,
             r.h1_rel,
             if r.l2_mf_rel.is_finite() { format!("{:.3e}", r.l2_mf_rel) } else { "–".into() },
@@ -607,6 +627,16 @@ fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> St
     for n in series_names(rows.iter().map(|r| &r.series)) {
         let r: Vec<String> = rates(rows, &n).iter().map(|x| format!("{x:.2}")).collect();
         s += &format!("| {n} | {} |\n", r.join(", "));
+    }
+    if rows.iter().any(|r| r.condition.is_finite()) {
+        s += "\n## Condition estimates\n\nκ est. is σ_max/σ_min of the preconditioned operator, from the Krylov solver's Hessenberg (GMRES) or Lanczos (CG) matrix of the solve (KSPComputeExtremeSingularValues): a lower bound on κ that is close when the solve took many iterations. Fitted κ ∝ h^−q, h ∝ DOF^(−1/d):\n\n| series | κ first … last | q |\n|---|---|---|\n";
+        for n in series_names(rows.iter().map(|r| &r.series)) {
+            let sel: Vec<&Row> = rows.iter().filter(|r| r.series == n && r.condition.is_finite()).collect();
+            if let (Some(a), Some(b)) = (sel.first(), sel.last()) {
+                let p = loglog_slope(&sel.iter().map(|r| (r.dofs, r.condition)).collect::<Vec<_>>());
+                s += &format!("| {n} | {:.3} … {:.3} | {:.2} |\n", a.condition, b.condition, p * a.dim);
+            }
+        }
     }
     let errs: Vec<f64> = rows.iter().map(|r| r.l2_rel).filter(|e| e.is_finite() && *e > 0.0).collect();
     let targets: Vec<f64> = match targets {
@@ -628,7 +658,7 @@ fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> St
             None => format!("| {t:.0e} | none reaches it | | |\n"),
         };
     }
-    s += "\nPlots: `error_vs_dofs.svg`, `error_vs_time.svg`. Every figure: `results.csv`.\n";
+    s += "\nPlots: `error_vs_dofs` and `error_vs_time` (`.svg`, `.png`); `condition_vs_dofs` when a solver gave estimates. Every figure: `results.csv`.\n";
     s
 }
 
@@ -645,6 +675,19 @@ fn plots(title: &str, rows: &[Row]) -> (String, String) {
         plot::loglog(title, "degrees of freedom", "relative L² error", &by(&|r| r.dofs), &[]),
         plot::loglog(title, "wall time of the run (s)", "relative L² error", &by(&|r| r.t[6]), &front),
     )
+}
+
+fn condition_plot(title: &str, rows: &[Row]) -> String {
+    let names = series_names(rows.iter().map(|r| &r.series));
+    let series: Vec<plot::Series> = names
+        .iter()
+        .map(|n| plot::Series {
+            label: n,
+            points: rows.iter().filter(|r| &r.series == n && r.condition.is_finite()).map(|r| (r.dofs, r.condition)).collect(),
+        })
+        .filter(|s| !s.points.is_empty())
+        .collect();
+    plot::loglog(title, "degrees of freedom", "condition estimate σ_max/σ_min", &series, &[])
 }
 
 #[cfg(test)]
@@ -675,6 +718,7 @@ mod tests {
             dofs_mf: 0.0,
             dofs_lm: 0.0,
             iterations: 1.0,
+            condition: f64::NAN,
             l2_rel: e,
             h1_rel: e,
             l2_fe_rel: f64::NAN,

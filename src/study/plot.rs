@@ -8,7 +8,9 @@ pub struct Series<'a> {
     pub points: Vec<(f64, f64)>,
 }
 
-const COLOURS: [&str; 6] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf"];
+const COLOURS: [&str; 10] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22"];
+/// Line styles, one per round of the colours.
+const DASHES: [&str; 3] = ["", "6 3", "2 2"];
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
@@ -30,8 +32,10 @@ fn decades(v: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// A log–log plot: `series` as lines, `ringed` points marked with rings.
 pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series], ringed: &[(f64, f64)]) -> String {
-    let (w, h) = (640.0, 440.0);
-    let (l, r, t, b) = (80.0, 170.0, 40.0, 60.0);
+    let longest = series.iter().map(|s| s.label.chars().count()).max().unwrap_or(0).max(12) as f64;
+    let r = 50.0 + 7.0 * longest;
+    let (w, h) = (470.0 + r, 440.0f64.max(80.0 + 20.0 * (series.len() + 1) as f64));
+    let (l, t, b) = (80.0, 40.0, 60.0);
     let (pw, ph) = (w - l - r, h - t - b);
     let (x0, x1) = decades(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
     let (y0, y1) = decades(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
@@ -63,16 +67,20 @@ pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series], ringed
     );
     for (i, se) in series.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
+        let dash = match DASHES[(i / COLOURS.len()) % DASHES.len()] {
+            "" => String::new(),
+            d => format!(" stroke-dasharray=\"{d}\""),
+        };
         let pts: Vec<(f64, f64)> =
             se.points.iter().copied().filter(|p| p.0 > 0.0 && p.1 > 0.0 && p.0.is_finite() && p.1.is_finite()).collect();
         let path: Vec<String> = pts.iter().map(|p| format!("{:.1},{:.1}", px(p.0), py(p.1))).collect();
-        s += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"2\"/>\n", path.join(" "));
+        s += &format!("<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"2\"{dash}/>\n", path.join(" "));
         for p in &pts {
             s += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3.5\" fill=\"{c}\"/>\n", px(p.0), py(p.1));
         }
         let ly = t + 16.0 + 20.0 * i as f64;
         s += &format!(
-            "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{c}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{}</text>\n",
+            "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{c}\" stroke-width=\"2\"{dash}/><text x=\"{}\" y=\"{}\">{}</text>\n",
             l + pw + 12.0,
             l + pw + 36.0,
             l + pw + 42.0,
@@ -97,4 +105,38 @@ pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series], ringed
         );
     }
     s + "</svg>\n"
+}
+
+/// Errors of rasterising a plot.
+#[derive(Debug, thiserror::Error)]
+pub enum PngError {
+    #[error("the plot's SVG does not parse: {0}")]
+    Svg(String),
+    #[error("no font for the plot's text: install fonts-dejavu-core (or any sans-serif TrueType font)")]
+    NoFont,
+    #[error("the PNG could not be encoded: {0}")]
+    Encode(String),
+}
+
+/// The SVG rasterised at twice its size (a PNG for documents that take no
+/// SVG). Text is set in the system's sans-serif font (DejaVu Sans first).
+pub fn png(svg: &str) -> Result<Vec<u8>, PngError> {
+    use resvg::{tiny_skia, usvg};
+    static FONTS: std::sync::OnceLock<std::sync::Arc<usvg::fontdb::Database>> = std::sync::OnceLock::new();
+    let fonts = FONTS.get_or_init(|| {
+        let mut db = usvg::fontdb::Database::new();
+        db.load_system_fonts();
+        db.set_sans_serif_family("DejaVu Sans");
+        std::sync::Arc::new(db)
+    });
+    if fonts.is_empty() {
+        return Err(PngError::NoFont);
+    }
+    let opt = usvg::Options { fontdb: fonts.clone(), ..Default::default() };
+    let tree = usvg::Tree::from_str(svg, &opt).map_err(|e| PngError::Svg(e.to_string()))?;
+    let scale = 2.0;
+    let size = tree.size().to_int_size().scale_by(scale).ok_or_else(|| PngError::Encode("empty plot".into()))?;
+    let mut pixmap = tiny_skia::Pixmap::new(size.width(), size.height()).ok_or_else(|| PngError::Encode("empty plot".into()))?;
+    resvg::render(&tree, tiny_skia::Transform::from_scale(scale, scale), &mut pixmap.as_mut());
+    pixmap.encode_png().map_err(|e| PngError::Encode(e.to_string()))
 }

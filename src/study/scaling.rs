@@ -5,7 +5,7 @@
 //! the communication and load-imbalance model it implies.
 //!
 //! Outputs: `results.csv` (one row per run), `partition.csv` (one row per P),
-//! `report.md`, `time_vs_ranks.svg`, `time_vs_dofs.svg`, `partition.svg`.
+//! `report.md`, `time_vs_ranks`, `time_vs_dofs`, `partition` (SVG and PNG).
 use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
@@ -13,7 +13,7 @@ use std::time::Instant;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use super::{expand, loglog_slope, num, plot, quote, slug, write_file, StudyError};
+use super::{expand, loglog_slope, num, plot, quote, slug, write_file, write_plot, StudyError};
 use crate::Error;
 
 #[derive(Debug, Deserialize)]
@@ -110,7 +110,7 @@ fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) 
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
         .ok_or_else(|| StudyError::Write { path: dir.to_path_buf(), msg: "the run wrote no summary.json".into() })?;
-    write_file(&dir.join("params.json"), &serde_json::to_string_pretty(&params).expect("json"))?;
+    write_file(&dir.join("params.json"), serde_json::to_string_pretty(&params).expect("json"))?;
     Ok((v, "ok".into()))
 }
 
@@ -227,13 +227,13 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<Par
         partition_quality(&sc, &st.parts)?
     };
     let title = st.title.clone().unwrap_or_else(|| "Scaling".into());
-    write_file(&out.join("results.csv"), &runs_csv(&rows))?;
-    write_file(&out.join("partition.csv"), &parts_csv(&parts.1))?;
-    write_file(&out.join("report.md"), &report(&title, file, &rows, parts.0, &parts.1))?;
+    write_file(&out.join("results.csv"), runs_csv(&rows))?;
+    write_file(&out.join("partition.csv"), parts_csv(&parts.1))?;
+    write_file(&out.join("report.md"), report(&title, file, &rows, parts.0, &parts.1))?;
     let (a, b, c) = plots(&title, &rows, &parts.1);
-    write_file(&out.join("time_vs_ranks.svg"), &a)?;
-    write_file(&out.join("time_vs_dofs.svg"), &b)?;
-    write_file(&out.join("partition.svg"), &c)?;
+    write_plot(&out.join("time_vs_ranks.svg"), &a)?;
+    write_plot(&out.join("time_vs_dofs.svg"), &b)?;
+    write_plot(&out.join("partition.svg"), &c)?;
     Ok((rows, parts.1))
 }
 
@@ -336,7 +336,7 @@ fn report(title: &str, file: &Path, rows: &[RunRow], nodes: usize, parts: &[Part
         }
         s += "\nThe halo grows like (N/P)^((d−1)/d) while the work per part falls like N/P: past the P where the two meet, more ranks stop paying (the efficiency column).\n";
     }
-    s += "\nFiles: `results.csv`, `partition.csv`, `time_vs_ranks.svg`, `time_vs_dofs.svg`, `partition.svg`.\n";
+    s += "\nFiles: `results.csv`, `partition.csv`, `time_vs_ranks`, `time_vs_dofs`, `partition` (`.svg`, `.png`).\n";
     s
 }
 
