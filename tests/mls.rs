@@ -22,8 +22,30 @@ fn clouds() -> Vec<(usize, Cloud, &'static str)> {
         let f = if dim == 2 { 2.6 } else { 2.4 };
         v.push((dim, Cloud::build(dim, min, max, 0.1, f, &Placement::Lattice).unwrap(), "lattice"));
         v.push((dim, Cloud::build(dim, min, max, 0.1, f + 0.4, &Placement::Jittered { amount: 0.4, seed: 3 }).unwrap(), "jittered"));
+        let clustered = Placement::Clustered { center: [0.3, 0.2, 0.1], grading: 6.0 };
+        v.push((dim, Cloud::build(dim, min, max, 0.1, f, &clustered).unwrap(), "clustered"));
     }
     v
+}
+
+#[test]
+fn a_clustered_cloud_is_graded_toward_its_point_and_keeps_the_box() {
+    let (min, max) = ([0.0, 0.0, 0.0], [1.0, 0.8, 0.0]);
+    let c = Cloud::build(2, min, max, 0.05, 2.5, &Placement::Clustered { center: [0.3, 0.4, 0.0], grading: 6.0 }).unwrap();
+    let lattice = Cloud::build(2, min, max, 0.05, 2.5, &Placement::Lattice).unwrap();
+    assert_eq!(c.len(), lattice.len());
+    // every particle inside the box, the box's corners kept
+    assert!(c.pos.iter().all(|x| (0..2).all(|k| x[k] >= min[k] - 1e-12 && x[k] <= max[k] + 1e-12)));
+    for corner in [[0.0, 0.0], [1.0, 0.8]] {
+        assert!(c.pos.iter().any(|x| (x[0] - corner[0]).abs() < 1e-12 && (x[1] - corner[1]).abs() < 1e-12), "{corner:?}");
+    }
+    // ρ follows the local spacing: the ratio of the largest to the smallest
+    // is the grading (up to the lattice's sampling of the ramp)
+    let (lo, hi) = c.rho.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+    assert!(hi / lo > 4.5 && hi / lo <= 6.0 + 1e-12, "{lo} {hi}");
+    // denser near the point than far from it
+    let near = |p: [f64; 2], r: f64| c.pos.iter().filter(|x| (x[0] - p[0]).hypot(x[1] - p[1]) < r).count();
+    assert!(near([0.3, 0.4], 0.1) > 3 * near([0.9, 0.1], 0.1), "{} {}", near([0.3, 0.4], 0.1), near([0.9, 0.1], 0.1));
 }
 
 #[test]

@@ -77,3 +77,22 @@ fn bad_input_names_key_value_and_reason() {
     let e = scene::load(Path::new("/nonexistent/scene.toml"), &[]).unwrap_err().to_string();
     assert!(e.contains("/nonexistent/scene.toml") && e.contains("cannot read"), "{e}");
 }
+
+#[test]
+fn a_clustered_cloud_checks_its_keys() {
+    let p = configs().join("coupled_patch_2d.toml");
+    let load = |o: &[&str]| scene::load(&p, &o.iter().map(|s| s.to_string()).collect::<Vec<_>>()).map(|_| ());
+    assert!(load(&["meshfree.particles=\"clustered\""]).is_ok());
+    let cases: &[(&[&str], &[&str])] = &[
+        (&["meshfree.particles=\"clustered\"", "meshfree.grading=30"], &["meshfree.grading", "30", "[1, 20]"]),
+        (&["meshfree.particles=\"clustered\"", "meshfree.cluster=[0.0,0.5]"], &["meshfree.cluster", "inside the meshfree region"]),
+        (&["meshfree.particles=\"clustered\"", "meshfree.cluster=[1.5]"], &["meshfree.cluster", "2 numbers"]),
+        (&["meshfree.particles=\"graded\""], &["meshfree.particles", "\"clustered\""]),
+    ];
+    for (ov, wants) in cases {
+        let e = load(ov).expect_err("must fail").to_string();
+        for w in *wants {
+            assert!(e.contains(w), "error `{e}` should contain `{w}`");
+        }
+    }
+}

@@ -2,8 +2,9 @@
 //! k-d tree (kiddo) that finds the particles whose support holds a point.
 //!
 //! Clouds fill a box region as a regular lattice of spacing δ, a jittered
-//! lattice (seeded: runs repeat), or come from a file (`x y [z]` per line).
-//! ρ_i = factor × δ. The cloud is replicated on every rank, so ghost
+//! lattice (seeded: runs repeat), a lattice clustered toward a point, or
+//! come from a file (`x y [z]` per line). ρ_i = factor × δ (× the local
+//! spacing ratio for a clustered cloud). The cloud is replicated on every rank, so ghost
 //! particles (supports reaching across ranks) are at hand everywhere.
 use std::path::{Path, PathBuf};
 
@@ -28,7 +29,18 @@ pub enum ParticleError {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Placement {
     Lattice,
-    Jittered { amount: f64, seed: u64 },
+    Jittered {
+        amount: f64,
+        seed: u64,
+    },
+    /// A lattice graded toward `center` in every coordinate: the spacing
+    /// grows from δ_min at the center to `grading` × δ_min at the box's
+    /// far side (mean δ); ρ_i = factor × the local spacing (the largest of
+    /// the coordinates).
+    Clustered {
+        center: [f64; 3],
+        grading: f64,
+    },
     File(PathBuf),
 }
 
@@ -86,9 +98,33 @@ impl Cloud {
         if pos.is_empty() {
             return Err(ParticleError::Empty { min, max });
         }
-        let rho = vec![factor * spacing; pos.len()];
+        let (pos, rho) = match placement {
+            Placement::Clustered { center, grading } => {
+                let mut rho = Vec::with_capacity(pos.len());
+                let pos = pos
+                    .iter()
+                    .map(|x| {
+                        let mut y = *x;
+                        let mut stretch = 0.0f64;
+                        for a in 0..dim {
+                            let (c, sl) = grade(x[a], min[a], max[a], center[a], *grading);
+                            y[a] = c;
+                            stretch = stretch.max(sl);
+                        }
+                        rho.push(factor * spacing * stretch);
+                        y
+                    })
+                    .collect();
+                (pos, rho)
+            }
+            _ => {
+                let n = pos.len();
+                (pos, vec![factor * spacing; n])
+            }
+        };
+        let rho_max = rho.iter().copied().fold(0.0, f64::max);
         let tree = ImmutableKdTree::new_from_slice(&pos);
-        Ok(Cloud { dim, rho_max: factor * spacing, pos, rho, spacing, tree })
+        Ok(Cloud { dim, rho_max, pos, rho, spacing, tree })
     }
 
     pub fn len(&self) -> usize {
@@ -109,6 +145,22 @@ impl Cloud {
             }
         }
     }
+}
+
+/// The graded coordinate of lattice coordinate `x` in [lo, hi], clustered
+/// toward `c`, and the local spacing ratio ds/dx. On each side of c,
+/// t ∈ [0, 1] maps to t (1 + a t) / (1 + a) with a = (g − 1)/2: the spacing
+/// ratio is 1/(1 + a) at c and (1 + 2a)/(1 + a) at t = 1, g apart. The
+/// ends and c stay in place.
+fn grade(x: f64, lo: f64, hi: f64, c: f64, g: f64) -> (f64, f64) {
+    let a = (g - 1.0) / 2.0;
+    let side = if x >= c { hi - c } else { c - lo };
+    if side <= 0.0 {
+        return (x, 1.0);
+    }
+    let t = ((x - c) / side).abs();
+    let s = t * (1.0 + a * t) / (1.0 + a);
+    (c + (x - c).signum() * s * side, (1.0 + 2.0 * a * t) / (1.0 + a))
 }
 
 fn read(path: &Path, dim: usize, min: [f64; 3], max: [f64; 3]) -> Result<Vec<[f64; 3]>, ParticleError> {

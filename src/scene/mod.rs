@@ -527,12 +527,30 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
             }
             Placement::Jittered { amount, seed: r.seed.unwrap_or(1) }
         }
+        "clustered" => {
+            let grading = r.grading.unwrap_or(4.0);
+            if !(1.0..=20.0).contains(&grading) {
+                return Err(v.err(
+                    "meshfree.grading",
+                    grading,
+                    "the ratio of the largest to the smallest particle spacing lies in [1, 20]",
+                ));
+            }
+            let center = match &r.cluster {
+                Some(c) => v.vec3("meshfree.cluster", c, dim)?,
+                None => std::array::from_fn(|k| 0.5 * (min[k] + max[k])),
+            };
+            if (0..dim).any(|k| center[k] < min[k] || center[k] > max[k]) {
+                return Err(v.err("meshfree.cluster", format!("{center:?}"), "the cluster point lies inside the meshfree region"));
+            }
+            Placement::Clustered { center, grading }
+        }
         "file" => {
             let f = r.file.as_ref().ok_or_else(|| v.err("meshfree.file", "missing", "particles = \"file\" needs file = \"path\""))?;
             let p = PathBuf::from(f);
             Placement::File(if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p })
         }
-        o => return Err(v.err("meshfree.particles", format!("\"{o}\""), "expected \"lattice\", \"jittered\" or \"file\"")),
+        o => return Err(v.err("meshfree.particles", format!("\"{o}\""), "expected \"lattice\", \"jittered\", \"clustered\" or \"file\"")),
     };
     let dilatation = r.dilatation.unwrap_or(2.5);
     if !(dilatation > 0.0 && dilatation.is_finite()) {

@@ -99,6 +99,10 @@ pub struct RawMeshfree {
     pub particles: Option<String>,
     pub jitter: Option<f64>,
     pub seed: Option<u64>,
+    /// particles = "clustered": the point they cluster toward and the ratio
+    /// of the largest to the smallest spacing.
+    pub cluster: Option<Vec<f64>>,
+    pub grading: Option<f64>,
     pub file: Option<String>,
     pub dilatation: Option<f64>,
     pub weight: Option<String>,
