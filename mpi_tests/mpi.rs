@@ -884,7 +884,7 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     std::fs::write(
         &file,
         format!(
-            "scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = [1, 2]\nstrong = [\"mesh.cells=[8,8,8]\"]\nweak = [\"mesh.cells=[{{8*k}},8,8]\"]\nsizes = [4, 8, 16]\nsize_set = [\"mesh.cells=[{{k}},{{k}},{{k}}]\"]\nparts = [2, 4, 8, 16, 1024]\npartition_set = [\"mesh.cells=[8,8,8]\"]\n"
+            "scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = [1, 2]\nstrong = [\"mesh.cells=[8,8,8]\"]\nweak = [\"mesh.cells=[{{8*k}},8,8]\"]\nsizes = [4, 8, 16]\nsize_set = [\"mesh.cells=[{{k}},{{k}},{{k}}]\"]\nparts = [2, 4, 8, 16, 1024]\npartition_set = [\"mesh.cells=[8,8,8]\"]\ncoupled_scene = \"{ROOT}/configs/coupled_mms_3d.toml\"\ncoupled_set = [\"mesh.cells=[16,16,16]\", \"meshfree.spacing=0.0625\"]\n"
         ),
     )
     .unwrap();
@@ -917,4 +917,19 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
         assert!(std::fs::read_to_string(dir.join(f)).unwrap().contains("polyline"), "{f}");
         assert!(std::fs::read(dir.join(f).with_extension("png")).unwrap().starts_with(b"\x89PNG"), "{f}: the PNG copy");
     }
+    // the coupled scene three ways: the two-constraint joint partition
+    // balances both phases and cuts fewer nonzeros of R than two separate
+    // partitions; one constraint leaves the meshfree work unbalanced
+    assert!(report.contains("Partition of a coupled scene"), "{report}");
+    let c = std::fs::read_to_string(dir.join("partition_coupled.csv")).unwrap();
+    let rows: Vec<Vec<String>> = c.lines().skip(1).map(csv_fields).collect();
+    assert_eq!(rows.len(), 3 * 4, "{c}");
+    let f = |r: &Vec<String>, i: usize| r[i].parse::<f64>().unwrap();
+    for p in rows.chunks(3) {
+        let (sep, one, two) = (&p[0], &p[1], &p[2]);
+        assert!(sep[1] == "separate" && one[1] == "joint, 1 constraint" && two[1] == "joint, 2 constraints", "{c}");
+        assert!(f(two, 2) < 1.1 && f(two, 3) < 1.1, "both phases balance: {two:?}");
+        assert!(f(two, 5) < f(sep, 5), "R stays more local: {c}");
+    }
+    assert!(rows.chunks(3).any(|p| f(&p[1], 3) > 1.5), "one constraint unbalances the meshfree work: {c}");
 }

@@ -43,6 +43,11 @@ struct RawScaling {
     parts: Vec<usize>,
     #[serde(default)]
     partition_set: Vec<String>,
+    /// A coupled scene (FE + meshfree) whose FE and meshfree work are
+    /// partitioned three ways for each P of `parts`, and its overrides.
+    coupled_scene: Option<String>,
+    #[serde(default)]
+    coupled_set: Vec<String>,
 }
 
 /// One run (a CSV row).
@@ -69,6 +74,23 @@ pub struct PartRow {
     pub halo_max: usize,
     pub halo_mean: f64,
     pub neighbours_max: usize,
+}
+
+/// One partition strategy of a coupled scene at P parts.
+#[derive(Clone, Debug)]
+pub struct CoupledPartRow {
+    pub parts: usize,
+    /// "separate" (FE and particles each on their own, as `femfree run`
+    /// does), "joint, 1 constraint" (one graph, summed work) or "joint, 2
+    /// constraints" (one graph, FE and meshfree work balanced each).
+    pub strategy: &'static str,
+    pub fe_imbalance: f64,
+    pub mf_imbalance: f64,
+    /// Edges of the joint graph (FE, particle and coupling edges) cut.
+    pub edge_cut: usize,
+    /// Nonzeros of R (FE node of Ξ, particle) whose two ends lie apart.
+    pub coupling_cut: usize,
+    pub coupling_edges: usize,
 }
 
 const PHASES: [&str; 7] = ["mesh", "partition", "assemble", "solve_setup", "solve", "output", "total"];
@@ -173,6 +195,94 @@ fn partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(us
     Ok((n, out))
 }
 
+/// METIS on a coupled scene for each P, three ways (see
+/// [`CoupledPartRow::strategy`]). The joint graph has the FE nodes, the
+/// particles, and an edge for each nonzero of R; the work of a vertex is its
+/// degree + 1 in its own graph (the nonzeros of its stiffness rows).
+fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(usize, usize, Vec<CoupledPartRow>), Error> {
+    use crate::efg::{self, Efg};
+    let geo = crate::run_coupled::geometry(scene)?;
+    let mf = scene.meshfree.as_ref().expect("a coupled scene");
+    let g_fe = geo.mesh.node_graph(&geo.mesh.node_cells());
+    let (g_mf, w_mf) = efg::particle_graph(&geo.cloud);
+    let efg = Efg {
+        mls: crate::mls::Mls { dim: geo.mesh.dim, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond },
+        cloud: &geo.cloud,
+        cracks: &geo.cracks,
+        bg: &geo.bg,
+    };
+    let mut pairs: Vec<(u32, u32)> = Vec::new();
+    crate::coupling::for_each_r(&geo.mesh, &geo.ov, &efg, mf.gauss.max(3), |s, a, _| pairs.push((s, a)))?;
+    pairs.sort_unstable();
+    pairs.dedup();
+    let (n_fe, n_mf) = (g_fe.ptr.len() - 1, g_mf.ptr.len() - 1);
+    let w_fe: Vec<i32> = (0..n_fe).map(|v| (g_fe.ptr[v + 1] - g_fe.ptr[v] + 1) as i32).collect();
+    // the joint graph: FE nodes 0..n_fe, then the particles
+    let mut adj: Vec<Vec<u32>> = (0..n_fe).map(|v| g_fe.row(v).to_vec()).collect();
+    adj.extend((0..n_mf).map(|v| g_mf.row(v).iter().map(|&w| w + n_fe as u32).collect()));
+    for &(s, a) in &pairs {
+        adj[s as usize].push(a + n_fe as u32);
+        adj[n_fe + a as usize].push(s);
+    }
+    let to_idx = |v: &[usize]| v.iter().map(|&x| x as metis::Idx).collect::<Vec<_>>();
+    let csr = |adj: &[Vec<u32>]| {
+        let mut ptr = vec![0usize];
+        let mut idx = Vec::new();
+        for a in adj {
+            idx.extend(a.iter().map(|&w| w as metis::Idx));
+            ptr.push(idx.len());
+        }
+        (to_idx(&ptr), idx)
+    };
+    let (jx, jy) = csr(&adj);
+    let (fx, fy) = (to_idx(&g_fe.ptr), g_fe.idx.iter().map(|&w| w as metis::Idx).collect::<Vec<_>>());
+    let (mx, my) = (to_idx(&g_mf.ptr), g_mf.idx.iter().map(|&w| w as metis::Idx).collect::<Vec<_>>());
+    let metis = |ncon: usize, p: usize, x: &[metis::Idx], y: &[metis::Idx], w: &[metis::Idx]| -> Result<Vec<metis::Idx>, Error> {
+        let mut part = vec![0 as metis::Idx; x.len() - 1];
+        metis::Graph::new(ncon as metis::Idx, p as metis::Idx, x, y)
+            .map_err(|e| e.to_string())
+            .and_then(|g| g.set_vwgt(w).part_kway(&mut part).map_err(|e| e.to_string()))
+            .map_err(|msg| crate::partition::PartitionError::Metis { parts: p, msg })?;
+        Ok(part)
+    };
+    let summed: Vec<metis::Idx> = w_fe.iter().chain(&w_mf).copied().collect();
+    let two: Vec<metis::Idx> = w_fe.iter().flat_map(|&w| [w, 0]).chain(w_mf.iter().flat_map(|&w| [0, w])).collect();
+    let mut out = Vec::new();
+    for &p in parts.iter().filter(|&&p| p >= 2 && p <= n_fe.min(n_mf)) {
+        let separate = {
+            let mut a = metis(1, p, &fx, &fy, &w_fe)?;
+            a.extend(metis(1, p, &mx, &my, &w_mf)?);
+            a
+        };
+        for (strategy, part) in [
+            ("separate", separate),
+            ("joint, 1 constraint", metis(1, p, &jx, &jy, &summed)?),
+            ("joint, 2 constraints", metis(2, p, &jx, &jy, &two)?),
+        ] {
+            let (mut lf, mut lm) = (vec![0f64; p], vec![0f64; p]);
+            for v in 0..n_fe {
+                lf[part[v] as usize] += w_fe[v] as f64;
+            }
+            for v in 0..n_mf {
+                lm[part[n_fe + v] as usize] += w_mf[v] as f64;
+            }
+            let imb = |l: &[f64]| l.iter().copied().fold(0.0, f64::max) / (l.iter().sum::<f64>() / p as f64);
+            let cut = adj.iter().enumerate().map(|(v, a)| a.iter().filter(|&&w| part[w as usize] != part[v]).count()).sum::<usize>() / 2;
+            let coupling_cut = pairs.iter().filter(|&&(s, a)| part[s as usize] != part[n_fe + a as usize]).count();
+            out.push(CoupledPartRow {
+                parts: p,
+                strategy,
+                fe_imbalance: imb(&lf),
+                mf_imbalance: imb(&lm),
+                edge_cut: cut,
+                coupling_cut,
+                coupling_edges: pairs.len(),
+            });
+        }
+    }
+    Ok((n_fe, n_mf, out))
+}
+
 /// Runs the scaling study from one plain process.
 pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<PartRow>), Error> {
     let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() })?;
@@ -226,10 +336,26 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<Par
         }
         partition_quality(&sc, &st.parts)?
     };
+    let coupled = match &st.coupled_scene {
+        None => None,
+        Some(c) => {
+            let path = file.parent().unwrap_or(Path::new(".")).join(c);
+            let sc = crate::scene::load(&path, &ex(&st.coupled_set, 1.0)?)?;
+            if sc.coupling.is_none() {
+                return Err(invalid(file, format!("coupled_scene = \"{c}\" has no [coupling]: give a coupled scene")));
+            }
+            Some(coupled_partition_quality(&sc, &st.parts)?)
+        }
+    };
     let title = st.title.clone().unwrap_or_else(|| "Scaling".into());
     write_file(&out.join("results.csv"), runs_csv(&rows))?;
     write_file(&out.join("partition.csv"), parts_csv(&parts.1))?;
-    write_file(&out.join("report.md"), report(&title, file, &rows, parts.0, &parts.1))?;
+    let mut rep = report(&title, file, &rows, parts.0, &parts.1);
+    if let Some((n_fe, n_mf, c)) = &coupled {
+        write_file(&out.join("partition_coupled.csv"), coupled_csv(c))?;
+        rep += &coupled_report(*n_fe, *n_mf, c);
+    }
+    write_file(&out.join("report.md"), rep)?;
     let (a, b, c) = plots(&title, &rows, &parts.1);
     write_plot(&out.join("time_vs_ranks.svg"), &a)?;
     write_plot(&out.join("time_vs_dofs.svg"), &b)?;
@@ -272,6 +398,43 @@ fn parts_csv(p: &[PartRow]) -> String {
 /// SpMV of α per neighbour and β per byte (d = 3 doubles per halo node).
 const ALPHA: f64 = 2e-6;
 const BETA: f64 = 1e-9;
+
+fn coupled_csv(rows: &[CoupledPartRow]) -> String {
+    let mut s = String::from("parts,strategy,fe_imbalance,mf_imbalance,edge_cut,coupling_cut,coupling_edges\n");
+    for r in rows {
+        s += &format!(
+            "{},{},{:e},{:e},{},{},{}\n",
+            r.parts,
+            quote(r.strategy),
+            r.fe_imbalance,
+            r.mf_imbalance,
+            r.edge_cut,
+            r.coupling_cut,
+            r.coupling_edges
+        );
+    }
+    s
+}
+
+fn coupled_report(n_fe: usize, n_mf: usize, rows: &[CoupledPartRow]) -> String {
+    let mut s = format!(
+        "\n## Partition of a coupled scene: FE and meshfree work ({n_fe} FE nodes, {n_mf} particles, {} nonzeros of R)\n\nThe FE assembly and the meshfree assembly are separate phases, so each must balance on its own. \"separate\": METIS on the FE graph and on the particle graph, each alone (what `femfree run` does): both balance, but the two partitions know nothing of each other, so almost every nonzero of R couples two ranks. \"joint, 1 constraint\": one graph of FE nodes, particles and R's nonzeros, summed work: R stays local but a part may get all its work from one phase. \"joint, 2 constraints\": the same graph, FE and meshfree work balanced each (METIS multi-constraint): both phases balance and R stays local. Work of a vertex = its nonzeros per row.\n\n| P | strategy | FE load max/mean | meshfree load max/mean | edge cut | R nonzeros cut |\n|---|---|---|---|---|---|\n",
+        rows.first().map(|r| r.coupling_edges).unwrap_or(0)
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {:.3} | {:.3} | {} | {} ({:.0} %) |\n",
+            r.parts,
+            r.strategy,
+            r.fe_imbalance,
+            r.mf_imbalance,
+            r.edge_cut,
+            r.coupling_cut,
+            100.0 * r.coupling_cut as f64 / r.coupling_edges.max(1) as f64
+        );
+    }
+    s + "\nFile: `partition_coupled.csv`.\n"
+}
 
 fn report(title: &str, file: &Path, rows: &[RunRow], nodes: usize, parts: &[PartRow]) -> String {
     let mut s = format!(
