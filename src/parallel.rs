@@ -57,6 +57,13 @@ impl Ctx {
         y
     }
 
+    /// The element-wise sum over the ranks, on every rank.
+    pub fn sum_vec(&self, x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; x.len()];
+        self.world.all_reduce_into(x, &mut y[..], SystemOperation::sum());
+        y
+    }
+
     /// Values of every rank, on every rank.
     pub fn all_gather(&self, x: f64) -> Vec<f64> {
         let mut v = vec![0.0; self.size];

@@ -396,8 +396,31 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         }
     });
     // −R and −Rᵀ on the band: rows of owned multipliers and owned particles;
-    // φ is rational and δ may be below h: the rule follows meshfree.gauss
-    let r_res = coupling::for_each_r(&mesh, &ov, &efg, mf.gauss.max(3), |s, a, v| {
+    // φ is rational and δ may be below h: the rule follows meshfree.gauss.
+    // Each rank integrates only the band cells that reach its rows: a node
+    // it owns (its multiplier rows), or an owned particle whose support may
+    // meet the cell (within the cell's circumradius + ρ_max of its center)
+    let my_band: Vec<u32> = {
+        let mut near = Vec::new();
+        let mut x = [[0.0; 3]; 4];
+        ov.cells
+            .iter()
+            .copied()
+            .filter(|&c| {
+                let cell = mesh.cell(c as usize);
+                if cell.iter().any(|&v| owner_fe(fe_part.new_of_old[v as usize] as usize) == me) {
+                    return true;
+                }
+                mesh.cell_coords(c as usize, &mut x);
+                let n = cell.len() as f64;
+                let center: [f64; 3] = std::array::from_fn(|k| x[..cell.len()].iter().map(|p| p[k]).sum::<f64>() / n);
+                let radius = x[..cell.len()].iter().map(|p| (0..3).map(|k| (p[k] - center[k]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+                cloud.within(&center, radius + cloud.rho_max(), &mut near);
+                near.iter().any(|&a| mf_part.node_part[a as usize] as usize == me)
+            })
+            .collect()
+    };
+    let r_res = coupling::for_each_r_on(&mesh, &my_band, &efg, mf.gauss.max(3), |s, a, v| {
         r_xi.add(pos(s), a, v);
         let an = mf_part.new_of_old[a as usize] as usize;
         for i in 0..d {
@@ -619,19 +642,35 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
                 probes.push(summary::Probe { point: *p, displacement: u });
             }
         }
-        // π reproduction: the L² projection of the MLS interpolant of 1 and x_k
-        let mut pi_err: f64 = 0.0;
-        if me == 0 {
-            for field in 0..=d {
-                let gf = |x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
-                let u: Vec<f64> = cloud.pos.iter().map(gf).collect();
-                let pu = coupling::transfer(&m_xi, &r_xi, &u, 1e-15);
-                pi_err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(&mesh.coords[s as usize])).abs()).fold(pi_err, f64::max);
-            }
-        }
-        Ok((e_fe, e_mf, owned, probes, pi_err))
+        Ok((e_fe, e_mf, owned, probes))
     })();
-    let (e_fe, e_mf, owned, probes, pi_err) = ctx.agree(post)?;
+    let (e_fe, e_mf, owned, probes) = ctx.agree(post)?;
+    // π reproduction: the L² projection of the MLS interpolant of 1 and x_k.
+    // Each rank holds the complete rows of R of its own multipliers: R u is
+    // summed over the ranks, M⁻¹ applied on rank 0
+    let mut pi_err: f64 = 0.0;
+    for field in 0..=d {
+        let gf = |x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
+        let u: Vec<f64> = cloud.pos.iter().map(gf).collect();
+        let mine: Vec<f64> = ov
+            .nodes
+            .iter()
+            .zip(&r_xi.rows)
+            .map(|(&s, row)| {
+                let own = owner_fe(fe_part.new_of_old[s as usize] as usize) == me;
+                if own {
+                    row.iter().map(|&(a, v)| v * u[a as usize]).sum()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let ru = ctx.sum_vec(&mine);
+        if me == 0 {
+            let pu = coupling::project(&m_xi, ru, 1e-15);
+            pi_err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(&mesh.coords[s as usize])).abs()).fold(pi_err, f64::max);
+        }
+    }
     let norms = |e: &fe::post::ErrorSums| {
         let (l2, h1, el2, eh1) = (ctx.sum(e.l2).sqrt(), ctx.sum(e.h1).sqrt(), ctx.sum(e.exact_l2).sqrt(), ctx.sum(e.exact_h1).sqrt());
         summary::ErrorNorms { l2, h1, l2_relative: l2 / el2.max(f64::MIN_POSITIVE), h1_relative: h1 / eh1.max(f64::MIN_POSITIVE) }

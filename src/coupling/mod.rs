@@ -276,10 +276,15 @@ pub fn for_each_band_point<E>(
 /// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per Gauss point of a
 /// Duffy rule with `n` points per direction on each band cell (φ_a is
 /// rational: the rule sets the error), s an FE node id, a a particle.
-pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
+pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
+    for_each_r_on(mesh, &ov.cells, efg, n, f)
+}
+
+/// [`for_each_r`] on some of the band cells.
+pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, n: usize, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
     let mut ws = Workspace::default();
     let mut phi = Vec::new();
-    for_each_band_point(mesh, &ov.cells, n, |cell, psi, p, w| {
+    for_each_band_point(mesh, cells, n, |cell, psi, p, w| {
         efg.shape_values(p, &mut ws, &mut phi)?;
         for (&s, &l) in cell.iter().zip(psi) {
             for &(i, v) in &phi {
@@ -309,7 +314,11 @@ pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, 
 /// meshfree field with coefficients `u` (one component). Conjugate gradients
 /// on the mass matrix, Jacobi-preconditioned, to `tol` relative.
 pub fn transfer(m: &Rows, r: &Rows, u: &[f64], tol: f64) -> Vec<f64> {
-    let b = r.mul(u);
+    project(m, r.mul(u), tol)
+}
+
+/// M⁻¹ b (b = R u: see [`transfer`]).
+pub fn project(m: &Rows, b: Vec<f64>, tol: f64) -> Vec<f64> {
     let n = b.len();
     let diag: Vec<f64> =
         m.rows.iter().enumerate().map(|(i, row)| row.iter().find(|e| e.0 as usize == i).map(|e| e.1).unwrap_or(1.0)).collect();

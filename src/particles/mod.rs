@@ -135,6 +135,17 @@ impl Cloud {
         self.pos.is_empty()
     }
 
+    /// Particles within distance r of x (|x − x_i| < r), unsorted, into `out`.
+    pub fn within(&self, x: &[f64; 3], r: f64, out: &mut Vec<u32>) {
+        out.clear();
+        out.extend(self.tree.within_unsorted::<SquaredEuclidean>(x, r * r).iter().filter(|nb| nb.distance < r * r).map(|nb| nb.item as u32));
+    }
+
+    /// The largest support radius.
+    pub fn rho_max(&self) -> f64 {
+        self.rho_max
+    }
+
     /// Particles whose support holds x (|x − x_i| < ρ_i), unsorted, into `out`.
     pub fn near(&self, x: &[f64; 3], out: &mut Vec<u32>) {
         out.clear();
