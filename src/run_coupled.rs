@@ -414,7 +414,8 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
                 mesh.cell_coords(c as usize, &mut x);
                 let n = cell.len() as f64;
                 let center: [f64; 3] = std::array::from_fn(|k| x[..cell.len()].iter().map(|p| p[k]).sum::<f64>() / n);
-                let radius = x[..cell.len()].iter().map(|p| (0..3).map(|k| (p[k] - center[k]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+                let radius =
+                    x[..cell.len()].iter().map(|p| (0..3).map(|k| (p[k] - center[k]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
                 cloud.within(&center, radius + cloud.rho_max(), &mut near);
                 near.iter().any(|&a| mf_part.node_part[a as usize] as usize == me)
             })

@@ -138,7 +138,9 @@ impl Cloud {
     /// Particles within distance r of x (|x − x_i| < r), unsorted, into `out`.
     pub fn within(&self, x: &[f64; 3], r: f64, out: &mut Vec<u32>) {
         out.clear();
-        out.extend(self.tree.within_unsorted::<SquaredEuclidean>(x, r * r).iter().filter(|nb| nb.distance < r * r).map(|nb| nb.item as u32));
+        out.extend(
+            self.tree.within_unsorted::<SquaredEuclidean>(x, r * r).iter().filter(|nb| nb.distance < r * r).map(|nb| nb.item as u32),
+        );
     }
 
     /// The largest support radius.

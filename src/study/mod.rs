@@ -513,6 +513,8 @@ fn infsup_plot(title: &str, rows: &[InfSupRow]) -> String {
             series.push(plot::Series {
                 label: &labels[INFSUP_VARIANTS.len() * i + j],
                 points: sel.iter().map(|r| (r.r.h, f(&r.r))).collect(),
+                // colour by coupling, line style by series
+                style: Some((j, i)),
             });
         }
     }
@@ -667,7 +669,11 @@ fn plots(title: &str, rows: &[Row]) -> (String, String) {
     let by = |x: &dyn Fn(&Row) -> f64| -> Vec<plot::Series> {
         names
             .iter()
-            .map(|n| plot::Series { label: n, points: rows.iter().filter(|r| &r.series == n).map(|r| (x(r), r.l2_rel)).collect() })
+            .map(|n| plot::Series {
+                label: n,
+                points: rows.iter().filter(|r| &r.series == n).map(|r| (x(r), r.l2_rel)).collect(),
+                style: None,
+            })
             .collect()
     };
     let front: Vec<(f64, f64)> = pareto(rows).iter().map(|&i| (rows[i].t[6], rows[i].l2_rel)).collect();
@@ -684,6 +690,7 @@ fn condition_plot(title: &str, rows: &[Row]) -> String {
         .map(|n| plot::Series {
             label: n,
             points: rows.iter().filter(|r| &r.series == n && r.condition.is_finite()).map(|r| (r.dofs, r.condition)).collect(),
+            style: None,
         })
         .filter(|s| !s.points.is_empty())
         .collect();

@@ -6,11 +6,13 @@
 pub struct Series<'a> {
     pub label: &'a str,
     pub points: Vec<(f64, f64)>,
+    /// (colour, dash) indices; None: by the series' position.
+    pub style: Option<(usize, usize)>,
 }
 
 const COLOURS: [&str; 10] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22"];
 /// Line styles, one per round of the colours.
-const DASHES: [&str; 3] = ["", "6 3", "2 2"];
+const DASHES: [&str; 4] = ["", "6 3", "2 2", "8 3 2 3"];
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
@@ -66,8 +68,9 @@ pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series], ringed
         esc(ylabel)
     );
     for (i, se) in series.iter().enumerate() {
-        let c = COLOURS[i % COLOURS.len()];
-        let dash = match DASHES[(i / COLOURS.len()) % DASHES.len()] {
+        let (ci, di) = se.style.unwrap_or((i, i / COLOURS.len()));
+        let c = COLOURS[ci % COLOURS.len()];
+        let dash = match DASHES[di % DASHES.len()] {
             "" => String::new(),
             d => format!(" stroke-dasharray=\"{d}\""),
         };

@@ -509,7 +509,11 @@ fn plots(title: &str, rows: &[RunRow], parts: &[PartRow]) -> (String, String, St
     let strong: Vec<&RunRow> = rows.iter().filter(|r| r.series == "strong").collect();
     let size: Vec<&RunRow> = rows.iter().filter(|r| r.series == "size").collect();
     let mk = |sel: &[&RunRow], x: &dyn Fn(&RunRow) -> f64| -> Vec<plot::Series> {
-        names.iter().zip(idx).map(|(n, j)| plot::Series { label: n, points: sel.iter().map(|r| (x(r), r.t[j])).collect() }).collect()
+        names
+            .iter()
+            .zip(idx)
+            .map(|(n, j)| plot::Series { label: n, points: sel.iter().map(|r| (x(r), r.t[j])).collect(), style: None })
+            .collect()
     };
     let a = plot::loglog(title, "ranks", "time (s)", &mk(&strong, &|r| r.ranks as f64), &[]);
     let b = plot::loglog(title, "degrees of freedom", "time (s)", &mk(&size, &|r| r.dofs), &[]);
@@ -518,8 +522,8 @@ fn plots(title: &str, rows: &[RunRow], parts: &[PartRow]) -> (String, String, St
         "parts P",
         "count",
         &[
-            plot::Series { label: "edge cut", points: parts.iter().map(|r| (r.parts as f64, r.edge_cut as f64)).collect() },
-            plot::Series { label: "halo max", points: parts.iter().map(|r| (r.parts as f64, r.halo_max as f64)).collect() },
+            plot::Series { label: "edge cut", points: parts.iter().map(|r| (r.parts as f64, r.edge_cut as f64)).collect(), style: None },
+            plot::Series { label: "halo max", points: parts.iter().map(|r| (r.parts as f64, r.halo_max as f64)).collect(), style: None },
         ],
         &[],
     );
