@@ -672,9 +672,10 @@ fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     let (ec, em) = (f(&s, "error.l2_relative"), f(&smf, "error.l2_relative"));
     println!("mode I: relative L2 error coupled {ec:e}, all-meshfree {em:e}");
     assert!(ec < 2e-2 && em < 1.5e-2, "{ec:e} {em:e}");
-    // a long plate with the meshfree box at one end: on 2 ranks one of them
-    // owns no multiplier node; the answer is the same as on 1 rank
-    let sets = ["mesh.max=[6.0,1.0]", "mesh.cells=[48,8]"];
+    // a long plate with the meshfree box at one end, FE and particles
+    // partitioned apart: on 2 ranks one rank owns no multiplier node; the
+    // answer is the same as on 1 rank
+    let sets = ["mesh.max=[6.0,1.0]", "mesh.cells=[48,8]", "coupling.partition=\"separate\""];
     let c = out_dir("no-overlap-1");
     let d = out_dir("no-overlap-2");
     solve(1, "coupled_mms_2d", &c, &[&sets[..], &["solver.rtol=1e-13"]].concat(), &[]);
@@ -683,6 +684,16 @@ fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     println!("multiplier nodes per rank: {per_rank:?}");
     assert!(per_rank.contains(&0.0), "{per_rank:?}");
     compare(&c, &d, 1e-9);
+    // the default joint partition (one graph, FE and meshfree work balanced
+    // each) spreads Ξ over both ranks, with the same answer
+    let j = out_dir("no-overlap-joint");
+    let joint = [&sets[..2], &["solver.rtol=1e-13", "coupling.partition=\"joint\""]].concat();
+    let s = solve(2, "coupled_mms_2d", &j, &joint, &[]);
+    assert_eq!(s["coupling"]["partition"], "joint");
+    let per_rank: Vec<f64> = s["coupling"]["multiplier_nodes_per_rank"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    println!("joint partition, multiplier nodes per rank: {per_rank:?}");
+    assert!(per_rank.iter().all(|&n| n > 0.0), "{per_rank:?}");
+    compare(&c, &j, 1e-9);
 }
 
 /// The fields of a CSV row, split outside double quotes.

@@ -29,7 +29,7 @@ use crate::parallel::Ctx;
 use crate::particles::Cloud;
 use crate::partition::{self, Partition};
 use crate::petsc::{Int, Matrix, Stage, Vector};
-use crate::scene::{Preset, Scene, Weights};
+use crate::scene::{PartitionStrategy, Preset, Scene, Weights};
 use crate::solve;
 use crate::summary::{self, Summary};
 use crate::{output, Error, Progress, RunArgs};
@@ -178,6 +178,16 @@ pub(crate) struct Geometry {
     pub bg: Background,
 }
 
+/// The center of a cell's nodes and the largest distance from it to a node
+/// (a ball holding the cell).
+fn cell_ball(mesh: &Mesh, c: u32, x: &mut [[f64; 3]; 4]) -> ([f64; 3], f64) {
+    mesh.cell_coords(c as usize, x);
+    let n = mesh.nodes_per_cell();
+    let center: [f64; 3] = std::array::from_fn(|k| x[..n].iter().map(|p| p[k]).sum::<f64>() / n as f64);
+    let radius = x[..n].iter().map(|p| (0..3).map(|k| (p[k] - center[k]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+    (center, radius)
+}
+
 /// Builds [`Geometry`] and checks it: the box inside the mesh, Ξ not empty,
 /// no crack cutting Ξ, no particle on a crack.
 pub(crate) fn geometry(scene: &Scene) -> Result<Geometry, Error> {
@@ -261,9 +271,29 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     });
 
     let g = stages[1].enter()?;
-    let fe_part = ctx.agree(partition::partition(&mesh, &graph, &ctx.world).map_err(Error::from))?;
     let (pgraph, pw) = efg::particle_graph(&cloud);
-    let mf_part = ctx.agree(partition::partition_graph(&pgraph, Some(&pw), &ctx.world).map_err(Error::from))?;
+    let (fe_part, mf_part) = match cp.partition {
+        PartitionStrategy::Separate => {
+            let fe = ctx.agree(partition::partition(&mesh, &graph, &ctx.world).map_err(Error::from))?;
+            (fe, ctx.agree(partition::partition_graph(&pgraph, Some(&pw), &ctx.world).map_err(Error::from))?)
+        }
+        PartitionStrategy::Joint => {
+            // the couplings of R: the nodes of a band cell and the particles
+            // whose support may meet it (circumradius + ρ_max of its center)
+            let mut pairs = Vec::new();
+            let (mut near, mut x) = (Vec::new(), [[0.0; 3]; 4]);
+            for &c in &ov.cells {
+                let (center, radius) = cell_ball(&mesh, c, &mut x);
+                cloud.within(&center, radius + cloud.rho_max(), &mut near);
+                for &s in mesh.cell(c as usize) {
+                    pairs.extend(near.iter().map(|&a| (s, a)));
+                }
+            }
+            pairs.sort_unstable();
+            pairs.dedup();
+            ctx.agree(partition::joint(&mesh, &graph, &pgraph, &pw, &pairs, &ctx.world).map_err(Error::from))?
+        }
+    };
     let fe_layout = Layout::new(&mesh, &fe_part, ctx.rank);
     let mf_layout = Layout::of(d, &mf_part, ctx.rank);
     // multiplier nodes, owned with their FE node, ordered by its new id
@@ -304,7 +334,9 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
         (g >= base[me] && g < base[me + 1]).then(|| g - base[me])
     };
     drop(g);
-    let t_part = pr.phase(ctx, "partition", || format!("METIS: FE edge cut {}, particle edge cut {}", fe_part.edge_cut, mf_part.edge_cut));
+    let t_part = pr.phase(ctx, "partition", || {
+        format!("METIS ({:?}): FE edge cut {}, particle edge cut {}", cp.partition, fe_part.edge_cut, mf_part.edge_cut).to_lowercase()
+    });
 
     let g = stages[2].enter()?;
     let m = &scene.material;
@@ -411,11 +443,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
                 if cell.iter().any(|&v| owner_fe(fe_part.new_of_old[v as usize] as usize) == me) {
                     return true;
                 }
-                mesh.cell_coords(c as usize, &mut x);
-                let n = cell.len() as f64;
-                let center: [f64; 3] = std::array::from_fn(|k| x[..cell.len()].iter().map(|p| p[k]).sum::<f64>() / n);
-                let radius =
-                    x[..cell.len()].iter().map(|p| (0..3).map(|k| (p[k] - center[k]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+                let (center, radius) = cell_ball(&mesh, c, &mut x);
                 cloud.within(&center, radius + cloud.rho_max(), &mut near);
                 near.iter().any(|&a| mf_part.node_part[a as usize] as usize == me)
             })
@@ -820,6 +848,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     summary.coupling = Some(summary::CouplingFigures {
         layers: cp.layers,
         weights: cp.weights,
+        partition: cp.partition,
         overlap_cells: ov.cells.len(),
         multiplier_nodes: ov.nodes.len(),
         multiplier_nodes_per_rank: n_lm.clone(),

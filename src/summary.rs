@@ -109,6 +109,7 @@ pub struct Summary {
 pub struct CouplingFigures {
     pub layers: usize,
     pub weights: crate::scene::Weights,
+    pub partition: crate::scene::PartitionStrategy,
     pub overlap_cells: usize,
     pub multiplier_nodes: usize,
     /// Multiplier nodes each rank owns (a rank may own none of Ξ).

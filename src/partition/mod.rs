@@ -56,15 +56,65 @@ pub fn partition_graph(graph: &Csr, vwgt: Option<&[i32]>, comm: &SimpleCommunica
     if n < parts {
         return Err(PartitionError::TooSmall { nodes: n, ranks: parts });
     }
+    let w: Vec<metis::Idx> = vwgt.map(|w| w.iter().map(|&x| x.max(1) as metis::Idx).collect()).unwrap_or_default();
+    let node_part = metis_parts(graph, 1, &w, comm)?;
+    Ok(from_parts(graph, parts, node_part))
+}
+
+/// Partitions the FE nodes and the particles together (collective): one
+/// graph of the FE nodal graph, the particle graph and an edge per coupled
+/// pair (FE node, particle), with two METIS constraints, the FE nodes' count
+/// and the particles' work `p_work`, so both assembly phases balance and
+/// the glue between the two stays on few ranks.
+pub fn joint(
+    mesh: &Mesh,
+    fe_graph: &Csr,
+    p_graph: &Csr,
+    p_work: &[i32],
+    pairs: &[(u32, u32)],
+    comm: &SimpleCommunicator,
+) -> Result<(Partition, Partition), PartitionError> {
+    let parts = comm.size() as usize;
+    let (n_fe, n_p) = (fe_graph.ptr.len() - 1, p_graph.ptr.len() - 1);
+    if n_fe.min(n_p) < parts {
+        return Err(PartitionError::TooSmall { nodes: n_fe.min(n_p), ranks: parts });
+    }
+    let mut adj: Vec<Vec<u32>> = (0..n_fe).map(|v| fe_graph.row(v).to_vec()).collect();
+    adj.extend((0..n_p).map(|v| p_graph.row(v).iter().map(|&w| w + n_fe as u32).collect()));
+    for &(s, a) in pairs {
+        adj[s as usize].push(a + n_fe as u32);
+        adj[n_fe + a as usize].push(s);
+    }
+    let mut ptr = vec![0usize];
+    let mut idx = Vec::new();
+    for mut a in adj {
+        a.sort_unstable();
+        a.dedup();
+        idx.extend_from_slice(&a);
+        ptr.push(idx.len());
+    }
+    let joint = Csr { ptr, idx };
+    let w: Vec<metis::Idx> =
+        std::iter::repeat_n([1, 0], n_fe).chain(p_work.iter().map(|&x| [0, x.max(1) as metis::Idx])).flatten().collect();
+    let all = metis_parts(&joint, 2, &w, comm)?;
+    let mut fe = from_parts(fe_graph, parts, all[..n_fe].to_vec());
+    fe.cell_part = (0..mesh.n_cells()).map(|c| fe.node_part[mesh.cell(c)[0] as usize]).collect();
+    Ok((fe, from_parts(p_graph, parts, all[n_fe..].to_vec())))
+}
+
+/// METIS k-way on rank 0 (`ncon` constraints, weights `w` of ncon per
+/// vertex or none), the parts broadcast; collective.
+fn metis_parts(graph: &Csr, ncon: usize, w: &[metis::Idx], comm: &SimpleCommunicator) -> Result<Vec<u32>, PartitionError> {
+    let parts = comm.size() as usize;
+    let n = graph.ptr.len() - 1;
     let mut node_part = vec![0 as metis::Idx; n];
     let mut status: i32 = 0;
     let mut msg = String::new();
     if parts > 1 && comm.rank() == 0 {
         let xadj: Vec<metis::Idx> = graph.ptr.iter().map(|&p| p as metis::Idx).collect();
         let adjncy: Vec<metis::Idx> = graph.idx.iter().map(|&p| p as metis::Idx).collect();
-        let w: Vec<metis::Idx> = vwgt.map(|w| w.iter().map(|&x| x.max(1) as metis::Idx).collect()).unwrap_or_default();
-        let r = metis::Graph::new(1, parts as metis::Idx, &xadj, &adjncy).map_err(|e| e.to_string()).and_then(|g| {
-            let g = if w.is_empty() { g } else { g.set_vwgt(&w) };
+        let r = metis::Graph::new(ncon as metis::Idx, parts as metis::Idx, &xadj, &adjncy).map_err(|e| e.to_string()).and_then(|g| {
+            let g = if w.is_empty() { g } else { g.set_vwgt(w) };
             g.part_kway(&mut node_part).map_err(|e| e.to_string())
         });
         if let Err(e) = r {
@@ -80,7 +130,13 @@ pub fn partition_graph(graph: &Csr, vwgt: Option<&[i32]>, comm: &SimpleCommunica
     if parts > 1 {
         root.broadcast_into(&mut node_part[..]);
     }
-    let node_part: Vec<u32> = node_part.into_iter().map(|p| p as u32).collect();
+    Ok(node_part.into_iter().map(|p| p as u32).collect())
+}
+
+/// The partition of `graph` into `parts` given the part of each vertex:
+/// vertices renumbered part by part, and the edge cut.
+fn from_parts(graph: &Csr, parts: usize, node_part: Vec<u32>) -> Partition {
+    let n = node_part.len();
     let mut count = vec![0usize; parts + 1];
     for &p in &node_part {
         count[p as usize + 1] += 1;
@@ -106,5 +162,5 @@ pub fn partition_graph(graph: &Csr, vwgt: Option<&[i32]>, comm: &SimpleCommunica
             }
         }
     }
-    Ok(Partition { parts, node_part, new_of_old, old_of_new, node_start, cell_part: Vec::new(), edge_cut })
+    Partition { parts, node_part, new_of_old, old_of_new, node_start, cell_part: Vec::new(), edge_cut }
 }

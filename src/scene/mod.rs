@@ -52,6 +52,20 @@ pub enum Weights {
 pub struct Coupling {
     pub layers: usize,
     pub weights: Weights,
+    /// How FE nodes and particles are cut over the ranks.
+    pub partition: PartitionStrategy,
+}
+
+/// `coupling.partition`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PartitionStrategy {
+    /// One graph of FE nodes, particles and R's couplings, with FE and
+    /// meshfree work as two METIS constraints: both phases balance and the
+    /// glue stays on few ranks.
+    Joint,
+    /// The FE mesh and the particles each partitioned alone.
+    Separate,
 }
 
 /// The meshfree region Ω_II and its discretisation.
@@ -361,7 +375,18 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
                     "coupled scenes are saddle points: use \"schur\" (FGMRES + fieldsplit, the default) or \"direct\" (MUMPS)",
                 ));
             }
-            Some(Coupling { layers: layers as usize, weights })
+            let partition = match c.as_ref().and_then(|c| c.partition.as_deref()).unwrap_or("separate") {
+                "joint" => PartitionStrategy::Joint,
+                "separate" => PartitionStrategy::Separate,
+                o => {
+                    return Err(v.err(
+                        "coupling.partition",
+                        format!("\"{o}\""),
+                        "expected \"separate\" (FE mesh and particles each alone: the default) or \"joint\" (one graph, both balanced)",
+                    ))
+                }
+            };
+            Some(Coupling { layers: layers as usize, weights, partition })
         }
     };
     let mut cracks = Vec::new();

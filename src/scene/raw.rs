@@ -127,4 +127,5 @@ pub struct RawCrack {
 pub struct RawCoupling {
     pub layers: Option<i64>,
     pub weights: Option<String>,
+    pub partition: Option<String>,
 }

@@ -80,8 +80,8 @@ pub struct PartRow {
 #[derive(Clone, Debug)]
 pub struct CoupledPartRow {
     pub parts: usize,
-    /// "separate" (FE and particles each on their own, as `femfree run`
-    /// does), "joint, 1 constraint" (one graph, summed work) or "joint, 2
+    /// "separate" (FE and particles each on their own, `coupling.partition
+    /// = "separate"`), "joint, 1 constraint" (one graph, summed work) or "joint, 2
     /// constraints" (one graph, FE and meshfree work balanced each).
     pub strategy: &'static str,
     pub fe_imbalance: f64,
@@ -418,7 +418,7 @@ fn coupled_csv(rows: &[CoupledPartRow]) -> String {
 
 fn coupled_report(n_fe: usize, n_mf: usize, rows: &[CoupledPartRow]) -> String {
     let mut s = format!(
-        "\n## Partition of a coupled scene: FE and meshfree work ({n_fe} FE nodes, {n_mf} particles, {} nonzeros of R)\n\nThe FE assembly and the meshfree assembly are separate phases, so each must balance on its own. \"separate\": METIS on the FE graph and on the particle graph, each alone (what `femfree run` does): both balance, but the two partitions know nothing of each other, so almost every nonzero of R couples two ranks. \"joint, 1 constraint\": one graph of FE nodes, particles and R's nonzeros, summed work: R stays local but a part may get all its work from one phase. \"joint, 2 constraints\": the same graph, FE and meshfree work balanced each (METIS multi-constraint): both phases balance and R stays local. Work of a vertex = its nonzeros per row.\n\n| P | strategy | FE load max/mean | meshfree load max/mean | edge cut | R nonzeros cut |\n|---|---|---|---|---|---|\n",
+        "\n## Partition of a coupled scene: FE and meshfree work ({n_fe} FE nodes, {n_mf} particles, {} nonzeros of R)\n\nThe FE assembly and the meshfree assembly are separate phases, so each must balance on its own. \"separate\": METIS on the FE graph and on the particle graph, each alone (`coupling.partition = \"separate\"`, the default of `femfree run`): both balance, but the two partitions know nothing of each other, so almost every nonzero of R couples two ranks. \"joint, 1 constraint\": one graph of FE nodes, particles and R's nonzeros, summed work: R stays local but a part may get all its work from one phase. \"joint, 2 constraints\": the same graph, FE and meshfree work balanced each (METIS multi-constraint): both phases balance and R stays local (`coupling.partition = \"joint\"`). Work of a vertex = its nonzeros per row.\n\n| P | strategy | FE load max/mean | meshfree load max/mean | edge cut | R nonzeros cut |\n|---|---|---|---|---|---|\n",
         rows.first().map(|r| r.coupling_edges).unwrap_or(0)
     );
     for r in rows {
