@@ -793,6 +793,32 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
 }
 
 #[test]
+fn condition_estimates_grow_like_h_squared_for_k_and_stay_flat_for_the_schur_complement() {
+    let out = out_dir("study-conditioning");
+    let file = small_study(&out, "conditioning_2d", "levels = [1, 2, 4, 8]", "levels = [1, 2, 4]");
+    let dir = out.join("result");
+    ok_run(2, &["study", "convergence", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--quiet"]);
+    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    let head: Vec<&str> = lines[0].split(',').collect();
+    let at = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<String>> = lines[1..].iter().map(|r| csv_fields(r)).collect();
+    assert_eq!(rows.len(), 4 * 3, "{csv}");
+    let kappa = |series: &str| -> Vec<f64> {
+        rows.iter().filter(|r| r[0].starts_with(series)).map(|r| r[at("condition")].parse::<f64>().unwrap()).collect()
+    };
+    let (k_none, k_amg, s_exact) = (kappa("K, CG, no"), kappa("K, CG + Boomer"), kappa("saddle, u exact"));
+    println!("κ(K) {k_none:?}, κ(AMG K) {k_amg:?}, κ(P⁻¹S) {s_exact:?}");
+    // K: ×4 per halving of h (h⁻²); AMG: bounded; P⁻¹S with u exact: flat near 1
+    assert!(k_none.windows(2).all(|w| w[1] / w[0] > 3.2 && w[1] / w[0] < 4.5), "{k_none:?}");
+    assert!(k_amg.iter().all(|&k| k > 1.0 && k < 30.0), "{k_amg:?}");
+    assert!(s_exact.iter().all(|&k| (1.0..1.5).contains(&k)), "{s_exact:?}");
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("Condition estimates") && report.contains("κ est."), "{report}");
+    assert!(std::fs::read(dir.join("condition_vs_dofs.png")).unwrap().starts_with(b"\x89PNG"));
+}
+
+#[test]
 fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
     let out = out_dir("study-infsup");
     let file = small_study(&out, "infsup", "levels = [1, 2, 3, 4]", "levels = [1, 2, 3]");
