@@ -956,7 +956,7 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     }
     // the coupled scene three ways: the two-constraint joint partition
     // balances both phases and cuts fewer nonzeros of R than two separate
-    // partitions; one constraint leaves the meshfree work unbalanced
+    // partitions; one constraint leaves a phase unbalanced
     assert!(report.contains("Partition of a coupled scene"), "{report}");
     let c = std::fs::read_to_string(dir.join("partition_coupled.csv")).unwrap();
     let rows: Vec<Vec<String>> = c.lines().skip(1).map(csv_fields).collect();
@@ -968,5 +968,5 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
         assert!(f(two, 2) < 1.1 && f(two, 3) < 1.1, "both phases balance: {two:?}");
         assert!(f(two, 5) < f(sep, 5), "R stays more local: {c}");
     }
-    assert!(rows.chunks(3).any(|p| f(&p[1], 3) > 1.5), "one constraint unbalances the meshfree work: {c}");
+    assert!(rows.chunks(3).any(|p| f(&p[1], 2).max(f(&p[1], 3)) > 1.5), "one constraint unbalances a phase: {c}");
 }

@@ -72,9 +72,9 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
     drop(g);
     let t_mesh = pr.phase(ctx, "particles", || {
         format!(
-            "{} particles, ρ = {:.3} ({} × δ), {} background cells × {}^{d} points",
+            "{} particles, ρ ≤ {:.3} ({} × the local spacing), {} background cells × {}^{d} points",
             cloud.len(),
-            mf.dilatation * mf.spacing,
+            cloud.rho_max(),
             mf.dilatation,
             bg.n_cells(),
             mf.gauss
@@ -261,9 +261,9 @@ pub(crate) fn check(ctx: &Ctx, scene: &Scene) -> Result<(), Error> {
     if ctx.rank == 0 {
         println!("scene      {} ({})", scene.name, scene.path.display());
         println!(
-            "meshfree   {d}D, {} particles, ρ = {:.4} ({} × δ), {:.1} particles per support",
+            "meshfree   {d}D, {} particles, ρ ≤ {:.4} ({} × the local spacing), {:.1} particles per support",
             cloud.len(),
-            mf.dilatation * mf.spacing,
+            cloud.rho_max(),
             mf.dilatation,
             support as f64 / cloud.len() as f64
         );

@@ -13,8 +13,8 @@
 //! - pointwise collocation, u_I(x_s) = u_II(x_s) at the multiplier nodes,
 //!   weighted by the lumped mass, in the paper's norm;
 //! - multipliers taken from the finer side: λ in the span of the MLS shape
-//!   functions of the particles in Ξ (those carrying at least half a
-//!   particle volume δ^d there), B = [∫_Ξ φ ψ  −∫_Ξ φ φ], in the (H¹(Ξ))'
+//!   functions of the particles in Ξ (those carrying at least half their
+//!   particle volume, (local spacing)^d, there), B = [∫_Ξ φ ψ  −∫_Ξ φ φ], in the (H¹(Ξ))'
 //!   norm of that space, X = M_φ A_φ⁻¹ M_φ;
 //! - the paper's and the meshfree-side multipliers against the FE half
 //!   alone (S = B_I G_I⁻¹ B_Iᵀ): the constraint the coarse side must meet.
@@ -256,7 +256,8 @@ impl<'a> Factors<'a> {
     fn new(mats: &[(&'a Rows, &'static str)]) -> Result<Factors<'a>, InfSupError> {
         let mut f: Vec<(&'a Rows, Factor)> = Vec::new();
         for &(m, which) in mats {
-            if !f.iter().any(|(r, _)| std::ptr::eq(*r, m)) {
+            // an empty Gram (a variant without multipliers) is never applied
+            if !m.rows.is_empty() && !f.iter().any(|(r, _)| std::ptr::eq(*r, m)) {
                 f.push((m, Factor::new(m, which)?));
             }
         }
@@ -401,15 +402,16 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
         }
     }
     // the meshfree side: the particles whose shape function carries at
-    // least half a particle volume in Ξ (∫_Ξ φ_a = Σ_s R_sa, Σ_s ψ_s = 1)
+    // least half their particle volume in Ξ (∫_Ξ φ_a = Σ_s R_sa, Σ_s ψ_s = 1)
     let mut mass_in = vec![0.0; n_p];
     for row in &r.rows {
         for &(a, v) in row {
             mass_in[a as usize] += v;
         }
     }
-    let vol = mf.spacing.powi(d as i32);
-    let lm_mf: Vec<u32> = (0..n_p as u32).filter(|&a| mass_in[a as usize] >= 0.5 * vol).collect();
+    // a particle's volume: its local spacing ρ_a / dilatation, to the d
+    let vol = |a: usize| (cloud.rho[a] / mf.dilatation).powi(d as i32);
+    let lm_mf: Vec<u32> = (0..n_p as u32).filter(|&a| mass_in[a as usize] >= 0.5 * vol(a as usize)).collect();
     let n_lm_mf = lm_mf.len();
     let mut slot = vec![u32::MAX; n_p];
     for (k, &a) in lm_mf.iter().enumerate() {

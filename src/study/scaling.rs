@@ -197,8 +197,9 @@ fn partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(us
 
 /// METIS on a coupled scene for each P, three ways (see
 /// [`CoupledPartRow::strategy`]). The joint graph has the FE nodes, the
-/// particles, and an edge for each nonzero of R; the work of a vertex is its
-/// degree + 1 in its own graph (the nonzeros of its stiffness rows).
+/// particles, and an edge for each nonzero of R (`femfree run` uses a
+/// superset of R's pattern, found without evaluating φ); the work of an FE
+/// node is 1, of a particle its neighbours + 1, as in `partition::joint`.
 fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(usize, usize, Vec<CoupledPartRow>), Error> {
     use crate::efg::{self, Efg};
     let geo = crate::run_coupled::geometry(scene)?;
@@ -216,7 +217,9 @@ fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Re
     pairs.sort_unstable();
     pairs.dedup();
     let (n_fe, n_mf) = (g_fe.ptr.len() - 1, g_mf.ptr.len() - 1);
-    let w_fe: Vec<i32> = (0..n_fe).map(|v| (g_fe.ptr[v + 1] - g_fe.ptr[v] + 1) as i32).collect();
+    // the weights of `partition::joint`: one per FE node, the particle's
+    // neighbours + 1 (its stiffness row's nonzeros)
+    let w_fe: Vec<i32> = vec![1; n_fe];
     // the joint graph: FE nodes 0..n_fe, then the particles
     let mut adj: Vec<Vec<u32>> = (0..n_fe).map(|v| g_fe.row(v).to_vec()).collect();
     adj.extend((0..n_mf).map(|v| g_mf.row(v).iter().map(|&w| w + n_fe as u32).collect()));
@@ -418,7 +421,7 @@ fn coupled_csv(rows: &[CoupledPartRow]) -> String {
 
 fn coupled_report(n_fe: usize, n_mf: usize, rows: &[CoupledPartRow]) -> String {
     let mut s = format!(
-        "\n## Partition of a coupled scene: FE and meshfree work ({n_fe} FE nodes, {n_mf} particles, {} nonzeros of R)\n\nThe FE assembly and the meshfree assembly are separate phases, so each must balance on its own. \"separate\": METIS on the FE graph and on the particle graph, each alone (`coupling.partition = \"separate\"`, the default of `femfree run`): both balance, but the two partitions know nothing of each other, so almost every nonzero of R couples two ranks. \"joint, 1 constraint\": one graph of FE nodes, particles and R's nonzeros, summed work: R stays local but a part may get all its work from one phase. \"joint, 2 constraints\": the same graph, FE and meshfree work balanced each (METIS multi-constraint): both phases balance and R stays local (`coupling.partition = \"joint\"`). Work of a vertex = its nonzeros per row.\n\n| P | strategy | FE load max/mean | meshfree load max/mean | edge cut | R nonzeros cut |\n|---|---|---|---|---|---|\n",
+        "\n## Partition of a coupled scene: FE and meshfree work ({n_fe} FE nodes, {n_mf} particles, {} nonzeros of R)\n\nThe FE assembly and the meshfree assembly are separate phases, so each must balance on its own. \"separate\": METIS on the FE graph and on the particle graph, each alone (`coupling.partition = \"separate\"`, the default of `femfree run`): both balance, but the two partitions know nothing of each other, so almost every nonzero of R couples two ranks. \"joint, 1 constraint\": one graph of FE nodes, particles and R's nonzeros, summed work: R stays local but a part may get all its work from one phase. \"joint, 2 constraints\": the same graph, FE and meshfree work balanced each (METIS multi-constraint): both phases balance and R stays local (`coupling.partition = \"joint\"`, which builds its graph from a superset of R's pattern). Work: 1 per FE node, the stiffness row's nonzeros per particle.\n\n| P | strategy | FE load max/mean | meshfree load max/mean | edge cut | R nonzeros cut |\n|---|---|---|---|---|---|\n",
         rows.first().map(|r| r.coupling_edges).unwrap_or(0)
     );
     for r in rows {
