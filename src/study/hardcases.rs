@@ -83,6 +83,7 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
     make_dir(ctx, &runs)?;
     let mut outcomes: Vec<Outcome> = Vec::new();
     let mut summaries: Vec<(String, Value)> = Vec::new();
+    let t0 = std::time::Instant::now();
     for (i, c) in suite.case.iter().enumerate() {
         let scene = base.join(&c.scene);
         let dir = runs.join(slug(&c.name));
@@ -170,7 +171,9 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
             "stable".into()
         };
         if ctx.rank == 0 && !quiet {
-            super::progress_line(i, suite.case.len(), &format!("{}: {verdict}", c.name), std::time::Instant::now(), 0.0);
+            // the cases differ in kind: the mean time per case so far
+            let eta = t0.elapsed().as_secs_f64() / (i + 1) as f64 * (suite.case.len() - i - 1) as f64;
+            super::progress_line(i, suite.case.len(), &format!("{}: {verdict}", c.name), t0, eta);
         }
         outcomes.push(Outcome { name: c.name.clone(), iterations: its, condition: cond, l2_rel: l2, oracle_diff: od, verdict, ok });
     }

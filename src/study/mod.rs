@@ -266,13 +266,35 @@ fn progress_line(i: usize, n: usize, what: &str, t0: Instant, eta: f64) {
     );
 }
 
+/// The time left in a sweep. Each run left is predicted from its own series
+/// by the power law in k through that series' last two finished runs (the
+/// cost of a refinement sweep grows with k); from its one finished run; or,
+/// with none, from the mean of all finished runs. `done`: (series, k,
+/// seconds) of the runs solved so far (not resumed ones).
+fn eta(done: &[(String, f64, f64)], left: &[(String, f64)]) -> f64 {
+    let mean = if done.is_empty() { 0.0 } else { done.iter().map(|d| d.2).sum::<f64>() / done.len() as f64 };
+    left.iter()
+        .map(|(series, k)| {
+            let mine: Vec<&(String, f64, f64)> = done.iter().filter(|d| &d.0 == series).collect();
+            match mine[..] {
+                [.., a, b] if b.1 > a.1 && a.1 > 0.0 && a.2 > 0.0 && b.2 > 0.0 => {
+                    let p = (b.2 / a.2).ln() / (b.1 / a.1).ln();
+                    b.2 * (k / b.1).powf(p.clamp(0.0, 6.0))
+                }
+                [.., b] => b.2,
+                [] => mean,
+            }
+        })
+        .sum()
+}
+
 /// Runs the study (collective); rank 0 writes its files.
 pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) -> Result<Vec<Row>, Error> {
     let (st, plan) = plan(ctx, file)?;
     let runs_dir = out.join("runs");
     make_dir(ctx, &runs_dir)?;
     let t0 = Instant::now();
-    let (mut rows, mut solved, mut solve_time) = (Vec::new(), 0usize, 0.0);
+    let (mut rows, mut timed) = (Vec::new(), Vec::new());
     for (i, (label, k, scene, sets)) in plan.iter().enumerate() {
         let dir = runs_dir.join(format!("{}-k{k}", slug(label)));
         let params = json!({ "scene": scene, "set": sets });
@@ -297,8 +319,7 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
                     if ctx.rank == 0 {
                         ctx_write(&dir.join("params.json"), &serde_json::to_string_pretty(&params).expect("json"))?;
                     }
-                    solved += 1;
-                    solve_time += t_run.elapsed().as_secs_f64();
+                    timed.push((label.clone(), *k, t_run.elapsed().as_secs_f64()));
                     (v, "ok".to_string())
                 }
                 // a diverged solve is a result of the study, recorded
@@ -308,8 +329,8 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
         };
         let row = row_of(label, *k, sets, &summary, status);
         if ctx.rank == 0 && !quiet {
-            let left = plan.len() - i - 1;
-            let eta = if solved > 0 { solve_time / solved as f64 * left as f64 } else { 0.0 };
+            let left: Vec<(String, f64)> = plan[i + 1..].iter().map(|p| (p.0.clone(), p.1)).collect();
+            let eta = eta(&timed, &left);
             let what = format!("{label} k={k}: {:.0} DOF, L² {:.3e}, {:.2} s ({})", row.dofs, row.l2_rel, row.t[6], row.status);
             progress_line(i, plan.len(), &what, t0, eta);
         }
@@ -353,7 +374,7 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
     let runs_dir = out.join("runs");
     make_dir(ctx, &runs_dir)?;
     let t0 = Instant::now();
-    let (mut rows, mut done_time, mut done_n) = (Vec::new(), 0.0, 0usize);
+    let (mut rows, mut timed) = (Vec::new(), Vec::new());
     for (i, (label, k, scene_path, sets)) in plan.iter().enumerate() {
         let file_json = runs_dir.join(format!("{}-k{k}.json", slug(label)));
         let method = st.method.unwrap_or(infsup::Method::Auto);
@@ -388,11 +409,11 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
         };
         let (r, seconds, status) = ctx.agree(r)?;
         if status == "ok" {
-            done_time += seconds;
-            done_n += 1;
+            timed.push((label.clone(), *k, seconds));
         }
         if ctx.rank == 0 && !quiet {
-            let eta = if done_n > 0 { done_time / done_n as f64 * (plan.len() - i - 1) as f64 } else { 0.0 };
+            let left: Vec<(String, f64)> = plan[i + 1..].iter().map(|p| (p.0.clone(), p.1)).collect();
+            let eta = eta(&timed, &left);
             let what = format!(
                 "{label} k={k}: {} multipliers, β {:.4}, β_L² {:.4}, β_coll {:.4}, β_mf {:.4}, {seconds:.2} s ({status})",
                 r.n_lm, r.beta, r.beta_l2, r.beta_collocation, r.beta_meshfree
@@ -711,6 +732,18 @@ mod tests {
         assert!(expand("{16*x}", 1.0).unwrap_err().contains("`x` is neither k nor a number"));
         assert!(expand("{(k+1}", 1.0).unwrap_err().contains("without its `)`"));
         assert!(expand("{k", 1.0).unwrap_err().contains("unclosed"));
+    }
+
+    #[test]
+    fn the_eta_follows_each_series_cost_growth() {
+        let s = |n: &str| n.to_string();
+        // series a: 1 s at k = 1, 4 s at k = 2 (time ∝ k²): k = 4 takes 16 s
+        let done = [(s("a"), 1.0, 1.0), (s("a"), 2.0, 4.0), (s("b"), 1.0, 3.0)];
+        assert!((eta(&done, &[(s("a"), 4.0)]) - 16.0).abs() < 1e-9);
+        // one finished run of its series: that run's time; none: the mean
+        assert!((eta(&done, &[(s("b"), 2.0)]) - 3.0).abs() < 1e-9);
+        assert!((eta(&done, &[(s("c"), 1.0)]) - 8.0 / 3.0).abs() < 1e-9);
+        assert_eq!(eta(&[], &[(s("a"), 1.0)]), 0.0);
     }
 
     #[test]
