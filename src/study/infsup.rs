@@ -89,6 +89,26 @@ pub struct InfSup {
     pub iterations: usize,
 }
 
+impl InfSup {
+    /// The record of a test whose eigensolve failed: every figure NaN.
+    pub fn failed() -> InfSup {
+        let nan = f64::NAN;
+        InfSup {
+            h: nan,
+            delta: nan,
+            method: "failed".into(),
+            beta: nan,
+            kappa: nan,
+            beta_l2: nan,
+            beta_collocation: nan,
+            beta_meshfree: nan,
+            beta_fe_half: nan,
+            beta_meshfree_fe_half: nan,
+            ..Default::default()
+        }
+    }
+}
+
 /// JSON has no NaN (serde_json writes null): read null back as NaN, so a
 /// record with a variant that had no multipliers still resumes.
 fn nan_for_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {

@@ -397,7 +397,13 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
                             msg: format!("series `{label}`: the inf-sup test needs a coupled scene ([mesh], [meshfree] and [coupling])"),
                         }));
                     }
-                    let r = infsup::compute(&scene, method)?;
+                    let r = match infsup::compute(&scene, method) {
+                        Ok(r) => r,
+                        // a degenerate Gram or an unconverged eigensolver is a
+                        // result of the study: recorded (not kept for resuming)
+                        Err(Error::InfSup(e)) => return Ok((infsup::InfSup::failed(), t.elapsed().as_secs_f64(), format!("failed: {e}"))),
+                        Err(e) => return Err(e),
+                    };
                     let secs = t.elapsed().as_secs_f64();
                     let rec = json!({ "params": params, "result": r, "seconds": secs });
                     ctx_write(&file_json, &serde_json::to_string_pretty(&rec).expect("json"))?;
