@@ -440,7 +440,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
             .copied()
             .filter(|&c| {
                 let cell = mesh.cell(c as usize);
-                if cell.iter().any(|&v| owner_fe(fe_part.new_of_old[v as usize] as usize) == me) {
+                if cell.iter().any(|&v| fe_part.node_part[v as usize] as usize == me) {
                     return true;
                 }
                 let (center, radius) = cell_ball(&mesh, c, &mut x);
@@ -686,7 +686,7 @@ pub(crate) fn run(ctx: &Ctx, args: &RunArgs, scene: Scene, stages: &[Stage], mut
             .iter()
             .zip(&r_xi.rows)
             .map(|(&s, row)| {
-                let own = owner_fe(fe_part.new_of_old[s as usize] as usize) == me;
+                let own = fe_part.node_part[s as usize] as usize == me;
                 if own {
                     row.iter().map(|&(a, v)| v * u[a as usize]).sum()
                 } else {

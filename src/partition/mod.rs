@@ -79,6 +79,18 @@ pub fn joint(
     if n_fe.min(n_p) < parts {
         return Err(PartitionError::TooSmall { nodes: n_fe.min(n_p), ranks: parts });
     }
+    let joint = joint_graph(fe_graph, p_graph, pairs);
+    let w = joint_weights(n_fe, p_work);
+    let all = metis_parts(&joint, 2, &w, comm)?;
+    let mut fe = from_parts(fe_graph, parts, all[..n_fe].to_vec());
+    fe.cell_part = (0..mesh.n_cells()).map(|c| fe.node_part[mesh.cell(c)[0] as usize]).collect();
+    Ok((fe, from_parts(p_graph, parts, all[n_fe..].to_vec())))
+}
+
+/// The graph of [`joint`]: FE nodes 0..n_fe, then the particles, with the
+/// edges of both graphs and one per coupled pair (FE node, particle).
+pub fn joint_graph(fe_graph: &Csr, p_graph: &Csr, pairs: &[(u32, u32)]) -> Csr {
+    let (n_fe, n_p) = (fe_graph.ptr.len() - 1, p_graph.ptr.len() - 1);
     let mut adj: Vec<Vec<u32>> = (0..n_fe).map(|v| fe_graph.row(v).to_vec()).collect();
     adj.extend((0..n_p).map(|v| p_graph.row(v).iter().map(|&w| w + n_fe as u32).collect()));
     for &(s, a) in pairs {
@@ -93,33 +105,48 @@ pub fn joint(
         idx.extend_from_slice(&a);
         ptr.push(idx.len());
     }
-    let joint = Csr { ptr, idx };
-    let w: Vec<metis::Idx> =
-        std::iter::repeat_n([1, 0], n_fe).chain(p_work.iter().map(|&x| [0, x.max(1) as metis::Idx])).flatten().collect();
-    let all = metis_parts(&joint, 2, &w, comm)?;
-    let mut fe = from_parts(fe_graph, parts, all[..n_fe].to_vec());
-    fe.cell_part = (0..mesh.n_cells()).map(|c| fe.node_part[mesh.cell(c)[0] as usize]).collect();
-    Ok((fe, from_parts(p_graph, parts, all[n_fe..].to_vec())))
+    Csr { ptr, idx }
 }
 
-/// METIS k-way on rank 0 (`ncon` constraints, weights `w` of ncon per
-/// vertex or none), the parts broadcast; collective.
+/// The two-constraint weights of [`joint`] (METIS layout, ncon per vertex):
+/// (1, 0) per FE node, (0, work) per particle.
+pub fn joint_weights(n_fe: usize, p_work: &[i32]) -> Vec<metis::Idx> {
+    std::iter::repeat_n([1, 0], n_fe).chain(p_work.iter().map(|&x| [0, x.max(1) as metis::Idx])).flatten().collect()
+}
+
+/// METIS k-way of `graph` into `parts` (serial), `ncon` constraints with
+/// weights `w` (ncon per vertex, or none).
+pub fn metis_kway(graph: &Csr, ncon: usize, parts: usize, w: &[metis::Idx]) -> Result<Vec<u32>, PartitionError> {
+    let xadj: Vec<metis::Idx> = graph.ptr.iter().map(|&p| p as metis::Idx).collect();
+    let adjncy: Vec<metis::Idx> = graph.idx.iter().map(|&p| p as metis::Idx).collect();
+    let mut part = vec![0 as metis::Idx; graph.ptr.len() - 1];
+    metis::Graph::new(ncon as metis::Idx, parts as metis::Idx, &xadj, &adjncy)
+        .map_err(|e| e.to_string())
+        .and_then(|g| {
+            let g = if w.is_empty() { g } else { g.set_vwgt(w) };
+            g.part_kway(&mut part).map_err(|e| e.to_string())
+        })
+        .map_err(|msg| PartitionError::Metis { parts, msg })?;
+    Ok(part.into_iter().map(|p| p as u32).collect())
+}
+
+/// [`metis_kway`] on rank 0, the parts broadcast; collective.
 fn metis_parts(graph: &Csr, ncon: usize, w: &[metis::Idx], comm: &SimpleCommunicator) -> Result<Vec<u32>, PartitionError> {
     let parts = comm.size() as usize;
-    let n = graph.ptr.len() - 1;
-    let mut node_part = vec![0 as metis::Idx; n];
+    let mut node_part = vec![0u32; graph.ptr.len() - 1];
     let mut status: i32 = 0;
     let mut msg = String::new();
     if parts > 1 && comm.rank() == 0 {
-        let xadj: Vec<metis::Idx> = graph.ptr.iter().map(|&p| p as metis::Idx).collect();
-        let adjncy: Vec<metis::Idx> = graph.idx.iter().map(|&p| p as metis::Idx).collect();
-        let r = metis::Graph::new(ncon as metis::Idx, parts as metis::Idx, &xadj, &adjncy).map_err(|e| e.to_string()).and_then(|g| {
-            let g = if w.is_empty() { g } else { g.set_vwgt(w) };
-            g.part_kway(&mut node_part).map_err(|e| e.to_string())
-        });
-        if let Err(e) = r {
-            status = 1;
-            msg = e;
+        match metis_kway(graph, ncon, parts, w) {
+            Ok(p) => node_part = p,
+            Err(PartitionError::Metis { msg: m, .. }) => {
+                status = 1;
+                msg = m;
+            }
+            Err(e) => {
+                status = 1;
+                msg = e.to_string();
+            }
         }
     }
     let root = comm.process_at_rank(0);
@@ -130,7 +157,7 @@ fn metis_parts(graph: &Csr, ncon: usize, w: &[metis::Idx], comm: &SimpleCommunic
     if parts > 1 {
         root.broadcast_into(&mut node_part[..]);
     }
-    Ok(node_part.into_iter().map(|p| p as u32).collect())
+    Ok(node_part)
 }
 
 /// The partition of `graph` into `parts` given the part of each vertex:

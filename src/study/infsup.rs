@@ -441,18 +441,20 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
     let sel = |a: u32| Some(slot[a as usize]).filter(|&k| k != u32::MAX);
     let (mut blk_m, mut blk_a) = (Block::new(n_p), Block::new(n_p));
     for &c in &ov.cells {
+        // the cell's points: weight, shapes, and ψ of the cell's nodes
         shapes.clear();
-        let mut psis: Vec<(Vec<u32>, Vec<f64>)> = Vec::new();
-        coupling::for_each_band_point(&mesh, &[c], mf.gauss.max(3), |cell, psi, p, wt| {
+        let mut psis: Vec<[f64; 4]> = Vec::new();
+        coupling::for_each_band_point(&mesh, &[c], mf.gauss.max(3), |_, psi, p, wt| {
             let mut sh = Vec::new();
             efg.shape_gradients(p, &mut ws, &mut sh)?;
             shapes.push((wt, sh));
-            psis.push((cell.to_vec(), psi.to_vec()));
+            psis.push(std::array::from_fn(|k| psi.get(k).copied().unwrap_or(0.0)));
             Ok::<(), crate::mls::MlsError>(())
         })?;
+        let cell = mesh.cell(c as usize);
         blk_m.begin(shapes.iter().flat_map(|s| s.1.iter()));
         blk_a.begin(shapes.iter().flat_map(|s| s.1.iter()));
-        for ((wt, sh), (cell, psi)) in shapes.iter().zip(&psis) {
+        for ((wt, sh), psi) in shapes.iter().zip(&psis) {
             for &(a, pa, ga) in sh {
                 let Some(k) = sel(a) else { continue };
                 for (&s, &ps) in cell.iter().zip(psi) {

@@ -375,9 +375,9 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
     make_dir(ctx, &runs_dir)?;
     let t0 = Instant::now();
     let (mut rows, mut timed) = (Vec::new(), Vec::new());
+    let method = st.method.unwrap_or(infsup::Method::Auto);
     for (i, (label, k, scene_path, sets)) in plan.iter().enumerate() {
         let file_json = runs_dir.join(format!("{}-k{k}.json", slug(label)));
-        let method = st.method.unwrap_or(infsup::Method::Auto);
         let params = json!({ "scene": scene_path, "set": sets, "method": method });
         let r = if ctx.rank == 0 {
             let t = Instant::now();

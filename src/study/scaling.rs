@@ -14,6 +14,7 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use super::{expand, loglog_slope, num, plot, quote, slug, write_file, write_plot, StudyError};
+use crate::partition;
 use crate::Error;
 
 #[derive(Debug, Deserialize)]
@@ -157,15 +158,9 @@ fn partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(us
     let mesh = crate::build_mesh(scene)?;
     let g = mesh.node_graph(&mesh.node_cells());
     let n = g.ptr.len() - 1;
-    let xadj: Vec<metis::Idx> = g.ptr.iter().map(|&p| p as metis::Idx).collect();
-    let adjncy: Vec<metis::Idx> = g.idx.iter().map(|&p| p as metis::Idx).collect();
     let mut out = Vec::new();
     for &p in parts.iter().filter(|&&p| p >= 2 && p <= n) {
-        let mut part = vec![0 as metis::Idx; n];
-        metis::Graph::new(1, p as metis::Idx, &xadj, &adjncy)
-            .map_err(|e| e.to_string())
-            .and_then(|gr| gr.part_kway(&mut part).map_err(|e| e.to_string()))
-            .map_err(|msg| crate::partition::PartitionError::Metis { parts: p, msg })?;
+        let part = partition::metis_kway(&g, 1, p, &[])?;
         let mut load = vec![0usize; p];
         let mut halo: Vec<std::collections::HashSet<u32>> = vec![Default::default(); p];
         let mut nbr: Vec<std::collections::HashSet<u32>> = vec![Default::default(); p];
@@ -217,50 +212,23 @@ fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Re
     pairs.sort_unstable();
     pairs.dedup();
     let (n_fe, n_mf) = (g_fe.ptr.len() - 1, g_mf.ptr.len() - 1);
-    // the weights of `partition::joint`: one per FE node, the particle's
-    // neighbours + 1 (its stiffness row's nonzeros)
+    // the graph and the weights of `partition::joint`: one per FE node, the
+    // particle's neighbours + 1 (its stiffness row's nonzeros)
+    let joint = partition::joint_graph(&g_fe, &g_mf, &pairs);
+    let two = partition::joint_weights(n_fe, &w_mf);
     let w_fe: Vec<i32> = vec![1; n_fe];
-    // the joint graph: FE nodes 0..n_fe, then the particles
-    let mut adj: Vec<Vec<u32>> = (0..n_fe).map(|v| g_fe.row(v).to_vec()).collect();
-    adj.extend((0..n_mf).map(|v| g_mf.row(v).iter().map(|&w| w + n_fe as u32).collect()));
-    for &(s, a) in &pairs {
-        adj[s as usize].push(a + n_fe as u32);
-        adj[n_fe + a as usize].push(s);
-    }
-    let to_idx = |v: &[usize]| v.iter().map(|&x| x as metis::Idx).collect::<Vec<_>>();
-    let csr = |adj: &[Vec<u32>]| {
-        let mut ptr = vec![0usize];
-        let mut idx = Vec::new();
-        for a in adj {
-            idx.extend(a.iter().map(|&w| w as metis::Idx));
-            ptr.push(idx.len());
-        }
-        (to_idx(&ptr), idx)
-    };
-    let (jx, jy) = csr(&adj);
-    let (fx, fy) = (to_idx(&g_fe.ptr), g_fe.idx.iter().map(|&w| w as metis::Idx).collect::<Vec<_>>());
-    let (mx, my) = (to_idx(&g_mf.ptr), g_mf.idx.iter().map(|&w| w as metis::Idx).collect::<Vec<_>>());
-    let metis = |ncon: usize, p: usize, x: &[metis::Idx], y: &[metis::Idx], w: &[metis::Idx]| -> Result<Vec<metis::Idx>, Error> {
-        let mut part = vec![0 as metis::Idx; x.len() - 1];
-        metis::Graph::new(ncon as metis::Idx, p as metis::Idx, x, y)
-            .map_err(|e| e.to_string())
-            .and_then(|g| g.set_vwgt(w).part_kway(&mut part).map_err(|e| e.to_string()))
-            .map_err(|msg| crate::partition::PartitionError::Metis { parts: p, msg })?;
-        Ok(part)
-    };
     let summed: Vec<metis::Idx> = w_fe.iter().chain(&w_mf).copied().collect();
-    let two: Vec<metis::Idx> = w_fe.iter().flat_map(|&w| [w, 0]).chain(w_mf.iter().flat_map(|&w| [0, w])).collect();
     let mut out = Vec::new();
     for &p in parts.iter().filter(|&&p| p >= 2 && p <= n_fe.min(n_mf)) {
         let separate = {
-            let mut a = metis(1, p, &fx, &fy, &w_fe)?;
-            a.extend(metis(1, p, &mx, &my, &w_mf)?);
+            let mut a = partition::metis_kway(&g_fe, 1, p, &w_fe)?;
+            a.extend(partition::metis_kway(&g_mf, 1, p, &w_mf)?);
             a
         };
         for (strategy, part) in [
             ("separate", separate),
-            ("joint, 1 constraint", metis(1, p, &jx, &jy, &summed)?),
-            ("joint, 2 constraints", metis(2, p, &jx, &jy, &two)?),
+            ("joint, 1 constraint", partition::metis_kway(&joint, 1, p, &summed)?),
+            ("joint, 2 constraints", partition::metis_kway(&joint, 2, p, &two)?),
         ] {
             let (mut lf, mut lm) = (vec![0f64; p], vec![0f64; p]);
             for v in 0..n_fe {
@@ -270,7 +238,7 @@ fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Re
                 lm[part[n_fe + v] as usize] += w_mf[v] as f64;
             }
             let imb = |l: &[f64]| l.iter().copied().fold(0.0, f64::max) / (l.iter().sum::<f64>() / p as f64);
-            let cut = adj.iter().enumerate().map(|(v, a)| a.iter().filter(|&&w| part[w as usize] != part[v]).count()).sum::<usize>() / 2;
+            let cut = (0..n_fe + n_mf).map(|v| joint.row(v).iter().filter(|&&w| part[w as usize] != part[v]).count()).sum::<usize>() / 2;
             let coupling_cut = pairs.iter().filter(|&&(s, a)| part[s as usize] != part[n_fe + a as usize]).count();
             out.push(CoupledPartRow {
                 parts: p,
