@@ -12,8 +12,9 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use femfree::assembly::{self, Layout};
+use femfree::assembly;
 use femfree::fe::{self, Material};
+use femfree::layout::Layout;
 use femfree::mesh::box_mesh;
 use femfree::parallel::Ctx;
 use femfree::partition;
@@ -72,7 +73,7 @@ fn main() {
     let nc = mesh.node_cells();
     let graph = mesh.node_graph(&nc);
     let part = partition::partition(&mesh, &graph, &ctx.world).unwrap();
-    let layout = Layout::new(&mesh, &part, 0);
+    let layout = Layout::of(3, &part, 0);
     let mut best_pattern = f64::INFINITY;
     let mut best_insert = f64::INFINITY;
     let mut best_sum = f64::INFINITY;
@@ -80,10 +81,10 @@ fn main() {
     let mut mallocs = 0.0;
     for _ in 0..reps {
         let t = Instant::now();
-        let pattern = assembly::BlockPattern::new(&graph, &part, &layout);
+        let pattern = assembly::fe_pattern(&graph, &part, &layout);
         best_pattern = best_pattern.min(t.elapsed().as_secs_f64());
         let t = Instant::now();
-        let csr = assembly::stiffness_csr(&mesh, &part, &layout, &pattern, &nc, &m).unwrap();
+        let csr = assembly::stiffness_csr(&mesh, &part, &layout, &pattern, &nc, &m, |_| 1.0).unwrap();
         best_sum = best_sum.min(t.elapsed().as_secs_f64());
         let mut a = Matrix::aij_in_place(0, 3, csr.rowptr, csr.cols, csr.vals).unwrap();
         a.assemble().unwrap();

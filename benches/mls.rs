@@ -14,9 +14,9 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use femfree::assembly::Layout;
 use femfree::crack::Cracks;
 use femfree::efg::{self, Background, Bc, Efg};
+use femfree::layout::Layout;
 use femfree::mls::{euclidean, Basis, Mls, Neighbour, Shape, Weight};
 use femfree::parallel::Ctx;
 use femfree::particles::{Cloud, Placement};

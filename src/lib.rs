@@ -1,44 +1,53 @@
 //! femfree: finite elements coupled with a meshfree method through an L²
 //! transfer operator, on PETSc and MPI.
 //!
-//! The data flow, in the order of the modules below and of [`run`]:
+//! One pipeline runs every scene; [`run`] reads as its stages:
 //!
-//! scene (TOML) → mesh → METIS partition → assembly of K_I and f_I into
-//! PETSc (pattern first) → KSP solve → post-processing → HDF5 + XDMF + summary.
+//! scene (TOML) → discretise ([`problem`]: plain FE, plain meshfree, or both
+//! glued on the overlap Ξ) → partition (METIS) → block layout ([`layout`])
+//! → assemble ([`assembly::system`]: K_I, K_II, M, R into PETSc, pattern
+//! first) → solve ([`solve`]: KSP, or fieldsplit/Schur for the saddle point)
+//! → post-process ([`post`]) → write ([`output`]: HDF5 + XDMF) → summary.
 //!
-//! Coupled scenes (`run_coupled`) add the overlap, M and R and solve the
-//! saddle point (`solve::saddle`); `study` sweeps whole runs.
-//!
-//! All `unsafe` code lives in [`petsc`].
+//! `study` sweeps whole runs. All `unsafe` code lives in [`petsc`].
 #![deny(unsafe_code)]
 
 pub mod petsc;
 
-pub mod assembly;
-pub mod coupling;
+// in the order data flows: the scene, the subdomains' pieces, the
+// discretisation, partition and layout, assembly, solve, output, studies
+pub mod parallel;
+pub mod scene;
+pub mod material;
+pub mod mesh;
+pub mod particles;
 pub mod crack;
-pub mod efg;
 pub mod exact;
 pub mod fe;
-pub mod mesh;
 pub mod mls;
-pub mod output;
-pub mod parallel;
-pub mod particles;
+pub mod sparse;
+pub mod constraints;
 pub mod partition;
-pub(crate) mod run_coupled;
-mod run_mf;
-pub mod scene;
+pub mod layout;
+pub mod efg;
+pub mod coupling;
+pub mod problem;
+pub mod memory;
+pub mod effects;
+pub mod assembly;
 pub mod solve;
-pub mod study;
+pub mod post;
+pub mod output;
 pub mod summary;
+pub mod study;
 
 use std::path::PathBuf;
 use std::time::Instant;
 
-use assembly::Layout;
+use effects::Effects;
+use layout::BlockLayout;
 use parallel::Ctx;
-use petsc::{Int, Stage, Vector};
+use petsc::Stage;
 use summary::Summary;
 
 /// Every failure of a run. `Agreed` is an error that all ranks know about
@@ -51,6 +60,10 @@ pub enum Error {
     Mesh(#[from] mesh::MeshError),
     #[error(transparent)]
     Partition(#[from] partition::PartitionError),
+    #[error(transparent)]
+    Constraints(#[from] constraints::ConstraintError),
+    #[error(transparent)]
+    Memory(#[from] memory::MemoryError),
     #[error(transparent)]
     Assembly(#[from] assembly::AssemblyError),
     #[error(transparent)]
@@ -71,11 +84,56 @@ pub enum Error {
     Study(#[from] study::StudyError),
     #[error(transparent)]
     InfSup(#[from] study::infsup::InfSupError),
+    /// An error of `rank` that every rank now holds: its [`Error::kind`]
+    /// and its message.
     #[error("{message}")]
-    Agreed { rank: usize, message: String },
+    Agreed { rank: usize, kind: String, message: String },
+    /// A failure injected by the tests of failure handling (`FEMFREE_FAULT`).
+    #[error("{0}")]
+    Injected(String),
 }
 
 impl Error {
+    /// What went wrong, as `stage.Variant` (e.g. `mls.SingularMoment`,
+    /// `coupling.CrackInOverlap`): kept when the ranks agree on an error, so
+    /// callers match kinds, not message text.
+    pub fn kind(&self) -> String {
+        fn k<'a, E>(stage: &str, e: &'a E) -> String
+        where
+            &'a E: Into<&'static str>,
+        {
+            format!("{stage}.{}", e.into())
+        }
+        match self {
+            Error::Scene(e) => k("scene", e),
+            Error::Mesh(e)
+            | Error::Assembly(assembly::AssemblyError::Mesh(e))
+            | Error::Constraints(constraints::ConstraintError::Mesh(e)) => k("mesh", e),
+            Error::Constraints(e) => k("constraints", e),
+            Error::Memory(e) => k("memory", e),
+            Error::Partition(e) => k("partition", e),
+            Error::Assembly(assembly::AssemblyError::Petsc(_)) | Error::Solve(solve::SolveError::Petsc(_)) | Error::Petsc(_) => {
+                "petsc".into()
+            }
+            Error::Solve(e) => k("solve", e),
+            Error::Output(e) => k("output", e),
+            Error::Particles(e) => k("particles", e),
+            Error::Mls(e) | Error::Coupling(coupling::CouplingError::Mls(e)) => k("mls", e),
+            Error::Coupling(e) => k("coupling", e),
+            Error::Crack(e) => k("crack", e),
+            Error::Study(e) => k("study", e),
+            Error::InfSup(e) => k("infsup", e),
+            Error::Agreed { kind, .. } => kind.clone(),
+            Error::Injected(_) => "injected".into(),
+        }
+    }
+
+    /// The error as agreed by all ranks (collective): for an error that every
+    /// rank raises alike, such as a bad command-line value.
+    pub fn agreed(self, ctx: &Ctx) -> Error {
+        ctx.agree::<()>(Err(self)).expect_err("an error stays an error")
+    }
+
     /// True when every rank holds this error, so rank 0 may report it alone
     /// and all ranks exit normally; otherwise the job must be aborted.
     pub fn is_collective(&self) -> bool {
@@ -96,33 +154,75 @@ pub struct RunArgs {
     pub quiet: bool,
     /// PETSc options from the command line, inserted last so they win.
     pub petsc: Vec<String>,
+    /// The memory each rank may use (bytes), instead of what the machine
+    /// says (`--max-memory`).
+    pub max_memory: Option<f64>,
 }
 
-/// Rank-0 progress lines, one per phase, unless quiet.
-pub(crate) struct Progress {
-    pub(crate) on: bool,
-    pub(crate) t: Instant,
+/// The five phases of a run: PETSc log stages (`-log_view`), progress
+/// lines on rank 0 and the summary's times.
+pub(crate) struct Clock<'a> {
+    ctx: &'a Ctx,
+    on: bool,
+    stages: Vec<Stage>,
+    start: Instant,
+    times: [f64; 5],
 }
 
-impl Progress {
-    pub(crate) fn phase(&mut self, ctx: &Ctx, name: &str, detail: impl FnOnce() -> String) -> f64 {
-        let dt = ctx.max(self.t.elapsed().as_secs_f64());
-        if self.on && ctx.rank == 0 {
-            println!("femfree: {name:<10} {dt:8.3} s  {}", detail());
+/// The run's phases, in order.
+#[derive(Clone, Copy)]
+pub(crate) enum Phase {
+    Mesh,
+    Partition,
+    Assemble,
+    Solve,
+    Output,
+}
+
+impl<'a> Clock<'a> {
+    pub(crate) fn start(ctx: &'a Ctx, on: bool) -> Result<Clock<'a>, Error> {
+        let stages = ["femfree mesh", "femfree partition", "femfree assemble", "femfree solve", "femfree output"]
+            .iter()
+            .map(|s| Stage::register(s))
+            .collect::<Result<_, _>>()?;
+        Ok(Clock { ctx, on, stages, start: Instant::now(), times: [0.0; 5] })
+    }
+
+    /// Runs one phase inside its log stage; its time is the max over ranks,
+    /// and rank 0 prints `name`, the time and `detail` of the result.
+    pub(crate) fn phase<T>(
+        &mut self,
+        p: Phase,
+        name: &str,
+        f: impl FnOnce() -> Result<T, Error>,
+        detail: impl FnOnce(&T) -> String,
+    ) -> Result<T, Error> {
+        let t0 = Instant::now();
+        let g = self.stages[p as usize].enter()?;
+        let r = f()?;
+        drop(g);
+        let dt = self.ctx.max(t0.elapsed().as_secs_f64());
+        self.times[p as usize] += dt;
+        if self.on && self.ctx.rank == 0 {
+            println!("femfree: {name:<10} {dt:8.3} s  {}", detail(&r));
         }
-        self.t = Instant::now();
-        dt
+        Ok(r)
+    }
+
+    pub(crate) fn times(&self, solve: solve::SolveTimes) -> summary::Times {
+        summary::Times::new(self.ctx, self.times, solve, self.start)
     }
 }
 
 /// Reads and validates a scene and its mesh (collective, no PETSc).
 pub fn prepare(ctx: &Ctx, args: &RunArgs) -> Result<(scene::Scene, mesh::Mesh), Error> {
     let scene = load_scene(ctx, args)?;
-    let mesh = ctx.agree(build_mesh(&scene))?;
+    let mesh = ctx.agree(problem::build_mesh(&scene))?;
     Ok((scene, mesh))
 }
 
-/// Reads and validates the scene (collective, no PETSc).
+/// Reads and validates the scene (collective, no PETSc), and checks that
+/// its output folder can be written.
 pub fn load_scene(ctx: &Ctx, args: &RunArgs) -> Result<scene::Scene, Error> {
     let loaded = match &args.scene {
         Some(p) => scene::load(p, &args.set),
@@ -132,360 +232,73 @@ pub fn load_scene(ctx: &Ctx, args: &RunArgs) -> Result<scene::Scene, Error> {
     if let Some(o) = &args.out {
         scene.output_dir = o.clone();
     }
+    ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
+    // the memory guard, before anything large is allocated
+    let size = memory::size(&scene);
+    ctx.agree(memory::guard(&size, ctx.size, ctx.ranks_on_node(), args.max_memory).map_err(Error::from))?;
     Ok(scene)
 }
 
-pub(crate) fn build_mesh(scene: &scene::Scene) -> Result<mesh::Mesh, Error> {
-    let m = match scene.mesh.as_ref().expect("an FE scene") {
-        scene::MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
-        scene::MeshSpec::Gmsh { file } => mesh::read_gmsh(file)?,
-    };
-    // Degenerate cells are found here, on every rank alike, not mid-assembly.
-    let mut x = [[0.0; 3]; 4];
-    let mut g = [[0.0; 3]; 4];
-    for c in 0..m.n_cells() {
-        m.cell_coords(c, &mut x);
-        if fe::p1_gradients(m.dim, &x, &mut g).is_none() {
-            return Err(mesh::MeshError::Degenerate { cell: c, volume: 0.0 }.into());
-        }
-    }
-    for (k, n) in scene.neumann.iter().enumerate() {
-        m.boundary_id(&n.boundary, &format!("neumann[{k}].boundary"))?;
-    }
-    Ok(m)
-}
-
-/// The effects this scene simulates (only these run).
-pub fn effects(scene: &scene::Scene) -> Vec<&'static str> {
-    let mut e = vec![];
-    if scene.mesh.is_some() {
-        e.push("fe_elasticity");
-    }
-    if let Some(mf) = &scene.meshfree {
-        e.push("mls_elasticity");
-        e.push("nitsche_dirichlet");
-        if matches!(mf.placement, particles::Placement::Jittered { .. }) {
-            e.push("jittered_particles");
-        }
-    }
-    if let Some(c) = &scene.coupling {
-        e.push(match c.weights {
-            scene::Weights::Ramp => "coupling_ramp",
-            scene::Weights::Half => "coupling_half",
-            scene::Weights::None => "coupling_unweighted",
-        });
-        e.retain(|x| *x != "nitsche_dirichlet");
-    }
-    for c in &scene.cracks {
-        e.push(match c.criterion {
-            crack::Criterion::Visibility => "crack_visibility",
-            crack::Criterion::Diffraction => "crack_diffraction",
-        });
-    }
-    if scene.body_force.is_some() {
-        e.push("body_force");
-    }
-    if !scene.neumann.is_empty() {
-        e.push("traction");
-    }
-    if scene.exact.is_some() {
-        e.push("exact_error");
-    }
-    e
-}
-
-/// `femfree run`: the whole pipeline. Collective over `ctx`.
+/// `femfree run`: the whole pipeline, for any scene. Collective over `ctx`.
 pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
-    let t_total = Instant::now();
-    let mut pr = Progress { on: !args.quiet, t: Instant::now() };
-    let stages: Vec<Stage> = ["femfree mesh", "femfree partition", "femfree assemble", "femfree solve", "femfree output"]
-        .iter()
-        .map(|s| Stage::register(s))
-        .collect::<Result<_, _>>()?;
-
-    // scene → mesh (or → particles: a scene without a mesh is plain meshfree)
-    let g = stages[0].enter()?;
-    let scene = load_scene(ctx, args)?;
-    ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
-    if scene.coupling.is_some() {
-        drop(g);
-        return run_coupled::run(ctx, args, scene, &stages, pr, t_total);
+    let mut clock = Clock::start(ctx, !args.quiet)?;
+    let mut fx = Effects::default();
+    let (scene, problem) = clock.phase(
+        Phase::Mesh,
+        "discretise",
+        || {
+            let scene = load_scene(ctx, args)?;
+            let problem = problem::discretise(ctx, &scene)?;
+            Ok((scene, problem))
+        },
+        |(_, p)| p.describe(),
+    )?;
+    let parts = clock.phase(Phase::Partition, "partition", || problem::partition(ctx, &problem), |p| p.describe(&problem))?;
+    let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
+    let mut system = clock.phase(
+        Phase::Assemble,
+        "assemble",
+        || assembly::system::assemble(ctx, &scene, &problem, &parts, &layout, &mut fx),
+        |s| describe_system(&layout, s),
+    )?;
+    let solution = clock.phase(
+        Phase::Solve,
+        "solve",
+        || {
+            parallel::injected_fault(ctx.rank, "solve")?;
+            solve::solve_problem(ctx, &scene, &args.petsc, &problem, &parts, &layout, &mut system)
+        },
+        |s| s.describe(),
+    )?;
+    let (post, files) = clock.phase(
+        Phase::Output,
+        "output",
+        || {
+            let post = post::post_process(ctx, &scene, &problem, &parts, &layout, &system, &system.x)?;
+            let files = output::write(ctx, &scene.output_dir, &post.grids)?;
+            Ok((post, files))
+        },
+        |_| format!("{}", scene.output_dir.display()),
+    )?;
+    if scene.exact.is_some() {
+        fx.add("exact_error");
     }
-    if scene.meshfree.is_some() {
-        drop(g);
-        return run_mf::run(ctx, args, scene, &stages, pr, t_total);
-    }
-    let mesh = ctx.agree(build_mesh(&scene))?;
-    let constraints = ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map_err(Error::from))?;
-    let node_cells = mesh.node_cells();
-    let graph = mesh.node_graph(&node_cells);
-    drop(g);
-    let t_mesh = pr.phase(ctx, "mesh", || format!("{} nodes, {} cells ({}D)", mesh.n_nodes(), mesh.n_cells(), mesh.dim));
-
-    // → partition
-    let g = stages[1].enter()?;
-    let part = ctx.agree(partition::partition(&mesh, &graph, &ctx.world).map_err(Error::from))?;
-    let layout = Layout::new(&mesh, &part, ctx.rank);
-    let cells = assembly::owned_cells(&part, ctx.rank);
-    drop(g);
-    let t_part = pr.phase(ctx, "partition", || format!("METIS, {} parts, edge cut {}", part.parts, part.edge_cut));
-
-    // → assembly
-    let g = stages[2].enter()?;
-    let d = mesh.dim;
-    let pattern = assembly::BlockPattern::new(&graph, &part, &layout);
-    let mut a = assembly::assemble_stiffness(&mesh, &part, &layout, &pattern, &node_cells, &scene.material)?;
-    let mut b = Vector::mpi(layout.local_dofs(), d)?;
-    b.set_all(0.0)?;
-    assembly::assemble_loads(&scene, &mesh, &node_cells, &part, ctx.rank, &cells, None, &mut b)?;
-    let mut x = b.duplicate()?;
-    let (rows, vals): (Vec<Int>, Vec<f64>) = constraints
-        .iter()
-        .filter(|c| layout.nodes.contains(&(part.new_of_old[c.node as usize] as usize)))
-        .map(|c| ((part.new_of_old[c.node as usize] as usize * d + c.comp as usize) as Int, c.value))
-        .unzip();
-    apply_dirichlet(ctx, &mut a, &mut b, &mut x, &rows, &vals, layout.global_dofs())?;
-    rigid_body_modes(&mut a, &b, &layout, &part, &mesh.coords)?;
-    let mat_stats = a.stats()?;
-    drop(g);
-    let t_asm = pr
-        .phase(ctx, "assemble", || format!("{} dofs, {:.0} nonzeros, {} mallocs", layout.global_dofs(), mat_stats.nnz, mat_stats.mallocs));
-
-    // → solve
-    let (report, st, t_solve) = solve_stage(ctx, args, &scene, stages[3], &mut pr, &a, &b, &mut x)?;
-
-    // → post-processing and output
-    let g = stages[4].enter()?;
-    let mut need: Vec<u32> = cells.iter().flat_map(|&c| mesh.cell(c as usize).iter().copied()).collect();
-    need.sort_unstable();
-    need.dedup();
-    let new_of_old = &part.new_of_old;
-    let idx: Vec<Int> = need.iter().flat_map(|&n| (0..d).map(move |k| (new_of_old[n as usize] as usize * d + k) as Int)).collect();
-    let vals = x.gather(&idx)?;
-    let mut slot = vec![u32::MAX; mesh.n_nodes()];
-    for (i, &n) in need.iter().enumerate() {
-        slot[n as usize] = i as u32;
-    }
-    let cell_u = |c: usize| {
-        let mut u = [[0.0; 3]; 4];
-        for (a_, &n) in mesh.cell(c).iter().enumerate() {
-            let s = slot[n as usize] as usize;
-            u[a_][..d].copy_from_slice(&vals[s * d..(s + 1) * d]);
-        }
-        u
-    };
-    let cf = fe::post::cell_fields(&mesh, &cells, &scene.material, cell_u);
-    let errors = scene.exact.as_ref().map(|e| {
-        let s = fe::post::error_sums(&mesh, &cells, e, cell_u);
-        let (l2, h1, el2, eh1) = (ctx.sum(s.l2).sqrt(), ctx.sum(s.h1).sqrt(), ctx.sum(s.exact_l2).sqrt(), ctx.sum(s.exact_h1).sqrt());
-        summary::ErrorNorms { l2, h1, l2_relative: l2 / el2.max(f64::MIN_POSITIVE), h1_relative: h1 / eh1.max(f64::MIN_POSITIVE) }
-    });
-    let vm_max = ctx.max(cf.von_mises.iter().copied().fold(0.0, f64::max));
-
-    let (nn, nc) = (mesh.n_nodes(), mesh.n_cells());
-    let mut disp = Vector::mpi_global(3 * nn, 3)?;
-    let mut nrank = Vector::mpi_global(nn, 1)?;
-    let mut strain = Vector::mpi_global(6 * nc, 6)?;
-    let mut stress = Vector::mpi_global(6 * nc, 6)?;
-    let mut vm = Vector::mpi_global(nc, 1)?;
-    let mut crank = Vector::mpi_global(nc, 1)?;
-    {
-        let mut di = Vec::with_capacity(layout.nodes.len() * 3);
-        let mut dv = Vec::with_capacity(layout.nodes.len() * 3);
-        x.with_local(|s| {
-            for (i, new) in layout.nodes.clone().enumerate() {
-                let old = part.old_of_new[new] as usize;
-                for k in 0..3 {
-                    di.push((old * 3 + k) as Int);
-                    dv.push(if k < d { s[i * d + k] } else { 0.0 });
-                }
-            }
-        })?;
-        disp.set_values(&di, &dv, false)?;
-        let ni: Vec<Int> = layout.nodes.clone().map(|new| part.old_of_new[new] as Int).collect();
-        nrank.set_values(&ni, &vec![ctx.rank as f64; ni.len()], false)?;
-        let ci6: Vec<Int> = cells.iter().flat_map(|&c| (0..6).map(move |k| (c as usize * 6 + k) as Int)).collect();
-        strain.set_values(&ci6, &cf.strain.concat(), false)?;
-        stress.set_values(&ci6, &cf.stress.concat(), false)?;
-        let ci: Vec<Int> = cells.iter().map(|&c| c as Int).collect();
-        vm.set_values(&ci, &cf.von_mises, false)?;
-        crank.set_values(&ci, &vec![ctx.rank as f64; ci.len()], false)?;
-        for v in [&mut disp, &mut nrank, &mut strain, &mut stress, &mut vm, &mut crank] {
-            v.assemble()?;
-        }
-    }
-    let u_norm = x.norm2()?;
-    let u_max = x.norm_inf()?;
-    let (staging, [h5, xdmf_path, summary_path]) = stage_outputs(ctx, &scene)?;
-    let local = |v: &Vector| -> Result<(usize, Vec<f64>), Error> {
-        let (lo, _) = v.ownership_range()?;
-        let bs = if v.size()? == 3 * nn {
-            3
-        } else if v.size()? == 6 * nc && nc > 0 && v.size()? != nn {
-            6
-        } else {
-            1
-        };
-        Ok((lo / bs, v.with_local(|s| s.to_vec())?))
-    };
-    let (d0, dl) = local(&disp)?;
-    let (s0, sl) = local(&strain)?;
-    let (_, tl) = local(&stress)?;
-    let (v0, vl) = local(&vm)?;
-    let (r0, rl) = local(&nrank)?;
-    let (c0, cl) = local(&crank)?;
-    let rl: Vec<i32> = rl.iter().map(|&v| v as i32).collect();
-    let cl: Vec<i32> = cl.iter().map(|&v| v as i32).collect();
-    let nch = output::chunk(nn, ctx);
-    let cch = output::chunk(nc, ctx);
-    let coords_l: Vec<f64> = mesh.coords[nch.clone()].iter().flat_map(|p| p.iter().copied()).collect();
-    let k = d + 1;
-    let topo_l: Vec<i32> = mesh.cells[cch.start * k..cch.end * k].iter().map(|&n| n as i32).collect();
-    use output::Slab;
-    let w = output::write_h5(
-        ctx,
-        &h5,
-        &["geometry", "topology", "point", "cell"],
-        &[
-            Slab { name: "geometry/coordinates", global_rows: nn, width: 3, start: nch.start, data: &coords_l },
-            Slab { name: "point/displacement", global_rows: nn, width: 3, start: d0, data: &dl },
-            Slab { name: "cell/strain", global_rows: nc, width: 6, start: s0, data: &sl },
-            Slab { name: "cell/stress", global_rows: nc, width: 6, start: s0, data: &tl },
-            Slab { name: "cell/von_mises", global_rows: nc, width: 1, start: v0, data: &vl },
-        ],
-        &[
-            Slab { name: "topology/cells", global_rows: nc, width: k, start: cch.start, data: &topo_l },
-            Slab { name: "point/rank", global_rows: nn, width: 1, start: r0, data: &rl },
-            Slab { name: "cell/rank", global_rows: nc, width: 1, start: c0, data: &cl },
-        ],
-    );
-    ctx.agree(w.map_err(Error::from))?;
-    drop(g);
-    let t_out = pr.phase(ctx, "output", || format!("{}", scene.output_dir.display()));
-    let rss = ctx.all_gather(parallel::peak_rss_bytes());
-    let summary = Summary::new(summary::Inputs {
+    let u_norm = system.x.norm2()?;
+    let times = clock.times(solution.times);
+    let summary = Summary::new(summary::Run {
         ctx,
         scene: &scene,
-        sizes: summary::Sizes {
-            dim: mesh.dim,
-            nodes: mesh.n_nodes(),
-            cells: mesh.n_cells(),
-            fe_dofs: layout.global_dofs(),
-            edge_cut: part.edge_cut,
-            ..Default::default()
-        },
-        probes: Vec::new(),
-        effects: effects(&scene),
-        mat: mat_stats,
-        report: &report,
-        times: summary::Times::new(ctx, [t_mesh, t_part, t_asm, t_solve, t_out], st, t_total),
-        rss,
-        errors,
+        problem: &problem,
+        parts: &parts,
+        layout: &layout,
+        system: &system,
+        solution: &solution,
+        post: &post,
+        effects: &fx,
+        times,
         u_norm,
-        u_max,
-        vm_max,
     });
-    finish(ctx, args, &scene, staging, &xdmf_path, output::xdmf(d, nn, nc), &summary_path, &summary)?;
-    Ok(summary)
-}
-
-/// Attaches the rigid-body modes of this rank's nodes (or particles) as the
-/// near-null space of `a`, whose rows follow `layout` (collective).
-pub(crate) fn rigid_body_modes(
-    a: &mut petsc::Matrix,
-    like: &Vector,
-    layout: &Layout,
-    part: &partition::Partition,
-    positions: &[[f64; 3]],
-) -> Result<(), Error> {
-    let d = layout.dim;
-    let mut coords = like.duplicate()?;
-    coords.with_local_mut(|s| {
-        for (i, new) in layout.nodes.clone().enumerate() {
-            let p = positions[part.old_of_new[new] as usize];
-            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
-        }
-    })?;
-    a.set_rigid_body_near_null_space(&coords)?;
-    Ok(())
-}
-
-/// Dirichlet values (global rows owned here) into x, then removed
-/// symmetrically from A and b with the mean |diagonal| on their rows, which
-/// keeps the matrix's scale for the preconditioner (collective).
-pub(crate) fn apply_dirichlet(
-    ctx: &Ctx,
-    a: &mut petsc::Matrix,
-    b: &mut Vector,
-    x: &mut Vector,
-    rows: &[Int],
-    vals: &[f64],
-    global_rows: usize,
-) -> Result<(), Error> {
-    x.set_values(rows, vals, false)?;
-    x.assemble()?;
-    let mut diag = b.duplicate()?;
-    a.diagonal(&mut diag)?;
-    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
-    let dscale = (ctx.sum(dsum) / global_rows as f64).max(f64::MIN_POSITIVE);
-    a.zero_rows_columns(rows, dscale, x, b)?;
-    Ok(())
-}
-
-/// The solve phase of every pipeline: options, KSP, the progress line.
-pub(crate) fn solve_stage(
-    ctx: &Ctx,
-    args: &RunArgs,
-    scene: &scene::Scene,
-    stage: Stage,
-    pr: &mut Progress,
-    a: &petsc::Matrix,
-    b: &Vector,
-    x: &mut Vector,
-) -> Result<(petsc::SolveReport, solve::SolveTimes, f64), Error> {
-    let g = stage.enter()?;
-    parallel::injected_fault(ctx.rank)?;
-    solve::configure(&scene.solver, &args.petsc)?;
-    let (report, st) = solve::solve(a, b, x)?;
-    drop(g);
-    let t = pr.phase(ctx, "solve", || {
-        format!(
-            "{} iterations of {}/{}, {} (residual {:.2e})",
-            report.iterations, report.ksp_type, report.pc_type, report.reason, report.residual
-        )
-    });
-    Ok((report, st, t))
-}
-
-/// Starts the run's output folder: the staged names of `fields.h5`,
-/// `fields.xdmf` and `summary.json` (collective).
-pub(crate) fn stage_outputs(ctx: &Ctx, scene: &scene::Scene) -> Result<(output::Staging, [std::path::PathBuf; 3]), Error> {
-    let mut staging = ctx.agree(output::Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
-    let parts = ["fields.h5", "fields.xdmf", "summary.json"].map(|n| staging.part(n));
-    Ok((staging, parts))
-}
-
-/// Writes the XDMF and the summary (rank 0), renames every part into place
-/// and reports (collective).
-pub(crate) fn finish(
-    ctx: &Ctx,
-    args: &RunArgs,
-    scene: &scene::Scene,
-    staging: output::Staging,
-    xdmf_path: &std::path::Path,
-    xdmf: String,
-    summary_path: &std::path::Path,
-    summary: &Summary,
-) -> Result<(), Error> {
-    let res = if ctx.rank == 0 {
-        std::fs::write(xdmf_path, xdmf)
-            .and_then(|_| std::fs::write(summary_path, serde_json::to_string_pretty(summary).expect("summary serialises")))
-            .map_err(|e| output::OutputError::Write { path: scene.output_dir.clone(), msg: e.to_string() })
-            .and_then(|_| staging.commit())
-    } else {
-        staging.commit()
-    };
-    ctx.agree(res.map_err(Error::from))?;
+    ctx.agree(files.commit(ctx, &summary).map_err(Error::from))?;
     if !args.quiet && ctx.rank == 0 {
         if let Some(e) = &summary.error {
             println!(
@@ -495,42 +308,77 @@ pub(crate) fn finish(
         }
         println!("femfree: wrote {}/fields.xdmf (open it in ParaView) and summary.json", scene.output_dir.display());
     }
-    Ok(())
+    Ok(summary)
 }
 
-/// `femfree check`: validates the scene and mesh, prints sizes and a memory
-/// estimate, solves nothing (no PETSc).
+/// The assembly's progress line.
+fn describe_system(layout: &BlockLayout, s: &assembly::system::System) -> String {
+    let [fe, mf, lm] = layout.total_dofs();
+    let n = layout.global_rows();
+    let mut t = format!("{n} dofs");
+    if [fe, mf, lm].iter().filter(|&&x| x > 0).count() > 1 {
+        t += &format!(" (FE {fe}, MLS {mf}, λ {lm})");
+    }
+    t += &format!(", {:.0} nonzeros ({:.0} per row), {} mallocs", s.stats.nnz, s.stats.nnz / n as f64, s.stats.mallocs);
+    if s.quadrature_points > 0 {
+        t += &format!(", {} quadrature points", s.quadrature_points);
+    }
+    t
+}
+
+/// `femfree check`: the memory guard, then the discretise, partition and
+/// layout stages without solving (no PETSc): the scene, its sizes as
+/// `femfree run` will report them, its nonzeros and its memory per rank.
 pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
     let scene = load_scene(ctx, args)?;
-    ctx.agree(if ctx.rank == 0 { output::preflight(&scene.output_dir).map_err(Error::from) } else { Ok(()) })?;
-    if scene.meshfree.is_some() && scene.mesh.is_none() {
-        return run_mf::check(ctx, &scene);
+    let problem = problem::discretise(ctx, &scene)?;
+    if let Some(mf) = problem.mf() {
+        // every quadrature point's moment matrix, the cells split over the ranks
+        ctx.agree(problem::check_moments(ctx, mf).map_err(Error::from))?;
     }
-    let mesh = ctx.agree(build_mesh(&scene))?;
-    ctx.agree(assembly::dirichlet_constraints(&scene, &mesh).map(|_| ()).map_err(Error::from))?;
-    let nc = mesh.node_cells();
-    let graph = mesh.node_graph(&nc);
-    let d = mesh.dim;
-    let dofs = mesh.n_nodes() * d;
-    let nnz = (graph.idx.len() + mesh.n_nodes()) * d * d;
-    // AIJ: 8 B value + 4 B column per nonzero; BoomerAMG hierarchy and CG
-    // vectors measured at about 2.5× the matrix on these meshes.
-    let matrix = nnz as f64 * 12.0;
-    let estimate = matrix * 3.5 + dofs as f64 * 8.0 * 12.0 + mesh.coords.len() as f64 * 24.0 + mesh.cells.len() as f64 * 8.0;
+    let parts = problem::partition(ctx, &problem)?;
+    let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
+    let nnz = problem::nonzeros(&problem, &layout);
     if ctx.rank == 0 {
+        let [fe, mf, lm] = layout.total_dofs();
+        let total = layout.global_rows();
         println!("scene      {} ({})", scene.name, scene.path.display());
-        println!("mesh       {}D, {} nodes, {} cells, boundaries: {}", d, mesh.n_nodes(), mesh.n_cells(), mesh.boundary_names.join(", "));
-        println!("dofs       fe {dofs}, mf 0, lm 0, total {dofs}");
-        println!("nonzeros   {nnz} ({:.1} per row)", nnz as f64 / dofs as f64);
+        if let Some(f) = problem.fe() {
+            let m = &f.mesh;
+            println!("mesh       {}D, {} nodes, {} cells, boundaries: {}", m.dim, m.n_nodes(), m.n_cells(), m.boundary_names.join(", "));
+        }
+        if let Some(m) = problem.mf() {
+            println!(
+                "meshfree   {}D, {} particles, ρ ≤ {:.4} ({} × the local spacing), {} background cells × {}^{} Gauss points",
+                m.spec.dim,
+                m.cloud.len(),
+                m.cloud.rho_max(),
+                m.spec.dilatation,
+                m.bg.n_cells(),
+                m.spec.gauss,
+                m.spec.dim
+            );
+            println!("cracks     {}", m.cracks.list.len());
+        }
+        if let Some(g) = problem.glue() {
+            println!("overlap    {} cells of Ξ ({} layers), {} multiplier nodes", g.ov.cells.len(), g.layers, g.ov.nodes.len());
+        }
+        println!("dofs       fe {fe}, mf {mf}, lm {lm}, total {total}");
+        let size = memory::size(&scene);
+        let (limit, src) = memory::limit(args.max_memory, ctx.ranks_on_node());
         println!(
-            "memory     about {:.1} MiB in all ({:.0} B per dof), {:.1} MiB per rank on {} rank(s)",
-            estimate / 1048576.0,
-            estimate / dofs as f64,
-            estimate / 1048576.0 / ctx.size as f64,
-            ctx.size
+            "memory     about {} peak per rank on {} rank(s) (the guard's model), {} available per rank ({src})",
+            memory::Bytes(size.per_rank(ctx.size)),
+            ctx.size,
+            memory::Bytes(limit)
         );
+        println!("nonzeros   about {nnz} ({:.1} per row)", nnz as f64 / total as f64);
         println!("solver     {:?} (rtol {:e}, max_it {})", scene.solver.preset, scene.solver.rtol, scene.solver.max_it);
-        println!("effects    {}", effects(&scene).join(", "));
+        let mut fx = assembly::system::terms(&scene, &problem);
+        if scene.exact.is_some() {
+            fx.add("exact_error");
+        }
+        println!("effects    {}", fx.names().join(", "));
         println!("output     {}", scene.output_dir.display());
         println!("ok");
     }
@@ -547,7 +395,17 @@ pub fn displacement_difference(
     b: &std::path::Path,
     print: bool,
 ) -> Result<(f64, f64, usize, &'static str), output::OutputError> {
+    for dir in [a, b] {
+        if !dir.join("fields.h5").is_file() {
+            let why = if dir.is_dir() { "holds no fields.h5: not a finished run" } else { "does not exist" };
+            return Err(output::OutputError::Read {
+                path: dir.to_path_buf(),
+                msg: format!("{why}; give two output folders of `femfree run`"),
+            });
+        }
+    }
     let mut worst: Option<(f64, f64, usize, &'static str)> = None;
+    let mut lines = Vec::new();
     for name in ["point/displacement", "particles/displacement", "point/lambda"] {
         let (fa, fb) = (a.join("fields.h5"), b.join("fields.h5"));
         let (Ok(ua), Ok(ub)) = (output::read_f64(&fa, name), output::read_f64(&fb, name)) else { continue };
@@ -561,12 +419,14 @@ pub fn displacement_difference(
         let diff = ua.iter().zip(&ub).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
         let norm = ua.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
         let maxabs = ua.iter().zip(&ub).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
-        if print {
-            println!("{name}: relative difference {:.3e} (max abs {maxabs:.3e}, {} values)", diff / norm, ua.len());
-        }
+        lines.push(format!("{name}: relative difference {:.3e} (max abs {maxabs:.3e}, {} values)", diff / norm, ua.len()));
         if name != "point/lambda" && worst.is_none_or(|w| diff / norm > w.0) {
             worst = Some((diff / norm, maxabs, ua.len(), name));
         }
+    }
+    // one line per field when there are several; the verdict line follows
+    if print && lines.len() > 1 {
+        lines.iter().for_each(|l| println!("{l}"));
     }
     worst.ok_or_else(|| output::OutputError::Differs {
         a: a.to_path_buf(),

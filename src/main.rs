@@ -37,6 +37,10 @@ enum Cmd {
         /// No progress lines.
         #[arg(long)]
         quiet: bool,
+        /// Memory each rank may use, e.g. 8G (default: the cgroup limit or
+        /// MemAvailable, shared by the ranks of a node).
+        #[arg(long, value_name = "BYTES")]
+        max_memory: Option<String>,
     },
     /// Validate a scene and its mesh; print DOF counts and a memory estimate.
     Check {
@@ -44,6 +48,9 @@ enum Cmd {
         scene: Option<PathBuf>,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Memory each rank may use, e.g. 8G (see `run`).
+        #[arg(long, value_name = "BYTES")]
+        max_memory: Option<String>,
     },
     /// Run a study: a sweep of real solves; writes DIR/results.csv,
     /// DIR/report.md and SVG plots, and resumes where a previous call stopped.
@@ -146,12 +153,16 @@ fn main() -> ExitCode {
     parallel::install_panic_hook();
     let ctx = Ctx::new(universe.world());
     let code = match cli.cmd {
-        Cmd::Run { scene, out, set, quiet } => {
+        Cmd::Run { scene, out, set, quiet, max_memory } => {
             let mut pargs = vec![all[0].clone()];
             pargs.extend(petsc_args.iter().cloned());
+            let max_memory = match max_memory.as_deref().map(femfree::memory::parse_bytes).transpose() {
+                Ok(m) => m,
+                Err(e) => return ExitCode::from(report(&ctx, Err(Error::from(e).agreed(&ctx)))),
+            };
             match petsc::Petsc::initialize(&pargs) {
                 Ok(guard) => {
-                    let args = RunArgs { scene, out, set, quiet, petsc: petsc_args };
+                    let args = RunArgs { scene, out, set, quiet, petsc: petsc_args, max_memory };
                     let r = femfree::run(&ctx, &args).map(|_| ());
                     let code = report(&ctx, r);
                     drop(guard);
@@ -160,10 +171,13 @@ fn main() -> ExitCode {
                 Err(e) => report(&ctx, Err(Error::from(e))),
             }
         }
-        Cmd::Check { scene, set } => {
-            let args = RunArgs { scene, set, ..Default::default() };
-            report(&ctx, femfree::check(&ctx, &args))
-        }
+        Cmd::Check { scene, set, max_memory } => match max_memory.as_deref().map(femfree::memory::parse_bytes).transpose() {
+            Ok(max_memory) => {
+                let args = RunArgs { scene, set, max_memory, ..Default::default() };
+                report(&ctx, femfree::check(&ctx, &args))
+            }
+            Err(e) => report(&ctx, Err(Error::from(e).agreed(&ctx))),
+        },
         Cmd::Study { kind, file, out, quiet } => {
             let mut pargs = vec![all[0].clone()];
             pargs.extend(petsc_args.iter().cloned());

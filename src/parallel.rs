@@ -33,8 +33,9 @@ impl Ctx {
         if first as usize == self.size {
             return r;
         }
+        // the failing rank's kind and message, as "kind\0message"
         let mut msg: Vec<u8> = match &r {
-            Err(e) if first as usize == self.rank => e.to_string().into_bytes(),
+            Err(e) if first as usize == self.rank => format!("{}\0{e}", e.kind()).into_bytes(),
             _ => Vec::new(),
         };
         let root = self.world.process_at_rank(first);
@@ -42,7 +43,9 @@ impl Ctx {
         root.broadcast_into(&mut len);
         msg.resize(len as usize, 0);
         root.broadcast_into(&mut msg[..]);
-        Err(Error::Agreed { rank: first as usize, message: String::from_utf8_lossy(&msg).into_owned() })
+        let text = String::from_utf8_lossy(&msg);
+        let (kind, message) = text.split_once('\0').unwrap_or(("", &text));
+        Err(Error::Agreed { rank: first as usize, kind: kind.to_string(), message: message.to_string() })
     }
 
     pub fn max(&self, x: f64) -> f64 {
@@ -71,6 +74,11 @@ impl Ctx {
         v
     }
 
+    /// The ranks that share this rank's node (and its memory).
+    pub fn ranks_on_node(&self) -> usize {
+        self.world.split_shared(self.rank as i32).size() as usize
+    }
+
     pub fn barrier(&self) {
         self.world.barrier();
     }
@@ -86,33 +94,60 @@ pub fn install_panic_hook() {
     }));
 }
 
-/// Fault injection for the tests of failure handling: with
-/// `FEMFREE_FAULT=panic|error` and `FEMFREE_FAULT_RANK=r`, rank r panics or
-/// fails alone just before the solve, while the other ranks enter PETSc's
-/// collectives. Every rank must still end, with the message.
-pub fn injected_fault(rank: usize) -> Result<(), Error> {
+/// Fault injection for the tests of failure handling, built only with the
+/// test-only feature `fault-injection`: with `FEMFREE_FAULT=panic|error`,
+/// `FEMFREE_FAULT_RANK=r`, optionally `FEMFREE_FAULT_AT=solve|write`
+/// (default solve) and `FEMFREE_FAULT_SKIP=k` (the first k times pass), rank r panics or fails alone at that point (just before
+/// the solve, or after `fields.h5` is written), while the other ranks go on
+/// into PETSc's collectives. Every rank must still end, with the message,
+/// and leave no output.
+#[cfg(feature = "fault-injection")]
+pub fn injected_fault(rank: usize, at: &str) -> Result<(), Error> {
     let (Ok(kind), Ok(r)) = (std::env::var("FEMFREE_FAULT"), std::env::var("FEMFREE_FAULT_RANK")) else {
         return Ok(());
     };
-    if r.parse::<usize>().ok() != Some(rank) {
+    if r.parse::<usize>().ok() != Some(rank) || std::env::var("FEMFREE_FAULT_AT").unwrap_or_else(|_| "solve".into()) != at {
+        return Ok(());
+    }
+    // FEMFREE_FAULT_SKIP=k: the first k times pass (a study's k-th run fails)
+    static SEEN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let skip: usize = std::env::var("FEMFREE_FAULT_SKIP").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    if SEEN.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < skip {
         return Ok(());
     }
     match kind.as_str() {
         "panic" => panic!("injected fault (FEMFREE_FAULT=panic) on rank {rank}"),
-        _ => Err(Error::Output(crate::output::OutputError::Write {
-            path: "injected".into(),
-            msg: format!("injected fault (FEMFREE_FAULT={kind}) on rank {rank}"),
-        })),
+        _ => Err(Error::Injected(format!("injected fault (FEMFREE_FAULT={kind}) on rank {rank}"))),
     }
+}
+
+/// Without the test-only feature `fault-injection`: nothing.
+#[cfg(not(feature = "fault-injection"))]
+#[inline(always)]
+pub fn injected_fault(_rank: usize, _at: &str) -> Result<(), Error> {
+    Ok(())
+}
+
+/// A `/proc/self/status` figure in bytes (given in kB), 0 if unknown.
+fn status_bytes(key: &str) -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with(key)).and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<f64>().ok())))
+        .map(|kb| kb * 1024.0)
+        .unwrap_or(0.0)
 }
 
 /// Peak resident memory of this process in bytes (VmHWM), 0 if unknown.
 pub fn peak_rss_bytes() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<f64>().ok()))
-        })
-        .map(|kb| kb * 1024.0)
-        .unwrap_or(0.0)
+    status_bytes("VmHWM:")
+}
+
+/// Resident memory of this process now, in bytes (VmRSS), 0 if unknown.
+pub fn rss_bytes() -> f64 {
+    status_bytes("VmRSS:")
+}
+
+/// File descriptors this process holds open now.
+pub fn open_files() -> usize {
+    std::fs::read_dir("/proc/self/fd").map_or(0, |d| d.count())
 }

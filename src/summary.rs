@@ -1,19 +1,17 @@
 //! `summary.json`: the figures of one run, for scripts and studies.
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::assembly::system::System;
+use crate::effects::Effects;
+use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
-use crate::petsc::{MatStats, SolveReport};
+use crate::post::Post;
+pub use crate::post::{ErrorNorms, Probe};
+use crate::problem::{Parts, Problem};
 use crate::scene::Scene;
+use crate::solve::Solution;
 
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct ErrorNorms {
-    pub l2: f64,
-    pub h1: f64,
-    pub l2_relative: f64,
-    pub h1_relative: f64,
-}
-
-#[derive(Clone, Copy, Debug, Default, Serialize)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 pub struct Times {
     pub mesh: f64,
     pub partition: f64,
@@ -26,6 +24,12 @@ pub struct Times {
 }
 
 impl Times {
+    /// mesh, partition, assemble, solve_setup, solve, output, total: the
+    /// columns of the studies' tables.
+    pub fn columns(&self) -> [f64; 7] {
+        [self.mesh, self.partition, self.assemble, self.solve_setup, self.solve, self.output, self.total]
+    }
+
     /// Phase times (already max over ranks: mesh, partition, assemble, solve,
     /// output), the solver's own split and the run's start (collective).
     pub fn new(ctx: &Ctx, phases: [f64; 5], solve: crate::solve::SolveTimes, start: std::time::Instant) -> Times {
@@ -42,7 +46,7 @@ impl Times {
     }
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Dofs {
     pub fe: usize,
     pub mf: usize,
@@ -50,23 +54,30 @@ pub struct Dofs {
     pub total: usize,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Memory {
     pub peak_rss_bytes_per_rank: Vec<f64>,
     pub peak_rss_bytes_max: f64,
     pub bytes_per_dof: f64,
     /// AIJ storage of K: 8 B value + 4 B column index per nonzero, plus row pointers.
     pub matrix_bytes: f64,
+    /// Resident memory when the summary was made (max over ranks): after a
+    /// run in a long study, what the next run starts from.
+    #[serde(default)]
+    pub rss_bytes_now_max: f64,
+    /// File descriptors open when the summary was made (max over ranks).
+    #[serde(default)]
+    pub open_files_max: usize,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Norms {
     pub displacement_l2: f64,
     pub displacement_max: f64,
     pub von_mises_max: f64,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Summary {
     pub scene: String,
     pub file: String,
@@ -92,7 +103,7 @@ pub struct Summary {
     pub memory: Memory,
     pub norms: Norms,
     pub error: Option<ErrorNorms>,
-    pub effects: Vec<&'static str>,
+    pub effects: Vec<String>,
     /// Particles of the meshfree region (0 without one).
     pub particles: usize,
     /// Crack visibility tests, summed over ranks (0 for a scene without a crack).
@@ -105,7 +116,7 @@ pub struct Summary {
 }
 
 /// The overlap, the transfer operator and the error on each side.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CouplingFigures {
     pub layers: usize,
     pub weights: crate::scene::Weights,
@@ -123,7 +134,7 @@ pub struct CouplingFigures {
 }
 
 /// Iterations of the fieldsplit/Schur solve.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SaddleFigures {
     pub outer_iterations: usize,
     /// Total iterations of the u split's and the λ split's (Schur) solvers.
@@ -131,86 +142,110 @@ pub struct SaddleFigures {
     pub split_iterations_per_outer: Vec<f64>,
     /// γ of the augmented Lagrangian.
     pub gamma: f64,
-    pub matrix: &'static str,
+    pub matrix: String,
 }
 
-/// The displacement at a probe point of the scene.
-#[derive(Debug, Clone, Serialize)]
-pub struct Probe {
-    pub point: [f64; 3],
-    pub displacement: [f64; 3],
-}
-
-/// Sizes of the discretisation, for the summary.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Sizes {
-    pub dim: usize,
-    pub nodes: usize,
-    pub cells: usize,
-    pub particles: usize,
-    pub fe_dofs: usize,
-    pub mf_dofs: usize,
-    pub edge_cut: usize,
-    pub visibility_tests: u64,
-    pub quadrature_points: u64,
-}
-
-pub struct Inputs<'a> {
+/// Everything a run's summary is made of.
+pub struct Run<'a> {
     pub ctx: &'a Ctx,
     pub scene: &'a Scene,
-    pub sizes: Sizes,
-    pub probes: Vec<Probe>,
-    pub effects: Vec<&'static str>,
-    pub mat: MatStats,
-    pub report: &'a SolveReport,
+    pub problem: &'a Problem,
+    pub parts: &'a Parts,
+    pub layout: &'a BlockLayout,
+    pub system: &'a System,
+    pub solution: &'a Solution,
+    pub post: &'a Post,
+    pub effects: &'a Effects,
     pub times: Times,
-    pub rss: Vec<f64>,
-    pub errors: Option<ErrorNorms>,
+    /// ‖x‖₂ of the whole solution vector.
     pub u_norm: f64,
-    pub u_max: f64,
-    pub vm_max: f64,
 }
 
 impl Summary {
-    pub fn new(i: Inputs) -> Summary {
-        let z = i.sizes;
-        let fe = z.fe_dofs + z.mf_dofs;
-        let max = i.rss.iter().copied().fold(0.0, f64::max);
-        let total: f64 = i.rss.iter().sum();
+    /// The relative L² error, NaN without an exact solution.
+    pub fn l2_relative(&self) -> f64 {
+        self.error.map_or(f64::NAN, |e| e.l2_relative)
+    }
+
+    /// The summary of a finished run (collective: sums and gathers).
+    pub fn new(r: Run) -> Summary {
+        let ctx = r.ctx;
+        let [fe, mf, lm] = r.layout.total_dofs();
+        let rss = ctx.all_gather(crate::parallel::peak_rss_bytes());
+        let max = rss.iter().copied().fold(0.0, f64::max);
+        let total: f64 = rss.iter().sum();
+        let (report, mat) = (&r.solution.report, &r.system.stats);
+        let mesh = r.problem.fe().map(|f| &f.mesh);
+        let mfd = r.problem.mf();
+        let visibility = mfd.map_or(0.0, |m| ctx.sum(m.cracks.tests() as f64)) as u64;
         Summary {
-            scene: i.scene.name.clone(),
-            file: i.scene.path.display().to_string(),
-            ranks: i.ctx.size,
-            dim: z.dim,
-            nodes: z.nodes,
-            cells: z.cells,
-            dofs: Dofs { fe: z.fe_dofs, mf: z.mf_dofs, lm: 0, total: fe },
-            nnz: i.mat.nnz,
-            mallocs: i.mat.mallocs,
-            edge_cut: z.edge_cut,
-            solver: format!("{:?}", i.scene.solver.preset).to_lowercase(),
-            ksp_type: i.report.ksp_type.clone(),
-            pc_type: i.report.pc_type.clone(),
-            iterations: i.report.iterations,
-            converged: i.report.converged,
-            reason: i.report.reason.clone(),
-            residual: i.report.residual,
-            condition_estimate: i.report.condition(),
-            time_s: i.times,
+            scene: r.scene.name.clone(),
+            file: r.scene.path.display().to_string(),
+            ranks: ctx.size,
+            dim: r.problem.dim(),
+            nodes: mesh.map_or(0, |m| m.n_nodes()),
+            cells: mesh.map_or(0, |m| m.n_cells()),
+            dofs: Dofs { fe, mf, lm, total: r.layout.global_rows() },
+            nnz: mat.nnz,
+            mallocs: mat.mallocs,
+            edge_cut: r.parts.edge_cut(),
+            solver: format!("{:?}", r.scene.solver.preset).to_lowercase(),
+            ksp_type: report.ksp_type.clone(),
+            pc_type: report.pc_type.clone(),
+            iterations: report.iterations,
+            converged: report.converged,
+            reason: report.reason.clone(),
+            residual: report.residual,
+            condition_estimate: report.condition(),
+            time_s: r.times,
             memory: Memory {
-                peak_rss_bytes_per_rank: i.rss,
+                peak_rss_bytes_per_rank: rss,
                 peak_rss_bytes_max: max,
-                bytes_per_dof: total / fe as f64,
-                matrix_bytes: i.mat.nnz * 12.0 + (fe + i.ctx.size) as f64 * 4.0,
+                bytes_per_dof: total / (fe + mf) as f64,
+                matrix_bytes: mat.nnz * 12.0 + (fe + mf + ctx.size) as f64 * 4.0,
+                rss_bytes_now_max: ctx.max(crate::parallel::rss_bytes()),
+                open_files_max: ctx.max(crate::parallel::open_files() as f64) as usize,
             },
-            norms: Norms { displacement_l2: i.u_norm, displacement_max: i.u_max, von_mises_max: i.vm_max },
-            error: i.errors,
-            effects: i.effects,
-            particles: z.particles,
-            visibility_tests: z.visibility_tests,
-            quadrature_points: z.quadrature_points,
-            probes: i.probes,
-            coupling: None,
+            norms: Norms { displacement_l2: r.u_norm, displacement_max: r.post.u_max, von_mises_max: r.post.vm_max },
+            error: r.post.errors,
+            effects: r.effects.names(),
+            particles: mfd.map_or(0, |m| m.cloud.len()),
+            visibility_tests: visibility,
+            quadrature_points: r.system.quadrature_points,
+            probes: r.post.probes.clone(),
+            coupling: r.problem.glue().map(|g| {
+                let fig = r.post.glue.as_ref().expect("coupled");
+                CouplingFigures {
+                    layers: g.layers,
+                    weights: g.weights,
+                    partition: g.strategy,
+                    overlap_cells: g.ov.cells.len(),
+                    multiplier_nodes: g.ov.nodes.len(),
+                    multiplier_nodes_per_rank: r.layout.multipliers_per_rank(),
+                    pi_reproduction_error: fig.pi_reproduction_error,
+                    error_fe: fig.error_fe,
+                    error_mf: fig.error_mf,
+                    saddle: r.solution.saddle.as_ref().map(|s| SaddleFigures {
+                        outer_iterations: s.outer.iterations,
+                        split_iterations: s.split_iterations.clone(),
+                        split_iterations_per_outer: s
+                            .split_iterations
+                            .iter()
+                            .map(|&n| n as f64 / s.outer.iterations.max(1) as f64)
+                            .collect(),
+                        gamma: s.gamma * r.system.glue.as_ref().map_or(1.0, |g| g.scale),
+                        matrix: s.matrix.to_string(),
+                    }),
+                }
+            }),
         }
+    }
+
+    /// Reads a finished run's `summary.json`.
+    pub fn read(dir: &std::path::Path) -> Result<Summary, crate::output::OutputError> {
+        let path = dir.join("summary.json");
+        let err = |msg: String| crate::output::OutputError::Read { path: path.clone(), msg };
+        let text = std::fs::read_to_string(&path).map_err(|e| err(e.to_string()))?;
+        serde_json::from_str(&text).map_err(|e| err(e.to_string()))
     }
 }

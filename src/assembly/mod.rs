@@ -1,54 +1,31 @@
-//! Global assembly of the FE system into PETSc: sparsity pattern first (exact
-//! preallocation), then values. One [`Layout`] owns the offsets.
+//! Assembly of the subdomain blocks: K_I for this rank's rows (pattern
+//! first, then values, row by row), the FE loads, the Dirichlet constraints
+//! and the floating-body check; [`system`] joins the blocks and the glue into
+//! one PETSc system.
 //!
-//! Unknowns are node-interlaced: global dof = new_node·d + component, where
+//! Unknowns are node-interlaced: dof = new_node·d + component, where
 //! `new_node` is the partition's renumbering, so rank r owns the dofs of its
-//! contiguous node range. Each rank integrates only the cells it owns; rows
-//! of nodes owned elsewhere travel in PETSc's stash at `MatAssemblyEnd`.
+//! contiguous node range. Each rank computes the rows it owns (owner
+//! computes): nothing travels between ranks during assembly, except the
+//! load vector's contributions to facets' nodes of other ranks (VecAssembly).
 //! Dirichlet conditions are removed symmetrically (`MatZeroRowsColumns`).
-use std::ops::Range;
+pub mod system;
 
-use crate::exact::Exact;
-use crate::fe::{self, quadrature, Material};
+use crate::fe::{self, quadrature};
+use crate::layout::Layout;
+use crate::material::Material;
 use crate::mesh::{Csr, Mesh, MeshError};
 use crate::partition::Partition;
-use crate::petsc::{self, Int, Matrix, Vector};
+use crate::petsc::{self, Int, Vector};
 use crate::scene::{Data, Scene};
+use crate::sparse::{BlockPattern, LocalCsr};
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum AssemblyError {
-    #[error("the body is not held: the Dirichlet conditions leave {free} rigid-body mode(s) free (a floating body has no unique solution); add a `[[dirichlet]]` condition on enough boundaries/components")]
-    Floating { free: usize },
-    #[error("{key}: boundary \"{name}\" has no facets in this mesh")]
-    EmptyBoundary { key: String, name: String },
     #[error(transparent)]
     Mesh(#[from] MeshError),
     #[error(transparent)]
     Petsc(#[from] petsc::PetscError),
-}
-
-/// Which dofs this rank owns.
-#[derive(Clone, Debug)]
-pub struct Layout {
-    pub dim: usize,
-    pub nodes: Range<usize>,
-    pub n_global_nodes: usize,
-}
-
-impl Layout {
-    pub fn new(mesh: &Mesh, part: &Partition, rank: usize) -> Layout {
-        Layout::of(mesh.dim, part, rank)
-    }
-    /// The layout of any partitioned set of nodes (mesh nodes or particles).
-    pub fn of(dim: usize, part: &Partition, rank: usize) -> Layout {
-        Layout { dim, nodes: part.owned_nodes(rank), n_global_nodes: part.node_part.len() }
-    }
-    pub fn local_dofs(&self) -> usize {
-        self.nodes.len() * self.dim
-    }
-    pub fn global_dofs(&self) -> usize {
-        self.n_global_nodes * self.dim
-    }
 }
 
 /// Cells owned by `rank`, in natural order.
@@ -56,84 +33,26 @@ pub fn owned_cells(part: &Partition, rank: usize) -> Vec<u32> {
     (0..part.cell_part.len() as u32).filter(|&c| part.cell_part[c as usize] == rank as u32).collect()
 }
 
-/// The block sparsity pattern of this rank's rows: block row r (new node
-/// `layout.nodes.start + r`) holds the sorted new ids of the node and its mesh
-/// neighbours, `cols[ptr[r]..ptr[r+1]]`. Computed before any value.
-#[derive(Clone, Debug)]
-pub struct BlockPattern {
-    pub ptr: Vec<usize>,
-    pub cols: Vec<u32>,
-}
-
-impl BlockPattern {
-    pub fn new(graph: &Csr, part: &Partition, layout: &Layout) -> BlockPattern {
-        let mut ptr = Vec::with_capacity(layout.nodes.len() + 1);
-        ptr.push(0);
-        let mut cols = Vec::new();
-        for new in layout.nodes.clone() {
-            let old = part.old_of_new[new] as usize;
-            let start = cols.len();
-            cols.push(new as u32);
-            cols.extend(graph.row(old).iter().map(|&m| part.new_of_old[m as usize]));
-            cols[start..].sort_unstable();
-            ptr.push(cols.len());
-        }
-        BlockPattern { ptr, cols }
+/// The block pattern of K_I on this rank's rows: block row r (new node
+/// `own.nodes.start + r`) holds the sorted new ids of the node and its mesh
+/// neighbours. Computed before any value.
+pub fn fe_pattern(graph: &Csr, part: &Partition, own: &Layout) -> BlockPattern {
+    let mut ptr = Vec::with_capacity(own.nodes.len() + 1);
+    ptr.push(0);
+    let mut cols = Vec::new();
+    for new in own.nodes.clone() {
+        let old = part.old_of_new[new] as usize;
+        let start = cols.len();
+        cols.push(new as u32);
+        cols.extend(graph.row(old).iter().map(|&m| part.new_of_old[m as usize]));
+        cols[start..].sort_unstable();
+        ptr.push(cols.len());
     }
-
-    /// Nonzeros (scalar) of this rank's rows.
-    pub fn nnz(&self, d: usize) -> usize {
-        self.cols.len() * d * d
-    }
-
-    /// The scalar CSR of this pattern with d×d blocks, around `vals` laid out
-    /// row by row (scalar row r·d+i holds its blocks' row i, block by block).
-    pub fn into_csr(&self, d: usize, vals: Vec<f64>) -> LocalCsr {
-        let rows = self.ptr.len() - 1;
-        let mut rowptr: Vec<Int> = Vec::with_capacity(rows * d + 1);
-        let mut cols: Vec<Int> = Vec::with_capacity(vals.len());
-        rowptr.push(0);
-        for r in 0..rows {
-            let row = &self.cols[self.ptr[r]..self.ptr[r + 1]];
-            for _ in 0..d {
-                for &b in row {
-                    for j in 0..d {
-                        cols.push((b as usize * d + j) as Int);
-                    }
-                }
-                rowptr.push(cols.len() as Int);
-            }
-        }
-        LocalCsr { rowptr, cols, vals }
-    }
+    BlockPattern { ptr, cols }
 }
 
-/// This rank's rows of a matrix in CSR form: local row pointers, sorted
-/// global column indices, values.
-pub struct LocalCsr {
-    pub rowptr: Vec<Int>,
-    pub cols: Vec<Int>,
-    pub vals: Vec<f64>,
-}
-
-/// K_I for this rank's rows (owner-computes over the cells around its nodes)
-/// into our CSR arrays, which PETSc then uses in place: the preallocation is
-/// exact by construction and no value travels between ranks.
-pub fn assemble_stiffness(
-    mesh: &Mesh,
-    part: &Partition,
-    layout: &Layout,
-    pattern: &BlockPattern,
-    node_cells: &Csr,
-    material: &Material,
-) -> Result<Matrix, AssemblyError> {
-    let csr = stiffness_csr(mesh, part, layout, pattern, node_cells, material)?;
-    let mut a = Matrix::aij_in_place(layout.nodes.start * mesh.dim, mesh.dim, csr.rowptr, csr.cols, csr.vals)?;
-    a.assemble()?;
-    Ok(a)
-}
-
-/// The values of K_I in this rank's rows (the kernel and the summation).
+/// The values of K_I in this rank's rows (the kernel and the summation),
+/// each cell's K_e weighted by `weight(cell)` (α_I of a coupled problem).
 ///
 /// Row by row: for each owned node, the cells around it contribute their d
 /// rows of K_e, which land in one contiguous CSR row (cache-resident), so no
@@ -145,10 +64,11 @@ pub fn stiffness_csr(
     pattern: &BlockPattern,
     node_cells: &Csr,
     material: &Material,
+    weight: impl Fn(usize) -> f64,
 ) -> Result<LocalCsr, AssemblyError> {
     match mesh.dim {
-        2 => stiffness_csr_d::<2>(mesh, part, layout, pattern, node_cells, material),
-        _ => stiffness_csr_d::<3>(mesh, part, layout, pattern, node_cells, material),
+        2 => stiffness_csr_d::<2>(mesh, part, layout, pattern, node_cells, material, weight),
+        _ => stiffness_csr_d::<3>(mesh, part, layout, pattern, node_cells, material, weight),
     }
 }
 
@@ -159,6 +79,7 @@ fn stiffness_csr_d<const D: usize>(
     pattern: &BlockPattern,
     node_cells: &Csr,
     material: &Material,
+    weight: impl Fn(usize) -> f64,
 ) -> Result<LocalCsr, AssemblyError> {
     let d = D;
     let nd = (d + 1) * d;
@@ -178,7 +99,7 @@ fn stiffness_csr_d<const D: usize>(
             mesh.cell_coords(c, &mut x);
             let vol = fe::p1_gradients(d, &x, &mut g).ok_or(MeshError::Degenerate { cell: c, volume: 0.0 })?;
             let a = nodes.iter().position(|&n| n == old).expect("the cell holds its node");
-            fe::p1_stiffness_rows::<D>(material, &g, vol, a, &mut rows);
+            fe::p1_stiffness_rows::<D>(material, &g, vol * weight(c), a, &mut rows);
             for (b, &nb) in nodes.iter().enumerate() {
                 let k = cols.binary_search(&part.new_of_old[nb as usize]).expect("the pattern holds every cell neighbour");
                 for i in 0..D {
@@ -192,13 +113,6 @@ fn stiffness_csr_d<const D: usize>(
         }
     }
     Ok(pattern.into_csr(d, vals))
-}
-
-fn data_at(data: &Data, exact: Option<&Exact>, x: &[f64; 3], f: impl Fn(&Exact, &[f64; 3]) -> [f64; 3]) -> [f64; 3] {
-    match data {
-        Data::Constant(v) => *v,
-        Data::Exact => f(exact.expect("validated: \"exact\" data needs [exact]"), x),
-    }
 }
 
 fn at_bary(x: &[[f64; 3]; 4], l: &[f64; 4], n: usize) -> [f64; 3] {
@@ -221,7 +135,7 @@ pub fn assemble_loads(
     part: &Partition,
     rank: usize,
     cells: &[u32],
-    alpha: Option<&crate::efg::Weight>,
+    alpha: Option<&fe::Weight>,
     b: &mut Vector,
 ) -> Result<(), AssemblyError> {
     let wt = |p: &[f64; 3]| alpha.map_or(1.0, |a| a(p));
@@ -241,7 +155,7 @@ pub fn assemble_loads(
             let mut fe_ = [[0.0; 3]; 4];
             for (l, w) in rule.points.iter().zip(&rule.weights) {
                 let p = at_bary(&x, l, d + 1);
-                let f = data_at(bf, ex, &p, |e, p| e.body_force(p, d, m));
+                let f = bf.at(ex, &p, |e, p| e.body_force(p, d, m));
                 for a in 0..=d {
                     for i in 0..d {
                         fe_[a][i] += w * vol * l[a] * f[i] * wt(&p);
@@ -279,7 +193,7 @@ pub fn assemble_loads(
             let mut fe_ = [[0.0; 3]; 3];
             for (l, w) in rule.points.iter().zip(&rule.weights) {
                 let p = at_bary(&x, l, d);
-                let t = data_at(&nm.traction, ex, &p, |e, p| {
+                let t = nm.traction.at(ex, &p, |e, p| {
                     let s = e.stress(p, d, m);
                     let mut t = [0.0; 3];
                     for i in 0..d {
@@ -304,119 +218,4 @@ pub fn assemble_loads(
     b.set_values(&idx, &val, true)?;
     b.assemble()?;
     Ok(())
-}
-
-/// A constrained dof: natural node, component, value.
-#[derive(Clone, Copy, Debug)]
-pub struct Constraint {
-    pub node: u32,
-    pub comp: u8,
-    pub value: f64,
-}
-
-/// All Dirichlet constraints (every rank computes the same list), checked to
-/// hold the body: the rigid-body modes restricted to the constrained dofs
-/// must have full rank.
-pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constraint>, AssemblyError> {
-    let d = mesh.dim;
-    let mut value: Vec<Option<f64>> = vec![None; mesh.n_nodes() * d];
-    for (k, dc) in scene.dirichlet.iter().enumerate() {
-        let key = format!("dirichlet[{k}].boundary");
-        let tag = mesh.boundary_id(&dc.boundary, &key)?;
-        let mut any = false;
-        for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
-            any = true;
-            for &n in mesh.facet(f) {
-                let x = mesh.coords[n as usize];
-                let u = data_at(&dc.value, scene.exact.as_ref(), &x, |e, p| e.displacement(p, d));
-                for &c in &dc.components {
-                    value[n as usize * d + c] = Some(u[c]);
-                }
-            }
-        }
-        if !any {
-            return Err(AssemblyError::EmptyBoundary { key, name: dc.boundary.clone() });
-        }
-    }
-    let list: Vec<Constraint> = value
-        .iter()
-        .enumerate()
-        .filter_map(|(i, v)| v.map(|value| Constraint { node: (i / d) as u32, comp: (i % d) as u8, value }))
-        .collect();
-    let free = free_rigid_modes(mesh, &list);
-    if free > 0 {
-        return Err(AssemblyError::Floating { free });
-    }
-    Ok(list)
-}
-
-/// Number of rigid-body modes that the constrained dofs leave free: the
-/// rank deficiency of the Gram matrix of the modes on those dofs.
-pub fn free_rigid_modes(mesh: &Mesh, constrained: &[Constraint]) -> usize {
-    free_rigid_modes_at(mesh.dim, &mesh.coords, constrained)
-}
-
-/// [`free_rigid_modes`] for any point set (`Constraint::node` indexes `coords`).
-pub fn free_rigid_modes_at(d: usize, coords: &[[f64; 3]], constrained: &[Constraint]) -> usize {
-    let nm = if d == 2 { 3 } else { 6 };
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for x in coords {
-        for k in 0..3 {
-            lo[k] = lo[k].min(x[k]);
-            hi[k] = hi[k].max(x[k]);
-        }
-    }
-    let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
-    let l = (0..d).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max).max(f64::MIN_POSITIVE);
-    let mut g = vec![vec![0.0; nm]; nm];
-    for k in constrained {
-        let x = coords[k.node as usize];
-        let r: Vec<f64> = (0..3).map(|i| (x[i] - c[i]) / l).collect();
-        let mut m = vec![0.0; nm];
-        let i = k.comp as usize;
-        m[i] = 1.0; // translation i
-        if d == 2 {
-            m[2] = if i == 0 { -r[1] } else { r[0] };
-        } else {
-            // rotations about x, y, z: ω × r
-            let rot = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]];
-            for (q, row) in rot.iter().enumerate() {
-                m[3 + q] = row[i];
-            }
-        }
-        for a in 0..nm {
-            for b in 0..nm {
-                g[a][b] += m[a] * m[b];
-            }
-        }
-    }
-    // Rank by Gaussian elimination with full pivoting.
-    let scale = (0..nm).map(|a| g[a][a]).fold(0.0f64, f64::max);
-    let tol = 1e-10 * scale.max(f64::MIN_POSITIVE);
-    let mut rank = 0;
-    let mut rows: Vec<usize> = (0..nm).collect();
-    let mut cols: Vec<usize> = (0..nm).collect();
-    for _ in 0..nm {
-        let mut best = (0.0, 0, 0);
-        for (ri, &r) in rows.iter().enumerate() {
-            for (ci, &cc) in cols.iter().enumerate() {
-                if g[r][cc].abs() > best.0 {
-                    best = (g[r][cc].abs(), ri, ci);
-                }
-            }
-        }
-        if best.0 <= tol {
-            break;
-        }
-        let (pr, pc) = (rows.remove(best.1), cols.remove(best.2));
-        rank += 1;
-        for &r in &rows {
-            let f = g[r][pc] / g[pr][pc];
-            for &cc in &cols {
-                g[r][cc] -= f * g[pr][cc];
-            }
-        }
-    }
-    nm - rank
 }

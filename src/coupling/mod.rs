@@ -5,14 +5,21 @@
 //!   M_sp = ∫_Ξ ψ_s ψ_p   (multiplier × FE),   R_sa = ∫_Ξ ψ_s φ_a   (multiplier × MLS),
 //!
 //! and the transfer operator π = M⁻¹R, the L² projection of the meshfree field
-//! onto the FE space on Ξ. This module is the serial core that issue 4's
-//! saddle-point solve (`run_coupled`) builds on.
+//! onto the FE space on Ξ. The assembly of the coupled system
+//! (`assembly::system`) and the inf-sup study build on it.
+mod locate;
+
+pub use locate::Locator;
+
 use crate::efg::{Efg, Workspace};
 use crate::fe::{p1_gradients, quadrature};
 use crate::mesh::{Csr, Mesh};
 use crate::mls::MlsError;
+use crate::particles::Cloud;
+use crate::partition::Partition;
+pub use crate::sparse::Rows;
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum CouplingError {
     #[error("the meshfree region {min:?}..{max:?} holds no whole FE element: the overlap Ξ is empty; enlarge [meshfree] or refine [mesh]")]
     EmptyOverlap { min: [f64; 3], max: [f64; 3] },
@@ -22,6 +29,8 @@ pub enum CouplingError {
     NoLayers(usize),
     #[error("crack[{index}] crosses the overlap Ξ (FE cell {cell} near {at:?}): the multipliers would glue its faces shut; keep the crack inside the meshfree core (enlarge [meshfree] or lower coupling.layers)")]
     CrackInOverlap { index: usize, cell: u32, at: [f64; 3] },
+    #[error("the multiplier mass M on the {nodes} nodes of Ξ is not positive definite (a degenerate band cell?); check the mesh around the meshfree region")]
+    MassNotSpd { nodes: usize },
     #[error(transparent)]
     Mls(#[from] MlsError),
 }
@@ -104,59 +113,78 @@ pub fn overlap(mesh: &Mesh, node_cells: &Csr, min: [f64; 3], max: [f64; 3], laye
     Ok(Overlap { cells, removed, nodes, alpha_fe })
 }
 
-/// A sparse matrix as rows of (column, value), for the serial coupling core.
-#[derive(Clone, Debug, Default)]
-pub struct Rows {
-    pub rows: Vec<Vec<(u32, f64)>>,
+/// The FE mesh with the meshfree core (`removed` cells) cut out, nodes
+/// renumbered in order of first use, facets kept where all their nodes stay.
+pub fn reduce(mesh: &Mesh, removed: &[bool]) -> Mesh {
+    let mut map = vec![u32::MAX; mesh.n_nodes()];
+    let mut coords = Vec::new();
+    let mut cells = Vec::new();
+    for c in (0..mesh.n_cells()).filter(|&c| !removed[c]) {
+        for &v in mesh.cell(c) {
+            if map[v as usize] == u32::MAX {
+                map[v as usize] = coords.len() as u32;
+                coords.push(mesh.coords[v as usize]);
+            }
+            cells.push(map[v as usize]);
+        }
+    }
+    let mut facets = Vec::new();
+    let mut facet_tags = Vec::new();
+    for f in 0..mesh.n_facets() {
+        if mesh.facet(f).iter().all(|&v| map[v as usize] != u32::MAX) {
+            facets.extend(mesh.facet(f).iter().map(|&v| map[v as usize]));
+            facet_tags.push(mesh.facet_tags[f]);
+        }
+    }
+    Mesh { dim: mesh.dim, coords, cells, facets, facet_tags, boundary_names: mesh.boundary_names.clone() }
 }
 
-impl Rows {
-    /// n empty rows.
-    pub fn new(n: usize) -> Rows {
-        Rows { rows: vec![Vec::new(); n] }
-    }
+/// The center of a cell's nodes and the largest distance from it to a node
+/// (a ball holding the cell).
+pub fn cell_ball(mesh: &Mesh, c: u32, x: &mut [[f64; 3]; 4]) -> ([f64; 3], f64) {
+    mesh.cell_coords(c as usize, x);
+    let n = mesh.nodes_per_cell();
+    let center: [f64; 3] = std::array::from_fn(|k| x[..n].iter().map(|p| p[k]).sum::<f64>() / n as f64);
+    let radius = x[..n].iter().map(|p| (0..3).map(|k| (p[k] - center[k]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+    (center, radius)
+}
 
-    /// Adds v at (r, c).
-    pub fn add(&mut self, r: usize, c: u32, v: f64) {
-        let row = &mut self.rows[r];
-        match row.binary_search_by_key(&c, |e| e.0) {
-            Ok(k) => row[k].1 += v,
-            Err(k) => row.insert(k, (c, v)),
+/// A superset of R's pattern: (FE node, particle) for the nodes of each
+/// band cell and the particles whose support may meet it (within its
+/// circumradius + ρ_max of its center), sorted.
+pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
+    let mut pairs = Vec::new();
+    let (mut near, mut x) = (Vec::new(), [[0.0; 3]; 4]);
+    for &c in &ov.cells {
+        let (center, radius) = cell_ball(mesh, c, &mut x);
+        cloud.within(&center, radius + cloud.rho_max(), &mut near);
+        for &s in mesh.cell(c as usize) {
+            pairs.extend(near.iter().map(|&a| (s, a)));
         }
     }
-    pub fn mul(&self, x: &[f64]) -> Vec<f64> {
-        self.rows.iter().map(|r| r.iter().map(|&(c, v)| v * x[c as usize]).sum()).collect()
-    }
-    /// Adds a row of (column, value) sorted by column to row `r` (a merge).
-    pub fn add_sorted(&mut self, r: usize, add: &[(u32, f64)]) {
-        let old = std::mem::take(&mut self.rows[r]);
-        let mut out = Vec::with_capacity(old.len() + add.len());
-        let (mut i, mut j) = (0, 0);
-        while i < old.len() || j < add.len() {
-            if j == add.len() || (i < old.len() && old[i].0 < add[j].0) {
-                out.push(old[i]);
-                i += 1;
-            } else if i == old.len() || add[j].0 < old[i].0 {
-                out.push(add[j]);
-                j += 1;
-            } else {
-                out.push((old[i].0, old[i].1 + add[j].1));
-                i += 1;
-                j += 1;
+    pairs.sort_unstable();
+    pairs.dedup();
+    pairs
+}
+
+/// The band cells whose R entries reach rank `me`'s rows: a cell with a
+/// node it owns (its multiplier rows), or one an owned particle's support
+/// may meet (within the cell's circumradius + ρ_max of its center).
+pub fn band_cells_of_rank(mesh: &Mesh, ov: &Overlap, cloud: &Cloud, fe: &Partition, mf: &Partition, me: usize) -> Vec<u32> {
+    let mut near = Vec::new();
+    let mut x = [[0.0; 3]; 4];
+    ov.cells
+        .iter()
+        .copied()
+        .filter(|&c| {
+            if mesh.cell(c as usize).iter().any(|&v| fe.node_part[v as usize] as usize == me) {
+                return true;
             }
-        }
-        self.rows[r] = out;
-    }
-    /// Rowsᵀ x, with `n` columns.
-    pub fn mul_t(&self, x: &[f64], n: usize) -> Vec<f64> {
-        let mut y = vec![0.0; n];
-        for (r, row) in self.rows.iter().enumerate() {
-            for &(c, v) in row {
-                y[c as usize] += v * x[r];
-            }
-        }
-        y
-    }
+            let (center, radius) = cell_ball(mesh, c, &mut x);
+            cloud.within(&center, radius + cloud.rho_max(), &mut near);
+            near.iter().any(|&a| mf.node_part[a as usize] as usize == me)
+        })
+        .collect()
 }
 
 /// Refuses a crack that cuts a cell of Ξ (the glue would close it).
@@ -311,40 +339,13 @@ pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, 
 }
 
 /// π u = M⁻¹ (R u): FE nodal values on Ξ of the L² projection of the
-/// meshfree field with coefficients `u` (one component). Conjugate gradients
-/// on the mass matrix, Jacobi-preconditioned, to `tol` relative.
-pub fn transfer(m: &Rows, r: &Rows, u: &[f64], tol: f64) -> Vec<f64> {
-    project(m, r.mul(u), tol)
+/// meshfree field with coefficients `u` (one component).
+pub fn transfer(m: &Rows, r: &Rows, u: &[f64]) -> Result<Vec<f64>, CouplingError> {
+    project(m, r.mul(u))
 }
 
-/// M⁻¹ b (b = R u: see [`transfer`]).
-pub fn project(m: &Rows, b: Vec<f64>, tol: f64) -> Vec<f64> {
-    let n = b.len();
-    let diag: Vec<f64> =
-        m.rows.iter().enumerate().map(|(i, row)| row.iter().find(|e| e.0 as usize == i).map(|e| e.1).unwrap_or(1.0)).collect();
-    let mut x = vec![0.0; n];
-    let mut res = b.clone();
-    let mut z: Vec<f64> = res.iter().zip(&diag).map(|(a, d)| a / d).collect();
-    let mut p = z.clone();
-    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-    let bnorm = dot(&b, &b).sqrt().max(f64::MIN_POSITIVE);
-    let mut rz = dot(&res, &z);
-    for _ in 0..10 * n + 100 {
-        if dot(&res, &res).sqrt() <= tol * bnorm {
-            break;
-        }
-        let q = m.mul(&p);
-        let alpha = rz / dot(&p, &q);
-        for i in 0..n {
-            x[i] += alpha * p[i];
-            res[i] -= alpha * q[i];
-        }
-        z = res.iter().zip(&diag).map(|(a, d)| a / d).collect();
-        let rz1 = dot(&res, &z);
-        for i in 0..n {
-            p[i] = z[i] + rz1 / rz * p[i];
-        }
-        rz = rz1;
-    }
-    x
+/// M⁻¹ b (b = R u: see [`transfer`]), by a sparse Cholesky factor of M.
+pub fn project(m: &Rows, b: Vec<f64>) -> Result<Vec<f64>, CouplingError> {
+    let llt = m.cholesky().ok_or(CouplingError::MassNotSpd { nodes: m.rows.len() })?;
+    Ok(llt.solve(b))
 }

@@ -31,7 +31,7 @@ pub struct Crack {
     tips: Vec<[f64; 3]>,
 }
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum CrackError {
     #[error("crack[{index}].points: {why}")]
     Shape { index: usize, why: String },

@@ -16,15 +16,16 @@
 //! its particles, and keeps only its particles' rows, so nothing crosses
 //! ranks. The pattern (particle pairs sharing a quadrature point) is computed
 //! in a first pass, the values in a second.
-use crate::assembly::{BlockPattern, Layout, LocalCsr};
 use crate::crack::Cracks;
 use crate::exact::Exact;
 use crate::fe::quadrature::gauss_legendre;
-use crate::fe::Material;
+use crate::layout::Layout;
+use crate::material::Material;
 use crate::mls::{Mls, MlsError, Neighbour, Shape};
 use crate::particles::Cloud;
 use crate::partition::Partition;
 use crate::scene::Data;
+use crate::sparse::{BlockPattern, LocalCsr};
 
 /// The background integration grid over the meshfree box.
 #[derive(Clone, Debug)]
@@ -167,8 +168,7 @@ pub struct Efg<'a> {
     pub bg: &'a Background,
 }
 
-/// A weight function of position (α_II for coupled scenes).
-pub type Weight<'a> = dyn Fn(&[f64; 3]) -> f64 + 'a;
+pub use crate::fe::Weight;
 
 /// Boundary data of a meshfree scene, by face.
 pub struct Bc<'a> {
@@ -481,21 +481,16 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
 }
 
 /// w K_ab for one point: row particle a against every neighbour b (slot =
-/// its position in a's row), as in FE: λ ∂_iφ_a ∂_jφ_b + μ (∂_jφ_a ∂_iφ_b + δ_ij ∇φ_a·∇φ_b).
+/// its position in a's row), by the shared elasticity kernel.
 #[inline(always)]
 fn add_volume<const D: usize>(row_vals: &mut [f64], width: usize, slots: &[usize], g: &[[f64; 3]], a: usize, w: f64, lam: f64, mu: f64) {
-    let ga = g[a];
     for (b, &slot) in slots.iter().enumerate() {
-        let gb = g[b];
-        let mut gg = 0.0;
-        for k in 0..D {
-            gg += ga[k] * gb[k];
-        }
+        let k = crate::material::elastic_block::<D>(lam, mu, &g[a], &g[b]);
         for i in 0..D {
             let dst = i * width + slot * D;
             let row = &mut row_vals[dst..dst + D];
             for j in 0..D {
-                row[j] += w * (lam * ga[i] * gb[j] + mu * ga[j] * gb[i] + if i == j { mu * gg } else { 0.0 });
+                row[j] += w * k[i][j];
             }
         }
     }

@@ -9,50 +9,10 @@
 pub mod post;
 pub mod quadrature;
 
-/// Isotropic linear elastic material.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct Material {
-    pub young: f64,
-    pub poisson: f64,
-    pub plane_stress: bool,
-    pub lambda: f64,
-    pub mu: f64,
-}
+pub use crate::material::Material;
 
-impl Material {
-    pub fn new(young: f64, poisson: f64, plane_stress: bool) -> Material {
-        let lambda = young * poisson / ((1.0 + poisson) * (1.0 - 2.0 * poisson));
-        let mu = young / (2.0 * (1.0 + poisson));
-        Material { young, poisson, plane_stress, lambda, mu }
-    }
-
-    /// λ used in the in-plane constitutive law.
-    pub fn lambda_eff(&self) -> f64 {
-        if self.plane_stress {
-            2.0 * self.lambda * self.mu / (self.lambda + 2.0 * self.mu)
-        } else {
-            self.lambda
-        }
-    }
-
-    /// σ from a displacement gradient (in 2D the zz entry is the out-of-plane
-    /// stress of plane strain, 0 for plane stress).
-    pub fn stress_of_gradient(&self, g: &[[f64; 3]; 3], dim: usize) -> [[f64; 3]; 3] {
-        let lam = self.lambda_eff();
-        let tr: f64 = (0..dim).map(|i| g[i][i]).sum();
-        let mut s = [[0.0; 3]; 3];
-        for i in 0..dim {
-            for j in 0..dim {
-                s[i][j] = self.mu * (g[i][j] + g[j][i]);
-            }
-            s[i][i] += lam * tr;
-        }
-        if dim == 2 && !self.plane_stress {
-            s[2][2] = self.lambda * tr;
-        }
-        s
-    }
-}
+/// A weight function of position (the energy weights α_I, α_II).
+pub type Weight<'a> = dyn Fn(&[f64; 3]) -> f64 + 'a;
 
 /// Gradients of the barycentric basis of a simplex and its measure.
 /// Returns `None` for a degenerate cell.
@@ -92,51 +52,34 @@ pub fn p1_gradients(dim: usize, x: &[[f64; 3]; 4], grads: &mut [[f64; 3]; 4]) ->
     }
 }
 
-/// The element stiffness, row-major ((d+1)d)², interlaced, as
-/// `MatSetValuesBlocked` expects. Returns the measure, `None` if degenerate.
+/// The element stiffness, row-major ((d+1)d)², interlaced. Returns the
+/// measure, `None` if degenerate.
 #[inline]
 pub fn p1_stiffness(dim: usize, m: &Material, x: &[[f64; 3]; 4], ke: &mut [f64]) -> Option<f64> {
     let mut g = [[0.0; 3]; 4];
     let vol = p1_gradients(dim, x, &mut g)?;
-    let n = dim + 1;
-    let nd = n * dim;
+    let nd = (dim + 1) * dim;
     debug_assert!(ke.len() >= nd * nd);
-    let (lam, mu) = (m.lambda_eff() * vol, m.mu * vol);
-    for a in 0..n {
-        for b in 0..n {
-            let gg: f64 = (0..dim).map(|k| g[a][k] * g[b][k]).sum();
-            for i in 0..dim {
-                let row = (a * dim + i) * nd + b * dim;
-                for j in 0..dim {
-                    let mut v = lam * g[a][i] * g[b][j] + mu * g[a][j] * g[b][i];
-                    if i == j {
-                        v += mu * gg;
-                    }
-                    ke[row + j] = v;
-                }
-            }
+    for a in 0..=dim {
+        match dim {
+            2 => p1_stiffness_rows::<2>(m, &g, vol, a, &mut ke[a * 2 * nd..(a + 1) * 2 * nd]),
+            _ => p1_stiffness_rows::<3>(m, &g, vol, a, &mut ke[a * 3 * nd..(a + 1) * 3 * nd]),
         }
     }
     Some(vol)
 }
 
 /// The d rows of K_e that belong to node `a` (row-major d × (d+1)d), from
-/// the gradients and measure of the cell: the row-wise form of [`p1_stiffness`].
+/// the gradients and measure of the cell, by the shared elasticity kernel.
 #[inline(always)]
 pub fn p1_stiffness_rows<const D: usize>(m: &Material, g: &[[f64; 3]; 4], vol: f64, a: usize, out: &mut [f64]) {
     let nd = (D + 1) * D;
     let (lam, mu) = (m.lambda_eff() * vol, m.mu * vol);
     let out = &mut out[..D * nd];
     for b in 0..=D {
-        let mut gg = 0.0;
-        for k in 0..D {
-            gg += g[a][k] * g[b][k];
-        }
+        let k = crate::material::elastic_block::<D>(lam, mu, &g[a], &g[b]);
         for i in 0..D {
-            let row = i * nd + b * D;
-            for j in 0..D {
-                out[row + j] = lam * g[a][i] * g[b][j] + mu * g[a][j] * g[b][i] + if i == j { mu * gg } else { 0.0 };
-            }
+            out[i * nd + b * D..i * nd + b * D + D].copy_from_slice(&k[i]);
         }
     }
 }

@@ -13,7 +13,7 @@ pub use gmsh::read_gmsh;
 use std::path::PathBuf;
 
 /// Errors of the mesh stage.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum MeshError {
     #[error("mesh file {path}: cannot read it ({source}); check `mesh.file` in the scene")]
     Unreadable { path: PathBuf, source: std::io::Error },

@@ -85,7 +85,7 @@ pub struct Neighbour {
     pub grad_dist: [f64; 3],
 }
 
-#[derive(Debug, Clone, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error, strum::IntoStaticStr)]
 pub enum MlsError {
     #[error("MLS moment matrix is singular at {point:?}: {neighbours} particle(s) in its support, rcond {rcond:.1e} (needs {needed} not on one line/plane and rcond ≥ {min_rcond:.0e}); raise `meshfree.dilatation` (the support radius factor)")]
     SingularMoment { point: [f64; 3], neighbours: usize, rcond: f64, needed: usize, min_rcond: f64 },

@@ -11,7 +11,7 @@ use mpi::traits::*;
 
 use crate::mesh::{Csr, Mesh};
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum PartitionError {
     #[error("METIS could not partition the mesh into {parts} parts: {msg}")]
     Metis { parts: usize, msg: String },

@@ -1,15 +1,16 @@
 //! Scenes: what to solve. Read in two stages: [`raw`] mirrors the TOML file
 //! (unknown keys are errors), `validate` turns it into a [`Scene`] with
 //! physical checks. Every error names the key, the value and what to do.
+mod exact;
 pub mod raw;
 
 use std::path::{Path, PathBuf};
 
 use crate::exact::Exact;
-use crate::fe::Material;
+use crate::material::Material;
 
 /// Errors of the scene stage.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum SceneError {
     #[error("scene {path}: cannot read it ({source})")]
     Unreadable { path: PathBuf, source: std::io::Error },
@@ -28,6 +29,16 @@ pub enum Data {
     Exact,
 }
 
+impl Data {
+    /// The value at x: the constant, or `f` of the scene's exact solution.
+    pub fn at(&self, exact: Option<&Exact>, x: &[f64; 3], f: impl Fn(&Exact, &[f64; 3]) -> [f64; 3]) -> [f64; 3] {
+        match self {
+            Data::Constant(v) => *v,
+            Data::Exact => f(exact.expect("validated: \"exact\" data needs [exact]"), x),
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub enum MeshSpec {
     Box { min: [f64; 3], max: [f64; 3], cells: Vec<usize> },
@@ -35,7 +46,7 @@ pub enum MeshSpec {
 }
 
 /// Energy weights on the overlap (method.md §3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Weights {
     /// α_I ramps linearly from 1 to 0 across the band (the default: the
@@ -57,7 +68,7 @@ pub struct Coupling {
 }
 
 /// `coupling.partition`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PartitionStrategy {
     /// One graph of FE nodes, particles and R's couplings, with FE and
@@ -100,7 +111,7 @@ pub struct Neumann {
     pub traction: Data,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {
     Amg,
@@ -431,7 +442,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let ddim = dim.unwrap_or(3);
     let exact = match &r.exact {
         None => None,
-        Some(e) => Some(crate::exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
+        Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
     };
     let has_exact = exact.is_some();
     let mut dirichlet = Vec::new();

@@ -6,10 +6,15 @@
 //! near-null space (BoomerAMG nodal coarsening, GAMG's smoothed aggregation).
 pub mod saddle;
 
+use crate::assembly::system::{owned_positions, System};
+use crate::layout::BlockLayout;
+use crate::parallel::Ctx;
 use crate::petsc::{self, Ksp, Matrix, Options, SolveReport, Vector};
-use crate::scene::{Preset, Solver};
+use crate::problem::{Parts, Problem};
+use crate::scene::{Preset, Scene, Solver};
+use crate::Error;
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum SolveError {
     #[error("the linear solve did not converge: {reason} after {iterations} iterations (residual {residual:e}, {ksp}/{pc}); try solver.preset = \"direct\", a larger solver.max_it, or check the boundary conditions")]
     Diverged { reason: String, iterations: usize, residual: f64, ksp: String, pc: String },
@@ -53,11 +58,18 @@ pub struct SolveTimes {
 }
 
 /// Solves A x = b from the initial x. A diverged solve is an error.
-pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector) -> Result<(SolveReport, SolveTimes), SolveError> {
+pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector) -> Result<(SolveReport, SolveTimes), Error> {
     let t0 = std::time::Instant::now();
-    let mut ksp = Ksp::new(a)?;
-    ksp.set_up()?;
-    run(&mut ksp, b, x, t0)
+    let mut ksp = collective(ctx, Ksp::new(a))?;
+    collective(ctx, ksp.set_up())?;
+    Ok(run(&mut ksp, b, x, t0)?)
+}
+
+/// A PETSc error of the solver's set-up (a bad option, an unknown type):
+/// every rank raises it, so every rank agrees on it and rank 0 reports it
+/// once, with no abort.
+pub(crate) fn collective<T>(ctx: &Ctx, r: Result<T, petsc::PetscError>) -> Result<T, Error> {
+    ctx.agree(r.map_err(|e| Error::from(SolveError::from(e))))
 }
 
 /// Solves with a set-up KSP; the set-up time runs from `t0`. A diverged
@@ -77,4 +89,78 @@ pub(crate) fn run(ksp: &mut Ksp, b: &Vector, x: &mut Vector, t0: std::time::Inst
         });
     }
     Ok((rep, SolveTimes { setup, solve }))
+}
+
+/// What the solve stage did.
+pub struct Solution {
+    /// The outer solve (FGMRES for the saddle point, else the one KSP).
+    pub report: SolveReport,
+    pub times: SolveTimes,
+    /// The fieldsplit/Schur solve of a coupled problem (preset "schur").
+    pub saddle: Option<saddle::SaddleReport>,
+}
+
+impl Solution {
+    /// One line for the progress output.
+    pub fn describe(&self) -> String {
+        let r = &self.report;
+        match &self.saddle {
+            Some(s) => format!(
+                "{} iterations of {}/{} ({} inner: {:?}), {} (residual {:.2e})",
+                r.iterations, r.ksp_type, r.pc_type, s.matrix, s.split_iterations, r.reason, r.residual
+            ),
+            None => format!("{} iterations of {}/{}, {} (residual {:.2e})", r.iterations, r.ksp_type, r.pc_type, r.reason, r.residual),
+        }
+    }
+}
+
+/// The solve stage (collective): the scene's solver options, then the
+/// fieldsplit/Schur solve of a coupled problem or one KSP. The solution is
+/// left in `sys.x`.
+pub fn solve_problem(
+    ctx: &Ctx,
+    scene: &Scene,
+    command_line: &[String],
+    problem: &Problem,
+    parts: &Parts,
+    layout: &BlockLayout,
+    sys: &mut System,
+) -> Result<Solution, Error> {
+    collective(ctx, configure(&scene.solver, command_line))?;
+    match (problem, &sys.glue) {
+        (Problem::Coupled(c), Some(g)) if scene.solver.preset == Preset::Schur => {
+            let d = layout.dim;
+            let part = parts.fe.as_ref().expect("FE");
+            let own = part.owned_nodes(layout.rank);
+            let mut band_fe_rows: Vec<usize> = c
+                .glue
+                .ov
+                .nodes
+                .iter()
+                .filter_map(|&v| {
+                    let p = part.new_of_old[v as usize] as usize;
+                    own.contains(&p).then(|| (p - own.start) * d)
+                })
+                .flat_map(|r0| r0..r0 + d)
+                .collect();
+            band_fe_rows.sort_unstable();
+            let u_coords = owned_positions(problem, parts, layout);
+            let spec = saddle::Saddle {
+                layout,
+                band_fe_rows,
+                u_coords: &u_coords,
+                lumped: &g.lumped,
+                a_xi: g.a_xi.clone().expect("assembled for the schur preset"),
+                // γ = augment · E/h² in the unscaled system
+                gamma: scene.solver.augment,
+                nest: scene.solver.nest,
+            };
+            let (rep, times) = saddle::solve(ctx, &sys.a, &sys.b, &mut sys.x, spec)?;
+            Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })
+        }
+        _ => {
+            let (report, times) = solve(ctx, &sys.a, &sys.b, &mut sys.x)?;
+            Ok(Solution { report, times, saddle: None })
+        }
+    }
 }

@@ -9,7 +9,7 @@
 //!   A are singular and a Schur complement on A does not exist. Since B u = 0
 //!   at the solution, A_γ = A + γ Bᵀ W⁻¹ B (W the lumped multiplier mass)
 //!   gives the same solution and is SPD. With B's rows scaled by E/h_Ξ²
-//!   (run_coupled), γ = `augment` makes the added term as stiff as K at the
+//!   (assembly::system), γ = `augment` makes the added term as stiff as K at the
 //!   mesh scale; the formulas below hold in the scaled system unchanged.
 //! - **Splits.** u (FE and particles, block size d, rigid-body near-null
 //!   space) and λ, index sets from the block layout.
@@ -22,22 +22,18 @@
 //! - **Matrix kind.** The blocks are PETSc submatrices of the assembled
 //!   monolithic system (Dirichlet conditions already in), joined as a MatNest
 //!   or converted to one AIJ.
-use super::{SolveError, SolveTimes};
+use super::SolveTimes;
+use crate::layout::BlockLayout;
+use crate::parallel::Ctx;
 use crate::petsc::{IndexSet, Int, Ksp, Matrix, SolveReport, Vector};
+use crate::sparse::LocalCsr;
+use crate::Error;
 
 /// This rank's part of the saddle point and the data of its preconditioner.
 pub struct Saddle<'a> {
-    pub dim: usize,
-    /// Global index of this rank's first row; u rows come first, then λ rows.
-    pub first: usize,
-    pub n_u: usize,
-    pub n_lm: usize,
-    /// First row of this rank in the λ space alone (the Schur complement's).
-    pub lm_first: usize,
-    /// First u row of this rank in the u space alone (the u split's).
-    pub u_first: usize,
-    /// This rank's FE rows among its u rows (they come first).
-    pub n_fe: usize,
+    /// The block layout: this rank's u rows (FE, then particles) and λ rows,
+    /// and their numbering in the u and λ spaces alone.
+    pub layout: &'a BlockLayout,
     /// This rank's FE rows on Ξ (offsets among its u rows, sorted): the
     /// meshfree sub-split takes them too (overlapping Schwarz, below).
     pub band_fe_rows: Vec<usize>,
@@ -45,8 +41,8 @@ pub struct Saddle<'a> {
     pub u_coords: &'a [[f64; 3]],
     /// Lumped multiplier mass ∫_Ξ ψ_s per local λ row.
     pub lumped: &'a [f64],
-    /// E·A_Ξ on this rank's λ rows: CSR with λ-space global columns.
-    pub a_xi: (Vec<Int>, Vec<Int>, Vec<f64>),
+    /// E·A_Ξ on this rank's λ rows, with λ-space global columns.
+    pub a_xi: LocalCsr,
     /// γ of the augmented Lagrangian.
     pub gamma: f64,
     /// Join the blocks as MatNest (true) or one AIJ (false).
@@ -65,16 +61,20 @@ pub struct SaddleReport {
 
 /// Solves the augmented saddle point `a x = b` (a assembled, Dirichlet rows
 /// eliminated) with the options in PETSc's database (collective).
-pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), SolveError> {
+pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), Error> {
     let t0 = std::time::Instant::now();
-    let d = s.dim;
-    let is_u = IndexSet::stride(s.first, s.n_u, d)?;
-    let is_lm = IndexSet::stride(s.first + s.n_u, s.n_lm, d)?;
+    let l = s.layout;
+    let d = l.dim;
+    let (u_rows, lm_rows) = (l.u_rows(), l.lm_rows());
+    let (n_u, n_lm, n_fe) = (u_rows.len(), lm_rows.len(), l.fe_rows().len());
+    let (lm_first, u_first) = (l.lm_space_first(), l.u_space_first());
+    let is_u = IndexSet::stride(u_rows.start, n_u, d)?;
+    let is_lm = IndexSet::stride(lm_rows.start, n_lm, d)?;
     let mut k = a.sub(&is_u, &is_u)?;
     let bb = a.sub(&is_lm, &is_u)?;
     let bt = a.sub(&is_u, &is_lm)?;
     // γ Bᵀ W⁻¹ B = γ CᵀC with C = W^{-1/2} B
-    let mut w_isqrt = Vector::mpi(s.n_lm, d)?;
+    let mut w_isqrt = Vector::mpi(n_lm, d)?;
     w_isqrt.with_local_mut(|v| {
         for (o, w) in v.iter_mut().zip(s.lumped) {
             *o = 1.0 / w.sqrt();
@@ -87,22 +87,22 @@ pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(Saddl
     k.axpy(s.gamma, &ctc)?;
     drop(ctc);
     k.set_block_size(d)?;
-    let coords = coordinates(&s.u_coords[..s.n_u / d], d)?;
+    let coords = coordinates(&s.u_coords[..n_u / d], d)?;
     k.set_rigid_body_near_null_space(&coords)?;
     is_u.set_rigid_body_near_null_space(&coords)?;
     // P = −W⁻¹ (E A_Ξ + γ W) W⁻¹ on the λ space
-    let (rowptr, cols, mut vals) = s.a_xi;
-    for r in 0..s.n_lm {
+    let LocalCsr { rowptr, cols, mut vals } = s.a_xi;
+    for r in 0..n_lm {
         for j in rowptr[r] as usize..rowptr[r + 1] as usize {
-            if cols[j] as usize == s.lm_first + r {
+            if cols[j] as usize == lm_first + r {
                 vals[j] += s.gamma * s.lumped[r];
             }
             vals[j] = -vals[j];
         }
     }
-    let mut p = Matrix::aij_in_place(s.lm_first, d, rowptr, cols, vals)?;
+    let mut p = Matrix::aij_in_place(lm_first, d, rowptr, cols, vals)?;
     p.assemble()?;
-    let mut w_inv = Vector::mpi(s.n_lm, d)?;
+    let mut w_inv = Vector::mpi(n_lm, d)?;
     w_inv.with_local_mut(|v| {
         for (o, w) in v.iter_mut().zip(s.lumped) {
             *o = 1.0 / w;
@@ -111,13 +111,13 @@ pub fn solve(a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(Saddl
     p.scale_rows_columns(&w_inv)?;
     let nest = Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?;
     let op = if s.nest { nest } else { nest.to_aij()? };
-    let mut ksp = Ksp::saddle(&op, [("u", &is_u), ("lm", &is_lm)], &p)?;
-    ksp.set_up()?;
+    let mut ksp = super::collective(ctx, Ksp::saddle(&op, [("u", &is_u), ("lm", &is_lm)], &p))?;
+    super::collective(ctx, ksp.set_up())?;
     // a fieldsplit on u (the default) splits it into FE and particles
-    let is_fe = IndexSet::stride(s.u_first, s.n_fe, d)?;
-    let mf_rows: Vec<Int> = s.band_fe_rows.iter().copied().chain(s.n_fe..s.n_u).map(|r| (s.u_first + r) as Int).collect();
+    let is_fe = IndexSet::stride(u_first, n_fe, d)?;
+    let mf_rows: Vec<Int> = s.band_fe_rows.iter().copied().chain(n_fe..n_u).map(|r| (u_first + r) as Int).collect();
     let is_mf = IndexSet::general(&mf_rows, d)?;
-    is_fe.set_rigid_body_near_null_space(&coordinates(&s.u_coords[..s.n_fe / d], d)?)?;
+    is_fe.set_rigid_body_near_null_space(&coordinates(&s.u_coords[..n_fe / d], d)?)?;
     ksp.nest_splits(0, [("fe", &is_fe), ("mf", &is_mf)])?;
     let (rep, times) = super::run(&mut ksp, b, x, t0)?;
     let split_iterations = ksp.split_iterations()?;

@@ -1,0 +1,343 @@
+//! The assemble stage: a [`Problem`]'s matrix and right-hand side in the
+//! [`BlockLayout`], owner computes, the Dirichlet conditions removed.
+//!
+//! Each subdomain contributes its own block through the same code whatever
+//! the problem: K_I and f_I (P1, pattern first, weighted by α_I when
+//! coupled), K_II and f_II (EFG, weighted by α_II when coupled). A plain
+//! problem hands its one block to PETSc as it is; a coupled one merges both
+//! with the glue
+//!
+//! ```text
+//!   [ K_I   0     Mᵀ ] [u_I ]   [f_I ]
+//!   [ 0     K_II −Rᵀ ] [u_II] = [f_II]
+//!   [ M    −R     0  ] [λ   ]   [0   ]
+//! ```
+//!
+//! The constraint rows are scaled by E/h_Ξ² so that both block rows carry
+//! stiffness units (λ = scale · the unknowns of its rows): residual norms
+//! then weigh both, and units drop out of the iteration counts.
+use crate::coupling::{self, Rows};
+use crate::effects::Effects;
+use crate::efg;
+use crate::layout::{BlockLayout, Layout};
+use crate::parallel::Ctx;
+use crate::partition::Partition;
+use crate::petsc::{Int, MatStats, Matrix, Vector};
+use crate::problem::{Coupled, FeDomain, MfDomain, Parts, Problem};
+use crate::scene::{Preset, Scene};
+use crate::sparse::LocalCsr;
+use crate::Error;
+
+/// What the glue leaves for the solver and the post-processing.
+pub struct GlueSystem {
+    /// λ = scale · the unknowns of the constraint rows.
+    pub scale: f64,
+    /// The lumped multiplier mass ∫_Ξ ψ_s (scaled) per local λ row.
+    pub lumped: Vec<f64>,
+    /// E·A_Ξ (the H¹(Ξ) Gram) on this rank's λ rows, λ-space columns: the
+    /// Schur preconditioner's (preset "schur" only).
+    pub a_xi: Option<LocalCsr>,
+    /// The scalar M and R as integrated on this rank (rows: band nodes),
+    /// for the π reproduction check.
+    pub m_xi: Rows,
+    pub r_xi: Rows,
+}
+
+/// The assembled system of this rank.
+pub struct System {
+    pub a: Matrix,
+    pub b: Vector,
+    /// The initial guess, holding the Dirichlet values.
+    pub x: Vector,
+    pub stats: MatStats,
+    /// EFG quadrature points, summed over the ranks (0 without Ω_II).
+    pub quadrature_points: u64,
+    pub glue: Option<GlueSystem>,
+}
+
+/// The assemble stage (collective).
+pub fn assemble(
+    ctx: &Ctx,
+    scene: &Scene,
+    problem: &Problem,
+    parts: &Parts,
+    layout: &BlockLayout,
+    fx: &mut Effects,
+) -> Result<System, Error> {
+    let d = layout.dim;
+    let mut rows = Rows::new(0);
+    let mut rhs = vec![0.0; layout.local_rows()];
+    let mut qp = 0;
+    let mut glue = None;
+    // one block straight into PETSc, or blocks merged with the glue
+    let csr = match problem {
+        Problem::Fe(fe) => {
+            let (k, f) = fe_block(ctx, scene, fe, parts.fe.as_ref().expect("FE"), None, fx)?;
+            rhs.copy_from_slice(&f);
+            k
+        }
+        Problem::Mf(mf) => {
+            let (k, f, q) = mf_block(ctx, scene, mf, parts.mf.as_ref().expect("MF"), None, fx)?;
+            rhs.copy_from_slice(&f);
+            qp = q;
+            k
+        }
+        Problem::Coupled(c) => {
+            let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
+            rows = Rows::new(layout.local_rows());
+            let cell_alpha = |cell: usize| c.glue.cell_alpha(&c.fe.mesh, cell);
+            let alpha_i = |x: &[f64; 3]| c.glue.alpha_i(x);
+            let (k_i, f_i) = fe_block(ctx, scene, &c.fe, fe_part, Some((&cell_alpha, &alpha_i)), fx)?;
+            rows.push_csr(0, &k_i, |col| layout.fe(col / d, col % d));
+            rhs[..f_i.len()].copy_from_slice(&f_i);
+            drop(k_i);
+            glue = Some(glue_block(ctx, scene, c, fe_part, mf_part, layout, &mut rows, fx)?);
+            let alpha_ii = |x: &[f64; 3]| c.glue.alpha_ii(x);
+            let (k_ii, f_ii, q) = mf_block(ctx, scene, &c.mf, mf_part, Some(&alpha_ii), fx)?;
+            let off = layout.nodes_of(ctx.rank)[0] * d;
+            rows.push_csr(off, &k_ii, |col| layout.mf(col / d, col % d));
+            rhs[off..off + f_ii.len()].copy_from_slice(&f_ii);
+            qp = q;
+            std::mem::take(&mut rows).into_csr()
+        }
+    };
+    drop(rows);
+    let mut a = Matrix::aij_in_place(layout.first(), d, csr.rowptr, csr.cols, csr.vals)?;
+    a.assemble()?;
+    let mut b = Vector::mpi(layout.local_rows(), d)?;
+    b.with_local_mut(|s| s.copy_from_slice(&rhs))?;
+    let mut x = b.duplicate()?;
+    if let (Some(fe), Some(part)) = (problem.fe(), parts.fe.as_ref()) {
+        dirichlet(ctx, &mut a, &mut b, &mut x, fe, part, layout)?;
+    }
+    if !matches!(problem, Problem::Coupled(_)) {
+        // the solver of a coupled problem sets the near-null space on its u split
+        let mut coords = b.duplicate()?;
+        coords.with_local_mut(|s| {
+            for (i, p) in owned_positions(problem, parts, layout).iter().enumerate() {
+                s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+            }
+        })?;
+        a.set_rigid_body_near_null_space(&coords)?;
+    }
+    let stats = a.stats()?;
+    Ok(System { a, b, x, stats, quadrature_points: ctx.sum(qp as f64) as u64, glue })
+}
+
+/// The positions of this rank's u rows' nodes: its FE nodes, then its
+/// particles, in the order of the block layout.
+pub fn owned_positions(problem: &Problem, parts: &Parts, layout: &BlockLayout) -> Vec<[f64; 3]> {
+    let mut p = Vec::with_capacity(layout.local_rows() / layout.dim);
+    if let (Some(fe), Some(part)) = (problem.fe(), parts.fe.as_ref()) {
+        p.extend(part.owned_nodes(layout.rank).map(|n| fe.mesh.coords[part.old_of_new[n] as usize]));
+    }
+    if let (Some(mf), Some(part)) = (problem.mf(), parts.mf.as_ref()) {
+        p.extend(part.owned_nodes(layout.rank).map(|n| mf.cloud.pos[part.old_of_new[n] as usize]));
+    }
+    p
+}
+
+/// K_I (own rows, FE numbering, pattern first) and f_I (own rows), with the
+/// cell weight α_I and the load weight α_I(x) of a coupled problem.
+#[allow(clippy::type_complexity)]
+fn fe_block(
+    ctx: &Ctx,
+    scene: &Scene,
+    fe: &FeDomain,
+    part: &Partition,
+    alpha: Option<(&dyn Fn(usize) -> f64, &efg::Weight)>,
+    fx: &mut Effects,
+) -> Result<(LocalCsr, Vec<f64>), Error> {
+    let d = fe.mesh.dim;
+    let own = Layout::of(d, part, ctx.rank);
+    let pattern = super::fe_pattern(&fe.graph, part, &own);
+    let k = match alpha {
+        None => super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.material, |_| 1.0)?,
+        Some((cell, _)) => super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.material, cell)?,
+    };
+    fe_terms(scene, fx);
+    let mut b = Vector::mpi(own.local_dofs(), d)?;
+    b.set_all(0.0)?;
+    let cells = super::owned_cells(part, ctx.rank);
+    super::assemble_loads(scene, &fe.mesh, &fe.node_cells, part, ctx.rank, &cells, alpha.map(|a| a.1), &mut b)?;
+    let f = b.with_local(|s| s.to_vec())?;
+    Ok((k, f))
+}
+
+/// K_II and f_II (own rows, particle numbering), all terms weighted by
+/// α_II(x) when given; with the quadrature points of this rank.
+fn mf_block(
+    ctx: &Ctx,
+    scene: &Scene,
+    mf: &MfDomain,
+    part: &Partition,
+    alpha: Option<&efg::Weight>,
+    fx: &mut Effects,
+) -> Result<(LocalCsr, Vec<f64>, usize), Error> {
+    let own = Layout::of(mf.spec.dim, part, ctx.rank);
+    let bc = mf.bc(scene, alpha);
+    let local = ctx.agree(efg::assemble(&mf.efg(), &bc, part, &own).map_err(Error::from))?;
+    mf_terms(mf, &bc, fx);
+    Ok((local.k, local.f, local.quadrature_points))
+}
+
+/// M and −R (scaled) into the constraint rows and their transposes into the
+/// u rows; the lumped W and, for the Schur preconditioner, E·A_Ξ.
+#[allow(clippy::too_many_arguments)]
+fn glue_block(
+    ctx: &Ctx,
+    scene: &Scene,
+    c: &Coupled,
+    fe_part: &Partition,
+    mf_part: &Partition,
+    layout: &BlockLayout,
+    rows: &mut Rows,
+    fx: &mut Effects,
+) -> Result<GlueSystem, Error> {
+    let (mesh, ov, d, me) = (&c.fe.mesh, &c.glue.ov, layout.dim, ctx.rank);
+    glue_terms(&c.glue, fx);
+    let pos = |v: u32| ov.nodes.binary_search(&v).expect("band node");
+    let h = coupling::band_h(mesh, ov);
+    let scale = c.fe.material.young / (h * h);
+    let lm0 = layout.lm_rows().start - layout.first();
+    let mut lumped = vec![0.0; layout.lm_rows().len()];
+    let (mut m_xi, mut r_xi) = (Rows::new(ov.nodes.len()), Rows::new(ov.nodes.len()));
+    // M (exact P1 mass on Ξ): rows of owned multipliers (M) and owned FE nodes (Mᵀ)
+    coupling::for_each_m(mesh, ov, |s, p, v| {
+        m_xi.add(pos(s), pos(p) as u32, v);
+        let pn = fe_part.new_of_old[p as usize] as usize;
+        for i in 0..d {
+            let (lm_row, fe_col) = (layout.lm(pos(s), i), layout.fe(pn, i));
+            if let Some(r) = layout.local(lm_row) {
+                rows.push(r, fe_col, scale * v);
+                lumped[r - lm0] += scale * v;
+            }
+            if let Some(r) = layout.local(fe_col) {
+                rows.push(r, lm_row, scale * v);
+            }
+        }
+    });
+    // −R and −Rᵀ on the band cells that reach this rank's rows; φ is
+    // rational and δ may be below h: the rule follows meshfree.gauss
+    let mine = coupling::band_cells_of_rank(mesh, ov, &c.mf.cloud, fe_part, mf_part, me);
+    let r_res = coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), c.mf.spec.gauss.max(3), |s, a, v| {
+        r_xi.add(pos(s), a, v);
+        let an = mf_part.new_of_old[a as usize] as usize;
+        for i in 0..d {
+            let (lm_row, mf_col) = (layout.lm(pos(s), i), layout.mf(an, i));
+            if let Some(r) = layout.local(lm_row) {
+                rows.push(r, mf_col, -scale * v);
+            }
+            if let Some(r) = layout.local(mf_col) {
+                rows.push(r, lm_row, -scale * v);
+            }
+        }
+    });
+    ctx.agree(r_res.map_err(Error::from))?;
+    let a_xi = (scene.solver.preset == Preset::Schur).then(|| {
+        // the Schur preconditioner's stiffness: S ~ (1/E_I + 1/E_II) M A⁻¹ M / 2
+        let (e1, e2) = (c.fe.material.young, c.mf.material.young);
+        let e_schur = 2.0 * e1 * e2 / (e1 + e2);
+        let mut ax = Rows::new(lumped.len());
+        coupling::for_each_h1(mesh, ov, coupling::band_diameter(mesh, ov), |s, p, v| {
+            let (ks, kp) = (pos(s), pos(p));
+            for i in 0..d {
+                if let Some(r) = layout.local(layout.lm(ks, i)) {
+                    ax.push(r - lm0, layout.lm_space(kp, i), e_schur * v);
+                }
+            }
+        });
+        ax.into_csr()
+    });
+    Ok(GlueSystem { scale, lumped, a_xi, m_xi, r_xi })
+}
+
+/// The terms that the assembly of `problem` runs, in order: what `femfree
+/// check` lists without assembling. The stages register the same terms
+/// through the same functions as they assemble them.
+pub fn terms(scene: &Scene, problem: &Problem) -> Effects {
+    let mut fx = Effects::default();
+    if problem.fe().is_some() {
+        fe_terms(scene, &mut fx);
+    }
+    if let Some(g) = problem.glue() {
+        glue_terms(g, &mut fx);
+    }
+    if let Some(mf) = problem.mf() {
+        let alpha = |_: &[f64; 3]| 1.0;
+        mf_terms(mf, &mf.bc(scene, problem.glue().map(|_| &alpha as &efg::Weight)), &mut fx);
+    }
+    fx
+}
+
+fn fe_terms(scene: &Scene, fx: &mut Effects) {
+    fx.add("fe_elasticity");
+    if scene.body_force.is_some() {
+        fx.add("body_force");
+    }
+    if !scene.neumann.is_empty() {
+        fx.add("traction");
+    }
+}
+
+fn mf_terms(mf: &MfDomain, bc: &efg::Bc, fx: &mut Effects) {
+    fx.add("mls_elasticity");
+    match mf.spec.placement {
+        crate::particles::Placement::Jittered { .. } => fx.add("jittered_particles"),
+        crate::particles::Placement::Clustered { .. } => fx.add("clustered_particles"),
+        _ => {}
+    }
+    if !bc.dirichlet.is_empty() {
+        fx.add("nitsche_dirichlet");
+    }
+    if bc.body_force.is_some() {
+        fx.add("body_force");
+    }
+    if !bc.neumann.is_empty() {
+        fx.add("traction");
+    }
+    for c in &mf.cracks.list {
+        fx.add(match c.criterion {
+            crate::crack::Criterion::Visibility => "crack_visibility",
+            crate::crack::Criterion::Diffraction => "crack_diffraction",
+        });
+    }
+}
+
+fn glue_terms(glue: &crate::problem::Glue, fx: &mut Effects) {
+    fx.add(match glue.weights {
+        crate::scene::Weights::Ramp => "coupling_ramp",
+        crate::scene::Weights::Half => "coupling_half",
+        crate::scene::Weights::None => "coupling_unweighted",
+    });
+}
+
+/// The FE Dirichlet values into x, removed symmetrically from A and b with
+/// the mean |diagonal| on their rows, which keeps the matrix's scale for the
+/// preconditioner (collective).
+fn dirichlet(
+    ctx: &Ctx,
+    a: &mut Matrix,
+    b: &mut Vector,
+    x: &mut Vector,
+    fe: &FeDomain,
+    part: &Partition,
+    layout: &BlockLayout,
+) -> Result<(), Error> {
+    let (rows, vals): (Vec<Int>, Vec<f64>) = fe
+        .constraints
+        .iter()
+        .filter_map(|c| {
+            let g = layout.fe(part.new_of_old[c.node as usize] as usize, c.comp as usize);
+            layout.local(g).map(|_| (g as Int, c.value))
+        })
+        .unzip();
+    x.set_values(&rows, &vals, false)?;
+    x.assemble()?;
+    let mut diag = b.duplicate()?;
+    a.diagonal(&mut diag)?;
+    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
+    let dscale = (ctx.sum(dsum) / layout.global_rows() as f64).max(f64::MIN_POSITIVE);
+    a.zero_rows_columns(&rows, dscale, x, b)?;
+    Ok(())
+}

@@ -1,0 +1,106 @@
+//! Dirichlet constraints of the FE subdomain, and the check that a set of
+//! constrained dofs holds the body (no rigid-body mode left free).
+use crate::mesh::{Mesh, MeshError};
+use crate::scene::Scene;
+
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
+pub enum ConstraintError {
+    #[error("the body is not held: the Dirichlet conditions leave {free} rigid-body mode(s) free (a floating body has no unique solution); add a `[[dirichlet]]` condition on enough boundaries/components")]
+    Floating { free: usize },
+    #[error("{key}: boundary \"{name}\" has no facets in this mesh")]
+    EmptyBoundary { key: String, name: String },
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+}
+
+/// A constrained dof: natural node, component, value.
+#[derive(Clone, Copy, Debug)]
+pub struct Constraint {
+    pub node: u32,
+    pub comp: u8,
+    pub value: f64,
+}
+
+/// All Dirichlet constraints (every rank computes the same list), checked to
+/// hold the body: the rigid-body modes restricted to the constrained dofs
+/// must have full rank.
+pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constraint>, ConstraintError> {
+    let d = mesh.dim;
+    let mut value: Vec<Option<f64>> = vec![None; mesh.n_nodes() * d];
+    for (k, dc) in scene.dirichlet.iter().enumerate() {
+        let key = format!("dirichlet[{k}].boundary");
+        let tag = mesh.boundary_id(&dc.boundary, &key)?;
+        let mut any = false;
+        for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
+            any = true;
+            for &n in mesh.facet(f) {
+                let x = mesh.coords[n as usize];
+                let u = dc.value.at(scene.exact.as_ref(), &x, |e, p| e.displacement(p, d));
+                for &c in &dc.components {
+                    value[n as usize * d + c] = Some(u[c]);
+                }
+            }
+        }
+        if !any {
+            return Err(ConstraintError::EmptyBoundary { key, name: dc.boundary.clone() });
+        }
+    }
+    let list: Vec<Constraint> = value
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| v.map(|value| Constraint { node: (i / d) as u32, comp: (i % d) as u8, value }))
+        .collect();
+    let free = free_rigid_modes(mesh, &list);
+    if free > 0 {
+        return Err(ConstraintError::Floating { free });
+    }
+    Ok(list)
+}
+
+/// Number of rigid-body modes that the constrained dofs leave free: the
+/// rank deficiency of the Gram matrix of the modes on those dofs.
+pub fn free_rigid_modes(mesh: &Mesh, constrained: &[Constraint]) -> usize {
+    free_rigid_modes_at(mesh.dim, &mesh.coords, constrained)
+}
+
+/// [`free_rigid_modes`] for any point set (`Constraint::node` indexes `coords`).
+pub fn free_rigid_modes_at(d: usize, coords: &[[f64; 3]], constrained: &[Constraint]) -> usize {
+    let nm = if d == 2 { 3 } else { 6 };
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for x in coords {
+        for k in 0..3 {
+            lo[k] = lo[k].min(x[k]);
+            hi[k] = hi[k].max(x[k]);
+        }
+    }
+    let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
+    let l = (0..d).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max).max(f64::MIN_POSITIVE);
+    let mut g = vec![vec![0.0; nm]; nm];
+    for k in constrained {
+        let x = coords[k.node as usize];
+        let r: Vec<f64> = (0..3).map(|i| (x[i] - c[i]) / l).collect();
+        let mut m = vec![0.0; nm];
+        let i = k.comp as usize;
+        m[i] = 1.0; // translation i
+        if d == 2 {
+            m[2] = if i == 0 { -r[1] } else { r[0] };
+        } else {
+            // rotations about x, y, z: ω × r
+            let rot = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]];
+            for (q, row) in rot.iter().enumerate() {
+                m[3 + q] = row[i];
+            }
+        }
+        for a in 0..nm {
+            for b in 0..nm {
+                g[a][b] += m[a] * m[b];
+            }
+        }
+    }
+    // the rank: singular values above 1e-10 of the largest
+    let gm = faer::Mat::from_fn(nm, nm, |a, b| g[a][b]);
+    let sv = gm.singular_values().expect("the SVD of a small symmetric matrix converges");
+    let tol = 1e-10 * sv.first().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
+    nm - sv.iter().filter(|&&s| s > tol).count()
+}

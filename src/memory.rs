@@ -1,0 +1,208 @@
+//! The memory guard: before anything large is allocated, the size of a
+//! scene is estimated from the scene file alone (cells, nodes, particles)
+//! and checked against the memory each rank may use. A scene that does not
+//! fit is one error line with the estimate, the limit and the key to change;
+//! no allocation failure, OOM kill or backtrace.
+//!
+//! The model, per rank: the replicated geometry (every rank holds the whole
+//! mesh and cloud today: issue 11 distributes them) plus this rank's share of
+//! the matrices, the preconditioner and the vectors. Its constants are
+//! measured peak RSS on this machine (README "What femfree refuses").
+use std::path::Path;
+
+use crate::scene::{MeshSpec, Scene};
+
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
+pub enum MemoryError {
+    #[error("the scene needs about {need} per rank ({what}), more than the {limit} available to each of the {ranks} rank(s) on this node ({source_of_limit}); {fix}, or run on more nodes, or raise the limit with --max-memory")]
+    TooLarge { need: Bytes, limit: Bytes, ranks: usize, what: String, source_of_limit: &'static str, fix: String },
+    #[error("--max-memory {0}: expected bytes with an optional unit, e.g. 8G, 512M or 1000000")]
+    BadLimit(String),
+}
+
+/// A byte count shown in GiB or MiB.
+#[derive(Debug, Clone, Copy)]
+pub struct Bytes(pub f64);
+
+impl std::fmt::Display for Bytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0 >= 1024f64.powi(3) {
+            write!(f, "{:.1} GiB", self.0 / 1024f64.powi(3))
+        } else {
+            write!(f, "{:.0} MiB", self.0 / 1024f64.powi(2))
+        }
+    }
+}
+
+/// The size of a scene, from the scene file alone.
+#[derive(Debug, Clone)]
+pub struct Size {
+    pub fe_nodes: f64,
+    pub fe_cells: f64,
+    pub particles: f64,
+    pub dim: usize,
+    /// Bytes every rank holds (the mesh and the cloud, replicated).
+    pub replicated: f64,
+    /// Bytes shared out over the ranks (matrices, preconditioner, vectors).
+    pub distributed: f64,
+    /// The key that sets the size.
+    pub key: &'static str,
+}
+
+/// The model's constants: peak RSS measured on this machine (README "What
+/// femfree refuses"), per dof of each subdomain, by dimension.
+/// A process's own footprint (PETSc, MPI, HDF5 and their buffers).
+const BASE: f64 = 130.0 * 1024.0 * 1024.0;
+/// Every rank holds the mesh and the cloud (issue 11 distributes them).
+const REPLICATED_PER_NODE: f64 = 100.0;
+const REPLICATED_PER_PARTICLE: f64 = 500.0;
+/// Per FE dof of the distributed solve: K_I (AIJ), BoomerAMG, CG vectors
+/// (fe_cube 48³: 604 MiB on 1 rank; fe_plate_2d 512 × 256: 229 MiB).
+const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
+/// Per meshfree dof: EFG rows are wide (mf_cube_3d at 1/16: 1 303 MiB;
+/// mf_plate_2d at 1/80: 166 MiB).
+const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
+/// Per meshfree dof of a coupled problem, whose meshfree + Ξ block MUMPS
+/// factors (coupled_mms_2d 64 × 32: 247 MiB; coupled_mms_3d 16³: 708 MiB
+/// per rank on 2 ranks). The fill grows faster than linearly in 3D: at
+/// K = 4 (14 739 meshfree dofs) the model says 1.4 GiB per rank where
+/// 6.2 GiB were measured; issue 11 replaces that factorisation.
+const MF_COUPLED_PER_DOF: [f64; 2] = [25_000.0, 160_000.0];
+
+/// Estimates the size of `scene` without building it.
+pub fn size(scene: &Scene) -> Size {
+    let (mut fe_nodes, mut fe_cells, mut dim) = (0.0, 0.0, 2);
+    let mut key = "mesh.cells";
+    match &scene.mesh {
+        Some(MeshSpec::Box { cells, .. }) => {
+            dim = cells.len();
+            fe_nodes = cells.iter().map(|&c| c as f64 + 1.0).product();
+            fe_cells = cells.iter().map(|&c| c as f64).product::<f64>() * if dim == 3 { 6.0 } else { 2.0 };
+        }
+        Some(MeshSpec::Gmsh { file }) => {
+            key = "mesh.file";
+            (fe_nodes, fe_cells) = gmsh_counts(file);
+            dim = scene.dim.unwrap_or(3);
+        }
+        None => {}
+    }
+    let mut particles = 0.0;
+    if let Some(mf) = &scene.meshfree {
+        dim = mf.dim;
+        particles = match &mf.placement {
+            crate::particles::Placement::File(p) => std::fs::read_to_string(p).map_or(0.0, |t| t.lines().count() as f64),
+            _ => (0..mf.dim).map(|k| ((mf.max[k] - mf.min[k]) / mf.spacing).round().max(1.0) + 1.0).product(),
+        };
+        if scene.mesh.is_none() || particles > fe_nodes {
+            key = "meshfree.spacing";
+        }
+    }
+    let (d, i) = (dim as f64, usize::from(dim == 3));
+    let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
+    let mf_per_dof = if scene.coupling.is_some() { MF_COUPLED_PER_DOF[i] } else { MF_PER_DOF[i] };
+    let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof;
+    Size { fe_nodes, fe_cells, particles, dim, replicated, distributed, key }
+}
+
+impl Size {
+    /// Bytes on each of `ranks` ranks.
+    pub fn per_rank(&self, ranks: usize) -> f64 {
+        self.replicated + self.distributed / ranks as f64
+    }
+}
+
+/// Nodes and elements from a Gmsh 4.1 file's section headers (0 if unread).
+fn gmsh_counts(path: &Path) -> (f64, f64) {
+    let Ok(text) = std::fs::read_to_string(path) else { return (0.0, 0.0) };
+    let mut lines = text.lines();
+    let (mut nodes, mut elems) = (0.0, 0.0);
+    while let Some(l) = lines.next() {
+        let second = |l: Option<&str>| l.and_then(|h| h.split_whitespace().nth(1)).and_then(|t| t.parse::<f64>().ok()).unwrap_or(0.0);
+        match l.trim() {
+            "$Nodes" => nodes = second(lines.next()),
+            "$Elements" => elems = second(lines.next()),
+            _ => {}
+        }
+    }
+    (nodes, elems)
+}
+
+/// The memory this rank may use: `--max-memory` if given, else the smaller
+/// of the cgroup's free memory and the machine's MemAvailable, shared by the
+/// `ranks_here` ranks on this node. With its source.
+pub fn limit(max_memory: Option<f64>, ranks_here: usize) -> (f64, &'static str) {
+    if let Some(m) = max_memory {
+        return (m, "--max-memory");
+    }
+    let avail = meminfo_available();
+    let cgroup = cgroup_free();
+    let (total, src) = match (avail, cgroup) {
+        (Some(a), Some(c)) if c < a => (c, "the cgroup's memory.max"),
+        (Some(a), _) => (a, "MemAvailable"),
+        (None, Some(c)) => (c, "the cgroup's memory.max"),
+        (None, None) => (f64::INFINITY, "unknown"),
+    };
+    (total / ranks_here.max(1) as f64, src)
+}
+
+fn meminfo_available() -> Option<f64> {
+    let t = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let l = t.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    Some(l.split_whitespace().nth(1)?.parse::<f64>().ok()? * 1024.0)
+}
+
+fn cgroup_free() -> Option<f64> {
+    let max: f64 = std::fs::read_to_string("/sys/fs/cgroup/memory.max").ok()?.trim().parse().ok()?;
+    let cur: f64 = std::fs::read_to_string("/sys/fs/cgroup/memory.current").ok().and_then(|t| t.trim().parse().ok()).unwrap_or(0.0);
+    Some((max - cur).max(0.0))
+}
+
+/// Parses `--max-memory`: bytes, or a number with K, M, G or T (powers of 1024).
+pub fn parse_bytes(text: &str) -> Result<f64, MemoryError> {
+    let t = text.trim();
+    let (num, mult) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
+        Some('K') => (&t[..t.len() - 1], 1024f64),
+        Some('M') => (&t[..t.len() - 1], 1024f64.powi(2)),
+        Some('G') => (&t[..t.len() - 1], 1024f64.powi(3)),
+        Some('T') => (&t[..t.len() - 1], 1024f64.powi(4)),
+        _ => (t, 1.0),
+    };
+    match num.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v * mult),
+        _ => Err(MemoryError::BadLimit(text.to_string())),
+    }
+}
+
+/// Refuses a scene whose estimate per rank exceeds the limit.
+pub fn guard(size: &Size, ranks: usize, ranks_here: usize, max_memory: Option<f64>) -> Result<(), MemoryError> {
+    let need = size.per_rank(ranks);
+    let (limit, source_of_limit) = limit(max_memory, ranks_here);
+    if need <= limit {
+        return Ok(());
+    }
+    let what = match (size.fe_nodes > 0.0, size.particles > 0.0) {
+        (true, true) => format!("{:.3e} FE nodes and {:.3e} particles", size.fe_nodes, size.particles),
+        (true, false) => format!("{:.3e} FE nodes, {:.3e} cells", size.fe_nodes, size.fe_cells),
+        _ => format!("{:.3e} particles", size.particles),
+    };
+    let fix = match size.key {
+        "meshfree.spacing" => "raise `meshfree.spacing`".to_string(),
+        "mesh.file" => "use a coarser `mesh.file`".to_string(),
+        _ => "lower `mesh.cells`".to_string(),
+    };
+    Err(MemoryError::TooLarge { need: Bytes(need), limit: Bytes(limit), ranks, what, source_of_limit, fix })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // Requirement: --max-memory takes bytes and binary units, and refuses the rest.
+    #[test]
+    fn byte_counts_parse_with_units() {
+        assert_eq!(parse_bytes("1000").unwrap(), 1000.0);
+        assert_eq!(parse_bytes("8G").unwrap(), 8.0 * 1024f64.powi(3));
+        assert_eq!(parse_bytes("512m").unwrap(), 512.0 * 1024f64.powi(2));
+        assert!(parse_bytes("lots").is_err() && parse_bytes("-1G").is_err() && parse_bytes("nanG").is_err());
+    }
+}

@@ -1,0 +1,395 @@
+//! The post-process stage: from the solution, the fields each subdomain
+//! writes (in natural numbering), the error against an exact solution, the
+//! norms, the probes and, for a coupled problem, the glue's figures.
+//!
+//! - Ω_I: displacement and rank at the owned nodes; strain, stress, von
+//!   Mises and rank on the owned cells.
+//! - Ω_II: displacement u_h(x_i) (MLS has no Kronecker-delta property: the
+//!   coefficients are not the values), stress and von Mises at the owned
+//!   particles.
+//! - Glue: λ and α_I at the FE nodes, α_II at the particles, the blended
+//!   α_I u_I + α_II u_II at both, and the π reproduction check.
+//!
+//! Errors are weighted as the energy is: α_I on the FE side, α_II on the
+//! meshfree side; since α_I + α_II = 1 the two parts add up to the norms
+//! over the whole domain.
+use serde::{Deserialize, Serialize};
+
+use crate::assembly::system::System;
+use crate::coupling::{self, Locator};
+use crate::efg::{self, Workspace};
+use crate::fe::{self, post::ErrorSums};
+use crate::layout::BlockLayout;
+use crate::output::{Center, Field, Grid, Kind, Topology};
+use crate::parallel::Ctx;
+use crate::petsc::{Int, Vector};
+use crate::problem::{FeDomain, MfDomain, Parts, Problem};
+use crate::scene::Scene;
+use crate::Error;
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct ErrorNorms {
+    pub l2: f64,
+    pub h1: f64,
+    pub l2_relative: f64,
+    pub h1_relative: f64,
+}
+
+impl ErrorNorms {
+    /// NaN norms (a run that has no exact solution or failed).
+    pub const NAN: ErrorNorms = ErrorNorms { l2: f64::NAN, h1: f64::NAN, l2_relative: f64::NAN, h1_relative: f64::NAN };
+}
+
+/// The displacement at a probe point of the scene.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Probe {
+    pub point: [f64; 3],
+    pub displacement: [f64; 3],
+}
+
+/// What the post-processing found.
+pub struct Post {
+    /// One grid per subdomain: the FE mesh first, then the particles.
+    pub grids: Vec<Grid>,
+    pub errors: Option<ErrorNorms>,
+    pub u_max: f64,
+    pub vm_max: f64,
+    pub probes: Vec<Probe>,
+    pub glue: Option<GlueFigures>,
+}
+
+/// The glue's figures: the transfer operator's reproduction error and the
+/// error of each side.
+pub struct GlueFigures {
+    pub pi_reproduction_error: f64,
+    pub error_fe: Option<ErrorNorms>,
+    pub error_mf: Option<ErrorNorms>,
+}
+
+/// The solution's values that this rank reads: for a plain FE problem those
+/// of the nodes of its cells, otherwise all (the cloud is replicated and the
+/// MLS sums reach any particle). Indexed by global row.
+struct Values<'a> {
+    all: Vec<f64>,
+    layout: &'a BlockLayout,
+    parts: &'a Parts,
+    scale: f64,
+}
+
+impl Values<'_> {
+    fn fe(&self, v: u32) -> [f64; 3] {
+        let p = self.parts.fe.as_ref().expect("FE").new_of_old[v as usize] as usize;
+        std::array::from_fn(|c| if c < self.layout.dim { self.all[self.layout.fe(p, c)] } else { 0.0 })
+    }
+    fn mf(&self, i: u32) -> [f64; 3] {
+        let a = self.parts.mf.as_ref().expect("MF").new_of_old[i as usize] as usize;
+        std::array::from_fn(|c| if c < self.layout.dim { self.all[self.layout.mf(a, c)] } else { 0.0 })
+    }
+    /// λ on band node k, in the unscaled system's units.
+    fn lm(&self, k: usize) -> [f64; 3] {
+        std::array::from_fn(|c| if c < self.layout.dim { self.scale * self.all[self.layout.lm(k, c)] } else { 0.0 })
+    }
+    fn cell(&self, mesh: &crate::mesh::Mesh, c: usize) -> [[f64; 3]; 4] {
+        let mut u = [[0.0; 3]; 4];
+        for (k, &v) in mesh.cell(c).iter().enumerate() {
+            u[k] = self.fe(v);
+        }
+        u
+    }
+}
+
+fn gather<'a>(
+    x: &Vector,
+    scene: &Scene,
+    problem: &Problem,
+    parts: &'a Parts,
+    layout: &'a BlockLayout,
+    sys: &System,
+) -> Result<Values<'a>, Error> {
+    let d = layout.dim;
+    let idx: Vec<Int> = match problem {
+        // probes may lie in any rank's cells
+        Problem::Fe(fe) if scene.probes.is_empty() => {
+            let part = parts.fe.as_ref().expect("FE");
+            let mut need: Vec<u32> =
+                crate::assembly::owned_cells(part, layout.rank).iter().flat_map(|&c| fe.mesh.cell(c as usize).iter().copied()).collect();
+            need.sort_unstable();
+            need.dedup();
+            need.iter().flat_map(|&n| (0..d).map(move |c| layout.fe(part.new_of_old[n as usize] as usize, c) as Int)).collect()
+        }
+        _ => (0..layout.global_rows() as Int).collect(),
+    };
+    let vals = x.gather(&idx)?;
+    let mut all = vec![f64::NAN; layout.global_rows()];
+    for (&i, v) in idx.iter().zip(vals) {
+        all[i as usize] = v;
+    }
+    Ok(Values { all, layout, parts, scale: sys.glue.as_ref().map_or(1.0, |g| g.scale) })
+}
+
+/// Σ over the ranks, as norms.
+pub fn norms(ctx: &Ctx, e: &ErrorSums) -> ErrorNorms {
+    let (l2, h1, el2, eh1) = (ctx.sum(e.l2).sqrt(), ctx.sum(e.h1).sqrt(), ctx.sum(e.exact_l2).sqrt(), ctx.sum(e.exact_h1).sqrt());
+    ErrorNorms { l2, h1, l2_relative: l2 / el2.max(f64::MIN_POSITIVE), h1_relative: h1 / eh1.max(f64::MIN_POSITIVE) }
+}
+
+/// The post-process stage (collective).
+pub fn post_process(
+    ctx: &Ctx,
+    scene: &Scene,
+    problem: &Problem,
+    parts: &Parts,
+    layout: &BlockLayout,
+    sys: &System,
+    x: &Vector,
+) -> Result<Post, Error> {
+    let vals = gather(x, scene, problem, parts, layout, sys)?;
+    let mut grids = Vec::new();
+    let (mut e_fe, mut e_mf) = (None, None);
+    let (mut u_max, mut vm_max) = (0.0f64, 0.0f64);
+    if let Some(fe) = problem.fe() {
+        let (grid, e, um, vm) = fe_fields(ctx, scene, problem, fe, parts, &vals)?;
+        grids.push(grid);
+        (e_fe, u_max, vm_max) = (e, um, vm);
+    }
+    if let Some(mf) = problem.mf() {
+        let (grid, e, um, vm) = ctx.agree(mf_fields(ctx, scene, problem, mf, parts, &vals))?;
+        grids.push(grid);
+        e_mf = e;
+        (u_max, vm_max) = (u_max.max(um), vm_max.max(vm));
+    }
+    let errors = scene.exact.as_ref().map(|_| {
+        let zero = ErrorSums::default();
+        let (f, m) = (e_fe.as_ref().unwrap_or(&zero), e_mf.as_ref().unwrap_or(&zero));
+        let both = ErrorSums { l2: f.l2 + m.l2, h1: f.h1 + m.h1, exact_l2: f.exact_l2 + m.exact_l2, exact_h1: f.exact_h1 + m.exact_h1 };
+        match (&e_fe, &e_mf) {
+            (Some(_), Some(_)) => {
+                // the whole domain's error: the two weighted parts add up
+                let (nf, nm) = (norms(ctx, f), norms(ctx, m));
+                let (l2, h1) = (nf.l2.hypot(nm.l2), nf.h1.hypot(nm.h1));
+                let ex = |a: f64, b: f64| (ctx.sum(a) + ctx.sum(b)).sqrt().max(f64::MIN_POSITIVE);
+                ErrorNorms { l2, h1, l2_relative: l2 / ex(f.exact_l2, m.exact_l2), h1_relative: h1 / ex(f.exact_h1, m.exact_h1) }
+            }
+            _ => norms(ctx, &both),
+        }
+    });
+    let glue = match problem {
+        Problem::Coupled(c) => Some(GlueFigures {
+            pi_reproduction_error: ctx.agree(pi_reproduction(ctx, c, parts, sys))?,
+            error_fe: e_fe.as_ref().map(|e| norms(ctx, e)),
+            error_mf: e_mf.as_ref().map(|e| norms(ctx, e)),
+        }),
+        _ => None,
+    };
+    let probes = ctx.agree(probes(ctx, scene, problem, &vals))?;
+    Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue })
+}
+
+/// Ω_I's grid, its error sums (α_I-weighted when coupled), max |u| and max
+/// von Mises of this rank.
+fn fe_fields(
+    ctx: &Ctx,
+    scene: &Scene,
+    problem: &Problem,
+    fe: &FeDomain,
+    parts: &Parts,
+    vals: &Values,
+) -> Result<(Grid, Option<ErrorSums>, f64, f64), Error> {
+    let (mesh, d) = (&fe.mesh, fe.mesh.dim);
+    let part = parts.fe.as_ref().expect("FE");
+    let cells = crate::assembly::owned_cells(part, ctx.rank);
+    let nodes: Vec<u32> = part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]).collect();
+    let cell_u = |c: usize| vals.cell(mesh, c);
+    let cf = fe::post::cell_fields(mesh, &cells, &fe.material, cell_u);
+    let errors = scene.exact.as_ref().map(|e| fe::post::error_sums(mesh, &cells, e, cell_u));
+    let u: Vec<[f64; 3]> = nodes.iter().map(|&v| vals.fe(v)).collect();
+    let u_max = u.iter().flat_map(|u| u[..d].iter()).fold(0.0f64, |a, b| a.max(b.abs()));
+    let vm_max = cf.von_mises.iter().copied().fold(0.0, f64::max);
+    let (nn, nc) = (mesh.n_nodes(), mesh.n_cells());
+    let rank = vec![ctx.rank as f64; nodes.len().max(cells.len())];
+    let mut fields = vec![
+        Field::natural(ctx, "displacement", "point/displacement", Center::Node, Kind::Vector, nn, &nodes, u.as_flattened())?,
+        Field::natural_i32(ctx, "node_rank", "point/rank", Center::Node, nn, &nodes, &rank[..nodes.len()])?,
+        Field::natural(ctx, "strain", "cell/strain", Center::Cell, Kind::Tensor6, nc, &cells, cf.strain.as_flattened())?,
+        Field::natural(ctx, "stress", "cell/stress", Center::Cell, Kind::Tensor6, nc, &cells, cf.stress.as_flattened())?,
+        Field::natural(ctx, "von_mises", "cell/von_mises", Center::Cell, Kind::Scalar, nc, &cells, &cf.von_mises)?,
+        Field::natural_i32(ctx, "cell_rank", "cell/rank", Center::Cell, nc, &cells, &rank[..cells.len()])?,
+    ];
+    if let Problem::Coupled(c) = problem {
+        // λ and α_I at the FE nodes, and the blended α_I u_I + α_II u_II (u_II by MLS on Ξ)
+        let ov = &c.glue.ov;
+        let lam: Vec<[f64; 3]> = nodes.iter().map(|v| ov.nodes.binary_search(v).map_or([0.0; 3], |k| vals.lm(k))).collect();
+        let alpha: Vec<f64> = nodes.iter().map(|&v| ov.alpha_fe[v as usize]).collect();
+        let (efg, mut ws) = (c.mf.efg(), Workspace::default());
+        let mut blended = Vec::with_capacity(nodes.len());
+        let r: Result<(), Error> = nodes.iter().zip(&u).zip(&alpha).try_for_each(|((&v, ui), &a)| {
+            let uii = if a < 1.0 && ov.nodes.binary_search(&v).is_ok() {
+                efg.evaluate(&mesh.coords[v as usize], |i| vals.mf(i), &mut ws)?.0
+            } else {
+                *ui
+            };
+            blended.push(std::array::from_fn::<f64, 3, _>(|k| a * ui[k] + (1.0 - a) * uii[k]));
+            Ok(())
+        });
+        ctx.agree(r)?;
+        fields.push(Field::natural(ctx, "lambda", "point/lambda", Center::Node, Kind::Vector, nn, &nodes, lam.as_flattened())?);
+        fields.push(Field::natural(ctx, "alpha_fe", "point/alpha", Center::Node, Kind::Scalar, nn, &nodes, &alpha)?);
+        fields.push(Field::natural(ctx, "blended", "point/blended", Center::Node, Kind::Vector, nn, &nodes, blended.as_flattened())?);
+    }
+    let chunk = crate::output::chunk(nn, ctx);
+    let coords: Vec<f64> = mesh.coords[chunk.clone()].iter().flatten().copied().collect();
+    let k = d + 1;
+    let cch = crate::output::chunk(nc, ctx);
+    let topo: Vec<i32> = mesh.cells[cch.start * k..cch.end * k].iter().map(|&n| n as i32).collect();
+    let grid = Grid {
+        name: "fe",
+        topology: Topology::Cells { dim: d, cells: nc, start: cch.start, data: topo },
+        geometry: Field::slab("coordinates", "geometry/coordinates", Center::Node, Kind::Vector, nn, chunk.start, coords),
+        fields,
+    };
+    Ok((grid, errors, u_max, vm_max))
+}
+
+/// Ω_II's grid, its error sums (α_II-weighted when coupled), max |u_h| and
+/// max von Mises of this rank.
+fn mf_fields(
+    ctx: &Ctx,
+    scene: &Scene,
+    problem: &Problem,
+    mf: &MfDomain,
+    parts: &Parts,
+    vals: &Values,
+) -> Result<(Grid, Option<ErrorSums>, f64, f64), Error> {
+    let d = mf.spec.dim;
+    let part = parts.mf.as_ref().expect("MF");
+    let (efg, mut ws) = (mf.efg(), Workspace::default());
+    let coef = |i: u32| vals.mf(i);
+    let glue = problem.glue();
+    let alpha_ii = |x: &[f64; 3]| glue.map_or(1.0, |g| g.alpha_ii(x));
+    let own: Vec<u32> = part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]).collect();
+    let (mut u, mut stress, mut vm) = (Vec::with_capacity(own.len()), Vec::new(), Vec::new());
+    for &i in &own {
+        let (ui, g) = efg.evaluate(&mf.cloud.pos[i as usize], coef, &mut ws)?;
+        let s = mf.material.stress_of_gradient(&g, d);
+        u.push(ui);
+        stress.push([s[0][0], s[0][1], s[0][2], s[1][1], s[1][2], s[2][2]]);
+        vm.push(fe::von_mises(&s));
+    }
+    let errors = match &scene.exact {
+        Some(ex) => {
+            let w: Option<&efg::Weight> = if glue.is_some() { Some(&alpha_ii) } else { None };
+            Some(efg::error_sums(&efg, (0..mf.bg.n_cells()).filter(|c| c % ctx.size == ctx.rank), ex, coef, w, &mut ws)?)
+        }
+        None => None,
+    };
+    let u_max = u.iter().flat_map(|u| u[..d].iter()).fold(0.0f64, |a, b| a.max(b.abs()));
+    let vm_max = vm.iter().copied().fold(0.0, f64::max);
+    let n = mf.cloud.len();
+    let rank = vec![ctx.rank as f64; own.len()];
+    let mut fields =
+        vec![Field::natural(ctx, "displacement", "particles/displacement", Center::Node, Kind::Vector, n, &own, u.as_flattened())?];
+    match problem {
+        Problem::Coupled(c) => {
+            // α_II and the blended field at the particles (u_I by the FE cell of Ξ holding them)
+            let (mesh, ov) = (&c.fe.mesh, &c.glue.ov);
+            let band = Locator::new(mesh, ov.cells.clone());
+            let mut alpha = Vec::with_capacity(own.len());
+            let mut blended = Vec::with_capacity(own.len());
+            for (&i, uii) in own.iter().zip(&u) {
+                let x = &mf.cloud.pos[i as usize];
+                let a2 = alpha_ii(x);
+                let ui = match band.find(mesh, x) {
+                    Some((cell, bw)) if a2 < 1.0 => {
+                        let uc = vals.cell(mesh, cell as usize);
+                        std::array::from_fn(|q| (0..=d).map(|k| bw[k] * uc[k][q]).sum())
+                    }
+                    _ => *uii,
+                };
+                alpha.push(a2);
+                blended.push(std::array::from_fn::<f64, 3, _>(|k| (1.0 - a2) * ui[k] + a2 * uii[k]));
+            }
+            fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank)?);
+            fields.push(Field::natural(ctx, "alpha_mf", "particles/alpha", Center::Node, Kind::Scalar, n, &own, &alpha)?);
+            fields.push(Field::natural(ctx, "blended", "particles/blended", Center::Node, Kind::Vector, n, &own, blended.as_flattened())?);
+        }
+        _ => {
+            fields.push(Field::natural(ctx, "stress", "particles/stress", Center::Node, Kind::Tensor6, n, &own, stress.as_flattened())?);
+            fields.push(Field::natural(ctx, "von_mises", "particles/von_mises", Center::Node, Kind::Scalar, n, &own, &vm)?);
+            fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank)?);
+        }
+    }
+    let chunk = crate::output::chunk(n, ctx);
+    let coords: Vec<f64> = mf.cloud.pos[chunk.clone()].iter().flatten().copied().collect();
+    let grid = Grid {
+        name: "particles",
+        topology: Topology::Points(n),
+        geometry: Field::slab("coordinates", "particles/coordinates", Center::Node, Kind::Vector, n, chunk.start, coords),
+        fields,
+    };
+    Ok((grid, errors, u_max, vm_max))
+}
+
+/// max |π g − g| at the multiplier nodes for g = 1 and g = x_k: the L²
+/// projection of the MLS interpolant of each. Each rank holds the complete
+/// rows of R of its own multipliers: R u is summed over the ranks, M⁻¹
+/// applied on rank 0 (0 elsewhere).
+fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &System) -> Result<f64, Error> {
+    let g = sys.glue.as_ref().expect("coupled");
+    let (mesh, ov, cloud) = (&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
+    let fe_part = parts.fe.as_ref().expect("FE");
+    let (mut err, mut failed): (f64, Option<coupling::CouplingError>) = (0.0, None);
+    for field in 0..=mesh.dim {
+        let gf = |x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
+        let u: Vec<f64> = cloud.pos.iter().map(gf).collect();
+        let mine: Vec<f64> =
+            ov.nodes
+                .iter()
+                .zip(&g.r_xi.rows)
+                .map(|(&s, row)| {
+                    if fe_part.node_part[s as usize] as usize == ctx.rank {
+                        row.iter().map(|&(a, v)| v * u[a as usize]).sum()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+        // a collective: no early return on rank 0 before the others' last one
+        let ru = ctx.sum_vec(&mine);
+        if ctx.rank == 0 && failed.is_none() {
+            match coupling::project(&g.m_xi, ru) {
+                Ok(pu) => err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(&mesh.coords[s as usize])).abs()).fold(err, f64::max),
+                Err(e) => failed = Some(e),
+            }
+        }
+    }
+    failed.map_or(Ok(err), |e| Err(e.into()))
+}
+
+/// The displacement at the scene's probe points (rank 0): by MLS inside the
+/// meshfree box, else by the FE cell holding the point (NaN outside both).
+fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values) -> Result<Vec<Probe>, Error> {
+    let mut out = Vec::new();
+    if ctx.rank != 0 || scene.probes.is_empty() {
+        return Ok(out);
+    }
+    let mut ws = Workspace::default();
+    let loc = problem.fe().map(|f| Locator::new(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
+    for p in &scene.probes {
+        // a meshfree problem evaluates anywhere; a coupled one inside the box
+        let in_box =
+            problem.mf().filter(|m| problem.fe().is_none() || (0..m.spec.dim).all(|k| p[k] > m.spec.min[k] && p[k] < m.spec.max[k]));
+        let u = match (in_box, problem.fe(), &loc) {
+            (Some(m), _, _) => m.efg().evaluate(p, |i| vals.mf(i), &mut ws)?.0,
+            (None, Some(f), Some(l)) => match l.find(&f.mesh, p) {
+                Some((c, bw)) => {
+                    let uc = vals.cell(&f.mesh, c as usize);
+                    std::array::from_fn(|q| (0..=f.mesh.dim).map(|k| bw[k] * uc[k][q]).sum())
+                }
+                None => [f64::NAN; 3],
+            },
+            _ => [f64::NAN; 3],
+        };
+        out.push(Probe { point: *p, displacement: u });
+    }
+    Ok(out)
+}

@@ -1,0 +1,479 @@
+//! The discretise and partition stages: a scene becomes a [`Problem`], one of
+//! plain FE, plain meshfree or coupled, made of subdomains.
+//!
+//! - [`FeDomain`]: the P1 space on Ω_I (the mesh, its graph and its
+//!   Dirichlet constraints) and its material.
+//! - [`MfDomain`]: the EFG space on Ω_II (particles, cracks, background
+//!   cells, MLS) with its material and the box faces that carry the scene's
+//!   boundary conditions (Nitsche, tractions).
+//! - [`Glue`]: what a coupled problem adds between the two (method.md §3–4):
+//!   the overlap Ξ, the energy weights α_I + α_II = 1 and the mesh before the
+//!   meshfree core was cut out of it. M, R, A_Ξ and the lumped W are
+//!   integrated from it at assembly.
+//!
+//! Every rank builds the same problem (the mesh and the cloud are
+//! replicated; issue 11 distributes them).
+use std::collections::HashSet;
+
+use crate::constraints::{self, Constraint};
+use crate::coupling::{self, Locator, Overlap};
+use crate::crack::Cracks;
+use crate::efg::{self, Background, Bc, Efg, Weight, FACES};
+use crate::fe;
+use crate::material::Material;
+use crate::mesh::{self, Csr, Mesh};
+use crate::mls::Mls;
+use crate::parallel::Ctx;
+use crate::particles::Cloud;
+use crate::partition::{self, Partition};
+use crate::scene::{Data, MeshSpec, MeshfreeSpec, PartitionStrategy, Scene, Weights};
+use crate::Error;
+
+/// The P1 subdomain Ω_I.
+pub struct FeDomain {
+    pub mesh: Mesh,
+    pub node_cells: Csr,
+    /// Nodes sharing a cell (the pattern of K_I and METIS's graph).
+    pub graph: Csr,
+    /// Dirichlet constraints (natural node ids).
+    pub constraints: Vec<Constraint>,
+    pub material: Material,
+}
+
+/// The EFG subdomain Ω_II.
+pub struct MfDomain {
+    pub spec: MeshfreeSpec,
+    pub cloud: Cloud,
+    pub cracks: Cracks,
+    pub bg: Background,
+    pub mls: Mls,
+    pub material: Material,
+    /// Box faces held by Nitsche: (face, components, value).
+    pub dirichlet: Vec<(usize, Vec<usize>, Data)>,
+    /// Box faces with a traction: (face, traction).
+    pub neumann: Vec<(usize, Data)>,
+}
+
+impl MfDomain {
+    pub fn efg(&self) -> Efg<'_> {
+        Efg { mls: self.mls, cloud: &self.cloud, cracks: &self.cracks, bg: &self.bg }
+    }
+
+    /// The boundary data of the EFG terms, all weighted by `alpha` if given.
+    pub fn bc<'a>(&'a self, scene: &'a Scene, alpha: Option<&'a Weight<'a>>) -> Bc<'a> {
+        Bc {
+            dirichlet: self.dirichlet.iter().map(|(f, c, v)| (*f, c.clone(), v)).collect(),
+            neumann: self.neumann.iter().map(|(f, t)| (*f, t)).collect(),
+            body_force: scene.body_force.as_ref(),
+            exact: scene.exact.as_ref(),
+            material: &self.material,
+            nitsche: self.spec.nitsche,
+            alpha,
+        }
+    }
+}
+
+/// The glue of a coupled problem: Ξ on the full mesh and on Ω_I's mesh, and
+/// the energy weights.
+pub struct Glue {
+    /// The mesh before the meshfree core was removed, and its Ξ.
+    pub full: Mesh,
+    pub ov_full: Overlap,
+    /// Ξ on Ω_I's mesh: its cells, its (multiplier) nodes and α_I at nodes.
+    pub ov: Overlap,
+    pub weights: Weights,
+    pub layers: usize,
+    pub strategy: PartitionStrategy,
+    /// The full mesh's cells in the meshfree box (to evaluate α_I at a point).
+    inner: Locator,
+    band_full: HashSet<u32>,
+    band: HashSet<u32>,
+}
+
+impl Glue {
+    /// α_I at a point of the meshfree box (1 outside it).
+    pub fn alpha_i(&self, x: &[f64; 3]) -> f64 {
+        match self.weights {
+            Weights::None => 1.0,
+            Weights::Half => match self.inner.find(&self.full, x) {
+                Some((c, _)) if self.band_full.contains(&c) => 0.5,
+                Some(_) => 0.0,
+                None => 1.0,
+            },
+            Weights::Ramp => match self.inner.find(&self.full, x) {
+                Some((c, l)) => self.full.cell(c as usize).iter().zip(&l).map(|(&v, w)| w * self.ov_full.alpha_fe[v as usize]).sum(),
+                None => 1.0,
+            },
+        }
+    }
+
+    /// α_II = 1 − α_I (1 without weighting).
+    pub fn alpha_ii(&self, x: &[f64; 3]) -> f64 {
+        match self.weights {
+            Weights::None => 1.0,
+            _ => 1.0 - self.alpha_i(x),
+        }
+    }
+
+    /// α_I on cell c of Ω_I's mesh (constant per cell: the mean of its nodes').
+    pub fn cell_alpha(&self, mesh: &Mesh, c: usize) -> f64 {
+        match self.weights {
+            Weights::None => 1.0,
+            Weights::Half => {
+                if self.band.contains(&(c as u32)) {
+                    0.5
+                } else {
+                    1.0
+                }
+            }
+            Weights::Ramp => mesh.cell(c).iter().map(|&v| self.ov.alpha_fe[v as usize]).sum::<f64>() / mesh.nodes_per_cell() as f64,
+        }
+    }
+}
+
+/// FE and meshfree subdomains glued on Ξ.
+pub struct Coupled {
+    pub fe: FeDomain,
+    pub mf: MfDomain,
+    pub glue: Glue,
+}
+
+/// What a scene asks to solve.
+// One value per run: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+pub enum Problem {
+    Fe(FeDomain),
+    Mf(MfDomain),
+    Coupled(Box<Coupled>),
+}
+
+impl Problem {
+    pub fn fe(&self) -> Option<&FeDomain> {
+        match self {
+            Problem::Fe(f) => Some(f),
+            Problem::Mf(_) => None,
+            Problem::Coupled(c) => Some(&c.fe),
+        }
+    }
+    pub fn mf(&self) -> Option<&MfDomain> {
+        match self {
+            Problem::Fe(_) => None,
+            Problem::Mf(m) => Some(m),
+            Problem::Coupled(c) => Some(&c.mf),
+        }
+    }
+    pub fn glue(&self) -> Option<&Glue> {
+        match self {
+            Problem::Coupled(c) => Some(&c.glue),
+            _ => None,
+        }
+    }
+    pub fn dim(&self) -> usize {
+        self.fe().map_or_else(|| self.mf().expect("a subdomain").spec.dim, |f| f.mesh.dim)
+    }
+    /// The multiplier nodes (FE node ids of Ξ, sorted); empty without glue.
+    pub fn band_nodes(&self) -> &[u32] {
+        self.glue().map_or(&[], |g| &g.ov.nodes)
+    }
+
+    /// One line on what was built, for the progress output.
+    pub fn describe(&self) -> String {
+        match self {
+            Problem::Fe(f) => format!("{} nodes, {} cells ({}D)", f.mesh.n_nodes(), f.mesh.n_cells(), f.mesh.dim),
+            Problem::Mf(m) => format!(
+                "{} particles, ρ ≤ {:.3} ({} × the local spacing), {} background cells × {}^{} points",
+                m.cloud.len(),
+                m.cloud.rho_max(),
+                m.spec.dilatation,
+                m.bg.n_cells(),
+                m.spec.gauss,
+                m.spec.dim
+            ),
+            Problem::Coupled(c) => format!(
+                "{} FE nodes, {} cells ({} in Ξ, {} removed); {} particles",
+                c.fe.mesh.n_nodes(),
+                c.fe.mesh.n_cells(),
+                c.glue.ov.cells.len(),
+                c.glue.full.n_cells() - c.fe.mesh.n_cells(),
+                c.mf.cloud.len()
+            ),
+        }
+    }
+}
+
+/// The discretise stage: the scene's subdomains and glue, checked (collective
+/// in effect: every rank builds and checks the same problem).
+pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
+    let built = (|| {
+        Ok(match (&scene.mesh, &scene.meshfree, &scene.coupling) {
+            (Some(_), Some(_), Some(_)) => Problem::Coupled(Box::new(coupled(scene)?)),
+            (None, Some(_), _) => Problem::Mf(meshfree_alone(scene)?),
+            _ => Problem::Fe(fe_domain(scene, build_mesh(scene)?, scene)?),
+        })
+    })();
+    ctx.agree(built)
+}
+
+/// The scene's mesh, checked: no degenerate cell, every Neumann boundary known.
+pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
+    let m = match scene.mesh.as_ref().expect("an FE scene") {
+        MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
+        MeshSpec::Gmsh { file } => mesh::read_gmsh(file)?,
+    };
+    // Degenerate cells are found here, on every rank alike, not mid-assembly.
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    for c in 0..m.n_cells() {
+        m.cell_coords(c, &mut x);
+        if fe::p1_gradients(m.dim, &x, &mut g).is_none() {
+            return Err(mesh::MeshError::Degenerate { cell: c, volume: 0.0 }.into());
+        }
+    }
+    for (k, n) in scene.neumann.iter().enumerate() {
+        m.boundary_id(&n.boundary, &format!("neumann[{k}].boundary"))?;
+    }
+    Ok(m)
+}
+
+/// Ω_I on `mesh`, with the Dirichlet conditions of `bcs` (the scene, or the
+/// part of it that the FE side of a coupled scene still has).
+fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> {
+    let constraints = constraints::dirichlet_constraints(bcs, &mesh)?;
+    let node_cells = mesh.node_cells();
+    let graph = mesh.node_graph(&node_cells);
+    Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material })
+}
+
+fn face_id(name: &str, dim: usize, key: &str) -> Result<usize, Error> {
+    FACES[..2 * dim].iter().position(|f| *f == name).ok_or_else(|| {
+        Error::Mesh(mesh::MeshError::UnknownBoundary { key: key.to_string(), name: name.to_string(), known: FACES[..2 * dim].join(", ") })
+    })
+}
+
+/// The particles, cracks and background cells of `[meshfree]`.
+fn mf_parts(scene: &Scene) -> Result<(Cloud, Cracks, Background, Mls), Error> {
+    let mf = scene.meshfree.as_ref().expect("a meshfree scene");
+    let cloud = Cloud::build(mf.dim, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement)?;
+    let cracks = Cracks::new(scene.cracks.clone());
+    cracks.check_particles(&cloud.pos, mf.spacing)?;
+    let bg = Background::new(mf.dim, mf.min, mf.max, &mf.cells, mf.gauss);
+    let mls = Mls { dim: mf.dim, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond };
+    Ok((cloud, cracks, bg, mls))
+}
+
+/// A meshfree scene: every boundary is a face of the box; the particles on
+/// the held faces must hold the body.
+fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
+    let spec = scene.meshfree.clone().expect("a meshfree scene");
+    let d = spec.dim;
+    let (cloud, cracks, bg, mls) = mf_parts(scene)?;
+    let mut dirichlet = Vec::new();
+    let mut held = Vec::new();
+    for (k, c) in scene.dirichlet.iter().enumerate() {
+        let f = face_id(&c.boundary, d, &format!("dirichlet[{k}].boundary"))?;
+        let (axis, at) = (f / 2, if f % 2 == 0 { spec.min[f / 2] } else { spec.max[f / 2] });
+        let tol = 1e-9 * (spec.max[axis] - spec.min[axis]);
+        for (i, x) in cloud.pos.iter().enumerate() {
+            if (x[axis] - at).abs() <= tol {
+                held.extend(c.components.iter().map(|&comp| Constraint { node: i as u32, comp: comp as u8, value: 0.0 }));
+            }
+        }
+        dirichlet.push((f, c.components.clone(), c.value.clone()));
+    }
+    let free = constraints::free_rigid_modes_at(d, &cloud.pos, &held);
+    if free > 0 {
+        return Err(constraints::ConstraintError::Floating { free }.into());
+    }
+    let mut neumann = Vec::new();
+    for (k, n) in scene.neumann.iter().enumerate() {
+        neumann.push((face_id(&n.boundary, d, &format!("neumann[{k}].boundary"))?, n.traction.clone()));
+    }
+    Ok(MfDomain { spec, cloud, cracks, bg, mls, material: scene.material, dirichlet, neumann })
+}
+
+/// A coupled scene's geometry: the full mesh and its Ξ, Ω_I's mesh (the
+/// meshfree core removed) and its Ξ, the particles, cracks and background
+/// cells; checked: the box inside the mesh, Ξ not empty, no crack cutting
+/// Ξ, no particle on a crack.
+pub struct Geometry {
+    pub full: Mesh,
+    pub ov_full: Overlap,
+    pub mesh: Mesh,
+    pub ov: Overlap,
+    pub cloud: Cloud,
+    pub cracks: Cracks,
+    pub bg: Background,
+    pub mls: Mls,
+}
+
+/// Builds and checks a coupled scene's [`Geometry`] (the inf-sup and
+/// scaling studies use it without the rest of the problem).
+pub fn geometry(scene: &Scene) -> Result<Geometry, Error> {
+    let spec = scene.meshfree.as_ref().expect("coupled");
+    let cp = scene.coupling.expect("coupled");
+    let d = spec.dim;
+    let full = build_mesh(scene)?;
+    let (lo, hi) = full.bounds();
+    if (0..d).any(|k| spec.min[k] < lo[k] - 1e-12 || spec.max[k] > hi[k] + 1e-12) {
+        return Err(Error::Coupling(coupling::CouplingError::OutsideMesh { min: spec.min, max: spec.max }));
+    }
+    let ov_full = coupling::overlap(&full, &full.node_cells(), spec.min, spec.max, cp.layers)?;
+    let mesh = coupling::reduce(&full, &ov_full.removed);
+    let ov = coupling::overlap(&mesh, &mesh.node_cells(), spec.min, spec.max, cp.layers)?;
+    let (cloud, cracks, bg, mls) = mf_parts(scene)?;
+    coupling::check_cracks(&mesh, &ov, &cracks)?;
+    Ok(Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls })
+}
+
+/// A coupled scene: its geometry, Ω_I's Dirichlet conditions, the box
+/// faces on the domain boundary and the glue.
+fn coupled(scene: &Scene) -> Result<Coupled, Error> {
+    let spec = scene.meshfree.clone().expect("coupled");
+    let cp = scene.coupling.expect("coupled");
+    let d = spec.dim;
+    let Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls } = geometry(scene)?;
+    let (lo, hi) = full.bounds();
+    // FE Dirichlet data on the boundaries the FE mesh still has (a boundary
+    // wholly inside the meshfree box is held by Nitsche on the MLS side)
+    let fe_bcs = Scene {
+        dirichlet: scene
+            .dirichlet
+            .iter()
+            .filter(|c| mesh.boundary_id(&c.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t)))
+            .cloned()
+            .collect(),
+        ..scene.clone()
+    };
+    let fe = fe_domain(scene, mesh, &fe_bcs)?;
+    // the box's faces on the domain boundary take the scene's conditions there
+    let on_face = |f: usize| {
+        let k = f / 2;
+        if f.is_multiple_of(2) {
+            (spec.min[k] - lo[k]).abs() < 1e-12
+        } else {
+            (spec.max[k] - hi[k]).abs() < 1e-12
+        }
+    };
+    let face_of = |name: &str| FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_face(f));
+    let dirichlet =
+        scene.dirichlet.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.components.clone(), c.value.clone()))).collect();
+    let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
+    // Ω_II may be stiffer or softer (meshfree.E): its own material
+    let m = scene.material;
+    let material = Material::new(spec.young.unwrap_or(m.young), m.poisson, m.plane_stress);
+    let mf = MfDomain { spec, cloud, cracks, bg, mls, material, dirichlet, neumann };
+    let inner: Vec<u32> =
+        (0..full.n_cells() as u32).filter(|&c| ov_full.removed[c as usize] || ov_full.cells.binary_search(&c).is_ok()).collect();
+    let glue = Glue {
+        inner: Locator::new(&full, inner),
+        band_full: ov_full.cells.iter().copied().collect(),
+        band: ov.cells.iter().copied().collect(),
+        full,
+        ov_full,
+        ov,
+        weights: cp.weights,
+        layers: cp.layers,
+        strategy: cp.partition,
+    };
+    Ok(Coupled { fe, mf, glue })
+}
+
+/// The partitions of a problem's FE nodes and particles.
+pub struct Parts {
+    pub fe: Option<Partition>,
+    pub mf: Option<Partition>,
+}
+
+impl Parts {
+    pub fn edge_cut(&self) -> usize {
+        self.fe.as_ref().map_or(0, |p| p.edge_cut) + self.mf.as_ref().map_or(0, |p| p.edge_cut)
+    }
+    pub fn describe(&self, problem: &Problem) -> String {
+        let ec = |p: &Option<Partition>| p.as_ref().map_or(0, |p| p.edge_cut);
+        match problem {
+            Problem::Fe(_) => format!("METIS, {} parts, edge cut {}", self.fe.as_ref().map_or(0, |p| p.parts), ec(&self.fe)),
+            Problem::Mf(_) => {
+                format!("METIS on the particle graph, {} parts, edge cut {}", self.mf.as_ref().map_or(0, |p| p.parts), ec(&self.mf))
+            }
+            Problem::Coupled(c) => {
+                format!("METIS ({:?}): FE edge cut {}, particle edge cut {}", c.glue.strategy, ec(&self.fe), ec(&self.mf)).to_lowercase()
+            }
+        }
+    }
+}
+
+/// The partition stage (collective): METIS on the FE graph, on the particle
+/// graph weighted by support size, or on both jointly.
+pub fn partition(ctx: &Ctx, problem: &Problem) -> Result<Parts, Error> {
+    let fe_alone = |f: &FeDomain| ctx.agree(partition::partition(&f.mesh, &f.graph, &ctx.world).map_err(Error::from));
+    let mf_alone = |m: &MfDomain| {
+        let (graph, w) = efg::particle_graph(&m.cloud);
+        ctx.agree(partition::partition_graph(&graph, Some(&w), &ctx.world).map_err(Error::from))
+    };
+    Ok(match problem {
+        Problem::Fe(f) => Parts { fe: Some(fe_alone(f)?), mf: None },
+        Problem::Mf(m) => Parts { fe: None, mf: Some(mf_alone(m)?) },
+        Problem::Coupled(c) if c.glue.strategy == PartitionStrategy::Separate => {
+            Parts { fe: Some(fe_alone(&c.fe)?), mf: Some(mf_alone(&c.mf)?) }
+        }
+        Problem::Coupled(c) => {
+            let (pgraph, pw) = efg::particle_graph(&c.mf.cloud);
+            let pairs = coupling::r_pairs(&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
+            let (fe, mf) = ctx.agree(partition::joint(&c.fe.mesh, &c.fe.graph, &pgraph, &pw, &pairs, &ctx.world).map_err(Error::from))?;
+            Parts { fe: Some(fe), mf: Some(mf) }
+        }
+    })
+}
+
+/// The moment matrix at every quadrature point of the background cells of
+/// this rank's share (cells c with c mod ranks = rank): what `femfree
+/// check` verifies before anything is assembled.
+pub fn check_moments(ctx: &Ctx, mf: &MfDomain) -> Result<usize, crate::mls::MlsError> {
+    let efg = mf.efg();
+    let mut ws = efg::Workspace::default();
+    let mut pts = Vec::new();
+    let mut count = 0;
+    for c in (0..mf.bg.n_cells()).filter(|c| c % ctx.size == ctx.rank) {
+        mf.bg.volume_points(c, &mut pts);
+        for (p, _) in &pts {
+            efg.evaluate(p, |_| [0.0; 3], &mut ws)?;
+            count += 1;
+        }
+    }
+    Ok(count)
+}
+
+/// The nonzeros of a problem's whole matrix, from its discretisation:
+/// K_I from the mesh graph, K_II from the particle graph (EFG couples
+/// particles up to 2ρ apart: about 2^d × the support), M from Ξ's graph and
+/// R from the particles within reach of each multiplier node.
+pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize {
+    let d = layout.dim;
+    let mut nnz = 0;
+    if let Some(f) = problem.fe() {
+        nnz += (f.graph.idx.len() + f.mesh.n_nodes()) * d * d;
+    }
+    if let Some(m) = problem.mf() {
+        let (graph, _) = efg::particle_graph(&m.cloud);
+        nnz += (graph.idx.len() + m.cloud.len()) * d * d * (1usize << d);
+    }
+    if let Some(g) = problem.glue() {
+        let f = problem.fe().expect("coupled");
+        let m = problem.mf().expect("coupled");
+        let h = coupling::band_h(&f.mesh, &g.ov);
+        let mut near = Vec::new();
+        let r: usize = g
+            .ov
+            .nodes
+            .iter()
+            .map(|&s| {
+                m.cloud.within(&f.mesh.coords[s as usize], h + m.cloud.rho_max(), &mut near);
+                near.len()
+            })
+            .sum();
+        let band_graph: usize = g.ov.nodes.iter().map(|&s| f.graph.row(s as usize).len() + 1).sum();
+        // M and Mᵀ, R and Rᵀ, d per node pair
+        nnz += 2 * (band_graph + r) * d;
+    }
+    nnz
+}

@@ -1,0 +1,76 @@
+//! `[exact]` of a scene file, validated into an [`Exact`] solution.
+use super::raw::RawExact;
+use crate::exact::Exact;
+use crate::material::Material;
+
+type Bad = (String, String, String);
+
+fn arr(key: &str, v: &Option<Vec<f64>>, default: [f64; 3]) -> Result<[f64; 3], Bad> {
+    match v {
+        None => Ok(default),
+        Some(x) if x.len() <= 3 && !x.is_empty() && x.iter().all(|t| t.is_finite()) => {
+            let mut o = [0.0; 3];
+            o[..x.len()].copy_from_slice(x);
+            Ok(o)
+        }
+        Some(x) => Err((key.into(), format!("{x:?}"), "give 2 or 3 finite numbers".into())),
+    }
+}
+
+pub(super) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result<Exact, Bad> {
+    if r.kind != "mode_i" && (r.tip.is_some() || r.k1.is_some()) {
+        return Err(("exact.tip".into(), "given".into(), "tip and k1 belong to kind = \"mode_i\"".into()));
+    }
+    match r.kind.as_str() {
+        "mode_i" => {
+            if dim == Some(3) {
+                return Err(("exact.kind".into(), "\"mode_i\"".into(), "the mode-I crack-tip field is 2D; use a 2D scene".into()));
+            }
+            if r.gradient.is_some() || r.offset.is_some() || r.amplitude.is_some() || r.wavenumber.is_some() || r.phase.is_some() {
+                return Err(("exact.kind".into(), "\"mode_i\"".into(), "a mode-I field takes only tip and k1".into()));
+            }
+            let k1 = r.k1.unwrap_or(1.0);
+            if !(k1.is_finite() && k1 != 0.0) {
+                return Err(("exact.k1".into(), format!("{k1}"), "the stress intensity must be finite and non-zero".into()));
+            }
+            let nu = m.poisson;
+            let kappa = if m.plane_stress { (3.0 - nu) / (1.0 + nu) } else { 3.0 - 4.0 * nu };
+            Ok(Exact::ModeI { tip: arr("exact.tip", &r.tip, [0.0; 3])?, k1, mu: m.mu, kappa })
+        }
+        "linear" => {
+            let mut g = [[0.0; 3]; 3];
+            if let Some(rows) = &r.gradient {
+                if rows.len() > 3 || rows.iter().any(|row| row.len() > 3) {
+                    return Err(("exact.gradient".into(), format!("{rows:?}"), "give a 2×2 or 3×3 matrix (rows)".into()));
+                }
+                for (i, row) in rows.iter().enumerate() {
+                    for (j, &x) in row.iter().enumerate() {
+                        g[i][j] = x;
+                    }
+                }
+            }
+            for k in ["amplitude", "wavenumber", "phase"] {
+                let given = match k {
+                    "amplitude" => r.amplitude.is_some(),
+                    "wavenumber" => r.wavenumber.is_some(),
+                    _ => r.phase.is_some(),
+                };
+                if given {
+                    return Err((format!("exact.{k}"), "given".into(), "a linear solution takes only offset and gradient".into()));
+                }
+            }
+            Ok(Exact::Linear { offset: arr("exact.offset", &r.offset, [0.0; 3])?, gradient: g })
+        }
+        "trig" => {
+            if r.gradient.is_some() || r.offset.is_some() {
+                return Err(("exact.gradient".into(), "given".into(), "a trig solution takes amplitude, wavenumber and phase".into()));
+            }
+            Ok(Exact::Trig {
+                amplitude: arr("exact.amplitude", &r.amplitude, [0.01, -0.02, 0.015])?,
+                wavenumber: arr("exact.wavenumber", &r.wavenumber, [1.3, 1.1, 0.9])?,
+                phase: arr("exact.phase", &r.phase, [0.3, 0.5, 0.7])?,
+            })
+        }
+        o => Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\", \"trig\" or \"mode_i\"".into())),
+    }
+}
