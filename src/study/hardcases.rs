@@ -14,10 +14,10 @@
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use serde_json::Value;
 
-use super::{make_dir, num, quote, slug, write_file, StudyError};
+use super::{make_dir, slug, write_file, StudyError};
 use crate::parallel::Ctx;
+use crate::summary::Summary;
 use crate::{Error, RunArgs};
 
 #[derive(Debug, Deserialize)]
@@ -47,8 +47,9 @@ struct RawCase {
 }
 
 /// One case's outcome (a CSV row).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct Outcome {
+    #[serde(rename = "case")]
     pub name: String,
     pub iterations: f64,
     /// σ_max/σ_min of the preconditioned operator (Krylov estimate).
@@ -59,44 +60,32 @@ pub struct Outcome {
     pub ok: bool,
 }
 
-/// The outer iterations of a coupled Schur solve, else the KSP's.
-fn iterations(s: &Value) -> f64 {
-    let outer = num(s, "coupling.saddle.outer_iterations");
-    if outer.is_nan() {
-        num(s, "iterations")
-    } else {
-        outer
-    }
-}
-
 /// Runs the suite (collective); rank 0 writes its files. Returns the
 /// outcomes; the caller fails when one is not ok.
 pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) -> Result<Vec<Outcome>, Error> {
     let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() });
     let text = ctx.agree(text.map_err(Error::from))?;
-    let suite: RawSuite = ctx.agree(
-        toml::from_str(&text)
-            .map_err(|e| Error::from(StudyError::Invalid { path: file.to_path_buf(), msg: e.message().trim().to_string() })),
-    )?;
+    let suite: RawSuite = ctx.agree(super::parse_study(file, &text).map_err(Error::from))?;
     let base = file.parent().unwrap_or(Path::new("."));
     let runs = out.join("runs");
     make_dir(ctx, &runs)?;
     let mut outcomes: Vec<Outcome> = Vec::new();
-    let mut summaries: Vec<(String, Value)> = Vec::new();
+    let mut summaries: Vec<(String, Summary)> = Vec::new();
     let t0 = std::time::Instant::now();
+    let bar = super::Progress::new(suite.case.len(), ctx.rank == 0 && !quiet);
     for (i, c) in suite.case.iter().enumerate() {
         let scene = base.join(&c.scene);
         let dir = runs.join(slug(&c.name));
-        let solve = |dir: PathBuf, extra: &[String]| -> Result<Result<Value, String>, Error> {
+        let solve = |dir: PathBuf, extra: &[String]| -> Result<Result<Summary, (String, String)>, Error> {
             if ctx.rank == 0 && dir.exists() {
                 let _ = std::fs::remove_dir_all(&dir);
             }
             let mut set = c.set.clone();
             set.extend_from_slice(extra);
-            let args = RunArgs { scene: Some(scene.clone()), out: Some(dir), set, quiet: true, petsc: petsc.to_vec() };
+            let args = RunArgs { scene: Some(scene.clone()), out: Some(dir), set, quiet: true, petsc: petsc.to_vec(), max_memory: None };
             match crate::run(ctx, &args) {
-                Ok(s) => Ok(Ok(serde_json::to_value(&s).expect("summary serialises"))),
-                Err(e) if e.is_collective() => Ok(Err(e.to_string())),
+                Ok(s) => Ok(Ok(s)),
+                Err(e) if e.is_collective() => Ok(Err((e.kind(), e.to_string()))),
                 Err(e) => Err(e),
             }
         };
@@ -104,15 +93,16 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
         let (mut its, mut l2, mut od, mut cond) = (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
         let mut why: Vec<String> = Vec::new();
         match (&res, &c.fails_with) {
-            (Err(msg), Some(want)) if msg.contains(want.as_str()) => {}
-            (Err(msg), Some(want)) => why.push(format!("failed, but without `{want}`: {msg}")),
-            (Err(msg), None) => why.push(format!("failed: {msg}")),
+            (Err((kind, _)), Some(want)) if kind == want => {}
+            (Err((kind, msg)), Some(want)) => why.push(format!("failed with {kind}, not {want}: {msg}")),
+            (Err((_, msg)), None) => why.push(format!("failed: {msg}")),
             (Ok(_), Some(want)) => why.push(format!("ran, but should have failed with `{want}`")),
             (Ok(s), None) => {
-                its = iterations(s);
-                cond = num(s, "condition_estimate");
-                l2 = num(s, "error.l2_relative");
-                let finite = num(s, "norms.displacement_l2").is_finite() && num(s, "norms.displacement_max").is_finite();
+                // the outer iterations of a coupled Schur solve, else the KSP's
+                its = s.iterations as f64;
+                cond = s.condition_estimate.unwrap_or(f64::NAN);
+                l2 = s.l2_relative();
+                let finite = s.norms.displacement_l2.is_finite() && s.norms.displacement_max.is_finite();
                 if !finite {
                     why.push("non-finite displacement".into());
                 }
@@ -138,14 +128,14 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
                                 why.push(format!("differs from MUMPS by {od:.2e} > {tol:e}"));
                             }
                         }
-                        Err(msg) => why.push(format!("the MUMPS oracle failed: {msg}")),
+                        Err((_, msg)) => why.push(format!("the MUMPS oracle failed: {msg}")),
                     }
                 }
                 if let Some(other) = &c.same_as {
                     match summaries.iter().find(|(n, _)| n == other) {
                         Some((_, o)) => {
-                            let oi = iterations(o);
-                            let ol2 = num(o, "error.l2_relative");
+                            let oi = o.iterations as f64;
+                            let ol2 = o.l2_relative();
                             if (oi - its).abs() > 2.0 {
                                 why.push(format!("{its} iterations against {oi} for `{other}`"));
                             }
@@ -173,14 +163,13 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
         if ctx.rank == 0 && !quiet {
             // the cases differ in kind: the mean time per case so far
             let eta = t0.elapsed().as_secs_f64() / (i + 1) as f64 * (suite.case.len() - i - 1) as f64;
-            super::progress_line(i, suite.case.len(), &format!("{}: {verdict}", c.name), t0, eta);
+            bar.step(i, &format!("{}: {verdict}", c.name), eta);
         }
         outcomes.push(Outcome { name: c.name.clone(), iterations: its, condition: cond, l2_rel: l2, oracle_diff: od, verdict, ok });
     }
     let w = if ctx.rank == 0 {
         let title = suite.title.clone().unwrap_or_else(|| "Hard cases".into());
         (|| -> Result<(), StudyError> {
-            let mut csv = String::from("case,iterations,condition,l2_rel,oracle_diff,ok,verdict\n");
             let mut md = format!(
                 "# {title}\n\nSuite `{}`: {} of {} cases pass. Each case stays stable (converged, iterations bounded, finite, equal to MUMPS where an oracle is asked for, error bounded where given) or fails with the expected clear message.\n\nThe condition column is σ_max/σ_min of the preconditioned operator, estimated by the outer Krylov solver.\n\n| case | iterations | condition | L² rel | vs MUMPS | verdict |\n|---|---|---|---|---|---|\n",
                 file.display(),
@@ -189,20 +178,10 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
             );
             let f = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x:.3e}") };
             for o in &outcomes {
-                csv += &format!(
-                    "{},{},{:e},{:e},{:e},{},{}\n",
-                    quote(&o.name),
-                    o.iterations,
-                    o.condition,
-                    o.l2_rel,
-                    o.oracle_diff,
-                    o.ok,
-                    quote(&o.verdict)
-                );
                 let its = if o.iterations.is_nan() { "–".to_string() } else { format!("{}", o.iterations) };
                 md += &format!("| {} | {its} | {} | {} | {} | {} |\n", o.name, f(o.condition), f(o.l2_rel), f(o.oracle_diff), o.verdict);
             }
-            write_file(&out.join("results.csv"), &csv)?;
+            write_file(&out.join("results.csv"), super::csv_table(&outcomes))?;
             write_file(&out.join("report.md"), &md)
         })()
         .map_err(Error::from)

@@ -28,13 +28,12 @@
 //! preconditioner, method.md §6).
 use faer::linalg::solvers::Solve;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
-use faer::sparse::{SparseColMat, Triplet};
-use faer::{Mat, MatMut, Par, Side};
+use faer::{Mat, Par, Side};
 
 use crate::coupling::{self, Rows};
 use crate::efg::{Efg, Workspace};
 use crate::mls::Mls;
-use crate::run_coupled::{geometry, Geometry};
+use crate::problem::{geometry, Geometry};
 use crate::scene::Scene;
 use crate::Error;
 
@@ -115,7 +114,7 @@ fn nan_for_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error>
     <Option<f64> as serde::Deserialize>::deserialize(d).map(|v| v.unwrap_or(f64::NAN))
 }
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum InfSupError {
     #[error("a Gram matrix of the inf-sup test is not positive definite ({which}): the discretisation is degenerate")]
     NotSpd { which: &'static str },
@@ -240,25 +239,15 @@ impl Block {
     }
 }
 
-/// A sparse Cholesky factor that solves in place.
-struct Factor(faer::sparse::linalg::solvers::Llt<usize, f64>);
+/// A sparse Cholesky factor of a Gram matrix (or the inf-sup test's error).
+struct Factor(crate::sparse::Cholesky);
 
 impl Factor {
     fn new(a: &Rows, which: &'static str) -> Result<Factor, InfSupError> {
-        let n = a.rows.len();
-        let t: Vec<Triplet<usize, usize, f64>> = a
-            .rows
-            .iter()
-            .enumerate()
-            .flat_map(|(r, row)| row.iter().filter(move |e| e.0 as usize >= r).map(move |&(c, v)| Triplet::new(c as usize, r, v)))
-            .collect();
-        let m = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t).map_err(|_| InfSupError::NotSpd { which })?;
-        m.sp_cholesky(Side::Lower).map(Factor).map_err(|_| InfSupError::NotSpd { which })
+        a.cholesky().map(Factor).ok_or(InfSupError::NotSpd { which })
     }
-    fn solve(&self, mut x: Vec<f64>) -> Vec<f64> {
-        let n = x.len();
-        self.0.solve_in_place(MatMut::from_column_major_slice_mut(&mut x, n, 1));
-        x
+    fn solve(&self, x: Vec<f64>) -> Vec<f64> {
+        self.0.solve(x)
     }
 }
 

@@ -24,14 +24,17 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::parallel::Ctx;
+use crate::summary::{ErrorNorms, Summary};
 use crate::{Error, RunArgs};
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum StudyError {
     #[error("cannot read the study file {path}: {msg}")]
     Unreadable { path: PathBuf, msg: String },
     #[error("{path}: {msg}; see configs/studies/README.md")]
     Invalid { path: PathBuf, msg: String },
+    #[error("study {path}, line {line}: {msg}; see configs/studies/README.md")]
+    Syntax { path: PathBuf, line: usize, msg: String },
     #[error("{path}: series `{series}`, set `{set}`: {msg}")]
     Expression { path: PathBuf, series: String, set: String, msg: String },
     #[error("cannot write {path}: {msg}")]
@@ -90,104 +93,62 @@ pub struct Row {
     pub status: String,
 }
 
-const PHASES: [&str; 7] = ["mesh", "partition", "assemble", "solve_setup", "solve", "output", "total"];
-
-/// Evaluates `{…}` in a `--set` template: arithmetic in k with numbers,
-/// `+ - * /` and parentheses, e.g. `{16*k}`, `{0.0625/k}`, `{1/(20*k+1)}`.
+/// Evaluates `{…}` in a `--set` template: an expression in k, e.g.
+/// `{16*k}`, `{0.0625/k}`, `{1/(20*k+1)}`, `{1e-3*k^2}`, by fasteval: f64
+/// throughout and the fastest of the parsers measured (README "Crates").
 fn expand(template: &str, k: f64) -> Result<String, String> {
     let mut out = String::new();
     let mut rest = template;
     while let Some(i) = rest.find('{') {
         out += &rest[..i];
         let j = rest[i..].find('}').ok_or("an unclosed `{`")? + i;
-        let e: Vec<char> = rest[i + 1..j].chars().filter(|c| !c.is_whitespace()).collect();
-        let mut pos = 0;
-        let v = expr(&e, &mut pos, k)?;
-        if pos != e.len() {
-            return Err(format!("unexpected `{}` in `{}`", e[pos..].iter().collect::<String>(), e.iter().collect::<String>()));
-        }
+        let v = eval_in_k(&rest[i + 1..j], k)?;
         out += &if v.fract() == 0.0 && v.abs() < 1e15 { format!("{}", v as i64) } else { format!("{v:?}") };
         rest = &rest[j + 1..];
     }
     Ok(out + rest)
 }
 
-/// expr := term (('+' | '-') term)*
-fn expr(e: &[char], pos: &mut usize, k: f64) -> Result<f64, String> {
-    let mut v = term(e, pos, k)?;
-    while *pos < e.len() && (e[*pos] == '+' || e[*pos] == '-') {
-        let op = e[*pos];
-        *pos += 1;
-        let w = term(e, pos, k)?;
-        v = if op == '+' { v + w } else { v - w };
+/// One expression in k: finite, or an error naming the expression.
+fn eval_in_k(text: &str, k: f64) -> Result<f64, String> {
+    // fasteval reads `2k` as 2000 (an SI suffix): refuse a number glued to a name
+    let b = text.as_bytes();
+    if let Some(p) = (1..b.len())
+        .find(|&p| (b[p - 1].is_ascii_digit() || b[p - 1] == b'.') && b[p].is_ascii_alphabetic() && !matches!(b[p], b'e' | b'E'))
+    {
+        return Err(format!("`{text}`: a number glued to `{}` at position {p}; write `*` between them", b[p] as char));
     }
-    Ok(v)
-}
-
-/// term := atom (('*' | '/') atom)*
-fn term(e: &[char], pos: &mut usize, k: f64) -> Result<f64, String> {
-    let mut v = atom(e, pos, k)?;
-    while *pos < e.len() && (e[*pos] == '*' || e[*pos] == '/') {
-        let op = e[*pos];
-        *pos += 1;
-        let w = atom(e, pos, k)?;
-        v = if op == '*' { v * w } else { v / w };
-    }
-    Ok(v)
-}
-
-/// atom := number | 'k' | '(' expr ')' | '-' atom
-fn atom(e: &[char], pos: &mut usize, k: f64) -> Result<f64, String> {
-    match e.get(*pos) {
-        Some('(') => {
-            *pos += 1;
-            let v = expr(e, pos, k)?;
-            if e.get(*pos) != Some(&')') {
-                return Err("a `(` without its `)`".into());
-            }
-            *pos += 1;
-            Ok(v)
-        }
-        Some('-') => {
-            *pos += 1;
-            Ok(-atom(e, pos, k)?)
-        }
-        Some('k') => {
-            *pos += 1;
-            Ok(k)
-        }
-        Some(c) if c.is_ascii_digit() || *c == '.' => {
-            let start = *pos;
-            while *pos < e.len() && (e[*pos].is_ascii_digit() || e[*pos] == '.' || e[*pos] == 'e') {
-                *pos += 1;
-            }
-            let t: String = e[start..*pos].iter().collect();
-            t.parse::<f64>().map_err(|_| format!("`{t}` is not a number"))
-        }
-        Some(c) => Err(format!("`{c}` is neither k nor a number")),
-        None => Err("an expression ends too early".into()),
+    let mut vars = |name: &str, _: Vec<f64>| (name == "k").then_some(k);
+    match fasteval::ez_eval(text, &mut vars) {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(v) => Err(format!("`{text}` is {v} at k = {k}")),
+        Err(fasteval::Error::Undefined(name)) => Err(format!("`{text}`: unknown `{name}` (the only variable is k)")),
+        Err(e) => Err(format!("`{text}`: {e:?}")),
     }
 }
 
-fn row_of(series: &str, level: f64, set: &[String], s: &Value, status: String) -> Row {
-    let coupled = s["coupling"].is_object();
+fn row_of(series: &str, level: f64, set: &[String], s: Option<&Summary>, status: String) -> Row {
+    let n = |f: fn(&Summary) -> f64| s.map_or(f64::NAN, f);
+    let side = |f: fn(&crate::summary::CouplingFigures) -> Option<ErrorNorms>| {
+        s.and_then(|s| s.coupling.as_ref()).and_then(f).map_or(f64::NAN, |e| e.l2_relative)
+    };
     Row {
         series: series.to_string(),
         level,
         set: set.join(" "),
-        dim: num(s, "dim"),
-        dofs: num(s, "dofs.total"),
-        dofs_fe: num(s, "dofs.fe"),
-        dofs_mf: num(s, "dofs.mf"),
-        dofs_lm: num(s, "dofs.lm"),
-        iterations: num(s, "iterations"),
-        condition: num(s, "condition_estimate"),
-        l2_rel: num(s, "error.l2_relative"),
-        h1_rel: num(s, "error.h1_relative"),
-        l2_fe_rel: if coupled { num(s, "coupling.error_fe.l2_relative") } else { f64::NAN },
-        l2_mf_rel: if coupled { num(s, "coupling.error_mf.l2_relative") } else { f64::NAN },
-        t: PHASES.map(|p| num(s, &format!("time_s.{p}"))),
-        rss: num(s, "memory.peak_rss_bytes_max"),
+        dim: n(|s| s.dim as f64),
+        dofs: n(|s| s.dofs.total as f64),
+        dofs_fe: n(|s| s.dofs.fe as f64),
+        dofs_mf: n(|s| s.dofs.mf as f64),
+        dofs_lm: n(|s| s.dofs.lm as f64),
+        iterations: n(|s| s.iterations as f64),
+        condition: n(|s| s.condition_estimate.unwrap_or(f64::NAN)),
+        l2_rel: n(|s| s.l2_relative()),
+        h1_rel: n(|s| s.error.map_or(f64::NAN, |e| e.h1_relative)),
+        l2_fe_rel: side(|c| c.error_fe),
+        l2_mf_rel: side(|c| c.error_mf),
+        t: s.map_or([f64::NAN; 7], |s| s.time_s.columns()),
+        rss: n(|s| s.memory.peak_rss_bytes_max),
         status,
     }
 }
@@ -217,7 +178,7 @@ fn plan(ctx: &Ctx, file: &Path) -> Result<(RawStudy, Plan), Error> {
     let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() });
     let text = ctx.agree(text.map_err(Error::from))?;
     let invalid = |msg: String| StudyError::Invalid { path: file.to_path_buf(), msg };
-    let st: RawStudy = ctx.agree(toml::from_str(&text).map_err(|e| Error::from(invalid(e.message().trim().to_string()))))?;
+    let st: RawStudy = ctx.agree(parse_study(file, &text).map_err(Error::from))?;
     let bad = if st.levels.is_empty() || st.levels.iter().any(|k| !(k.is_finite() && *k > 0.0)) {
         Some(format!("levels = {:?}: give one or more positive refinement levels", st.levels))
     } else if st.series.is_empty() {
@@ -245,6 +206,12 @@ fn plan(ctx: &Ctx, file: &Path) -> Result<(RawStudy, Plan), Error> {
             plan.push((s.label.clone(), k, scene.clone(), sets));
         }
     }
+    // every run's scene must load before any solve: a run that cannot
+    // start ends the study here, with its error
+    for (label, k, scene, sets) in &plan {
+        let r = crate::scene::load(scene, sets).map(|_| ()).map_err(|e| Error::from(invalid(format!("series `{label}`, k = {k}: {e}"))));
+        ctx.agree(r)?;
+    }
     Ok((st, plan))
 }
 
@@ -254,16 +221,47 @@ fn slug(label: &str) -> String {
     label.chars().map(|c| if c.is_alphanumeric() || c == '-' || c == '.' { c } else { '_' }).collect()
 }
 
-fn progress_line(i: usize, n: usize, what: &str, t0: Instant, eta: f64) {
-    let w = 24;
-    let fill = (i + 1) * w / n;
-    eprintln!(
-        "study: [{}{}] {}/{n} {what}; elapsed {:.0} s, ETA {eta:.0} s",
-        "#".repeat(fill),
-        "-".repeat(w - fill),
-        i + 1,
-        t0.elapsed().as_secs_f64()
-    );
+/// The progress of a study on rank 0: an indicatif bar on a terminal,
+/// else one line per finished run (logs and CI). The ETA is ours ([`eta`]:
+/// each series' own cost growth), not indicatif's linear one.
+pub(super) struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Progress {
+    pub(super) fn new(n: usize, on: bool) -> Progress {
+        let bar = on.then(|| {
+            let b = indicatif::ProgressBar::new(n as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("study: [{bar:24}] {pos}/{len} {msg}")
+                    .expect("a valid template")
+                    .progress_chars("#>-"),
+            );
+            b
+        });
+        Progress { bar }
+    }
+
+    /// Run i (from 0) of the study finished: `what` it gave; `eta` seconds left.
+    pub(super) fn step(&self, i: usize, what: &str, eta: f64) {
+        let Some(b) = &self.bar else { return };
+        b.set_position(i as u64 + 1);
+        let elapsed = b.elapsed().as_secs_f64();
+        if b.is_hidden() {
+            eprintln!("study: {}/{} {what}; elapsed {elapsed:.0} s, ETA {eta:.0} s", i + 1, b.length().unwrap_or(0));
+        } else {
+            b.println(format!("study: {what}"));
+            b.set_message(format!("elapsed {elapsed:.0} s, ETA {eta:.0} s"));
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
 }
 
 /// The time left in a sweep. Each run left is predicted from its own series
@@ -271,7 +269,7 @@ fn progress_line(i: usize, n: usize, what: &str, t0: Instant, eta: f64) {
 /// cost of a refinement sweep grows with k); from its one finished run; or,
 /// with none, from the mean of all finished runs. `done`: (series, k,
 /// seconds) of the runs solved so far (not resumed ones).
-fn eta(done: &[(String, f64, f64)], left: &[(String, f64)]) -> f64 {
+pub(super) fn eta(done: &[(String, f64, f64)], left: &[(String, f64)]) -> f64 {
     let mean = if done.is_empty() { 0.0 } else { done.iter().map(|d| d.2).sum::<f64>() / done.len() as f64 };
     left.iter()
         .map(|(series, k)| {
@@ -293,7 +291,7 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
     let (st, plan) = plan(ctx, file)?;
     let runs_dir = out.join("runs");
     make_dir(ctx, &runs_dir)?;
-    let t0 = Instant::now();
+    let bar = Progress::new(plan.len(), ctx.rank == 0 && !quiet);
     let (mut rows, mut timed) = (Vec::new(), Vec::new());
     for (i, (label, k, scene, sets)) in plan.iter().enumerate() {
         let dir = runs_dir.join(format!("{}-k{k}", slug(label)));
@@ -305,34 +303,39 @@ pub fn convergence(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[Str
         let done = ctx.sum(if ctx.rank == 0 && done { 1.0 } else { 0.0 }) > 0.0;
         let t_run = Instant::now();
         let (summary, status) = if done {
-            let t = std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default();
-            (serde_json::from_str(&t).unwrap_or(Value::Null), "resumed".to_string())
+            (Summary::read(&dir).ok(), "resumed".to_string())
         } else {
             if ctx.rank == 0 && dir.exists() {
                 let _ = std::fs::remove_dir_all(&dir);
             }
-            let args =
-                RunArgs { scene: Some(scene.clone()), out: Some(dir.clone()), set: sets.clone(), quiet: true, petsc: petsc.to_vec() };
+            let args = RunArgs {
+                scene: Some(scene.clone()),
+                out: Some(dir.clone()),
+                set: sets.clone(),
+                quiet: true,
+                petsc: petsc.to_vec(),
+                max_memory: None,
+            };
             match crate::run(ctx, &args) {
                 Ok(s) => {
-                    let v = serde_json::to_value(&s).expect("summary serialises");
                     if ctx.rank == 0 {
                         ctx_write(&dir.join("params.json"), &serde_json::to_string_pretty(&params).expect("json"))?;
                     }
                     timed.push((label.clone(), *k, t_run.elapsed().as_secs_f64()));
-                    (v, "ok".to_string())
+                    (Some(s), "ok".to_string())
                 }
-                // a diverged solve is a result of the study, recorded
-                Err(e) if e.is_collective() => (Value::Null, format!("failed: {e}")),
+                // a diverged solve is a result of the study, recorded; a run
+                // that cannot start (a missing or invalid scene) ends it
+                Err(e) if e.kind() == "solve.Diverged" => (None, format!("failed: {e}")),
                 Err(e) => return Err(e),
             }
         };
-        let row = row_of(label, *k, sets, &summary, status);
+        let row = row_of(label, *k, sets, summary.as_ref(), status);
         if ctx.rank == 0 && !quiet {
             let left: Vec<(String, f64)> = plan[i + 1..].iter().map(|p| (p.0.clone(), p.1)).collect();
             let eta = eta(&timed, &left);
             let what = format!("{label} k={k}: {:.0} DOF, L² {:.3e}, {:.2} s ({})", row.dofs, row.l2_rel, row.t[6], row.status);
-            progress_line(i, plan.len(), &what, t0, eta);
+            bar.step(i, &what, eta);
         }
         rows.push(row);
     }
@@ -373,7 +376,7 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
     let (st, plan) = plan(ctx, file)?;
     let runs_dir = out.join("runs");
     make_dir(ctx, &runs_dir)?;
-    let t0 = Instant::now();
+    let bar = Progress::new(plan.len(), ctx.rank == 0 && !quiet);
     let (mut rows, mut timed) = (Vec::new(), Vec::new());
     let method = st.method.unwrap_or(infsup::Method::Auto);
     for (i, (label, k, scene_path, sets)) in plan.iter().enumerate() {
@@ -424,7 +427,7 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
                 "{label} k={k}: {} multipliers, β {:.4}, β_L² {:.4}, β_coll {:.4}, β_mf {:.4}, {seconds:.2} s ({status})",
                 r.n_lm, r.beta, r.beta_l2, r.beta_collocation, r.beta_meshfree
             );
-            progress_line(i, plan.len(), &what, t0, eta);
+            bar.step(i, &what, eta);
         }
         rows.push(InfSupRow { series: label.clone(), level: *k, set: sets.join(" "), r, seconds, status });
     }
@@ -443,25 +446,59 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
     Ok(rows)
 }
 
+/// One row of an inf-sup study's results.csv.
+#[derive(serde::Serialize)]
+struct InfSupRecord<'a> {
+    series: &'a str,
+    level: f64,
+    set: &'a str,
+    h: f64,
+    delta: f64,
+    delta_over_h: f64,
+    n_fe: usize,
+    n_mf: usize,
+    n_lm: usize,
+    n_lm_mf: usize,
+    method: &'a str,
+    beta: f64,
+    kappa: f64,
+    beta_l2: f64,
+    beta_collocation: f64,
+    beta_meshfree: f64,
+    beta_fe_half: f64,
+    beta_meshfree_fe_half: f64,
+    iterations: usize,
+    seconds: f64,
+    status: &'a str,
+}
+
 fn infsup_csv(rows: &[InfSupRow]) -> String {
-    let mut s = String::from(
-        "series,level,set,h,delta,delta_over_h,n_fe,n_mf,n_lm,n_lm_mf,method,beta,kappa,beta_l2,beta_collocation,beta_meshfree,beta_fe_half,beta_meshfree_fe_half,iterations,seconds,status\n",
-    );
-    for r in rows {
+    csv_table(rows.iter().map(|r| {
         let x = &r.r;
-        let mut f = vec![quote(&r.series), r.level.to_string(), quote(&r.set)];
-        f.extend([x.h, x.delta, x.delta / x.h].iter().map(|v| format!("{v:e}")));
-        f.extend([x.n_fe, x.n_mf, x.n_lm, x.n_lm_mf].iter().map(|v| v.to_string()));
-        f.push(x.method.clone());
-        f.extend(
-            [x.beta, x.kappa, x.beta_l2, x.beta_collocation, x.beta_meshfree, x.beta_fe_half, x.beta_meshfree_fe_half]
-                .iter()
-                .map(|v| format!("{v:e}")),
-        );
-        f.extend([x.iterations.to_string(), format!("{:e}", r.seconds), quote(&r.status)]);
-        s += &(f.join(",") + "\n");
-    }
-    s
+        InfSupRecord {
+            series: &r.series,
+            level: r.level,
+            set: &r.set,
+            h: x.h,
+            delta: x.delta,
+            delta_over_h: x.delta / x.h,
+            n_fe: x.n_fe,
+            n_mf: x.n_mf,
+            n_lm: x.n_lm,
+            n_lm_mf: x.n_lm_mf,
+            method: &x.method,
+            beta: x.beta,
+            kappa: x.kappa,
+            beta_l2: x.beta_l2,
+            beta_collocation: x.beta_collocation,
+            beta_meshfree: x.beta_meshfree,
+            beta_fe_half: x.beta_fe_half,
+            beta_meshfree_fe_half: x.beta_meshfree_fe_half,
+            iterations: x.iterations,
+            seconds: r.seconds,
+            status: &r.status,
+        }
+    }))
 }
 
 /// Least-squares slope of log y against log x.
@@ -552,19 +589,75 @@ fn ctx_write(path: &Path, text: &str) -> Result<(), Error> {
     write_file(path, text).map_err(Error::from)
 }
 
-fn csv(rows: &[Row]) -> String {
-    let mut s = String::from(
-        "series,level,set,dim,dofs,dofs_fe,dofs_mf,dofs_lm,iterations,condition,l2_rel,h1_rel,l2_fe_rel,l2_mf_rel,t_mesh,t_partition,t_assemble,t_setup,t_solve,t_output,t_total,peak_rss_bytes,status,pareto\n",
-    );
-    let front = pareto(rows);
-    for (i, r) in rows.iter().enumerate() {
-        let mut f = vec![quote(&r.series), r.level.to_string(), quote(&r.set), r.dim.to_string()];
-        f.extend([r.dofs, r.dofs_fe, r.dofs_mf, r.dofs_lm, r.iterations].iter().map(|x| x.to_string()));
-        f.extend([r.condition, r.l2_rel, r.h1_rel, r.l2_fe_rel, r.l2_mf_rel].iter().chain(&r.t).map(|x| format!("{x:e}")));
-        f.extend([r.rss.to_string(), quote(&r.status), front.contains(&i).to_string()]);
-        s += &(f.join(",") + "\n");
+/// A CSV table of serde records (csv crate): strings quoted, numbers not.
+pub(super) fn csv_table<R: serde::Serialize>(records: impl IntoIterator<Item = R>) -> String {
+    let mut w = ::csv::WriterBuilder::new().quote_style(::csv::QuoteStyle::NonNumeric).from_writer(Vec::new());
+    for r in records {
+        w.serialize(r).expect("a study record serialises");
     }
-    s
+    String::from_utf8(w.into_inner().expect("in memory")).expect("utf-8")
+}
+
+/// One row of a convergence study's results.csv.
+#[derive(serde::Serialize)]
+struct RowRecord<'a> {
+    series: &'a str,
+    level: f64,
+    set: &'a str,
+    dim: f64,
+    dofs: f64,
+    dofs_fe: f64,
+    dofs_mf: f64,
+    dofs_lm: f64,
+    iterations: f64,
+    condition: f64,
+    l2_rel: f64,
+    h1_rel: f64,
+    l2_fe_rel: f64,
+    l2_mf_rel: f64,
+    t_mesh: f64,
+    t_partition: f64,
+    t_assemble: f64,
+    t_setup: f64,
+    t_solve: f64,
+    t_output: f64,
+    t_total: f64,
+    peak_rss_bytes: f64,
+    status: &'a str,
+    pareto: bool,
+}
+
+fn csv(rows: &[Row]) -> String {
+    let front = pareto(rows);
+    csv_table(rows.iter().enumerate().map(|(i, r)| {
+        let [t_mesh, t_partition, t_assemble, t_setup, t_solve, t_output, t_total] = r.t;
+        RowRecord {
+            series: &r.series,
+            level: r.level,
+            set: &r.set,
+            dim: r.dim,
+            dofs: r.dofs,
+            dofs_fe: r.dofs_fe,
+            dofs_mf: r.dofs_mf,
+            dofs_lm: r.dofs_lm,
+            iterations: r.iterations,
+            condition: r.condition,
+            l2_rel: r.l2_rel,
+            h1_rel: r.h1_rel,
+            l2_fe_rel: r.l2_fe_rel,
+            l2_mf_rel: r.l2_mf_rel,
+            t_mesh,
+            t_partition,
+            t_assemble,
+            t_setup,
+            t_solve,
+            t_output,
+            t_total,
+            peak_rss_bytes: r.rss,
+            status: &r.status,
+            pareto: front.contains(&i),
+        }
+    }))
 }
 
 /// Indices of the runs no other run beats in both error and time.
@@ -598,14 +691,14 @@ fn series_names<'a>(labels: impl IntoIterator<Item = &'a String>) -> Vec<String>
     v
 }
 
-/// A CSV field in double quotes.
-pub(super) fn quote(t: &str) -> String {
-    format!("\"{}\"", t.replace('"', "\"\""))
-}
-
-/// A number of a summary by its dotted path; NaN when absent.
-pub(super) fn num(v: &Value, path: &str) -> f64 {
-    path.split('.').fold(v, |v, k| &v[k]).as_f64().unwrap_or(f64::NAN)
+/// A study file's TOML, read into `T`: a syntax error or a bad key is one
+/// line with the file and the line number.
+pub(super) fn parse_study<T: serde::de::DeserializeOwned>(file: &Path, text: &str) -> Result<T, StudyError> {
+    toml::from_str(text).map_err(|e| {
+        let line = e.span().map_or(0, |s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        let msg = e.message().trim().lines().collect::<Vec<_>>().join("; ");
+        StudyError::Syntax { path: file.to_path_buf(), line, msg }
+    })
 }
 
 /// Makes `dir` on rank 0 (collective: every rank learns the outcome).
@@ -625,6 +718,25 @@ fn report(title: &str, file: &Path, rows: &[Row], targets: Option<&[f64]>) -> St
         file.display(),
         rows.len()
     );
+    let failed: Vec<&Row> = rows.iter().filter(|r| r.status.starts_with("failed")).collect();
+    if !failed.is_empty() {
+        s += &format!(
+            "**{} of {} runs did not converge** (their figures are NaN):
+
+",
+            failed.len(),
+            rows.len()
+        );
+        for r in &failed {
+            s += &format!(
+                "- {} k = {}: {}
+",
+                r.series, r.level, r.status
+            );
+        }
+        s += "
+";
+    }
     s += "| series | k | DOF (FE / MLS / λ) | iterations | κ est. | L² rel | H¹ rel | L² on Ω_II | assemble s | solve s | total s | |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (i, r) in rows.iter().enumerate() {
         s += &format!(
@@ -735,8 +847,13 @@ mod tests {
         assert_eq!(expand("s={1/(20*k+1)}", 1.0).unwrap(), format!("s={:?}", 1.0 / 21.0));
         assert_eq!(expand("a={-2*(k-1)} b={k}", 3.0).unwrap(), "a=-4 b=3");
         assert_eq!(expand("no template", 3.0).unwrap(), "no template");
-        assert!(expand("{16*x}", 1.0).unwrap_err().contains("`x` is neither k nor a number"));
-        assert!(expand("{(k+1}", 1.0).unwrap_err().contains("without its `)`"));
+        // f64 throughout, scientific notation
+        assert_eq!(expand("a={1/4} b={1e-3*k}", 2.0).unwrap(), "a=0.25 b=0.002");
+        let e = expand("{16*x}", 1.0).unwrap_err();
+        assert!(e.contains("`16*x`") && e.contains("x") && e.contains("only variable is k"), "{e}");
+        assert!(expand("{(k+1}", 1.0).unwrap_err().contains("`(k+1`"));
+        assert!(expand("{2k}", 1.0).unwrap_err().contains("write `*`"));
+        assert!(expand("{1/(k-1)}", 1.0).unwrap_err().contains("is inf at k = 1"));
         assert!(expand("{k", 1.0).unwrap_err().contains("unclosed"));
     }
 

@@ -13,8 +13,9 @@ use std::time::Instant;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use super::{expand, loglog_slope, num, plot, quote, slug, write_file, write_plot, StudyError};
+use super::{expand, loglog_slope, plot, slug, write_file, write_plot, StudyError};
 use crate::partition;
+use crate::summary::Summary;
 use crate::Error;
 
 #[derive(Debug, Deserialize)]
@@ -67,7 +68,7 @@ pub struct RunRow {
 }
 
 /// Partition quality for P parts.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct PartRow {
     pub parts: usize,
     pub edge_cut: usize,
@@ -78,7 +79,7 @@ pub struct PartRow {
 }
 
 /// One partition strategy of a coupled scene at P parts.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct CoupledPartRow {
     pub parts: usize,
     /// "separate" (FE and particles each on their own, `coupling.partition
@@ -94,22 +95,18 @@ pub struct CoupledPartRow {
     pub coupling_edges: usize,
 }
 
-const PHASES: [&str; 7] = ["mesh", "partition", "assemble", "solve_setup", "solve", "output", "total"];
-
 fn invalid(file: &Path, msg: String) -> Error {
     Error::from(StudyError::Invalid { path: file.to_path_buf(), msg })
 }
 
 /// One `mpirun -n ranks femfree run` (or its finished folder, when it holds
 /// the same parameters).
-fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) -> Result<(Value, String), Error> {
+fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) -> Result<(Option<Summary>, String), Error> {
     let params = json!({ "scene": scene, "set": sets, "ranks": ranks });
     let old = std::fs::read_to_string(dir.join("params.json")).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok());
     if old.as_ref() == Some(&params) {
-        if let Ok(t) = std::fs::read_to_string(dir.join("summary.json")) {
-            if let Ok(v) = serde_json::from_str(&t) {
-                return Ok((v, "resumed".into()));
-            }
+        if let Ok(s) = Summary::read(dir) {
+            return Ok((Some(s), "resumed".into()));
         }
     }
     let _ = std::fs::remove_dir_all(dir);
@@ -127,26 +124,23 @@ fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) 
     if !o.status.success() {
         let err = String::from_utf8_lossy(&o.stderr);
         let line = err.lines().find(|l| l.contains("error")).unwrap_or("see its output").to_string();
-        return Ok((Value::Null, format!("failed: {line}")));
+        return Ok((None, format!("failed: {line}")));
     }
-    let v: Value = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| StudyError::Write { path: dir.to_path_buf(), msg: "the run wrote no summary.json".into() })?;
+    let s = Summary::read(dir).map_err(|e| StudyError::Write { path: dir.to_path_buf(), msg: format!("the run wrote no summary: {e}") })?;
     write_file(&dir.join("params.json"), serde_json::to_string_pretty(&params).expect("json"))?;
-    Ok((v, "ok".into()))
+    Ok((Some(s), "ok".into()))
 }
 
-fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: &Value, status: String) -> RunRow {
+fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: Option<&Summary>, status: String) -> RunRow {
     RunRow {
         series,
         ranks,
         level,
         set: sets.join(" "),
-        dofs: num(v, "dofs.total"),
-        iterations: num(v, "iterations"),
-        t: PHASES.map(|p| num(v, &format!("time_s.{p}"))),
-        rss: num(v, "memory.peak_rss_bytes_max"),
+        dofs: v.map_or(f64::NAN, |s| s.dofs.total as f64),
+        iterations: v.map_or(f64::NAN, |s| s.iterations as f64),
+        t: v.map_or([f64::NAN; 7], |s| s.time_s.columns()),
+        rss: v.map_or(f64::NAN, |s| s.memory.peak_rss_bytes_max),
         status,
     }
 }
@@ -155,7 +149,7 @@ fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: &Valu
 /// (max/mean nodes per part), halo (off-part neighbour nodes per part) and
 /// neighbour parts.
 fn partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(usize, Vec<PartRow>), Error> {
-    let mesh = crate::build_mesh(scene)?;
+    let mesh = crate::problem::build_mesh(scene)?;
     let g = mesh.node_graph(&mesh.node_cells());
     let n = g.ptr.len() - 1;
     let mut out = Vec::new();
@@ -197,7 +191,7 @@ fn partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(us
 /// node is 1, of a particle its neighbours + 1, as in `partition::joint`.
 fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Result<(usize, usize, Vec<CoupledPartRow>), Error> {
     use crate::efg::{self, Efg};
-    let geo = crate::run_coupled::geometry(scene)?;
+    let geo = crate::problem::geometry(scene)?;
     let mf = scene.meshfree.as_ref().expect("a coupled scene");
     let g_fe = geo.mesh.node_graph(&geo.mesh.node_cells());
     let (g_mf, w_mf) = efg::particle_graph(&geo.cloud);
@@ -257,7 +251,7 @@ fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Re
 /// Runs the scaling study from one plain process.
 pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<PartRow>), Error> {
     let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() })?;
-    let st: RawScaling = toml::from_str(&text).map_err(|e| invalid(file, e.message().trim().to_string()))?;
+    let st: RawScaling = super::parse_study(file, &text)?;
     if st.ranks.is_empty() || st.ranks.contains(&0) {
         return Err(invalid(file, format!("ranks = {:?}: give rank counts ≥ 1", st.ranks)));
     }
@@ -281,21 +275,19 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<Par
     for &k in &st.sizes {
         plan.push(("size", st.size_ranks.unwrap_or(1), k, ex(&st.size_set, k)?));
     }
-    let t0 = Instant::now();
-    let mut rows = Vec::new();
+    let bar = super::Progress::new(plan.len(), !quiet);
+    let (mut rows, mut timed) = (Vec::new(), Vec::new());
     for (i, (series, p, k, sets)) in plan.iter().enumerate() {
         let dir = runs.join(slug(&format!("{series}-p{p}-k{k}")));
+        let t_run = Instant::now();
         let (v, status) = run_one(&exe, &scene, *p, sets, &dir)?;
-        let r = row(series, *p, *k, sets, &v, status);
-        if !quiet {
-            super::progress_line(
-                i,
-                plan.len(),
-                &format!("{series} on {p} ranks, k={k}: {:.0} DOF, {:.2} s ({})", r.dofs, r.t[6], r.status),
-                t0,
-                0.0,
-            );
+        let r = row(series, *p, *k, sets, v.as_ref(), status);
+        if r.status == "ok" {
+            timed.push((format!("{series}-{p}"), *k, t_run.elapsed().as_secs_f64()));
         }
+        let left: Vec<(String, f64)> = plan[i + 1..].iter().map(|q| (format!("{}-{}", q.0, q.1), q.2)).collect();
+        let what = format!("{series} on {p} ranks, k={k}: {:.0} DOF, {:.2} s ({})", r.dofs, r.t[6], r.status);
+        bar.step(i, &what, super::eta(&timed, &left));
         rows.push(r);
     }
     let parts = if st.parts.is_empty() {
@@ -334,34 +326,51 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<Par
     Ok((rows, parts.1))
 }
 
+/// One run of a scaling study (results.csv).
+#[derive(serde::Serialize)]
+struct RunRecord<'a> {
+    series: &'a str,
+    ranks: usize,
+    level: f64,
+    set: &'a str,
+    dofs: f64,
+    iterations: f64,
+    t_mesh: f64,
+    t_partition: f64,
+    t_assemble: f64,
+    t_setup: f64,
+    t_solve: f64,
+    t_output: f64,
+    t_total: f64,
+    peak_rss_bytes: f64,
+    status: &'a str,
+}
+
 fn runs_csv(rows: &[RunRow]) -> String {
-    let mut s = String::from(
-        "series,ranks,level,set,dofs,iterations,t_mesh,t_partition,t_assemble,t_setup,t_solve,t_output,t_total,peak_rss_bytes,status\n",
-    );
-    for r in rows {
-        let t: Vec<String> = r.t.iter().map(|x| format!("{x:e}")).collect();
-        s += &format!(
-            "{},{},{},{},{},{},{},{},{}\n",
-            r.series,
-            r.ranks,
-            r.level,
-            quote(&r.set),
-            r.dofs,
-            r.iterations,
-            t.join(","),
-            r.rss,
-            quote(&r.status)
-        );
-    }
-    s
+    super::csv_table(rows.iter().map(|r| {
+        let [t_mesh, t_partition, t_assemble, t_setup, t_solve, t_output, t_total] = r.t;
+        RunRecord {
+            series: r.series,
+            ranks: r.ranks,
+            level: r.level,
+            set: &r.set,
+            dofs: r.dofs,
+            iterations: r.iterations,
+            t_mesh,
+            t_partition,
+            t_assemble,
+            t_setup,
+            t_solve,
+            t_output,
+            t_total,
+            peak_rss_bytes: r.rss,
+            status: &r.status,
+        }
+    }))
 }
 
 fn parts_csv(p: &[PartRow]) -> String {
-    let mut s = String::from("parts,edge_cut,imbalance,halo_max,halo_mean,neighbours_max\n");
-    for r in p {
-        s += &format!("{},{},{:.4},{},{:.1},{}\n", r.parts, r.edge_cut, r.imbalance, r.halo_max, r.halo_mean, r.neighbours_max);
-    }
-    s
+    super::csv_table(p)
 }
 
 /// The model of a large machine: per iteration, compute ∝ the largest part
@@ -371,20 +380,7 @@ const ALPHA: f64 = 2e-6;
 const BETA: f64 = 1e-9;
 
 fn coupled_csv(rows: &[CoupledPartRow]) -> String {
-    let mut s = String::from("parts,strategy,fe_imbalance,mf_imbalance,edge_cut,coupling_cut,coupling_edges\n");
-    for r in rows {
-        s += &format!(
-            "{},{},{:e},{:e},{},{},{}\n",
-            r.parts,
-            quote(r.strategy),
-            r.fe_imbalance,
-            r.mf_imbalance,
-            r.edge_cut,
-            r.coupling_cut,
-            r.coupling_edges
-        );
-    }
-    s
+    super::csv_table(rows)
 }
 
 fn coupled_report(n_fe: usize, n_mf: usize, rows: &[CoupledPartRow]) -> String {
