@@ -56,7 +56,7 @@ fn parse(text: &str) -> PResult<Mesh> {
     let mut node_index: HashMap<u64, u32> = HashMap::new();
     let mut coords: Vec<[f64; 3]> = Vec::new();
     // (element dim, entity tag, node tags)
-    let mut elems: Vec<(usize, i64, Vec<u64>)> = Vec::new();
+    let mut elems: Vec<(usize, i64, Vec<u64>, usize)> = Vec::new();
     let mut seen_format = false;
     while let Some(line) = l.next() {
         match line {
@@ -114,6 +114,9 @@ fn parse(text: &str) -> PResult<Mesh> {
                     }
                     for t in tags {
                         let x: Vec<f64> = take(&mut l, 3)?;
+                        if let Some(bad) = x.iter().find(|v| !v.is_finite()) {
+                            return Err((l.line, format!("node {t}: coordinate {bad} is not a finite number")));
+                        }
                         node_index.insert(t, coords.len() as u32);
                         coords.push([x[0], x[1], x[2]]);
                     }
@@ -138,7 +141,7 @@ fn parse(text: &str) -> PResult<Mesh> {
                     };
                     for _ in 0..n {
                         let v: Vec<u64> = take(&mut l, k + 1)?;
-                        elems.push((d, ent, v[1..=k].to_vec()));
+                        elems.push((d, ent, v[1..=k].to_vec(), l.line));
                     }
                 }
             }
@@ -153,10 +156,10 @@ fn parse(text: &str) -> PResult<Mesh> {
     let mut facets = Vec::new();
     let mut facet_tags = Vec::new();
     let mut boundary_names: Vec<String> = Vec::new();
-    for (d, ent, nodes) in &elems {
+    for (d, ent, nodes, line) in &elems {
         let ids: Result<Vec<u32>, _> = nodes
             .iter()
-            .map(|t| node_index.get(t).copied().ok_or((0usize, format!("element refers to node {t}, which is not in $Nodes"))))
+            .map(|t| node_index.get(t).copied().ok_or((*line, format!("element refers to node {t}, which is not in $Nodes"))))
             .collect();
         let ids = ids?;
         if *d == dim {

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rand::{Rng, SeedableRng};
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum ParticleError {
     #[error("particle file {path}: cannot read it ({source}); check `meshfree.file`")]
     Unreadable { path: PathBuf, source: std::io::Error },
@@ -23,7 +23,13 @@ pub enum ParticleError {
     Outside { index: usize, pos: [f64; 3], min: [f64; 3], max: [f64; 3] },
     #[error("the meshfree region {min:?}..{max:?} holds no particles; check `meshfree.spacing` or the particle file")]
     Empty { min: [f64; 3], max: [f64; 3] },
+    #[error("particles {a} at {pos_a:?} and {b} at {pos_b:?} are {dist:.3e} apart, closer than {MIN_GAP} of their spacing ({min:.3e}): the stiffness would be singular; remove the duplicate (particle file) or check the placement")]
+    TooClose { a: usize, b: usize, pos_a: [f64; 3], pos_b: [f64; 3], dist: f64, min: f64 },
 }
+
+/// Two particles closer than this fraction of their local spacing are an
+/// error (a duplicate makes K_II singular).
+pub const MIN_GAP: f64 = 1e-3;
 
 /// How the particles are placed.
 #[derive(Clone, Debug, PartialEq)]
@@ -124,7 +130,26 @@ impl Cloud {
         };
         let rho_max = rho.iter().copied().fold(0.0, f64::max);
         let tree = ImmutableKdTree::new_from_slice(&pos);
-        Ok(Cloud { dim, rho_max, pos, rho, spacing, tree })
+        let cloud = Cloud { dim, rho_max, pos, rho, spacing, tree };
+        cloud.check_gaps(factor)?;
+        Ok(cloud)
+    }
+
+    /// Refuses two particles closer than [`MIN_GAP`] of their local spacing
+    /// (ρ / factor).
+    fn check_gaps(&self, factor: f64) -> Result<(), ParticleError> {
+        let mut near = Vec::new();
+        for (a, x) in self.pos.iter().enumerate() {
+            let min = MIN_GAP * self.rho[a] / factor;
+            self.within(x, min, &mut near);
+            if let Some(&b) = near.iter().filter(|&&b| b as usize != a).min() {
+                let (b, y) = (b as usize, self.pos[b as usize]);
+                let dist = (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>().sqrt();
+                let (a, b) = (a.min(b), a.max(b));
+                return Err(ParticleError::TooClose { a, b, pos_a: self.pos[a], pos_b: self.pos[b], dist, min });
+            }
+        }
+        Ok(())
     }
 
     pub fn len(&self) -> usize {
@@ -191,6 +216,13 @@ fn read(path: &Path, dim: usize, min: [f64; 3], max: [f64; 3]) -> Result<Vec<[f6
             line: i + 1,
             msg: format!("expected {dim} numbers, found `{l}`"),
         })?;
+        if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
+            return Err(ParticleError::Syntax {
+                path: path.to_path_buf(),
+                line: i + 1,
+                msg: format!("coordinate {bad} is not a finite number"),
+            });
+        }
         if v.len() != dim {
             return Err(ParticleError::Syntax {
                 path: path.to_path_buf(),
