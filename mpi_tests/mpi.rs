@@ -108,10 +108,13 @@ fn against_reference(path: &Path, table: serde_json::Map<String, Value>) {
     }
     let reference: Value = serde_json::from_str(&std::fs::read_to_string(path).expect("reference table")).unwrap();
     for (name, got) in &table {
-        for key in ["l2", "h1"] {
-            for (g, w) in got[key].as_array().unwrap().iter().zip(reference[name][key].as_array().unwrap()) {
+        let want = reference[name].as_object().unwrap_or_else(|| panic!("{}: no stored table for {name}", path.display()));
+        for (key, w) in want {
+            let (g, w) = (got[key].as_array().unwrap(), w.as_array().unwrap());
+            assert_eq!(g.len(), w.len(), "{name} {key}: {g:?} against the stored {w:?}");
+            for (g, w) in g.iter().zip(w) {
                 let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
-                assert!((g - w).abs() <= 1e-6 * w, "{name} {key}: {g:e} against the stored {w:e}");
+                assert!((g - w).abs() <= 1e-6 * w.abs(), "{name} {key}: {g:e} against the stored {w:e}");
             }
         }
     }
@@ -139,7 +142,10 @@ fn manufactured_solutions_converge_at_the_expected_rates() {
         }
         let (rl2, rh1) = (rate(&l2, &hs), rate(&h1, &hs));
         println!("{name}: L2 {l2:?} rates {rl2:?}; H1 {h1:?} rates {rh1:?}");
-        assert!(rl2.last().unwrap() > &1.9 && rh1.last().unwrap() > &0.95, "{name}: rates L2 {rl2:?}, H1 {rh1:?}");
+        // requirement: P1 converges at order 2 in L² and 1 in H¹, every
+        // level (the coarsest 2D level is pre-asymptotic: 1.79 measured)
+        assert!(rl2.iter().all(|&r| r > 1.75) && rl2.last().unwrap() > &1.9, "{name}: L2 rates {rl2:?}");
+        assert!(rh1.iter().all(|&r| r > 0.95), "{name}: H1 rates {rh1:?}");
         table.insert(name.to_string(), serde_json::json!({ "cells": sizes, "l2": l2, "h1": h1, "rate_l2": rl2, "rate_h1": rh1 }));
     }
     against_reference(&reference_path, table);
@@ -153,12 +159,15 @@ fn compare(a: &Path, b: &Path, tol: f64) -> f64 {
 
 #[test]
 fn one_and_two_ranks_give_the_same_solution() {
+    // requirement: 1 = 2 ranks, and every iterative run equals the direct
+    // (MUMPS) oracle of the same scene, which runs first
     for (name, sets, preset, tol) in [
         ("fe_cube", "mesh.cells=[12,12,12]", "direct", 1e-12),
         ("fe_cube", "mesh.cells=[12,12,12]", "amg", 1e-10),
         ("fe_cube", "mesh.cells=[12,12,12]", "gamg", 1e-10),
         ("fe_plate_hole_2d", "solver.max_it=1000", "direct", 1e-12),
         ("fe_plate_hole_2d", "solver.max_it=1000", "amg", 1e-10),
+        ("fe_cantilever_3d", "solver.max_it=1000", "direct", 1e-12),
         ("fe_cantilever_3d", "solver.max_it=1000", "amg", 1e-10),
     ] {
         let p = format!("solver.preset=\"{preset}\"");
@@ -172,9 +181,8 @@ fn one_and_two_ranks_give_the_same_solution() {
         // and iterative against the direct oracle
         if preset != "direct" {
             let o = Path::new(ROOT).join(format!("target/mpi-tests/ranks-{name}-direct-1"));
-            if o.exists() {
-                compare(&o, &b, 1e-9);
-            }
+            assert!(o.join("summary.json").exists(), "{name}: no direct (MUMPS) oracle run to compare the {preset} run with");
+            compare(&o, &b, 1e-9);
         }
     }
 }
@@ -195,20 +203,31 @@ fn paraview(xdmf: &Path) -> Value {
 
 #[test]
 fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
+    // requirement: every scene of configs/ is documented in configs/README.md
+    // and runs on 1 and 2 ranks (the counts come from the folder itself)
+    let mut names: Vec<String> = std::fs::read_dir(Path::new(ROOT).join("configs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|p| p.file_stem().unwrap().to_str().unwrap().to_string())
+        .collect();
+    names.sort();
+    let readme = std::fs::read_to_string(Path::new(ROOT).join("configs/README.md")).unwrap();
+    let listed: Vec<&str> = names.iter().filter(|n| readme.contains(&format!("`{n}.toml`"))).map(|n| n.as_str()).collect();
+    assert_eq!(listed.len(), names.len(), "scenes not in configs/README.md: {names:?} against {listed:?}");
     let mut n = 0;
-    for e in std::fs::read_dir(Path::new(ROOT).join("configs")).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_none_or(|x| x != "toml") {
-            continue;
-        }
-        let name = p.file_stem().unwrap().to_str().unwrap().to_string();
+    for name in &names {
+        let name = name.clone();
         let sets: &[&str] = if name.starts_with("bench") { &["mesh.cells=[8,8,8]"] } else { &[] };
         for ranks in [1, 2] {
             let out = out_dir(&format!("scene-{name}-{ranks}"));
             let s = solve(ranks, &name, &out, sets, &[]);
             assert_eq!(s["converged"], Value::Bool(true));
             assert!(out.join("fields.h5").exists() && out.join("fields.xdmf").exists());
-            assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".part")));
+            assert!(
+                !out.parent().unwrap().join(format!(".{}.partial", out.file_name().unwrap().to_string_lossy())).exists(),
+                "no staging left"
+            );
             let pv = paraview(&out.join("fields.xdmf"));
             if name.starts_with("coupled_") || name.starts_with("crack_") {
                 assert_eq!(pv["points"].as_f64(), s["nodes"].as_f64(), "{name}: the FE grid comes first");
@@ -218,6 +237,9 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert!(f(&s, "dofs.fe") > 0.0 && f(&s, "dofs.mf") > 0.0 && f(&s, "dofs.lm") > 0.0);
                 assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{name}: π reproduces linear fields");
                 assert!(s["effects"].as_array().unwrap().iter().any(|e| e == "coupling_ramp"));
+                // Nitsche runs exactly when the box carries a Dirichlet face of the domain
+                let nitsche = s["effects"].as_array().unwrap().iter().any(|e| e == "nitsche_dirichlet");
+                assert_eq!(nitsche, ["coupled_patch_2d", "crack_mode_i_2d"].contains(&name.as_str()), "{name}: {:?}", s["effects"]);
                 assert_eq!(pv["point"]["blended"]["finite"], Value::Bool(true), "{name} blended");
                 let cracked = name.starts_with("crack_");
                 assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
@@ -256,7 +278,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
             n += 1;
         }
     }
-    assert!(n >= 22);
+    assert_eq!(n, 2 * names.len());
 }
 
 #[test]
@@ -593,7 +615,15 @@ fn coupled_manufactured_solution_converges_on_both_sides() {
     }
     let (rfe, rmf) = (rate(&fe, &hs), rate(&mf, &hs));
     println!("coupled_mms_2d: FE L2 {fe:?} rates {rfe:?}; MLS L2 {mf:?} rates {rmf:?}");
+    // requirement: order 2 in L² on both sides, every level
     assert!(rfe.iter().all(|&r| r > 1.8) && rmf.iter().all(|&r| r > 1.8), "FE {rfe:?}, MLS {rmf:?}");
+    // guard of today's figures: the stored table, to 1e-6 relative
+    let mut table = serde_json::Map::new();
+    table.insert(
+        "coupled_mms_2d".into(),
+        serde_json::json!({ "refinement": [1, 2, 4], "fe_l2": fe, "mf_l2": mf, "rate_fe_l2": rfe, "rate_mf_l2": rmf }),
+    );
+    against_reference(&Path::new(ROOT).join("tests/reference/coupled_mms.json"), table);
 }
 
 #[test]
@@ -634,9 +664,13 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
     // the Schur preconditioner P is h-robust: with u solved exactly the
     // outer count is flat
     assert!(exact_u.iter().all(|&i| i <= 8.0), "{exact_u:?}");
-    // the default u preconditioner (overlapping FE | meshfree+Ξ Schwarz) lets
-    // the count grow, measured 1.35× per refinement (README)
-    assert!(its.windows(2).all(|w| w[1] <= 1.6 * w[0]) && its[2] <= 2.2 * its[0], "{its:?}");
+    // guard of today's figure, NOT the requirement: the default u
+    // preconditioner (overlapping FE | meshfree+Ξ Schwarz) lets the count
+    // grow 1.35× per refinement (README). The requirement, ≤ 30 % over 3
+    // refinements, is not met yet (issue 11); this bound only catches a
+    // regression beyond today's growth.
+    let regression_guard = its.windows(2).all(|w| w[1] <= 1.6 * w[0]) && its[2] <= 2.2 * its[0];
+    assert!(regression_guard, "{its:?}");
     // selfp is not spectrally equivalent here (A11 = 0)
     assert!(selfp[0] > 3.0 * its[2], "selfp {selfp:?} vs {its:?}");
 }
@@ -672,6 +706,13 @@ fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     let (ec, em) = (f(&s, "error.l2_relative"), f(&smf, "error.l2_relative"));
     println!("mode I: relative L2 error coupled {ec:e}, all-meshfree {em:e}");
     assert!(ec < 2e-2 && em < 1.5e-2, "{ec:e} {em:e}");
+    // guard of today's figures: the stored table, to 1e-6 relative (the
+    // "l2" and "h1" entries hold the coupled and the all-meshfree run)
+    let mut table = serde_json::Map::new();
+    for (k, v) in [("coupled", &s), ("meshfree", &smf)] {
+        table.insert(format!("crack_mode_i_2d {k}"), serde_json::json!({ "l2": [f(v, "error.l2")], "h1": [f(v, "error.h1")] }));
+    }
+    against_reference(&Path::new(ROOT).join("tests/reference/crack_mode_i.json"), table);
     // a long plate with the meshfree box at one end, FE and particles
     // partitioned apart: on 2 ranks one rank owns no multiplier node; the
     // answer is the same as on 1 rank
@@ -696,18 +737,12 @@ fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     compare(&c, &j, 1e-9);
 }
 
-/// The fields of a CSV row, split outside double quotes.
-fn csv_fields(row: &str) -> Vec<String> {
-    let (mut out, mut cur, mut q) = (Vec::new(), String::new(), false);
-    for ch in row.chars() {
-        match ch {
-            '"' => q = !q,
-            ',' if !q => out.push(std::mem::take(&mut cur)),
-            c => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
+/// A CSV table (csv crate): its header and its rows.
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let head = r.headers().unwrap().iter().map(String::from).collect();
+    let rows = r.records().map(|x| x.unwrap().iter().map(String::from).collect()).collect();
+    (head, rows)
 }
 
 /// A shipped study file with fewer levels (`from` → `to`), written into
@@ -731,10 +766,8 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
     let args = ["study", "convergence", file.to_str().unwrap(), "--out", dir.to_str().unwrap()];
     let text = ok_run(2, &args);
     assert!(text.contains("ETA"), "progress with an ETA on rank 0:\n{text}");
-    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
-    let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines.len(), 7, "a header and one row per run:\n{csv}");
-    let head: Vec<&str> = lines[0].split(',').collect();
+    let (head, rows) = read_csv(&dir.join("results.csv"));
+    assert_eq!(rows.len(), 6, "one row per run: {rows:?}");
     for c in [
         "series",
         "level",
@@ -750,15 +783,14 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
         "status",
         "pareto",
     ] {
-        assert!(head.contains(&c), "column {c} in {head:?}");
+        assert!(head.iter().any(|h| h == c), "column {c} in {head:?}");
     }
-    let col = |row: &str, name: &str| -> String { csv_fields(row)[head.iter().position(|h| *h == name).unwrap()].clone() };
-    for row in &lines[1..] {
-        assert_eq!(col(row, "status"), "ok", "{row}");
+    let col = |row: &Vec<String>, name: &str| -> String { row[head.iter().position(|h| h == name).unwrap()].clone() };
+    for row in &rows {
+        assert_eq!(col(row, "status"), "ok", "{row:?}");
     }
     // error falls at rate ≈ 2 in every series; the coupled error lies between
-    let err =
-        |s: &str| -> Vec<f64> { lines[1..].iter().filter(|r| col(r, "series") == s).map(|r| col(r, "l2_rel").parse().unwrap()).collect() };
+    let err = |s: &str| -> Vec<f64> { rows.iter().filter(|r| col(r, "series") == s).map(|r| col(r, "l2_rel").parse().unwrap()).collect() };
     for s in ["coupled", "all-FE", "all-meshfree"] {
         let e = err(s);
         let rate = (e[0] / e[1]).log2();
@@ -777,8 +809,8 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
     // again: every run is found finished and not redone
     let t = Instant::now();
     ok_run(2, &args);
-    let csv2 = std::fs::read_to_string(dir.join("results.csv")).unwrap();
-    assert!(csv2.lines().skip(1).all(|r| col(r, "status") == "resumed"), "{csv2}");
+    let (_, rows2) = read_csv(&dir.join("results.csv"));
+    assert!(rows2.iter().all(|r| col(r, "status") == "resumed"), "{rows2:?}");
     println!("resumed study in {:?}", t.elapsed());
     // a broken expression is a clear error before any solve
     let bad = out.join("bad.toml");
@@ -788,7 +820,7 @@ fn a_convergence_study_writes_its_table_report_and_plots_and_resumes() {
         2,
         &["study", "convergence", bad.to_str().unwrap(), "--out", bad_out.to_str().unwrap()],
         &bad_out,
-        &["{16*x}", "`x` is neither k nor a number"],
+        &["`16*x`", "the only variable is k"],
     );
 }
 
@@ -798,12 +830,9 @@ fn condition_estimates_grow_like_h_squared_for_k_and_stay_flat_for_the_schur_com
     let file = small_study(&out, "conditioning_2d", "levels = [1, 2, 4, 8]", "levels = [1, 2, 4]");
     let dir = out.join("result");
     ok_run(2, &["study", "convergence", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--quiet"]);
-    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
-    let lines: Vec<&str> = csv.lines().collect();
-    let head: Vec<&str> = lines[0].split(',').collect();
-    let at = |name: &str| head.iter().position(|h| *h == name).unwrap();
-    let rows: Vec<Vec<String>> = lines[1..].iter().map(|r| csv_fields(r)).collect();
-    assert_eq!(rows.len(), 4 * 3, "{csv}");
+    let (head, rows) = read_csv(&dir.join("results.csv"));
+    let at = |name: &str| head.iter().position(|h| h == name).unwrap();
+    assert_eq!(rows.len(), 4 * 3, "{rows:?}");
     let kappa = |series: &str| -> Vec<f64> {
         rows.iter().filter(|r| r[0].starts_with(series)).map(|r| r[at("condition")].parse::<f64>().unwrap()).collect()
     };
@@ -825,12 +854,9 @@ fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
     let dir = out.join("result");
     let args = ["study", "infsup", file.to_str().unwrap(), "--out", dir.to_str().unwrap()];
     ok_run(2, &args);
-    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
-    let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines.len(), 1 + 4 * 3, "{csv}");
-    let head: Vec<&str> = lines[0].split(',').collect();
-    let at = |name: &str| head.iter().position(|h| *h == name).unwrap();
-    let rows: Vec<Vec<String>> = lines[1..].iter().map(|r| csv_fields(r)).collect();
+    let (head, rows) = read_csv(&dir.join("results.csv"));
+    assert_eq!(rows.len(), 4 * 3, "{rows:?}");
+    let at = |name: &str| head.iter().position(|h| h == name).unwrap();
     let num = |r: &Vec<String>, n: &str| r[at(n)].parse::<f64>().unwrap();
     let betas: Vec<f64> = rows.iter().map(|r| num(r, "beta")).collect();
     let (lo, hi) = (betas.iter().copied().fold(f64::INFINITY, f64::min), betas.iter().copied().fold(0.0, f64::max));
@@ -869,9 +895,8 @@ fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
         .unwrap();
     let lz_dir = out.join("lanczos");
     ok_run(1, &["study", "infsup", lz.to_str().unwrap(), "--out", lz_dir.to_str().unwrap(), "--quiet"]);
-    let lcsv = std::fs::read_to_string(lz_dir.join("results.csv")).unwrap();
-    let lrows: Vec<Vec<String>> = lcsv.lines().skip(1).map(csv_fields).collect();
-    assert_eq!(lrows.len(), 4, "{lcsv}");
+    let (_, lrows) = read_csv(&lz_dir.join("results.csv"));
+    assert_eq!(lrows.len(), 4, "{lrows:?}");
     for (s, l) in lrows.iter().enumerate() {
         let d = &rows[3 * s + 1];
         assert_eq!(l[at("method")], "lanczos");
@@ -883,8 +908,8 @@ fn the_inf_sup_constant_is_flat_in_h_and_delta_and_the_l2_norm_is_not() {
     }
     // again: every test reused
     ok_run(2, &args);
-    let csv2 = std::fs::read_to_string(dir.join("results.csv")).unwrap();
-    assert!(csv2.lines().skip(1).all(|r| r.ends_with("\"resumed\"")), "{csv2}");
+    let (_, rows2) = read_csv(&dir.join("results.csv"));
+    assert!(rows2.iter().all(|r| r[at("status")] == "resumed"), "{rows2:?}");
 }
 
 #[test]
@@ -895,7 +920,9 @@ fn the_hard_cases_stay_stable_or_fail_clearly() {
     assert!(text.contains("wrote"), "{text}");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     let n = std::fs::read_to_string(&file).unwrap().matches("[[case]]").count();
-    assert!(n >= 15 && report.contains(&format!("{n} of {n} cases pass")), "{report}");
+    // requirement: every case of the study file passes (the count is the file's)
+    assert!(report.contains(&format!("{n} of {n} cases pass")), "{report}");
+    assert_eq!(read_csv(&out.join("results.csv")).1.len(), n, "one result row per case");
     println!("{report}");
     // a case whose expectation is not met fails the study, with one line
     let dir = out_dir("study-hardcases-bad");
@@ -935,13 +962,14 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
         .unwrap();
     let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert!(o.status.success(), "{text}");
-    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
-    let rows: Vec<&str> = csv.lines().skip(1).collect();
-    assert_eq!(rows.len(), 2 + 2 + 3, "{csv}");
-    assert!(rows.iter().all(|r| r.ends_with("\"ok\"")), "{csv}");
-    assert!(rows.iter().any(|r| r.starts_with("strong,2,")) && rows.iter().any(|r| r.starts_with("weak,2,")), "{csv}");
+    let (head, rows) = read_csv(&dir.join("results.csv"));
+    let at = |name: &str| head.iter().position(|h| h == name).unwrap();
+    assert_eq!(rows.len(), 2 + 2 + 3, "{rows:?}");
+    assert!(rows.iter().all(|r| r[at("status")] == "ok"), "{rows:?}");
+    let has = |series: &str| rows.iter().any(|r| r[at("series")] == series && r[at("ranks")] == "2");
+    assert!(has("strong") && has("weak"), "{rows:?}");
     let parts = std::fs::read_to_string(dir.join("partition.csv")).unwrap();
-    let p: Vec<Vec<f64>> = parts.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    let p: Vec<Vec<f64>> = read_csv(&dir.join("partition.csv")).1.iter().map(|r| r.iter().map(|x| x.parse().unwrap()).collect()).collect();
     // 729 nodes: 1024 parts is more than nodes, skipped
     assert_eq!(p.iter().map(|r| r[0]).collect::<Vec<_>>(), vec![2.0, 4.0, 8.0, 16.0], "{parts}");
     assert!(p.windows(2).all(|w| w[1][1] > w[0][1]), "the edge cut grows with P: {parts}");
@@ -959,7 +987,7 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     // partitions; one constraint leaves a phase unbalanced
     assert!(report.contains("Partition of a coupled scene"), "{report}");
     let c = std::fs::read_to_string(dir.join("partition_coupled.csv")).unwrap();
-    let rows: Vec<Vec<String>> = c.lines().skip(1).map(csv_fields).collect();
+    let rows = read_csv(&dir.join("partition_coupled.csv")).1;
     assert_eq!(rows.len(), 3 * 4, "{c}");
     let f = |r: &Vec<String>, i: usize| r[i].parse::<f64>().unwrap();
     for p in rows.chunks(3) {
@@ -969,4 +997,211 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
         assert!(f(two, 5) < f(sep, 5), "R stays more local: {c}");
     }
     assert!(rows.chunks(3).any(|p| f(&p[1], 2).max(f(&p[1], 3)) > 1.5), "one constraint unbalances a phase: {c}");
+}
+
+// Requirement (issue 13): a kill while the output is written leaves the
+// output folder as it was (the previous complete result, or none), never a
+// partial file; a study killed mid-way resumes and ends with the same results.
+#[test]
+fn a_kill_during_output_leaves_the_previous_result_or_none() {
+    let dir = out_dir("kill-at-write");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("run");
+    let sc = scene("coupled_patch_2d");
+    let o = out.to_str().unwrap();
+    ok_run(2, &["run", &sc, "--quiet", "--out", o]);
+    let before = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let files = |d: &Path| {
+        let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        v.sort();
+        v
+    };
+    let listed = files(&out);
+    for (kind, rank) in [("panic", "0"), ("error", "1")] {
+        let env = [("FEMFREE_FAULT", kind), ("FEMFREE_FAULT_RANK", rank), ("FEMFREE_FAULT_AT", "write")];
+        let r = mpirun_env(2, &["run", &sc, "--quiet", "--out", o, "--set", "material.E=71000.0"], &env);
+        assert!(!r.status.success(), "{kind}: the run must fail");
+        assert_eq!(std::fs::read_to_string(out.join("summary.json")).unwrap(), before, "{kind}: the previous result stays");
+        assert_eq!(files(&out), listed, "{kind}: no file added to the output folder");
+        // a new folder: killed before it existed, it does not exist
+        let fresh = dir.join(format!("fresh-{kind}"));
+        let r = mpirun_env(2, &["run", &sc, "--quiet", "--out", fresh.to_str().unwrap()], &env);
+        assert!(!r.status.success() && !fresh.exists(), "{kind}: no output folder");
+    }
+    // the next run cleans up what the kill left beside the folder
+    ok_run(2, &["run", &sc, "--quiet", "--out", o]);
+    assert!(!dir.join(".run.partial").exists(), "the stale staging folder is removed");
+    // a study killed in its second run's output resumes and gives the same table
+    let file = small_study(&dir, "convergence_coupled_2d", "levels = [1, 2, 4, 8]", "levels = [1, 2]");
+    let (clean, killed) = (dir.join("clean"), dir.join("killed"));
+    let (f, c, k) = (file.to_str().unwrap(), clean.to_str().unwrap(), killed.to_str().unwrap());
+    ok_run(2, &["study", "convergence", f, "--out", c, "--quiet"]);
+    let env = [("FEMFREE_FAULT", "panic"), ("FEMFREE_FAULT_RANK", "0"), ("FEMFREE_FAULT_AT", "write"), ("FEMFREE_FAULT_SKIP", "1")];
+    assert!(
+        !mpirun_env(2, &["study", "convergence", f, "--out", k, "--quiet"], &env).status.success(),
+        "the study is killed in its second run"
+    );
+    ok_run(2, &["study", "convergence", f, "--out", k, "--quiet"]);
+    let (head, a) = read_csv(&clean.join("results.csv"));
+    let (_, b) = read_csv(&killed.join("results.csv"));
+    let at = |n: &str| head.iter().position(|h| h == n).unwrap();
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        let (ex, ey): (f64, f64) = (x[at("l2_rel")].parse().unwrap(), y[at("l2_rel")].parse().unwrap());
+        assert!((ex - ey).abs() <= 1e-10 * ex, "{} k={}: {ex:e} against {ey:e}", x[at("series")], x[at("level")]);
+    }
+    assert!(b.iter().any(|r| r[at("status")] == "resumed"), "the first run was kept: {b:?}");
+}
+
+// Requirement (issue 13): a PETSc error raised on every rank is one line from
+// rank 0 and exit 1, with no abort banner.
+#[test]
+fn a_petsc_error_on_every_rank_is_one_line() {
+    let out = out_dir("petsc-bogus");
+    let sc = scene("fe_cube");
+    for extra in [&["-ksp_type", "bogus"][..], &["-pc_type", "bogus"][..]] {
+        let mut args = vec!["run", sc.as_str(), "--quiet", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        fails_cleanly(2, &args, &out, &["bogus"]);
+        let o = mpirun(2, &args);
+        let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert_eq!(o.status.code(), Some(1), "{all}");
+        assert!(!all.contains("MPI_ABORT") && !all.contains("ORTE_ERROR_LOG"), "no abort banner: {all}");
+    }
+}
+
+// Requirement (issue 13): non-finite coordinates, duplicate particles and
+// sizes that do not fit are refused with one line naming the file and line,
+// both particles, or the estimate, the limit and the key; `femfree check`
+// refuses them too, before allocating anything.
+#[test]
+fn bad_numbers_duplicates_and_sizes_that_do_not_fit_are_refused() {
+    let dir = out_dir("bad-numbers");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("result");
+    let o = out.to_str().unwrap();
+    let file = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let grid: String = (0..=10).flat_map(|j| (0..=10).map(move |i| format!("{} {}\n", i as f64 * 0.2, j as f64 * 0.1))).collect();
+    let nan = file("nan.txt", &format!("{grid}nan 0.5\n"));
+    let dup = file("dup.txt", &format!("{grid}0.4 0.3\n"));
+    let msh = std::fs::read_to_string(format!("{ROOT}/configs/meshes/plate_hole_2d.msh")).unwrap();
+    // the first node's x of the first node block becomes nan
+    let lines: Vec<&str> = msh.lines().collect();
+    let nodes = lines.iter().position(|l| *l == "$Nodes").unwrap();
+    let nb: usize = lines[nodes + 2].split_whitespace().nth(3).unwrap().parse().unwrap();
+    let coord = nodes + 3 + nb;
+    let mut bad: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    bad[coord] = format!("nan {}", bad[coord].split_once(' ').unwrap().1);
+    let bad_msh = file("nan.msh", &(bad.join("\n") + "\n"));
+    let scene_with = |base: &str, from: &str, to: &str| {
+        let text = std::fs::read_to_string(scene(base)).unwrap().replace(from, to);
+        file(&format!("{base}-edited.toml"), &text)
+    };
+    let hole = scene_with("fe_plate_hole_2d", "meshes/plate_hole_2d.msh", &bad_msh);
+    let sc = scene("mf_plate_2d");
+    let fc = scene("fe_cube");
+    let cases: Vec<(&str, Vec<String>, Vec<String>)> = vec![
+        (
+            &sc,
+            vec!["meshfree.particles=\"file\"".into(), format!("meshfree.file=\"{nan}\"")],
+            vec![nan.clone(), "line 122".into(), "not a finite".into()],
+        ),
+        (
+            &sc,
+            vec!["meshfree.particles=\"file\"".into(), format!("meshfree.file=\"{dup}\"")],
+            vec!["particles 38".into(), "and 121".into(), "closer than".into()],
+        ),
+        (&hole, vec![], vec!["nan.msh".into(), format!("line {}", coord + 1), "not a finite".into()]),
+        (&fc, vec!["mesh.cells=[800,800,800]".into()], vec!["needs about".into(), "mesh.cells".into(), "available".into()]),
+        (&sc, vec!["meshfree.spacing=1e-5".into()], vec!["needs about".into(), "meshfree.spacing".into()]),
+    ];
+    for ranks in [1, 2] {
+        for (scene_file, sets, want) in &cases {
+            for cmd in ["run", "check"] {
+                let mut args: Vec<&str> = vec![cmd, scene_file];
+                if cmd == "run" {
+                    args.extend(["--out", o]);
+                }
+                for s in sets {
+                    args.push("--set");
+                    args.push(s);
+                }
+                let want: Vec<&str> = want.iter().map(|s| s.as_str()).collect();
+                fails_cleanly(ranks, &args, &out, &want);
+            }
+        }
+        // --max-memory overrides what the machine says
+        fails_cleanly(ranks, &["check", &fc, "--max-memory", "1M"], &out, &["--max-memory", "1 MiB"]);
+        fails_cleanly(ranks, &["run", &fc, "--out", o, "--max-memory", "lots"], &out, &["--max-memory lots"]);
+    }
+}
+
+// Requirement (issue 13): a study whose run cannot start fails loudly (exit
+// ≠ 0 and the error), and a study file's syntax error is one line with its
+// line number.
+#[test]
+fn a_study_that_cannot_start_a_run_fails_loudly() {
+    let dir = out_dir("study-loud");
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = small_study(&dir, "convergence_coupled_2d", "levels = [1, 2, 4, 8]", "levels = [1]");
+    let text = std::fs::read_to_string(&good).unwrap();
+    let missing = dir.join("missing.toml");
+    std::fs::write(&missing, text.replace("coupled_mms_2d.toml", "no_such_scene.toml")).unwrap();
+    let out = dir.join("r1");
+    fails_cleanly(
+        2,
+        &["study", "convergence", missing.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"],
+        &out,
+        &["no_such_scene.toml"],
+    );
+    let syntax = dir.join("syntax.toml");
+    std::fs::write(&syntax, "title = \"x\"\nlevels = [1, 2\n").unwrap();
+    let out = dir.join("r2");
+    fails_cleanly(2, &["study", "convergence", syntax.to_str().unwrap(), "--out", out.to_str().unwrap()], &out, &["syntax.toml", "line 2"]);
+}
+
+// Requirement (issue 13): no PETSc object is left allocated after a coupled
+// run (PETSc's -malloc_debug -malloc_dump report nothing).
+#[test]
+fn a_coupled_run_frees_every_petsc_object() {
+    let out = out_dir("leaks");
+    for ranks in [1, 2] {
+        let text =
+            ok_run(ranks, &["run", &scene("coupled_patch_2d"), "--quiet", "--out", out.to_str().unwrap(), "-malloc_debug", "-malloc_dump"]);
+        assert!(
+            !text.contains("Total space allocated") && !text.contains("bytes Petsc"),
+            "{ranks} ranks: PETSc reports unfreed memory:\n{text}"
+        );
+    }
+}
+
+// Requirement (issue 13): 50 small runs in one process hold no more memory
+// after the 50th than after the 5th (within 10 %) and leave no file open.
+#[test]
+fn fifty_runs_in_one_study_do_not_grow() {
+    let dir = out_dir("soak");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("soak.toml");
+    let levels: Vec<String> = (1..=50).map(|k| k.to_string()).collect();
+    std::fs::write(
+        &file,
+        format!(
+            "title = \"soak\"\nlevels = [{}]\n\n[[series]]\nlabel = \"patch\"\nscene = \"{ROOT}/configs/coupled_patch_2d.toml\"\nset = [\"solver.rtol={{1e-10 + 0*k}}\"]\n",
+            levels.join(", ")
+        ),
+    )
+    .unwrap();
+    let res = dir.join("result");
+    ok_run(2, &["study", "convergence", file.to_str().unwrap(), "--out", res.to_str().unwrap(), "--quiet"]);
+    let s = |k: usize| summary(&res.join(format!("runs/patch-k{k}")));
+    let (a, b) = (s(5), s(50));
+    let (ra, rb) = (f(&a, "memory.rss_bytes_now_max"), f(&b, "memory.rss_bytes_now_max"));
+    let (fa, fb) = (f(&a, "memory.open_files_max"), f(&b, "memory.open_files_max"));
+    println!("resident after run 5: {ra:.3e} B, after run 50: {rb:.3e} B; open files {fa} and {fb}");
+    assert!(rb <= 1.1 * ra, "memory grows over the runs: {ra:e} → {rb:e}");
+    assert_eq!(fa, fb, "file descriptors left open");
 }

@@ -64,11 +64,96 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
             for field in 0..=dim {
                 let g = |x: &[f64; 3]| if field == 0 { 1.0 } else { 0.3 + 2.0 * x[field - 1] };
                 let u: Vec<f64> = cloud.pos.iter().map(g).collect();
-                let pu = transfer(&mm, &r, &u, 1e-15);
+                let pu = transfer(&mm, &r, &u).unwrap();
                 let err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - g(&m.coords[s as usize])).abs()).fold(0.0, f64::max);
                 println!("{dim}D {placement:?} field {field}: max π error {err:e}");
                 assert!(err < 1e-12, "{dim}D {placement:?} field {field}: π error {err:e}");
             }
+        }
+    }
+}
+
+/// A partition of n points on one rank (new = old).
+fn one_part(n: usize) -> femfree::partition::Partition {
+    femfree::partition::Partition {
+        parts: 1,
+        node_part: vec![0; n],
+        new_of_old: (0..n as u32).collect(),
+        old_of_new: (0..n as u32).collect(),
+        node_start: vec![0, n],
+        cell_part: Vec::new(),
+        edge_cut: 0,
+    }
+}
+
+// Requirement: M is symmetric positive definite on the nodes of Ξ (π = M⁻¹R exists).
+#[test]
+fn the_multiplier_mass_is_symmetric_positive_definite() {
+    for (dim, cells, min, max) in
+        [(2usize, vec![16usize, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0]), (3, vec![8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75])]
+    {
+        let m = box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], &cells);
+        let ov = overlap(&m, &m.node_cells(), min, max, 1).unwrap();
+        let mm = mass(&m, &ov);
+        let n = ov.nodes.len();
+        let dense = faer::Mat::from_fn(n, n, |i, j| mm.rows[i].iter().find(|e| e.0 as usize == j).map_or(0.0, |e| e.1));
+        let asym = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| (dense[(i, j)] - dense[(j, i)]).abs()).fold(0.0, f64::max);
+        assert!(asym < 1e-17, "{dim}D: M is symmetric ({asym:e})");
+        let ev = dense.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+        println!("{dim}D: M on {n} nodes, eigenvalues {:.3e} … {:.3e}", ev[0], ev[n - 1]);
+        assert!(ev[0] > 1e-3 * ev[n - 1], "{dim}D: M is positive definite and well conditioned: {:e} {:e}", ev[0], ev[n - 1]);
+    }
+}
+
+// Requirement: K_II (EFG, no boundary terms) is symmetric and holds the
+// rigid-body modes in its kernel (linear MLS reproduces them exactly, so
+// only round-off is left).
+#[test]
+fn the_meshfree_stiffness_is_symmetric_with_the_rigid_modes_in_its_kernel() {
+    use femfree::efg::{assemble, Bc};
+    for (dim, spacing) in [(2usize, 0.125), (3, 0.25)] {
+        let (min, max) = ([0.0; 3], [1.0, 1.0, if dim == 3 { 1.0 } else { 0.0 }]);
+        let cloud = Cloud::build(dim, min, max, spacing, 2.2, &Placement::Jittered { amount: 0.3, seed: 3 }).unwrap();
+        let n_bg = vec![(1.0 / spacing) as usize; dim];
+        let bg = Background::new(dim, min, max, &n_bg, 4);
+        let cracks = Cracks::new(Vec::new());
+        let efg = Efg {
+            mls: Mls { dim, weight: Weight::Quartic, basis: Basis::Linear, min_rcond: 1e-12 },
+            cloud: &cloud,
+            cracks: &cracks,
+            bg: &bg,
+        };
+        let mat = femfree::material::Material::new(1000.0, 0.3, false);
+        let bc =
+            Bc { dirichlet: Vec::new(), neumann: Vec::new(), body_force: None, exact: None, material: &mat, nitsche: 0.0, alpha: None };
+        let part = one_part(cloud.len());
+        let own = femfree::layout::Layout::of(dim, &part, 0);
+        let k = assemble(&efg, &bc, &part, &own).unwrap().k;
+        let get = |r: usize, c: usize| k.row(r).find(|e| e.0 as usize == c).map_or(0.0, |e| e.1);
+        let scale = k.vals.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let mut asym: f64 = 0.0;
+        for r in 0..k.rows() {
+            for (c, v) in k.row(r) {
+                asym = asym.max((v - get(c as usize, r)).abs());
+            }
+        }
+        assert!(asym <= 1e-13 * scale, "{dim}D: K_II symmetric ({asym:e} of {scale:e})");
+        // translations and the (infinitesimal) rotations, as coefficients
+        // translation e_q (q < d) or rotation about axis q − d (ω × x)
+        let mode = |q: usize, x: &[f64; 3]| -> [f64; 3] {
+            match (dim, q) {
+                (_, q) if q < dim => std::array::from_fn(|i| if i == q { 1.0 } else { 0.0 }),
+                (2, _) => [-x[1], x[0], 0.0],
+                (_, 3) => [0.0, -x[2], x[1]],
+                (_, 4) => [x[2], 0.0, -x[0]],
+                _ => [-x[1], x[0], 0.0],
+            }
+        };
+        for q in 0..if dim == 2 { 3 } else { 6 } {
+            let u: Vec<f64> = cloud.pos.iter().flat_map(|x| mode(q, x)[..dim].to_vec()).collect();
+            let ku = (0..k.rows()).map(|r| k.row(r).map(|(c, v)| v * u[c as usize]).sum::<f64>().abs()).fold(0.0, f64::max);
+            println!("{dim}D mode {q}: max |K_II r| = {ku:e} (max |K| {scale:e})");
+            assert!(ku <= 1e-11 * scale, "{dim}D: rigid mode {q} in the kernel of K_II ({ku:e})");
         }
     }
 }

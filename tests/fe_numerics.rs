@@ -1,6 +1,6 @@
 //! Pure numerics of the FE half (no MPI, no PETSc): element kernels,
 //! quadrature, manufactured solutions, rigid-body detection.
-use femfree::assembly::{free_rigid_modes, Constraint};
+use femfree::constraints::{free_rigid_modes, Constraint};
 use femfree::exact::Exact;
 use femfree::fe::{self, quadrature, Material};
 use femfree::mesh::box_mesh;
