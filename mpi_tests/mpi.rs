@@ -1113,7 +1113,7 @@ fn bad_numbers_duplicates_and_sizes_that_do_not_fit_are_refused() {
         (
             &sc,
             vec!["meshfree.particles=\"file\"".into(), format!("meshfree.file=\"{dup}\"")],
-            vec!["particles 38".into(), "and 121".into(), "closer than".into()],
+            vec!["particles 35".into(), "and 121".into(), "closer than".into()],
         ),
         (&hole, vec![], vec!["nan.msh".into(), format!("line {}", coord + 1), "not a finite".into()]),
         (&fc, vec!["mesh.cells=[800,800,800]".into()], vec!["needs about".into(), "mesh.cells".into(), "available".into()]),
@@ -1159,7 +1159,7 @@ fn a_study_that_cannot_start_a_run_fails_loudly() {
         &["no_such_scene.toml"],
     );
     let syntax = dir.join("syntax.toml");
-    std::fs::write(&syntax, "title = \"x\"\nlevels = [1, 2\n").unwrap();
+    std::fs::write(&syntax, "title = \"x\"\nlevels = 3 4\n").unwrap();
     let out = dir.join("r2");
     fails_cleanly(2, &["study", "convergence", syntax.to_str().unwrap(), "--out", out.to_str().unwrap()], &out, &["syntax.toml", "line 2"]);
 }

@@ -339,6 +339,7 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
     let parts = problem::partition(ctx, &problem)?;
     let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
     let nnz = problem::nonzeros(&problem, &layout);
+    let (size, (limit, src)) = (memory::size(&scene), memory::limit(args.max_memory, ctx.ranks_on_node()));
     if ctx.rank == 0 {
         let [fe, mf, lm] = layout.total_dofs();
         let total = layout.global_rows();
@@ -364,8 +365,6 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
             println!("overlap    {} cells of Ξ ({} layers), {} multiplier nodes", g.ov.cells.len(), g.layers, g.ov.nodes.len());
         }
         println!("dofs       fe {fe}, mf {mf}, lm {lm}, total {total}");
-        let size = memory::size(&scene);
-        let (limit, src) = memory::limit(args.max_memory, ctx.ranks_on_node());
         println!(
             "memory     about {} peak per rank on {} rank(s) (the guard's model), {} available per rank ({src})",
             memory::Bytes(size.per_rank(ctx.size)),

@@ -129,22 +129,7 @@ fn main() -> ExitCode {
     };
     // the scaling study launches its own mpirun jobs: no MPI in this process
     if let Cmd::Study { kind: StudyKind::Scaling, file, out, quiet } = &cli.cmd {
-        let out = out.clone().unwrap_or_else(|| {
-            PathBuf::from(format!("out/study-{}", file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()))
-        });
-        return match femfree::study::scaling::run(file, &out, *quiet) {
-            Ok(_) => {
-                println!(
-                    "femfree: wrote {} (results.csv, partition.csv, report.md, time_vs_ranks, time_vs_dofs, partition as .svg and .png)",
-                    out.display()
-                );
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("femfree: error: {e}");
-                ExitCode::from(1)
-            }
-        };
+        return scaling(file, out.clone(), *quiet);
     }
     let Some(universe) = mpi::initialize() else {
         eprintln!("femfree: error: MPI could not be initialised");
@@ -152,72 +137,91 @@ fn main() -> ExitCode {
     };
     parallel::install_panic_hook();
     let ctx = Ctx::new(universe.world());
+    // PETSc sees the program name and the PETSc options
+    let pargs: Vec<String> = std::iter::once(all[0].clone()).chain(petsc_args.iter().cloned()).collect();
     let code = match cli.cmd {
-        Cmd::Run { scene, out, set, quiet, max_memory } => {
-            let mut pargs = vec![all[0].clone()];
-            pargs.extend(petsc_args.iter().cloned());
-            let max_memory = match max_memory.as_deref().map(femfree::memory::parse_bytes).transpose() {
-                Ok(m) => m,
-                Err(e) => return ExitCode::from(report(&ctx, Err(Error::from(e).agreed(&ctx)))),
-            };
-            match petsc::Petsc::initialize(&pargs) {
-                Ok(guard) => {
-                    let args = RunArgs { scene, out, set, quiet, petsc: petsc_args, max_memory };
-                    let r = femfree::run(&ctx, &args).map(|_| ());
-                    let code = report(&ctx, r);
-                    drop(guard);
-                    code
-                }
-                Err(e) => report(&ctx, Err(Error::from(e))),
-            }
-        }
-        Cmd::Check { scene, set, max_memory } => match max_memory.as_deref().map(femfree::memory::parse_bytes).transpose() {
-            Ok(max_memory) => {
-                let args = RunArgs { scene, set, max_memory, ..Default::default() };
-                report(&ctx, femfree::check(&ctx, &args))
-            }
-            Err(e) => report(&ctx, Err(Error::from(e).agreed(&ctx))),
+        Cmd::Run { scene, out, set, quiet, max_memory } => match max_memory_arg(&ctx, max_memory) {
+            Ok(max_memory) => with_petsc(&ctx, &pargs, || {
+                femfree::run(&ctx, &RunArgs { scene, out, set, quiet, petsc: petsc_args.clone(), max_memory }).map(|_| ())
+            }),
+            Err(code) => code,
         },
-        Cmd::Study { kind, file, out, quiet } => {
-            let mut pargs = vec![all[0].clone()];
-            pargs.extend(petsc_args.iter().cloned());
-            match petsc::Petsc::initialize(&pargs) {
-                Ok(guard) => {
-                    let out = out.unwrap_or_else(|| {
-                        PathBuf::from(format!(
-                            "out/study-{}",
-                            file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
-                        ))
-                    });
-                    let (r, files) = match kind {
-                        StudyKind::Convergence => (
-                            femfree::study::convergence(&ctx, &file, &out, quiet, &petsc_args).map(|_| ()),
-                            "results.csv, report.md, error_vs_dofs, error_vs_time (and condition_vs_dofs) as .svg and .png",
-                        ),
-                        StudyKind::Infsup => (
-                            femfree::study::infsup(&ctx, &file, &out, quiet).map(|_| ()),
-                            "results.csv, report.md, beta_vs_h.svg, beta_vs_h.png",
-                        ),
-                        StudyKind::Hardcases => {
-                            (femfree::study::hardcases::run(&ctx, &file, &out, quiet, &petsc_args).map(|_| ()), "results.csv, report.md")
-                        }
-                        StudyKind::Scaling => unreachable!("run before MPI starts"),
-                    };
-                    if r.is_ok() && ctx.rank == 0 {
-                        println!("femfree: wrote {} ({files})", out.display());
-                    }
-                    let code = report(&ctx, r);
-                    drop(guard);
-                    code
-                }
-                Err(e) => report(&ctx, Err(Error::from(e))),
-            }
-        }
+        Cmd::Check { scene, set, max_memory } => match max_memory_arg(&ctx, max_memory) {
+            Ok(max_memory) => report(&ctx, femfree::check(&ctx, &RunArgs { scene, set, max_memory, ..Default::default() })),
+            Err(code) => code,
+        },
+        Cmd::Study { kind, file, out, quiet } => with_petsc(&ctx, &pargs, || study(&ctx, kind, &file, out, quiet, &petsc_args)),
         Cmd::Compare { a, b, tol } => report(&ctx, femfree::compare(&ctx, &a, &b, tol)),
     };
     drop(ctx);
     drop(universe);
     ExitCode::from(code)
+}
+
+/// `out` or `out/study-<file name>`.
+fn study_dir(file: &std::path::Path, out: Option<PathBuf>) -> PathBuf {
+    out.unwrap_or_else(|| {
+        PathBuf::from(format!("out/study-{}", file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()))
+    })
+}
+
+/// `femfree study scaling`, a plain process that starts its own MPI jobs.
+fn scaling(file: &std::path::Path, out: Option<PathBuf>, quiet: bool) -> ExitCode {
+    let out = study_dir(file, out);
+    match femfree::study::scaling::run(file, &out, quiet) {
+        Ok(_) => {
+            println!(
+                "femfree: wrote {} (results.csv, partition.csv, report.md, time_vs_ranks, time_vs_dofs, partition as .svg and .png)",
+                out.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("femfree: error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// `--max-memory`, parsed; a bad value is one error line from rank 0.
+fn max_memory_arg(ctx: &Ctx, text: Option<String>) -> Result<Option<f64>, u8> {
+    text.as_deref().map(femfree::memory::parse_bytes).transpose().map_err(|e| report(ctx, Err(Error::from(e).agreed(ctx))))
+}
+
+/// Runs `f` between PetscInitialize and PetscFinalize; its exit code.
+fn with_petsc(ctx: &Ctx, pargs: &[String], f: impl FnOnce() -> Result<(), Error>) -> u8 {
+    match petsc::Petsc::initialize(pargs) {
+        Ok(guard) => {
+            let code = report(ctx, f());
+            drop(guard);
+            code
+        }
+        Err(e) => report(ctx, Err(Error::from(e))),
+    }
+}
+
+/// `femfree study convergence | infsup | hardcases` (collective).
+fn study(ctx: &Ctx, kind: StudyKind, file: &std::path::Path, out: Option<PathBuf>, quiet: bool, petsc: &[String]) -> Result<(), Error> {
+    let out = study_dir(file, out);
+    let files = match kind {
+        StudyKind::Convergence => {
+            femfree::study::convergence(ctx, file, &out, quiet, petsc)?;
+            "results.csv, report.md, error_vs_dofs, error_vs_time (and condition_vs_dofs) as .svg and .png"
+        }
+        StudyKind::Infsup => {
+            femfree::study::infsup(ctx, file, &out, quiet)?;
+            "results.csv, report.md, beta_vs_h.svg, beta_vs_h.png"
+        }
+        StudyKind::Hardcases => {
+            femfree::study::hardcases::run(ctx, file, &out, quiet, petsc)?;
+            "results.csv, report.md"
+        }
+        StudyKind::Scaling => unreachable!("run before MPI starts"),
+    };
+    if ctx.rank == 0 {
+        println!("femfree: wrote {} ({files})", out.display());
+    }
+    Ok(())
 }
 
 /// One error line; a local error (not known to every rank) aborts the job.

@@ -462,15 +462,14 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
         let m = problem.mf().expect("coupled");
         let h = coupling::band_h(&f.mesh, &g.ov);
         let mut near = Vec::new();
-        let r: usize = g
-            .ov
-            .nodes
-            .iter()
-            .map(|&s| {
-                m.cloud.within(&f.mesh.coords[s as usize], h + m.cloud.rho_max(), &mut near);
-                near.len()
-            })
-            .sum();
+        let r: usize =
+            g.ov.nodes
+                .iter()
+                .map(|&s| {
+                    m.cloud.within(&f.mesh.coords[s as usize], h + m.cloud.rho_max(), &mut near);
+                    near.len()
+                })
+                .sum();
         let band_graph: usize = g.ov.nodes.iter().map(|&s| f.graph.row(s as usize).len() + 1).sum();
         // M and Mᵀ, R and Rᵀ, d per node pair
         nnz += 2 * (band_graph + r) * d;

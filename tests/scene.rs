@@ -17,7 +17,123 @@ fn every_shipped_scene_validates() {
             n += 1;
         }
     }
-    assert!(n >= 6, "found {n} scenes");
+    // exact: every scene that configs/README.md lists, and no other
+    let readme = std::fs::read_to_string(configs().join("README.md")).unwrap();
+    let mut listed: Vec<&str> = readme.split('`').filter(|t| t.ends_with(".toml") && !t.contains('/')).collect();
+    listed.sort();
+    listed.dedup();
+    assert_eq!(n, listed.len(), "scenes in configs/ against those its README lists: {listed:?}");
+}
+
+// Requirement (issue 13): random values of every key (wrong types, out of
+// range, non-finite, huge) never make the reader panic: each document gives
+// one error naming a key or a valid scene.
+mod random_documents {
+    use super::*;
+    use proptest::prelude::*;
+
+    const KEYS: &[&str] = &[
+        "name",
+        "mesh.kind",
+        "mesh.cells",
+        "mesh.min",
+        "mesh.max",
+        "mesh.file",
+        "material.E",
+        "material.nu",
+        "material.plane",
+        "exact.kind",
+        "exact.gradient",
+        "exact.offset",
+        "exact.amplitude",
+        "exact.wavenumber",
+        "exact.phase",
+        "exact.tip",
+        "exact.k1",
+        "dirichlet.0.boundary",
+        "dirichlet.0.value",
+        "dirichlet.0.components",
+        "neumann.0.traction",
+        "body_force",
+        "solver.preset",
+        "solver.rtol",
+        "solver.max_it",
+        "solver.augment",
+        "solver.matrix",
+        "solver.petsc",
+        "output.dir",
+        "probes",
+        "meshfree.min",
+        "meshfree.max",
+        "meshfree.spacing",
+        "meshfree.dilatation",
+        "meshfree.particles",
+        "meshfree.jitter",
+        "meshfree.weight",
+        "meshfree.basis",
+        "meshfree.cells",
+        "meshfree.gauss",
+        "meshfree.nitsche",
+        "meshfree.min_rcond",
+        "meshfree.E",
+        "meshfree.grading",
+        "meshfree.cluster",
+        "coupling.layers",
+        "coupling.weights",
+        "coupling.partition",
+        "crack.0.points",
+        "crack.0.criterion",
+        "no.such.key",
+    ];
+
+    fn value() -> impl Strategy<Value = String> {
+        prop_oneof![
+            Just("nan".to_string()),
+            Just("inf".to_string()),
+            Just("-inf".to_string()),
+            Just("1e308".to_string()),
+            Just("-1".to_string()),
+            Just("0".to_string()),
+            Just("9223372036854775807".to_string()),
+            Just("true".to_string()),
+            Just("\"\"".to_string()),
+            Just("\"bogus\"".to_string()),
+            Just("[]".to_string()),
+            Just("[nan, 1.0]".to_string()),
+            Just("[1e300, 1e300, 1e300]".to_string()),
+            Just("[100000, 100000, 100000]".to_string()),
+            Just("{ a = 1 }".to_string()),
+            Just("[[0.0, 0.5], [0.5, 0.5]]".to_string()),
+            any::<f64>().prop_map(|x| format!("{x:e}")),
+            any::<i64>().prop_map(|x| x.to_string()),
+            proptest::collection::vec(any::<i32>(), 0..4).prop_map(|v| format!("{v:?}")),
+            "[a-z]{0,8}".prop_map(|t| format!("\"{t}\"")),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
+        #[test]
+        fn the_reader_never_panics(base in 0usize..3, sets in proptest::collection::vec((0..KEYS.len(), value()), 1..4)) {
+            let file = ["fe_cube.toml", "mf_plate_2d.toml", "coupled_mms_2d.toml"][base];
+            let text = std::fs::read_to_string(configs().join(file)).unwrap();
+            let overrides: Vec<String> = sets.iter().map(|(k, v)| format!("{}={v}", KEYS[*k])).collect();
+            match scene::load_text(&configs().join(file), &text, &overrides) {
+                Ok(s) => {
+                    // a valid scene's numbers are finite
+                    prop_assert!(s.material.young.is_finite() && s.material.poisson.is_finite());
+                    prop_assert!(s.solver.rtol.is_finite());
+                    if let Some(m) = &s.meshfree {
+                        prop_assert!(m.spacing.is_finite() && m.dilatation.is_finite() && m.nitsche.is_finite());
+                    }
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    prop_assert!(!msg.is_empty() && !msg.contains('\n'), "one line: {msg}");
+                }
+            }
+        }
+    }
 }
 
 #[test]

@@ -296,13 +296,11 @@ fn outward(f: usize) -> [f64; 3] {
     n
 }
 
-/// Assembles this rank's rows (pure Rust: call through `Ctx::agree`, since a
-/// singular moment matrix may show on one rank only).
-pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result<MfLocal, MlsError> {
-    let d = efg.mls.dim;
-    let bg = efg.bg;
-    let cloud = efg.cloud;
-    // the cells whose points see one of this rank's particles
+/// The quadrature points of the background cells that see one of this
+/// rank's particles: volume points, and face points of the held faces
+/// (Nitsche) and of the loaded faces (tractions).
+fn quadrature_points(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Vec<Qp> {
+    let (bg, cloud) = (efg.bg, efg.cloud);
     let mut mark = vec![false; bg.n_cells()];
     for new in layout.nodes.clone() {
         let i = part.old_of_new[new] as usize;
@@ -325,15 +323,19 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             }
         }
     }
-    // pass 1: neighbour lists, then the pattern of the owned rows
-    let t1 = std::time::Instant::now();
+    qps
+}
+
+/// Pass 1: the neighbours of every point (`lists[lptr[q]..lptr[q+1]]`) and
+/// the block pattern of the owned rows (the union of their points' lists).
+fn pattern(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> (BlockPattern, Vec<u32>, Vec<usize>) {
     let mut ws = Workspace::default();
     let mut lists: Vec<u32> = Vec::new();
     let mut lptr = vec![0usize];
     let own = |i: u32| layout.nodes.contains(&(part.new_of_old[i as usize] as usize));
     // the points each owned particle sees (transposed lists)
     let mut seen: Vec<Vec<u32>> = vec![Vec::new(); layout.nodes.len()];
-    for q in &qps {
+    for q in qps {
         efg.neighbours(&q.x, &mut ws.ids, &mut ws.nbrs);
         lists.extend(ws.nbrs.iter().map(|n| n.index));
         lptr.push(lists.len());
@@ -343,7 +345,7 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         }
     }
     // row r: the union of the lists of its points (stamped, then sorted)
-    let mut stamp = vec![u32::MAX; cloud.len()];
+    let mut stamp = vec![u32::MAX; efg.cloud.len()];
     let mut ptr = vec![0usize];
     let mut cols: Vec<u32> = Vec::new();
     for (r, pts) in seen.iter().enumerate() {
@@ -362,22 +364,31 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         cols[start..].sort_unstable();
         ptr.push(cols.len());
     }
-    let pattern = BlockPattern { ptr, cols };
+    (BlockPattern { ptr, cols }, lists, lptr)
+}
+
+/// Assembles this rank's rows (pure Rust: call through `Ctx::agree`, since a
+/// singular moment matrix may show on one rank only).
+pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result<MfLocal, MlsError> {
+    let (d, cloud) = (efg.mls.dim, efg.cloud);
+    let qps = quadrature_points(efg, bc, part, layout);
+    let t1 = std::time::Instant::now();
+    let (pattern, lists, lptr) = pattern(efg, part, layout, &qps);
+    let own = |i: u32| layout.nodes.contains(&(part.new_of_old[i as usize] as usize));
     let t_pass1 = t1.elapsed().as_secs_f64();
     let (mut t_shape, mut t_add, mut values_added) = (0.0, 0.0, 0u64);
     // pass 2: values
     let m = bc.material;
     let (lam, mu) = (m.lambda_eff(), m.mu);
-    let beta = bc.nitsche * (lam + 2.0 * mu) / bg.h_min();
+    let beta = bc.nitsche * (lam + 2.0 * mu) / efg.bg.h_min();
     let mut vals = vec![0.0; pattern.nnz(d)];
     let mut f = vec![0.0; layout.local_dofs()];
     let mut shape = Shape::default();
     let mut nbrs: Vec<Neighbour> = Vec::new();
     let mut slots: Vec<usize> = Vec::new();
     for (qi, q) in qps.iter().enumerate() {
-        let ids = &lists[lptr[qi]..lptr[qi + 1]];
         nbrs.clear();
-        for &i in ids {
+        for &i in &lists[lptr[qi]..lptr[qi + 1]] {
             let xi = cloud.pos[i as usize];
             let (dist, grad_dist) = if efg.cracks.is_empty() {
                 crate::mls::euclidean(&q.x, &xi)
@@ -390,15 +401,9 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         efg.mls.shape(&q.x, &nbrs, &mut shape)?;
         t_shape += ts.elapsed().as_secs_f64();
         let ta = std::time::Instant::now();
-        let (phi, g) = (&shape.phi, &shape.dphi);
-        let nn = nbrs.len();
         // α_II weights the whole energy: volume and boundary terms alike
-        let wq = bc.alpha.map_or(q.w, |alpha| q.w * alpha(&q.x));
-        // traction of φ_J e_j on a face with normal n: t(J,j)_k
-        let trac = |jn: usize, j: usize, n: &[f64; 3], k: usize| -> f64 {
-            let gn: f64 = (0..d).map(|l| g[jn][l] * n[l]).sum();
-            lam * g[jn][j] * n[k] + mu * (if k == j { gn } else { 0.0 } + n[j] * g[jn][k])
-        };
+        let w = bc.alpha.map_or(q.w, |alpha| q.w * alpha(&q.x));
+        let pt = Point { x: &q.x, w, phi: &shape.phi, g: &shape.dphi, lam, mu, beta };
         for (a, nb) in nbrs.iter().enumerate() {
             if !own(nb.index) {
                 continue;
@@ -406,67 +411,11 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             let r = part.new_of_old[nb.index as usize] as usize - layout.nodes.start;
             let (p0, p1) = (pattern.ptr[r], pattern.ptr[r + 1]);
             let rowc = &pattern.cols[p0..p1];
-            let width = (p1 - p0) * d;
             slots.clear();
             slots.extend(nbrs.iter().map(|b| rowc.binary_search(&part.new_of_old[b.index as usize]).expect("pattern from pass 1")));
-            let row_vals = &mut vals[d * d * p0..d * d * p1];
-            values_added += (nn * d * d) as u64;
-            let w = wq;
-            match q.kind {
-                Kind::Volume => {
-                    match d {
-                        2 => add_volume::<2>(row_vals, width, &slots, g, a, w, lam, mu),
-                        _ => add_volume::<3>(row_vals, width, &slots, g, a, w, lam, mu),
-                    }
-                    if let Some(bf) = bc.body_force {
-                        let fv = match bf {
-                            Data::Constant(v) => *v,
-                            Data::Exact => bc.exact.expect("validated").body_force(&q.x, d, m),
-                        };
-                        for i in 0..d {
-                            f[r * d + i] += w * phi[a] * fv[i];
-                        }
-                    }
-                }
-                Kind::Dirichlet { f: face, k } => {
-                    let n = outward(face);
-                    let (_, comps, data) = &bc.dirichlet[k];
-                    let mask: [f64; 3] = [0, 1, 2].map(|c| if comps.contains(&c) { 1.0 } else { 0.0 });
-                    for b in 0..nn {
-                        for i in 0..d {
-                            let dst = i * width + slots[b] * d;
-                            for j in 0..d {
-                                let mut v = -phi[a] * mask[i] * trac(b, j, &n, i) - phi[b] * mask[j] * trac(a, i, &n, j);
-                                if i == j {
-                                    v += beta * phi[a] * phi[b] * mask[i];
-                                }
-                                row_vals[dst + j] += w * v;
-                            }
-                        }
-                    }
-                    let gv = match data {
-                        Data::Constant(v) => *v,
-                        Data::Exact => bc.exact.expect("validated").displacement(&q.x, d),
-                    };
-                    for i in 0..d {
-                        let tg: f64 = (0..d).map(|kk| trac(a, i, &n, kk) * mask[kk] * gv[kk]).sum();
-                        f[r * d + i] += w * (-tg + beta * phi[a] * mask[i] * gv[i]);
-                    }
-                }
-                Kind::Neumann { f: face, k } => {
-                    let t = match bc.neumann[k].1 {
-                        Data::Constant(v) => *v,
-                        Data::Exact => {
-                            let s = bc.exact.expect("validated").stress(&q.x, d, m);
-                            let n = outward(face);
-                            [0, 1, 2].map(|i| (0..d).map(|j| s[i][j] * n[j]).sum())
-                        }
-                    };
-                    for i in 0..d {
-                        f[r * d + i] += w * phi[a] * t[i];
-                    }
-                }
-            }
+            values_added += (nbrs.len() * d * d) as u64;
+            let row = Row { vals: &mut vals[d * d * p0..d * d * p1], width: (p1 - p0) * d, slots: &slots, f: &mut f[r * d..(r + 1) * d] };
+            add_point(bc, &pt, q.kind, a, d, row);
         }
         t_add += ta.elapsed().as_secs_f64();
     }
@@ -478,6 +427,86 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         seconds: [t_pass1, t_shape, t_add],
         values_added,
     })
+}
+
+/// A quadrature point's data: weight (α_II included), shape functions and
+/// gradients of its neighbours, the material and Nitsche's β.
+struct Point<'a> {
+    x: &'a [f64; 3],
+    w: f64,
+    phi: &'a [f64],
+    g: &'a [[f64; 3]],
+    lam: f64,
+    mu: f64,
+    beta: f64,
+}
+
+/// The row of particle a at one point: its values (d rows of `width`), the
+/// slot of each neighbour in it, and its d entries of f.
+struct Row<'a> {
+    vals: &'a mut [f64],
+    width: usize,
+    slots: &'a [usize],
+    f: &'a mut [f64],
+}
+
+/// Adds one point's terms to row a: the volume term and body force, Nitsche's
+/// terms on a held face, or a traction.
+fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
+    let (phi, g, w) = (p.phi, p.g, p.w);
+    let m = bc.material;
+    let nn = row.slots.len();
+    // traction of φ_J e_j on a face with normal n: t(J,j)_k
+    let trac = |jn: usize, j: usize, n: &[f64; 3], k: usize| -> f64 {
+        let gn: f64 = (0..d).map(|l| g[jn][l] * n[l]).sum();
+        p.lam * g[jn][j] * n[k] + p.mu * (if k == j { gn } else { 0.0 } + n[j] * g[jn][k])
+    };
+    match kind {
+        Kind::Volume => {
+            match d {
+                2 => add_volume::<2>(row.vals, row.width, row.slots, g, a, w, p.lam, p.mu),
+                _ => add_volume::<3>(row.vals, row.width, row.slots, g, a, w, p.lam, p.mu),
+            }
+            if let Some(bf) = bc.body_force {
+                let fv = bf.at(bc.exact, p.x, |e, x| e.body_force(x, d, m));
+                for i in 0..d {
+                    row.f[i] += w * phi[a] * fv[i];
+                }
+            }
+        }
+        Kind::Dirichlet { f: face, k } => {
+            let n = outward(face);
+            let (_, comps, data) = &bc.dirichlet[k];
+            let mask: [f64; 3] = [0, 1, 2].map(|c| if comps.contains(&c) { 1.0 } else { 0.0 });
+            for b in 0..nn {
+                for i in 0..d {
+                    let dst = i * row.width + row.slots[b] * d;
+                    for j in 0..d {
+                        let mut v = -phi[a] * mask[i] * trac(b, j, &n, i) - phi[b] * mask[j] * trac(a, i, &n, j);
+                        if i == j {
+                            v += p.beta * phi[a] * phi[b] * mask[i];
+                        }
+                        row.vals[dst + j] += w * v;
+                    }
+                }
+            }
+            let gv = data.at(bc.exact, p.x, |e, x| e.displacement(x, d));
+            for i in 0..d {
+                let tg: f64 = (0..d).map(|kk| trac(a, i, &n, kk) * mask[kk] * gv[kk]).sum();
+                row.f[i] += w * (-tg + p.beta * phi[a] * mask[i] * gv[i]);
+            }
+        }
+        Kind::Neumann { f: face, k } => {
+            let n = outward(face);
+            let t = bc.neumann[k].1.at(bc.exact, p.x, |e, x| {
+                let s = e.stress(x, d, m);
+                [0, 1, 2].map(|i| (0..d).map(|j| s[i][j] * n[j]).sum())
+            });
+            for i in 0..d {
+                row.f[i] += w * phi[a] * t[i];
+            }
+        }
+    }
 }
 
 /// w K_ab for one point: row particle a against every neighbour b (slot =

@@ -48,141 +48,166 @@ fn nums<T: std::str::FromStr>(l: &Lines, s: &str, want: usize) -> PResult<Vec<T>
     Ok(v)
 }
 
+/// What the sections of a .msh file hold, read one section at a time.
+#[derive(Default)]
+struct Raw {
+    names: HashMap<(usize, i64), String>,
+    /// (entity dim, entity tag) -> physical tags
+    entity_phys: HashMap<(usize, i64), Vec<i64>>,
+    node_index: HashMap<u64, u32>,
+    coords: Vec<[f64; 3]>,
+    /// (element dim, entity tag, node tags, line)
+    elems: Vec<(usize, i64, Vec<u64>, usize)>,
+    seen_format: bool,
+}
+
 fn parse(text: &str) -> PResult<Mesh> {
     let mut l = Lines { it: text.lines().enumerate(), line: 0 };
-    let mut names: HashMap<(usize, i64), String> = HashMap::new();
-    // (entity dim, entity tag) -> physical tags
-    let mut entity_phys: HashMap<(usize, i64), Vec<i64>> = HashMap::new();
-    let mut node_index: HashMap<u64, u32> = HashMap::new();
-    let mut coords: Vec<[f64; 3]> = Vec::new();
-    // (element dim, entity tag, node tags)
-    let mut elems: Vec<(usize, i64, Vec<u64>, usize)> = Vec::new();
-    let mut seen_format = false;
+    let mut raw = Raw::default();
     while let Some(line) = l.next() {
         match line {
-            "$MeshFormat" => {
-                let f = l.next().ok_or((l.line, "unexpected end of file".to_string()))?;
-                let mut it = f.split_whitespace();
-                let version = it.next().unwrap_or("");
-                let file_type = it.next().unwrap_or("");
-                if !version.starts_with("4.1") {
-                    return Err((l.line, format!("version {version} is not supported; save the mesh as ASCII 4.1 (gmsh -format msh41)")));
-                }
-                if file_type != "0" {
-                    return Err((l.line, "binary .msh is not supported; save it as ASCII 4.1".into()));
-                }
-                seen_format = true;
-            }
-            "$PhysicalNames" => {
-                let n: usize = take(&mut l, 1)?[0];
-                for _ in 0..n {
-                    let s = l_next(&mut l)?;
-                    let mut parts = s.splitn(3, char::is_whitespace);
-                    let d: usize = parts.next().and_then(|t| t.parse().ok()).ok_or((l.line, "bad physical name".to_string()))?;
-                    let t: i64 = parts.next().and_then(|t| t.parse().ok()).ok_or((l.line, "bad physical tag".to_string()))?;
-                    let name = parts.next().unwrap_or("").trim().trim_matches('"').to_string();
-                    names.insert((d, t), name);
-                }
-            }
-            "$Entities" => {
-                let counts: Vec<usize> = take(&mut l, 4)?;
-                for (d, &count) in counts.iter().enumerate().take(4) {
-                    for _ in 0..count {
-                        let v: Vec<f64> = take(&mut l, 1)?;
-                        let tag = v[0] as i64;
-                        // points: tag x y z nphys phys..., others: tag 6 bbox nphys phys...
-                        let at = if d == 0 { 4 } else { 7 };
-                        let np = *v.get(at).ok_or((l.line, "truncated entity".to_string()))? as usize;
-                        let phys = v.get(at + 1..at + 1 + np).ok_or((l.line, "truncated entity".to_string()))?;
-                        entity_phys.insert((d, tag), phys.iter().map(|&p| (p as i64).abs()).collect());
-                    }
-                }
-            }
-            "$Nodes" => {
-                let h: Vec<u64> = take(&mut l, 4)?;
-                let blocks = h[0] as usize;
-                coords.reserve(h[1] as usize);
-                for _ in 0..blocks {
-                    let b: Vec<i64> = take(&mut l, 4)?;
-                    if b[2] != 0 {
-                        return Err((l.line, "parametric nodes are not supported".into()));
-                    }
-                    let n = b[3] as usize;
-                    let mut tags = Vec::with_capacity(n);
-                    for _ in 0..n {
-                        tags.push(take::<u64>(&mut l, 1)?[0]);
-                    }
-                    for t in tags {
-                        let x: Vec<f64> = take(&mut l, 3)?;
-                        if let Some(bad) = x.iter().find(|v| !v.is_finite()) {
-                            return Err((l.line, format!("node {t}: coordinate {bad} is not a finite number")));
-                        }
-                        node_index.insert(t, coords.len() as u32);
-                        coords.push([x[0], x[1], x[2]]);
-                    }
-                }
-            }
-            "$Elements" => {
-                let h: Vec<u64> = take(&mut l, 4)?;
-                for _ in 0..h[0] {
-                    let b: Vec<i64> = take(&mut l, 4)?;
-                    let (d, ent, ty, n) = (b[0] as usize, b[1], b[2], b[3] as usize);
-                    let k = match ty {
-                        15 => 1,
-                        1 => 2,
-                        2 => 3,
-                        4 => 4,
-                        _ => {
-                            return Err((
-                                l.line,
-                                format!("element type {ty} is not supported (only P1: points, lines, triangles, tetrahedra)"),
-                            ))
-                        }
-                    };
-                    for _ in 0..n {
-                        let v: Vec<u64> = take(&mut l, k + 1)?;
-                        elems.push((d, ent, v[1..=k].to_vec(), l.line));
-                    }
-                }
-            }
+            "$MeshFormat" => raw.format(&mut l)?,
+            "$PhysicalNames" => raw.physical_names(&mut l)?,
+            "$Entities" => raw.entities(&mut l)?,
+            "$Nodes" => raw.nodes(&mut l)?,
+            "$Elements" => raw.elements(&mut l)?,
             _ => {}
         }
     }
-    if !seen_format {
-        return Err((1, "no $MeshFormat section: not a Gmsh .msh file".into()));
+    raw.into_mesh()
+}
+
+impl Raw {
+    fn format(&mut self, l: &mut Lines) -> PResult<()> {
+        let f = l.next().ok_or((l.line, "unexpected end of file".to_string()))?;
+        let mut it = f.split_whitespace();
+        let version = it.next().unwrap_or("");
+        let file_type = it.next().unwrap_or("");
+        if !version.starts_with("4.1") {
+            return Err((l.line, format!("version {version} is not supported; save the mesh as ASCII 4.1 (gmsh -format msh41)")));
+        }
+        if file_type != "0" {
+            return Err((l.line, "binary .msh is not supported; save it as ASCII 4.1".into()));
+        }
+        self.seen_format = true;
+        Ok(())
     }
-    let dim = elems.iter().filter(|e| e.0 >= 2).map(|e| e.0).max().unwrap_or(0);
-    let mut cells = Vec::new();
-    let mut facets = Vec::new();
-    let mut facet_tags = Vec::new();
-    let mut boundary_names: Vec<String> = Vec::new();
-    for (d, ent, nodes, line) in &elems {
-        let ids: Result<Vec<u32>, _> = nodes
-            .iter()
-            .map(|t| node_index.get(t).copied().ok_or((*line, format!("element refers to node {t}, which is not in $Nodes"))))
-            .collect();
-        let ids = ids?;
-        if *d == dim {
-            cells.extend_from_slice(&ids);
-        } else if *d + 1 == dim {
-            for p in entity_phys.get(&(*d, *ent)).map(|v| v.as_slice()).unwrap_or(&[]) {
-                let name = names.get(&(*d, *p)).cloned().unwrap_or_else(|| format!("{p}"));
-                let tag = match boundary_names.iter().position(|b| *b == name) {
-                    Some(i) => i,
-                    None => {
-                        boundary_names.push(name);
-                        boundary_names.len() - 1
-                    }
-                };
-                facets.extend_from_slice(&ids);
-                facet_tags.push(tag as u32);
+
+    fn physical_names(&mut self, l: &mut Lines) -> PResult<()> {
+        let n: usize = take(l, 1)?[0];
+        for _ in 0..n {
+            let s = l_next(l)?;
+            let mut parts = s.splitn(3, char::is_whitespace);
+            let d: usize = parts.next().and_then(|t| t.parse().ok()).ok_or((l.line, "bad physical name".to_string()))?;
+            let t: i64 = parts.next().and_then(|t| t.parse().ok()).ok_or((l.line, "bad physical tag".to_string()))?;
+            let name = parts.next().unwrap_or("").trim().trim_matches('"').to_string();
+            self.names.insert((d, t), name);
+        }
+        Ok(())
+    }
+
+    fn entities(&mut self, l: &mut Lines) -> PResult<()> {
+        let counts: Vec<usize> = take(l, 4)?;
+        for (d, &count) in counts.iter().enumerate().take(4) {
+            for _ in 0..count {
+                let v: Vec<f64> = take(l, 1)?;
+                let tag = v[0] as i64;
+                // points: tag x y z nphys phys..., others: tag 6 bbox nphys phys...
+                let at = if d == 0 { 4 } else { 7 };
+                let np = *v.get(at).ok_or((l.line, "truncated entity".to_string()))? as usize;
+                let phys = v.get(at + 1..at + 1 + np).ok_or((l.line, "truncated entity".to_string()))?;
+                self.entity_phys.insert((d, tag), phys.iter().map(|&p| (p as i64).abs()).collect());
             }
         }
+        Ok(())
     }
-    if dim == 2 && coords.iter().any(|x| x[2] != 0.0) {
-        return Err((0, "a 2D mesh must lie in the plane z = 0".into()));
+
+    fn nodes(&mut self, l: &mut Lines) -> PResult<()> {
+        let h: Vec<u64> = take(l, 4)?;
+        let blocks = h[0] as usize;
+        self.coords.reserve(h[1] as usize);
+        for _ in 0..blocks {
+            let b: Vec<i64> = take(l, 4)?;
+            if b[2] != 0 {
+                return Err((l.line, "parametric nodes are not supported".into()));
+            }
+            let n = b[3] as usize;
+            let mut tags = Vec::with_capacity(n);
+            for _ in 0..n {
+                tags.push(take::<u64>(l, 1)?[0]);
+            }
+            for t in tags {
+                let x: Vec<f64> = take(l, 3)?;
+                if let Some(bad) = x.iter().find(|v| !v.is_finite()) {
+                    return Err((l.line, format!("node {t}: coordinate {bad} is not a finite number")));
+                }
+                self.node_index.insert(t, self.coords.len() as u32);
+                self.coords.push([x[0], x[1], x[2]]);
+            }
+        }
+        Ok(())
     }
-    Ok(Mesh { dim: dim.max(2), coords, cells, facets, facet_tags, boundary_names })
+
+    fn elements(&mut self, l: &mut Lines) -> PResult<()> {
+        let h: Vec<u64> = take(l, 4)?;
+        for _ in 0..h[0] {
+            let b: Vec<i64> = take(l, 4)?;
+            let (d, ent, ty, n) = (b[0] as usize, b[1], b[2], b[3] as usize);
+            let k = match ty {
+                15 => 1,
+                1 => 2,
+                2 => 3,
+                4 => 4,
+                _ => return Err((l.line, format!("element type {ty} is not supported (only P1: points, lines, triangles, tetrahedra)"))),
+            };
+            for _ in 0..n {
+                let v: Vec<u64> = take(l, k + 1)?;
+                self.elems.push((d, ent, v[1..=k].to_vec(), l.line));
+            }
+        }
+        Ok(())
+    }
+
+    /// The cells of the top dimension, and the facets one lower that carry a
+    /// physical group (a named boundary).
+    fn into_mesh(self) -> PResult<Mesh> {
+        let Raw { names, entity_phys, node_index, coords, elems, seen_format } = self;
+        if !seen_format {
+            return Err((1, "no $MeshFormat section: not a Gmsh .msh file".into()));
+        }
+        let dim = elems.iter().filter(|e| e.0 >= 2).map(|e| e.0).max().unwrap_or(0);
+        let mut cells = Vec::new();
+        let mut facets = Vec::new();
+        let mut facet_tags = Vec::new();
+        let mut boundary_names: Vec<String> = Vec::new();
+        for (d, ent, nodes, line) in &elems {
+            let ids: Result<Vec<u32>, _> = nodes
+                .iter()
+                .map(|t| node_index.get(t).copied().ok_or((*line, format!("element refers to node {t}, which is not in $Nodes"))))
+                .collect();
+            let ids = ids?;
+            if *d == dim {
+                cells.extend_from_slice(&ids);
+            } else if *d + 1 == dim {
+                for p in entity_phys.get(&(*d, *ent)).map(|v| v.as_slice()).unwrap_or(&[]) {
+                    let name = names.get(&(*d, *p)).cloned().unwrap_or_else(|| format!("{p}"));
+                    let tag = match boundary_names.iter().position(|b| *b == name) {
+                        Some(i) => i,
+                        None => {
+                            boundary_names.push(name);
+                            boundary_names.len() - 1
+                        }
+                    };
+                    facets.extend_from_slice(&ids);
+                    facet_tags.push(tag as u32);
+                }
+            }
+        }
+        if dim == 2 && coords.iter().any(|x| x[2] != 0.0) {
+            return Err((0, "a 2D mesh must lie in the plane z = 0".into()));
+        }
+        Ok(Mesh { dim: dim.max(2), coords, cells, facets, facet_tags, boundary_names })
+    }
 }
 
 fn take<T: std::str::FromStr>(l: &mut Lines, want: usize) -> PResult<Vec<T>> {

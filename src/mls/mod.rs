@@ -129,63 +129,8 @@ impl Mls {
             return Err(singular(0.0));
         }
         let s = nbrs.iter().map(|b| b.rho).sum::<f64>() / n as f64;
-        let mut a = [0.0; 100];
-        let mut da = [[0.0; 100]; 3];
-        for (i, nb) in nbrs.iter().enumerate() {
-            let mut y = [0.0; 3];
-            for k in 0..d {
-                y[k] = (nb.pos[k] - x[k]) / s;
-            }
-            let pi = &mut out.p[i * m..(i + 1) * m];
-            self.basis.eval(d, &y, pi);
-            let (w, dwdr) = self.weight.eval(nb.dist / nb.rho);
-            out.w[i] = w;
-            for k in 0..d {
-                out.dw[i][k] = dwdr / nb.rho * nb.grad_dist[k];
-            }
-            for r in 0..m {
-                for c in r..m {
-                    let pp = pi[r] * pi[c];
-                    a[r * m + c] += w * pp;
-                    for k in 0..d {
-                        da[k][r * m + c] += out.dw[i][k] * pp;
-                    }
-                }
-            }
-        }
-        for r in 0..m {
-            for c in 0..r {
-                a[r * m + c] = a[c * m + r];
-                for k in 0..d {
-                    da[k][r * m + c] = da[k][c * m + r];
-                }
-            }
-        }
-        // faer: Cholesky in place, then A⁻¹ = L⁻ᵀ L⁻¹ (lower half, mirrored)
-        let scratch = out.scratch.get_or_insert_with(|| {
-            MemBuffer::new(
-                llt::factor::cholesky_in_place_scratch::<f64>(10, Par::Seq, Default::default())
-                    .or(llt::inverse::inverse_scratch::<f64>(10, Par::Seq)),
-            )
-        });
-        let stack = MemStack::new(scratch);
-        let mut l = [0.0; 100];
-        l[..m * m].copy_from_slice(&a[..m * m]);
-        let lm = MatMut::from_column_major_slice_mut(&mut l[..m * m], m, m);
-        let reg = llt::factor::LltRegularization { dynamic_regularization_delta: 0.0, dynamic_regularization_epsilon: 0.0 };
-        llt::factor::cholesky_in_place(lm, reg, Par::Seq, stack, Default::default()).map_err(|_| singular(0.0))?;
-        let mut invb = [0.0; 100];
-        llt::inverse::inverse(
-            MatMut::from_column_major_slice_mut(&mut invb[..m * m], m, m),
-            MatRef::from_column_major_slice(&l[..m * m], m, m),
-            Par::Seq,
-            stack,
-        );
-        for c in 0..m {
-            for r in 0..c {
-                invb[c * m + r] = invb[r * m + c];
-            }
-        }
+        let (a, da) = self.moments(x, nbrs, s, out);
+        let invb = inverse(&a, m, out).ok_or_else(|| singular(0.0))?;
         let inv = |r: usize, c: usize| invb[c * m + r];
         let norm1 = |f: &dyn Fn(usize, usize) -> f64| (0..m).map(|c| (0..m).map(|r| f(r, c).abs()).sum::<f64>()).fold(0.0, f64::max);
         let rcond = 1.0 / (norm1(&|r, c| a[r * m + c]) * norm1(&inv));
@@ -221,6 +166,80 @@ impl Mls {
         }
         Ok(())
     }
+
+    /// The moment matrix A and its gradient ∂_k A at x (m × m, column-major,
+    /// symmetric), with the shifted and scaled basis p_i and the weights w_i,
+    /// ∇w_i of the neighbours left in `out`.
+    #[inline(always)]
+    fn moments(&self, x: &[f64; 3], nbrs: &[Neighbour], s: f64, out: &mut Shape) -> ([f64; 100], [[f64; 100]; 3]) {
+        let d = self.dim;
+        let m = self.basis.size(d);
+        let mut a = [0.0; 100];
+        let mut da = [[0.0; 100]; 3];
+        for (i, nb) in nbrs.iter().enumerate() {
+            let mut y = [0.0; 3];
+            for k in 0..d {
+                y[k] = (nb.pos[k] - x[k]) / s;
+            }
+            let pi = &mut out.p[i * m..(i + 1) * m];
+            self.basis.eval(d, &y, pi);
+            let (w, dwdr) = self.weight.eval(nb.dist / nb.rho);
+            out.w[i] = w;
+            for k in 0..d {
+                out.dw[i][k] = dwdr / nb.rho * nb.grad_dist[k];
+            }
+            for r in 0..m {
+                for c in r..m {
+                    let pp = pi[r] * pi[c];
+                    a[r * m + c] += w * pp;
+                    for k in 0..d {
+                        da[k][r * m + c] += out.dw[i][k] * pp;
+                    }
+                }
+            }
+        }
+        for r in 0..m {
+            for c in 0..r {
+                a[r * m + c] = a[c * m + r];
+                for k in 0..d {
+                    da[k][r * m + c] = da[k][c * m + r];
+                }
+            }
+        }
+        (a, da)
+    }
+}
+
+/// A⁻¹ of the m × m SPD moment matrix (column-major, both halves): faer's
+/// Cholesky in place, then A⁻¹ = L⁻ᵀ L⁻¹ (lower half, mirrored). None when
+/// the factorisation fails.
+#[inline(always)]
+fn inverse(a: &[f64; 100], m: usize, out: &mut Shape) -> Option<[f64; 100]> {
+    let scratch = out.scratch.get_or_insert_with(|| {
+        MemBuffer::new(
+            llt::factor::cholesky_in_place_scratch::<f64>(10, Par::Seq, Default::default())
+                .or(llt::inverse::inverse_scratch::<f64>(10, Par::Seq)),
+        )
+    });
+    let stack = MemStack::new(scratch);
+    let mut l = [0.0; 100];
+    l[..m * m].copy_from_slice(&a[..m * m]);
+    let lm = MatMut::from_column_major_slice_mut(&mut l[..m * m], m, m);
+    let reg = llt::factor::LltRegularization { dynamic_regularization_delta: 0.0, dynamic_regularization_epsilon: 0.0 };
+    llt::factor::cholesky_in_place(lm, reg, Par::Seq, stack, Default::default()).ok()?;
+    let mut invb = [0.0; 100];
+    llt::inverse::inverse(
+        MatMut::from_column_major_slice_mut(&mut invb[..m * m], m, m),
+        MatRef::from_column_major_slice(&l[..m * m], m, m),
+        Par::Seq,
+        stack,
+    );
+    for c in 0..m {
+        for r in 0..c {
+            invb[c * m + r] = invb[r * m + c];
+        }
+    }
+    Some(invb)
 }
 
 /// Euclidean distance from particle x_i to x and its gradient in x.

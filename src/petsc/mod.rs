@@ -72,8 +72,13 @@ impl Petsc {
 
 impl Drop for Petsc {
     fn drop(&mut self) {
-        // SAFETY: all PETSc objects are dropped before this guard (module docs).
-        unsafe { ffi::PetscFinalize() };
+        // SAFETY: pops the handler `error::install_handler` pushed (its 32 B
+        // record would show in -malloc_dump); all PETSc objects are dropped
+        // before this guard (module docs).
+        unsafe {
+            ffi::PetscPopErrorHandler();
+            ffi::PetscFinalize();
+        }
     }
 }
 

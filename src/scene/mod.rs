@@ -280,7 +280,74 @@ impl V<'_> {
 
 fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let v = V { path };
-    let (mesh, dim) = match r.mesh.as_ref().map(|m| m.kind.as_str()) {
+    let (mesh, dim) = mesh_spec(&v, path, &r)?;
+    let meshfree = match &r.meshfree {
+        None => None,
+        Some(mf) => Some(meshfree_spec(&v, path, mf)?),
+    };
+    let dim = match (&mesh, &meshfree) {
+        (Some(_), Some(mf)) => {
+            if dim.is_some_and(|d| d != mf.dim) {
+                return Err(v.err(
+                    "meshfree.min",
+                    format!("{:?}", &mf.min[..mf.dim]),
+                    "the meshfree region must have the dimension of the mesh",
+                ));
+            }
+            Some(mf.dim)
+        }
+        (None, None) => return Err(v.err("mesh", "missing", "a scene needs a [mesh] (finite elements) or a [meshfree] region")),
+        (None, Some(mf)) => Some(mf.dim),
+        _ => dim,
+    };
+    if r.mesh.is_some() && r.meshfree.is_none() && !r.crack.is_empty() {
+        return Err(v.err("crack", "given with [mesh] alone", "cracks live in the meshfree region; add a [meshfree] region around them"));
+    }
+    if meshfree.as_ref().is_some_and(|m| m.young.is_some()) && mesh.is_none() {
+        return Err(v.err(
+            "meshfree.E",
+            "given",
+            "meshfree.E sets Ω_II's stiffness in a coupled scene; a meshfree-only scene takes material.E",
+        ));
+    }
+    let coupling = coupling_spec(&v, &r, mesh.is_some() && meshfree.is_some())?;
+    let cracks = crack_specs(&v, &r, meshfree.as_ref())?;
+    let probes: Vec<[f64; 3]> = match &r.probes {
+        None => Vec::new(),
+        Some(ps) => ps.iter().map(|p| v.vec3("probes", p, dim.unwrap_or(p.len()))).collect::<Result<_, _>>()?,
+    };
+    let material = material_spec(&v, &r, dim)?;
+    let exact = match &r.exact {
+        None => None,
+        Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
+    };
+    let (dirichlet, neumann, body_force) = conditions(&v, &r, dim, exact.is_some())?;
+    let solver = solver_spec(&v, &r, coupling.is_some())?;
+    let name =
+        r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
+    let output_dir = PathBuf::from(r.output.dir.clone().unwrap_or_else(|| format!("out/{name}")));
+    Ok(Scene {
+        path: path.to_path_buf(),
+        name,
+        dim,
+        mesh,
+        meshfree,
+        cracks,
+        coupling,
+        probes,
+        material,
+        exact,
+        dirichlet,
+        neumann,
+        body_force,
+        solver,
+        output_dir,
+    })
+}
+
+/// `[mesh]`: a box or a Gmsh file, and the dimension when it is known.
+fn mesh_spec(v: &V, path: &Path, r: &raw::RawScene) -> Result<(Option<MeshSpec>, Option<usize>), SceneError> {
+    Ok(match r.mesh.as_ref().map(|m| m.kind.as_str()) {
         None => (None, None),
         Some(kind) => {
             let rm = r.mesh.as_ref().expect("some");
@@ -329,37 +396,12 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
                 other => return Err(v.err("mesh.kind", format!("\"{other}\""), "expected \"box\" or \"gmsh\"")),
             }
         }
-    };
-    let meshfree = match &r.meshfree {
-        None => None,
-        Some(mf) => Some(meshfree_spec(&v, path, mf)?),
-    };
-    let dim = match (&mesh, &meshfree) {
-        (Some(_), Some(mf)) => {
-            if dim.is_some_and(|d| d != mf.dim) {
-                return Err(v.err(
-                    "meshfree.min",
-                    format!("{:?}", &mf.min[..mf.dim]),
-                    "the meshfree region must have the dimension of the mesh",
-                ));
-            }
-            Some(mf.dim)
-        }
-        (None, None) => return Err(v.err("mesh", "missing", "a scene needs a [mesh] (finite elements) or a [meshfree] region")),
-        (None, Some(mf)) => Some(mf.dim),
-        _ => dim,
-    };
-    if r.mesh.is_some() && r.meshfree.is_none() && !r.crack.is_empty() {
-        return Err(v.err("crack", "given with [mesh] alone", "cracks live in the meshfree region; add a [meshfree] region around them"));
-    }
-    if meshfree.as_ref().is_some_and(|m| m.young.is_some()) && mesh.is_none() {
-        return Err(v.err(
-            "meshfree.E",
-            "given",
-            "meshfree.E sets Ω_II's stiffness in a coupled scene; a meshfree-only scene takes material.E",
-        ));
-    }
-    let coupling = match (&r.coupling, mesh.is_some() && meshfree.is_some()) {
+    })
+}
+
+/// `[coupling]`, for a scene with both a mesh and a meshfree region.
+fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling>, SceneError> {
+    Ok(match (&r.coupling, both) {
         (None, false) => None,
         (Some(_), false) => return Err(v.err("coupling", "given", "[coupling] needs both a [mesh] and a [meshfree] region")),
         (c, true) => {
@@ -399,10 +441,14 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
             };
             Some(Coupling { layers: layers as usize, weights, partition })
         }
-    };
+    })
+}
+
+/// `[[crack]]`s, inside the meshfree region.
+fn crack_specs(v: &V, r: &raw::RawScene, meshfree: Option<&MeshfreeSpec>) -> Result<Vec<crate::crack::Crack>, SceneError> {
     let mut cracks = Vec::new();
     for (i, c) in r.crack.iter().enumerate() {
-        let mf = meshfree.as_ref().expect("checked above");
+        let mf = meshfree.expect("checked: cracks need a meshfree region");
         let key = format!("crack[{i}].points");
         let pts: Vec<[f64; 3]> = c.points.iter().map(|p| v.vec3(&key, p, mf.dim)).collect::<Result<_, _>>()?;
         let criterion = match c.criterion.as_deref().unwrap_or("visibility") {
@@ -415,10 +461,11 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
                 .map_err(|e| v.err(&key, format!("{:?}", c.points), e.to_string()))?,
         );
     }
-    let probes: Vec<[f64; 3]> = match &r.probes {
-        None => Vec::new(),
-        Some(ps) => ps.iter().map(|p| v.vec3("probes", p, dim.unwrap_or(p.len()))).collect::<Result<_, _>>()?,
-    };
+    Ok(cracks)
+}
+
+/// `[material]`.
+fn material_spec(v: &V, r: &raw::RawScene, dim: Option<usize>) -> Result<Material, SceneError> {
     let m = &r.material;
     if !(m.e > 0.0 && m.e.is_finite()) {
         return Err(v.err("material.E", m.e, "Young's modulus must be a positive number"));
@@ -438,13 +485,14 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     if m.plane.is_some() && dim == Some(3) {
         return Err(v.err("material.plane", format!("{:?}", m.plane.as_deref().unwrap_or("")), "only 2D scenes take plane strain/stress"));
     }
-    let material = Material::new(m.e, m.nu, plane_stress);
+    Ok(Material::new(m.e, m.nu, plane_stress))
+}
+
+type Conditions = (Vec<Dirichlet>, Vec<Neumann>, Option<Data>);
+
+/// `[[dirichlet]]`, `[[neumann]]` and `body_force`.
+fn conditions(v: &V, r: &raw::RawScene, dim: Option<usize>, has_exact: bool) -> Result<Conditions, SceneError> {
     let ddim = dim.unwrap_or(3);
-    let exact = match &r.exact {
-        None => None,
-        Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
-    };
-    let has_exact = exact.is_some();
     let mut dirichlet = Vec::new();
     for (i, d) in r.dirichlet.iter().enumerate() {
         let key = format!("dirichlet[{i}]");
@@ -469,11 +517,16 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         None => None,
         Some(b) => Some(v.data("body_force", b, ddim_or(dim, b), has_exact)?),
     };
-    let preset = match r.solver.preset.as_deref().unwrap_or(if coupling.is_some() { "schur" } else { "amg" }) {
+    Ok((dirichlet, neumann, body_force))
+}
+
+/// `[solver]`.
+fn solver_spec(v: &V, r: &raw::RawScene, coupled: bool) -> Result<Solver, SceneError> {
+    let preset = match r.solver.preset.as_deref().unwrap_or(if coupled { "schur" } else { "amg" }) {
         "amg" => Preset::Amg,
         "gamg" => Preset::Gamg,
         "direct" => Preset::Direct,
-        "schur" if coupling.is_some() => Preset::Schur,
+        "schur" if coupled => Preset::Schur,
         "schur" => {
             return Err(v.err(
                 "solver.preset",
@@ -506,26 +559,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     if max_it < 1 {
         return Err(v.err("solver.max_it", max_it, "must be at least 1"));
     }
-    let name =
-        r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
-    let output_dir = PathBuf::from(r.output.dir.clone().unwrap_or_else(|| format!("out/{name}")));
-    Ok(Scene {
-        path: path.to_path_buf(),
-        name,
-        dim,
-        mesh,
-        meshfree,
-        cracks,
-        coupling,
-        probes,
-        material,
-        exact,
-        dirichlet,
-        neumann,
-        body_force,
-        solver: Solver { preset, rtol, max_it: max_it as usize, petsc: r.solver.petsc.clone().unwrap_or_default(), augment, nest },
-        output_dir,
-    })
+    Ok(Solver { preset, rtol, max_it: max_it as usize, petsc: r.solver.petsc.clone().unwrap_or_default(), augment, nest })
 }
 
 /// For a Gmsh scene the dimension is known only once the mesh is read; vector
@@ -534,27 +568,17 @@ fn ddim_or(dim: Option<usize>, v: &toml::Value) -> usize {
     dim.unwrap_or_else(|| v.as_array().map(|a| a.len()).filter(|&n| n == 2 || n == 3).unwrap_or(3))
 }
 
-fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpec, SceneError> {
-    use crate::mls::{Basis, Weight};
+/// `meshfree.particles` and its keys.
+fn placement(
+    v: &V,
+    path: &Path,
+    r: &raw::RawMeshfree,
+    dim: usize,
+    min: [f64; 3],
+    max: [f64; 3],
+) -> Result<crate::particles::Placement, SceneError> {
     use crate::particles::Placement;
-    let dim = r.min.len();
-    if dim != 2 && dim != 3 {
-        return Err(v.err("meshfree.min", format!("{:?}", r.min), "give 2 (2D) or 3 (3D) coordinates"));
-    }
-    let min = v.vec3("meshfree.min", &r.min, dim)?;
-    let max = v.vec3("meshfree.max", &r.max, dim)?;
-    if (0..dim).any(|k| max[k] <= min[k]) {
-        return Err(v.err("meshfree.max", format!("{:?}", r.max), format!("must exceed meshfree.min = {:?} in every coordinate", r.min)));
-    }
-    let size = (0..dim).map(|k| max[k] - min[k]).fold(f64::INFINITY, f64::min);
-    if !(r.spacing > 0.0 && r.spacing <= size) {
-        return Err(v.err(
-            "meshfree.spacing",
-            r.spacing,
-            format!("the particle spacing must lie in (0, {size}], the region's smallest side"),
-        ));
-    }
-    let placement = match r.particles.as_deref().unwrap_or("lattice") {
+    Ok(match r.particles.as_deref().unwrap_or("lattice") {
         "lattice" => Placement::Lattice,
         "jittered" => {
             let amount = r.jitter.unwrap_or(0.3);
@@ -587,7 +611,29 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
             Placement::File(if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p })
         }
         o => return Err(v.err("meshfree.particles", format!("\"{o}\""), "expected \"lattice\", \"jittered\", \"clustered\" or \"file\"")),
-    };
+    })
+}
+
+fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpec, SceneError> {
+    use crate::mls::{Basis, Weight};
+    let dim = r.min.len();
+    if dim != 2 && dim != 3 {
+        return Err(v.err("meshfree.min", format!("{:?}", r.min), "give 2 (2D) or 3 (3D) coordinates"));
+    }
+    let min = v.vec3("meshfree.min", &r.min, dim)?;
+    let max = v.vec3("meshfree.max", &r.max, dim)?;
+    if (0..dim).any(|k| max[k] <= min[k]) {
+        return Err(v.err("meshfree.max", format!("{:?}", r.max), format!("must exceed meshfree.min = {:?} in every coordinate", r.min)));
+    }
+    let size = (0..dim).map(|k| max[k] - min[k]).fold(f64::INFINITY, f64::min);
+    if !(r.spacing > 0.0 && r.spacing <= size) {
+        return Err(v.err(
+            "meshfree.spacing",
+            r.spacing,
+            format!("the particle spacing must lie in (0, {size}], the region's smallest side"),
+        ));
+    }
+    let placement = placement(v, path, r, dim, min, max)?;
     let dilatation = r.dilatation.unwrap_or(2.5);
     if !(dilatation > 0.0 && dilatation.is_finite()) {
         return Err(v.err("meshfree.dilatation", dilatation, "the support radius factor ρ/δ must be positive (about 2 to 4)"));
@@ -613,7 +659,7 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
         return Err(v.err("meshfree.gauss", gauss, "Gauss points per direction must lie in 1..=12"));
     }
     let nitsche = r.nitsche.unwrap_or(100.0);
-    if nitsche.is_nan() || nitsche <= 0.0 {
+    if !(nitsche.is_finite() && nitsche > 0.0) {
         return Err(v.err("meshfree.nitsche", nitsche, "Nitsche's factor α must be positive (β = α(λ+2μ)/h)"));
     }
     let min_rcond = r.min_rcond.unwrap_or(1e-12);

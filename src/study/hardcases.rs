@@ -74,22 +74,9 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
     let t0 = std::time::Instant::now();
     let bar = super::Progress::new(suite.case.len(), ctx.rank == 0 && !quiet);
     for (i, c) in suite.case.iter().enumerate() {
-        let scene = base.join(&c.scene);
+        let runner = Runner { ctx, scene: base.join(&c.scene), case: c, petsc };
         let dir = runs.join(slug(&c.name));
-        let solve = |dir: PathBuf, extra: &[String]| -> Result<Result<Summary, (String, String)>, Error> {
-            if ctx.rank == 0 && dir.exists() {
-                let _ = std::fs::remove_dir_all(&dir);
-            }
-            let mut set = c.set.clone();
-            set.extend_from_slice(extra);
-            let args = RunArgs { scene: Some(scene.clone()), out: Some(dir), set, quiet: true, petsc: petsc.to_vec(), max_memory: None };
-            match crate::run(ctx, &args) {
-                Ok(s) => Ok(Ok(s)),
-                Err(e) if e.is_collective() => Ok(Err((e.kind(), e.to_string()))),
-                Err(e) => Err(e),
-            }
-        };
-        let res = solve(dir.clone(), &[])?;
+        let res = runner.solve(dir.clone(), &[])?;
         let (mut its, mut l2, mut od, mut cond) = (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
         let mut why: Vec<String> = Vec::new();
         match (&res, &c.fails_with) {
@@ -99,53 +86,13 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
             (Ok(_), Some(want)) => why.push(format!("ran, but should have failed with `{want}`")),
             (Ok(s), None) => {
                 // the outer iterations of a coupled Schur solve, else the KSP's
-                its = s.iterations as f64;
-                cond = s.condition_estimate.unwrap_or(f64::NAN);
-                l2 = s.l2_relative();
-                let finite = s.norms.displacement_l2.is_finite() && s.norms.displacement_max.is_finite();
-                if !finite {
-                    why.push("non-finite displacement".into());
-                }
-                if its > c.max_iterations.unwrap_or(1000) as f64 {
-                    why.push(format!("{its} iterations > {}", c.max_iterations.unwrap_or(1000)));
-                }
-                if let Some(m) = c.max_l2 {
-                    if l2.is_nan() || l2 > m {
-                        why.push(format!("L² error {l2:.3e} > {m:e}"));
-                    }
-                }
+                (its, cond, l2) = (s.iterations as f64, s.condition_estimate.unwrap_or(f64::NAN), s.l2_relative());
+                why.extend(bounds(c, s));
                 if let Some(tol) = c.oracle {
-                    let odir = runs.join(format!("{}-mumps", slug(&c.name)));
-                    match solve(odir.clone(), &["solver.preset=\"direct\"".to_string()])? {
-                        Ok(_) => {
-                            let d = if ctx.rank == 0 {
-                                crate::displacement_difference(&dir, &odir, false).map(|d| d.0).map_err(Error::from)
-                            } else {
-                                Ok(0.0)
-                            };
-                            od = ctx.max(ctx.agree(d)?);
-                            if od.is_nan() || od > tol {
-                                why.push(format!("differs from MUMPS by {od:.2e} > {tol:e}"));
-                            }
-                        }
-                        Err((_, msg)) => why.push(format!("the MUMPS oracle failed: {msg}")),
-                    }
+                    od = runner.oracle(&dir, &runs.join(format!("{}-mumps", slug(&c.name))), tol, &mut why)?;
                 }
                 if let Some(other) = &c.same_as {
-                    match summaries.iter().find(|(n, _)| n == other) {
-                        Some((_, o)) => {
-                            let oi = o.iterations as f64;
-                            let ol2 = o.l2_relative();
-                            if (oi - its).abs() > 2.0 {
-                                why.push(format!("{its} iterations against {oi} for `{other}`"));
-                            }
-                            let d = (l2 - ol2).abs();
-                            if d.is_nan() || d > 1e-6 * ol2.abs() {
-                                why.push(format!("L² error {l2:.6e} against {ol2:.6e} for `{other}`"));
-                            }
-                        }
-                        None => why.push(format!("same_as = `{other}`: no earlier case of that name")),
-                    }
+                    why.extend(same_as(other, s, &summaries));
                 }
             }
         }
@@ -167,31 +114,118 @@ pub fn run(ctx: &Ctx, file: &Path, out: &Path, quiet: bool, petsc: &[String]) ->
         }
         outcomes.push(Outcome { name: c.name.clone(), iterations: its, condition: cond, l2_rel: l2, oracle_diff: od, verdict, ok });
     }
-    let w = if ctx.rank == 0 {
-        let title = suite.title.clone().unwrap_or_else(|| "Hard cases".into());
-        (|| -> Result<(), StudyError> {
-            let mut md = format!(
-                "# {title}\n\nSuite `{}`: {} of {} cases pass. Each case stays stable (converged, iterations bounded, finite, equal to MUMPS where an oracle is asked for, error bounded where given) or fails with the expected clear message.\n\nThe condition column is σ_max/σ_min of the preconditioned operator, estimated by the outer Krylov solver.\n\n| case | iterations | condition | L² rel | vs MUMPS | verdict |\n|---|---|---|---|---|---|\n",
-                file.display(),
-                outcomes.iter().filter(|o| o.ok).count(),
-                outcomes.len()
-            );
-            let f = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x:.3e}") };
-            for o in &outcomes {
-                let its = if o.iterations.is_nan() { "–".to_string() } else { format!("{}", o.iterations) };
-                md += &format!("| {} | {its} | {} | {} | {} | {} |\n", o.name, f(o.condition), f(o.l2_rel), f(o.oracle_diff), o.verdict);
-            }
-            write_file(&out.join("results.csv"), super::csv_table(&outcomes))?;
-            write_file(&out.join("report.md"), &md)
-        })()
-        .map_err(Error::from)
-    } else {
-        Ok(())
-    };
+    let title = suite.title.clone().unwrap_or_else(|| "Hard cases".into());
+    let w = if ctx.rank == 0 { write_report(&title, file, out, &outcomes).map_err(Error::from) } else { Ok(()) };
     ctx.agree(w)?;
     let failed = outcomes.iter().filter(|o| !o.ok).count();
     if failed > 0 {
         return Err(Error::from(StudyError::CasesFailed { failed, total: outcomes.len(), report: out.join("report.md") }));
     }
     Ok(outcomes)
+}
+
+/// Runs one case's scene (collective): its summary, or the kind and message
+/// of an error every rank agreed on.
+struct Runner<'a> {
+    ctx: &'a Ctx,
+    scene: PathBuf,
+    case: &'a RawCase,
+    petsc: &'a [String],
+}
+
+type Ran = Result<Summary, (String, String)>;
+
+impl Runner<'_> {
+    fn solve(&self, dir: PathBuf, extra: &[String]) -> Result<Ran, Error> {
+        if self.ctx.rank == 0 && dir.exists() {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        let mut set = self.case.set.clone();
+        set.extend_from_slice(extra);
+        let args =
+            RunArgs { scene: Some(self.scene.clone()), out: Some(dir), set, quiet: true, petsc: self.petsc.to_vec(), max_memory: None };
+        match crate::run(self.ctx, &args) {
+            Ok(s) => Ok(Ok(s)),
+            Err(e) if e.is_collective() => Ok(Err((e.kind(), e.to_string()))),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The same case by MUMPS: the relative displacement difference.
+    fn oracle(&self, dir: &Path, odir: &Path, tol: f64, why: &mut Vec<String>) -> Result<f64, Error> {
+        let ctx = self.ctx;
+        match self.solve(odir.to_path_buf(), &["solver.preset=\"direct\"".to_string()])? {
+            Ok(_) => {
+                let d = if ctx.rank == 0 {
+                    crate::displacement_difference(dir, odir, false).map(|d| d.0).map_err(Error::from)
+                } else {
+                    Ok(0.0)
+                };
+                let od = ctx.max(ctx.agree(d)?);
+                if od.is_nan() || od > tol {
+                    why.push(format!("differs from MUMPS by {od:.2e} > {tol:e}"));
+                }
+                Ok(od)
+            }
+            Err((_, msg)) => {
+                why.push(format!("the MUMPS oracle failed: {msg}"));
+                Ok(f64::NAN)
+            }
+        }
+    }
+}
+
+/// What a run that should stay stable broke: finiteness, the iteration and
+/// error bounds.
+fn bounds(c: &RawCase, s: &Summary) -> Vec<String> {
+    let mut why = Vec::new();
+    let (its, l2) = (s.iterations as f64, s.l2_relative());
+    if !(s.norms.displacement_l2.is_finite() && s.norms.displacement_max.is_finite()) {
+        why.push("non-finite displacement".into());
+    }
+    if its > c.max_iterations.unwrap_or(1000) as f64 {
+        why.push(format!("{its} iterations > {}", c.max_iterations.unwrap_or(1000)));
+    }
+    if let Some(m) = c.max_l2 {
+        if l2.is_nan() || l2 > m {
+            why.push(format!("L² error {l2:.3e} > {m:e}"));
+        }
+    }
+    why
+}
+
+/// A case that must match an earlier one (`same_as`): iterations within 2,
+/// L² error to 1e-6.
+fn same_as(other: &str, s: &Summary, earlier: &[(String, Summary)]) -> Vec<String> {
+    let (its, l2) = (s.iterations as f64, s.l2_relative());
+    let Some((_, o)) = earlier.iter().find(|(n, _)| n == other) else {
+        return vec![format!("same_as = `{other}`: no earlier case of that name")];
+    };
+    let (oi, ol2) = (o.iterations as f64, o.l2_relative());
+    let mut why = Vec::new();
+    if (oi - its).abs() > 2.0 {
+        why.push(format!("{its} iterations against {oi} for `{other}`"));
+    }
+    let d = (l2 - ol2).abs();
+    if d.is_nan() || d > 1e-6 * ol2.abs() {
+        why.push(format!("L² error {l2:.6e} against {ol2:.6e} for `{other}`"));
+    }
+    why
+}
+
+/// results.csv and report.md (rank 0).
+fn write_report(title: &str, file: &Path, out: &Path, outcomes: &[Outcome]) -> Result<(), StudyError> {
+    let mut md = format!(
+        "# {title}\n\nSuite `{}`: {} of {} cases pass. Each case stays stable (converged, iterations bounded, finite, equal to MUMPS where an oracle is asked for, error bounded where given) or fails with the expected kind of error.\n\nThe condition column is σ_max/σ_min of the preconditioned operator, estimated by the outer Krylov solver.\n\n| case | iterations | condition | L² rel | vs MUMPS | verdict |\n|---|---|---|---|---|---|\n",
+        file.display(),
+        outcomes.iter().filter(|o| o.ok).count(),
+        outcomes.len()
+    );
+    let f = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x:.3e}") };
+    for o in outcomes {
+        let its = if o.iterations.is_nan() { "–".to_string() } else { format!("{}", o.iterations) };
+        md += &format!("| {} | {its} | {} | {} | {} | {} |\n", o.name, f(o.condition), f(o.l2_rel), f(o.oracle_diff), o.verdict);
+    }
+    write_file(&out.join("results.csv"), super::csv_table(outcomes))?;
+    write_file(&out.join("report.md"), &md)
 }

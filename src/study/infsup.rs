@@ -369,6 +369,53 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
     let mut g_i = Rows::new(n_i);
     coupling::for_each_p1(&mesh, 0..mesh.n_cells() as u32, 1.0, il2, |p, q, v| g_i.add(p as usize, q, v));
     // G_II: MLS H¹ Gram on the meshfree box, background-cell quadrature
+    let g_ii = mls_gram(&efg, &bg, d, il2)?;
+    // the paper's multipliers: M (Ξ nodes × FE nodes), M_Ξ, R, A_Ξ, lumped W
+    let m_xi = coupling::mass(&mesh, &ov);
+    let r = coupling::coupling(&mesh, &ov, &efg, mf.gauss.max(3))?;
+    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
+    let b_i = Rows { rows: m_xi.rows.iter().map(|row| row.iter().map(|&(c, v)| (ov.nodes[c as usize], v)).collect()).collect() };
+    let b_ii = Rows { rows: r.rows.iter().map(|row| row.iter().map(|&(a, v)| (a, -v)).collect()).collect() };
+    let w: Vec<f64> = m_xi.rows.iter().map(|row| row.iter().map(|e| e.1).sum()).collect();
+    let mut a_xi = Rows::new(n_l);
+    coupling::for_each_h1(&mesh, &ov, l, |s, p, v| a_xi.add(pos(s), pos(p) as u32, v));
+    // collocation: W_s (u_I(x_s) − u_II(x_s))
+    let (c_i, c_ii) = collocation(&mesh, &ov, &efg, &w)?;
+    let side = meshfree_side(&mesh, &ov, &efg, &r, mf, il2)?;
+    let (f_i, f_ii, m_phi, a_phi, n_lm_mf) = (&side.b_i, &side.b_ii, &side.m, &side.a, side.n);
+    let variants = [
+        Variant { name: "paper", b_i: &b_i, b_ii: &b_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: false },
+        Variant { name: "L²", b_i: &b_i, b_ii: &b_ii, norm: Norm::L2 { m: &m_xi }, fe_only: false },
+        Variant { name: "collocation", b_i: &c_i, b_ii: &c_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: false },
+        Variant { name: "meshfree side", b_i: f_i, b_ii: f_ii, norm: Norm::Dual { m: m_phi, a: a_phi }, fe_only: false },
+        Variant { name: "paper, FE half", b_i: &b_i, b_ii: &b_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: true },
+        Variant { name: "meshfree side, FE half", b_i: f_i, b_ii: f_ii, norm: Norm::Dual { m: m_phi, a: a_phi }, fe_only: true },
+    ];
+    let (use_dense, ext) = extremes(&variants, method, &g_i, &g_ii)?;
+    // β = √σ_min (NaN when a variant has no multipliers)
+    let beta = |e: &Extremes| if e.min.is_nan() { f64::NAN } else { e.min.max(0.0).sqrt() };
+    Ok(InfSup {
+        h: coupling::band_h(&mesh, &ov),
+        delta: mf.spacing,
+        n_fe: n_i,
+        n_mf: n_p,
+        n_lm: n_l,
+        n_lm_mf,
+        method: if use_dense { "dense" } else { "lanczos" }.into(),
+        beta: beta(&ext[0]),
+        kappa: ext[0].max / ext[0].min,
+        beta_l2: beta(&ext[1]),
+        beta_collocation: beta(&ext[2]),
+        beta_meshfree: beta(&ext[3]),
+        beta_fe_half: beta(&ext[4]),
+        beta_meshfree_fe_half: beta(&ext[5]),
+        iterations: ext.iter().map(|e| e.steps).max().unwrap_or(0),
+    })
+}
+
+/// G_II: the MLS H¹ Gram on the meshfree box, background-cell quadrature.
+fn mls_gram(efg: &Efg, bg: &crate::efg::Background, d: usize, il2: f64) -> Result<Rows, Error> {
+    let n_p = efg.cloud.len();
     let mut g_ii = Rows::new(n_p);
     let (mut ws, mut pts) = (Workspace::default(), Vec::new());
     let mut shapes: Vec<PointShapes> = Vec::new();
@@ -391,16 +438,13 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
         blk.flush(&mut g_ii, Some, Some);
         blk.end();
     }
-    // the paper's multipliers: M (Ξ nodes × FE nodes), M_Ξ, R, A_Ξ, lumped W
-    let m_xi = coupling::mass(&mesh, &ov);
-    let r = coupling::coupling(&mesh, &ov, &efg, mf.gauss.max(3))?;
-    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
-    let b_i = Rows { rows: m_xi.rows.iter().map(|row| row.iter().map(|&(c, v)| (ov.nodes[c as usize], v)).collect()).collect() };
-    let b_ii = Rows { rows: r.rows.iter().map(|row| row.iter().map(|&(a, v)| (a, -v)).collect()).collect() };
-    let w: Vec<f64> = m_xi.rows.iter().map(|row| row.iter().map(|e| e.1).sum()).collect();
-    let mut a_xi = Rows::new(n_l);
-    coupling::for_each_h1(&mesh, &ov, l, |s, p, v| a_xi.add(pos(s), pos(p) as u32, v));
-    // collocation: W_s (u_I(x_s) − u_II(x_s))
+    Ok(g_ii)
+}
+
+/// Collocation: W_s (u_I(x_s) − u_II(x_s)) at the multiplier nodes.
+fn collocation(mesh: &crate::mesh::Mesh, ov: &coupling::Overlap, efg: &Efg, w: &[f64]) -> Result<(Rows, Rows), Error> {
+    let n_l = ov.nodes.len();
+    let mut ws = Workspace::default();
     let (mut c_i, mut c_ii) = (Rows::new(n_l), Rows::new(n_l));
     let mut vals = Vec::new();
     for (s, &node) in ov.nodes.iter().enumerate() {
@@ -410,6 +454,30 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
             c_ii.add(s, a, -w[s] * phi);
         }
     }
+    Ok((c_i, c_ii))
+}
+
+/// Multipliers from the meshfree side: B_I, B_II, their mass and H¹ Gram,
+/// and how many there are.
+struct MeshfreeSide {
+    b_i: Rows,
+    b_ii: Rows,
+    m: Rows,
+    a: Rows,
+    n: usize,
+}
+
+fn meshfree_side(
+    mesh: &crate::mesh::Mesh,
+    ov: &coupling::Overlap,
+    efg: &Efg,
+    r: &Rows,
+    mf: &crate::scene::MeshfreeSpec,
+    il2: f64,
+) -> Result<MeshfreeSide, Error> {
+    let (cloud, d, n_p) = (efg.cloud, mesh.dim, efg.cloud.len());
+    let mut ws = Workspace::default();
+    let mut shapes: Vec<PointShapes> = Vec::new();
     // the meshfree side: the particles whose shape function carries at
     // least half their particle volume in Ξ (∫_Ξ φ_a = Σ_s R_sa, Σ_s ψ_s = 1)
     let mut mass_in = vec![0.0; n_p];
@@ -433,7 +501,7 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
         // the cell's points: weight, shapes, and ψ of the cell's nodes
         shapes.clear();
         let mut psis: Vec<[f64; 4]> = Vec::new();
-        coupling::for_each_band_point(&mesh, &[c], mf.gauss.max(3), |_, psi, p, wt| {
+        coupling::for_each_band_point(mesh, &[c], mf.gauss.max(3), |_, psi, p, wt| {
             let mut sh = Vec::new();
             efg.shape_gradients(p, &mut ws, &mut sh)?;
             shapes.push((wt, sh));
@@ -462,50 +530,31 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
         blk_m.end();
         blk_a.end();
     }
-    let variants = [
-        Variant { name: "paper", b_i: &b_i, b_ii: &b_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: false },
-        Variant { name: "L²", b_i: &b_i, b_ii: &b_ii, norm: Norm::L2 { m: &m_xi }, fe_only: false },
-        Variant { name: "collocation", b_i: &c_i, b_ii: &c_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: false },
-        Variant { name: "meshfree side", b_i: &f_i, b_ii: &f_ii, norm: Norm::Dual { m: &m_phi, a: &a_phi }, fe_only: false },
-        Variant { name: "paper, FE half", b_i: &b_i, b_ii: &b_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: true },
-        Variant { name: "meshfree side, FE half", b_i: &f_i, b_ii: &f_ii, norm: Norm::Dual { m: &m_phi, a: &a_phi }, fe_only: true },
-    ];
+    Ok(MeshfreeSide { b_i: f_i, b_ii: f_ii, m: m_phi, a: a_phi, n: n_lm_mf })
+}
+
+/// The extreme eigenvalues of every variant: dense for small problems,
+/// Lanczos with sparse Cholesky factors for large ones.
+fn extremes(variants: &[Variant], method: Method, g_i: &Rows, g_ii: &Rows) -> Result<(bool, Vec<Extremes>), Error> {
+    let (n_i, n_p) = (g_i.rows.len(), g_ii.rows.len());
     let use_dense = match method {
         Method::Dense => true,
         Method::Lanczos => false,
         Method::Auto => n_i + n_p <= DENSE_MAX,
     };
     let ext: Vec<Extremes> = if use_dense {
-        let (gi, gii) = (dense(&g_i, n_i), dense(&g_ii, n_p));
+        let (gi, gii) = (dense(g_i, n_i), dense(g_ii, n_p));
         variants.iter().map(|v| dense_extremes(v, &gi, &gii)).collect::<Result<_, _>>()?
     } else {
-        let mut mats = vec![(&g_i, "G_I"), (&g_ii, "G_II")];
-        for v in &variants {
+        let mut mats = vec![(g_i, "G_I"), (g_ii, "G_II")];
+        for v in variants {
             match v.norm {
                 Norm::L2 { m } => mats.push((m, v.name)),
                 Norm::Dual { m, a } => mats.extend([(m, v.name), (a, v.name)]),
             }
         }
         let fs = Factors::new(&mats)?;
-        variants.iter().map(|v| lanczos_extremes(v, &fs, (&g_i, &g_ii), 1e-6, 1500)).collect::<Result<_, _>>()?
+        variants.iter().map(|v| lanczos_extremes(v, &fs, (g_i, g_ii), 1e-6, 1500)).collect::<Result<_, _>>()?
     };
-    // β = √σ_min (NaN when a variant has no multipliers)
-    let beta = |e: &Extremes| if e.min.is_nan() { f64::NAN } else { e.min.max(0.0).sqrt() };
-    Ok(InfSup {
-        h: coupling::band_h(&mesh, &ov),
-        delta: mf.spacing,
-        n_fe: n_i,
-        n_mf: n_p,
-        n_lm: n_l,
-        n_lm_mf,
-        method: if use_dense { "dense" } else { "lanczos" }.into(),
-        beta: beta(&ext[0]),
-        kappa: ext[0].max / ext[0].min,
-        beta_l2: beta(&ext[1]),
-        beta_collocation: beta(&ext[2]),
-        beta_meshfree: beta(&ext[3]),
-        beta_fe_half: beta(&ext[4]),
-        beta_meshfree_fe_half: beta(&ext[5]),
-        iterations: ext.iter().map(|e| e.steps).max().unwrap_or(0),
-    })
+    Ok((use_dense, ext))
 }
