@@ -479,17 +479,27 @@ fn mode_one_crack_opens_behind_the_tip_only() {
     }
 }
 
-#[test]
-fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
-    let dir = out_dir("bad-mf");
+/// A test's folder for its input files, and the output folder that a
+/// failing run must not leave.
+fn bad_input_dir(test: &str) -> (PathBuf, PathBuf) {
+    let dir = out_dir(test);
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("result");
+    (dir, out)
+}
+
+/// Writes an input file of a test; its path.
+fn input_file(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
+    let (dir, out) = bad_input_dir("bad-mf");
     let o = out.to_str().unwrap();
-    let file = |name: &str, text: &str| {
-        let p = dir.join(name);
-        std::fs::write(&p, text).unwrap();
-        p.to_str().unwrap().to_string()
-    };
+    let file = |name: &str, text: &str| input_file(&dir, name, text);
     let outside = file("outside.txt", "0.1 0.1\n0.5 0.5\n2.5 0.5\n");
     let empty = file("empty.txt", "# no particles\n");
     let sc = scene("mf_plate_2d");
@@ -1076,15 +1086,9 @@ fn a_petsc_error_on_every_rank_is_one_line() {
 // refuses them too, before allocating anything.
 #[test]
 fn bad_numbers_duplicates_and_sizes_that_do_not_fit_are_refused() {
-    let dir = out_dir("bad-numbers");
-    std::fs::create_dir_all(&dir).unwrap();
-    let out = dir.join("result");
+    let (dir, out) = bad_input_dir("bad-numbers");
     let o = out.to_str().unwrap();
-    let file = |name: &str, text: &str| {
-        let p = dir.join(name);
-        std::fs::write(&p, text).unwrap();
-        p.to_str().unwrap().to_string()
-    };
+    let file = |name: &str, text: &str| input_file(&dir, name, text);
     let grid: String = (0..=10).flat_map(|j| (0..=10).map(move |i| format!("{} {}\n", i as f64 * 0.2, j as f64 * 0.1))).collect();
     let nan = file("nan.txt", &format!("{grid}nan 0.5\n"));
     let dup = file("dup.txt", &format!("{grid}0.4 0.3\n"));

@@ -349,16 +349,7 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
             println!("mesh       {}D, {} nodes, {} cells, boundaries: {}", m.dim, m.n_nodes(), m.n_cells(), m.boundary_names.join(", "));
         }
         if let Some(m) = problem.mf() {
-            println!(
-                "meshfree   {}D, {} particles, ρ ≤ {:.4} ({} × the local spacing), {} background cells × {}^{} Gauss points",
-                m.spec.dim,
-                m.cloud.len(),
-                m.cloud.rho_max(),
-                m.spec.dilatation,
-                m.bg.n_cells(),
-                m.spec.gauss,
-                m.spec.dim
-            );
+            println!("meshfree   {}D, {}", m.spec.dim, m.describe());
             println!("cracks     {}", m.cracks.list.len());
         }
         if let Some(g) = problem.glue() {

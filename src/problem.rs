@@ -55,6 +55,19 @@ pub struct MfDomain {
 }
 
 impl MfDomain {
+    /// The particles, their supports and the background quadrature, in a line.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} particles, ρ ≤ {:.4} ({} × the local spacing), {} background cells × {}^{} Gauss points",
+            self.cloud.len(),
+            self.cloud.rho_max(),
+            self.spec.dilatation,
+            self.bg.n_cells(),
+            self.spec.gauss,
+            self.spec.dim
+        )
+    }
+
     pub fn efg(&self) -> Efg<'_> {
         Efg { mls: self.mls, cloud: &self.cloud, cracks: &self.cracks, bg: &self.bg }
     }
@@ -180,15 +193,7 @@ impl Problem {
     pub fn describe(&self) -> String {
         match self {
             Problem::Fe(f) => format!("{} nodes, {} cells ({}D)", f.mesh.n_nodes(), f.mesh.n_cells(), f.mesh.dim),
-            Problem::Mf(m) => format!(
-                "{} particles, ρ ≤ {:.3} ({} × the local spacing), {} background cells × {}^{} points",
-                m.cloud.len(),
-                m.cloud.rho_max(),
-                m.spec.dilatation,
-                m.bg.n_cells(),
-                m.spec.gauss,
-                m.spec.dim
-            ),
+            Problem::Mf(m) => m.describe(),
             Problem::Coupled(c) => format!(
                 "{} FE nodes, {} cells ({} in Ξ, {} removed); {} particles",
                 c.fe.mesh.n_nodes(),

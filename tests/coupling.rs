@@ -54,12 +54,7 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
             let n_bg: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round() as usize).collect();
             let bg = Background::new(dim, min, max, &n_bg, 2);
             let cracks = Cracks::new(Vec::new());
-            let efg = Efg {
-                mls: Mls { dim, weight: Weight::Quartic, basis: Basis::Linear, min_rcond: 1e-12 },
-                cloud: &cloud,
-                cracks: &cracks,
-                bg: &bg,
-            };
+            let efg = quartic_linear(dim, &cloud, &cracks, &bg);
             let r = coupling(&m, &ov, &efg, 3).unwrap();
             for field in 0..=dim {
                 let g = |x: &[f64; 3]| if field == 0 { 1.0 } else { 0.3 + 2.0 * x[field - 1] };
@@ -71,6 +66,11 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
             }
         }
     }
+}
+
+/// EFG with the quartic weight and the linear basis.
+fn quartic_linear<'a>(dim: usize, cloud: &'a Cloud, cracks: &'a Cracks, bg: &'a Background) -> Efg<'a> {
+    Efg { mls: Mls { dim, weight: Weight::Quartic, basis: Basis::Linear, min_rcond: 1e-12 }, cloud, cracks, bg }
 }
 
 /// A partition of n points on one rank (new = old).
@@ -117,12 +117,7 @@ fn the_meshfree_stiffness_is_symmetric_with_the_rigid_modes_in_its_kernel() {
         let n_bg = vec![(1.0 / spacing) as usize; dim];
         let bg = Background::new(dim, min, max, &n_bg, 4);
         let cracks = Cracks::new(Vec::new());
-        let efg = Efg {
-            mls: Mls { dim, weight: Weight::Quartic, basis: Basis::Linear, min_rcond: 1e-12 },
-            cloud: &cloud,
-            cracks: &cracks,
-            bg: &bg,
-        };
+        let efg = quartic_linear(dim, &cloud, &cracks, &bg);
         let mat = femfree::material::Material::new(1000.0, 0.3, false);
         let bc =
             Bc { dirichlet: Vec::new(), neumann: Vec::new(), body_force: None, exact: None, material: &mat, nitsche: 0.0, alpha: None };
