@@ -242,6 +242,12 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert_eq!(nitsche, ["coupled_patch_2d", "crack_mode_i_2d"].contains(&name.as_str()), "{name}: {:?}", s["effects"]);
                 assert_eq!(pv["point"]["blended"]["finite"], Value::Bool(true), "{name} blended");
                 let cracked = name.starts_with("crack_");
+                let tips2d = ["crack_plate_2d", "crack_mode_i_2d"].contains(&name.as_str());
+                assert_eq!(
+                    s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity"),
+                    tips2d,
+                    "{name}: SIFs at 2D tips only"
+                );
                 assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
                 assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
                 assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: coupled scenes solve by fieldsplit/Schur");
@@ -253,6 +259,11 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert_eq!(pv["point"]["particle_rank"]["max_abs"].as_f64(), Some((ranks - 1) as f64), "every rank owns particles");
                 assert_eq!(s["dofs"]["fe"].as_f64(), Some(0.0));
                 let cracked = name.contains("crack");
+                assert_eq!(
+                    s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity"),
+                    cracked,
+                    "{name}: SIFs at 2D tips only"
+                );
                 assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
                 assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
             } else {
@@ -1208,4 +1219,34 @@ fn fifty_runs_in_one_study_do_not_grow() {
     println!("resident after run 5: {ra:.3e} B, after run 50: {rb:.3e} B; open files {fa} and {fb}");
     assert!(rb <= 1.1 * ra, "memory grows over the runs: {ra:e} → {rb:e}");
     assert_eq!(fa, fb, "file descriptors left open");
+}
+
+// Requirement (issue 12): at the tip of Williams' exact mode-I field
+// (K_I = 1), K_I is within 1 %, K_II vanishes, J = K_I²/E', and J does not
+// depend on the domain (three sizes within 1 %); on 1 and 2 ranks alike.
+// The diffraction criterion (smooth shape functions around the tip) at
+// spacing 1/31; README "Fracture" has the figures of the others.
+#[test]
+fn stress_intensity_factors_of_the_exact_mode_one_field() {
+    let mut k = Vec::new();
+    for ranks in [1, 2] {
+        let out = out_dir(&format!("sif-mode-i-{ranks}"));
+        let sets = ["crack.0.criterion=\"diffraction\"", "meshfree.spacing=0.03225806451612903", "solver.rtol=1e-12"];
+        let s = solve(ranks, "crack_mode_i_2d", &out, &sets, &[]);
+        assert!(s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity"), "{:?}", s["effects"]);
+        let tips = s["fracture"]["tips"].as_array().unwrap();
+        assert_eq!(tips.len(), 1, "one tip");
+        let t = &tips[0];
+        let (k1, k2, j, jk) = (f(t, "K_I"), f(t, "K_II"), f(t, "J"), f(t, "J_from_K"));
+        println!("{ranks} rank(s): K_I {k1:.6}, K_II {k2:.2e}, J {j:.6e}, (K_I² + K_II²)/E' {jk:.6e}");
+        assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
+        assert!(k2.abs() < 0.01, "K_II {k2} against 0");
+        assert!((j - jk).abs() < 0.02 * jk, "J {j:e} against (K_I² + K_II²)/E' {jk:e}");
+        let js: Vec<f64> = t["domains"].as_array().unwrap().iter().map(|d| f(d, "J")).collect();
+        assert_eq!(js.len(), 3);
+        let (lo, hi) = (js.iter().copied().fold(f64::INFINITY, f64::min), js.iter().copied().fold(0.0, f64::max));
+        assert!(hi - lo < 0.01 * hi, "J over the domains {js:?}");
+        k.push(k1);
+    }
+    assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
 }

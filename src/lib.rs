@@ -36,6 +36,7 @@ pub mod memory;
 pub mod effects;
 pub mod assembly;
 pub mod solve;
+pub mod fracture;
 pub mod post;
 pub mod output;
 pub mod summary;
@@ -283,6 +284,9 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     if scene.exact.is_some() {
         fx.add("exact_error");
     }
+    if post.fracture.is_some() {
+        fx.add("stress_intensity");
+    }
     let u_norm = system.x.norm2()?;
     let times = clock.times(solution.times);
     let summary = Summary::new(summary::Run {
@@ -304,6 +308,17 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
             println!(
                 "femfree: error      L2 {:.6e} (relative {:.3e}), H1 {:.6e} (relative {:.3e})",
                 e.l2, e.l2_relative, e.h1, e.h1_relative
+            );
+        }
+        for t in summary.fracture.iter().flat_map(|f| &f.tips) {
+            println!(
+                "femfree: tip        crack[{}] at {:?}: K_I {:.6e}, K_II {:.6e}, J {:.6e} (from K {:.6e})",
+                t.crack,
+                &t.position[..2],
+                t.k_i,
+                t.k_ii,
+                t.j,
+                t.j_from_k
             );
         }
         println!("femfree: wrote {}/fields.xdmf (open it in ParaView) and summary.json", scene.output_dir.display());
@@ -367,6 +382,9 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
         let mut fx = assembly::system::terms(&scene, &problem);
         if scene.exact.is_some() {
             fx.add("exact_error");
+        }
+        if problem.mf().is_some_and(fracture::applies) {
+            fx.add("stress_intensity");
         }
         println!("effects    {}", fx.names().join(", "));
         println!("output     {}", scene.output_dir.display());

@@ -51,19 +51,18 @@ impl Material {
 ///
 ///   K_ab[i][j] = λ ∂_iφ_a ∂_jφ_b + μ (∂_jφ_a ∂_iφ_b + δ_ij ∇φ_a·∇φ_b),
 ///
-/// with λ, μ already multiplied by the measure (or the quadrature weight)
-/// where the caller wants it.
+/// with λ, μ already multiplied by the measure where the caller wants it;
+/// each entry goes to `put(i, j, K_ab[i][j])` (written or summed in place:
+/// no temporary block).
 #[inline(always)]
-pub fn elastic_block<const D: usize>(lam: f64, mu: f64, ga: &[f64; 3], gb: &[f64; 3]) -> [[f64; D]; D] {
+pub fn elastic_block<const D: usize>(lam: f64, mu: f64, ga: &[f64; 3], gb: &[f64; 3], mut put: impl FnMut(usize, usize, f64)) {
     let mut gg = 0.0;
     for k in 0..D {
         gg += ga[k] * gb[k];
     }
-    let mut k = [[0.0; D]; D];
     for i in 0..D {
         for j in 0..D {
-            k[i][j] = lam * ga[i] * gb[j] + mu * ga[j] * gb[i] + if i == j { mu * gg } else { 0.0 };
+            put(i, j, lam * ga[i] * gb[j] + mu * ga[j] * gb[i] + if i == j { mu * gg } else { 0.0 });
         }
     }
-    k
 }

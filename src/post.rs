@@ -56,6 +56,8 @@ pub struct Post {
     pub vm_max: f64,
     pub probes: Vec<Probe>,
     pub glue: Option<GlueFigures>,
+    /// K_I, K_II and J at the tips of 2D cracks (none without a crack tip).
+    pub fracture: Option<crate::fracture::Fracture>,
 }
 
 /// The glue's figures: the transfer operator's reproduction error and the
@@ -182,7 +184,14 @@ pub fn post_process(
         _ => None,
     };
     let probes = ctx.agree(probes(ctx, scene, problem, &vals))?;
-    Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue })
+    // stress intensity factors only where a 2D crack has a tip
+    let fracture = match problem.mf() {
+        Some(mf) if crate::fracture::applies(mf) => {
+            Some(ctx.agree(crate::fracture::tips(ctx, mf, problem.glue(), |i| vals.mf(i)).map_err(Error::from))?)
+        }
+        _ => None,
+    };
+    Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue, fracture })
 }
 
 /// Ω_I's grid, its error sums (α_I-weighted when coupled), max |u| and max

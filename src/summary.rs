@@ -113,6 +113,9 @@ pub struct Summary {
     pub probes: Vec<Probe>,
     /// Coupled scenes: the figures of the glue.
     pub coupling: Option<CouplingFigures>,
+    /// Scenes with a 2D crack tip: K_I, K_II and J at every tip.
+    #[serde(default)]
+    pub fracture: Option<crate::fracture::Fracture>,
 }
 
 /// The overlap, the transfer operator and the error on each side.
@@ -213,6 +216,7 @@ impl Summary {
             visibility_tests: visibility,
             quadrature_points: r.system.quadrature_points,
             probes: r.post.probes.clone(),
+            fracture: r.post.fracture.clone(),
             coupling: r.problem.glue().map(|g| {
                 let fig = r.post.glue.as_ref().expect("coupled");
                 CouplingFigures {

@@ -110,6 +110,21 @@ impl Crack {
         Ok(Crack { points, criterion, frame, tips })
     }
 
+    /// 2D: each tip and the unit direction the crack would extend in there
+    /// (from its polyline's neighbouring point to the tip).
+    pub fn tip_frames(&self) -> Vec<([f64; 3], [f64; 3])> {
+        let n = self.points.len();
+        self.tips
+            .iter()
+            .map(|&t| {
+                let from = if t == self.points[0] { self.points[1] } else { self.points[n - 2] };
+                let e = sub(t, from);
+                let l = norm(e);
+                (t, [e[0] / l, e[1] / l, e[2] / l])
+            })
+            .collect()
+    }
+
     /// The distance from p to the crack (2D polyline; 3D polygon: the
     /// distance to its plane inside it, infinite outside).
     fn distance_to(&self, p: &[f64; 3]) -> f64 {

@@ -514,14 +514,8 @@ fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
 #[inline(always)]
 fn add_volume<const D: usize>(row_vals: &mut [f64], width: usize, slots: &[usize], g: &[[f64; 3]], a: usize, w: f64, lam: f64, mu: f64) {
     for (b, &slot) in slots.iter().enumerate() {
-        let k = crate::material::elastic_block::<D>(lam, mu, &g[a], &g[b]);
-        for i in 0..D {
-            let dst = i * width + slot * D;
-            let row = &mut row_vals[dst..dst + D];
-            for j in 0..D {
-                row[j] += w * k[i][j];
-            }
-        }
+        let row = &mut row_vals[..];
+        crate::material::elastic_block::<D>(lam, mu, &g[a], &g[b], |i, j, v| row[i * width + slot * D + j] += w * v);
     }
 }
 

@@ -58,15 +58,19 @@ pub fn p1_gradients(dim: usize, x: &[[f64; 3]; 4], grads: &mut [[f64; 3]; 4]) ->
 pub fn p1_stiffness(dim: usize, m: &Material, x: &[[f64; 3]; 4], ke: &mut [f64]) -> Option<f64> {
     let mut g = [[0.0; 3]; 4];
     let vol = p1_gradients(dim, x, &mut g)?;
-    let nd = (dim + 1) * dim;
-    debug_assert!(ke.len() >= nd * nd);
-    for a in 0..=dim {
-        match dim {
-            2 => p1_stiffness_rows::<2>(m, &g, vol, a, &mut ke[a * 2 * nd..(a + 1) * 2 * nd]),
-            _ => p1_stiffness_rows::<3>(m, &g, vol, a, &mut ke[a * 3 * nd..(a + 1) * 3 * nd]),
-        }
+    match dim {
+        2 => p1_stiffness_d::<2>(m, &g, vol, ke),
+        _ => p1_stiffness_d::<3>(m, &g, vol, ke),
     }
     Some(vol)
+}
+
+#[inline(always)]
+fn p1_stiffness_d<const D: usize>(m: &Material, g: &[[f64; 3]; 4], vol: f64, ke: &mut [f64]) {
+    let nd = (D + 1) * D;
+    for a in 0..=D {
+        p1_stiffness_rows::<D>(m, g, vol, a, &mut ke[a * D * nd..(a + 1) * D * nd]);
+    }
 }
 
 /// The d rows of K_e that belong to node `a` (row-major d × (d+1)d), from
@@ -77,10 +81,7 @@ pub fn p1_stiffness_rows<const D: usize>(m: &Material, g: &[[f64; 3]; 4], vol: f
     let (lam, mu) = (m.lambda_eff() * vol, m.mu * vol);
     let out = &mut out[..D * nd];
     for b in 0..=D {
-        let k = crate::material::elastic_block::<D>(lam, mu, &g[a], &g[b]);
-        for i in 0..D {
-            out[i * nd + b * D..i * nd + b * D + D].copy_from_slice(&k[i]);
-        }
+        crate::material::elastic_block::<D>(lam, mu, &g[a], &g[b], |i, j, v| out[i * nd + b * D + j] = v);
     }
 }
 
