@@ -1250,3 +1250,24 @@ fn stress_intensity_factors_of_the_exact_mode_one_field() {
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
 }
+
+// Requirement (issue 12): a mixed-mode exact field, Williams' mode I plus
+// mode II imposed on the boundary (K_I = 1, K_II = 0.5): K_I and K_II
+// within 1 % each.
+#[test]
+fn stress_intensity_factors_of_a_mixed_mode_exact_field() {
+    let out = out_dir("sif-mixed");
+    let sets = [
+        "exact.kind=\"williams\"",
+        "exact.k2=0.5",
+        "crack.0.criterion=\"diffraction\"",
+        "meshfree.spacing=0.03225806451612903",
+        "solver.rtol=1e-12",
+    ];
+    let s = solve(2, "crack_mode_i_2d", &out, &sets, &[]);
+    let t = &s["fracture"]["tips"][0];
+    let (k1, k2) = (f(t, "K_I"), f(t, "K_II"));
+    println!("mixed mode: K_I {k1:.6} (1), K_II {k2:.6} (0.5), J {:.6e}, from K {:.6e}", f(t, "J"), f(t, "J_from_K"));
+    assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
+    assert!((k2 - 0.5).abs() < 0.005, "K_II {k2} against 0.5");
+}

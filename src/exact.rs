@@ -9,39 +9,37 @@
 //!   u = K_I/(2μ) √(r/2π) (cos(θ/2)(κ − 1 + 2 sin²(θ/2)), sin(θ/2)(κ + 1 − 2 cos²(θ/2))),
 //!   κ = 3 − 4ν (plane strain) or (3 − ν)/(1 + ν) (plane stress); f = 0 and the
 //!   crack faces are traction-free. ∇u is singular (r^{-1/2}) at the tip.
+//! * `williams` (2D): the same crack with mode I and mode II together
+//!   (K_I, K_II; method.md §7): an exact mixed-mode field.
 use crate::material::Material;
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum Exact {
-    Linear { offset: [f64; 3], gradient: [[f64; 3]; 3] },
-    Trig { amplitude: [f64; 3], wavenumber: [f64; 3], phase: [f64; 3] },
-    ModeI { tip: [f64; 3], k1: f64, mu: f64, kappa: f64 },
+    Linear {
+        offset: [f64; 3],
+        gradient: [[f64; 3]; 3],
+    },
+    Trig {
+        amplitude: [f64; 3],
+        wavenumber: [f64; 3],
+        phase: [f64; 3],
+    },
+    /// Williams' near-tip field, K_I = k1 and K_II = k2 (kinds `mode_i`, `williams`).
+    Williams {
+        tip: [f64; 3],
+        k1: f64,
+        k2: f64,
+        mu: f64,
+        kappa: f64,
+    },
 }
 
 impl Exact {
-    /// Mode I: u and ∇u at x (2D).
-    fn mode_i(&self, x: &[f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
-        let Exact::ModeI { tip, k1, mu, kappa } = *self else { unreachable!("mode_i is for ModeI") };
-        let (dx, dy) = (x[0] - tip[0], x[1] - tip[1]);
-        let r = dx.hypot(dy);
-        let th = dy.atan2(dx);
-        let (s, c) = (0.5 * th).sin_cos();
-        let cc = k1 / (2.0 * mu * (2.0 * std::f64::consts::PI).sqrt());
-        let (gx, gy) = (cc * c * (kappa - 1.0 + 2.0 * s * s), cc * s * (kappa + 1.0 - 2.0 * c * c));
-        let dgx = cc * (-0.5 * s * (kappa - 1.0 + 2.0 * s * s) + 2.0 * s * c * c);
-        let dgy = cc * (0.5 * c * (kappa + 1.0 - 2.0 * c * c) + 2.0 * c * s * s);
-        let sr = r.sqrt();
-        let u = [sr * gx, sr * gy, 0.0];
-        let mut g = [[0.0; 3]; 3];
-        if r > 0.0 {
-            let (ct, st) = (th.cos(), th.sin());
-            // f = √r g(θ): ∂x f = cosθ g/(2√r) − sinθ g'/√r, ∂y f = sinθ g/(2√r) + cosθ g'/√r
-            for (i, (gi, dgi)) in [(gx, dgx), (gy, dgy)].into_iter().enumerate() {
-                g[i][0] = (ct * gi * 0.5 - st * dgi) / sr;
-                g[i][1] = (st * gi * 0.5 + ct * dgi) / sr;
-            }
-        }
-        (u, g)
+    /// Williams' field: u and ∇u at x (2D), the crack along −x from the tip.
+    fn williams_at(&self, x: &[f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+        let Exact::Williams { tip, k1, k2, mu, kappa } = *self else { unreachable!("williams_at is for Williams") };
+        let (u, g) = williams(k1, k2, mu, kappa, x[0] - tip[0], x[1] - tip[1]);
+        ([u[0], u[1], 0.0], [[g[0][0], g[0][1], 0.0], [g[1][0], g[1][1], 0.0], [0.0; 3]])
     }
 
     /// Scalar factor φ, its gradient and Hessian (trig only).
@@ -70,7 +68,7 @@ impl Exact {
     pub fn value_and_gradient(&self, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
         match self {
             Exact::Linear { .. } => (self.displacement(x, dim), self.gradient(x, dim)),
-            Exact::ModeI { .. } => self.mode_i(x),
+            Exact::Williams { .. } => self.williams_at(x),
             Exact::Trig { amplitude, .. } => {
                 let (phi, g, _) = self.phi(x, dim);
                 let mut u = [0.0; 3];
@@ -100,7 +98,7 @@ impl Exact {
                     u[i] = amplitude[i] * phi;
                 }
             }
-            Exact::ModeI { .. } => u = self.mode_i(x).0,
+            Exact::Williams { .. } => u = self.williams_at(x).0,
         }
         u
     }
@@ -122,7 +120,7 @@ impl Exact {
                     }
                 }
             }
-            Exact::ModeI { .. } => gr = self.mode_i(x).1,
+            Exact::Williams { .. } => gr = self.williams_at(x).1,
         }
         gr
     }
@@ -146,4 +144,34 @@ impl Exact {
         }
         f
     }
+}
+
+/// Williams' near-tip field of K_I = k1, K_II = k2 in the tip's frame, at
+/// (x₁, x₂): the displacement and its gradient (method.md §7).
+pub fn williams(k1: f64, k2: f64, mu: f64, kappa: f64, x1: f64, x2: f64) -> ([f64; 2], [[f64; 2]; 2]) {
+    let r = x1.hypot(x2);
+    let th = x2.atan2(x1);
+    let (s, c) = (0.5 * th).sin_cos();
+    let a = 1.0 / (2.0 * mu * (2.0 * std::f64::consts::PI).sqrt());
+    // u_i = √r g_i(θ), with g_i and dg_i/dθ
+    let g = [
+        a * (k1 * c * (kappa - 1.0 + 2.0 * s * s) + k2 * s * (kappa + 1.0 + 2.0 * c * c)),
+        a * (k1 * s * (kappa + 1.0 - 2.0 * c * c) - k2 * c * (kappa - 1.0 - 2.0 * s * s)),
+    ];
+    let dg = [
+        a * (k1 * (-0.5 * s * (kappa - 1.0 + 2.0 * s * s) + 2.0 * s * c * c)
+            + k2 * (0.5 * c * (kappa + 1.0 + 2.0 * c * c) - 2.0 * s * s * c)),
+        a * (k1 * (0.5 * c * (kappa + 1.0 - 2.0 * c * c) + 2.0 * c * s * s)
+            - k2 * (-0.5 * s * (kappa - 1.0 - 2.0 * s * s) - 2.0 * s * c * c)),
+    ];
+    let sr = r.sqrt();
+    let mut grad = [[0.0; 2]; 2];
+    if r > 0.0 {
+        let (ct, st) = (th.cos(), th.sin());
+        for i in 0..2 {
+            grad[i][0] = (ct * g[i] * 0.5 - st * dg[i]) / sr;
+            grad[i][1] = (st * g[i] * 0.5 + ct * dg[i]) / sr;
+        }
+    }
+    ([sr * g[0], sr * g[1]], grad)
 }

@@ -18,6 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::efg::Workspace;
+pub use crate::exact::williams;
 use crate::parallel::Ctx;
 use crate::problem::{Glue, MfDomain};
 
@@ -63,36 +64,6 @@ pub struct Tip {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Fracture {
     pub tips: Vec<Tip>,
-}
-
-/// Williams' near-tip field of K_I = k1, K_II = k2 in the tip's frame, at
-/// (x₁, x₂): the displacement and its gradient (method.md §7).
-pub fn williams(k1: f64, k2: f64, mu: f64, kappa: f64, x1: f64, x2: f64) -> ([f64; 2], [[f64; 2]; 2]) {
-    let r = x1.hypot(x2);
-    let th = x2.atan2(x1);
-    let (s, c) = (0.5 * th).sin_cos();
-    let a = 1.0 / (2.0 * mu * (2.0 * std::f64::consts::PI).sqrt());
-    // u_i = √r g_i(θ), with g_i and dg_i/dθ
-    let g = [
-        a * (k1 * c * (kappa - 1.0 + 2.0 * s * s) + k2 * s * (kappa + 1.0 + 2.0 * c * c)),
-        a * (k1 * s * (kappa + 1.0 - 2.0 * c * c) - k2 * c * (kappa - 1.0 - 2.0 * s * s)),
-    ];
-    let dg = [
-        a * (k1 * (-0.5 * s * (kappa - 1.0 + 2.0 * s * s) + 2.0 * s * c * c)
-            + k2 * (0.5 * c * (kappa + 1.0 + 2.0 * c * c) - 2.0 * s * s * c)),
-        a * (k1 * (0.5 * c * (kappa + 1.0 - 2.0 * c * c) + 2.0 * c * s * s)
-            - k2 * (-0.5 * s * (kappa - 1.0 - 2.0 * s * s) - 2.0 * s * c * c)),
-    ];
-    let sr = r.sqrt();
-    let mut grad = [[0.0; 2]; 2];
-    if r > 0.0 {
-        let (ct, st) = (th.cos(), th.sin());
-        for i in 0..2 {
-            grad[i][0] = (ct * g[i] * 0.5 - st * dg[i]) / sr;
-            grad[i][1] = (st * g[i] * 0.5 + ct * dg[i]) / sr;
-        }
-    }
-    ([sr * g[0], sr * g[1]], grad)
 }
 
 /// σ of a 2D displacement gradient (in-plane): λ tr ε I + 2μ ε.

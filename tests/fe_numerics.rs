@@ -164,11 +164,14 @@ fn rigid_modes_left_free_by_the_constraints() {
 }
 
 #[test]
-fn the_mode_i_field_is_in_equilibrium_with_traction_free_faces() {
-    for m in [Material::new(1000.0, 0.3, false), Material::new(70.0, 0.25, true)] {
+fn the_williams_fields_are_in_equilibrium_with_traction_free_faces() {
+    // mode I, mode II and both, plane strain and plane stress
+    for (m, k2) in
+        [(Material::new(1000.0, 0.3, false), 0.0), (Material::new(70.0, 0.25, true), 0.0), (Material::new(1000.0, 0.3, false), 1.5)]
+    {
         let nu = m.poisson;
         let kappa = if m.plane_stress { (3.0 - nu) / (1.0 + nu) } else { 3.0 - 4.0 * nu };
-        let ex = Exact::ModeI { tip: [0.1, -0.2, 0.0], k1: 2.0, mu: m.mu, kappa };
+        let ex = Exact::Williams { tip: [0.1, -0.2, 0.0], k1: 2.0, k2, mu: m.mu, kappa };
         let h = 1e-6;
         for x in [[0.4, 0.1, 0.0], [-0.3, 0.25, 0.0], [-0.5, -0.05, 0.0], [0.2, -0.6, 0.0]] {
             // ∇u against central differences of u

@@ -50,6 +50,7 @@ mod random_documents {
         "exact.phase",
         "exact.tip",
         "exact.k1",
+        "exact.k2",
         "dirichlet.0.boundary",
         "dirichlet.0.value",
         "dirichlet.0.components",

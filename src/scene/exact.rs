@@ -18,24 +18,41 @@ fn arr(key: &str, v: &Option<Vec<f64>>, default: [f64; 3]) -> Result<[f64; 3], B
 }
 
 pub(super) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result<Exact, Bad> {
-    if r.kind != "mode_i" && (r.tip.is_some() || r.k1.is_some()) {
-        return Err(("exact.tip".into(), "given".into(), "tip and k1 belong to kind = \"mode_i\"".into()));
+    let crack_tip = matches!(r.kind.as_str(), "mode_i" | "williams");
+    if !crack_tip && (r.tip.is_some() || r.k1.is_some() || r.k2.is_some()) {
+        return Err(("exact.tip".into(), "given".into(), "tip, k1 and k2 belong to kind = \"mode_i\" or \"williams\"".into()));
     }
     match r.kind.as_str() {
-        "mode_i" => {
+        kind @ ("mode_i" | "williams") => {
             if dim == Some(3) {
-                return Err(("exact.kind".into(), "\"mode_i\"".into(), "the mode-I crack-tip field is 2D; use a 2D scene".into()));
+                return Err(("exact.kind".into(), format!("\"{kind}\""), "the crack-tip field is 2D; use a 2D scene".into()));
             }
             if r.gradient.is_some() || r.offset.is_some() || r.amplitude.is_some() || r.wavenumber.is_some() || r.phase.is_some() {
-                return Err(("exact.kind".into(), "\"mode_i\"".into(), "a mode-I field takes only tip and k1".into()));
+                return Err((
+                    "exact.kind".into(),
+                    format!("\"{kind}\""),
+                    "a crack-tip field takes only tip, k1 (and k2 for williams)".into(),
+                ));
             }
-            let k1 = r.k1.unwrap_or(1.0);
-            if !(k1.is_finite() && k1 != 0.0) {
-                return Err(("exact.k1".into(), format!("{k1}"), "the stress intensity must be finite and non-zero".into()));
+            if kind == "mode_i" && r.k2.is_some() {
+                return Err((
+                    "exact.k2".into(),
+                    "given".into(),
+                    "a mode-I field has no K_II; use kind = \"williams\" for mixed mode".into(),
+                ));
+            }
+            let (k1, k2) = (r.k1.unwrap_or(1.0), r.k2.unwrap_or(0.0));
+            for (key, k) in [("exact.k1", k1), ("exact.k2", k2)] {
+                if !k.is_finite() {
+                    return Err((key.into(), format!("{k}"), "a stress intensity factor must be finite".into()));
+                }
+            }
+            if k1 == 0.0 && k2 == 0.0 {
+                return Err(("exact.k1".into(), "0".into(), "K_I and K_II cannot both be zero".into()));
             }
             let nu = m.poisson;
             let kappa = if m.plane_stress { (3.0 - nu) / (1.0 + nu) } else { 3.0 - 4.0 * nu };
-            Ok(Exact::ModeI { tip: arr("exact.tip", &r.tip, [0.0; 3])?, k1, mu: m.mu, kappa })
+            Ok(Exact::Williams { tip: arr("exact.tip", &r.tip, [0.0; 3])?, k1, k2, mu: m.mu, kappa })
         }
         "linear" => {
             let mut g = [[0.0; 3]; 3];
@@ -71,6 +88,6 @@ pub(super) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result
                 phase: arr("exact.phase", &r.phase, [0.3, 0.5, 0.7])?,
             })
         }
-        o => Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\", \"trig\" or \"mode_i\"".into())),
+        o => Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\", \"trig\", \"mode_i\" or \"williams\"".into())),
     }
 }

@@ -56,6 +56,7 @@ pub struct RawExact {
     pub gradient: Option<Vec<Vec<f64>>>,
     pub tip: Option<Vec<f64>>,
     pub k1: Option<f64>,
+    pub k2: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
