@@ -49,10 +49,10 @@ impl Material {
 /// of the bilinear form between shape functions a and b with gradients
 /// `ga`, `gb`,
 ///
-///   K_ab[i][j] = λ ∂_iφ_a ∂_jφ_b + μ (∂_jφ_a ∂_iφ_b + δ_ij ∇φ_a·∇φ_b),
+///   K_ab(i, j) = λ ∂_iφ_a ∂_jφ_b + μ (∂_jφ_a ∂_iφ_b + δ_ij ∇φ_a·∇φ_b),
 ///
 /// with λ, μ already multiplied by the measure where the caller wants it;
-/// each entry goes to `put(i, j, K_ab[i][j])` (written or summed in place:
+/// each entry goes to `put(i, j, K_ab(i, j))` (written or summed in place:
 /// no temporary block).
 #[inline(always)]
 pub fn elastic_block<const D: usize>(lam: f64, mu: f64, ga: &[f64; 3], gb: &[f64; 3], mut put: impl FnMut(usize, usize, f64)) {
