@@ -215,13 +215,6 @@ impl<'a> Clock<'a> {
     }
 }
 
-/// Reads and validates a scene and its mesh (collective, no PETSc).
-pub fn prepare(ctx: &Ctx, args: &RunArgs) -> Result<(scene::Scene, mesh::Mesh), Error> {
-    let scene = load_scene(ctx, args)?;
-    let mesh = ctx.agree(problem::build_mesh(&scene))?;
-    Ok((scene, mesh))
-}
-
 /// Reads and validates the scene (collective, no PETSc), and checks that
 /// its output folder can be written.
 pub fn load_scene(ctx: &Ctx, args: &RunArgs) -> Result<scene::Scene, Error> {

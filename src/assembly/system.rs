@@ -65,7 +65,6 @@ pub fn assemble(
     fx: &mut Effects,
 ) -> Result<System, Error> {
     let d = layout.dim;
-    let mut rows = Rows::new(0);
     let mut rhs = vec![0.0; layout.local_rows()];
     let mut qp = 0;
     let mut glue = None;
@@ -84,7 +83,7 @@ pub fn assemble(
         }
         Problem::Coupled(c) => {
             let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
-            rows = Rows::new(layout.local_rows());
+            let mut rows = Rows::new(layout.local_rows());
             let cell_alpha = |cell: usize| c.glue.cell_alpha(&c.fe.mesh, cell);
             let alpha_i = |x: &[f64; 3]| c.glue.alpha_i(x);
             let (k_i, f_i) = fe_block(ctx, scene, &c.fe, fe_part, Some((&cell_alpha, &alpha_i)), fx)?;
@@ -98,10 +97,9 @@ pub fn assemble(
             rows.push_csr(off, &k_ii, |col| layout.mf(col / d, col % d));
             rhs[off..off + f_ii.len()].copy_from_slice(&f_ii);
             qp = q;
-            std::mem::take(&mut rows).into_csr()
+            rows.into_csr()
         }
     };
-    drop(rows);
     let mut a = Matrix::aij_in_place(layout.first(), d, csr.rowptr, csr.cols, csr.vals)?;
     a.assemble()?;
     let mut b = Vector::mpi(layout.local_rows(), d)?;
