@@ -128,8 +128,10 @@ impl Glue {
         }
     }
 
-    /// α_I on cell c of Ω_I's mesh (constant per cell: the mean of its nodes').
-    pub fn cell_alpha(&self, mesh: &Mesh, c: usize) -> f64 {
+    /// α_I at barycentric coordinates `l` of cell c of Ω_I's mesh: the same
+    /// value as [`Glue::alpha_i`] there, without a point search (at the
+    /// centroid: the mean of the cell's nodes', the weight of its K_e).
+    pub fn cell_alpha(&self, mesh: &Mesh, c: usize, l: &[f64]) -> f64 {
         match self.weights {
             Weights::None => 1.0,
             Weights::Half => {
@@ -139,7 +141,7 @@ impl Glue {
                     1.0
                 }
             }
-            Weights::Ramp => mesh.cell(c).iter().map(|&v| self.ov.alpha_fe[v as usize]).sum::<f64>() / mesh.nodes_per_cell() as f64,
+            Weights::Ramp => mesh.cell(c).iter().zip(l).map(|(&v, l)| l * self.ov.alpha_fe[v as usize]).sum(),
         }
     }
 }

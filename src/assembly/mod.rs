@@ -127,7 +127,8 @@ fn at_bary(x: &[[f64; 3]; 4], l: &[f64; 4], n: usize) -> [f64; 3] {
 
 /// Body force and tractions: f_I on the owned cells and owned boundary facets
 /// (a facet belongs to the part of its first node), optionally weighted by
-/// an energy weight α(x) (coupled scenes).
+/// an energy weight α (coupled scenes): in cell c at barycentric coordinates
+/// l for the body force, at a point for the tractions.
 pub fn assemble_loads(
     scene: &Scene,
     mesh: &Mesh,
@@ -135,10 +136,11 @@ pub fn assemble_loads(
     part: &Partition,
     rank: usize,
     cells: &[u32],
-    alpha: Option<&fe::Weight>,
+    alpha: Option<fe::Weights>,
     b: &mut Vector,
 ) -> Result<(), AssemblyError> {
-    let wt = |p: &[f64; 3]| alpha.map_or(1.0, |a| a(p));
+    let in_cell = |c: usize, l: &[f64]| alpha.map_or(1.0, |a| a.0(c, l));
+    let at_point = |p: &[f64; 3]| alpha.map_or(1.0, |a| a.1(p));
     let d = mesh.dim;
     let m = &scene.material;
     let ex = scene.exact.as_ref();
@@ -156,9 +158,10 @@ pub fn assemble_loads(
             for (l, w) in rule.points.iter().zip(&rule.weights) {
                 let p = at_bary(&x, l, d + 1);
                 let f = bf.at(ex, &p, |e, p| e.body_force(p, d, m));
+                let wv = w * vol * in_cell(c, &l[..=d]);
                 for a in 0..=d {
                     for i in 0..d {
-                        fe_[a][i] += w * vol * l[a] * f[i] * wt(&p);
+                        fe_[a][i] += wv * l[a] * f[i];
                     }
                 }
             }
@@ -201,9 +204,10 @@ pub fn assemble_loads(
                     }
                     t
                 });
+                let wa = w * area * at_point(&p);
                 for a in 0..d {
                     for i in 0..d {
-                        fe_[a][i] += w * area * l[a] * t[i] * wt(&p);
+                        fe_[a][i] += wa * l[a] * t[i];
                     }
                 }
             }

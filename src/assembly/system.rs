@@ -84,7 +84,7 @@ pub fn assemble(
         Problem::Coupled(c) => {
             let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
             let mut rows = Rows::new(layout.local_rows());
-            let cell_alpha = |cell: usize| c.glue.cell_alpha(&c.fe.mesh, cell);
+            let cell_alpha = |cell: usize, l: &[f64]| c.glue.cell_alpha(&c.fe.mesh, cell, l);
             let alpha_i = |x: &[f64; 3]| c.glue.alpha_i(x);
             let (k_i, f_i) = fe_block(ctx, scene, &c.fe, fe_part, Some((&cell_alpha, &alpha_i)), fx)?;
             rows.push_csr(0, &k_i, |col| layout.fe(col / d, col % d));
@@ -136,14 +136,15 @@ pub fn owned_positions(problem: &Problem, parts: &Parts, layout: &BlockLayout) -
 }
 
 /// K_I (own rows, FE numbering, pattern first) and f_I (own rows), with the
-/// cell weight α_I and the load weight α_I(x) of a coupled problem.
-#[allow(clippy::type_complexity)]
+/// weight α_I of a coupled problem: in a cell at barycentric coordinates
+/// (K_e at the centroid, the body force at its points), and at a point (the
+/// tractions).
 fn fe_block(
     ctx: &Ctx,
     scene: &Scene,
     fe: &FeDomain,
     part: &Partition,
-    alpha: Option<(&dyn Fn(usize) -> f64, &efg::Weight)>,
+    alpha: Option<crate::fe::Weights>,
     fx: &mut Effects,
 ) -> Result<(LocalCsr, Vec<f64>), Error> {
     let d = fe.mesh.dim;
@@ -151,13 +152,16 @@ fn fe_block(
     let pattern = super::fe_pattern(&fe.graph, part, &own);
     let k = match alpha {
         None => super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.material, |_| 1.0)?,
-        Some((cell, _)) => super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.material, cell)?,
+        Some((cell, _)) => {
+            let centroid = [1.0 / (d + 1) as f64; 4];
+            super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.material, |c| cell(c, &centroid[..=d]))?
+        }
     };
     fe_terms(scene, fx);
     let mut b = Vector::mpi(own.local_dofs(), d)?;
     b.set_all(0.0)?;
     let cells = super::owned_cells(part, ctx.rank);
-    super::assemble_loads(scene, &fe.mesh, &fe.node_cells, part, ctx.rank, &cells, alpha.map(|a| a.1), &mut b)?;
+    super::assemble_loads(scene, &fe.mesh, &fe.node_cells, part, ctx.rank, &cells, alpha, &mut b)?;
     let f = b.with_local(|s| s.to_vec())?;
     Ok((k, f))
 }
@@ -218,20 +222,22 @@ fn glue_block(
     // −R and −Rᵀ on the band cells that reach this rank's rows; φ is
     // rational and δ may be below h: the rule follows meshfree.gauss
     let mine = coupling::band_cells_of_rank(mesh, ov, &c.mf.cloud, fe_part, mf_part, me);
-    let r_res = coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), c.mf.spec.gauss.max(3), |s, a, v| {
-        r_xi.add(pos(s), a, v);
-        let an = mf_part.new_of_old[a as usize] as usize;
-        for i in 0..d {
-            let (lm_row, mf_col) = (layout.lm(pos(s), i), layout.mf(an, i));
-            if let Some(r) = layout.local(lm_row) {
-                rows.push(r, mf_col, -scale * v);
-            }
-            if let Some(r) = layout.local(mf_col) {
-                rows.push(r, lm_row, -scale * v);
+    let r_res = coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), c.mf.spec.gauss.max(3), |s, a, v| r_xi.add(pos(s), a, v));
+    ctx.agree(r_res.map_err(Error::from))?;
+    for (k, row) in r_xi.rows.iter().enumerate() {
+        for &(a, v) in row {
+            let an = mf_part.new_of_old[a as usize] as usize;
+            for i in 0..d {
+                let (lm_row, mf_col) = (layout.lm(k, i), layout.mf(an, i));
+                if let Some(r) = layout.local(lm_row) {
+                    rows.push(r, mf_col, -scale * v);
+                }
+                if let Some(r) = layout.local(mf_col) {
+                    rows.push(r, lm_row, -scale * v);
+                }
             }
         }
-    });
-    ctx.agree(r_res.map_err(Error::from))?;
+    }
     let a_xi = (scene.solver.preset == Preset::Schur).then(|| {
         // the Schur preconditioner's stiffness: S ~ (1/E_I + 1/E_II) M A⁻¹ M / 2
         let (e1, e2) = (c.fe.material.young, c.mf.material.young);

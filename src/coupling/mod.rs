@@ -308,19 +308,43 @@ pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, f: impl FnMut(
     for_each_r_on(mesh, &ov.cells, efg, n, f)
 }
 
-/// [`for_each_r`] on some of the band cells.
+/// [`for_each_r`] on some of the band cells: one call per (cell, node,
+/// particle), summed over the cell's points first.
 pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, n: usize, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
     let mut ws = Workspace::default();
     let mut phi = Vec::new();
-    for_each_band_point(mesh, cells, n, |cell, psi, p, w| {
-        efg.shape_values(p, &mut ws, &mut phi)?;
-        for (&s, &l) in cell.iter().zip(psi) {
-            for &(i, v) in &phi {
-                f(s, i, w * l * v);
+    // the cell's entries: (particle, ∫_T ψ_s φ_a for the cell's nodes s)
+    let mut acc: Vec<(u32, [f64; 4])> = Vec::new();
+    let mut slot = vec![u32::MAX; efg.cloud.len()];
+    for &c in cells {
+        for_each_band_point(mesh, &[c], n, |_, psi, p, w| {
+            efg.shape_values(p, &mut ws, &mut phi)?;
+            for &(a, v) in &phi {
+                let k = match slot[a as usize] {
+                    u32::MAX => {
+                        slot[a as usize] = acc.len() as u32;
+                        acc.push((a, [0.0; 4]));
+                        acc.len() - 1
+                    }
+                    k => k as usize,
+                };
+                for (e, &l) in acc[k].1.iter_mut().zip(psi) {
+                    *e += w * l * v;
+                }
+            }
+            Ok(())
+        })?;
+        acc.sort_unstable_by_key(|e| e.0);
+        for (k, &s) in mesh.cell(c as usize).iter().enumerate() {
+            for (a, v) in &acc {
+                f(s, *a, v[k]);
             }
         }
-        Ok(())
-    })
+        for (a, _) in acc.drain(..) {
+            slot[a as usize] = u32::MAX;
+        }
+    }
+    Ok(())
 }
 
 /// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`).

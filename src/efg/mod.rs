@@ -326,35 +326,64 @@ fn quadrature_points(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> V
     qps
 }
 
-/// Pass 1: the neighbours of every point (`lists[lptr[q]..lptr[q+1]]`) and
-/// the block pattern of the owned rows (the union of their points' lists).
-fn pattern(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> (BlockPattern, Vec<u32>, Vec<usize>) {
+/// Pass 1: every point's neighbours with their shape functions and
+/// gradients (`lists[lptr[q]..lptr[q+1]]`, and `phi`, `dphi` alike), and
+/// for each owned particle the points that see it, as (point, position in
+/// the point's list), in point order.
+struct Points {
+    lists: Vec<u32>,
+    lptr: Vec<usize>,
+    phi: Vec<f64>,
+    dphi: Vec<[f64; 3]>,
+    seen: Vec<Vec<(u32, u32)>>,
+    /// Seconds in the neighbour search and in the shape functions.
+    seconds: [f64; 2],
+}
+
+fn points(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> Result<Points, MlsError> {
     let mut ws = Workspace::default();
-    let mut lists: Vec<u32> = Vec::new();
-    let mut lptr = vec![0usize];
-    let own = |i: u32| layout.nodes.contains(&(part.new_of_old[i as usize] as usize));
-    // the points each owned particle sees (transposed lists)
-    let mut seen: Vec<Vec<u32>> = vec![Vec::new(); layout.nodes.len()];
-    for q in qps {
+    let mut p = Points {
+        lists: Vec::new(),
+        lptr: vec![0],
+        phi: Vec::new(),
+        dphi: Vec::new(),
+        seen: vec![Vec::new(); layout.nodes.len()],
+        seconds: [0.0; 2],
+    };
+    for (qi, q) in qps.iter().enumerate() {
+        let t = std::time::Instant::now();
         efg.neighbours(&q.x, &mut ws.ids, &mut ws.nbrs);
-        lists.extend(ws.nbrs.iter().map(|n| n.index));
-        lptr.push(lists.len());
-        let qi = (lptr.len() - 2) as u32;
-        for nb in ws.nbrs.iter().filter(|n| own(n.index)) {
-            seen[part.new_of_old[nb.index as usize] as usize - layout.nodes.start].push(qi);
+        let ts = std::time::Instant::now();
+        efg.mls.shape(&q.x, &ws.nbrs, &mut ws.shape)?;
+        p.seconds[0] += (ts - t).as_secs_f64();
+        p.seconds[1] += ts.elapsed().as_secs_f64();
+        for (a, nb) in ws.nbrs.iter().enumerate() {
+            let new = part.new_of_old[nb.index as usize] as usize;
+            if layout.nodes.contains(&new) {
+                p.seen[new - layout.nodes.start].push((qi as u32, a as u32));
+            }
         }
+        p.lists.extend(ws.nbrs.iter().map(|n| n.index));
+        p.lptr.push(p.lists.len());
+        p.phi.extend_from_slice(&ws.shape.phi);
+        p.dphi.extend_from_slice(&ws.shape.dphi);
     }
-    // row r: the union of the lists of its points (stamped, then sorted)
+    Ok(p)
+}
+
+/// The block pattern of the owned rows: row r holds the union of the lists
+/// of the points that see its particle (stamped, then sorted).
+fn pattern(efg: &Efg, part: &Partition, layout: &Layout, pts: &Points) -> BlockPattern {
     let mut stamp = vec![u32::MAX; efg.cloud.len()];
     let mut ptr = vec![0usize];
     let mut cols: Vec<u32> = Vec::new();
-    for (r, pts) in seen.iter().enumerate() {
+    for (r, seen) in pts.seen.iter().enumerate() {
         let start = cols.len();
         let me = (layout.nodes.start + r) as u32;
         cols.push(me);
         stamp[part.old_of_new[me as usize] as usize] = r as u32;
-        for &qi in pts {
-            for &j in &lists[lptr[qi as usize]..lptr[qi as usize + 1]] {
+        for &(qi, _) in seen {
+            for &j in &pts.lists[pts.lptr[qi as usize]..pts.lptr[qi as usize + 1]] {
                 if stamp[j as usize] != r as u32 {
                     stamp[j as usize] = r as u32;
                     cols.push(part.new_of_old[j as usize]);
@@ -364,76 +393,68 @@ fn pattern(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> (BlockPa
         cols[start..].sort_unstable();
         ptr.push(cols.len());
     }
-    (BlockPattern { ptr, cols }, lists, lptr)
+    BlockPattern { ptr, cols }
 }
 
 /// Assembles this rank's rows (pure Rust: call through `Ctx::agree`, since a
 /// singular moment matrix may show on one rank only).
+///
+/// Row by row, like K_I: each owned particle's d rows stay in cache while
+/// the points that see it add to them, and a neighbour's slot in the row is
+/// one lookup (the row's columns stamped first), not a search.
 pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result<MfLocal, MlsError> {
-    let (d, cloud) = (efg.mls.dim, efg.cloud);
+    let d = efg.mls.dim;
     let qps = quadrature_points(efg, bc, part, layout);
     let t1 = std::time::Instant::now();
-    let (pattern, lists, lptr) = pattern(efg, part, layout, &qps);
-    let own = |i: u32| layout.nodes.contains(&(part.new_of_old[i as usize] as usize));
-    let t_pass1 = t1.elapsed().as_secs_f64();
-    let (mut t_shape, mut t_add, mut values_added) = (0.0, 0.0, 0u64);
+    let pts = points(efg, part, layout, &qps)?;
+    let pattern = pattern(efg, part, layout, &pts);
+    let t_pass1 = t1.elapsed().as_secs_f64() - pts.seconds[1];
+    let ta = std::time::Instant::now();
+    let mut values_added = 0u64;
     // pass 2: values
     let m = bc.material;
     let (lam, mu) = (m.lambda_eff(), m.mu);
     let beta = bc.nitsche * (lam + 2.0 * mu) / efg.bg.h_min();
+    // α_II weights the whole energy: volume and boundary terms alike
+    let w: Vec<f64> = qps.iter().map(|q| bc.alpha.map_or(q.w, |alpha| q.w * alpha(&q.x))).collect();
+    let data: Vec<[f64; 3]> = qps.iter().map(|q| point_data(bc, q, d)).collect();
     let mut vals = vec![0.0; pattern.nnz(d)];
     let mut f = vec![0.0; layout.local_dofs()];
-    let mut shape = Shape::default();
-    let mut nbrs: Vec<Neighbour> = Vec::new();
+    let mut slot_of = vec![u32::MAX; efg.cloud.len()];
     let mut slots: Vec<usize> = Vec::new();
-    for (qi, q) in qps.iter().enumerate() {
-        nbrs.clear();
-        for &i in &lists[lptr[qi]..lptr[qi + 1]] {
-            let xi = cloud.pos[i as usize];
-            let (dist, grad_dist) = if efg.cracks.is_empty() {
-                crate::mls::euclidean(&q.x, &xi)
-            } else {
-                efg.cracks.distance(&q.x, &xi).expect("seen in pass 1")
-            };
-            nbrs.push(Neighbour { index: i, pos: xi, rho: cloud.rho[i as usize], dist, grad_dist });
+    for (r, seen) in pts.seen.iter().enumerate() {
+        let (p0, p1) = (pattern.ptr[r], pattern.ptr[r + 1]);
+        for (k, &c) in pattern.cols[p0..p1].iter().enumerate() {
+            slot_of[part.old_of_new[c as usize] as usize] = k as u32;
         }
-        let ts = std::time::Instant::now();
-        efg.mls.shape(&q.x, &nbrs, &mut shape)?;
-        t_shape += ts.elapsed().as_secs_f64();
-        let ta = std::time::Instant::now();
-        // α_II weights the whole energy: volume and boundary terms alike
-        let w = bc.alpha.map_or(q.w, |alpha| q.w * alpha(&q.x));
-        let pt = Point { x: &q.x, w, phi: &shape.phi, g: &shape.dphi, lam, mu, beta };
-        for (a, nb) in nbrs.iter().enumerate() {
-            if !own(nb.index) {
-                continue;
-            }
-            let r = part.new_of_old[nb.index as usize] as usize - layout.nodes.start;
-            let (p0, p1) = (pattern.ptr[r], pattern.ptr[r + 1]);
-            let rowc = &pattern.cols[p0..p1];
+        let (row_vals, row_f) = (&mut vals[d * d * p0..d * d * p1], &mut f[r * d..(r + 1) * d]);
+        for &(qi, a) in seen {
+            let (l0, l1) = (pts.lptr[qi as usize], pts.lptr[qi as usize + 1]);
+            let q = &qps[qi as usize];
             slots.clear();
-            slots.extend(nbrs.iter().map(|b| rowc.binary_search(&part.new_of_old[b.index as usize]).expect("pattern from pass 1")));
-            values_added += (nbrs.len() * d * d) as u64;
-            let row = Row { vals: &mut vals[d * d * p0..d * d * p1], width: (p1 - p0) * d, slots: &slots, f: &mut f[r * d..(r + 1) * d] };
-            add_point(bc, &pt, q.kind, a, d, row);
+            slots.extend(pts.lists[l0..l1].iter().map(|&j| slot_of[j as usize] as usize));
+            values_added += (slots.len() * d * d) as u64;
+            let pt = Point { w: w[qi as usize], data: data[qi as usize], phi: &pts.phi[l0..l1], g: &pts.dphi[l0..l1], lam, mu, beta };
+            let row = Row { vals: &mut *row_vals, width: (p1 - p0) * d, slots: &slots, f: &mut *row_f };
+            add_point(bc, &pt, q.kind, a as usize, d, row);
         }
-        t_add += ta.elapsed().as_secs_f64();
     }
     Ok(MfLocal {
         pattern_nnz: vals.len(),
         k: pattern.into_csr(d, vals),
         f,
         quadrature_points: qps.len(),
-        seconds: [t_pass1, t_shape, t_add],
+        seconds: [t_pass1, pts.seconds[1], ta.elapsed().as_secs_f64()],
         values_added,
     })
 }
 
-/// A quadrature point's data: weight (α_II included), shape functions and
-/// gradients of its neighbours, the material and Nitsche's β.
+/// A quadrature point's data: weight (α_II included), load data (see
+/// [`point_data`]), shape functions and gradients of its neighbours, the
+/// material and Nitsche's β.
 struct Point<'a> {
-    x: &'a [f64; 3],
     w: f64,
+    data: [f64; 3],
     phi: &'a [f64],
     g: &'a [[f64; 3]],
     lam: f64,
@@ -454,7 +475,6 @@ struct Row<'a> {
 /// terms on a held face, or a traction.
 fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
     let (phi, g, w) = (p.phi, p.g, p.w);
-    let m = bc.material;
     let nn = row.slots.len();
     // traction of φ_J e_j on a face with normal n: t(J,j)_k
     let trac = |jn: usize, j: usize, n: &[f64; 3], k: usize| -> f64 {
@@ -467,16 +487,15 @@ fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
                 2 => add_volume::<2>(row.vals, row.width, row.slots, g, a, w, p.lam, p.mu),
                 _ => add_volume::<3>(row.vals, row.width, row.slots, g, a, w, p.lam, p.mu),
             }
-            if let Some(bf) = bc.body_force {
-                let fv = bf.at(bc.exact, p.x, |e, x| e.body_force(x, d, m));
+            if bc.body_force.is_some() {
                 for i in 0..d {
-                    row.f[i] += w * phi[a] * fv[i];
+                    row.f[i] += w * phi[a] * p.data[i];
                 }
             }
         }
         Kind::Dirichlet { f: face, k } => {
             let n = outward(face);
-            let (_, comps, data) = &bc.dirichlet[k];
+            let comps = &bc.dirichlet[k].1;
             let mask: [f64; 3] = [0, 1, 2].map(|c| if comps.contains(&c) { 1.0 } else { 0.0 });
             for b in 0..nn {
                 for i in 0..d {
@@ -490,21 +509,34 @@ fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
                     }
                 }
             }
-            let gv = data.at(bc.exact, p.x, |e, x| e.displacement(x, d));
+            let gv = p.data;
             for i in 0..d {
                 let tg: f64 = (0..d).map(|kk| trac(a, i, &n, kk) * mask[kk] * gv[kk]).sum();
                 row.f[i] += w * (-tg + p.beta * phi[a] * mask[i] * gv[i]);
             }
         }
+        Kind::Neumann { .. } => {
+            for i in 0..d {
+                row.f[i] += w * phi[a] * p.data[i];
+            }
+        }
+    }
+}
+
+/// A point's load data, evaluated once for all the rows it adds to: the
+/// body force at a volume point, the held displacement on a held face, the
+/// traction on a loaded face.
+fn point_data(bc: &Bc, q: &Qp, d: usize) -> [f64; 3] {
+    let m = bc.material;
+    match q.kind {
+        Kind::Volume => bc.body_force.map_or([0.0; 3], |bf| bf.at(bc.exact, &q.x, |e, x| e.body_force(x, d, m))),
+        Kind::Dirichlet { k, .. } => bc.dirichlet[k].2.at(bc.exact, &q.x, |e, x| e.displacement(x, d)),
         Kind::Neumann { f: face, k } => {
             let n = outward(face);
-            let t = bc.neumann[k].1.at(bc.exact, p.x, |e, x| {
+            bc.neumann[k].1.at(bc.exact, &q.x, |e, x| {
                 let s = e.stress(x, d, m);
                 [0, 1, 2].map(|i| (0..d).map(|j| s[i][j] * n[j]).sum())
-            });
-            for i in 0..d {
-                row.f[i] += w * phi[a] * t[i];
-            }
+            })
         }
     }
 }
@@ -513,9 +545,12 @@ fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
 /// its position in a's row), by the shared elasticity kernel.
 #[inline(always)]
 fn add_volume<const D: usize>(row_vals: &mut [f64], width: usize, slots: &[usize], g: &[[f64; 3]], a: usize, w: f64, lam: f64, mu: f64) {
-    for (b, &slot) in slots.iter().enumerate() {
-        let row = &mut row_vals[..];
-        crate::material::elastic_block::<D>(lam, mu, &g[a], &g[b], |i, j, v| row[i * width + slot * D + j] += w * v);
+    let mut it = row_vals.chunks_exact_mut(width);
+    let mut rows: [&mut [f64]; D] = std::array::from_fn(|_| it.next().expect("d rows"));
+    let (wl, wm, ga) = (w * lam, w * mu, &g[a]);
+    for (gb, &slot) in g.iter().zip(slots) {
+        let mut dst: [&mut [f64]; D] = rows.each_mut().map(|r| &mut r[slot * D..slot * D + D]);
+        crate::material::elastic_block::<D>(wl, wm, ga, gb, |i, j, v| dst[i][j] += v);
     }
 }
 

@@ -13,6 +13,10 @@ pub use crate::material::Material;
 
 /// A weight function of position (the energy weights α_I, α_II).
 pub type Weight<'a> = dyn Fn(&[f64; 3]) -> f64 + 'a;
+/// An energy weight in cell c at barycentric coordinates l: `w(c, l)`.
+pub type CellWeight<'a> = dyn Fn(usize, &[f64]) -> f64 + 'a;
+/// An energy weight both ways: in a cell, and at a point.
+pub type Weights<'a> = (&'a CellWeight<'a>, &'a Weight<'a>);
 
 /// Gradients of the barycentric basis of a simplex and its measure.
 /// Returns `None` for a degenerate cell.
