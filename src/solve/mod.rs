@@ -34,12 +34,9 @@ pub fn preset_options(p: Preset) -> &'static str {
         // with a stiffness contrast delay many pivots (INFOG(1) = -9 at 20 %)
         Preset::Direct => "-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type mumps -mat_mumps_icntl_14 100",
         // saddle.rs: splits u and lm, the Schur preconditioner is the matrix
-        // P (applied by PCMAT); the upper factorisation applies one u solve
-        // per iteration (full: two, for 8 % fewer iterations and 30 % more
-        // time, README). u is split again, multiplicatively: FE by one
-        // BoomerAMG V-cycle, then the (small, AMG-hostile) meshfree block
-        // with the FE rows of Ξ by MUMPS Cholesky
-        Preset::Schur => "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type upper -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type fieldsplit -fieldsplit_u_pc_fieldsplit_type multiplicative -fieldsplit_u_fieldsplit_fe_ksp_type preonly -fieldsplit_u_fieldsplit_fe_pc_type hypre -fieldsplit_u_fieldsplit_fe_pc_hypre_type boomeramg -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_nodal_coarsen 6 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_strong_threshold 0.5 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_interp_type ext+i -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_P_max 4 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_agg_nl 1 -fieldsplit_u_fieldsplit_mf_ksp_type preonly -fieldsplit_u_fieldsplit_mf_pc_type cholesky -fieldsplit_u_fieldsplit_mf_pc_factor_mat_solver_type mumps -fieldsplit_u_fieldsplit_mf_mat_mumps_icntl_14 100 -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat",
+        // P (applied by PCMAT); u is split again: FE by one BoomerAMG V-cycle,
+        // the (small, AMG-hostile) meshfree block by MUMPS Cholesky
+        Preset::Schur => "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type fieldsplit -fieldsplit_u_pc_fieldsplit_type symmetric_multiplicative -fieldsplit_u_fieldsplit_fe_ksp_type preonly -fieldsplit_u_fieldsplit_fe_pc_type hypre -fieldsplit_u_fieldsplit_fe_pc_hypre_type boomeramg -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_nodal_coarsen 6 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_strong_threshold 0.5 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_interp_type ext+i -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_P_max 4 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_agg_nl 1 -fieldsplit_u_fieldsplit_mf_ksp_type preonly -fieldsplit_u_fieldsplit_mf_pc_type cholesky -fieldsplit_u_fieldsplit_mf_pc_factor_mat_solver_type mumps -fieldsplit_u_fieldsplit_mf_mat_mumps_icntl_14 100 -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat",
     }
 }
 
