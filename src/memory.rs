@@ -62,12 +62,16 @@ const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
 /// Per meshfree dof: EFG rows are wide (mf_cube_3d at 1/16: 1 303 MiB;
 /// mf_plate_2d at 1/80: 166 MiB).
 const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
-/// Per meshfree dof of a coupled problem, whose meshfree + Ξ block MUMPS
-/// factors (coupled_mms_2d 64 × 32: 247 MiB; coupled_mms_3d 16³: 708 MiB
-/// per rank on 2 ranks). The fill grows faster than linearly in 3D: at
-/// K = 4 (14 739 meshfree dofs) the model says 1.4 GiB per rank where
-/// 6.2 GiB were measured; issue 11 replaces that factorisation.
-const MF_COUPLED_PER_DOF: [f64; 2] = [25_000.0, 160_000.0];
+/// Per meshfree dof of a coupled 2D problem, whose meshfree + Ξ block MUMPS
+/// factors (coupled_mms_2d 64 × 32: 247 MiB per rank on 2 ranks).
+const MF_COUPLED_PER_DOF_2D: f64 = 25_000.0;
+/// In 3D that factor's fill grows faster than linearly (nested dissection:
+/// per dof ∝ √n) and with the support (∝ dilatation^1.2 here): bytes per
+/// meshfree dof = this · √(meshfree dofs) · (dilatation / 1.6)^1.2. Fitted
+/// to coupled_mms_3d on 2 ranks, peak per rank measured against the model:
+/// K = 3 at 1.6 0.77 against 0.76 GiB, K = 4 at 1.6 2.19 against 2.15 GiB,
+/// K = 4 at 2.2 3.10 against 3.05 GiB (README "What femfree refuses").
+const MF_COUPLED_3D: f64 = 2_400.0;
 
 /// Estimates the size of `scene` without building it.
 pub fn size(scene: &Scene) -> Size {
@@ -99,7 +103,11 @@ pub fn size(scene: &Scene) -> Size {
     }
     let (d, i) = (dim as f64, usize::from(dim == 3));
     let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
-    let mf_per_dof = if scene.coupling.is_some() { MF_COUPLED_PER_DOF[i] } else { MF_PER_DOF[i] };
+    let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
+        (Some(mf), true, 3) => MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2),
+        (_, true, _) => MF_COUPLED_PER_DOF_2D,
+        _ => MF_PER_DOF[i],
+    };
     let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof;
     Size { fe_nodes, fe_cells, particles, dim, replicated, distributed, key }
 }
