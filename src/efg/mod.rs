@@ -283,8 +283,8 @@ pub struct MfLocal {
     pub f: Vec<f64>,
     pub quadrature_points: usize,
     pub pattern_nnz: usize,
-    /// Seconds spent in: neighbour search and pattern (pass 1), shape
-    /// functions (pass 2), and adding the values into the rows (pass 2).
+    /// Seconds spent in: neighbour search and pattern, shape functions (both
+    /// pass 1), and adding the values into the rows (pass 2).
     pub seconds: [f64; 3],
     /// Values added into the rows (Σ over points of owned × all neighbours × d²).
     pub values_added: u64,
