@@ -336,8 +336,8 @@ struct Points {
     phi: Vec<f64>,
     dphi: Vec<[f64; 3]>,
     seen: Vec<Vec<(u32, u32)>>,
-    /// Seconds in the neighbour search and in the shape functions.
-    seconds: [f64; 2],
+    /// Seconds in the shape functions (the rest of pass 1 is search).
+    shape_seconds: f64,
 }
 
 fn points(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> Result<Points, MlsError> {
@@ -348,15 +348,13 @@ fn points(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> Result<Po
         phi: Vec::new(),
         dphi: Vec::new(),
         seen: vec![Vec::new(); layout.nodes.len()],
-        seconds: [0.0; 2],
+        shape_seconds: 0.0,
     };
     for (qi, q) in qps.iter().enumerate() {
-        let t = std::time::Instant::now();
         efg.neighbours(&q.x, &mut ws.ids, &mut ws.nbrs);
         let ts = std::time::Instant::now();
         efg.mls.shape(&q.x, &ws.nbrs, &mut ws.shape)?;
-        p.seconds[0] += (ts - t).as_secs_f64();
-        p.seconds[1] += ts.elapsed().as_secs_f64();
+        p.shape_seconds += ts.elapsed().as_secs_f64();
         for (a, nb) in ws.nbrs.iter().enumerate() {
             let new = part.new_of_old[nb.index as usize] as usize;
             if layout.nodes.contains(&new) {
@@ -408,7 +406,7 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
     let t1 = std::time::Instant::now();
     let pts = points(efg, part, layout, &qps)?;
     let pattern = pattern(efg, part, layout, &pts);
-    let t_pass1 = t1.elapsed().as_secs_f64() - pts.seconds[1];
+    let t_pass1 = t1.elapsed().as_secs_f64() - pts.shape_seconds;
     let ta = std::time::Instant::now();
     let mut values_added = 0u64;
     // pass 2: values
@@ -444,7 +442,7 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         k: pattern.into_csr(d, vals),
         f,
         quadrature_points: qps.len(),
-        seconds: [t_pass1, pts.seconds[1], ta.elapsed().as_secs_f64()],
+        seconds: [t_pass1, pts.shape_seconds, ta.elapsed().as_secs_f64()],
         values_added,
     })
 }
