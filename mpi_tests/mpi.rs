@@ -242,7 +242,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert_eq!(nitsche, ["coupled_patch_2d", "crack_mode_i_2d"].contains(&name.as_str()), "{name}: {:?}", s["effects"]);
                 assert_eq!(pv["point"]["blended"]["finite"], Value::Bool(true), "{name} blended");
                 let cracked = name.starts_with("crack_");
-                let tips2d = ["crack_plate_2d", "crack_mode_i_2d"].contains(&name.as_str());
+                let tips2d = ["crack_plate_2d", "crack_mode_i_2d", "crack_edge_tension_2d"].contains(&name.as_str());
                 assert_eq!(
                     s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity"),
                     tips2d,
@@ -539,6 +539,17 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
             &cp,
             vec!["meshfree.min=[0.51, 0.26]".into(), "meshfree.max=[0.6, 0.3]".into(), "meshfree.spacing=0.02".into()],
             vec!["overlap", "empty"],
+        ),
+        // a region placed around the cracks (no [meshfree]): issue 12's bad input
+        (&ck, vec!["!meshfree".into(), "crack.0.points=[[0.0, 1.0], [2.5, 1.0]]".into()], vec!["crack[0].points", "outside the body"]),
+        (&ck, vec!["!meshfree".into(), "meshfree.margin=3".into()], vec!["meshfree.margin", "at least 4"]),
+        (&ck, vec!["!meshfree".into(), "meshfree.margin=40".into()], vec!["meshfree.margin", "covers the whole body"]),
+        (&ck, vec!["meshfree.margin=6".into()], vec!["meshfree.margin", "named by meshfree.min"]),
+        (&ck, vec!["crack.0.points=[[0.0, 1.0], [0.5, 1.0], [0.5, 0.8], [0.2, 1.2]]".into()], vec!["crack[0].points", "crosses itself"]),
+        (
+            &ck,
+            vec!["!meshfree".into(), "crack=[{points=[[0.0, 1.0], [0.5, 1.0]]}, {points=[[0.3, 0.8], [0.3, 1.2]]}]".into()],
+            vec!["crack[1].points", "crosses or touches crack[0]"],
         ),
     ];
     for (scene_file, sets, want) in &cases {
@@ -1249,6 +1260,74 @@ fn stress_intensity_factors_of_the_exact_mode_one_field() {
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
+}
+
+// Requirement (issue 12): a scene with a crack and no [meshfree] gets a
+// region placed around the crack (scene::place): `femfree run
+// configs/crack_plate_2d.toml --set '!meshfree' --set '!coupling'` reports
+// where, runs coupled and reports K_I; on 1 and 2 ranks alike, and the
+// hand-named box and the placed one agree on K_I within 2 %.
+#[test]
+fn a_crack_without_a_meshfree_region_gets_one_placed_around_it() {
+    let hand = solve(2, "crack_plate_2d", &out_dir("placed-hand"), &[], &[]);
+    let mut k = Vec::new();
+    for ranks in [1, 2] {
+        let out = out_dir(&format!("placed-{ranks}"));
+        let o =
+            ok_run(ranks, &["run", &scene("crack_plate_2d"), "--set", "!meshfree", "--set", "!coupling", "--out", out.to_str().unwrap()]);
+        assert!(o.contains("meshfree region placed around the cracks"), "{o}");
+        let s = summary(&out);
+        let r = &s["meshfree_region"];
+        assert_eq!(r["placed"], Value::Bool(true));
+        assert_eq!(f(r, "margin_cells"), 6.0, "1 overlap layer + 5 core cells");
+        // [0, 2]² with h = 0.1, crack (0, 1) → (0.5, 1): 6 cells around it, clipped at x = 0
+        let want = [[0.0, 0.4], [1.1, 1.6]];
+        for (key, w) in ["min", "max"].iter().zip(want) {
+            let got: Vec<f64> = r[key].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            assert!(got.iter().zip(w).all(|(a, b)| (a - b).abs() < 1e-12), "{key}: {got:?} against {w:?}");
+        }
+        assert!(f(&s, "dofs.fe") > 0.0 && f(&s, "dofs.mf") > 0.0 && f(&s, "dofs.lm") > 0.0, "coupled");
+        let fx = s["effects"].as_array().unwrap();
+        for e in ["stress_intensity", "coupling_ramp"] {
+            assert!(fx.iter().any(|x| x == e), "{e} in {fx:?}");
+        }
+        let tips = s["fracture"]["tips"].as_array().unwrap();
+        assert_eq!(tips.len(), 1);
+        k.push(f(&tips[0], "K_I"));
+    }
+    let kh = f(&hand["fracture"]["tips"][0], "K_I");
+    println!("K_I placed {:.6} (1 rank), {:.6} (2 ranks); hand-named box {kh:.6}", k[0], k[1]);
+    assert_eq!(hand["meshfree_region"]["placed"], Value::Bool(false));
+    assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
+    assert!((k[1] - kh).abs() < 0.02 * kh, "placed {} against hand-named {kh}", k[1]);
+}
+
+// Requirement (issue 12): a handbook specimen with the geometry its formula
+// assumes. The single-edge-cracked plate in tension
+// (configs/crack_edge_tension_2d.toml, a/b = 0.3, h/b = 2, region placed
+// around the crack): Tada, Paris and Irwin's K_I = σ√(πa) F(a/b) =
+// 1.6141 (their formula: better than 0.5 %) within 1 %, K_II ≈ 0, and J
+// over the three domains within 1 %; on 1 and 2 ranks alike.
+#[test]
+fn the_edge_cracked_plate_in_tension_matches_the_handbook() {
+    let a: f64 = 0.3;
+    let fa = 0.265 * (1.0 - a).powi(4) + (0.857 + 0.265 * a) / (1.0 - a).powf(1.5);
+    let exact = fa * (std::f64::consts::PI * a).sqrt();
+    let mut k = Vec::new();
+    for ranks in [1, 2] {
+        let s = solve(ranks, "crack_edge_tension_2d", &out_dir(&format!("sent-{ranks}")), &["mesh.cells=[80,320]"], &[]);
+        assert_eq!(s["meshfree_region"]["placed"], Value::Bool(true));
+        let t = &s["fracture"]["tips"][0];
+        let (k1, k2) = (f(t, "K_I"), f(t, "K_II"));
+        println!("{ranks} rank(s): K_I {k1:.6} against Tada {exact:.6} ({:+.2} %), K_II {k2:.2e}", 100.0 * (k1 / exact - 1.0));
+        assert!((k1 - exact).abs() < 0.01 * exact, "K_I {k1} against {exact}");
+        assert!(k2.abs() < 0.005 * exact, "K_II {k2}");
+        let js: Vec<f64> = t["domains"].as_array().unwrap().iter().map(|d| f(d, "J")).collect();
+        let (lo, hi) = (js.iter().copied().fold(f64::INFINITY, f64::min), js.iter().copied().fold(0.0, f64::max));
+        assert!(hi - lo < 0.01 * hi, "J over the domains {js:?}");
+        k.push(k1);
+    }
+    assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
 }
 
 // Requirement (issue 12): a mixed-mode exact field, Williams' mode I plus

@@ -21,9 +21,9 @@ pub struct Constraint {
     pub value: f64,
 }
 
-/// All Dirichlet constraints (every rank computes the same list), checked to
-/// hold the body: the rigid-body modes restricted to the constrained dofs
-/// must have full rank.
+/// All Dirichlet constraints (every rank computes the same list). Whether
+/// they hold the body is [`held`]'s question: in a coupled scene the
+/// meshfree side's faces may hold it instead.
 pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constraint>, ConstraintError> {
     let d = mesh.dim;
     let mut value: Vec<Option<f64>> = vec![None; mesh.n_nodes() * d];
@@ -50,11 +50,16 @@ pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constrain
         .enumerate()
         .filter_map(|(i, v)| v.map(|value| Constraint { node: (i / d) as u32, comp: (i % d) as u8, value }))
         .collect();
-    let free = free_rigid_modes(mesh, &list);
-    if free > 0 {
-        return Err(ConstraintError::Floating { free });
-    }
     Ok(list)
+}
+
+/// The constrained dofs (`Constraint::node` indexing `coords`) hold the
+/// body: the rigid-body modes restricted to them have full rank.
+pub fn held(d: usize, coords: &[[f64; 3]], constrained: &[Constraint]) -> Result<(), ConstraintError> {
+    match free_rigid_modes_at(d, coords, constrained) {
+        0 => Ok(()),
+        free => Err(ConstraintError::Floating { free }),
+    }
 }
 
 /// Number of rigid-body modes that the constrained dofs leave free: the

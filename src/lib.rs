@@ -358,6 +358,17 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
         }
         if let Some(m) = problem.mf() {
             println!("meshfree   {}D, {}", m.spec.dim, m.describe());
+            if let Some(p) = m.spec.placed {
+                let d = m.spec.dim;
+                println!(
+                    "region     placed around the cracks: {:?}..{:?}, {} FE cells of {:.4} around them, δ = {:.5}",
+                    &m.spec.min[..d],
+                    &m.spec.max[..d],
+                    p.margin_cells,
+                    p.cell_size,
+                    m.spec.spacing
+                );
+            }
             println!("cracks     {}", m.cracks.list.len());
         }
         if let Some(g) = problem.glue() {

@@ -197,12 +197,23 @@ impl Problem {
             Problem::Fe(f) => format!("{} nodes, {} cells ({}D)", f.mesh.n_nodes(), f.mesh.n_cells(), f.mesh.dim),
             Problem::Mf(m) => m.describe(),
             Problem::Coupled(c) => format!(
-                "{} FE nodes, {} cells ({} in Ξ, {} removed); {} particles",
+                "{} FE nodes, {} cells ({} in Ξ, {} removed); {} particles{}",
                 c.fe.mesh.n_nodes(),
                 c.fe.mesh.n_cells(),
                 c.glue.ov.cells.len(),
                 c.glue.full.n_cells() - c.fe.mesh.n_cells(),
-                c.mf.cloud.len()
+                c.mf.cloud.len(),
+                c.mf.spec.placed.map_or(String::new(), |p| {
+                    let (s, d) = (&c.mf.spec, c.mf.spec.dim);
+                    format!(
+                        "; meshfree region placed around the cracks: {:?}..{:?} ({} FE cells of {:.4} around them), δ = {:.5}",
+                        &s.min[..d],
+                        &s.max[..d],
+                        p.margin_cells,
+                        p.cell_size,
+                        s.spacing
+                    )
+                })
             ),
         }
     }
@@ -215,7 +226,11 @@ pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
         Ok(match (&scene.mesh, &scene.meshfree, &scene.coupling) {
             (Some(_), Some(_), Some(_)) => Problem::Coupled(Box::new(coupled(scene)?)),
             (None, Some(_), _) => Problem::Mf(meshfree_alone(scene)?),
-            _ => Problem::Fe(fe_domain(scene, build_mesh(scene)?, scene)?),
+            _ => {
+                let fe = fe_domain(scene, build_mesh(scene)?, scene)?;
+                constraints::held(fe.mesh.dim, &fe.mesh.coords, &fe.constraints)?;
+                Problem::Fe(fe)
+            }
         })
     })();
     ctx.agree(built)
@@ -268,6 +283,22 @@ fn mf_parts(scene: &Scene) -> Result<(Cloud, Cracks, Background, Mls), Error> {
     Ok((cloud, cracks, bg, mls))
 }
 
+/// The particles on the box faces with Dirichlet data, as constraints of
+/// their components (`node` = the particle).
+fn held_particles(spec: &MeshfreeSpec, cloud: &Cloud, dirichlet: &[(usize, Vec<usize>, Data)]) -> Vec<Constraint> {
+    let mut held = Vec::new();
+    for (f, comps, _) in dirichlet {
+        let (axis, at) = (f / 2, if f % 2 == 0 { spec.min[f / 2] } else { spec.max[f / 2] });
+        let tol = 1e-9 * (spec.max[axis] - spec.min[axis]);
+        for (i, x) in cloud.pos.iter().enumerate() {
+            if (x[axis] - at).abs() <= tol {
+                held.extend(comps.iter().map(|&comp| Constraint { node: i as u32, comp: comp as u8, value: 0.0 }));
+            }
+        }
+    }
+    held
+}
+
 /// A meshfree scene: every boundary is a face of the box; the particles on
 /// the held faces must hold the body.
 fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
@@ -275,22 +306,11 @@ fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
     let d = spec.dim;
     let (cloud, cracks, bg, mls) = mf_parts(scene)?;
     let mut dirichlet = Vec::new();
-    let mut held = Vec::new();
     for (k, c) in scene.dirichlet.iter().enumerate() {
         let f = face_id(&c.boundary, d, &format!("dirichlet[{k}].boundary"))?;
-        let (axis, at) = (f / 2, if f % 2 == 0 { spec.min[f / 2] } else { spec.max[f / 2] });
-        let tol = 1e-9 * (spec.max[axis] - spec.min[axis]);
-        for (i, x) in cloud.pos.iter().enumerate() {
-            if (x[axis] - at).abs() <= tol {
-                held.extend(c.components.iter().map(|&comp| Constraint { node: i as u32, comp: comp as u8, value: 0.0 }));
-            }
-        }
         dirichlet.push((f, c.components.clone(), c.value.clone()));
     }
-    let free = constraints::free_rigid_modes_at(d, &cloud.pos, &held);
-    if free > 0 {
-        return Err(constraints::ConstraintError::Floating { free }.into());
-    }
+    constraints::held(d, &cloud.pos, &held_particles(&spec, &cloud, &dirichlet))?;
     let mut neumann = Vec::new();
     for (k, n) in scene.neumann.iter().enumerate() {
         neumann.push((face_id(&n.boundary, d, &format!("neumann[{k}].boundary"))?, n.traction.clone()));
@@ -362,9 +382,16 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
         }
     };
     let face_of = |name: &str| FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_face(f));
-    let dirichlet =
+    let dirichlet: Vec<_> =
         scene.dirichlet.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.components.clone(), c.value.clone()))).collect();
     let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
+    // the FE and the meshfree side's held dofs together hold the body (Ξ glues them)
+    let mut coords = fe.mesh.coords.clone();
+    let mut held = fe.constraints.clone();
+    let n = coords.len() as u32;
+    coords.extend_from_slice(&cloud.pos);
+    held.extend(held_particles(&spec, &cloud, &dirichlet).into_iter().map(|c| Constraint { node: c.node + n, ..c }));
+    constraints::held(d, &coords, &held)?;
     // Ω_II may be stiffer or softer (meshfree.E): its own material
     let m = scene.material;
     let material = Material::new(spec.young.unwrap_or(m.young), m.poisson, m.plane_stress);

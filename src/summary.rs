@@ -116,6 +116,21 @@ pub struct Summary {
     /// Scenes with a 2D crack tip: K_I, K_II and J at every tip.
     #[serde(default)]
     pub fracture: Option<crate::fracture::Fracture>,
+    /// The meshfree region Ω_II, as named or as placed around the cracks.
+    #[serde(default)]
+    pub meshfree_region: Option<RegionFigures>,
+}
+
+/// The box Ω_II and its spacing; `placed` when femfree put it around the
+/// cracks (`scene::place`), with the margin in FE cells of size `cell_size`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RegionFigures {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+    pub spacing: f64,
+    pub placed: bool,
+    pub margin_cells: Option<f64>,
+    pub cell_size: Option<f64>,
 }
 
 /// The overlap, the transfer operator and the error on each side.
@@ -217,6 +232,14 @@ impl Summary {
             quadrature_points: r.system.quadrature_points,
             probes: r.post.probes.clone(),
             fracture: r.post.fracture.clone(),
+            meshfree_region: mfd.map(|m| RegionFigures {
+                min: m.spec.min[..m.spec.dim].to_vec(),
+                max: m.spec.max[..m.spec.dim].to_vec(),
+                spacing: m.spec.spacing,
+                placed: m.spec.placed.is_some(),
+                margin_cells: m.spec.placed.map(|p| p.margin_cells),
+                cell_size: m.spec.placed.map(|p| p.cell_size),
+            }),
             coupling: r.problem.glue().map(|g| {
                 let fig = r.post.glue.as_ref().expect("coupled");
                 CouplingFigures {

@@ -74,6 +74,7 @@ mod random_documents {
         "meshfree.basis",
         "meshfree.cells",
         "meshfree.gauss",
+        "meshfree.margin",
         "meshfree.nitsche",
         "meshfree.min_rcond",
         "meshfree.E",
@@ -115,8 +116,8 @@ mod random_documents {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
         #[test]
-        fn the_reader_never_panics(base in 0usize..3, sets in proptest::collection::vec((0..KEYS.len(), value()), 1..4)) {
-            let file = ["fe_cube.toml", "mf_plate_2d.toml", "coupled_mms_2d.toml"][base];
+        fn the_reader_never_panics(base in 0usize..4, sets in proptest::collection::vec((0..KEYS.len(), value()), 1..4)) {
+            let file = ["fe_cube.toml", "mf_plate_2d.toml", "coupled_mms_2d.toml", "crack_edge_tension_2d.toml"][base];
             let text = std::fs::read_to_string(configs().join(file)).unwrap();
             let overrides: Vec<String> = sets.iter().map(|(k, v)| format!("{}={v}", KEYS[*k])).collect();
             match scene::load_text(&configs().join(file), &text, &overrides) {

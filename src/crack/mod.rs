@@ -127,7 +127,7 @@ impl Crack {
 
     /// The distance from p to the crack (2D polyline; 3D polygon: the
     /// distance to its plane inside it, infinite outside).
-    fn distance_to(&self, p: &[f64; 3]) -> f64 {
+    pub fn distance_to(&self, p: &[f64; 3]) -> f64 {
         match self.frame {
             None => self
                 .points
@@ -252,6 +252,29 @@ fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {
 
 fn segments_cross(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> bool {
     orient(c, d, a) * orient(c, d, b) < 0.0 && orient(a, b, c) * orient(a, b, d) < 0.0
+}
+
+/// 2D: the first pair of cracks (i ≤ j) that meet, with a point of the
+/// later one's offending segment: a crack crossing itself (non-adjacent
+/// segments meeting), or two cracks crossing or touching. Their faces and
+/// tips would be undefined.
+pub fn first_crossing(cracks: &[Crack], eps: f64) -> Option<(usize, usize, [f64; 3])> {
+    for (j, cj) in cracks.iter().enumerate().filter(|(_, c)| c.frame.is_none()) {
+        for (i, ci) in cracks[..=j].iter().enumerate() {
+            for (sj, b) in cj.points.windows(2).enumerate() {
+                for (si, a) in ci.points.windows(2).enumerate() {
+                    if i == j && si + 1 >= sj {
+                        // the same crack: a segment and its neighbours share an end
+                        continue;
+                    }
+                    if segments_meet(&a[0], &a[1], &b[0], &b[1], eps) {
+                        return Some((i, j, b[0]));
+                    }
+                }
+            }
+        }
+    }
+    None
 }
 
 /// All cracks of a scene, with a count of the segment tests made.

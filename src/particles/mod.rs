@@ -50,6 +50,32 @@ pub enum Placement {
     File(PathBuf),
 }
 
+/// Lattice intervals per direction for spacing δ: round(side / δ), at least 1.
+fn lattice_counts(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec<usize> {
+    (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect()
+}
+
+/// The lattice of spacing about δ on the box `min..max` (its corners and
+/// faces included), x fastest.
+pub fn lattice(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec<[f64; 3]> {
+    let n = lattice_counts(dim, min, max, spacing);
+    let mut pos = Vec::new();
+    let nz = if dim == 3 { n[2] + 1 } else { 1 };
+    for k in 0..nz {
+        for j in 0..=n[1] {
+            for i in 0..=n[0] {
+                let idx = [i, j, k];
+                let mut x = [0.0; 3];
+                for a in 0..dim {
+                    x[a] = min[a] + (max[a] - min[a]) * idx[a] as f64 / n[a] as f64;
+                }
+                pos.push(x);
+            }
+        }
+    }
+    pos
+}
+
 pub struct Cloud {
     pub dim: usize,
     pub pos: Vec<[f64; 3]>,
@@ -71,21 +97,8 @@ impl Cloud {
         let pos = match placement {
             Placement::File(p) => read(p, dim, min, max)?,
             _ => {
-                let n: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect();
-                let mut pos = Vec::new();
-                let nz = if dim == 3 { n[2] + 1 } else { 1 };
-                for k in 0..nz {
-                    for j in 0..=n[1] {
-                        for i in 0..=n[0] {
-                            let idx = [i, j, k];
-                            let mut x = [0.0; 3];
-                            for a in 0..dim {
-                                x[a] = min[a] + (max[a] - min[a]) * idx[a] as f64 / n[a] as f64;
-                            }
-                            pos.push(x);
-                        }
-                    }
-                }
+                let n = lattice_counts(dim, min, max, spacing);
+                let mut pos = lattice(dim, min, max, spacing);
                 if let Placement::Jittered { amount, seed } = placement {
                     let mut rng = rand::rngs::StdRng::seed_from_u64(*seed);
                     for x in &mut pos {

@@ -2,6 +2,7 @@
 //! (unknown keys are errors), `validate` turns it into a [`Scene`] with
 //! physical checks. Every error names the key, the value and what to do.
 mod exact;
+pub mod place;
 pub mod raw;
 
 use std::path::{Path, PathBuf};
@@ -96,6 +97,8 @@ pub struct MeshfreeSpec {
     pub min_rcond: f64,
     /// Young's modulus of Ω_II in a coupled scene (default: material.E).
     pub young: Option<f64>,
+    /// Some when femfree placed the region around the cracks ([`place`]).
+    pub placed: Option<place::Placed>,
 }
 
 #[derive(Clone, Debug)]
@@ -281,10 +284,7 @@ impl V<'_> {
 fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let v = V { path };
     let (mesh, dim) = mesh_spec(&v, path, &r)?;
-    let meshfree = match &r.meshfree {
-        None => None,
-        Some(mf) => Some(meshfree_spec(&v, path, mf)?),
-    };
+    let meshfree = meshfree_region(&v, path, &r, mesh.as_ref())?;
     let dim = match (&mesh, &meshfree) {
         (Some(_), Some(mf)) => {
             if dim.is_some_and(|d| d != mf.dim) {
@@ -300,9 +300,6 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         (None, Some(mf)) => Some(mf.dim),
         _ => dim,
     };
-    if r.mesh.is_some() && r.meshfree.is_none() && !r.crack.is_empty() {
-        return Err(v.err("crack", "given with [mesh] alone", "cracks live in the meshfree region; add a [meshfree] region around them"));
-    }
     if meshfree.as_ref().is_some_and(|m| m.young.is_some()) && mesh.is_none() {
         return Err(v.err(
             "meshfree.E",
@@ -461,6 +458,18 @@ fn crack_specs(v: &V, r: &raw::RawScene, meshfree: Option<&MeshfreeSpec>) -> Res
                 .map_err(|e| v.err(&key, format!("{:?}", c.points), e.to_string()))?,
         );
     }
+    if let Some((i, j, at)) = crate::crack::first_crossing(&cracks, 1e-9) {
+        let why = if i == j {
+            format!("the polyline crosses itself (its segment from {at:?})")
+        } else {
+            format!("its segment from {at:?} crosses or touches crack[{i}]")
+        };
+        return Err(v.err(
+            &format!("crack[{j}].points"),
+            format!("{:?}", r.crack[j].points),
+            format!("{why}: faces and tips would be undefined; move the points (two cracks that meet are one polyline)"),
+        ));
+    }
     Ok(cracks)
 }
 
@@ -614,22 +623,134 @@ fn placement(
     })
 }
 
-fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpec, SceneError> {
+/// `[meshfree]` as the scene names it, or placed around the cracks
+/// ([`place`]) when the scene has a box mesh and cracks and names no region.
+fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec>) -> Result<Option<MeshfreeSpec>, SceneError> {
+    let named = r.meshfree.as_ref().is_some_and(|m| m.min.is_some() || m.max.is_some());
+    if named || r.crack.is_empty() {
+        let Some(mf) = &r.meshfree else { return Ok(None) };
+        let (Some(min), Some(max)) = (&mf.min, &mf.max) else {
+            let key = if mf.min.is_none() { "meshfree.min" } else { "meshfree.max" };
+            return Err(v.err(
+                key,
+                "missing",
+                "give the region's min and max (femfree places the region itself only around a [[crack]] in a scene with a box [mesh])",
+            ));
+        };
+        if mf.margin.is_some() {
+            return Err(v.err(
+                "meshfree.margin",
+                "given",
+                "the margin sizes a region femfree places around the cracks; this one is named by meshfree.min and meshfree.max: drop one or the other",
+            ));
+        }
+        let dim = min.len();
+        if dim != 2 && dim != 3 {
+            return Err(v.err("meshfree.min", format!("{min:?}"), "give 2 (2D) or 3 (3D) coordinates"));
+        }
+        let (lo, hi) = (v.vec3("meshfree.min", min, dim)?, v.vec3("meshfree.max", max, dim)?);
+        if (0..dim).any(|k| hi[k] <= lo[k]) {
+            return Err(v.err("meshfree.max", format!("{max:?}"), format!("must exceed meshfree.min = {min:?} in every coordinate")));
+        }
+        let spacing = mf.spacing.ok_or_else(|| v.err("meshfree.spacing", "missing", "give the particle spacing δ"))?;
+        return Ok(Some(meshfree_spec(v, path, mf, dim, lo, hi, spacing, None)?));
+    }
+    // cracks, and no region named: place one
+    let Some(mesh) = mesh else {
+        return Err(v.err(
+            "meshfree.min",
+            "missing",
+            "a scene without a [mesh] names its meshfree region: give meshfree.min and meshfree.max",
+        ));
+    };
+    let MeshSpec::Box { min: lo, max: hi, cells } = mesh else {
+        return Err(v.err(
+            "meshfree",
+            "no region named, with a Gmsh mesh",
+            "femfree places the meshfree region around cracks on box meshes; with a Gmsh mesh, name it: [meshfree] min = [...], max = [...], spacing = ...",
+        ));
+    };
+    let dim = cells.len();
+    let default = raw::RawMeshfree::default();
+    let mf = r.meshfree.as_ref().unwrap_or(&default);
+    let mut points = Vec::new();
+    for (i, c) in r.crack.iter().enumerate() {
+        let key = format!("crack[{i}].points");
+        for p in &c.points {
+            let x = v.vec3(&key, p, dim)?;
+            let tol = 1e-12 * (0..dim).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+            if (0..dim).any(|k| x[k] < lo[k] - tol || x[k] > hi[k] + tol) {
+                return Err(v.err(
+                    &key,
+                    format!("{p:?}"),
+                    format!("lies outside the body {:?}..{:?}: move it inside or enlarge [mesh]", &lo[..dim], &hi[..dim]),
+                ));
+            }
+            points.push(x);
+        }
+    }
+    let layers = r.coupling.as_ref().and_then(|c| c.layers).unwrap_or(1).max(1) as f64;
+    let margin = mf.margin.unwrap_or(layers + place::CORE_CELLS);
+    if !(margin.is_finite() && margin >= layers + 2.0) {
+        return Err(v.err(
+            "meshfree.margin",
+            margin,
+            format!(
+                "a crack tip needs at least 2 FE cells of meshfree core inside the {layers}-layer overlap: give at least {}",
+                layers + 2.0
+            ),
+        ));
+    }
+    let (min, max) = place::region_box(dim, *lo, *hi, cells, &points, margin);
+    let h = place::cell_size(dim, *lo, *hi, cells);
+    if (0..dim).all(|k| min[k] == lo[k] && max[k] == hi[k]) {
+        return Err(v.err(
+            "meshfree.margin",
+            margin,
+            format!(
+                "the region placed {margin} FE cells (h = {h}) around the cracks covers the whole body, leaving no FE part: lower the margin, refine [mesh], or drop [mesh] for an all-meshfree scene"
+            ),
+        ));
+    }
+    let target = mf.spacing.unwrap_or(h / place::CELLS_PER_SPACING);
+    if !(target.is_finite() && target > 0.0) {
+        return Err(v.err("meshfree.spacing", target, "the particle spacing must be positive"));
+    }
+    let spacing = if mf.particles.as_deref().unwrap_or("lattice") == "lattice" {
+        let mut cracks = Vec::new();
+        for (i, c) in r.crack.iter().enumerate() {
+            let pts = c.points.iter().map(|p| v.vec3("crack.points", p, dim)).collect::<Result<Vec<_>, _>>()?;
+            let crack = crate::crack::Crack::new(i, dim, pts, crate::crack::Criterion::Visibility, min, max)
+                .map_err(|e| v.err(&format!("crack[{i}].points"), format!("{:?}", c.points), e.to_string()))?;
+            cracks.push(crack);
+        }
+        place::clear_spacing(dim, min, max, target, &cracks).ok_or_else(|| {
+            v.err("meshfree.spacing", target, "no lattice spacing up to 55 % below it keeps the particles off the cracks; give another")
+        })?
+    } else {
+        target
+    };
+    Ok(Some(meshfree_spec(v, path, mf, dim, min, max, spacing, Some(place::Placed { margin_cells: margin, cell_size: h }))?))
+}
+
+/// The keys of `[meshfree]` for the region `min..max` with spacing δ.
+#[allow(clippy::too_many_arguments)]
+fn meshfree_spec(
+    v: &V,
+    path: &Path,
+    r: &raw::RawMeshfree,
+    dim: usize,
+    min: [f64; 3],
+    max: [f64; 3],
+    spacing: f64,
+    placed: Option<place::Placed>,
+) -> Result<MeshfreeSpec, SceneError> {
     use crate::mls::{Basis, Weight};
-    let dim = r.min.len();
-    if dim != 2 && dim != 3 {
-        return Err(v.err("meshfree.min", format!("{:?}", r.min), "give 2 (2D) or 3 (3D) coordinates"));
-    }
-    let min = v.vec3("meshfree.min", &r.min, dim)?;
-    let max = v.vec3("meshfree.max", &r.max, dim)?;
-    if (0..dim).any(|k| max[k] <= min[k]) {
-        return Err(v.err("meshfree.max", format!("{:?}", r.max), format!("must exceed meshfree.min = {:?} in every coordinate", r.min)));
-    }
     let size = (0..dim).map(|k| max[k] - min[k]).fold(f64::INFINITY, f64::min);
-    if !(r.spacing > 0.0 && r.spacing <= size) {
+    if !(spacing > 0.0 && spacing <= size) {
         return Err(v.err(
             "meshfree.spacing",
-            r.spacing,
+            spacing,
             format!("the particle spacing must lie in (0, {size}], the region's smallest side"),
         ));
     }
@@ -650,7 +771,7 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
         o => return Err(v.err("meshfree.basis", format!("\"{o}\""), "expected \"linear\" or \"quadratic\"")),
     };
     let cells: Vec<usize> = match &r.cells {
-        None => (0..dim).map(|k| ((max[k] - min[k]) / r.spacing).round().max(1.0) as usize).collect(),
+        None => (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect(),
         Some(c) if c.len() == dim && c.iter().all(|&x| x >= 1) => c.iter().map(|&x| x as usize).collect(),
         Some(c) => return Err(v.err("meshfree.cells", format!("{c:?}"), format!("give {dim} background cell counts, each at least 1"))),
     };
@@ -676,7 +797,7 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
         dim,
         min,
         max,
-        spacing: r.spacing,
+        spacing,
         placement,
         dilatation,
         weight,
@@ -685,5 +806,6 @@ fn meshfree_spec(v: &V, path: &Path, r: &raw::RawMeshfree) -> Result<MeshfreeSpe
         gauss: gauss as usize,
         nitsche,
         min_rcond,
+        placed,
     })
 }

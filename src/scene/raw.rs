@@ -91,12 +91,16 @@ pub struct RawOutput {
     pub dir: Option<String>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawMeshfree {
-    pub min: Vec<f64>,
-    pub max: Vec<f64>,
-    pub spacing: f64,
+    /// The box Ω_II; both absent: femfree places it around the cracks.
+    pub min: Option<Vec<f64>>,
+    pub max: Option<Vec<f64>>,
+    /// Absent: the placed region's default (the FE cell size / 2.5).
+    pub spacing: Option<f64>,
+    /// A placed region: the distance from the cracks to its edge, in FE cells.
+    pub margin: Option<f64>,
     pub particles: Option<String>,
     pub jitter: Option<f64>,
     pub seed: Option<u64>,

@@ -64,8 +64,8 @@ struct RawSeries {
     scene: String,
     #[serde(default)]
     set: Vec<String>,
-    /// Top-level tables removed from the scene (e.g. `["meshfree",
-    /// "coupling"]` turns a coupled scene into plain FE).
+    /// Top-level tables removed from the scene before `set` applies (e.g.
+    /// `["meshfree", "coupling"]` turns a coupled scene into plain FE).
     #[serde(default)]
     remove: Vec<String>,
 }
@@ -192,7 +192,8 @@ fn plan(ctx: &Ctx, file: &Path) -> Result<(RawStudy, Plan), Error> {
     for s in &st.series {
         let scene = base.join(&s.scene);
         for &k in &st.levels {
-            let mut sets = Vec::new();
+            // the tables go first: a series may drop one and set keys of it anew
+            let mut sets: Vec<String> = s.remove.iter().map(|r| format!("!{r}")).collect();
             for t in &s.set {
                 let e = expand(t, k).map_err(|msg| StudyError::Expression {
                     path: file.to_path_buf(),
@@ -202,7 +203,6 @@ fn plan(ctx: &Ctx, file: &Path) -> Result<(RawStudy, Plan), Error> {
                 });
                 sets.push(ctx.agree(e.map_err(Error::from))?);
             }
-            sets.extend(s.remove.iter().map(|r| format!("!{r}")));
             plan.push((s.label.clone(), k, scene.clone(), sets));
         }
     }

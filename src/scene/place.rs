@@ -1,0 +1,113 @@
+//! The meshfree region placed around a scene's cracks, when the scene has a
+//! box mesh and cracks but names no region (`[meshfree]` absent, or without
+//! `min` and `max`). The rule, in FE cells h (the box mesh's largest cell
+//! side):
+//!
+//! 1. the box around all crack points, widened by `margin` cells on every
+//!    side (default: the overlap's layers + [`CORE_CELLS`]): every tip then
+//!    lies `margin − layers` cells inside the core, away from the band;
+//! 2. snapped outward to the mesh lines (Ξ is whole cells) and clipped to
+//!    the mesh (a crack mouth on the body's boundary stays a mouth: no
+//!    overlap forms on a face of the body);
+//! 3. particle spacing δ = h / [`CELLS_PER_SPACING`] unless the scene gives
+//!    `meshfree.spacing`; on a lattice, δ is then shrunk by steps of 1.3 %
+//!    until no particle lies within δ/100 of a crack (a particle on a crack
+//!    sees both faces).
+//!
+//! Several cracks share one box. The scene can override `margin`,
+//! `spacing` and every other `[meshfree]` key.
+use crate::crack::Crack;
+
+/// The default margin is the overlap's layers plus this many FE cells: a
+/// tip then lies this far inside the meshfree core.
+pub const CORE_CELLS: f64 = 5.0;
+/// The default particle spacing is the FE cell size over this.
+pub const CELLS_PER_SPACING: f64 = 2.5;
+/// Above this many particles the spacing is not checked here (the memory
+/// guard refuses such a cloud before anything is allocated).
+const MAX_PARTICLES: f64 = 2e7;
+/// How close (in δ) a lattice particle may come to a crack.
+const CLEARANCE: f64 = 1e-2;
+
+/// How a region was placed (reported in `summary.json`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placed {
+    /// The margin around the cracks, in FE cells.
+    pub margin_cells: f64,
+    /// The FE cell size h the margin is counted in.
+    pub cell_size: f64,
+}
+
+/// The box of step 1–2 for the crack points `points` on the box mesh
+/// `lo..hi` with `cells` cells per direction.
+pub fn region_box(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize], points: &[[f64; 3]], margin_cells: f64) -> ([f64; 3], [f64; 3]) {
+    let cell: Vec<f64> = (0..dim).map(|k| (hi[k] - lo[k]) / cells[k] as f64).collect();
+    let h = cell.iter().cloned().fold(0.0, f64::max);
+    let (mut min, mut max) = ([0.0; 3], [0.0; 3]);
+    for k in 0..dim {
+        let a = points.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min) - margin_cells * h;
+        let b = points.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max) + margin_cells * h;
+        // the mesh line at or below a, at or above b (by index: exact on the lines)
+        let ia = (((a - lo[k]) / cell[k]) + 1e-9).floor().max(0.0) as usize;
+        let ib = ((((b - lo[k]) / cell[k]) - 1e-9).ceil().max(0.0) as usize).min(cells[k]);
+        min[k] = if ia == 0 { lo[k] } else { lo[k] + cell[k] * ia as f64 };
+        max[k] = if ib == cells[k] { hi[k] } else { lo[k] + cell[k] * ib as f64 };
+    }
+    (min, max)
+}
+
+/// The FE cell size h of a box mesh (its largest cell side).
+pub fn cell_size(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize]) -> f64 {
+    (0..dim).map(|k| (hi[k] - lo[k]) / cells[k] as f64).fold(0.0, f64::max)
+}
+
+/// Step 3: the largest spacing ≤ `target` (in steps of 1.3 %) whose lattice
+/// keeps every particle `CLEARANCE` δ away from every crack; None when 60
+/// steps find none.
+pub fn clear_spacing(dim: usize, min: [f64; 3], max: [f64; 3], target: f64, cracks: &[Crack]) -> Option<f64> {
+    let count: f64 = (0..dim).map(|k| (max[k] - min[k]) / target + 1.0).product();
+    if count.is_nan() || count > MAX_PARTICLES {
+        // no lattice built here for a cloud the memory guard will refuse
+        return Some(target);
+    }
+    (0..60).map(|j| target / 1.013f64.powi(j)).find(|&d| {
+        let pos = crate::particles::lattice(dim, min, max, d);
+        cracks.iter().all(|c| pos.iter().all(|p| c.distance_to(p) > CLEARANCE * d))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::crack::Criterion;
+
+    #[test]
+    fn the_edge_crack_box_is_snapped_clipped_and_keeps_the_mouth() {
+        // crack_plate_2d: [0, 2]² with 20 cells, crack (0, 1) → (0.5, 1)
+        let (lo, hi) = ([0.0, 0.0, 0.0], [2.0, 2.0, 0.0]);
+        let pts = [[0.0, 1.0, 0.0], [0.5, 1.0, 0.0]];
+        let (min, max) = region_box(2, lo, hi, &[20, 20], &pts, 6.0);
+        assert_eq!(min[0], 0.0, "clipped to the body: the mouth stays on the boundary");
+        for (got, want) in [(max[0], 1.1), (min[1], 0.4), (max[1], 1.6)] {
+            assert!((got - want).abs() < 1e-12, "{got} against {want}");
+        }
+        // a margin off the mesh lines rounds outward to them
+        let (min, max) = region_box(2, lo, hi, &[20, 20], &pts, 2.5);
+        for (got, want) in [(max[0], 0.8), (min[1], 0.7), (max[1], 1.3)] {
+            assert!((got - want).abs() < 1e-12, "{got} against {want}");
+        }
+        let crack = Crack::new(0, 2, pts.to_vec(), Criterion::Visibility, min, max).unwrap();
+        assert_eq!(crack.tip_frames().len(), 1, "the end on x = 0 is a mouth, not a tip");
+    }
+
+    #[test]
+    fn the_spacing_steps_off_a_lattice_row_on_the_crack() {
+        let (min, max) = ([0.0, 0.4, 0.0], [1.1, 1.6, 0.0]);
+        let crack = Crack::new(0, 2, vec![[0.0, 1.0, 0.0], [0.5, 1.0, 0.0]], Criterion::Visibility, min, max).unwrap();
+        // δ = 0.04 puts a row on y = 1 (0.4 + 15 δ)
+        let d = clear_spacing(2, min, max, 0.04, std::slice::from_ref(&crack)).unwrap();
+        assert!(d < 0.04 && d > 0.037, "{d}");
+        let pos = crate::particles::lattice(2, min, max, d);
+        assert!(pos.iter().all(|p| (p[1] - 1.0).abs() > 1e-2 * d || p[0] > 0.5));
+    }
+}
