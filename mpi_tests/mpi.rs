@@ -223,6 +223,15 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
             let out = out_dir(&format!("scene-{name}-{ranks}"));
             let s = solve(ranks, &name, &out, sets, &[]);
             assert_eq!(s["converged"], Value::Bool(true));
+            // a growth scene: fields.xdmf plays steps/NNN/, the summary is the last step's
+            let steps = s["fracture"]["steps"].as_array().map_or(0, |a| a.len());
+            let out = if steps > 0 {
+                let pv = paraview(&out.join("fields.xdmf"));
+                assert_eq!(pv["times"].as_array().unwrap().len(), steps, "{name}: one time step per growth step");
+                out.join(format!("steps/{:03}", steps - 1))
+            } else {
+                out
+            };
             assert!(out.join("fields.h5").exists() && out.join("fields.xdmf").exists());
             assert!(
                 !out.parent().unwrap().join(format!(".{}.partial", out.file_name().unwrap().to_string_lossy())).exists(),
@@ -242,7 +251,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert_eq!(nitsche, ["coupled_patch_2d", "crack_mode_i_2d"].contains(&name.as_str()), "{name}: {:?}", s["effects"]);
                 assert_eq!(pv["point"]["blended"]["finite"], Value::Bool(true), "{name} blended");
                 let cracked = name.starts_with("crack_");
-                let tips2d = ["crack_plate_2d", "crack_mode_i_2d", "crack_edge_tension_2d"].contains(&name.as_str());
+                let tips2d = name.ends_with("_2d");
                 assert_eq!(
                     s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity"),
                     tips2d,
@@ -545,6 +554,10 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         (&ck, vec!["!meshfree".into(), "meshfree.margin=3".into()], vec!["meshfree.margin", "at least 4"]),
         (&ck, vec!["!meshfree".into(), "meshfree.margin=40".into()], vec!["meshfree.margin", "covers the whole body"]),
         (&ck, vec!["meshfree.margin=6".into()], vec!["meshfree.margin", "named by meshfree.min"]),
+        (&ck, vec!["growth.steps=2".into(), "growth.increment=0.2".into()], vec!["growth", "follow the tips"]),
+        (&ck, vec!["!meshfree".into(), "growth.steps=0".into(), "growth.increment=0.2".into()], vec!["growth.steps"]),
+        (&ck, vec!["!meshfree".into(), "growth.steps=2".into(), "growth.increment=0.01".into()], vec!["growth.increment", "at least 0.1"]),
+        (&ck, vec!["!meshfree".into(), "growth.steps=8".into(), "growth.increment=0.5".into()], vec!["growth step", "outside the body"]),
         (&ck, vec!["crack.0.points=[[0.0, 1.0], [0.5, 1.0], [0.5, 0.8], [0.2, 1.2]]".into()], vec!["crack[0].points", "crosses itself"]),
         (
             &ck,
@@ -1328,6 +1341,105 @@ fn the_edge_cracked_plate_in_tension_matches_the_handbook() {
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
+}
+
+/// The growth steps of a summary: per step, per tip, (K_I, K_II, kink°).
+fn growth_steps(s: &Value) -> Vec<Vec<(f64, f64, Option<f64>)>> {
+    let steps = s["fracture"]["steps"].as_array().expect("fracture.steps");
+    steps
+        .iter()
+        .map(|st| st["tips"].as_array().unwrap().iter().map(|t| (f(t, "K_I"), f(t, "K_II"), t["kink_deg"].as_f64())).collect())
+        .collect()
+}
+
+// Requirement (issue 12): crack growth without remeshing. A mode-I crack
+// (Williams' field on the boundary, region placed and re-placed each step)
+// grows straight: after 3 steps of 0.1 the path deviates from its line by
+// less than 1e-3 of the crack's length, on 1 and 2 ranks alike; the steps
+// play as an XDMF time series.
+#[test]
+fn a_mode_one_crack_grows_straight() {
+    let sets = ["!meshfree", "mesh.cells=[40,40]", "growth.steps=3", "growth.increment=0.1", "probes=[]"];
+    let mut paths = Vec::new();
+    for ranks in [1, 2] {
+        let out = out_dir(&format!("grow-straight-{ranks}"));
+        let s = solve(ranks, "crack_mode_i_2d", &out, &sets, &[]);
+        assert!(s["effects"].as_array().unwrap().iter().any(|e| e == "crack_growth"), "{:?}", s["effects"]);
+        assert_eq!(growth_steps(&s).len(), 4, "steps 0..=3");
+        let path: Vec<[f64; 2]> = serde_json::from_value(s["fracture"]["paths"][0].clone()).unwrap();
+        assert_eq!(path.len(), 5, "the given 2 points and 3 increments");
+        let length: f64 = path.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+        let deviation = path.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
+        println!("{ranks} rank(s): tip at {:?}, deviation {deviation:.2e} of length {length:.3}", path[4]);
+        assert!((path[4][0] - 0.3).abs() < 1e-3, "{path:?}");
+        assert!(deviation < 1e-3 * length, "{path:?}");
+        let pv = paraview(&out.join("fields.xdmf"));
+        assert_eq!(pv["times"], serde_json::json!([0.0, 1.0, 2.0, 3.0]));
+        for k in 0..4 {
+            assert!(out.join(format!("steps/{k:03}/fields.h5")).exists());
+        }
+        paths.push(path);
+    }
+    let d = paths[0].iter().zip(&paths[1]).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max);
+    // the ranks' SIFs agree to ~1e-8 of K_I (rtol 1e-10 on the residual);
+    // θ_c ≈ −2 K_II/K_I carries that into the path
+    assert!(d < 1e-7, "1 and 2 ranks: {paths:?}");
+}
+
+// Requirement (issue 12): under pure mode II (Williams' mode-II field on
+// the boundary) the crack kinks by the maximum hoop stress angle, 70.5°
+// (clockwise for K_II > 0) within 2°, and at the kinked tip mode I rules.
+#[test]
+fn a_mode_two_crack_kinks_by_70_5_degrees() {
+    let sets = [
+        "!meshfree",
+        "mesh.cells=[40,40]",
+        "exact.kind=\"williams\"",
+        "exact.k1=0.0",
+        "exact.k2=1.0",
+        "growth.steps=1",
+        "growth.increment=0.1",
+        "probes=[]",
+    ];
+    let s = solve(2, "crack_mode_i_2d", &out_dir("grow-kink"), &sets, &[]);
+    let st = growth_steps(&s);
+    let (k1, k2, kink) = st[0][0];
+    let kink = kink.expect("a kink after step 0");
+    println!("K_I {k1:.3e}, K_II {k2:.4}: kink {kink:.2}°; then K_I {:.4}, K_II {:.4}", st[1][0].0, st[1][0].1);
+    assert!((kink + 70.53).abs() < 2.0, "kink {kink}°");
+    let path: Vec<[f64; 2]> = serde_json::from_value(s["fracture"]["paths"][0].clone()).unwrap();
+    let angle = (path[2][1] - path[1][1]).atan2(path[2][0] - path[1][0]).to_degrees();
+    assert!((angle - kink).abs() < 1e-9, "the new segment runs at the kink angle: {angle}° against {kink}°");
+    assert!(st[1][0].1.abs() < 0.1 * st[1][0].0, "at the kinked tip: {:?}", st[1][0]);
+}
+
+// Requirement (issue 12): an inclined crack turns toward mode I
+// (configs/crack_inclined_growth_2d.toml: 45° centre crack under tension,
+// both tips growing). At first K_II is about K_I; from step 2 on, |K_II|
+// is under 5 % of K_I at both tips; on 1 and 2 ranks alike.
+#[test]
+fn an_inclined_crack_turns_toward_mode_one() {
+    let mut all = Vec::new();
+    for ranks in [1, 2] {
+        let s = solve(ranks, "crack_inclined_growth_2d", &out_dir(&format!("grow-inclined-{ranks}")), &[], &[]);
+        let st = growth_steps(&s);
+        assert_eq!(st.len(), 4);
+        for (k, tips) in st.iter().enumerate() {
+            assert_eq!(tips.len(), 2, "two tips");
+            for &(k1, k2, _) in tips {
+                println!("{ranks} rank(s), step {k}: K_I {k1:.4}, K_II {k2:.4} ({:.1} %)", 100.0 * k2 / k1);
+                if k == 0 {
+                    assert!(k2 > 0.8 * k1 && k2 < 1.1 * k1, "45°: K_II about K_I");
+                } else if k >= 2 {
+                    assert!(k2.abs() < 0.05 * k1, "step {k}: K_II {k2} against K_I {k1}");
+                }
+            }
+        }
+        all.push(st);
+    }
+    for (a, b) in all[0].iter().flatten().zip(all[1].iter().flatten()) {
+        assert!((a.0 - b.0).abs() < 1e-8 * a.0.abs() && (a.1 - b.1).abs() < 1e-8 * a.0.abs(), "1 and 2 ranks: {a:?} {b:?}");
+    }
 }
 
 // Requirement (issue 12): a mixed-mode exact field, Williams' mode I plus

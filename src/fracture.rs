@@ -64,6 +64,12 @@ pub struct Tip {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Fracture {
     pub tips: Vec<Tip>,
+    /// Crack growth (`[growth]`): every step's tips, the first step's first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub steps: Vec<crate::growth::Step>,
+    /// Crack growth: each crack's polyline at the end.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub paths: Vec<Vec<[f64; 2]>>,
 }
 
 /// σ of a 2D displacement gradient (in-plane): λ tr ε I + 2μ ε.
@@ -233,7 +239,7 @@ pub fn tips(
             });
         }
     }
-    Ok(Fracture { tips: out })
+    Ok(Fracture { tips: out, steps: Vec::new(), paths: Vec::new() })
 }
 
 #[cfg(test)]

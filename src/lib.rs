@@ -37,6 +37,7 @@ pub mod effects;
 pub mod assembly;
 pub mod solve;
 pub mod fracture;
+pub mod growth;
 pub mod post;
 pub mod output;
 pub mod summary;
@@ -82,6 +83,8 @@ pub enum Error {
     #[error(transparent)]
     Crack(#[from] crack::CrackError),
     #[error(transparent)]
+    Growth(#[from] growth::GrowthError),
+    #[error(transparent)]
     Study(#[from] study::StudyError),
     #[error(transparent)]
     InfSup(#[from] study::infsup::InfSupError),
@@ -122,6 +125,7 @@ impl Error {
             Error::Mls(e) | Error::Coupling(coupling::CouplingError::Mls(e)) => k("mls", e),
             Error::Coupling(e) => k("coupling", e),
             Error::Crack(e) => k("crack", e),
+            Error::Growth(e) => k("growth", e),
             Error::Study(e) => k("study", e),
             Error::InfSup(e) => k("infsup", e),
             Error::Agreed { kind, .. } => kind.clone(),
@@ -233,8 +237,18 @@ pub fn load_scene(ctx: &Ctx, args: &RunArgs) -> Result<scene::Scene, Error> {
     Ok(scene)
 }
 
-/// `femfree run`: the whole pipeline, for any scene. Collective over `ctx`.
+/// `femfree run`: the whole pipeline, for any scene; a scene with
+/// `[growth]` runs it once per growth step ([`growth`]). Collective over `ctx`.
 pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
+    let scene = load_scene(ctx, args)?;
+    match scene.growth {
+        Some(_) => growth::grow(ctx, args, &scene),
+        None => run_once(ctx, args),
+    }
+}
+
+/// One pass of the pipeline over the scene of `args`.
+pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     let mut clock = Clock::start(ctx, !args.quiet)?;
     let mut fx = Effects::default();
     let (scene, problem) = clock.phase(
@@ -373,6 +387,9 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
         }
         if let Some(g) = problem.glue() {
             println!("overlap    {} cells of Ξ ({} layers), {} multiplier nodes", g.ov.cells.len(), g.layers, g.ov.nodes.len());
+        }
+        if let Some(g) = scene.growth {
+            println!("growth     {} steps of {} (each a run like this one, the region placed anew)", g.steps, g.increment);
         }
         println!("dofs       fe {fe}, mf {mf}, lm {lm}, total {total}");
         println!(

@@ -1,5 +1,6 @@
 """Opens a femfree output with VTK's XDMF reader (the reader ParaView uses)
-and prints what it found as JSON: points, cells, arrays and their ranges.
+and prints what it found as JSON: the time steps of a time series (the
+first step's grid is read), points, cells, arrays and their ranges.
 Usage: python paraview_check.py OUTDIR/fields.xdmf"""
 import json
 import math
@@ -11,6 +12,10 @@ from vtk.util.numpy_support import vtk_to_numpy
 path = sys.argv[1]
 r = vtk.vtkXdmfReader()
 r.SetFileName(path)
+r.UpdateInformation()
+info = r.GetOutputInformation(0)
+key = vtk.vtkStreamingDemandDrivenPipeline.TIME_STEPS()
+times = [float(t) for t in info.Get(key)] if info.Has(key) else []
 r.Update()
 out = r.GetOutputDataObject(0)
 if out.IsA("vtkMultiBlockDataSet"):
@@ -20,7 +25,7 @@ if out.IsA("vtkMultiBlockDataSet"):
 if out is None or out.GetNumberOfPoints() == 0:
     print(json.dumps({"error": "no grid read"}))
     sys.exit(1)
-res = {"points": out.GetNumberOfPoints(), "cells": out.GetNumberOfCells(), "cell_type": out.GetCellType(0), "point": {}, "cell": {}}
+res = {"times": times, "points": out.GetNumberOfPoints(), "cells": out.GetNumberOfCells(), "cell_type": out.GetCellType(0), "point": {}, "cell": {}}
 for kind, data in (("point", out.GetPointData()), ("cell", out.GetCellData())):
     for i in range(data.GetNumberOfArrays()):
         a = data.GetArray(i)

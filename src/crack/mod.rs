@@ -23,6 +23,9 @@ pub enum Criterion {
 #[derive(Clone, Debug)]
 pub struct Crack {
     pub points: Vec<[f64; 3]>,
+    /// The points as the scene gave them (`points` pushes a mouth a little
+    /// out of the region).
+    pub given: Vec<[f64; 3]>,
     pub criterion: Criterion,
     /// 3D: unit normal and two in-plane axes of the polygon.
     frame: Option<([f64; 3], [f64; 3], [f64; 3])>,
@@ -90,6 +93,7 @@ impl Crack {
         // segment: a ray between two boundary points (particles and Nitsche
         // points lie there) that passes through the mouth itself is then
         // blocked, not missed by the strict crossing test
+        let given = points.clone();
         let mut points = points;
         if dim == 2 {
             let eps = 1e-6 * norm(sub(max, min));
@@ -107,7 +111,7 @@ impl Crack {
         if criterion == Criterion::Diffraction && dim == 3 {
             return Err(bad("diffraction is implemented in 2D only; use criterion = \"visibility\" in 3D"));
         }
-        Ok(Crack { points, criterion, frame, tips })
+        Ok(Crack { points, given, criterion, frame, tips })
     }
 
     /// 2D: each tip and the unit direction the crack would extend in there

@@ -152,6 +152,24 @@ impl Files {
     }
 }
 
+/// An XDMF temporal collection of finished runs' `fields.xdmf` texts: each
+/// `(time, folder prefix, text)` becomes one time step whose HDF5 paths
+/// point into `prefix` (relative to the collection's file).
+pub fn time_series_xdmf(steps: &[(f64, &str, &str)]) -> String {
+    let mut s = String::from("<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n<Xdmf Version=\"2.0\">\n  <Domain>\n");
+    s.push_str("  <Grid Name=\"growth\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
+    for (t, prefix, text) in steps {
+        let body = text.split_once("<Domain>\n").map_or("", |(_, b)| b);
+        let body = body.rsplit_once("  </Domain>").map_or(body, |(b, _)| b);
+        let body = body.replace("fields.h5:/", &format!("{prefix}fields.h5:/"));
+        // the step's outer grid carries its time
+        let (first, rest) = body.split_once('\n').unwrap_or((&body, ""));
+        s.push_str(&format!("{first}\n      <Time Value=\"{t}\"/>\n{rest}"));
+    }
+    s.push_str("  </Grid>\n  </Domain>\n</Xdmf>\n");
+    s
+}
+
 /// Rows `start..end` of a replicated array of `n` rows that this rank writes.
 pub fn chunk(n: usize, ctx: &Ctx) -> std::ops::Range<usize> {
     let (q, r) = (n / ctx.size, n % ctx.size);

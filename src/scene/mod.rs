@@ -136,6 +136,14 @@ pub struct Solver {
     pub nest: bool,
 }
 
+/// `[growth]`: quasi-static crack growth (2D), every tip advancing by
+/// `increment` per step in the direction of the maximum hoop stress.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Growth {
+    pub steps: usize,
+    pub increment: f64,
+}
+
 /// A validated scene.
 #[derive(Clone, Debug)]
 pub struct Scene {
@@ -155,6 +163,7 @@ pub struct Scene {
     pub dirichlet: Vec<Dirichlet>,
     pub neumann: Vec<Neumann>,
     pub body_force: Option<Data>,
+    pub growth: Option<Growth>,
     pub solver: Solver,
     pub output_dir: PathBuf,
 }
@@ -320,6 +329,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     };
     let (dirichlet, neumann, body_force) = conditions(&v, &r, dim, exact.is_some())?;
     let solver = solver_spec(&v, &r, coupling.is_some())?;
+    let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
     let name =
         r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
     let output_dir = PathBuf::from(r.output.dir.clone().unwrap_or_else(|| format!("out/{name}")));
@@ -337,9 +347,46 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         dirichlet,
         neumann,
         body_force,
+        growth,
         solver,
         output_dir,
     })
+}
+
+/// `[growth]`: needs 2D crack tips in a region femfree places (so that it
+/// can follow them).
+fn growth_spec(
+    v: &V,
+    r: &raw::RawScene,
+    meshfree: Option<&MeshfreeSpec>,
+    cracks: &[crate::crack::Crack],
+) -> Result<Option<Growth>, SceneError> {
+    let Some(g) = &r.growth else { return Ok(None) };
+    if !(1..=200).contains(&g.steps) {
+        return Err(v.err("growth.steps", g.steps, "give 1 to 200 growth steps"));
+    }
+    if !(g.increment.is_finite() && g.increment > 0.0) {
+        return Err(v.err("growth.increment", g.increment, "the crack extension per step must be a positive length"));
+    }
+    if cracks.iter().all(|c| c.tip_frames().is_empty()) {
+        return Err(v.err("growth", "given", "no 2D crack tip to grow: give a [[crack]] polyline with an end inside the body"));
+    }
+    let Some(mf) = meshfree.filter(|m| m.placed.is_some()) else {
+        return Err(v.err(
+            "growth",
+            "given with a named meshfree region",
+            "the meshfree region must follow the tips: let femfree place it (drop meshfree.min and meshfree.max; a box [mesh] is needed)",
+        ));
+    };
+    let h = mf.placed.expect("filtered").cell_size;
+    if g.increment < h {
+        return Err(v.err(
+            "growth.increment",
+            g.increment,
+            format!("a step shorter than an FE cell (h = {h}) lies inside the SIF domain of the next tip; give at least {h}"),
+        ));
+    }
+    Ok(Some(Growth { steps: g.steps as usize, increment: g.increment }))
 }
 
 /// `[mesh]`: a box or a Gmsh file, and the dimension when it is known.
@@ -716,7 +763,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     if !(target.is_finite() && target > 0.0) {
         return Err(v.err("meshfree.spacing", target, "the particle spacing must be positive"));
     }
-    let spacing = if mf.particles.as_deref().unwrap_or("lattice") == "lattice" {
+    let (min, max, spacing) = if mf.particles.as_deref().unwrap_or("lattice") == "lattice" {
         let mut cracks = Vec::new();
         for (i, c) in r.crack.iter().enumerate() {
             let pts = c.points.iter().map(|p| v.vec3("crack.points", p, dim)).collect::<Result<Vec<_>, _>>()?;
@@ -724,11 +771,11 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
                 .map_err(|e| v.err(&format!("crack[{i}].points"), format!("{:?}", c.points), e.to_string()))?;
             cracks.push(crack);
         }
-        place::clear_spacing(dim, min, max, target, &cracks).ok_or_else(|| {
+        place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks).ok_or_else(|| {
             v.err("meshfree.spacing", target, "no lattice spacing up to 55 % below it keeps the particles off the cracks; give another")
         })?
     } else {
-        target
+        (min, max, target)
     };
     Ok(Some(meshfree_spec(v, path, mf, dim, min, max, spacing, Some(place::Placed { margin_cells: margin, cell_size: h }))?))
 }

@@ -12,7 +12,8 @@
 //! 3. particle spacing δ = h / [`CELLS_PER_SPACING`] unless the scene gives
 //!    `meshfree.spacing`; on a lattice, δ is then shrunk by steps of 1.3 %
 //!    until no particle lies within δ/100 of a crack (a particle on a crack
-//!    sees both faces).
+//!    sees both faces); when no step does, the box grows by one FE cell in
+//!    one coordinate and the steps are tried again.
 //!
 //! Several cracks share one box. The scene can override `margin`,
 //! `spacing` and every other `[meshfree]` key.
@@ -74,6 +75,37 @@ pub fn clear_spacing(dim: usize, min: [f64; 3], max: [f64; 3], target: f64, crac
         let pos = crate::particles::lattice(dim, min, max, d);
         cracks.iter().all(|c| pos.iter().all(|p| c.distance_to(p) > CLEARANCE * d))
     })
+}
+
+/// Step 3 with the fallback: when no spacing clears the cracks (a crack
+/// along a lattice diagonal of a square box, say), the box grows by one FE
+/// cell in one coordinate (at its max side, or its min side where the max
+/// is the body's), the first coordinate that works. Returns the box and δ.
+pub fn clear_region(
+    dim: usize,
+    (lo, hi, cells): ([f64; 3], [f64; 3], &[usize]),
+    (min, max): ([f64; 3], [f64; 3]),
+    target: f64,
+    cracks: &[Crack],
+) -> Option<([f64; 3], [f64; 3], f64)> {
+    if let Some(d) = clear_spacing(dim, min, max, target, cracks) {
+        return Some((min, max, d));
+    }
+    for k in 0..dim {
+        let (mut a, mut b) = (min, max);
+        let h = (hi[k] - lo[k]) / cells[k] as f64;
+        if b[k] + 0.5 * h < hi[k] {
+            b[k] += h;
+        } else if a[k] - 0.5 * h > lo[k] {
+            a[k] -= h;
+        } else {
+            continue;
+        }
+        if let Some(d) = clear_spacing(dim, a, b, target, cracks) {
+            return Some((a, b, d));
+        }
+    }
+    None
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@ pub struct RawScene {
     #[serde(default)]
     pub neumann: Vec<RawNeumann>,
     pub body_force: Option<toml::Value>,
+    pub growth: Option<RawGrowth>,
     #[serde(default)]
     pub solver: RawSolver,
     #[serde(default)]
@@ -133,4 +134,11 @@ pub struct RawCoupling {
     pub layers: Option<i64>,
     pub weights: Option<String>,
     pub partition: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGrowth {
+    pub steps: i64,
+    pub increment: f64,
 }

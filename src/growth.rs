@@ -1,0 +1,234 @@
+//! Quasi-static crack growth without remeshing (2D, `[growth]`).
+//!
+//! Each step is a whole run of the scene with the cracks as they now are:
+//! the meshfree region is placed anew around them (`scene::place`), so it
+//! follows the tips; the FE cells it now covers leave Ω_I, the overlap band
+//! is rebuilt and the particles fill the new region, while the FE mesh
+//! itself stays as it is. After each step every tip advances by
+//! `increment` in the direction of the maximum hoop stress (Erdogan and
+//! Sih 1963): in the tip's frame, at the angle
+//!
+//!   θ_c = 2 arctan[(K_I − √(K_I² + 8 K_II²)) / (4 K_II)],
+//!
+//! which is 0 under pure mode I and −70.53° under pure positive mode II.
+//! The steps are written to `steps/NNN/`, `fields.xdmf` plays them as a time
+//! series, and `summary.json` is the last step's with `fracture.steps` and
+//! `fracture.paths`.
+use serde::{Deserialize, Serialize};
+
+use crate::output::{self, Staging};
+use crate::parallel::Ctx;
+use crate::scene::{MeshSpec, Scene};
+use crate::summary::Summary;
+use crate::{Error, RunArgs};
+
+#[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
+pub enum GrowthError {
+    #[error("growth step {step}: the tip of crack[{crack}] would reach {point:?}, outside the body {min:?}..{max:?}; give fewer growth.steps or a smaller growth.increment")]
+    LeavesBody { step: usize, crack: usize, point: [f64; 2], min: [f64; 2], max: [f64; 2] },
+    #[error("growth step {step}: no crack tip left to grow (every crack end lies on the body's boundary)")]
+    NoTip { step: usize },
+}
+
+/// The kink angle θ_c of the maximum hoop stress criterion, in radians,
+/// counter-clockwise from the tip's direction.
+pub fn kink_angle(k_i: f64, k_ii: f64) -> f64 {
+    if k_ii == 0.0 {
+        return 0.0;
+    }
+    2.0 * ((k_i - (k_i * k_i + 8.0 * k_ii * k_ii).sqrt()) / (4.0 * k_ii)).atan()
+}
+
+/// One tip at one step.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct StepTip {
+    pub crack: usize,
+    pub position: [f64; 3],
+    #[serde(rename = "K_I")]
+    pub k_i: f64,
+    #[serde(rename = "K_II")]
+    pub k_ii: f64,
+    #[serde(rename = "J")]
+    pub j: f64,
+    /// The kink angle θ_c (degrees) the tip turned by after this step (None
+    /// at the last).
+    pub kink_deg: Option<f64>,
+}
+
+/// One growth step's tips.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Step {
+    pub step: usize,
+    pub tips: Vec<StepTip>,
+}
+
+/// The crack polylines (as given, 2D) after one more step: each tip of
+/// `tips` advances by `da` along its direction turned by θ_c. Returns each
+/// tip's kink angle and new position, in the order of `tips`.
+fn advance(polylines: &mut [Vec<[f64; 3]>], tips: &[crate::fracture::Tip], da: f64) -> Vec<(f64, [f64; 3])> {
+    let mut moved = Vec::with_capacity(tips.len());
+    for t in tips {
+        let th = kink_angle(t.k_i, t.k_ii);
+        let (c, s) = (th.cos(), th.sin());
+        let e = t.direction;
+        let d = [c * e[0] - s * e[1], s * e[0] + c * e[1]];
+        let next = [t.position[0] + da * d[0], t.position[1] + da * d[1], 0.0];
+        let line = &mut polylines[t.crack];
+        let dist = |p: &[f64; 3]| (p[0] - t.position[0]).hypot(p[1] - t.position[1]);
+        if dist(&line[0]) < dist(&line[line.len() - 1]) {
+            line.insert(0, next);
+        } else {
+            line.push(next);
+        }
+        moved.push((th, next));
+    }
+    moved
+}
+
+/// The `--set` value of a polyline: `[[x, y], ...]`.
+fn points_toml(line: &[[f64; 3]]) -> String {
+    let pts: Vec<String> = line.iter().map(|p| format!("[{:?}, {:?}]", p[0], p[1])).collect();
+    format!("[{}]", pts.join(", "))
+}
+
+/// Runs the growth of `scene` (collective): steps 0..=steps, each a whole
+/// run, all written into one staging folder and moved into place at the end.
+pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> {
+    let g = scene.growth.expect("a growth scene");
+    let t0 = std::time::Instant::now();
+    let Some(MeshSpec::Box { min: lo, max: hi, .. }) = &scene.mesh else { unreachable!("validated: growth has a box mesh") };
+    let mut staging = ctx.agree(Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
+    let steps_dir = staging.part("steps");
+    let mut polylines: Vec<Vec<[f64; 3]>> = scene.cracks.iter().map(|c| c.given.clone()).collect();
+    let mut steps: Vec<Step> = Vec::new();
+    let mut series = Vec::new();
+    let mut last: Option<Summary> = None;
+    for k in 0..=g.steps {
+        let mut a = args.clone();
+        a.set.push("!growth".into());
+        for (i, line) in polylines.iter().enumerate() {
+            a.set.push(format!("crack.{i}.points={}", points_toml(line)));
+        }
+        let dir = steps_dir.join(format!("{k:03}"));
+        a.out = Some(dir.clone());
+        a.quiet = true;
+        let s = crate::run_once(ctx, &a)?;
+        let tips = s.fracture.as_ref().map(|f| f.tips.clone()).unwrap_or_default();
+        if tips.is_empty() {
+            return Err(Error::from(GrowthError::NoTip { step: k }).agreed(ctx));
+        }
+        let moved = if k < g.steps { advance(&mut polylines, &tips, g.increment) } else { Vec::new() };
+        let step = Step {
+            step: k,
+            tips: tips
+                .iter()
+                .enumerate()
+                .map(|(i, t)| StepTip {
+                    crack: t.crack,
+                    position: t.position,
+                    k_i: t.k_i,
+                    k_ii: t.k_ii,
+                    j: t.j,
+                    kink_deg: moved.get(i).map(|(th, _)| th.to_degrees()),
+                })
+                .collect(),
+        };
+        if !args.quiet && ctx.rank == 0 {
+            for t in &step.tips {
+                println!(
+                    "femfree: step {k:>3}/{}  crack[{}] tip {:.4?}: K_I {:.5e}, K_II {:.5e}{}",
+                    g.steps,
+                    t.crack,
+                    &t.position[..2],
+                    t.k_i,
+                    t.k_ii,
+                    t.kink_deg.map_or(String::new(), |d| format!(", turns {d:+.2}°"))
+                );
+            }
+        }
+        let tol = 1e-12 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        for (t, (_, p)) in tips.iter().zip(&moved) {
+            if (0..2).any(|q| p[q] <= lo[q] + tol || p[q] >= hi[q] - tol) {
+                let (point, min, max) = ([p[0], p[1]], [lo[0], lo[1]], [hi[0], hi[1]]);
+                // every rank holds the same tips (the SIFs are summed over the ranks)
+                return Err(Error::from(GrowthError::LeavesBody { step: k + 1, crack: t.crack, point, min, max }).agreed(ctx));
+            }
+        }
+        steps.push(step);
+        if ctx.rank == 0 {
+            let text = std::fs::read_to_string(dir.join("fields.xdmf"))
+                .map_err(|e| output::OutputError::Read { path: dir.join("fields.xdmf"), msg: e.to_string() });
+            series.push((k as f64, format!("steps/{k:03}/"), text.map_err(Error::from)?));
+        }
+        last = Some(s);
+    }
+    let mut summary = last.expect("at least one step");
+    let f = summary.fracture.as_mut().expect("tips were found");
+    f.steps = steps;
+    f.paths = polylines.iter().map(|l| l.iter().map(|p| [p[0], p[1]]).collect()).collect();
+    summary.effects.push("crack_growth".into());
+    summary.time_s.total = ctx.max(t0.elapsed().as_secs_f64());
+    let [xdmf, json] = ["fields.xdmf", "summary.json"].map(|n| staging.part(n));
+    let written = if ctx.rank == 0 {
+        let series: Vec<(f64, &str, &str)> = series.iter().map(|(t, p, x)| (*t, p.as_str(), x.as_str())).collect();
+        std::fs::write(&xdmf, output::time_series_xdmf(&series))
+            .and_then(|_| std::fs::write(&json, serde_json::to_string_pretty(&summary).expect("summary serialises")))
+            .map_err(|e| output::OutputError::Write { path: xdmf.clone(), msg: e.to_string() })
+            .and_then(|_| {
+                // the previous run's steps make way (the rename needs an empty target)
+                let old = scene.output_dir.join("steps");
+                if old.exists() {
+                    std::fs::remove_dir_all(&old).map_err(|e| output::OutputError::Write { path: old, msg: e.to_string() })?;
+                }
+                Ok(())
+            })
+    } else {
+        Ok(())
+    };
+    ctx.agree(written.map_err(Error::from))?;
+    ctx.agree(staging.commit().map_err(Error::from))?;
+    if !args.quiet && ctx.rank == 0 {
+        println!(
+            "femfree: wrote {}/fields.xdmf (the {} steps as a time series: open it in ParaView), steps/ and summary.json",
+            scene.output_dir.display(),
+            g.steps + 1
+        );
+    }
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_kink_angle_is_zero_in_mode_one_and_70_5_degrees_in_mode_two() {
+        assert_eq!(kink_angle(1.0, 0.0), 0.0);
+        assert!((kink_angle(0.0, 1.0).to_degrees() + 70.528_779).abs() < 1e-5, "{}", kink_angle(0.0, 1.0).to_degrees());
+        assert!((kink_angle(0.0, -1.0).to_degrees() - 70.528_779).abs() < 1e-5);
+        // K_II > 0 turns the crack clockwise; small K_II: θ_c ≈ −2 K_II / K_I
+        let t = kink_angle(1.0, 1e-4);
+        assert!((t + 2e-4).abs() < 1e-9, "{t}");
+    }
+
+    #[test]
+    fn a_tip_advances_at_its_kink_angle_from_the_right_end() {
+        let tip = crate::fracture::Tip {
+            crack: 0,
+            position: [0.5, 1.0, 0.0],
+            direction: [1.0, 0.0, 0.0],
+            k_i: 0.0,
+            k_ii: 1.0,
+            k_iii: None,
+            j: 0.0,
+            j_from_k: 0.0,
+            domains: Vec::new(),
+        };
+        let mut lines = vec![vec![[0.0, 1.0, 0.0], [0.5, 1.0, 0.0]]];
+        let (th, p) = advance(&mut lines, &[tip], 0.1)[0];
+        assert_eq!(lines[0].len(), 3);
+        assert_eq!(lines[0][2], p, "the end at the tip grew");
+        assert!((p[0] - (0.5 + 0.1 * th.cos())).abs() < 1e-15 && (p[1] - (1.0 + 0.1 * th.sin())).abs() < 1e-15, "{p:?}");
+        assert!(p[1] < 1.0, "positive K_II turns the crack clockwise");
+    }
+}
