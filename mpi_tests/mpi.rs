@@ -251,7 +251,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert_eq!(nitsche, ["coupled_patch_2d", "crack_mode_i_2d"].contains(&name.as_str()), "{name}: {:?}", s["effects"]);
                 assert_eq!(pv["point"]["blended"]["finite"], Value::Bool(true), "{name} blended");
                 let cracked = name.starts_with("crack_");
-                let tips2d = name.ends_with("_2d");
+                let tips2d = cracked && name.ends_with("_2d");
                 assert_eq!(
                     s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity"),
                     tips2d,

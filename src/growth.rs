@@ -12,8 +12,8 @@
 //!
 //! which is 0 under pure mode I and −70.53° under pure positive mode II.
 //! The steps are written to `steps/NNN/`, `fields.xdmf` plays them as a time
-//! series, and `summary.json` is the last step's with `fracture.steps` and
-//! `fracture.paths`.
+//! series, `path.svg` and `path.png` draw the path, and `summary.json` is
+//! the last step's with `fracture.steps` and `fracture.paths`.
 use serde::{Deserialize, Serialize};
 
 use crate::output::{self, Staging};
@@ -85,6 +85,11 @@ fn advance(polylines: &mut [Vec<[f64; 3]>], tips: &[crate::fracture::Tip], da: f
     moved
 }
 
+/// The grown paths of a growth summary.
+fn f_paths(s: &Summary) -> Vec<Vec<[f64; 2]>> {
+    s.fracture.as_ref().map_or_else(Vec::new, |f| f.paths.clone())
+}
+
 /// The `--set` value of a polyline: `[[x, y], ...]`.
 fn points_toml(line: &[[f64; 3]]) -> String {
     let pts: Vec<String> = line.iter().map(|p| format!("[{:?}, {:?}]", p[0], p[1])).collect();
@@ -103,6 +108,7 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
     let mut steps: Vec<Step> = Vec::new();
     let mut series = Vec::new();
     let mut last: Option<Summary> = None;
+    let mut regions = Vec::new();
     for k in 0..=g.steps {
         let mut a = args.clone();
         a.set.push("!growth".into());
@@ -160,6 +166,9 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
                 .map_err(|e| output::OutputError::Read { path: dir.join("fields.xdmf"), msg: e.to_string() });
             series.push((k as f64, format!("steps/{k:03}/"), text.map_err(Error::from)?));
         }
+        if let Some(r) = &s.meshfree_region {
+            regions.push(([r.min[0], r.min[1]], [r.max[0], r.max[1]]));
+        }
         last = Some(s);
     }
     let mut summary = last.expect("at least one step");
@@ -168,12 +177,23 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
     f.paths = polylines.iter().map(|l| l.iter().map(|p| [p[0], p[1]]).collect()).collect();
     summary.effects.push("crack_growth".into());
     summary.time_s.total = ctx.max(t0.elapsed().as_secs_f64());
-    let [xdmf, json] = ["fields.xdmf", "summary.json"].map(|n| staging.part(n));
+    let [xdmf, json, svg, png] = ["fields.xdmf", "summary.json", "path.svg", "path.png"].map(|n| staging.part(n));
     let written = if ctx.rank == 0 {
         let series: Vec<(f64, &str, &str)> = series.iter().map(|(t, p, x)| (*t, p.as_str(), x.as_str())).collect();
-        std::fs::write(&xdmf, output::time_series_xdmf(&series))
-            .and_then(|_| std::fs::write(&json, serde_json::to_string_pretty(&summary).expect("summary serialises")))
-            .map_err(|e| output::OutputError::Write { path: xdmf.clone(), msg: e.to_string() })
+        let given: Vec<Vec<[f64; 2]>> = scene.cracks.iter().map(|c| c.given.iter().map(|p| [p[0], p[1]]).collect()).collect();
+        let title = format!("{}: {} growth steps of {}", scene.name, g.steps, g.increment);
+        let picture = crate::study::plot::crack_paths(&title, ([lo[0], lo[1]], [hi[0], hi[1]]), &regions, &given, &f_paths(&summary));
+        let wr = |path: &std::path::Path, bytes: &[u8]| {
+            std::fs::write(path, bytes).map_err(|e| output::OutputError::Write { path: path.to_path_buf(), msg: e.to_string() })
+        };
+        wr(&xdmf, output::time_series_xdmf(&series).as_bytes())
+            .and_then(|_| wr(&json, serde_json::to_string_pretty(&summary).expect("summary serialises").as_bytes()))
+            .and_then(|_| wr(&svg, picture.as_bytes()))
+            .and_then(|_| {
+                let bytes =
+                    crate::study::plot::png(&picture).map_err(|e| output::OutputError::Write { path: png.clone(), msg: e.to_string() })?;
+                wr(&png, &bytes)
+            })
             .and_then(|_| {
                 // the previous run's steps make way (the rename needs an empty target)
                 let old = scene.output_dir.join("steps");

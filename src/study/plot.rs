@@ -110,6 +110,66 @@ pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series], ringed
     s + "</svg>\n"
 }
 
+/// A 2D body to scale with crack paths: the body's box `lo..hi`, each
+/// growth step's meshfree region (thin, fading from the first), the cracks
+/// as given (thick grey) and the grown paths (red, a dot per step).
+pub fn crack_paths(
+    title: &str,
+    (lo, hi): ([f64; 2], [f64; 2]),
+    regions: &[([f64; 2], [f64; 2])],
+    given: &[Vec<[f64; 2]>],
+    paths: &[Vec<[f64; 2]>],
+) -> String {
+    let (bw, bh) = (hi[0] - lo[0], hi[1] - lo[1]);
+    let scale = 480.0 / bw.max(bh);
+    let (m, t) = (30.0, 40.0);
+    let (w, h) = (2.0 * m + bw * scale, t + m + bh * scale);
+    let px = |x: f64| m + (x - lo[0]) * scale;
+    let py = |y: f64| t + (hi[1] - y) * scale;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{h:.0}\" viewBox=\"0 0 {w:.0} {h:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{w:.0}\" height=\"{h:.0}\" fill=\"white\"/>\n<text x=\"{:.1}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">{}</text>\n",
+        w / 2.0,
+        esc(title)
+    );
+    s += &format!(
+        "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"#f4f4f4\" stroke=\"black\"/>\n",
+        px(lo[0]),
+        py(hi[1]),
+        bw * scale,
+        bh * scale
+    );
+    let n = regions.len().max(1) as f64;
+    for (k, (a, b)) in regions.iter().enumerate() {
+        let o = 0.25 + 0.75 * (k as f64 + 1.0) / n;
+        s += &format!(
+            "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"none\" stroke=\"{}\" stroke-opacity=\"{o:.2}\" stroke-dasharray=\"4 2\"/>\n",
+            px(a[0]),
+            py(b[1]),
+            (b[0] - a[0]) * scale,
+            (b[1] - a[1]) * scale,
+            COLOURS[0]
+        );
+    }
+    let line = |p: &[[f64; 2]], style: &str| {
+        let pts: Vec<String> = p.iter().map(|q| format!("{:.2},{:.2}", px(q[0]), py(q[1]))).collect();
+        format!("<polyline points=\"{}\" fill=\"none\" {style}/>\n", pts.join(" "))
+    };
+    for p in paths {
+        s += &line(p, &format!("stroke=\"{}\" stroke-width=\"2\"", COLOURS[1]));
+        for q in p {
+            s += &format!("<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"2.5\" fill=\"{}\"/>\n", px(q[0]), py(q[1]), COLOURS[1]);
+        }
+    }
+    for p in given {
+        s += &line(p, "stroke=\"#555\" stroke-width=\"4\"");
+    }
+    s += &format!(
+        "<text x=\"{m}\" y=\"{:.1}\" font-size=\"11\">grey: as given; red: grown, a dot per step; dashed: each step's meshfree region</text>\n",
+        h - 8.0
+    );
+    s + "</svg>\n"
+}
+
 /// Errors of rasterising a plot.
 #[derive(Debug, thiserror::Error)]
 pub enum PngError {
