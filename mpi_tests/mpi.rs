@@ -527,6 +527,7 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
     let cp = scene("coupled_patch_2d");
     let ck = scene("crack_plate_2d");
     let fc = scene("fe_cube");
+    let cc = scene("crack_centre_exact_2d");
     let cases: Vec<(&str, Vec<String>, Vec<&str>)> = vec![
         (&sc, vec!["meshfree.dilatation=0.9".into()], vec!["singular", "dilatation", "rcond"]),
         (
@@ -555,6 +556,7 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         (&ck, vec!["!meshfree".into(), "meshfree.margin=40".into()], vec!["meshfree.margin", "covers the whole body"]),
         (&ck, vec!["meshfree.margin=6".into()], vec!["meshfree.margin", "named by meshfree.min"]),
         (&ck, vec!["growth.steps=2".into(), "growth.increment=0.2".into()], vec!["growth", "follow the tips"]),
+        (&cc, vec!["exact.angle=45.0".into()], vec!["exact.center", "give that segment as a [[crack]]"]),
         (&ck, vec!["!meshfree".into(), "growth.steps=0".into(), "growth.increment=0.2".into()], vec!["growth.steps"]),
         (&ck, vec!["!meshfree".into(), "growth.steps=2".into(), "growth.increment=0.01".into()], vec!["growth.increment", "at least 0.1"]),
         (&ck, vec!["!meshfree".into(), "growth.steps=8".into(), "growth.increment=0.5".into()], vec!["growth step", "outside the body"]),
@@ -1439,6 +1441,34 @@ fn an_inclined_crack_turns_toward_mode_one() {
     }
     for (a, b) in all[0].iter().flatten().zip(all[1].iter().flatten()) {
         assert!((a.0 - b.0).abs() < 1e-8 * a.0.abs() && (a.1 - b.1).abs() < 1e-8 * a.0.abs(), "1 and 2 ranks: {a:?} {b:?}");
+    }
+}
+
+// Requirement (issue 12): the inclined centre crack of the handbooks,
+// K_I = σ√(πa) cos²β and K_II = σ√(πa) sinβ cosβ, here against the exact
+// field of the crack in an infinite plate imposed on the boundary
+// (configs/crack_centre_exact_2d.toml, 30°, region placed): both tips within
+// 1 % each; and the centre crack under shear (K_I = 0, K_II = √(πa)).
+#[test]
+fn the_inclined_and_the_sheared_centre_crack_match_the_exact_field() {
+    let root = (std::f64::consts::PI * 0.3).sqrt();
+    let c = 30f64.to_radians().cos();
+    let cases: [(&str, Vec<&str>, f64, f64); 2] = [
+        ("inclined", vec![], root * c * c, root * c * 30f64.to_radians().sin()),
+        ("shear", vec!["exact.angle=0.0", "exact.remote=[0.0, 0.0, 1.0]", "crack.0.points=[[-0.3, 0.0], [0.3, 0.0]]"], 0.0, root),
+    ];
+    for (label, sets, k1, k2) in &cases {
+        let s = solve(2, "crack_centre_exact_2d", &out_dir(&format!("centre-{label}")), sets, &[]);
+        assert_eq!(s["meshfree_region"]["placed"], Value::Bool(true));
+        let tips = s["fracture"]["tips"].as_array().unwrap();
+        assert_eq!(tips.len(), 2, "two tips");
+        for t in tips {
+            let (g1, g2) = (f(t, "K_I"), f(t, "K_II"));
+            println!("{label}: tip {:?}: K_I {g1:.5} ({k1:.5}), K_II {g2:.5} ({k2:.5})", t["position"]);
+            let scale = k1.abs().max(k2.abs());
+            assert!((g1 - k1).abs() < 0.01 * scale, "{label}: K_I {g1} against {k1}");
+            assert!((g2 - k2).abs() < 0.01 * scale, "{label}: K_II {g2} against {k2}");
+        }
     }
 }
 

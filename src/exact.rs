@@ -11,6 +11,14 @@
 //!   crack faces are traction-free. ∇u is singular (r^{-1/2}) at the tip.
 //! * `williams` (2D): the same crack with mode I and mode II together
 //!   (K_I, K_II; method.md §7): an exact mixed-mode field.
+//! * `griffith` (2D): the whole field of a straight crack of length 2a in
+//!   an infinite plate under a remote stress (σ_xx, σ_yy, τ_xy), the crack at
+//!   any angle: in the crack's frame (x₁ along it, z = x₁ + i x₂) Westergaard's
+//!   Z = z/√(z² − a²) carries S = σ'_yy (mode I) and T = τ' (mode II),
+//!   2μ u₁ = (κ−1)/2 Re(S w) − x₂ Im(S Z) + (κ+1)/2 Im(T w) + x₂ Re(T Z),
+//!   2μ u₂ = (κ+1)/2 Im(S w) − x₂ Re(S Z) − (κ−1)/2 Re(T w) − x₂ Im(T Z),
+//!   w = √(z² − a²), plus the uniform σ'_xx − S along the crack. At both
+//!   tips K_I = S√(πa) and K_II = T√(πa); f = 0 and the faces are free.
 use crate::material::Material;
 
 #[derive(Clone, Debug, PartialEq)]
@@ -23,6 +31,17 @@ pub enum Exact {
         amplitude: [f64; 3],
         wavenumber: [f64; 3],
         phase: [f64; 3],
+    },
+    /// A crack of half-length `a` at `angle` (radians from x) about
+    /// `center`, in an infinite plate under the remote stress `remote` =
+    /// (σ_xx, σ_yy, τ_xy) (kind `griffith`).
+    Griffith {
+        center: [f64; 3],
+        a: f64,
+        angle: f64,
+        remote: [f64; 3],
+        mu: f64,
+        kappa: f64,
     },
     /// Williams' near-tip field, K_I = k1 and K_II = k2 (kinds `mode_i`, `williams`).
     Williams {
@@ -40,6 +59,32 @@ impl Exact {
         let Exact::Williams { tip, k1, k2, mu, kappa } = *self else { unreachable!("williams_at is for Williams") };
         let (u, g) = williams(k1, k2, mu, kappa, x[0] - tip[0], x[1] - tip[1]);
         ([u[0], u[1], 0.0], [[g[0][0], g[0][1], 0.0], [g[1][0], g[1][1], 0.0], [0.0; 3]])
+    }
+
+    /// The Griffith field: u and ∇u at x (2D).
+    fn griffith_at(&self, x: &[f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+        let Exact::Griffith { center, a, angle, remote, mu, kappa } = *self else { unreachable!("griffith_at is for Griffith") };
+        let (c, s) = (angle.cos(), angle.sin());
+        // the crack's frame: x' = R (x − center), R = [[c, s], [−s, c]]
+        let (dx, dy) = (x[0] - center[0], x[1] - center[1]);
+        let (x1, x2) = (c * dx + s * dy, -s * dx + c * dy);
+        let [sxx, syy, txy] = remote;
+        // Σ' = R Σ Rᵀ
+        let p = c * c * sxx + 2.0 * c * s * txy + s * s * syy;
+        let q = s * s * sxx - 2.0 * c * s * txy + c * c * syy;
+        let t = -c * s * sxx + (c * c - s * s) * txy + c * s * syy;
+        let (ul, gl) = griffith(a, p, q, t, mu, kappa, x1, x2);
+        // back: u = Rᵀ u', ∇u = Rᵀ ∇u' R
+        let u = [c * ul[0] - s * ul[1], s * ul[0] + c * ul[1], 0.0];
+        let rt = [[c, -s], [s, c]];
+        let r = [[c, s], [-s, c]];
+        let mut g = [[0.0; 3]; 3];
+        for i in 0..2 {
+            for j in 0..2 {
+                g[i][j] = (0..2).flat_map(|k| (0..2).map(move |l| (k, l))).map(|(k, l)| rt[i][k] * gl[k][l] * r[l][j]).sum();
+            }
+        }
+        (u, g)
     }
 
     /// Scalar factor φ, its gradient and Hessian (trig only).
@@ -69,6 +114,7 @@ impl Exact {
         match self {
             Exact::Linear { .. } => (self.displacement(x, dim), self.gradient(x, dim)),
             Exact::Williams { .. } => self.williams_at(x),
+            Exact::Griffith { .. } => self.griffith_at(x),
             Exact::Trig { amplitude, .. } => {
                 let (phi, g, _) = self.phi(x, dim);
                 let mut u = [0.0; 3];
@@ -99,6 +145,7 @@ impl Exact {
                 }
             }
             Exact::Williams { .. } => u = self.williams_at(x).0,
+            Exact::Griffith { .. } => u = self.griffith_at(x).0,
         }
         u
     }
@@ -121,6 +168,7 @@ impl Exact {
                 }
             }
             Exact::Williams { .. } => gr = self.williams_at(x).1,
+            Exact::Griffith { .. } => gr = self.griffith_at(x).1,
         }
         gr
     }
@@ -144,6 +192,54 @@ impl Exact {
         }
         f
     }
+}
+
+/// A complex number (x, y), for the Griffith field.
+#[derive(Clone, Copy, Debug)]
+struct Cx(f64, f64);
+
+impl Cx {
+    fn mul(self, o: Cx) -> Cx {
+        Cx(self.0 * o.0 - self.1 * o.1, self.0 * o.1 + self.1 * o.0)
+    }
+    fn div(self, o: Cx) -> Cx {
+        let d = o.0 * o.0 + o.1 * o.1;
+        Cx((self.0 * o.0 + self.1 * o.1) / d, (self.1 * o.0 - self.0 * o.1) / d)
+    }
+    /// The principal square root (cut along the negative real axis).
+    fn sqrt(self) -> Cx {
+        let r = self.0.hypot(self.1);
+        let re = (0.5 * (r + self.0)).max(0.0).sqrt();
+        let im = (0.5 * (r - self.0)).max(0.0).sqrt();
+        Cx(re, if self.1 < 0.0 { -im } else { im })
+    }
+    fn scale(self, k: f64) -> Cx {
+        Cx(k * self.0, k * self.1)
+    }
+}
+
+/// The Griffith crack (−a, a) × {0} in its own frame under the remote
+/// σ'_xx = p, σ'_yy = q, τ' = t: u and ∇u at (x₁, x₂) (Westergaard).
+pub fn griffith(a: f64, p: f64, q: f64, t: f64, mu: f64, kappa: f64, x1: f64, x2: f64) -> ([f64; 2], [[f64; 2]; 2]) {
+    let z = Cx(x1, x2);
+    // w = √(z − a) √(z + a): cut on [−a, a] only, w ~ z far away
+    let w = Cx(x1 - a, x2).sqrt().mul(Cx(x1 + a, x2).sqrt());
+    let zz = z.div(w);
+    let dz = Cx(-a * a, 0.0).div(w.mul(w).mul(w));
+    let (sw, sz, sd) = (w.scale(q), zz.scale(q), dz.scale(q));
+    let (tw, tz, td) = (w.scale(t), zz.scale(t), dz.scale(t));
+    let y = x2;
+    let m2 = 2.0 * mu;
+    let (km, kp) = (0.5 * (kappa - 1.0), 0.5 * (kappa + 1.0));
+    // the uniform stress p − q along the crack (Westergaard's mode I is biaxial)
+    let e = p - q;
+    let (exx, eyy) = (e * (kappa + 1.0) / (8.0 * mu), e * (kappa - 3.0) / (8.0 * mu));
+    let u = [(km * sw.0 - y * sz.1 + kp * tw.1 + y * tz.0) / m2 + exx * x1, (kp * sw.1 - y * sz.0 - km * tw.0 - y * tz.1) / m2 + eyy * x2];
+    let g = [
+        [(km * sz.0 - y * sd.1 + kp * tz.1 + y * td.0) / m2 + exx, (-kp * sz.1 - y * sd.0 + 0.5 * (kappa + 3.0) * tz.0 - y * td.1) / m2],
+        [(kp * sz.1 - y * sd.0 - km * tz.0 - y * td.1) / m2, (km * sz.0 + y * sd.1 + 0.5 * (kappa - 3.0) * tz.1 - y * td.0) / m2 + eyy],
+    ];
+    (u, g)
 }
 
 /// Williams' near-tip field of K_I = k1, K_II = k2 in the tip's frame, at
@@ -174,4 +270,89 @@ pub fn williams(k1: f64, k2: f64, mu: f64, kappa: f64, x1: f64, x2: f64) -> ([f6
         }
     }
     ([sr * g[0], sr * g[1]], grad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const A: f64 = 0.3;
+    const MAT: (f64, f64) = (1000.0, 0.3);
+
+    fn field() -> (Material, f64) {
+        let m = Material::new(MAT.0, MAT.1, false);
+        (m, 3.0 - 4.0 * MAT.1)
+    }
+
+    fn stress(m: &Material, g: &[[f64; 2]; 2]) -> [f64; 3] {
+        let s = m.stress_of_gradient(&[[g[0][0], g[0][1], 0.0], [g[1][0], g[1][1], 0.0], [0.0; 3]], 2);
+        [s[0][0], s[1][1], s[0][1]]
+    }
+
+    #[test]
+    fn the_griffith_gradient_is_the_derivative_of_its_displacement() {
+        let (m, kappa) = field();
+        let (p, q, t) = (0.4, 1.0, 0.7);
+        for &(x1, x2) in &[(0.1, 0.2), (-0.5, 0.05), (0.31, -0.01), (2.0, -1.5), (0.0, -0.4)] {
+            let (_, g) = griffith(A, p, q, t, m.mu, kappa, x1, x2);
+            let h = 1e-6;
+            for j in 0..2 {
+                let (dp, dm) = if j == 0 { ((x1 + h, x2), (x1 - h, x2)) } else { ((x1, x2 + h), (x1, x2 - h)) };
+                let up = griffith(A, p, q, t, m.mu, kappa, dp.0, dp.1).0;
+                let um = griffith(A, p, q, t, m.mu, kappa, dm.0, dm.1).0;
+                for i in 0..2 {
+                    let fd = (up[i] - um[i]) / (2.0 * h);
+                    assert!((fd - g[i][j]).abs() < 1e-6 * (1.0 + g[i][j].abs()), "∂u{i}/∂x{j} at ({x1}, {x2}): {fd} against {}", g[i][j]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_griffith_field_has_free_faces_and_the_remote_stress() {
+        let (m, kappa) = field();
+        let (p, q, t) = (0.4, 1.0, 0.7);
+        for &x1 in &[-0.25, -0.1, 0.0, 0.15, 0.29] {
+            for x2 in [1e-12, -1e-12] {
+                let s = stress(&m, &griffith(A, p, q, t, m.mu, kappa, x1, x2).1);
+                assert!(s[1].abs() < 1e-8 && s[2].abs() < 1e-8, "face traction at ({x1}, {x2}): {s:?}");
+            }
+        }
+        let s = stress(&m, &griffith(A, p, q, t, m.mu, kappa, 3e3, 4e3).1);
+        for (got, want) in s.iter().zip([p, q, t]) {
+            assert!((got - want).abs() < 1e-6, "remote stress {s:?} against {:?}", [p, q, t]);
+        }
+    }
+
+    #[test]
+    fn near_the_tips_griffith_is_williams_with_k_of_s_and_t_times_root_pi_a() {
+        let (m, kappa) = field();
+        let (p, q, t) = (0.4, 1.0, 0.7);
+        let (k1, k2) = (q * (std::f64::consts::PI * A).sqrt(), t * (std::f64::consts::PI * A).sqrt());
+        let r = 1e-9 * A;
+        for th in [-2.5f64, -1.0, 0.3, 1.7, 2.9] {
+            // the right tip, and the left one in its own frame (e1 = −x, e2 = −y)
+            for side in [1.0, -1.0] {
+                let (x1, x2) = (side * (A + r * th.cos()), side * r * th.sin());
+                let (_, g) = griffith(A, p, q, t, m.mu, kappa, x1, x2);
+                let (_, w) = williams(k1, k2, m.mu, kappa, r * th.cos(), r * th.sin());
+                let scale = w.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
+                for i in 0..2 {
+                    for j in 0..2 {
+                        // a 180° turn of the frame leaves ∇u as it is
+                        assert!((g[i][j] - w[i][j]).abs() < 1e-3 * scale, "side {side}, θ {th}: ∇u {g:?} against Williams {w:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_inclined_griffith_field_rotates_as_a_tensor() {
+        let (m, kappa) = field();
+        let e = Exact::Griffith { center: [0.2, -0.1, 0.0], a: A, angle: 0.5, remote: [0.0, 1.0, 0.0], mu: m.mu, kappa };
+        let (_, g) = e.value_and_gradient(&[1e3, 2e3, 0.0], 2);
+        let s = m.stress_of_gradient(&g, 2);
+        assert!((s[0][0]).abs() < 1e-6 && (s[1][1] - 1.0).abs() < 1e-6 && s[0][1].abs() < 1e-6, "{s:?}");
+    }
 }

@@ -28,6 +28,8 @@ pub enum GrowthError {
     LeavesBody { step: usize, crack: usize, point: [f64; 2], min: [f64; 2], max: [f64; 2] },
     #[error("growth step {step}: no crack tip left to grow (every crack end lies on the body's boundary)")]
     NoTip { step: usize },
+    #[error("growth step {step}: the stress intensity factors of crack[{crack}] are not finite numbers; check the loads and the region")]
+    NotFinite { step: usize, crack: usize },
 }
 
 /// The kink angle θ_c of the maximum hoop stress criterion, in radians,
@@ -63,11 +65,17 @@ pub struct Step {
 }
 
 /// The crack polylines (as given, 2D) after one more step: each tip of
-/// `tips` advances by `da` along its direction turned by θ_c. Returns each
-/// tip's kink angle and new position, in the order of `tips`.
-fn advance(polylines: &mut [Vec<[f64; 3]>], tips: &[crate::fracture::Tip], da: f64) -> Vec<(f64, [f64; 3])> {
+/// `tips` that is open (K_I > 0) advances by `da` along its direction
+/// turned by θ_c; a closed tip (K_I ≤ 0: its faces press together) stays.
+/// Returns each tip's kink angle and new position (None: it stayed), in the
+/// order of `tips`.
+fn advance(polylines: &mut [Vec<[f64; 3]>], tips: &[crate::fracture::Tip], da: f64) -> Vec<Option<(f64, [f64; 3])>> {
     let mut moved = Vec::with_capacity(tips.len());
     for t in tips {
+        if t.k_i <= 0.0 {
+            moved.push(None);
+            continue;
+        }
         let th = kink_angle(t.k_i, t.k_ii);
         let (c, s) = (th.cos(), th.sin());
         let e = t.direction;
@@ -80,7 +88,7 @@ fn advance(polylines: &mut [Vec<[f64; 3]>], tips: &[crate::fracture::Tip], da: f
         } else {
             line.push(next);
         }
-        moved.push((th, next));
+        moved.push(Some((th, next)));
     }
     moved
 }
@@ -118,10 +126,19 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
         let dir = steps_dir.join(format!("{k:03}"));
         a.out = Some(dir.clone());
         a.quiet = true;
-        let s = crate::run_once(ctx, &a)?;
+        // a step's error names the step: its cracks are the grown ones, not the file's
+        let s = crate::run_once(ctx, &a).map_err(|e| match e {
+            Error::Agreed { rank, kind, message } => {
+                Error::Agreed { rank, kind, message: format!("growth step {k} (the cracks as grown so far): {message}") }
+            }
+            e => e,
+        })?;
         let tips = s.fracture.as_ref().map(|f| f.tips.clone()).unwrap_or_default();
         if tips.is_empty() {
             return Err(Error::from(GrowthError::NoTip { step: k }).agreed(ctx));
+        }
+        if let Some(t) = tips.iter().find(|t| !(t.k_i.is_finite() && t.k_ii.is_finite())) {
+            return Err(Error::from(GrowthError::NotFinite { step: k, crack: t.crack }).agreed(ctx));
         }
         let moved = if k < g.steps { advance(&mut polylines, &tips, g.increment) } else { Vec::new() };
         let step = Step {
@@ -135,7 +152,7 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
                     k_i: t.k_i,
                     k_ii: t.k_ii,
                     j: t.j,
-                    kink_deg: moved.get(i).map(|(th, _)| th.to_degrees()),
+                    kink_deg: moved.get(i).copied().flatten().map(|(th, _)| th.to_degrees()),
                 })
                 .collect(),
         };
@@ -153,7 +170,7 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
             }
         }
         let tol = 1e-12 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
-        for (t, (_, p)) in tips.iter().zip(&moved) {
+        for (t, (_, p)) in tips.iter().zip(&moved).filter_map(|(t, m)| m.as_ref().map(|m| (t, m))) {
             if (0..2).any(|q| p[q] <= lo[q] + tol || p[q] >= hi[q] - tol) {
                 let (point, min, max) = ([p[0], p[1]], [lo[0], lo[1]], [hi[0], hi[1]]);
                 // every rank holds the same tips (the SIFs are summed over the ranks)
@@ -161,11 +178,13 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
             }
         }
         steps.push(step);
-        if ctx.rank == 0 {
-            let text = std::fs::read_to_string(dir.join("fields.xdmf"))
-                .map_err(|e| output::OutputError::Read { path: dir.join("fields.xdmf"), msg: e.to_string() });
-            series.push((k as f64, format!("steps/{k:03}/"), text.map_err(Error::from)?));
-        }
+        let text = if ctx.rank == 0 {
+            std::fs::read_to_string(dir.join("fields.xdmf"))
+                .map_err(|e| Error::from(output::OutputError::Read { path: dir.join("fields.xdmf"), msg: e.to_string() }))
+        } else {
+            Ok(String::new())
+        };
+        series.push((k as f64, format!("steps/{k:03}/"), ctx.agree(text)?));
         if let Some(r) = &s.meshfree_region {
             regions.push(([r.min[0], r.min[1]], [r.max[0], r.max[1]]));
         }
@@ -178,6 +197,8 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
     summary.effects.push("crack_growth".into());
     summary.time_s.total = ctx.max(t0.elapsed().as_secs_f64());
     let [xdmf, json, svg, png] = ["fields.xdmf", "summary.json", "path.svg", "path.png"].map(|n| staging.part(n));
+    // a plain run's field file, if the folder held one (the steps hold theirs)
+    staging.stale("fields.h5");
     let written = if ctx.rank == 0 {
         let series: Vec<(f64, &str, &str)> = series.iter().map(|(t, p, x)| (*t, p.as_str(), x.as_str())).collect();
         let given: Vec<Vec<[f64; 2]>> = scene.cracks.iter().map(|c| c.given.iter().map(|p| [p[0], p[1]]).collect()).collect();
@@ -193,14 +214,6 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
                 let bytes =
                     crate::study::plot::png(&picture).map_err(|e| output::OutputError::Write { path: png.clone(), msg: e.to_string() })?;
                 wr(&png, &bytes)
-            })
-            .and_then(|_| {
-                // the previous run's steps make way (the rename needs an empty target)
-                let old = scene.output_dir.join("steps");
-                if old.exists() {
-                    std::fs::remove_dir_all(&old).map_err(|e| output::OutputError::Write { path: old, msg: e.to_string() })?;
-                }
-                Ok(())
             })
     } else {
         Ok(())
@@ -237,7 +250,7 @@ mod tests {
             crack: 0,
             position: [0.5, 1.0, 0.0],
             direction: [1.0, 0.0, 0.0],
-            k_i: 0.0,
+            k_i: 1e-3,
             k_ii: 1.0,
             k_iii: None,
             j: 0.0,
@@ -245,10 +258,14 @@ mod tests {
             domains: Vec::new(),
         };
         let mut lines = vec![vec![[0.0, 1.0, 0.0], [0.5, 1.0, 0.0]]];
-        let (th, p) = advance(&mut lines, &[tip], 0.1)[0];
+        let (th, p) = advance(&mut lines, std::slice::from_ref(&tip), 0.1)[0].expect("K_I > 0: the tip grows");
         assert_eq!(lines[0].len(), 3);
         assert_eq!(lines[0][2], p, "the end at the tip grew");
         assert!((p[0] - (0.5 + 0.1 * th.cos())).abs() < 1e-15 && (p[1] - (1.0 + 0.1 * th.sin())).abs() < 1e-15, "{p:?}");
         assert!(p[1] < 1.0, "positive K_II turns the crack clockwise");
+        // a closed tip stays
+        let closed = crate::fracture::Tip { k_i: -0.5, ..tip };
+        assert!(advance(&mut lines, &[closed], 0.1)[0].is_none());
+        assert_eq!(lines[0].len(), 3);
     }
 }

@@ -375,7 +375,7 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
             if let Some(p) = m.spec.placed {
                 let d = m.spec.dim;
                 println!(
-                    "region     placed around the cracks: {:?}..{:?}, {} FE cells of {:.4} around them, δ = {:.5}",
+                    "region     placed around the cracks: {:.4?}..{:.4?}, {} FE cells of {:.4} around them, δ = {:.5}",
                     &m.spec.min[..d],
                     &m.spec.max[..d],
                     p.margin_cells,

@@ -206,7 +206,7 @@ impl Problem {
                 c.mf.spec.placed.map_or(String::new(), |p| {
                     let (s, d) = (&c.mf.spec, c.mf.spec.dim);
                     format!(
-                        "; meshfree region placed around the cracks: {:?}..{:?} ({} FE cells of {:.4} around them), δ = {:.5}",
+                        "; meshfree region placed around the cracks: {:.4?}..{:.4?} ({} FE cells of {:.4} around them), δ = {:.5}",
                         &s.min[..d],
                         &s.max[..d],
                         p.margin_cells,

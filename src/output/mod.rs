@@ -68,6 +68,9 @@ pub struct Staging {
     dir: PathBuf,
     tmp: PathBuf,
     parts: Vec<(PathBuf, PathBuf)>,
+    /// Names in the output folder that a complete result must not keep
+    /// (another kind of run's files).
+    stale: Vec<String>,
     committed: bool,
     is_root: bool,
 }
@@ -88,7 +91,7 @@ impl Staging {
             let _ = std::fs::remove_dir_all(&tmp);
             std::fs::create_dir_all(&tmp).map_err(|e| OutputError::Unwritable { dir: dir.to_path_buf(), why: e.to_string() })?;
         }
-        Ok(Staging { dir: dir.to_path_buf(), tmp, parts: Vec::new(), committed: false, is_root: ctx.rank == 0 })
+        Ok(Staging { dir: dir.to_path_buf(), tmp, parts: Vec::new(), stale: Vec::new(), committed: false, is_root: ctx.rank == 0 })
     }
 
     /// The staging path of `name` (registered for commit/cleanup).
@@ -98,14 +101,35 @@ impl Staging {
         tmp
     }
 
-    /// Moves every part into the output folder (rank 0).
+    /// `name` in the output folder goes at commit (a growth run's `steps/`
+    /// after a plain run, say): the folder then holds one run's files only.
+    pub fn stale(&mut self, name: &str) {
+        self.stale.push(name.to_string());
+    }
+
+    /// Moves every part into the output folder (rank 0). A folder part
+    /// (growth's `steps/`) and the stale names are first moved aside into
+    /// the staging folder, which goes last.
     pub fn commit(mut self) -> Result<(), OutputError> {
         if self.is_root {
             std::fs::create_dir_all(&self.dir).map_err(|e| werr(&self.dir, e))?;
+            let aside = |fin: &Path| -> Result<(), OutputError> {
+                let old = self.tmp.join(format!(".old-{}", fin.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned())));
+                match std::fs::symlink_metadata(fin) {
+                    Ok(_) => std::fs::rename(fin, &old).map_err(|e| werr(fin, e)),
+                    Err(_) => Ok(()),
+                }
+            };
+            for name in &self.stale {
+                aside(&self.dir.join(name))?;
+            }
             for (tmp, fin) in &self.parts {
+                if tmp.is_dir() {
+                    aside(fin)?;
+                }
                 std::fs::rename(tmp, fin).map_err(|e| werr(fin, e))?;
             }
-            let _ = std::fs::remove_dir(&self.tmp);
+            let _ = std::fs::remove_dir_all(&self.tmp);
         }
         self.committed = true;
         Ok(())
@@ -134,6 +158,10 @@ pub struct Files {
 pub fn write(ctx: &Ctx, dir: &Path, grids: &[Grid]) -> Result<Files, crate::Error> {
     let mut staging = ctx.agree(Staging::begin(ctx, dir).map_err(crate::Error::from))?;
     let [h5, xdmf, summary] = ["fields.h5", "fields.xdmf", "summary.json"].map(|n| staging.part(n));
+    // a growth run's files, if the folder held one
+    for name in ["steps", "path.svg", "path.png"] {
+        staging.stale(name);
+    }
     ctx.agree(write_h5(ctx, &h5, grids).map_err(crate::Error::from))?;
     crate::parallel::injected_fault(ctx.rank, "write")?;
     Ok(Files { staging, xdmf: (xdmf, fields::xdmf(grids)), summary })

@@ -22,7 +22,47 @@ pub(super) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result
     if !crack_tip && (r.tip.is_some() || r.k1.is_some() || r.k2.is_some()) {
         return Err(("exact.tip".into(), "given".into(), "tip, k1 and k2 belong to kind = \"mode_i\" or \"williams\"".into()));
     }
+    let griffith = r.kind == "griffith";
+    if !griffith && (r.center.is_some() || r.half_length.is_some() || r.angle.is_some() || r.remote.is_some()) {
+        return Err(("exact.center".into(), "given".into(), "center, half_length, angle and remote belong to kind = \"griffith\"".into()));
+    }
     match r.kind.as_str() {
+        "griffith" => {
+            if dim == Some(3) {
+                return Err(("exact.kind".into(), "\"griffith\"".into(), "the Griffith crack field is 2D; use a 2D scene".into()));
+            }
+            if r.gradient.is_some() || r.offset.is_some() || r.amplitude.is_some() || r.wavenumber.is_some() || r.phase.is_some() {
+                return Err((
+                    "exact.kind".into(),
+                    "\"griffith\"".into(),
+                    "the Griffith field takes only center, half_length, angle and remote".into(),
+                ));
+            }
+            let a = r
+                .half_length
+                .ok_or_else(|| ("exact.half_length".to_string(), "missing".to_string(), "give the crack's half-length a".to_string()))?;
+            if !(a.is_finite() && a > 0.0) {
+                return Err(("exact.half_length".into(), format!("{a}"), "the half-length must be a positive length".into()));
+            }
+            let angle = r.angle.unwrap_or(0.0);
+            if !angle.is_finite() {
+                return Err(("exact.angle".into(), format!("{angle}"), "give the crack's angle from x in degrees".into()));
+            }
+            let remote = match &r.remote {
+                Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => [v[0], v[1], v[2]],
+                Some(v) => {
+                    return Err((
+                        "exact.remote".into(),
+                        format!("{v:?}"),
+                        "give the remote stress as 3 finite numbers [σ_xx, σ_yy, τ_xy]".into(),
+                    ))
+                }
+                None => return Err(("exact.remote".into(), "missing".into(), "give the remote stress [σ_xx, σ_yy, τ_xy]".into())),
+            };
+            let nu = m.poisson;
+            let kappa = if m.plane_stress { (3.0 - nu) / (1.0 + nu) } else { 3.0 - 4.0 * nu };
+            Ok(Exact::Griffith { center: arr("exact.center", &r.center, [0.0; 3])?, a, angle: angle.to_radians(), remote, mu: m.mu, kappa })
+        }
         kind @ ("mode_i" | "williams") => {
             if dim == Some(3) {
                 return Err(("exact.kind".into(), format!("\"{kind}\""), "the crack-tip field is 2D; use a 2D scene".into()));
@@ -88,6 +128,8 @@ pub(super) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result
                 phase: arr("exact.phase", &r.phase, [0.3, 0.5, 0.7])?,
             })
         }
-        o => Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\", \"trig\", \"mode_i\" or \"williams\"".into())),
+        o => {
+            Err(("exact.kind".into(), format!("\"{o}\""), "expected \"linear\", \"trig\", \"mode_i\", \"williams\" or \"griffith\"".into()))
+        }
     }
 }

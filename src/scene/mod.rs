@@ -327,6 +327,24 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         None => None,
         Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
     };
+    if let Some(Exact::Griffith { center, a, angle, .. }) = &exact {
+        // the exact field's crack is one of the scene's
+        let e = [a * angle.cos(), a * angle.sin()];
+        let ends = [[center[0] - e[0], center[1] - e[1]], [center[0] + e[0], center[1] + e[1]]];
+        let near = |p: &[f64; 3], q: &[f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]) <= 1e-9 * a;
+        let found = cracks.iter().any(|c| {
+            c.given.len() == 2
+                && ((near(&c.given[0], &ends[0]) && near(&c.given[1], &ends[1]))
+                    || (near(&c.given[0], &ends[1]) && near(&c.given[1], &ends[0])))
+        });
+        if !found {
+            return Err(v.err(
+                "exact.center",
+                format!("{:?}", &center[..2]),
+                format!("the Griffith field's crack runs from {:?} to {:?}: give that segment as a [[crack]]", ends[0], ends[1]),
+            ));
+        }
+    }
     let (dirichlet, neumann, body_force) = conditions(&v, &r, dim, exact.is_some())?;
     let solver = solver_spec(&v, &r, coupling.is_some())?;
     let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
@@ -383,7 +401,17 @@ fn growth_spec(
         return Err(v.err(
             "growth.increment",
             g.increment,
-            format!("a step shorter than an FE cell (h = {h}) lies inside the SIF domain of the next tip; give at least {h}"),
+            format!(
+                "a step shorter than an FE cell (h = {h}) is not resolved; give at least {h} (about {} keeps the last kink out of the next tip's SIF domain)",
+                4.0 * h
+            ),
+        ));
+    }
+    if matches!(mf.placement, crate::particles::Placement::File(_)) {
+        return Err(v.err(
+            "meshfree.particles",
+            "\"file\"",
+            "a particle file cannot follow the growing cracks: use \"lattice\" (or \"jittered\") with [growth]",
         ));
     }
     Ok(Some(Growth { steps: g.steps as usize, increment: g.increment }))
@@ -736,7 +764,8 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             points.push(x);
         }
     }
-    let layers = r.coupling.as_ref().and_then(|c| c.layers).unwrap_or(1).max(1) as f64;
+    // coupling.layers out of range is reported by coupling_spec; count 1 here then
+    let layers = r.coupling.as_ref().and_then(|c| c.layers).filter(|l| (1..=64).contains(l)).unwrap_or(1) as f64;
     let margin = mf.margin.unwrap_or(layers + place::CORE_CELLS);
     if !(margin.is_finite() && margin >= layers + 2.0) {
         return Err(v.err(
@@ -750,15 +779,6 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     }
     let (min, max) = place::region_box(dim, *lo, *hi, cells, &points, margin);
     let h = place::cell_size(dim, *lo, *hi, cells);
-    if (0..dim).all(|k| min[k] == lo[k] && max[k] == hi[k]) {
-        return Err(v.err(
-            "meshfree.margin",
-            margin,
-            format!(
-                "the region placed {margin} FE cells (h = {h}) around the cracks covers the whole body, leaving no FE part: lower the margin, refine [mesh], or drop [mesh] for an all-meshfree scene"
-            ),
-        ));
-    }
     let target = mf.spacing.unwrap_or(h / place::CELLS_PER_SPACING);
     if !(target.is_finite() && target > 0.0) {
         return Err(v.err("meshfree.spacing", target, "the particle spacing must be positive"));
@@ -777,6 +797,15 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     } else {
         (min, max, target)
     };
+    if (0..dim).all(|k| min[k] == lo[k] && max[k] == hi[k]) {
+        return Err(v.err(
+            "meshfree.margin",
+            margin,
+            format!(
+                "the region placed {margin} FE cells (h = {h}) around the cracks covers the whole body, leaving no FE part: lower the margin, refine [mesh], or drop [mesh] for an all-meshfree scene"
+            ),
+        ));
+    }
     Ok(Some(meshfree_spec(v, path, mf, dim, min, max, spacing, Some(place::Placed { margin_cells: margin, cell_size: h }))?))
 }
 

@@ -66,7 +66,8 @@ pub fn cell_size(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize]) -> f64
 /// keeps every particle `CLEARANCE` δ away from every crack; None when 60
 /// steps find none.
 pub fn clear_spacing(dim: usize, min: [f64; 3], max: [f64; 3], target: f64, cracks: &[Crack]) -> Option<f64> {
-    let count: f64 = (0..dim).map(|k| (max[k] - min[k]) / target + 1.0).product();
+    // the count at the smallest spacing tried
+    let count: f64 = (0..dim).map(|k| (max[k] - min[k]) / (target / 1.013f64.powi(59)) + 1.0).product();
     if count.is_nan() || count > MAX_PARTICLES {
         // no lattice built here for a cloud the memory guard will refuse
         return Some(target);
@@ -94,10 +95,14 @@ pub fn clear_region(
     for k in 0..dim {
         let (mut a, mut b) = (min, max);
         let h = (hi[k] - lo[k]) / cells[k] as f64;
+        // the next mesh line by index, exact on the lines
+        let line = |x: f64| ((x - lo[k]) / h).round();
         if b[k] + 0.5 * h < hi[k] {
-            b[k] += h;
+            let i = line(b[k]) + 1.0;
+            b[k] = if i as usize >= cells[k] { hi[k] } else { lo[k] + h * i };
         } else if a[k] - 0.5 * h > lo[k] {
-            a[k] -= h;
+            let i = line(a[k]) - 1.0;
+            a[k] = if i <= 0.0 { lo[k] } else { lo[k] + h * i };
         } else {
             continue;
         }

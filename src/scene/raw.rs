@@ -58,6 +58,12 @@ pub struct RawExact {
     pub tip: Option<Vec<f64>>,
     pub k1: Option<f64>,
     pub k2: Option<f64>,
+    /// kind = "griffith": the crack's centre, half-length, angle (degrees
+    /// from x) and the remote stress [σ_xx, σ_yy, τ_xy].
+    pub center: Option<Vec<f64>>,
+    pub half_length: Option<f64>,
+    pub angle: Option<f64>,
+    pub remote: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Deserialize)]
