@@ -556,6 +556,8 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         (&ck, vec!["!meshfree".into(), "meshfree.margin=40".into()], vec!["meshfree.margin", "covers the whole body"]),
         (&ck, vec!["meshfree.margin=6".into()], vec!["meshfree.margin", "named by meshfree.min"]),
         (&ck, vec!["growth.steps=2".into(), "growth.increment=0.2".into()], vec!["growth", "follow the tips"]),
+        (&fc, vec!["body_force=[\"x + q\", 0, 0]".into()], vec!["body_force[0]", "unknown `q` at position 5"]),
+        (&fc, vec!["body_force=[\"1/(x - 0.5)\", 0, 0]".into()], vec!["body_force[0]", "division by zero"]),
         (&cc, vec!["exact.angle=45.0".into()], vec!["exact.center", "give that segment as a [[crack]]"]),
         (&ck, vec!["!meshfree".into(), "growth.steps=0".into(), "growth.increment=0.2".into()], vec!["growth.steps"]),
         (&ck, vec!["!meshfree".into(), "growth.steps=2".into(), "growth.increment=0.01".into()], vec!["growth.increment", "at least 0.1"]),
@@ -1470,6 +1472,32 @@ fn the_inclined_and_the_sheared_centre_crack_match_the_exact_field() {
             assert!((g2 - k2).abs() < 0.01 * scale, "{label}: K_II {g2} against {k2}");
         }
     }
+}
+
+// Requirement (issue 12): data as expressions of x, y, z (`src/expr.rs`).
+// The patch test's affine field given as expressions on its Dirichlet
+// boundaries gives the same solution as "exact" data (to round-off) on 1
+// and 2 ranks, and a constant written as an expression equals the number.
+#[test]
+fn expressions_of_x_in_scene_files_give_the_data_they_say() {
+    let ux = "0.01 + 1e-3*x - 4e-4*y";
+    let uy = "-0.02 + 6e-4*x + 2e-3*y";
+    let exact = out_dir("expr-exact");
+    solve(1, "fe_patch_2d", &exact, &[], &[]);
+    for ranks in [1, 2] {
+        let out = out_dir(&format!("expr-{ranks}"));
+        let (a, b) = (format!("dirichlet.0.value=[\"{ux}\", \"{uy}\"]"), format!("dirichlet.1.value=[\"{ux}\", \"{uy}\"]"));
+        let s = solve(ranks, "fe_patch_2d", &out, &[&a, &b], &[]);
+        assert!(f(&s, "error.l2_relative") < 1e-10, "the patch test holds: {}", f(&s, "error.l2_relative"));
+        let d = compare(&exact, &out, 1e-10);
+        println!("{ranks} rank(s): expressions against \"exact\" data: {d:.2e}");
+        assert!(d < 1e-10, "{d}");
+    }
+    let num = out_dir("expr-num");
+    let txt = out_dir("expr-txt");
+    solve(2, "fe_cantilever_3d", &num, &["body_force=[0.0, 0.0, -0.5]"], &[]);
+    solve(2, "fe_cantilever_3d", &txt, &["body_force=[\"0\", 0, \"-1/2\"]"], &[]);
+    assert!(compare(&num, &txt, 1e-12) < 1e-12);
 }
 
 // Requirement (issue 12): a mixed-mode exact field, Williams' mode I plus

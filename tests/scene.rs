@@ -109,6 +109,8 @@ mod random_documents {
             Just("[100000, 100000, 100000]".to_string()),
             Just("{ a = 1 }".to_string()),
             Just("[[0.0, 0.5], [0.5, 0.5]]".to_string()),
+            Just("[\"1/x\", \"y^2\", 0]".to_string()),
+            Just("[\"x + q\", \"2y\"]".to_string()),
             any::<f64>().prop_map(|x| format!("{x:e}")),
             any::<i64>().prop_map(|x| x.to_string()),
             proptest::collection::vec(any::<i32>(), 0..4).prop_map(|v| format!("{v:?}")),

@@ -23,11 +23,13 @@ pub enum SceneError {
     Invalid { path: PathBuf, key: String, value: String, why: String },
 }
 
-/// Data given either as a constant vector or as "exact" (from the exact solution).
+/// Data given as a constant vector, as "exact" (from the exact solution) or
+/// as expressions of x, y, z per component (`["1e-3 * x * y", 0, 0]`).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Data {
     Constant([f64; 3]),
     Exact,
+    Expr(crate::expr::VecExpr),
 }
 
 impl Data {
@@ -36,6 +38,7 @@ impl Data {
         match self {
             Data::Constant(v) => *v,
             Data::Exact => f(exact.expect("validated: \"exact\" data needs [exact]"), x),
+            Data::Expr(e) => e.at(x),
         }
     }
 }
@@ -280,12 +283,29 @@ impl V<'_> {
                     Err(self.err(key, "\"exact\"", "the scene has no [exact] solution to take it from; add one or give a vector"))
                 }
             }
+            toml::Value::Array(a) if a.iter().any(|x| x.is_str()) => {
+                if a.len() != dim {
+                    return Err(self.err(key, v, format!("give {dim} components, numbers or expressions of x, y, z")));
+                }
+                let mut comps = Vec::new();
+                for (k, x) in a.iter().enumerate() {
+                    let text = match x {
+                        toml::Value::String(t) => t.clone(),
+                        x => match x.as_float().or_else(|| x.as_integer().map(|i| i as f64)) {
+                            Some(n) if n.is_finite() => format!("{n:?}"),
+                            _ => return Err(self.err(&format!("{key}[{k}]"), x, "expected a number or an expression of x, y, z")),
+                        },
+                    };
+                    comps.push(crate::expr::Expr::parse(&text).map_err(|why| self.err(&format!("{key}[{k}]"), x, why))?);
+                }
+                Ok(Data::Expr(crate::expr::VecExpr::new(comps)))
+            }
             toml::Value::Array(a) => {
                 let nums: Option<Vec<f64>> = a.iter().map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64))).collect();
                 let nums = nums.ok_or_else(|| self.err(key, v, "expected numbers"))?;
                 Ok(Data::Constant(self.vec3(key, &nums, dim)?))
             }
-            _ => Err(self.err(key, v, format!("expected \"exact\" or a vector of {dim} numbers"))),
+            _ => Err(self.err(key, v, format!("expected \"exact\", a vector of {dim} numbers, or expressions of x, y, z"))),
         }
     }
 }
@@ -346,6 +366,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         }
     }
     let (dirichlet, neumann, body_force) = conditions(&v, &r, dim, exact.is_some())?;
+    check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &dirichlet, &neumann, body_force.as_ref())?;
     let solver = solver_spec(&v, &r, coupling.is_some())?;
     let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
     let name =
@@ -602,6 +623,53 @@ fn conditions(v: &V, r: &raw::RawScene, dim: Option<usize>, has_exact: bool) -> 
         Some(b) => Some(v.data("body_force", b, ddim_or(dim, b), has_exact)?),
     };
     Ok((dirichlet, neumann, body_force))
+}
+
+/// Expressions are evaluated on an 11-point-per-side grid over the body's
+/// box (a Gmsh mesh's box is known only later: there at the origin alone):
+/// a value that is not finite there (a division by zero) is an error naming
+/// the key and the point.
+fn check_expressions(
+    v: &V,
+    mesh: Option<&MeshSpec>,
+    meshfree: Option<&MeshfreeSpec>,
+    dim: usize,
+    dirichlet: &[Dirichlet],
+    neumann: &[Neumann],
+    body_force: Option<&Data>,
+) -> Result<(), SceneError> {
+    let mut items: Vec<(String, &Data)> = Vec::new();
+    items.extend(dirichlet.iter().enumerate().map(|(i, d)| (format!("dirichlet[{i}].value"), &d.value)));
+    items.extend(neumann.iter().enumerate().map(|(i, n)| (format!("neumann[{i}].traction"), &n.traction)));
+    items.extend(body_force.map(|b| ("body_force".to_string(), b)));
+    let items: Vec<_> = items.into_iter().filter_map(|(k, d)| if let Data::Expr(e) = d { Some((k, e)) } else { None }).collect();
+    if items.is_empty() {
+        return Ok(());
+    }
+    let (lo, hi, n) = match (mesh, meshfree) {
+        (Some(MeshSpec::Box { min, max, .. }), _) => (*min, *max, 10),
+        (None, Some(m)) => (m.min, m.max, 10),
+        _ => ([0.0; 3], [0.0; 3], 0),
+    };
+    let count = if dim == 3 { (n + 1) * (n + 1) * (n + 1) } else { (n + 1) * (n + 1) };
+    for q in 0..count {
+        let idx = [q % (n + 1), (q / (n + 1)) % (n + 1), q / ((n + 1) * (n + 1))];
+        let mut x = [0.0; 3];
+        for k in 0..dim {
+            x[k] = if n == 0 { lo[k] } else { lo[k] + (hi[k] - lo[k]) * idx[k] as f64 / n as f64 };
+        }
+        for (key, e) in &items {
+            let val = e.at(&x);
+            if let Some(c) = (0..dim).find(|&c| !val[c].is_finite()) {
+                return Err(v.err(
+                    &format!("{key}[{c}]"),
+                    format!("\"{}\"", e.texts()[c]),
+                    format!("is {} at {:?} (a division by zero?); give an expression that is finite on the body", val[c], &x[..dim]),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// `[solver]`.

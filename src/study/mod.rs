@@ -111,12 +111,8 @@ fn expand(template: &str, k: f64) -> Result<String, String> {
 
 /// One expression in k: finite, or an error naming the expression.
 fn eval_in_k(text: &str, k: f64) -> Result<f64, String> {
-    // fasteval reads `2k` as 2000 (an SI suffix): refuse a number glued to a name
-    let b = text.as_bytes();
-    if let Some(p) = (1..b.len())
-        .find(|&p| (b[p - 1].is_ascii_digit() || b[p - 1] == b'.') && b[p].is_ascii_alphabetic() && !matches!(b[p], b'e' | b'E'))
-    {
-        return Err(format!("`{text}`: a number glued to `{}` at position {p}; write `*` between them", b[p] as char));
+    if let Some(p) = crate::expr::glued_number(text) {
+        return Err(format!("`{text}`: a number glued to `{}` at position {p}; write `*` between them", &text[p..p + 1]));
     }
     let mut vars = |name: &str, _: Vec<f64>| (name == "k").then_some(k);
     match fasteval::ez_eval(text, &mut vars) {
