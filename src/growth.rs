@@ -41,19 +41,13 @@ pub fn kink_angle(k_i: f64, k_ii: f64) -> f64 {
     2.0 * ((k_i - (k_i * k_i + 8.0 * k_ii * k_ii).sqrt()) / (4.0 * k_ii)).atan()
 }
 
-/// One tip at one step.
+/// One tip at one step: its figures and the kink it then took.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepTip {
-    pub crack: usize,
-    pub position: [f64; 3],
-    #[serde(rename = "K_I")]
-    pub k_i: f64,
-    #[serde(rename = "K_II")]
-    pub k_ii: f64,
-    #[serde(rename = "J")]
-    pub j: f64,
+    #[serde(flatten)]
+    pub tip: crate::fracture::Tip,
     /// The kink angle θ_c (degrees) the tip turned by after this step (None
-    /// at the last).
+    /// at the last, and for a closed tip).
     pub kink_deg: Option<f64>,
 }
 
@@ -93,11 +87,6 @@ fn advance(polylines: &mut [Vec<[f64; 3]>], tips: &[crate::fracture::Tip], da: f
     moved
 }
 
-/// The grown paths of a growth summary.
-fn f_paths(s: &Summary) -> Vec<Vec<[f64; 2]>> {
-    s.fracture.as_ref().map_or_else(Vec::new, |f| f.paths.clone())
-}
-
 /// The `--set` value of a polyline: `[[x, y], ...]`.
 fn points_toml(line: &[[f64; 3]]) -> String {
     let pts: Vec<String> = line.iter().map(|p| format!("[{:?}, {:?}]", p[0], p[1])).collect();
@@ -127,7 +116,7 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
         a.out = Some(dir.clone());
         a.quiet = true;
         // a step's error names the step: its cracks are the grown ones, not the file's
-        let s = crate::run_once(ctx, &a).map_err(|e| match e {
+        let s = crate::load_scene(ctx, &a).and_then(|step| crate::run_once(ctx, &a, step)).map_err(|e| match e {
             Error::Agreed { rank, kind, message } => {
                 Error::Agreed { rank, kind, message: format!("growth step {k} (the cracks as grown so far): {message}") }
             }
@@ -146,18 +135,11 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
             tips: tips
                 .iter()
                 .enumerate()
-                .map(|(i, t)| StepTip {
-                    crack: t.crack,
-                    position: t.position,
-                    k_i: t.k_i,
-                    k_ii: t.k_ii,
-                    j: t.j,
-                    kink_deg: moved.get(i).copied().flatten().map(|(th, _)| th.to_degrees()),
-                })
+                .map(|(i, t)| StepTip { tip: t.clone(), kink_deg: moved.get(i).copied().flatten().map(|(th, _)| th.to_degrees()) })
                 .collect(),
         };
         if !args.quiet && ctx.rank == 0 {
-            for t in &step.tips {
+            for StepTip { tip: t, kink_deg } in &step.tips {
                 println!(
                     "femfree: step {k:>3}/{}  crack[{}] tip {:.4?}: K_I {:.5e}, K_II {:.5e}{}",
                     g.steps,
@@ -165,7 +147,7 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
                     &t.position[..2],
                     t.k_i,
                     t.k_ii,
-                    t.kink_deg.map_or(String::new(), |d| format!(", turns {d:+.2}°"))
+                    kink_deg.map_or(String::new(), |d| format!(", turns {d:+.2}°"))
                 );
             }
         }
@@ -193,7 +175,8 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
     let mut summary = last.expect("at least one step");
     let f = summary.fracture.as_mut().expect("tips were found");
     f.steps = steps;
-    f.paths = polylines.iter().map(|l| l.iter().map(|p| [p[0], p[1]]).collect()).collect();
+    let paths: Vec<Vec<[f64; 2]>> = polylines.iter().map(|l| l.iter().map(|p| [p[0], p[1]]).collect()).collect();
+    f.paths = paths.clone();
     summary.effects.push("crack_growth".into());
     summary.time_s.total = ctx.max(t0.elapsed().as_secs_f64());
     let [xdmf, json, svg, png] = ["fields.xdmf", "summary.json", "path.svg", "path.png"].map(|n| staging.part(n));
@@ -203,7 +186,7 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
         let series: Vec<(f64, &str, &str)> = series.iter().map(|(t, p, x)| (*t, p.as_str(), x.as_str())).collect();
         let given: Vec<Vec<[f64; 2]>> = scene.cracks.iter().map(|c| c.given.iter().map(|p| [p[0], p[1]]).collect()).collect();
         let title = format!("{}: {} growth steps of {}", scene.name, g.steps, g.increment);
-        let picture = crate::study::plot::crack_paths(&title, ([lo[0], lo[1]], [hi[0], hi[1]]), &regions, &given, &f_paths(&summary));
+        let picture = crate::study::plot::crack_paths(&title, ([lo[0], lo[1]], [hi[0], hi[1]]), &regions, &given, &paths);
         let wr = |path: &std::path::Path, bytes: &[u8]| {
             std::fs::write(path, bytes).map_err(|e| output::OutputError::Write { path: path.to_path_buf(), msg: e.to_string() })
         };

@@ -244,24 +244,15 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
     let scene = load_scene(ctx, args)?;
     match scene.growth {
         Some(_) => growth::grow(ctx, args, &scene),
-        None => run_once(ctx, args),
+        None => run_once(ctx, args, scene),
     }
 }
 
-/// One pass of the pipeline over the scene of `args`.
-pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
+/// One pass of the pipeline over `scene` (loaded from `args` by [`load_scene`]).
+pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result<Summary, Error> {
     let mut clock = Clock::start(ctx, !args.quiet)?;
     let mut fx = Effects::default();
-    let (scene, problem) = clock.phase(
-        Phase::Mesh,
-        "discretise",
-        || {
-            let scene = load_scene(ctx, args)?;
-            let problem = problem::discretise(ctx, &scene)?;
-            Ok((scene, problem))
-        },
-        |(_, p)| p.describe(),
-    )?;
+    let problem = clock.phase(Phase::Mesh, "discretise", || problem::discretise(ctx, &scene), |p| p.describe())?;
     let parts = clock.phase(Phase::Partition, "partition", || problem::partition(ctx, &problem), |p| p.describe(&problem))?;
     let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
     let mut system = clock.phase(

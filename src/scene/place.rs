@@ -43,7 +43,7 @@ pub struct Placed {
 /// `lo..hi` with `cells` cells per direction.
 pub fn region_box(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize], points: &[[f64; 3]], margin_cells: f64) -> ([f64; 3], [f64; 3]) {
     let cell: Vec<f64> = (0..dim).map(|k| (hi[k] - lo[k]) / cells[k] as f64).collect();
-    let h = cell.iter().cloned().fold(0.0, f64::max);
+    let h = cell_size(dim, lo, hi, cells);
     let (mut min, mut max) = ([0.0; 3], [0.0; 3]);
     for k in 0..dim {
         let a = points.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min) - margin_cells * h;
