@@ -54,6 +54,7 @@ fn main() {
 
     let mesh = box_mesh([0.0; 3], [1.0; 3], &[n, n, n]);
     let m = Material::new(1.0, 0.3, false);
+    let mats = femfree::material::PerCell::uniform(m);
     let nt = mesh.n_cells();
     // kernel alone
     let mut ke = vec![0.0; 144];
@@ -84,7 +85,7 @@ fn main() {
         let pattern = assembly::fe_pattern(&graph, &part, &layout);
         best_pattern = best_pattern.min(t.elapsed().as_secs_f64());
         let t = Instant::now();
-        let csr = assembly::stiffness_csr(&mesh, &part, &layout, &pattern, &nc, &m, |_| 1.0).unwrap();
+        let csr = assembly::stiffness_csr(&mesh, &part, &layout, &pattern, &nc, &mats, |_| 1.0).unwrap();
         best_sum = best_sum.min(t.elapsed().as_secs_f64());
         let mut a = Matrix::aij_in_place(0, 3, csr.rowptr, csr.cols, csr.vals).unwrap();
         a.assemble().unwrap();

@@ -99,7 +99,8 @@ fn main() {
     let cracks = Cracks::new(Vec::new());
     let efg = Efg { mls: Mls { dim: 3, ..mls }, cloud: &cloud, cracks: &cracks, bg: &bg };
     let m = femfree::fe::Material::new(1000.0, 0.3, false);
-    let bc = Bc { dirichlet: Vec::new(), neumann: Vec::new(), body_force: None, exact: None, material: &m, nitsche: 100.0, alpha: None };
+    let materials = femfree::material::Materials::uniform(m);
+    let bc = Bc::unloaded(&m, &materials, 100.0);
     let (graph, w) = efg::particle_graph(&cloud);
     let part = partition::partition_graph(&graph, Some(&w), &ctx.world).unwrap();
     let layout = Layout::of(3, &part, 0);

@@ -223,6 +223,15 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
             let out = out_dir(&format!("scene-{name}-{ranks}"));
             let s = solve(ranks, &name, &out, sets, &[]);
             assert_eq!(s["converged"], Value::Bool(true));
+            // requirement (issue 12): `effects` lists exactly the terms the
+            // scene's own `# Effects:` line says it calls for
+            let text = std::fs::read_to_string(scene(&name)).unwrap();
+            let line = text.lines().find_map(|l| l.strip_prefix("# Effects: ")).unwrap_or_else(|| panic!("{name}: no `# Effects:` line"));
+            let mut want: Vec<&str> = line.split(',').map(str::trim).collect();
+            let mut ran: Vec<&str> = s["effects"].as_array().unwrap().iter().map(|e| e.as_str().unwrap()).collect();
+            want.sort_unstable();
+            ran.sort_unstable();
+            assert_eq!(ran, want, "{name} on {ranks} rank(s): the effects that ran against the scene's `# Effects:` line");
             // a growth scene: fields.xdmf plays steps/NNN/, the summary is the last step's
             let steps = s["fracture"]["steps"].as_array().map_or(0, |a| a.len());
             let out = if steps > 0 {
@@ -1519,4 +1528,212 @@ fn stress_intensity_factors_of_a_mixed_mode_exact_field() {
     println!("mixed mode: K_I {k1:.6} (1), K_II {k2:.6} (0.5), J {:.6e}, from K {:.6e}", f(t, "J"), f(t, "J_from_K"));
     assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
     assert!((k2 - 0.5).abs() < 0.005, "K_II {k2} against 0.5");
+}
+
+fn has_effect(s: &Value, name: &str) -> bool {
+    s["effects"].as_array().unwrap().iter().any(|e| e == name)
+}
+
+// Requirement (issue 12, effects as units): thermal strain. A uniform ΔT on
+// the patch tests leaves the affine field exact (its tractions are
+// σ(u) − cΔT I), on FE to round-off and on the meshfree and coupled sides
+// to their patch-test error without heat; a linear T with the body force
+// c∇T that balances it, likewise; a plate held on rollers all round carries
+// σ = −EαΔT/(1 − ν) in plane stress and a hydrostatic stress (von Mises 0)
+// in plane strain; and the free plate of `fe_thermal_plate_2d` bends
+// stress-free, converging at order 2 in u and 1 in σ.
+#[test]
+fn thermal_strain_passes_the_patch_tests_and_bends_a_free_plate_without_stress() {
+    let heat = ["material.expansion=1e-4", "thermal.temperature=20"];
+    for (name, tol) in [("fe_patch_2d", 1e-10), ("fe_patch_3d", 1e-10), ("mf_patch_2d", 0.0), ("coupled_patch_2d", 0.0)] {
+        let cold = solve(1, name, &out_dir(&format!("heat-{name}-cold")), &[], &[]);
+        assert!(!has_effect(&cold, "thermal_strain"), "{name}: no thermal code without [thermal]");
+        let hot = solve(2, name, &out_dir(&format!("heat-{name}")), &heat, &[]);
+        assert!(has_effect(&hot, "thermal_strain"), "{name}: {:?}", hot["effects"]);
+        let (c, h) = (f(&cold, "error.h1_relative"), f(&hot, "error.h1_relative"));
+        println!("{name}: H1 error {h:.3e} heated, {c:.3e} without heat");
+        let bound = if tol > 0.0 { tol } else { 1.5 * c };
+        assert!(h < bound, "{name}: heated H1 error {h:.3e} against {bound:.3e}");
+    }
+    // T = 20 + 30x: c = α E/(1 − 2ν) (plane strain), f = c ∇T
+    let c = 1e-4 * 70e3 / (1.0 - 2.0 * 0.33);
+    let bf = format!("body_force=[{}, 0]", 30.0 * c);
+    let sets = ["material.expansion=1e-4", "thermal.temperature=\"20 + 30*x\"", bf.as_str()];
+    for ranks in [1, 2] {
+        let s = solve(ranks, "fe_patch_2d", &out_dir(&format!("heat-linear-{ranks}")), &sets, &[]);
+        assert!(f(&s, "error.h1_relative") < 1e-10, "a linear T on the patch: {}", f(&s, "error.h1_relative"));
+    }
+    // rollers all round: ε = 0
+    let (dir, _) = bad_input_dir("heat-rollers");
+    let rollers = input_file(
+        &dir,
+        "rollers.toml",
+        r#"
+[mesh]
+kind = "box"
+max = [2.0, 1.0]
+cells = [8, 4]
+[material]
+E = 200e3
+nu = 0.3
+plane = "stress"
+expansion = 1.2e-5
+[thermal]
+temperature = 120
+reference = 20
+[[dirichlet]]
+boundary = "xmin"
+value = [0, 0]
+components = [0]
+[[dirichlet]]
+boundary = "xmax"
+value = [0, 0]
+components = [0]
+[[dirichlet]]
+boundary = "ymin"
+value = [0, 0]
+components = [1]
+[[dirichlet]]
+boundary = "ymax"
+value = [0, 0]
+components = [1]
+"#,
+    );
+    for (plane, want) in [("stress", 200e3 * 1.2e-5 * 100.0 / 0.7), ("strain", 0.0)] {
+        let out = dir.join(plane);
+        let set = format!("material.plane=\"{plane}\"");
+        ok_run(2, &["run", &rollers, "--quiet", "--out", out.to_str().unwrap(), "--set", &set]);
+        let vm = f(&summary(&out), "norms.von_mises_max");
+        println!("rollers, plane {plane}: von Mises {vm:.12} (want {want:.12})");
+        assert!((vm - want).abs() < 1e-9 * 343.0, "plane {plane}: {vm} against {want}");
+    }
+    // the free plate: u(4, 0) = (0, −9.6e-3), u(4, 1) = (4.8e-3, −9.0e-3), σ = 0
+    let (mut eu, mut es, h) = (Vec::new(), Vec::new(), [1.0 / 8.0, 1.0 / 16.0, 1.0 / 32.0]);
+    for (k, cells) in ["[32,8]", "[64,16]", "[128,32]"].iter().enumerate() {
+        let s = solve(2, "fe_thermal_plate_2d", &out_dir(&format!("heat-plate-{k}")), &[&format!("mesh.cells={cells}")], &[]);
+        let p = s["probes"].as_array().unwrap();
+        let (u0, u1) = (&p[0]["displacement"], &p[1]["displacement"]);
+        let err =
+            [u0[0].as_f64().unwrap(), u0[1].as_f64().unwrap() + 9.6e-3, u1[0].as_f64().unwrap() - 4.8e-3, u1[1].as_f64().unwrap() + 9.0e-3]
+                .iter()
+                .fold(0.0f64, |a, e| a.max(e.abs()))
+                / 9.6e-3;
+        eu.push(err);
+        es.push(f(&s, "norms.von_mises_max") / 342.857);
+    }
+    let (ru, rs) = (rate(&eu, &h), rate(&es, &h));
+    println!("free plate: corner error {eu:?} (rates {ru:.2?}), max von Mises / held stress {es:?} (rates {rs:.2?})");
+    assert!(ru.iter().all(|r| *r > 1.8), "u converges at order 2: {ru:?}");
+    assert!(rs.iter().all(|r| *r > 0.9), "the spurious stress falls at order 1: {rs:?}");
+    assert!(eu[2] < 5e-3 && es[2] < 0.02, "{eu:?} {es:?}");
+}
+
+// Requirement (issue 12, effects as units): elastic supports. The bar of
+// `fe_bar_springs_2d` rests on springs alone and gives way by σ/k: the
+// exact linear field to round-off on FE (1 and 2 ranks); on the meshfree
+// side (the spring face in Ω_II) as well as a Dirichlet face does; springs
+// in x alone leave the bar floating, which is refused.
+#[test]
+fn springs_hold_a_bar_and_give_way_by_the_load_over_their_stiffness() {
+    for ranks in [1, 2] {
+        let s = solve(ranks, "fe_bar_springs_2d", &out_dir(&format!("springs-{ranks}")), &[], &[]);
+        assert!(has_effect(&s, "springs"), "{:?}", s["effects"]);
+        assert!(f(&s, "error.h1_relative") < 1e-10, "{ranks} rank(s): {}", f(&s, "error.h1_relative"));
+        assert!((f(&s, "norms.displacement_max") - 0.044).abs() < 1e-12);
+    }
+    let mf = ["!mesh", "meshfree.min=[0.0, 0.0]", "meshfree.max=[2.0, 0.5]", "meshfree.spacing=0.125"];
+    let coupled = [
+        "mesh.cells=[16,4]",
+        "meshfree.min=[0.0, 0.0]",
+        "meshfree.max=[0.5, 0.5]",
+        "meshfree.spacing=0.0625",
+        "coupling.layers=2",
+        "solver.preset=\"schur\"",
+    ];
+    let held = "dirichlet=[{boundary = \"xmin\", value = \"exact\"}]";
+    for (what, sets) in [("meshfree", &mf[..]), ("coupled", &coupled[..])] {
+        let s = solve(2, "fe_bar_springs_2d", &out_dir(&format!("springs-{what}")), sets, &[]);
+        assert!(has_effect(&s, "springs") && has_effect(&s, "mls_elasticity"), "{what}: {:?}", s["effects"]);
+        let mut d: Vec<&str> = sets.to_vec();
+        d.extend(["!spring", held]);
+        let r = solve(2, "fe_bar_springs_2d", &out_dir(&format!("springs-{what}-held")), &d, &[]);
+        assert!(!has_effect(&r, "springs"));
+        let (es, ed) = (f(&s, "error.h1_relative"), f(&r, "error.h1_relative"));
+        println!("{what}: H1 error {es:.3e} on springs, {ed:.3e} held by Nitsche");
+        assert!(es < 1.5 * ed && es < 2e-3, "{what}: {es:.3e} against {ed:.3e}");
+    }
+    let out = out_dir("springs-floating");
+    let sc = scene("fe_bar_springs_2d");
+    fails_cleanly(1, &["run", &sc, "--out", out.to_str().unwrap(), "--set", "spring.0.stiffness=[50.0, 0.0]"], &out, &["rigid"]);
+}
+
+// Requirement (issue 12, effects as units; the gallery's two-material bar):
+// a zone of another material. With ν = 0 the bar is 1D: u_x(2) = σ(L₁/E₁ +
+// L₂/E₂) and u_x(1) = σL₁/E₁ to round-off on 1 and 2 ranks; with a
+// meshfree region across the interface the MLS side smears the kink and
+// stays within 0.5 %.
+#[test]
+fn a_bar_of_two_materials_stretches_by_the_sum_of_its_parts() {
+    let (end, mid) = (100.0 * (1.0 / 210e3 + 1.0 / 70e3), 100.0 / 210e3);
+    for ranks in [1, 2] {
+        let s = solve(ranks, "fe_bar_two_materials_3d", &out_dir(&format!("zones-{ranks}")), &[], &[]);
+        assert!(has_effect(&s, "material_zones"), "{:?}", s["effects"]);
+        let p = s["probes"].as_array().unwrap();
+        let (ue, um) = (p[0]["displacement"][0].as_f64().unwrap(), p[1]["displacement"][0].as_f64().unwrap());
+        println!("{ranks} rank(s): u_x(2) {ue:.15e} ({end:.15e}), u_x(1) {um:.15e} ({mid:.15e})");
+        assert!((ue - end).abs() < 1e-11 * end && (um - mid).abs() < 1e-11 * mid);
+        assert!((f(&s, "norms.von_mises_max") - 100.0).abs() < 1e-8, "σ is 100 in both materials");
+    }
+    let sets = [
+        "meshfree.min=[0.5,0,0]",
+        "meshfree.max=[1.5,0.2,0.2]",
+        "meshfree.spacing=0.05",
+        "coupling.layers=2",
+        "mesh.cells=[40,4,4]",
+        "solver.preset=\"schur\"",
+        "solver.rtol=1e-10",
+    ];
+    let s = solve(2, "fe_bar_two_materials_3d", &out_dir("zones-coupled"), &sets, &[]);
+    assert!(has_effect(&s, "material_zones") && has_effect(&s, "mls_elasticity"));
+    let ue = s["probes"][0]["displacement"][0].as_f64().unwrap();
+    println!("coupled across the interface: u_x(2) {ue:.6e} ({:+.3} %)", 100.0 * (ue / end - 1.0));
+    assert!((ue - end).abs() < 5e-3 * end);
+}
+
+// Requirement (issue 12): bad input for the effects gets an error naming
+// the key, and nothing is written.
+#[test]
+fn bad_effect_input_is_refused_naming_the_key() {
+    let (dir, out) = bad_input_dir("bad-effects");
+    let o = out.to_str().unwrap();
+    let bar = scene("fe_bar_two_materials_3d");
+    let plate = scene("fe_thermal_plate_2d");
+    let springs = scene("fe_bar_springs_2d");
+    let crack = scene("crack_plate_2d");
+    let cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        (
+            &bar,
+            vec!["material.zone.0.min=[3.0, 0.0, 0.0]", "material.zone.0.max=[4.0, 0.2, 0.2]"],
+            vec!["material.zone[0].min", "outside the body"],
+        ),
+        (&bar, vec!["material.zone.0.max=[0.5, 0.2, 0.2]"], vec!["material.zone[0].max", "must exceed"]),
+        (&bar, vec!["material.zone.0.nu=0.5"], vec!["material.zone[0].nu"]),
+        (&bar, vec!["thermal.temperature=100"], vec!["thermal", "expansion"]),
+        (&plate, vec!["thermal.temperature=\"20 + 100*q\""], vec!["thermal.temperature", "unknown `q`"]),
+        (&plate, vec!["thermal.temperature=\"20 + 1/(x - 2)\""], vec!["thermal.temperature", "division by zero"]),
+        (&plate, vec!["body_force=\"exact\""], vec!["body_force"]),
+        (&crack, vec!["material.expansion=1e-5", "thermal.temperature=10"], vec!["thermal", "interaction integral"]),
+        (&crack, vec!["material.zone=[{min = [0.0, 0.0], max = [0.5, 0.5], E = 2.0}]"], vec!["material.zone", "one material"]),
+        (&springs, vec!["spring.0.stiffness=-1.0"], vec!["spring[0].stiffness"]),
+        (&springs, vec!["spring.0.stiffness=[1.0, 2.0, 3.0]"], vec!["spring[0].stiffness", "give one number, or 2"]),
+        (&springs, vec!["spring.0.boundary=\"top\""], vec!["spring[0].boundary", "top"]),
+    ];
+    for (sc, sets, want) in cases {
+        let mut args = vec!["run", sc, "--out", o];
+        for s in &sets {
+            args.extend(["--set", s]);
+        }
+        fails_cleanly(2, &args, &out, &want);
+    }
+    let _ = dir;
 }

@@ -178,6 +178,18 @@ impl Exact {
         m.stress_of_gradient(&self.gradient(x, dim), dim)
     }
 
+    /// σ of the exact field under a scene's thermal strain (the traction
+    /// that holds the exact displacement with the body heated).
+    pub fn stress_with_temperature(
+        &self,
+        x: &[f64; 3],
+        dim: usize,
+        m: &Material,
+        thermal: Option<&crate::thermal::Thermal>,
+    ) -> [[f64; 3]; 3] {
+        m.stress_with_temperature(&self.gradient(x, dim), dim, crate::thermal::dt(thermal, x))
+    }
+
     /// f = −div σ(u).
     pub fn body_force(&self, x: &[f64; 3], dim: usize, m: &Material) -> [f64; 3] {
         let mut f = [0.0; 3];

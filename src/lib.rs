@@ -20,6 +20,8 @@ pub mod parallel;
 pub mod expr;
 pub mod scene;
 pub mod material;
+pub mod thermal;
+pub mod springs;
 pub mod mesh;
 pub mod particles;
 pub mod crack;

@@ -209,7 +209,7 @@ fn fe_fields(
     let cells = crate::assembly::owned_cells(part, ctx.rank);
     let nodes: Vec<u32> = part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]).collect();
     let cell_u = |c: usize| vals.cell(mesh, c);
-    let cf = fe::post::cell_fields(mesh, &cells, &fe.material, cell_u);
+    let cf = fe::post::cell_fields(mesh, &cells, &fe.materials, scene.thermal.as_ref(), cell_u);
     let errors = scene.exact.as_ref().map(|e| fe::post::error_sums(mesh, &cells, e, cell_u));
     let u: Vec<[f64; 3]> = nodes.iter().map(|&v| vals.fe(v)).collect();
     let u_max = u.iter().flat_map(|u| u[..d].iter()).fold(0.0f64, |a, b| a.max(b.abs()));
@@ -278,8 +278,9 @@ fn mf_fields(
     let own: Vec<u32> = part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]).collect();
     let (mut u, mut stress, mut vm) = (Vec::with_capacity(own.len()), Vec::new(), Vec::new());
     for &i in &own {
-        let (ui, g) = efg.evaluate(&mf.cloud.pos[i as usize], coef, &mut ws)?;
-        let s = mf.material.stress_of_gradient(&g, d);
+        let x = &mf.cloud.pos[i as usize];
+        let (ui, g) = efg.evaluate(x, coef, &mut ws)?;
+        let s = mf.materials.at(x, d).stress_with_temperature(&g, d, crate::thermal::dt(scene.thermal.as_ref(), x));
         u.push(ui);
         stress.push([s[0][0], s[0][1], s[0][2], s[1][1], s[1][2], s[2][2]]);
         vm.push(fe::von_mises(&s));

@@ -20,13 +20,14 @@ use crate::coupling::{self, Locator, Overlap};
 use crate::crack::Cracks;
 use crate::efg::{self, Background, Bc, Efg, Weight, FACES};
 use crate::fe;
-use crate::material::Material;
+use crate::material::{Material, Materials, PerCell};
 use crate::mesh::{self, Csr, Mesh};
 use crate::mls::Mls;
 use crate::parallel::Ctx;
 use crate::particles::Cloud;
 use crate::partition::{self, Partition};
 use crate::scene::{Data, MeshSpec, MeshfreeSpec, PartitionStrategy, Scene, Weights};
+use crate::springs::Spring;
 use crate::Error;
 
 /// The P1 subdomain Ω_I.
@@ -37,7 +38,20 @@ pub struct FeDomain {
     pub graph: Csr,
     /// Dirichlet constraints (natural node ids).
     pub constraints: Vec<Constraint>,
+    /// The body's default material, and each cell's.
     pub material: Material,
+    pub materials: PerCell,
+    /// The springs on boundaries this mesh has.
+    pub springs: Vec<Spring>,
+}
+
+impl FeDomain {
+    /// The dofs that hold the body: Dirichlet constraints and springs.
+    pub fn held(&self) -> Vec<Constraint> {
+        let mut h = self.constraints.clone();
+        h.extend(crate::springs::held_fe(&self.mesh, &self.springs));
+        h
+    }
 }
 
 /// The EFG subdomain Ω_II.
@@ -47,11 +61,15 @@ pub struct MfDomain {
     pub cracks: Cracks,
     pub bg: Background,
     pub mls: Mls,
+    /// Ω_II's default material (meshfree.E may change its E), and zones.
     pub material: Material,
+    pub materials: Materials,
     /// Box faces held by Nitsche: (face, components, value).
     pub dirichlet: Vec<(usize, Vec<usize>, Data)>,
     /// Box faces with a traction: (face, traction).
     pub neumann: Vec<(usize, Data)>,
+    /// Box faces on springs: (face, stiffness per unit area).
+    pub springs: Vec<(usize, [f64; 3])>,
 }
 
 impl MfDomain {
@@ -77,9 +95,12 @@ impl MfDomain {
         Bc {
             dirichlet: self.dirichlet.iter().map(|(f, c, v)| (*f, c.clone(), v)).collect(),
             neumann: self.neumann.iter().map(|(f, t)| (*f, t)).collect(),
+            springs: self.springs.clone(),
             body_force: scene.body_force.as_ref(),
+            thermal: scene.thermal.as_ref(),
             exact: scene.exact.as_ref(),
             material: &self.material,
+            materials: &self.materials,
             nitsche: self.spec.nitsche,
             alpha,
         }
@@ -228,7 +249,7 @@ pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
             (None, Some(_), _) => Problem::Mf(meshfree_alone(scene)?),
             _ => {
                 let fe = fe_domain(scene, build_mesh(scene)?, scene)?;
-                constraints::held(fe.mesh.dim, &fe.mesh.coords, &fe.constraints)?;
+                constraints::held(fe.mesh.dim, &fe.mesh.coords, &fe.held())?;
                 Problem::Fe(fe)
             }
         })
@@ -254,6 +275,9 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
     for (k, n) in scene.neumann.iter().enumerate() {
         m.boundary_id(&n.boundary, &format!("neumann[{k}].boundary"))?;
     }
+    for (k, s) in scene.springs.iter().enumerate() {
+        m.boundary_id(&s.boundary, &format!("spring[{k}].boundary"))?;
+    }
     Ok(m)
 }
 
@@ -263,7 +287,11 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     let constraints = constraints::dirichlet_constraints(bcs, &mesh)?;
     let node_cells = mesh.node_cells();
     let graph = mesh.node_graph(&node_cells);
-    Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material })
+    let materials = PerCell::new(&scene.materials(), mesh.dim, mesh.n_cells(), |c| mesh.centroid(c));
+    // a boundary the mesh no longer has (inside a meshfree box) has its springs on the MLS side
+    let springs =
+        bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();
+    Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs })
 }
 
 fn face_id(name: &str, dim: usize, key: &str) -> Result<usize, Error> {
@@ -283,11 +311,18 @@ fn mf_parts(scene: &Scene) -> Result<(Cloud, Cracks, Background, Mls), Error> {
     Ok((cloud, cracks, bg, mls))
 }
 
-/// The particles on the box faces with Dirichlet data, as constraints of
-/// their components (`node` = the particle).
-fn held_particles(spec: &MeshfreeSpec, cloud: &Cloud, dirichlet: &[(usize, Vec<usize>, Data)]) -> Vec<Constraint> {
+/// The particles on the box faces with Dirichlet data or springs, as
+/// constraints of their components (`node` = the particle).
+fn held_particles(
+    spec: &MeshfreeSpec,
+    cloud: &Cloud,
+    dirichlet: &[(usize, Vec<usize>, Data)],
+    springs: &[(usize, [f64; 3])],
+) -> Vec<Constraint> {
     let mut held = Vec::new();
-    for (f, comps, _) in dirichlet {
+    let sprung = springs.iter().map(|(f, k)| (*f, (0..spec.dim).filter(|&i| k[i] > 0.0).collect::<Vec<_>>()));
+    for (f, comps) in dirichlet.iter().map(|(f, c, _)| (*f, c.clone())).chain(sprung) {
+        let comps = &comps;
         let (axis, at) = (f / 2, if f % 2 == 0 { spec.min[f / 2] } else { spec.max[f / 2] });
         let tol = 1e-9 * (spec.max[axis] - spec.min[axis]);
         for (i, x) in cloud.pos.iter().enumerate() {
@@ -310,12 +345,16 @@ fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
         let f = face_id(&c.boundary, d, &format!("dirichlet[{k}].boundary"))?;
         dirichlet.push((f, c.components.clone(), c.value.clone()));
     }
-    constraints::held(d, &cloud.pos, &held_particles(&spec, &cloud, &dirichlet))?;
+    let mut springs = Vec::new();
+    for (k, s) in scene.springs.iter().enumerate() {
+        springs.push((face_id(&s.boundary, d, &format!("spring[{k}].boundary"))?, s.stiffness));
+    }
+    constraints::held(d, &cloud.pos, &held_particles(&spec, &cloud, &dirichlet, &springs))?;
     let mut neumann = Vec::new();
     for (k, n) in scene.neumann.iter().enumerate() {
         neumann.push((face_id(&n.boundary, d, &format!("neumann[{k}].boundary"))?, n.traction.clone()));
     }
-    Ok(MfDomain { spec, cloud, cracks, bg, mls, material: scene.material, dirichlet, neumann })
+    Ok(MfDomain { spec, cloud, cracks, bg, mls, material: scene.material, materials: scene.materials(), dirichlet, neumann, springs })
 }
 
 /// A coupled scene's geometry: the full mesh and its Ξ, Ω_I's mesh (the
@@ -385,17 +424,19 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let dirichlet: Vec<_> =
         scene.dirichlet.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.components.clone(), c.value.clone()))).collect();
     let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
+    let springs: Vec<_> = scene.springs.iter().filter_map(|s| face_of(&s.boundary).map(|f| (f, s.stiffness))).collect();
     // the FE and the meshfree side's held dofs together hold the body (Ξ glues them)
     let mut coords = fe.mesh.coords.clone();
-    let mut held = fe.constraints.clone();
+    let mut held = fe.held();
     let n = coords.len() as u32;
     coords.extend_from_slice(&cloud.pos);
-    held.extend(held_particles(&spec, &cloud, &dirichlet).into_iter().map(|c| Constraint { node: c.node + n, ..c }));
+    held.extend(held_particles(&spec, &cloud, &dirichlet, &springs).into_iter().map(|c| Constraint { node: c.node + n, ..c }));
     constraints::held(d, &coords, &held)?;
     // Ω_II may be stiffer or softer (meshfree.E): its own material
     let m = scene.material;
-    let material = Material::new(spec.young.unwrap_or(m.young), m.poisson, m.plane_stress);
-    let mf = MfDomain { spec, cloud, cracks, bg, mls, material, dirichlet, neumann };
+    let material = Material::new(spec.young.unwrap_or(m.young), m.poisson, m.plane_stress).with_expansion(m.expansion);
+    let materials = Materials { default: material, ..scene.materials() };
+    let mf = MfDomain { spec, cloud, cracks, bg, mls, material, materials, dirichlet, neumann, springs };
     let inner: Vec<u32> =
         (0..full.n_cells() as u32).filter(|&c| ov_full.removed[c as usize] || ov_full.cells.binary_search(&c).is_ok()).collect();
     let glue = Glue {

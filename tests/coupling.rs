@@ -119,8 +119,8 @@ fn the_meshfree_stiffness_is_symmetric_with_the_rigid_modes_in_its_kernel() {
         let cracks = Cracks::new(Vec::new());
         let efg = quartic_linear(dim, &cloud, &cracks, &bg);
         let mat = femfree::material::Material::new(1000.0, 0.3, false);
-        let bc =
-            Bc { dirichlet: Vec::new(), neumann: Vec::new(), body_force: None, exact: None, material: &mat, nitsche: 0.0, alpha: None };
+        let materials = femfree::material::Materials::uniform(mat);
+        let bc = Bc::unloaded(&mat, &materials, 0.0);
         let part = one_part(cloud.len());
         let own = femfree::layout::Layout::of(dim, &part, 0);
         let k = assemble(&efg, &bc, &part, &own).unwrap().k;

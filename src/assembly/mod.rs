@@ -13,7 +13,7 @@ pub mod system;
 
 use crate::fe::{self, quadrature};
 use crate::layout::Layout;
-use crate::material::Material;
+use crate::material::PerCell;
 use crate::mesh::{Csr, Mesh, MeshError};
 use crate::partition::Partition;
 use crate::petsc::{self, Int, Vector};
@@ -52,7 +52,8 @@ pub fn fe_pattern(graph: &Csr, part: &Partition, own: &Layout) -> BlockPattern {
 }
 
 /// The values of K_I in this rank's rows (the kernel and the summation),
-/// each cell's K_e weighted by `weight(cell)` (α_I of a coupled problem).
+/// each cell's K_e of its own material, weighted by `weight(cell)` (α_I of a
+/// coupled problem).
 ///
 /// Row by row: for each owned node, the cells around it contribute their d
 /// rows of K_e, which land in one contiguous CSR row (cache-resident), so no
@@ -63,12 +64,12 @@ pub fn stiffness_csr(
     layout: &Layout,
     pattern: &BlockPattern,
     node_cells: &Csr,
-    material: &Material,
+    materials: &PerCell,
     weight: impl Fn(usize) -> f64,
 ) -> Result<LocalCsr, AssemblyError> {
     match mesh.dim {
-        2 => stiffness_csr_d::<2>(mesh, part, layout, pattern, node_cells, material, weight),
-        _ => stiffness_csr_d::<3>(mesh, part, layout, pattern, node_cells, material, weight),
+        2 => stiffness_csr_d::<2>(mesh, part, layout, pattern, node_cells, materials, weight),
+        _ => stiffness_csr_d::<3>(mesh, part, layout, pattern, node_cells, materials, weight),
     }
 }
 
@@ -78,7 +79,7 @@ fn stiffness_csr_d<const D: usize>(
     layout: &Layout,
     pattern: &BlockPattern,
     node_cells: &Csr,
-    material: &Material,
+    materials: &PerCell,
     weight: impl Fn(usize) -> f64,
 ) -> Result<LocalCsr, AssemblyError> {
     let d = D;
@@ -99,7 +100,7 @@ fn stiffness_csr_d<const D: usize>(
             mesh.cell_coords(c, &mut x);
             let vol = fe::p1_gradients(d, &x, &mut g).ok_or(MeshError::Degenerate { cell: c, volume: 0.0 })?;
             let a = nodes.iter().position(|&n| n == old).expect("the cell holds its node");
-            fe::p1_stiffness_rows::<D>(material, &g, vol * weight(c), a, &mut rows);
+            fe::p1_stiffness_rows::<D>(materials.of(c), &g, vol * weight(c), a, &mut rows);
             for (b, &nb) in nodes.iter().enumerate() {
                 let k = cols.binary_search(&part.new_of_old[nb as usize]).expect("the pattern holds every cell neighbour");
                 for i in 0..D {
@@ -125,14 +126,16 @@ fn at_bary(x: &[[f64; 3]; 4], l: &[f64; 4], n: usize) -> [f64; 3] {
     p
 }
 
-/// Body force and tractions: f_I on the owned cells and owned boundary facets
-/// (a facet belongs to the part of its first node), optionally weighted by
-/// an energy weight α (coupled scenes): in cell c at barycentric coordinates
-/// l for the body force, at a point for the tractions.
+/// Body force, thermal strain and tractions: f_I on the owned cells and
+/// owned boundary facets (a facet belongs to the part of its first node),
+/// optionally weighted by an energy weight α (coupled scenes): in cell c at
+/// barycentric coordinates l for the body force and ΔT, at a point for the
+/// tractions.
 pub fn assemble_loads(
     scene: &Scene,
     mesh: &Mesh,
     node_cells: &Csr,
+    materials: &PerCell,
     part: &Partition,
     rank: usize,
     cells: &[u32],
@@ -144,6 +147,7 @@ pub fn assemble_loads(
     let d = mesh.dim;
     let m = &scene.material;
     let ex = scene.exact.as_ref();
+    let thermal = scene.thermal.as_ref();
     let mut idx: Vec<Int> = Vec::new();
     let mut val: Vec<f64> = Vec::new();
     if let Some(bf) = &scene.body_force {
@@ -173,6 +177,31 @@ pub fn assemble_loads(
             }
         }
     }
+    if let Some(th) = thermal {
+        // f_a += ∫ c ΔT ∇φ_a (∇φ_a constant on the cell)
+        let rule = quadrature::degree2(d);
+        let mut x = [[0.0; 3]; 4];
+        let mut g = [[0.0; 3]; 4];
+        for &c in cells {
+            let c = c as usize;
+            let modulus = materials.of(c).thermal_modulus(d);
+            if modulus == 0.0 {
+                continue;
+            }
+            mesh.cell_coords(c, &mut x);
+            let vol = fe::p1_gradients(d, &x, &mut g).ok_or(MeshError::Degenerate { cell: c, volume: 0.0 })?;
+            let mut s = 0.0;
+            for (l, w) in rule.points.iter().zip(&rule.weights) {
+                s += w * th.dt(&at_bary(&x, l, d + 1)) * in_cell(c, &l[..=d]);
+            }
+            for (a, &n) in mesh.cell(c).iter().enumerate() {
+                for i in 0..d {
+                    idx.push((part.new_of_old[n as usize] as usize * d + i) as Int);
+                    val.push(modulus * s * vol * g[a][i]);
+                }
+            }
+        }
+    }
     for (k, nm) in scene.neumann.iter().enumerate() {
         let tag = mesh.boundary_id(&nm.boundary, &format!("neumann[{k}].boundary"))?;
         let rule = quadrature::degree2(d - 1);
@@ -185,19 +214,13 @@ pub fn assemble_loads(
             for (a, &n) in nodes.iter().enumerate() {
                 x[a] = mesh.coords[n as usize];
             }
-            let area = if d == 2 {
-                let t = crate::mesh::sub(x[1], x[0]);
-                crate::mesh::dot(t, t).sqrt()
-            } else {
-                let c = crate::mesh::cross(crate::mesh::sub(x[1], x[0]), crate::mesh::sub(x[2], x[0]));
-                0.5 * crate::mesh::dot(c, c).sqrt()
-            };
+            let area = crate::springs::facet_measure(mesh, f);
             let normal = if nm.traction == Data::Exact { mesh.facet_normal(f, node_cells) } else { [0.0; 3] };
             let mut fe_ = [[0.0; 3]; 3];
             for (l, w) in rule.points.iter().zip(&rule.weights) {
                 let p = at_bary(&x, l, d);
                 let t = nm.traction.at(ex, &p, |e, p| {
-                    let s = e.stress(p, d, m);
+                    let s = e.stress_with_temperature(p, d, m, thermal);
                     let mut t = [0.0; 3];
                     for i in 0..d {
                         t[i] = (0..d).map(|j| s[i][j] * normal[j]).sum();

@@ -150,18 +150,23 @@ fn fe_block(
     let d = fe.mesh.dim;
     let own = Layout::of(d, part, ctx.rank);
     let pattern = super::fe_pattern(&fe.graph, part, &own);
-    let k = match alpha {
-        None => super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.material, |_| 1.0)?,
+    let mut k = match alpha {
+        None => super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.materials, |_| 1.0)?,
         Some((cell, _)) => {
             let centroid = [1.0 / (d + 1) as f64; 4];
-            super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.material, |c| cell(c, &centroid[..=d]))?
+            super::stiffness_csr(&fe.mesh, part, &own, &pattern, &fe.node_cells, &fe.materials, |c| cell(c, &centroid[..=d]))?
         }
     };
-    fe_terms(scene, fx);
+    if !fe.springs.is_empty() {
+        let at_point = |x: &[f64; 3]| alpha.map_or(1.0, |a| a.1(x));
+        crate::springs::add_fe(&fe.mesh, part, ctx.rank, &fe.springs, own.nodes.start * d, &at_point, &mut k)
+            .map_err(crate::assembly::AssemblyError::from)?;
+    }
+    fe_terms(scene, fe, fx);
     let mut b = Vector::mpi(own.local_dofs(), d)?;
     b.set_all(0.0)?;
     let cells = super::owned_cells(part, ctx.rank);
-    super::assemble_loads(scene, &fe.mesh, &fe.node_cells, part, ctx.rank, &cells, alpha, &mut b)?;
+    super::assemble_loads(scene, &fe.mesh, &fe.node_cells, &fe.materials, part, ctx.rank, &cells, alpha, &mut b)?;
     let f = b.with_local(|s| s.to_vec())?;
     Ok((k, f))
 }
@@ -261,8 +266,8 @@ fn glue_block(
 /// through the same functions as they assemble them.
 pub fn terms(scene: &Scene, problem: &Problem) -> Effects {
     let mut fx = Effects::default();
-    if problem.fe().is_some() {
-        fe_terms(scene, &mut fx);
+    if let Some(fe) = problem.fe() {
+        fe_terms(scene, fe, &mut fx);
     }
     if let Some(g) = problem.glue() {
         glue_terms(g, &mut fx);
@@ -274,13 +279,25 @@ pub fn terms(scene: &Scene, problem: &Problem) -> Effects {
     fx
 }
 
-fn fe_terms(scene: &Scene, fx: &mut Effects) {
+fn fe_terms(scene: &Scene, fe: &FeDomain, fx: &mut Effects) {
     fx.add("fe_elasticity");
+    if !fe.constraints.is_empty() {
+        fx.add("dirichlet");
+    }
+    if !fe.materials.of_cell.is_empty() {
+        fx.add("material_zones");
+    }
     if scene.body_force.is_some() {
         fx.add("body_force");
     }
+    if scene.thermal.is_some() {
+        fx.add("thermal_strain");
+    }
     if !scene.neumann.is_empty() {
         fx.add("traction");
+    }
+    if !fe.springs.is_empty() {
+        fx.add("springs");
     }
 }
 
@@ -291,14 +308,23 @@ fn mf_terms(mf: &MfDomain, bc: &efg::Bc, fx: &mut Effects) {
         crate::particles::Placement::Clustered { .. } => fx.add("clustered_particles"),
         _ => {}
     }
+    if !bc.materials.zones.is_empty() {
+        fx.add("material_zones");
+    }
     if !bc.dirichlet.is_empty() {
         fx.add("nitsche_dirichlet");
     }
     if bc.body_force.is_some() {
         fx.add("body_force");
     }
+    if bc.thermal.is_some() {
+        fx.add("thermal_strain");
+    }
     if !bc.neumann.is_empty() {
         fx.add("traction");
+    }
+    if !bc.springs.is_empty() {
+        fx.add("springs");
     }
     for c in &mf.cracks.list {
         fx.add(match c.criterion {

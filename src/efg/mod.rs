@@ -7,10 +7,12 @@
 //! components and β = α (λ + 2μ) / h (α = `meshfree.nitsche`, h the cell size):
 //!
 //!   a(u,v) += ∫_Γ_D −v·M σ(u)n − u·M σ(v)n + β u·M v,
-//!   f(v)   += ∫_Γ_D −g·M σ(v)n + β g·M v,
+//!   f(v)   += ∫_Γ_D −g·M σ(v)n + β g·M v  (− c ΔT v·M n with thermal strain),
 //!
 //! which is consistent (an exact solution satisfies it), so the patch test
-//! holds up to the quadrature error. Tractions and body forces as for FE.
+//! holds up to the quadrature error. Tractions, body forces, thermal strain
+//! (f(v) += ∫ c ΔT div v) and springs on a face (a(u,v) += ∫ k_i u_i v_i) as
+//! for FE; each point takes the material of the zone it lies in.
 //!
 //! Owner computes: a rank integrates every quadrature point that sees one of
 //! its particles, and keeps only its particles' rows, so nothing crosses
@@ -151,6 +153,10 @@ enum Kind {
         f: usize,
         k: usize,
     },
+    /// Springs on face f, entry k of `Bc::springs`.
+    Spring {
+        k: usize,
+    },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -174,12 +180,35 @@ pub use crate::fe::Weight;
 pub struct Bc<'a> {
     pub dirichlet: Vec<(usize, Vec<usize>, &'a Data)>,
     pub neumann: Vec<(usize, &'a Data)>,
+    /// Faces on springs: (face, stiffness per unit area per component).
+    pub springs: Vec<(usize, [f64; 3])>,
     pub body_force: Option<&'a Data>,
+    pub thermal: Option<&'a crate::thermal::Thermal>,
     pub exact: Option<&'a Exact>,
+    /// The default material (the exact solution's) and the zones.
     pub material: &'a Material,
+    pub materials: &'a crate::material::Materials,
     pub nitsche: f64,
     /// Energy weight α_II(x) of all terms (coupled scenes); 1 if None.
     pub alpha: Option<&'a Weight<'a>>,
+}
+
+impl<'a> Bc<'a> {
+    /// No boundary data, no load: the stiffness alone (benchmarks, tests).
+    pub fn unloaded(material: &'a Material, materials: &'a crate::material::Materials, nitsche: f64) -> Bc<'a> {
+        Bc {
+            dirichlet: Vec::new(),
+            neumann: Vec::new(),
+            springs: Vec::new(),
+            body_force: None,
+            thermal: None,
+            exact: None,
+            material,
+            materials,
+            nitsche,
+            alpha: None,
+        }
+    }
 }
 
 impl Efg<'_> {
@@ -322,6 +351,11 @@ fn quadrature_points(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> V
                 qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Neumann { f: *f, k } }));
             }
         }
+        for (k, (f, _)) in bc.springs.iter().enumerate() {
+            if bg.face_points(c, *f, &mut buf) {
+                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Spring { k } }));
+            }
+        }
     }
     qps
 }
@@ -410,12 +444,21 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
     let ta = std::time::Instant::now();
     let mut values_added = 0u64;
     // pass 2: values
-    let m = bc.material;
-    let (lam, mu) = (m.lambda_eff(), m.mu);
-    let beta = bc.nitsche * (lam + 2.0 * mu) / efg.bg.h_min();
+    let h_min = efg.bg.h_min();
     // α_II weights the whole energy: volume and boundary terms alike
     let w: Vec<f64> = qps.iter().map(|q| bc.alpha.map_or(q.w, |alpha| q.w * alpha(&q.x))).collect();
     let data: Vec<[f64; 3]> = qps.iter().map(|q| point_data(bc, q, d)).collect();
+    // c ΔT at the volume points and on the held faces (thermal strain)
+    let thermal: Vec<f64> = match bc.thermal {
+        Some(th) => qps
+            .iter()
+            .map(|q| match q.kind {
+                Kind::Volume | Kind::Dirichlet { .. } => bc.materials.at(&q.x, d).thermal_modulus(d) * th.dt(&q.x),
+                _ => 0.0,
+            })
+            .collect(),
+        None => Vec::new(),
+    };
     let mut vals = vec![0.0; pattern.nnz(d)];
     let mut f = vec![0.0; layout.local_dofs()];
     let mut slot_of = vec![u32::MAX; efg.cloud.len()];
@@ -432,7 +475,20 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             slots.clear();
             slots.extend(pts.lists[l0..l1].iter().map(|&j| slot_of[j as usize] as usize));
             values_added += (slots.len() * d * d) as u64;
-            let pt = Point { w: w[qi as usize], data: data[qi as usize], phi: &pts.phi[l0..l1], g: &pts.dphi[l0..l1], lam, mu, beta };
+            let m = bc.materials.at(&q.x, d);
+            let (lam, mu) = (m.lambda_eff(), m.mu);
+            let beta = bc.nitsche * (lam + 2.0 * mu) / h_min;
+            let th = thermal.get(qi as usize).copied().unwrap_or(0.0);
+            let pt = Point {
+                w: w[qi as usize],
+                data: data[qi as usize],
+                thermal: th,
+                phi: &pts.phi[l0..l1],
+                g: &pts.dphi[l0..l1],
+                lam,
+                mu,
+                beta,
+            };
             let row = Row { vals: &mut *row_vals, width: (p1 - p0) * d, slots: &slots, f: &mut *row_f };
             add_point(bc, &pt, q.kind, a as usize, d, row);
         }
@@ -448,11 +504,12 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
 }
 
 /// A quadrature point's data: weight (α_II included), load data (see
-/// [`point_data`]), shape functions and gradients of its neighbours, the
-/// material and Nitsche's β.
+/// [`point_data`]), c ΔT, shape functions and gradients of its neighbours,
+/// the material and Nitsche's β.
 struct Point<'a> {
     w: f64,
     data: [f64; 3],
+    thermal: f64,
     phi: &'a [f64],
     g: &'a [[f64; 3]],
     lam: f64,
@@ -490,6 +547,19 @@ fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
                     row.f[i] += w * phi[a] * p.data[i];
                 }
             }
+            if p.thermal != 0.0 {
+                for i in 0..d {
+                    row.f[i] += w * p.thermal * g[a][i];
+                }
+            }
+        }
+        Kind::Spring { k } => {
+            let ks = bc.springs[k].1;
+            for b in 0..nn {
+                for i in 0..d {
+                    row.vals[i * row.width + row.slots[b] * d + i] += w * ks[i] * phi[a] * phi[b];
+                }
+            }
         }
         Kind::Dirichlet { f: face, k } => {
             let n = outward(face);
@@ -507,10 +577,11 @@ fn add_point(bc: &Bc, p: &Point, kind: Kind, a: usize, d: usize, row: Row) {
                     }
                 }
             }
+            // the consistency term takes the whole traction, σ(u)n − c ΔT n
             let gv = p.data;
             for i in 0..d {
                 let tg: f64 = (0..d).map(|kk| trac(a, i, &n, kk) * mask[kk] * gv[kk]).sum();
-                row.f[i] += w * (-tg + p.beta * phi[a] * mask[i] * gv[i]);
+                row.f[i] += w * (-tg + p.beta * phi[a] * mask[i] * gv[i] - p.thermal * phi[a] * mask[i] * n[i]);
             }
         }
         Kind::Neumann { .. } => {
@@ -529,10 +600,11 @@ fn point_data(bc: &Bc, q: &Qp, d: usize) -> [f64; 3] {
     match q.kind {
         Kind::Volume => bc.body_force.map_or([0.0; 3], |bf| bf.at(bc.exact, &q.x, |e, x| e.body_force(x, d, m))),
         Kind::Dirichlet { k, .. } => bc.dirichlet[k].2.at(bc.exact, &q.x, |e, x| e.displacement(x, d)),
+        Kind::Spring { .. } => [0.0; 3],
         Kind::Neumann { f: face, k } => {
             let n = outward(face);
             bc.neumann[k].1.at(bc.exact, &q.x, |e, x| {
-                let s = e.stress(x, d, m);
+                let s = e.stress_with_temperature(x, d, m, bc.thermal);
                 [0, 1, 2].map(|i| (0..d).map(|j| s[i][j] * n[j]).sum())
             })
         }

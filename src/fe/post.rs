@@ -1,8 +1,10 @@
 //! Post-processing of a P1 solution on the owned cells: strains, stresses,
 //! von Mises, and error norms against an exact solution.
-use super::{p1_displacement_gradient, p1_gradients, quadrature, von_mises, Material};
+use super::{p1_displacement_gradient, p1_gradients, quadrature, von_mises};
 use crate::exact::Exact;
+use crate::material::PerCell;
 use crate::mesh::Mesh;
+use crate::thermal::Thermal;
 
 /// Symmetric tensor in XDMF `Tensor6` order: xx, xy, xz, yy, yz, zz.
 pub type Sym6 = [f64; 6];
@@ -27,8 +29,15 @@ pub struct ErrorSums {
     pub exact_h1: f64,
 }
 
-/// `u(c)` gives the nodal displacements of cell c.
-pub fn cell_fields(mesh: &Mesh, cells: &[u32], m: &Material, u: impl Fn(usize) -> [[f64; 3]; 4]) -> CellFields {
+/// `u(c)` gives the nodal displacements of cell c; each cell takes its
+/// material and the temperature change at its centroid (σ = C ε − c ΔT I).
+pub fn cell_fields(
+    mesh: &Mesh,
+    cells: &[u32],
+    materials: &PerCell,
+    thermal: Option<&Thermal>,
+    u: impl Fn(usize) -> [[f64; 3]; 4],
+) -> CellFields {
     let d = mesh.dim;
     let mut out = CellFields {
         strain: Vec::with_capacity(cells.len()),
@@ -48,11 +57,12 @@ pub fn cell_fields(mesh: &Mesh, cells: &[u32], m: &Material, u: impl Fn(usize) -
                 eps[i][j] = 0.5 * (gr[i][j] + gr[j][i]);
             }
         }
+        let m = materials.of(c);
+        let dt = crate::thermal::dt(thermal, &mesh.centroid(c));
         if d == 2 && m.plane_stress {
-            let lam = m.lambda_eff();
-            eps[2][2] = -lam / (lam + 2.0 * m.mu) * (eps[0][0] + eps[1][1]);
+            eps[2][2] = m.plane_stress_strain_zz(eps[0][0] + eps[1][1], dt);
         }
-        let s = m.stress_of_gradient(&gr, d);
+        let s = m.stress_with_temperature(&gr, d, dt);
         out.strain.push(sym6(&eps));
         out.stress.push(sym6(&s));
         out.von_mises.push(von_mises(&s));

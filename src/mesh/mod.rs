@@ -165,6 +165,18 @@ impl Mesh {
     }
 
     /// Bounding box (min, max).
+    /// The centroid of cell c.
+    pub fn centroid(&self, c: usize) -> [f64; 3] {
+        let nodes = self.cell(c);
+        let mut x = [0.0; 3];
+        for &n in nodes {
+            for k in 0..3 {
+                x[k] += self.coords[n as usize][k] / nodes.len() as f64;
+            }
+        }
+        x
+    }
+
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];

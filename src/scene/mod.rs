@@ -1,6 +1,7 @@
 //! Scenes: what to solve. Read in two stages: [`raw`] mirrors the TOML file
 //! (unknown keys are errors), `validate` turns it into a [`Scene`] with
 //! physical checks. Every error names the key, the value and what to do.
+mod effects;
 mod exact;
 pub mod place;
 pub mod raw;
@@ -161,14 +162,25 @@ pub struct Scene {
     /// The coupling, when the scene has both a mesh and a meshfree region.
     pub coupling: Option<Coupling>,
     pub probes: Vec<[f64; 3]>,
+    /// The body's material, and zones of others (`[[material.zone]]`).
     pub material: Material,
+    pub zones: Vec<crate::material::Zone>,
     pub exact: Option<Exact>,
     pub dirichlet: Vec<Dirichlet>,
     pub neumann: Vec<Neumann>,
     pub body_force: Option<Data>,
+    pub thermal: Option<crate::thermal::Thermal>,
+    pub springs: Vec<crate::springs::Spring>,
     pub growth: Option<Growth>,
     pub solver: Solver,
     pub output_dir: PathBuf,
+}
+
+impl Scene {
+    /// The body's materials: `[material]` and its zones.
+    pub fn materials(&self) -> crate::material::Materials {
+        crate::material::Materials { default: self.material, zones: self.zones.clone() }
+    }
 }
 
 /// Reads a scene file, applies `--set key=value` overrides and validates it.
@@ -343,6 +355,23 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         Some(ps) => ps.iter().map(|p| v.vec3("probes", p, dim.unwrap_or(p.len()))).collect::<Result<_, _>>()?,
     };
     let material = material_spec(&v, &r, dim)?;
+    let body = effects::body_box(mesh.as_ref(), meshfree.as_ref());
+    let zones = effects::zones(&v, &r, &material, dim.unwrap_or(3), body)?;
+    if !zones.is_empty() && r.exact.is_some() {
+        return Err(v.err("material.zone", "given with [exact]", "an exact solution is of one material: drop the zones or [exact]"));
+    }
+    if !zones.is_empty() && !r.crack.is_empty() {
+        return Err(v.err(
+            "material.zone",
+            "given with [[crack]]",
+            "the interaction integral assumes one material around each tip, so K and J would be wrong: drop the zones or the cracks",
+        ));
+    }
+    if !zones.is_empty() && meshfree.as_ref().is_some_and(|m| m.young.is_some()) {
+        return Err(v.err("meshfree.E", "given with [[material.zone]]", "give Ω_II's material as a zone over the meshfree region instead"));
+    }
+    let thermal = effects::thermal(&v, &r, material.expansion != 0.0 || zones.iter().any(|z| z.material.expansion != 0.0))?;
+    let springs = effects::springs(&v, &r, dim.unwrap_or(3))?;
     let exact = match &r.exact {
         None => None,
         Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
@@ -366,7 +395,22 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         }
     }
     let (dirichlet, neumann, body_force) = conditions(&v, &r, dim, exact.is_some())?;
-    check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &dirichlet, &neumann, body_force.as_ref())?;
+    if body_force == Some(Data::Exact) && thermal.as_ref().is_some_and(|t| !t.uniform()) {
+        return Err(v.err(
+            "body_force",
+            "\"exact\"",
+            "with a temperature that varies, the body force that balances the exact field needs ∇T: give the body force itself",
+        ));
+    }
+    let temperature = match thermal.as_ref().map(|t| &t.temperature) {
+        Some(crate::thermal::Temperature::Expr(e)) => {
+            Some(Data::Expr(crate::expr::VecExpr::new(vec![crate::expr::Expr::parse(e.text()).expect("parsed once")])))
+        }
+        _ => None,
+    };
+    let expressions =
+        Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
+    check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
     let solver = solver_spec(&v, &r, coupling.is_some())?;
     let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
     let name =
@@ -382,10 +426,13 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         coupling,
         probes,
         material,
+        zones,
         exact,
         dirichlet,
         neumann,
         body_force,
+        thermal,
+        springs,
         growth,
         solver,
         output_dir,
@@ -590,7 +637,11 @@ fn material_spec(v: &V, r: &raw::RawScene, dim: Option<usize>) -> Result<Materia
     if m.plane.is_some() && dim == Some(3) {
         return Err(v.err("material.plane", format!("{:?}", m.plane.as_deref().unwrap_or("")), "only 2D scenes take plane strain/stress"));
     }
-    Ok(Material::new(m.e, m.nu, plane_stress))
+    let expansion = m.expansion.unwrap_or(0.0);
+    if !expansion.is_finite() {
+        return Err(v.err("material.expansion", expansion, "the thermal expansion coefficient must be a finite number"));
+    }
+    Ok(Material::new(m.e, m.nu, plane_stress).with_expansion(expansion))
 }
 
 type Conditions = (Vec<Dirichlet>, Vec<Neumann>, Option<Data>);
@@ -625,6 +676,15 @@ fn conditions(v: &V, r: &raw::RawScene, dim: Option<usize>, has_exact: bool) -> 
     Ok((dirichlet, neumann, body_force))
 }
 
+/// The data that may hold expressions of x (the temperature as a
+/// one-component vector).
+struct Expressions<'a> {
+    dirichlet: &'a [Dirichlet],
+    neumann: &'a [Neumann],
+    body_force: Option<&'a Data>,
+    temperature: Option<&'a Data>,
+}
+
 /// Expressions are evaluated on an 11-point-per-side grid over the body's
 /// box (a Gmsh mesh's box is known only later: there at the origin alone):
 /// a value that is not finite there (a division by zero) is an error naming
@@ -634,14 +694,13 @@ fn check_expressions(
     mesh: Option<&MeshSpec>,
     meshfree: Option<&MeshfreeSpec>,
     dim: usize,
-    dirichlet: &[Dirichlet],
-    neumann: &[Neumann],
-    body_force: Option<&Data>,
+    c: &Expressions,
 ) -> Result<(), SceneError> {
     let mut items: Vec<(String, &Data)> = Vec::new();
-    items.extend(dirichlet.iter().enumerate().map(|(i, d)| (format!("dirichlet[{i}].value"), &d.value)));
-    items.extend(neumann.iter().enumerate().map(|(i, n)| (format!("neumann[{i}].traction"), &n.traction)));
-    items.extend(body_force.map(|b| ("body_force".to_string(), b)));
+    items.extend(c.dirichlet.iter().enumerate().map(|(i, d)| (format!("dirichlet[{i}].value"), &d.value)));
+    items.extend(c.neumann.iter().enumerate().map(|(i, n)| (format!("neumann[{i}].traction"), &n.traction)));
+    items.extend(c.body_force.map(|b| ("body_force".to_string(), b)));
+    items.extend(c.temperature.map(|t| ("thermal.temperature".to_string(), t)));
     let items: Vec<_> = items.into_iter().filter_map(|(k, d)| if let Data::Expr(e) = d { Some((k, e)) } else { None }).collect();
     if items.is_empty() {
         return Ok(());
@@ -662,7 +721,7 @@ fn check_expressions(
             let val = e.at(&x);
             if let Some(c) = (0..dim).find(|&c| !val[c].is_finite()) {
                 return Err(v.err(
-                    &format!("{key}[{c}]"),
+                    &if key.starts_with("thermal") { key.clone() } else { format!("{key}[{c}]") },
                     format!("\"{}\"", e.texts()[c]),
                     format!("is {} at {:?} (a division by zero?); give an expression that is finite on the body", val[c], &x[..dim]),
                 ));

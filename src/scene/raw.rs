@@ -20,6 +20,9 @@ pub struct RawScene {
     #[serde(default)]
     pub neumann: Vec<RawNeumann>,
     pub body_force: Option<toml::Value>,
+    pub thermal: Option<RawThermal>,
+    #[serde(default)]
+    pub spring: Vec<RawSpring>,
     pub growth: Option<RawGrowth>,
     #[serde(default)]
     pub solver: RawSolver,
@@ -44,6 +47,39 @@ pub struct RawMaterial {
     pub e: f64,
     pub nu: f64,
     pub plane: Option<String>,
+    /// The thermal expansion coefficient α (default 0).
+    pub expansion: Option<f64>,
+    /// Zones of other materials (`[[material.zone]]`).
+    #[serde(default)]
+    pub zone: Vec<RawZone>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawZone {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+    /// Each absent: the `[material]` value.
+    #[serde(rename = "E")]
+    pub e: Option<f64>,
+    pub nu: Option<f64>,
+    pub expansion: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawThermal {
+    /// A number or an expression of x, y, z.
+    pub temperature: toml::Value,
+    pub reference: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSpring {
+    pub boundary: String,
+    /// Per unit area: one number for every component, or one per component.
+    pub stiffness: toml::Value,
 }
 
 #[derive(Debug, Deserialize)]

@@ -1,0 +1,107 @@
+//! Elastic supports: springs that tie a boundary to the ground, with a
+//! stiffness per unit area k_i for each component (a Winkler foundation),
+//!
+//!   a(u, v) += ∫_Γ Σ_i k_i u_i v_i.
+//!
+//! On the FE side the facets' P1 mass goes into K_I's rows (the facet's
+//! nodes share a cell, so the pattern already holds the entries); on the
+//! meshfree side the same term is integrated on the box face
+//! ([`crate::efg`]). A spring holds the components it acts on in the
+//! floating-body check.
+use crate::mesh::{Mesh, MeshError};
+use crate::partition::Partition;
+use crate::sparse::LocalCsr;
+
+/// `[[spring]]`: a boundary and its stiffness per unit area (per component;
+/// 0 leaves a component free).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Spring {
+    pub boundary: String,
+    pub stiffness: [f64; 3],
+}
+
+impl Spring {
+    /// The components the spring acts on.
+    pub fn components(&self, d: usize) -> Vec<usize> {
+        (0..d).filter(|&i| self.stiffness[i] > 0.0).collect()
+    }
+}
+
+/// The measure of facet f (a length in 2D, an area in 3D).
+pub fn facet_measure(mesh: &Mesh, f: usize) -> f64 {
+    let n = mesh.facet(f);
+    let x0 = mesh.coords[n[0] as usize];
+    let t = crate::mesh::sub(mesh.coords[n[1] as usize], x0);
+    if mesh.dim == 2 {
+        crate::mesh::dot(t, t).sqrt()
+    } else {
+        let c = crate::mesh::cross(t, crate::mesh::sub(mesh.coords[n[2] as usize], x0));
+        0.5 * crate::mesh::dot(c, c).sqrt()
+    }
+}
+
+/// Adds ∫ k_i φ_a φ_b (weighted by `weight` at the facet's centroid, α_I of
+/// a coupled problem) into this rank's rows of K_I (FE numbering: dof =
+/// new node · d + component; `first_row` = the rank's first dof).
+pub fn add_fe(
+    mesh: &Mesh,
+    part: &Partition,
+    rank: usize,
+    springs: &[Spring],
+    first_row: usize,
+    weight: &dyn Fn(&[f64; 3]) -> f64,
+    k: &mut LocalCsr,
+) -> Result<(), MeshError> {
+    let d = mesh.dim;
+    for (s, sp) in springs.iter().enumerate() {
+        let tag = mesh.boundary_id(&sp.boundary, &format!("spring[{s}].boundary"))?;
+        for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
+            let nodes = mesh.facet(f);
+            // the P1 mass of a segment (d = 2) or a triangle (d = 3): |f| (1 + δ_ab) / (d (d + 1))
+            let mut c = [0.0; 3];
+            for &n in nodes {
+                for k in 0..3 {
+                    c[k] += mesh.coords[n as usize][k] / d as f64;
+                }
+            }
+            let m0 = facet_measure(mesh, f) * weight(&c) / (d * (d + 1)) as f64;
+            for &a in nodes {
+                if part.node_part[a as usize] != rank as u32 {
+                    continue;
+                }
+                let an = part.new_of_old[a as usize] as usize;
+                for &b in nodes {
+                    let bn = part.new_of_old[b as usize] as usize;
+                    let m = if a == b { 2.0 * m0 } else { m0 };
+                    for i in 0..d {
+                        let row = an * d + i - first_row;
+                        let col = (bn * d + i) as crate::petsc::Int;
+                        let (r0, r1) = (k.rowptr[row] as usize, k.rowptr[row + 1] as usize);
+                        let at = k.cols[r0..r1].binary_search(&col).expect("a facet's nodes share a cell: the pattern holds them");
+                        k.vals[r0 + at] += sp.stiffness[i] * m;
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The (node, component) pairs that the springs hold, for the floating-body
+/// check (natural node ids).
+pub fn held_fe(mesh: &Mesh, springs: &[Spring]) -> Vec<crate::constraints::Constraint> {
+    let mut held = Vec::new();
+    for sp in springs {
+        let Ok(tag) = mesh.boundary_id(&sp.boundary, "") else { continue };
+        for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
+            for &n in mesh.facet(f) {
+                held.extend(sp.components(mesh.dim).into_iter().map(|comp| crate::constraints::Constraint {
+                    node: n,
+                    comp: comp as u8,
+                    value: 0.0,
+                }));
+            }
+        }
+    }
+    held
+}
