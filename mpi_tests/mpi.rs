@@ -1563,6 +1563,19 @@ fn thermal_strain_passes_the_patch_tests_and_bends_a_free_plate_without_stress()
         let s = solve(ranks, "fe_patch_2d", &out_dir(&format!("heat-linear-{ranks}")), &sets, &[]);
         assert!(f(&s, "error.h1_relative") < 1e-10, "a linear T on the patch: {}", f(&s, "error.h1_relative"));
     }
+    // the meshfree side with that T: the error is the quadrature error (it
+    // falls with the Gauss points as the unheated one does)
+    let e: Vec<f64> = [6, 10]
+        .iter()
+        .map(|g| {
+            let gs = format!("meshfree.gauss={g}");
+            let mut s = sets.to_vec();
+            s.push(&gs);
+            f(&solve(2, "mf_patch_2d", &out_dir(&format!("heat-linear-mf-{g}")), &s, &[]), "error.h1_relative")
+        })
+        .collect();
+    println!("meshfree patch, T = 20 + 30x: H1 error {:.3e} (6 Gauss points), {:.3e} (10)", e[0], e[1]);
+    assert!(e[0] < 4e-3 && e[1] < e[0] / 4.0, "{e:?}");
     // rollers all round: ε = 0
     let (dir, _) = bad_input_dir("heat-rollers");
     let rollers = input_file(
@@ -1604,8 +1617,12 @@ components = [1]
         let set = format!("material.plane=\"{plane}\"");
         ok_run(2, &["run", &rollers, "--quiet", "--out", out.to_str().unwrap(), "--set", &set]);
         let vm = f(&summary(&out), "norms.von_mises_max");
-        println!("rollers, plane {plane}: von Mises {vm:.12} (want {want:.12})");
+        // σ = −c ΔT: plane stress in the plane, σ_zz = 0; plane strain all three
+        let sigma = if plane == "stress" { want } else { 200e3 * 1.2e-5 * 100.0 / (1.0 - 2.0 * 0.3) };
+        let smax = paraview(&out.join("fields.xdmf"))["cell"]["stress"]["max_abs"].as_f64().unwrap();
+        println!("rollers, plane {plane}: von Mises {vm:.12} (want {want:.12}), max |σ_ij| {smax:.12} (want {sigma:.12})");
         assert!((vm - want).abs() < 1e-9 * 343.0, "plane {plane}: {vm} against {want}");
+        assert!((smax - sigma).abs() < 1e-9 * sigma, "plane {plane}: max |σ| {smax} against {sigma}");
     }
     // the free plate: u(4, 0) = (0, −9.6e-3), u(4, 1) = (4.8e-3, −9.0e-3), σ = 0
     let (mut eu, mut es, h) = (Vec::new(), Vec::new(), [1.0 / 8.0, 1.0 / 16.0, 1.0 / 32.0]);
@@ -1650,8 +1667,11 @@ fn springs_hold_a_bar_and_give_way_by_the_load_over_their_stiffness() {
         "coupling.layers=2",
         "solver.preset=\"schur\"",
     ];
+    // the box covers half of the sprung edge: FE and MLS share it, weighted by α
+    let mut shared = coupled;
+    shared[2] = "meshfree.max=[0.5, 0.25]";
     let held = "dirichlet=[{boundary = \"xmin\", value = \"exact\"}]";
-    for (what, sets) in [("meshfree", &mf[..]), ("coupled", &coupled[..])] {
+    for (what, sets) in [("meshfree", &mf[..]), ("coupled", &coupled[..]), ("shared", &shared[..])] {
         let s = solve(2, "fe_bar_springs_2d", &out_dir(&format!("springs-{what}")), sets, &[]);
         assert!(has_effect(&s, "springs") && has_effect(&s, "mls_elasticity"), "{what}: {:?}", s["effects"]);
         let mut d: Vec<&str> = sets.to_vec();
@@ -1660,7 +1680,9 @@ fn springs_hold_a_bar_and_give_way_by_the_load_over_their_stiffness() {
         assert!(!has_effect(&r, "springs"));
         let (es, ed) = (f(&s, "error.h1_relative"), f(&r, "error.h1_relative"));
         println!("{what}: H1 error {es:.3e} on springs, {ed:.3e} held by Nitsche");
-        assert!(es < 1.5 * ed && es < 2e-3, "{what}: {es:.3e} against {ed:.3e}");
+        // a box inside the mesh leaves the corner residual of σ∇α (README, "Verification"), springs or not
+        let bound = if what == "shared" { 0.02 } else { 2e-3 };
+        assert!(es < 1.1 * ed && es < bound, "{what}: {es:.3e} against {ed:.3e}");
     }
     let out = out_dir("springs-floating");
     let sc = scene("fe_bar_springs_2d");
@@ -1683,6 +1705,18 @@ fn a_bar_of_two_materials_stretches_by_the_sum_of_its_parts() {
         println!("{ranks} rank(s): u_x(2) {ue:.15e} ({end:.15e}), u_x(1) {um:.15e} ({mid:.15e})");
         assert!((ue - end).abs() < 1e-11 * end && (um - mid).abs() < 1e-11 * mid);
         assert!((f(&s, "norms.von_mises_max") - 100.0).abs() < 1e-8, "σ is 100 in both materials");
+    }
+    // an unstructured Gmsh bar of two physical volumes: the zone by group,
+    // and by box, give the same exact end displacement
+    let gmsh = "mesh={kind = \"gmsh\", file = \"meshes/bar_two_materials_3d.msh\"}";
+    for (how, zone) in [
+        ("group", "material.zone=[{group = \"aluminium\", E = 70e3}]"),
+        ("box", "material.zone=[{min = [1.0, 0.0, 0.0], max = [2.0, 0.2, 0.2], E = 70e3}]"),
+    ] {
+        let s = solve(2, "fe_bar_two_materials_3d", &out_dir(&format!("zones-gmsh-{how}")), &[gmsh, zone], &[]);
+        let ue = s["probes"][0]["displacement"][0].as_f64().unwrap();
+        println!("Gmsh bar ({} tetrahedra), zone by {how}: u_x(2) {ue:.15e}", s["cells"]);
+        assert!(has_effect(&s, "material_zones") && (ue - end).abs() < 1e-11 * end, "{how}: {ue}");
     }
     let sets = [
         "meshfree.min=[0.5,0,0]",
@@ -1719,9 +1753,25 @@ fn bad_effect_input_is_refused_naming_the_key() {
         (&bar, vec!["material.zone.0.max=[0.5, 0.2, 0.2]"], vec!["material.zone[0].max", "must exceed"]),
         (&bar, vec!["material.zone.0.nu=0.5"], vec!["material.zone[0].nu"]),
         (&bar, vec!["thermal.temperature=100"], vec!["thermal", "expansion"]),
+        (&bar, vec!["material.zone=[{group = \"aluminium\"}]"], vec!["material.zone[0].group", "box"]),
+        (&bar, vec!["material.zone=[{E = 3.0}]"], vec!["material.zone[0]", "either min and max"]),
+        (
+            &bar,
+            vec!["mesh={kind = \"gmsh\", file = \"meshes/bar_two_materials_3d.msh\"}", "material.zone=[{group = \"titanium\"}]"],
+            vec!["material.zone[0].group", "titanium", "steel, aluminium"],
+        ),
         (&plate, vec!["thermal.temperature=\"20 + 100*q\""], vec!["thermal.temperature", "unknown `q`"]),
         (&plate, vec!["thermal.temperature=\"20 + 1/(x - 2)\""], vec!["thermal.temperature", "division by zero"]),
-        (&plate, vec!["body_force=\"exact\""], vec!["body_force"]),
+        (
+            &plate,
+            vec!["exact={kind = \"linear\", offset = [0.0, 0.0], gradient = [[0.0, 0.0], [0.0, 0.0]]}", "body_force=\"exact\""],
+            vec!["body_force", "∇T"],
+        ),
+        (
+            &bar,
+            vec!["material.zone.0.min=[1.0, 0.0, 0.0]", "material.zone.0.max=[1.01, 0.2, 0.2]"],
+            vec!["material.zone[0]", "no cell's centroid"],
+        ),
         (&crack, vec!["material.expansion=1e-5", "thermal.temperature=10"], vec!["thermal", "interaction integral"]),
         (&crack, vec!["material.zone=[{min = [0.0, 0.0], max = [0.5, 0.5], E = 2.0}]"], vec!["material.zone", "one material"]),
         (&springs, vec!["spring.0.stiffness=-1.0"], vec!["spring[0].stiffness"]),

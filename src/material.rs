@@ -112,21 +112,41 @@ pub fn elastic_block<const D: usize>(lam: f64, mu: f64, ga: &[f64; 3], gb: &[f64
     }
 }
 
-/// A zone of another material: the points of the box min..max (ends
-/// included). An FE cell belongs to the zone that holds its centroid.
+/// Where a zone lies.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Place {
+    /// The points of the box min..max (ends included); an FE cell is in it
+    /// when its centroid is.
+    Box { min: [f64; 3], max: [f64; 3] },
+    /// The cells of a Gmsh physical group of the mesh's dimension (FE only).
+    Group(String),
+}
+
+/// A zone of another material.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Zone {
-    pub min: [f64; 3],
-    pub max: [f64; 3],
+    pub place: Place,
     pub material: Material,
 }
 
 impl Zone {
+    /// Whether the zone holds the point x (a group zone holds no point: it
+    /// is known by cells).
     pub fn holds(&self, x: &[f64; 3], dim: usize) -> bool {
-        (0..dim).all(|k| {
-            let tol = 1e-12 * (self.max[k] - self.min[k]);
-            x[k] >= self.min[k] - tol && x[k] <= self.max[k] + tol
-        })
+        match &self.place {
+            Place::Box { min, max } => (0..dim).all(|k| {
+                let tol = 1e-12 * (max[k] - min[k]);
+                x[k] >= min[k] - tol && x[k] <= max[k] + tol
+            }),
+            Place::Group(_) => false,
+        }
+    }
+    /// Whether it holds cell c, with its centroid and its group's name.
+    pub fn holds_cell(&self, centroid: &[f64; 3], group: Option<&str>, dim: usize) -> bool {
+        match &self.place {
+            Place::Group(g) => group == Some(g.as_str()),
+            Place::Box { .. } => self.holds(centroid, dim),
+        }
     }
 }
 
@@ -165,8 +185,8 @@ impl PerCell {
     pub fn uniform(m: Material) -> PerCell {
         PerCell { list: vec![m], of_cell: Vec::new() }
     }
-    /// The cells' materials by their centroids (`centroid(c)`).
-    pub fn new(materials: &Materials, dim: usize, n_cells: usize, centroid: impl Fn(usize) -> [f64; 3]) -> PerCell {
+    /// The cells' materials by their centroids and groups (`cell(c)`).
+    pub fn new<'g>(materials: &Materials, dim: usize, n_cells: usize, cell: impl Fn(usize) -> ([f64; 3], Option<&'g str>)) -> PerCell {
         let mut list = vec![materials.default];
         list.extend(materials.zones.iter().map(|z| z.material));
         if materials.zones.is_empty() {
@@ -174,8 +194,8 @@ impl PerCell {
         }
         let of_cell = (0..n_cells)
             .map(|c| {
-                let x = centroid(c);
-                materials.zones.iter().rposition(|z| z.holds(&x, dim)).map_or(0, |z| z as u16 + 1)
+                let (x, group) = cell(c);
+                materials.zones.iter().rposition(|z| z.holds_cell(&x, group, dim)).map_or(0, |z| z as u16 + 1)
             })
             .collect();
         PerCell { list, of_cell }
@@ -223,15 +243,17 @@ mod tests {
         let ms = Materials {
             default: soft,
             zones: vec![
-                Zone { min: [1.0, 0.0, 0.0], max: [2.0, 1.0, 0.0], material: hard },
-                Zone { min: [1.4, 0.4, 0.0], max: [1.6, 0.6, 0.0], material: core },
+                Zone { place: Place::Box { min: [1.0, 0.0, 0.0], max: [2.0, 1.0, 0.0] }, material: hard },
+                Zone { place: Place::Box { min: [1.4, 0.4, 0.0], max: [1.6, 0.6, 0.0] }, material: core },
+                Zone { place: Place::Group("core".into()), material: core },
             ],
         };
         assert_eq!(ms.at(&[0.5, 0.5, 0.0], 2).young, 1.0);
         assert_eq!(ms.at(&[1.0, 0.5, 0.0], 2).young, 10.0, "ends included");
         assert_eq!(ms.at(&[1.5, 0.5, 0.0], 2).young, 100.0, "the later zone wins");
-        let cells = PerCell::new(&ms, 2, 3, |c| [[0.5, 0.5, 0.0], [1.2, 0.5, 0.0], [1.5, 0.5, 0.0]][c]);
-        assert_eq!([0, 1, 2].map(|c| cells.of(c).young), [1.0, 10.0, 100.0]);
-        assert!(PerCell::new(&Materials::uniform(soft), 2, 3, |_| [0.0; 3]).of_cell.is_empty(), "no lookup for one material");
+        let groups = [None, None, None, Some("core")];
+        let cells = PerCell::new(&ms, 2, 4, |c| ([[0.5, 0.5, 0.0], [1.2, 0.5, 0.0], [1.5, 0.5, 0.0], [0.1, 0.1, 0.0]][c], groups[c]));
+        assert_eq!([0, 1, 2, 3].map(|c| cells.of(c).young), [1.0, 10.0, 100.0, 100.0], "by centroid, and by group");
+        assert!(PerCell::new(&Materials::uniform(soft), 2, 3, |_| ([0.0; 3], None)).of_cell.is_empty(), "no lookup for one material");
     }
 }

@@ -277,8 +277,16 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
     }
     for (k, s) in scene.springs.iter().enumerate() {
         m.boundary_id(&s.boundary, &format!("spring[{k}].boundary"))?;
+        if s.given != 0 && s.given != m.dim {
+            let why = format!("the mesh is {}D: give one number, or {}, one per component", m.dim, m.dim);
+            return Err(scene_error(scene, &format!("spring[{k}].stiffness"), format!("{:?}", &s.stiffness[..s.given]), why));
+        }
     }
     Ok(m)
+}
+
+fn scene_error(scene: &Scene, key: &str, value: String, why: String) -> Error {
+    crate::scene::SceneError::Invalid { path: scene.path.clone(), key: key.to_string(), value, why }.into()
 }
 
 /// Ω_I on `mesh`, with the Dirichlet conditions of `bcs` (the scene, or the
@@ -287,7 +295,30 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     let constraints = constraints::dirichlet_constraints(bcs, &mesh)?;
     let node_cells = mesh.node_cells();
     let graph = mesh.node_graph(&node_cells);
-    let materials = PerCell::new(&scene.materials(), mesh.dim, mesh.n_cells(), |c| mesh.centroid(c));
+    for (k, z) in scene.zones.iter().enumerate() {
+        if let crate::material::Place::Group(g) = &z.place {
+            if !mesh.group_names.contains(g) {
+                let known = if mesh.group_names.is_empty() { "none".to_string() } else { mesh.group_names.join(", ") };
+                return Err(mesh::MeshError::UnknownGroup { key: format!("material.zone[{k}].group"), name: g.clone(), known }.into());
+            }
+        }
+    }
+    let materials = PerCell::new(&scene.materials(), mesh.dim, mesh.n_cells(), |c| (mesh.centroid(c), mesh.group_of(c)));
+    // a zone must hold a cell, or lie (partly) in the meshfree region, whose points it then holds
+    let mut held = vec![false; scene.zones.len()];
+    for &z in materials.of_cell.iter().filter(|&&z| z > 0) {
+        held[z as usize - 1] = true;
+    }
+    for (k, z) in scene.zones.iter().enumerate() {
+        let in_mf = |mf: &MeshfreeSpec| match &z.place {
+            crate::material::Place::Box { min, max } => (0..mesh.dim).all(|i| max[i] > mf.min[i] && min[i] < mf.max[i]),
+            crate::material::Place::Group(_) => false,
+        };
+        if !held[k] && !scene.meshfree.as_ref().is_some_and(in_mf) {
+            let why = "no cell's centroid lies in it (it is thinner than a cell, or outside the mesh): widen it or drop it".to_string();
+            return Err(scene_error(scene, &format!("material.zone[{k}]"), format!("{:?}", z.place), why));
+        }
+    }
     // a boundary the mesh no longer has (inside a meshfree box) has its springs on the MLS side
     let springs =
         bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();

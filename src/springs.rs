@@ -18,6 +18,9 @@ use crate::sparse::LocalCsr;
 pub struct Spring {
     pub boundary: String,
     pub stiffness: [f64; 3],
+    /// How many components the scene gave (0: one number for all), checked
+    /// against a Gmsh mesh's dimension once it is read.
+    pub given: usize,
 }
 
 impl Spring {
@@ -40,9 +43,10 @@ pub fn facet_measure(mesh: &Mesh, f: usize) -> f64 {
     }
 }
 
-/// Adds ∫ k_i φ_a φ_b (weighted by `weight` at the facet's centroid, α_I of
-/// a coupled problem) into this rank's rows of K_I (FE numbering: dof =
-/// new node · d + component; `first_row` = the rank's first dof).
+/// Adds ∫ k_i w φ_a φ_b into this rank's rows of K_I (FE numbering: dof =
+/// new node · d + component; `first_row` = the rank's first dof), with the
+/// weight w(x) (α_I of a coupled problem, linear on a facet) integrated by a
+/// rule exact to degree 3.
 pub fn add_fe(
     mesh: &Mesh,
     part: &Partition,
@@ -53,26 +57,39 @@ pub fn add_fe(
     k: &mut LocalCsr,
 ) -> Result<(), MeshError> {
     let d = mesh.dim;
+    let rule = crate::fe::quadrature::simplex(d - 1, 2);
     for (s, sp) in springs.iter().enumerate() {
         let tag = mesh.boundary_id(&sp.boundary, &format!("spring[{s}].boundary"))?;
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
             let nodes = mesh.facet(f);
-            // the P1 mass of a segment (d = 2) or a triangle (d = 3): |f| (1 + δ_ab) / (d (d + 1))
-            let mut c = [0.0; 3];
-            for &n in nodes {
-                for k in 0..3 {
-                    c[k] += mesh.coords[n as usize][k] / d as f64;
+            if nodes.iter().all(|&a| part.node_part[a as usize] != rank as u32) {
+                continue;
+            }
+            // m_ab = ∫_f w φ_a φ_b (φ = the barycentric coordinates on the facet)
+            let area = facet_measure(mesh, f);
+            let mut m = [[0.0; 3]; 3];
+            for (l, wq) in rule.points.iter().zip(&rule.weights) {
+                let mut x = [0.0; 3];
+                for (a, &n) in nodes.iter().enumerate() {
+                    for k in 0..3 {
+                        x[k] += l[a] * mesh.coords[n as usize][k];
+                    }
+                }
+                let w = wq * area * weight(&x);
+                for a in 0..d {
+                    for b in 0..d {
+                        m[a][b] += w * l[a] * l[b];
+                    }
                 }
             }
-            let m0 = facet_measure(mesh, f) * weight(&c) / (d * (d + 1)) as f64;
-            for &a in nodes {
+            for (ia, &a) in nodes.iter().enumerate() {
                 if part.node_part[a as usize] != rank as u32 {
                     continue;
                 }
                 let an = part.new_of_old[a as usize] as usize;
-                for &b in nodes {
+                for (ib, &b) in nodes.iter().enumerate() {
                     let bn = part.new_of_old[b as usize] as usize;
-                    let m = if a == b { 2.0 * m0 } else { m0 };
+                    let m = m[ia][ib];
                     for i in 0..d {
                         let row = an * d + i - first_row;
                         let col = (bn * d + i) as crate::petsc::Int;

@@ -134,3 +134,24 @@ fn gmsh_3d_plate_with_hole_is_read_with_its_physical_names() {
     let hole = area[m.boundary_names.iter().position(|n| n == "hole").unwrap()];
     assert!((hole - std::f64::consts::PI / 2.0).abs() < 0.02, "hole area {hole}");
 }
+
+#[test]
+fn gmsh_physical_volumes_name_their_cells() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/meshes/bar_two_materials_3d.msh");
+    let m = read_gmsh(&path).unwrap();
+    assert_eq!(m.group_names, vec!["steel".to_string(), "aluminium".to_string()]);
+    assert_eq!(m.cell_groups.len(), m.n_cells());
+    let mut vol = [0.0; 2];
+    for c in 0..m.n_cells() {
+        let x = m.centroid(c);
+        let g = m.group_of(c).expect("every cell is in a volume");
+        assert_eq!(g == "steel", x[0] < 1.0, "cell {c} at {x:?} in {g}");
+        let mut p = [[0.0; 3]; 4];
+        m.cell_coords(c, &mut p);
+        let mut g4 = [[0.0; 3]; 4];
+        vol[(g == "aluminium") as usize] += femfree::fe::p1_gradients(3, &p, &mut g4).unwrap();
+    }
+    assert!(vol.iter().all(|v| (v - 0.04).abs() < 1e-12), "each volume is 1 × 0.2 × 0.2: {vol:?}");
+    let b = box_mesh([0.0; 3], [1.0; 3], &[2, 2, 2]);
+    assert!(b.cell_groups.is_empty() && b.group_of(0).is_none(), "a box mesh has no groups");
+}

@@ -284,13 +284,13 @@ fn fe_terms(scene: &Scene, fe: &FeDomain, fx: &mut Effects) {
     if !fe.constraints.is_empty() {
         fx.add("dirichlet");
     }
-    if !fe.materials.of_cell.is_empty() {
+    if fe.materials.of_cell.iter().any(|&m| m != 0) {
         fx.add("material_zones");
     }
     if scene.body_force.is_some() {
         fx.add("body_force");
     }
-    if scene.thermal.is_some() {
+    if scene.thermal.is_some() && fe.materials.list.iter().any(|m| m.expansion != 0.0) {
         fx.add("thermal_strain");
     }
     if !scene.neumann.is_empty() {

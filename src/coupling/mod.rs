@@ -119,7 +119,9 @@ pub fn reduce(mesh: &Mesh, removed: &[bool]) -> Mesh {
     let mut map = vec![u32::MAX; mesh.n_nodes()];
     let mut coords = Vec::new();
     let mut cells = Vec::new();
+    let mut cell_groups = Vec::new();
     for c in (0..mesh.n_cells()).filter(|&c| !removed[c]) {
+        cell_groups.extend(mesh.cell_groups.get(c));
         for &v in mesh.cell(c) {
             if map[v as usize] == u32::MAX {
                 map[v as usize] = coords.len() as u32;
@@ -136,7 +138,8 @@ pub fn reduce(mesh: &Mesh, removed: &[bool]) -> Mesh {
             facet_tags.push(mesh.facet_tags[f]);
         }
     }
-    Mesh { dim: mesh.dim, coords, cells, facets, facet_tags, boundary_names: mesh.boundary_names.clone() }
+    let (boundary_names, group_names) = (mesh.boundary_names.clone(), mesh.group_names.clone());
+    Mesh { dim: mesh.dim, coords, cells, facets, facet_tags, boundary_names, cell_groups, group_names }
 }
 
 /// The center of a cell's nodes and the largest distance from it to a node

@@ -459,6 +459,15 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             .collect(),
         None => Vec::new(),
     };
+    // λ, μ and Nitsche's β of each point's material (one lookup per point)
+    let elastic: Vec<[f64; 3]> = qps
+        .iter()
+        .map(|q| {
+            let m = bc.materials.at(&q.x, d);
+            let (lam, mu) = (m.lambda_eff(), m.mu);
+            [lam, mu, bc.nitsche * (lam + 2.0 * mu) / h_min]
+        })
+        .collect();
     let mut vals = vec![0.0; pattern.nnz(d)];
     let mut f = vec![0.0; layout.local_dofs()];
     let mut slot_of = vec![u32::MAX; efg.cloud.len()];
@@ -475,9 +484,7 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             slots.clear();
             slots.extend(pts.lists[l0..l1].iter().map(|&j| slot_of[j as usize] as usize));
             values_added += (slots.len() * d * d) as u64;
-            let m = bc.materials.at(&q.x, d);
-            let (lam, mu) = (m.lambda_eff(), m.mu);
-            let beta = bc.nitsche * (lam + 2.0 * mu) / h_min;
+            let [lam, mu, beta] = elastic[qi as usize];
             let th = thermal.get(qi as usize).copied().unwrap_or(0.0);
             let pt = Point {
                 w: w[qi as usize],

@@ -3,7 +3,9 @@
 //! Cells are the triangles (2D) or tetrahedra (3D) of the mesh's highest
 //! dimension; boundary facets are the lines/triangles one dimension lower
 //! whose entity belongs to a physical group, and the group's name becomes the
-//! boundary name. Node tags may be sparse; they are renumbered densely.
+//! boundary name. A cell whose entity belongs to a physical group of the top
+//! dimension carries that group (its first), for zones of other materials.
+//! Node tags may be sparse; they are renumbered densely.
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -180,6 +182,7 @@ impl Raw {
         let mut facets = Vec::new();
         let mut facet_tags = Vec::new();
         let mut boundary_names: Vec<String> = Vec::new();
+        let (mut cell_groups, mut group_names) = (Vec::new(), Vec::<String>::new());
         for (d, ent, nodes, line) in &elems {
             let ids: Result<Vec<u32>, _> = nodes
                 .iter()
@@ -188,6 +191,20 @@ impl Raw {
             let ids = ids?;
             if *d == dim {
                 cells.extend_from_slice(&ids);
+                let group = entity_phys
+                    .get(&(*d, *ent))
+                    .and_then(|v| v.first())
+                    .map(|p| names.get(&(*d, *p)).cloned().unwrap_or_else(|| format!("{p}")));
+                cell_groups.push(match group {
+                    None => u32::MAX,
+                    Some(name) => match group_names.iter().position(|g| *g == name) {
+                        Some(i) => i as u32,
+                        None => {
+                            group_names.push(name);
+                            group_names.len() as u32 - 1
+                        }
+                    },
+                });
             } else if *d + 1 == dim {
                 for p in entity_phys.get(&(*d, *ent)).map(|v| v.as_slice()).unwrap_or(&[]) {
                     let name = names.get(&(*d, *p)).cloned().unwrap_or_else(|| format!("{p}"));
@@ -206,7 +223,10 @@ impl Raw {
         if dim == 2 && coords.iter().any(|x| x[2] != 0.0) {
             return Err((0, "a 2D mesh must lie in the plane z = 0".into()));
         }
-        Ok(Mesh { dim: dim.max(2), coords, cells, facets, facet_tags, boundary_names })
+        if group_names.is_empty() {
+            cell_groups.clear();
+        }
+        Ok(Mesh { dim: dim.max(2), coords, cells, facets, facet_tags, boundary_names, cell_groups, group_names })
     }
 }
 

@@ -23,6 +23,8 @@ pub enum MeshError {
     Content { path: PathBuf, msg: String },
     #[error("{key} = \"{name}\": the mesh has no boundary of that name; it has {known}")]
     UnknownBoundary { key: String, name: String, known: String },
+    #[error("{key} = \"{name}\": the mesh has no physical group of cells of that name; it has {known}")]
+    UnknownGroup { key: String, name: String, known: String },
     #[error("mesh: cell {cell} is degenerate (volume {volume:e}); fix the mesh")]
     Degenerate { cell: usize, volume: f64 },
 }
@@ -39,6 +41,10 @@ pub struct Mesh {
     /// Index into `boundary_names` of each facet.
     pub facet_tags: Vec<u32>,
     pub boundary_names: Vec<String>,
+    /// Index into `group_names` of each cell's physical group (Gmsh), or
+    /// `u32::MAX`; empty for a mesh without groups (a box).
+    pub cell_groups: Vec<u32>,
+    pub group_names: Vec<String>,
 }
 
 /// Compressed rows: the entries of row i are `idx[ptr[i]..ptr[i+1]]`.
@@ -165,6 +171,11 @@ impl Mesh {
     }
 
     /// Bounding box (min, max).
+    /// The name of cell c's physical group, if it has one.
+    pub fn group_of(&self, c: usize) -> Option<&str> {
+        self.cell_groups.get(c).and_then(|&g| self.group_names.get(g as usize)).map(|s| s.as_str())
+    }
+
     /// The centroid of cell c.
     pub fn centroid(&self, c: usize) -> [f64; 3] {
         let nodes = self.cell(c);
@@ -177,6 +188,7 @@ impl Mesh {
         x
     }
 
+    /// The box that holds every node.
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];

@@ -356,7 +356,8 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     };
     let material = material_spec(&v, &r, dim)?;
     let body = effects::body_box(mesh.as_ref(), meshfree.as_ref());
-    let zones = effects::zones(&v, &r, &material, dim.unwrap_or(3), body)?;
+    let gmsh = matches!(mesh, Some(MeshSpec::Gmsh { .. }));
+    let zones = effects::zones(&v, &r, &material, dim, body, gmsh)?;
     if !zones.is_empty() && r.exact.is_some() {
         return Err(v.err("material.zone", "given with [exact]", "an exact solution is of one material: drop the zones or [exact]"));
     }
@@ -371,7 +372,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         return Err(v.err("meshfree.E", "given with [[material.zone]]", "give Ω_II's material as a zone over the meshfree region instead"));
     }
     let thermal = effects::thermal(&v, &r, material.expansion != 0.0 || zones.iter().any(|z| z.material.expansion != 0.0))?;
-    let springs = effects::springs(&v, &r, dim.unwrap_or(3))?;
+    let springs = effects::springs(&v, &r, dim)?;
     let exact = match &r.exact {
         None => None,
         Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),

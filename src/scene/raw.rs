@@ -57,8 +57,10 @@ pub struct RawMaterial {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawZone {
-    pub min: Vec<f64>,
-    pub max: Vec<f64>,
+    /// A box, or a Gmsh physical group of cells.
+    pub min: Option<Vec<f64>>,
+    pub max: Option<Vec<f64>>,
+    pub group: Option<String>,
     /// Each absent: the `[material]` value.
     #[serde(rename = "E")]
     pub e: Option<f64>,
