@@ -1744,6 +1744,7 @@ fn bad_effect_input_is_refused_naming_the_key() {
     let plate = scene("fe_thermal_plate_2d");
     let springs = scene("fe_bar_springs_2d");
     let crack = scene("crack_plate_2d");
+    let sent = scene("crack_edge_tension_2d");
     let cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
         (
             &bar,
@@ -1773,7 +1774,11 @@ fn bad_effect_input_is_refused_naming_the_key() {
             vec!["material.zone[0]", "no cell's centroid"],
         ),
         (&crack, vec!["material.expansion=1e-5", "thermal.temperature=10"], vec!["thermal", "interaction integral"]),
-        (&crack, vec!["material.zone=[{min = [0.0, 0.0], max = [0.5, 0.5], E = 2.0}]"], vec!["material.zone", "one material"]),
+        (
+            &sent,
+            vec!["material.zone=[{min = [0.35, -0.05], max = [0.45, 0.05], E = 3000.0}]"],
+            vec!["crack[0]", "SIF domain", "another material"],
+        ),
         (&springs, vec!["spring.0.stiffness=-1.0"], vec!["spring[0].stiffness"]),
         (&springs, vec!["spring.0.stiffness=[1.0, 2.0, 3.0]"], vec!["spring[0].stiffness", "give one number, or 2"]),
         (&springs, vec!["spring.0.boundary=\"top\""], vec!["spring[0].boundary", "top"]),
@@ -1786,4 +1791,35 @@ fn bad_effect_input_is_refused_naming_the_key() {
         fails_cleanly(2, &args, &out, &want);
     }
     let _ = dir;
+}
+
+// Requirement (issue 12): a crack in a body of several materials. The SIFs
+// take the material at the tip: the edge-cracked plate made all of a zone
+// twice as stiff keeps K_I (it is loaded by tractions) and halves J; a zone
+// far from the tip changes K_I a little; one inside the SIF domain is
+// refused (bad_effect_input_is_refused_naming_the_key).
+#[test]
+fn a_crack_in_one_material_of_two_takes_the_material_at_its_tip() {
+    let base = solve(2, "crack_edge_tension_2d", &out_dir("zone-crack-base"), &[], &[]);
+    let stiff = solve(
+        2,
+        "crack_edge_tension_2d",
+        &out_dir("zone-crack-all"),
+        &["material.zone=[{min = [0.0, -2.0], max = [1.0, 2.0], E = 2000.0}]"],
+        &[],
+    );
+    let far = solve(
+        2,
+        "crack_edge_tension_2d",
+        &out_dir("zone-crack-far"),
+        &["material.zone=[{min = [0.0, 1.0], max = [1.0, 2.0], E = 3000.0}]"],
+        &[],
+    );
+    let t = |s: &Value| (f(&s["fracture"]["tips"][0], "K_I"), f(&s["fracture"]["tips"][0], "J"));
+    let ((k0, j0), (k1, j1), (k2, _)) = (t(&base), t(&stiff), t(&far));
+    println!("SENT: K_I {k0:.8} (E = 1000), {k1:.8} (all E = 2000), {k2:.8} (top half-metre E = 3000); J {j0:.6e}, {j1:.6e}");
+    assert!(has_effect(&stiff, "material_zones") && has_effect(&stiff, "stress_intensity"));
+    assert!((k1 - k0).abs() < 1e-8 * k0, "K_I does not depend on E under tractions: {k1} against {k0}");
+    assert!((j1 - j0 / 2.0).abs() < 1e-8 * j0, "J = K²/E' halves: {j1} against {j0}");
+    assert!((k2 - k0).abs() > 1e-4 * k0 && (k2 - k0).abs() < 0.01 * k0, "a far zone changes K_I a little: {k2} against {k0}");
 }

@@ -167,25 +167,23 @@ pub fn applies(mf: &MfDomain) -> bool {
     mf.spec.dim == 2 && mf.cracks.list.iter().any(|c| !c.tip_frames().is_empty())
 }
 
-/// K_I, K_II and J at every tip of the 2D cracks of Ω_II (collective).
-pub fn tips(
-    ctx: &Ctx,
-    mf: &MfDomain,
-    glue: Option<&Glue>,
-    coef: impl Fn(u32) -> [f64; 3] + Copy,
-) -> Result<Fracture, crate::mls::MlsError> {
-    let m = &mf.material;
-    let (lam, mu) = (m.lambda_eff(), m.mu);
-    let (kappa, e_prime) = if m.plane_stress {
-        ((3.0 - m.poisson) / (1.0 + m.poisson), m.young)
-    } else {
-        (3.0 - 4.0 * m.poisson, m.young / (1.0 - m.poisson * m.poisson))
-    };
+/// K_I, K_II and J at every tip of the 2D cracks of Ω_II (collective), in
+/// the material at the tip; a domain that reaches another material is an
+/// error.
+pub fn tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) -> [f64; 3] + Copy) -> Result<Fracture, crate::Error> {
     let (efg, mut ws) = (mf.efg(), Workspace::default());
     let (gp, gw) = crate::fe::quadrature::gauss_legendre(GAUSS);
     let mut out = Vec::new();
     for (index, crack) in mf.cracks.list.iter().enumerate() {
         for (tip, e1) in crack.tip_frames() {
+            let m = *mf.materials.at(&tip, 2);
+            let (lam, mu) = (m.lambda_eff(), m.mu);
+            let (kappa, e_prime) = if m.plane_stress {
+                ((3.0 - m.poisson) / (1.0 + m.poisson), m.young)
+            } else {
+                (3.0 - 4.0 * m.poisson, m.young / (1.0 - m.poisson * m.poisson))
+            };
+            let mut mixed = 0.0;
             let big = largest_disk(ctx, mf, glue, &tip);
             let radii = DOMAINS.map(|f| f * big);
             let (rmax, h) = (radii[2], 2.0 * radii[2] / GRID as f64);
@@ -201,6 +199,9 @@ pub fn tips(
                             continue;
                         }
                         let x = [tip[0] + x1 * e1[0] - x2 * e1[1], tip[1] + x1 * e1[1] + x2 * e1[0], 0.0];
+                        if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m {
+                            mixed = 1.0;
+                        }
                         let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
                         let p = Fields::at(&gg, &e1, lam, mu, kappa, x1, x2);
                         for (k, &rr) in radii.iter().enumerate() {
@@ -217,6 +218,9 @@ pub fn tips(
                 }
             }
             let sums = ctx.sum_vec(&sums);
+            if ctx.sum(mixed) > 0.0 {
+                return Err(crate::crack::CrackError::MixedTipDomain { index, tip: [tip[0], tip[1]], radius: rmax }.into());
+            }
             let domains: Vec<Domain> = (0..3)
                 .map(|k| Domain {
                     radius: radii[k],

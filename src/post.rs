@@ -186,9 +186,7 @@ pub fn post_process(
     let probes = ctx.agree(probes(ctx, scene, problem, &vals))?;
     // stress intensity factors only where a 2D crack has a tip
     let fracture = match problem.mf() {
-        Some(mf) if crate::fracture::applies(mf) => {
-            Some(ctx.agree(crate::fracture::tips(ctx, mf, problem.glue(), |i| vals.mf(i)).map_err(Error::from))?)
-        }
+        Some(mf) if crate::fracture::applies(mf) => Some(ctx.agree(crate::fracture::tips(ctx, mf, problem.glue(), |i| vals.mf(i)))?),
         _ => None,
     };
     Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue, fracture })

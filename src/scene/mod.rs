@@ -361,13 +361,6 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     if !zones.is_empty() && r.exact.is_some() {
         return Err(v.err("material.zone", "given with [exact]", "an exact solution is of one material: drop the zones or [exact]"));
     }
-    if !zones.is_empty() && !r.crack.is_empty() {
-        return Err(v.err(
-            "material.zone",
-            "given with [[crack]]",
-            "the interaction integral assumes one material around each tip, so K and J would be wrong: drop the zones or the cracks",
-        ));
-    }
     if !zones.is_empty() && meshfree.as_ref().is_some_and(|m| m.young.is_some()) {
         return Err(v.err("meshfree.E", "given with [[material.zone]]", "give Ω_II's material as a zone over the meshfree region instead"));
     }
