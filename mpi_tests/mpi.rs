@@ -268,7 +268,11 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 );
                 assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
                 assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
-                assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: coupled scenes solve by fieldsplit/Schur");
+                if s["solver"] == "schur" {
+                    assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: the Schur preset solves by fieldsplit");
+                } else {
+                    assert_eq!(s["solver"], "direct", "{name}: a coupled scene solves by fieldsplit/Schur or MUMPS");
+                }
             } else if name.starts_with("mf_") {
                 assert_eq!(pv["points"].as_f64(), s["particles"].as_f64(), "{name}");
                 for a in ["displacement", "stress", "von_mises", "particle_rank"] {
@@ -1822,4 +1826,48 @@ fn a_crack_in_one_material_of_two_takes_the_material_at_its_tip() {
     assert!((k1 - k0).abs() < 1e-8 * k0, "K_I does not depend on E under tractions: {k1} against {k0}");
     assert!((j1 - j0 / 2.0).abs() < 1e-8 * j0, "J = K²/E' halves: {j1} against {j0}");
     assert!((k2 - k0).abs() > 1e-4 * k0 && (k2 - k0).abs() < 0.01 * k0, "a far zone changes K_I a little: {k2} against {k0}");
+}
+
+// Requirement (issue 12, gallery 6): a 3D part from a Gmsh mesh with a
+// crack near a fillet. The embedded crack opens (its faces part by far more
+// than the uncracked bar stretches over the same gap) while beside it the
+// field is continuous; without the crack it is plain FE, and the fillet
+// concentrates the stress by Peterson's K_t ≈ 1.5 (D/d = 2, r/d = 0.3);
+// 1 and 2 ranks agree. A box whose faces cut through the cells of an
+// unstructured mesh is refused, naming a particle it leaves unheld.
+#[test]
+fn a_crack_near_a_fillet_opens_and_the_fillet_concentrates_stress() {
+    let (one, two) = (out_dir("fillet-1"), out_dir("fillet-2"));
+    solve(1, "crack_shaft_shoulder_3d", &one, &[], &[]);
+    let s = solve(2, "crack_shaft_shoulder_3d", &two, &[], &[]);
+    let plain = ["!meshfree", "!crack", "!coupling", "solver.preset=\"amg\"", "solver.rtol=1e-12"];
+    let fe = solve(2, "crack_shaft_shoulder_3d", &out_dir("fillet-fe"), &plain, &[]);
+    assert_eq!(fe["effects"].as_array().unwrap().len(), 3, "plain FE: {:?}", fe["effects"]);
+    let jump = |s: &Value, k: usize| {
+        let p = s["probes"].as_array().unwrap();
+        p[2 * k + 1]["displacement"][0].as_f64().unwrap() - p[2 * k]["displacement"][0].as_f64().unwrap()
+    };
+    let (open, beside, uncracked) = (jump(&s, 0), jump(&s, 1), jump(&fe, 0));
+    let kt = f(&fe, "norms.von_mises_max");
+    println!("fillet: opening {open:.4e}, beside the crack {beside:.4e}, uncracked {uncracked:.4e}; K_t {kt:.3}");
+    assert!(open > 10.0 * uncracked, "the crack opens: {open:e} against {uncracked:e}");
+    assert!((beside - uncracked).abs() < 0.3 * uncracked, "continuous beside it: {beside:e} against {uncracked:e}");
+    assert!((1.35..1.65).contains(&kt), "Peterson's K_t ≈ 1.5: {kt}");
+    let d = compare(&one, &two, 1e-9);
+    assert!(d < 1e-9, "1 and 2 ranks: {d}");
+    let out = out_dir("fillet-unaligned");
+    let sc = scene("fe_plate_hole_3d");
+    let args = [
+        "run",
+        &sc,
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "meshfree={min = [5.0, 5.0, 0.0], max = [7.3, 7.3, 1.0], spacing = 0.25}",
+        "--set",
+        "coupling={layers = 1}",
+        "--set",
+        "solver.preset=\"direct\"",
+    ];
+    fails_cleanly(2, &args, &out, &["particle 0", "mesh faces"]);
 }

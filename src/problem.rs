@@ -470,6 +470,8 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let mf = MfDomain { spec, cloud, cracks, bg, mls, material, materials, dirichlet, neumann, springs };
     let inner: Vec<u32> =
         (0..full.n_cells() as u32).filter(|&c| ov_full.removed[c as usize] || ov_full.cells.binary_search(&c).is_ok()).collect();
+    let inner_at = Locator::new(&full, inner.clone());
+    check_particles_held(&full, &inner, &inner_at, &mf.cloud)?;
     let glue = Glue {
         inner: Locator::new(&full, inner),
         band_full: ov_full.cells.iter().copied().collect(),
@@ -482,6 +484,32 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
         strategy: cp.partition,
     };
     Ok(Coupled { fe, mf, glue })
+}
+
+/// Every particle's energy weight α_II must be positive somewhere in its
+/// support, else its rows are empty and the system singular. That happens
+/// when the box's faces cut through FE cells (an unstructured mesh): the
+/// cells they cut stay in Ω_I with α_I = 1, and a particle near a face may
+/// see only them. A particle is held when it lies in a cell of Ξ or of the
+/// core, or one of their nodes lies in its support.
+fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &Cloud) -> Result<(), Error> {
+    let mut held = vec![false; cloud.len()];
+    let mut ids = Vec::new();
+    let mut seen = vec![false; full.n_nodes()];
+    for &c in inner {
+        for &v in full.cell(c as usize) {
+            if !std::mem::replace(&mut seen[v as usize], true) {
+                cloud.near(&full.coords[v as usize], &mut ids);
+                for &i in &ids {
+                    held[i as usize] = true;
+                }
+            }
+        }
+    }
+    match (0..cloud.len()).find(|&i| !held[i] && inner_at.find(full, &cloud.pos[i]).is_none()) {
+        Some(i) => Err(coupling::CouplingError::ParticleOutsideOverlap { particle: i, at: cloud.pos[i] }.into()),
+        None => Ok(()),
+    }
 }
 
 /// The partitions of a problem's FE nodes and particles.

@@ -29,6 +29,8 @@ pub enum CouplingError {
     NoLayers(usize),
     #[error("crack[{index}] crosses the overlap Ξ (FE cell {cell} near {at:?}): the multipliers would glue its faces shut; keep the crack inside the meshfree core (enlarge [meshfree] or lower coupling.layers)")]
     CrackInOverlap { index: usize, cell: u32, at: [f64; 3] },
+    #[error("particle {particle} at {at:?}: its support reaches no FE cell of Ξ or of the meshfree core, so nothing holds it (α_II = 0 there): the meshfree box's faces cut through FE cells; on a Gmsh mesh make the box a volume of the geometry, so that its faces are mesh faces")]
+    ParticleOutsideOverlap { particle: usize, at: [f64; 3] },
     #[error("the multiplier mass M on the {nodes} nodes of Ξ is not positive definite (a degenerate band cell?); check the mesh around the meshfree region")]
     MassNotSpd { nodes: usize },
     #[error(transparent)]
