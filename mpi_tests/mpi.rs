@@ -1784,6 +1784,8 @@ fn bad_effect_input_is_refused_naming_the_key() {
             vec!["crack[0]", "SIF domain", "another material"],
         ),
         (&springs, vec!["spring.0.stiffness=-1.0"], vec!["spring[0].stiffness"]),
+        (&springs, vec!["spring.0.normal=5.0"], vec!["spring[0]", "either stiffness"]),
+        (&springs, vec!["spring=[{boundary = \"xmin\", normal = -5.0}]"], vec!["spring[0].normal"]),
         (&springs, vec!["spring.0.stiffness=[1.0, 2.0, 3.0]"], vec!["spring[0].stiffness", "give one number, or 2"]),
         (&springs, vec!["spring.0.boundary=\"top\""], vec!["spring[0].boundary", "top"]),
     ];
@@ -1870,4 +1872,35 @@ fn a_crack_near_a_fillet_opens_and_the_fillet_concentrates_stress() {
         "solver.preset=\"direct\"",
     ];
     fails_cleanly(2, &args, &out, &["particle 0", "mesh faces"]);
+}
+
+// Requirement (issue 12, effects as units): springs along the normal of a
+// curved boundary. A thick cylinder (`fe_ring_foundation_2d`, a Gmsh
+// quarter ring) under internal pressure on normal springs meets Lamé's
+// u_r(a) and u_r(b) within 0.3 % on 1 and 2 ranks (the traction an
+// expression that is infinite at the origin, off the body); a normal spring
+// on a straight edge holds its normal only, so the bar on it floats.
+#[test]
+fn a_ring_on_an_elastic_foundation_matches_lame() {
+    let (ua, ub) = (1.214420062695925e-3, 5.705329153605017e-4);
+    for ranks in [1, 2] {
+        let s = solve(ranks, "fe_ring_foundation_2d", &out_dir(&format!("ring-{ranks}")), &[], &[]);
+        assert!(has_effect(&s, "springs"), "{:?}", s["effects"]);
+        let p = s["probes"].as_array().unwrap();
+        let r = |k: usize| {
+            let d = &p[k]["displacement"];
+            d[0].as_f64().unwrap().hypot(d[1].as_f64().unwrap())
+        };
+        let (ea, eb, ed) = (r(0) / ua - 1.0, r(1) / ub - 1.0, r(2) / ua - 1.0);
+        println!("{ranks} rank(s): u_r(a) {:+.3} %, u_r(b) {:+.3} %, at 45° {:+.3} %", 100.0 * ea, 100.0 * eb, 100.0 * ed);
+        assert!(ea.abs() < 3e-3 && eb.abs() < 3e-3 && ed.abs() < 3e-3);
+    }
+    let out = out_dir("ring-floating");
+    let sc = scene("fe_bar_springs_2d");
+    fails_cleanly(
+        1,
+        &["run", &sc, "--out", out.to_str().unwrap(), "--set", "spring=[{boundary = \"xmin\", normal = 50.0}]"],
+        &out,
+        &["rigid"],
+    );
 }

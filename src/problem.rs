@@ -49,7 +49,7 @@ impl FeDomain {
     /// The dofs that hold the body: Dirichlet constraints and springs.
     pub fn held(&self) -> Vec<Constraint> {
         let mut h = self.constraints.clone();
-        h.extend(crate::springs::held_fe(&self.mesh, &self.springs));
+        h.extend(crate::springs::held_fe(&self.mesh, &self.node_cells, &self.springs));
         h
     }
 }
@@ -261,7 +261,11 @@ pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
 pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
     let m = match scene.mesh.as_ref().expect("an FE scene") {
         MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
-        MeshSpec::Gmsh { file } => mesh::read_gmsh(file)?,
+        MeshSpec::Gmsh { file } => {
+            let m = mesh::read_gmsh(file)?;
+            scene.check_expressions_at(m.dim, &m.coords)?;
+            m
+        }
     };
     // Degenerate cells are found here, on every rank alike, not mid-assembly.
     let mut x = [[0.0; 3]; 4];
@@ -378,7 +382,8 @@ fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
     }
     let mut springs = Vec::new();
     for (k, s) in scene.springs.iter().enumerate() {
-        springs.push((face_id(&s.boundary, d, &format!("spring[{k}].boundary"))?, s.stiffness));
+        let f = face_id(&s.boundary, d, &format!("spring[{k}].boundary"))?;
+        springs.push((f, s.on_axis(f / 2)));
     }
     constraints::held(d, &cloud.pos, &held_particles(&spec, &cloud, &dirichlet, &springs))?;
     let mut neumann = Vec::new();
@@ -455,7 +460,7 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let dirichlet: Vec<_> =
         scene.dirichlet.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.components.clone(), c.value.clone()))).collect();
     let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
-    let springs: Vec<_> = scene.springs.iter().filter_map(|s| face_of(&s.boundary).map(|f| (f, s.stiffness))).collect();
+    let springs: Vec<_> = scene.springs.iter().filter_map(|s| face_of(&s.boundary).map(|f| (f, s.on_axis(f / 2)))).collect();
     // the FE and the meshfree side's held dofs together hold the body (Ξ glues them)
     let mut coords = fe.mesh.coords.clone();
     let mut held = fe.held();

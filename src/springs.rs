@@ -1,7 +1,8 @@
 //! Elastic supports: springs that tie a boundary to the ground, with a
 //! stiffness per unit area k_i for each component (a Winkler foundation),
+//! or k_n along the outward normal (a curved boundary on a foundation),
 //!
-//!   a(u, v) += ∫_Γ Σ_i k_i u_i v_i.
+//!   a(u, v) += ∫_Γ Σ_i k_i u_i v_i    or    ∫_Γ k_n (u·n)(v·n).
 //!
 //! On the FE side the facets' P1 mass goes into K_I's rows (the facet's
 //! nodes share a cell, so the pattern already holds the entries); on the
@@ -17,16 +18,35 @@ use crate::sparse::LocalCsr;
 #[derive(Clone, Debug, PartialEq)]
 pub struct Spring {
     pub boundary: String,
+    /// Per component (0 when the spring acts along the normal).
     pub stiffness: [f64; 3],
+    /// Along the outward normal (0 when it acts per component).
+    pub normal: f64,
     /// How many components the scene gave (0: one number for all), checked
     /// against a Gmsh mesh's dimension once it is read.
     pub given: usize,
 }
 
 impl Spring {
-    /// The components the spring acts on.
-    pub fn components(&self, d: usize) -> Vec<usize> {
-        (0..d).filter(|&i| self.stiffness[i] > 0.0).collect()
+    /// The components the spring acts on (along the normal n: the axis of
+    /// n when n is one, else none: it holds no axis alone).
+    pub fn components(&self, d: usize, n: &[f64; 3]) -> Vec<usize> {
+        if self.normal > 0.0 {
+            (0..d).filter(|&i| n[i].abs() > 1.0 - 1e-9).collect()
+        } else {
+            (0..d).filter(|&i| self.stiffness[i] > 0.0).collect()
+        }
+    }
+    /// The per-component stiffness on a face whose normal is axis `axis`
+    /// (the meshfree box's faces).
+    pub fn on_axis(&self, axis: usize) -> [f64; 3] {
+        if self.normal > 0.0 {
+            let mut k = [0.0; 3];
+            k[axis] = self.normal;
+            k
+        } else {
+            self.stiffness
+        }
     }
 }
 
@@ -49,6 +69,7 @@ pub fn facet_measure(mesh: &Mesh, f: usize) -> f64 {
 /// rule exact to degree 3.
 pub fn add_fe(
     mesh: &Mesh,
+    node_cells: &crate::mesh::Csr,
     part: &Partition,
     rank: usize,
     springs: &[Spring],
@@ -82,6 +103,17 @@ pub fn add_fe(
                     }
                 }
             }
+            // the d × d stiffness of the spring: diag(k) or k_n n nᵀ
+            let n = if sp.normal > 0.0 { mesh.facet_normal(f, node_cells) } else { [0.0; 3] };
+            let kij = |i: usize, j: usize| {
+                if sp.normal > 0.0 {
+                    sp.normal * n[i] * n[j]
+                } else if i == j {
+                    sp.stiffness[i]
+                } else {
+                    0.0
+                }
+            };
             for (ia, &a) in nodes.iter().enumerate() {
                 if part.node_part[a as usize] != rank as u32 {
                     continue;
@@ -92,10 +124,16 @@ pub fn add_fe(
                     let m = m[ia][ib];
                     for i in 0..d {
                         let row = an * d + i - first_row;
-                        let col = (bn * d + i) as crate::petsc::Int;
                         let (r0, r1) = (k.rowptr[row] as usize, k.rowptr[row + 1] as usize);
-                        let at = k.cols[r0..r1].binary_search(&col).expect("a facet's nodes share a cell: the pattern holds them");
-                        k.vals[r0 + at] += sp.stiffness[i] * m;
+                        for j in 0..d {
+                            let v = kij(i, j);
+                            if v == 0.0 {
+                                continue;
+                            }
+                            let col = (bn * d + j) as crate::petsc::Int;
+                            let at = k.cols[r0..r1].binary_search(&col).expect("a facet's nodes share a cell: the pattern holds them");
+                            k.vals[r0 + at] += v * m;
+                        }
                     }
                 }
             }
@@ -106,17 +144,15 @@ pub fn add_fe(
 
 /// The (node, component) pairs that the springs hold, for the floating-body
 /// check (natural node ids).
-pub fn held_fe(mesh: &Mesh, springs: &[Spring]) -> Vec<crate::constraints::Constraint> {
+pub fn held_fe(mesh: &Mesh, node_cells: &crate::mesh::Csr, springs: &[Spring]) -> Vec<crate::constraints::Constraint> {
     let mut held = Vec::new();
     for sp in springs {
         let Ok(tag) = mesh.boundary_id(&sp.boundary, "") else { continue };
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
-            for &n in mesh.facet(f) {
-                held.extend(sp.components(mesh.dim).into_iter().map(|comp| crate::constraints::Constraint {
-                    node: n,
-                    comp: comp as u8,
-                    value: 0.0,
-                }));
+            let n = if sp.normal > 0.0 { mesh.facet_normal(f, node_cells) } else { [0.0; 3] };
+            for &v in mesh.facet(f) {
+                let comps = sp.components(mesh.dim, &n);
+                held.extend(comps.into_iter().map(|comp| crate::constraints::Constraint { node: v, comp: comp as u8, value: 0.0 }));
             }
         }
     }

@@ -159,7 +159,7 @@ fn fe_block(
     };
     if !fe.springs.is_empty() {
         let at_point = |x: &[f64; 3]| alpha.map_or(1.0, |a| a.1(x));
-        crate::springs::add_fe(&fe.mesh, part, ctx.rank, &fe.springs, own.nodes.start * d, &at_point, &mut k)
+        crate::springs::add_fe(&fe.mesh, &fe.node_cells, part, ctx.rank, &fe.springs, own.nodes.start * d, &at_point, &mut k)
             .map_err(crate::assembly::AssemblyError::from)?;
     }
     fe_terms(scene, fe, fx);

@@ -130,26 +130,43 @@ pub(super) fn springs(v: &V, r: &raw::RawScene, dim: Option<usize>) -> Result<Ve
     let mut out = Vec::new();
     for (i, s) in r.spring.iter().enumerate() {
         let key = format!("spring[{i}].stiffness");
+        let stiffness = match (&s.stiffness, s.normal) {
+            (Some(k), None) => k,
+            (None, Some(kn)) => {
+                if !(kn.is_finite() && kn > 0.0) {
+                    return Err(v.err(&format!("spring[{i}].normal"), kn, "a stiffness per unit area along the normal is > 0 and finite"));
+                }
+                out.push(Spring { boundary: s.boundary.clone(), stiffness: [0.0; 3], normal: kn, given: 0 });
+                continue;
+            }
+            _ => {
+                return Err(v.err(
+                    &format!("spring[{i}]"),
+                    "given",
+                    "give either stiffness (per component) or normal (along the outward normal)",
+                ))
+            }
+        };
         let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
-        let k: Vec<f64> = match &s.stiffness {
+        let k: Vec<f64> = match stiffness {
             toml::Value::Array(a) => {
                 let n: Option<Vec<f64>> = a.iter().map(num).collect();
-                let n = n.ok_or_else(|| v.err(&key, &s.stiffness, "expected numbers"))?;
+                let n = n.ok_or_else(|| v.err(&key, stiffness, "expected numbers"))?;
                 if dim.map_or(!(2..=3).contains(&n.len()), |d| n.len() != d) {
                     let d = dim.map_or("2 or 3".to_string(), |d| d.to_string());
-                    return Err(v.err(&key, &s.stiffness, format!("give one number, or {d}, one per component")));
+                    return Err(v.err(&key, stiffness, format!("give one number, or {d}, one per component")));
                 }
                 n
             }
             x => vec![num(x).ok_or_else(|| v.err(&key, x, "expected a number or one per component"))?; dim.unwrap_or(3)],
         };
-        let given = if s.stiffness.is_array() { k.len() } else { 0 };
+        let given = if stiffness.is_array() { k.len() } else { 0 };
         if k.iter().any(|k| !(k.is_finite() && *k >= 0.0)) || k.iter().all(|k| *k == 0.0) {
-            return Err(v.err(&key, &s.stiffness, "a stiffness per unit area is ≥ 0 and finite, and one component at least is > 0"));
+            return Err(v.err(&key, stiffness, "a stiffness per unit area is ≥ 0 and finite, and one component at least is > 0"));
         }
         let mut stiffness = [0.0; 3];
         stiffness[..k.len()].copy_from_slice(&k);
-        out.push(Spring { boundary: s.boundary.clone(), stiffness, given });
+        out.push(Spring { boundary: s.boundary.clone(), stiffness, normal: 0.0, given });
     }
     Ok(out)
 }

@@ -396,12 +396,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
             "with a temperature that varies, the body force that balances the exact field needs ∇T: give the body force itself",
         ));
     }
-    let temperature = match thermal.as_ref().map(|t| &t.temperature) {
-        Some(crate::thermal::Temperature::Expr(e)) => {
-            Some(Data::Expr(crate::expr::VecExpr::new(vec![crate::expr::Expr::parse(e.text()).expect("parsed once")])))
-        }
-        _ => None,
-    };
+    let temperature = temperature_data(thermal.as_ref());
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
@@ -690,6 +685,28 @@ fn check_expressions(
     dim: usize,
     c: &Expressions,
 ) -> Result<(), SceneError> {
+    let (lo, hi) = match (mesh, meshfree) {
+        (Some(MeshSpec::Box { min, max, .. }), _) => (*min, *max),
+        (None, Some(m)) => (m.min, m.max),
+        // a Gmsh mesh: checked at its nodes once it is read (Scene::check_expressions_at)
+        _ => return Ok(()),
+    };
+    let n = 10;
+    let count = if dim == 3 { (n + 1) * (n + 1) * (n + 1) } else { (n + 1) * (n + 1) };
+    let grid = (0..count).map(|q| {
+        let idx = [q % (n + 1), (q / (n + 1)) % (n + 1), q / ((n + 1) * (n + 1))];
+        let mut x = [0.0; 3];
+        for k in 0..dim {
+            x[k] = lo[k] + (hi[k] - lo[k]) * idx[k] as f64 / n as f64;
+        }
+        x
+    });
+    check_expressions_at(v, dim, c, grid)
+}
+
+/// The expressions of `c` at `points`: a value that is not finite is an
+/// error naming the key, the component and the point.
+fn check_expressions_at(v: &V, dim: usize, c: &Expressions, points: impl Iterator<Item = [f64; 3]>) -> Result<(), SceneError> {
     let mut items: Vec<(String, &Data)> = Vec::new();
     items.extend(c.dirichlet.iter().enumerate().map(|(i, d)| (format!("dirichlet[{i}].value"), &d.value)));
     items.extend(c.neumann.iter().enumerate().map(|(i, n)| (format!("neumann[{i}].traction"), &n.traction)));
@@ -699,18 +716,7 @@ fn check_expressions(
     if items.is_empty() {
         return Ok(());
     }
-    let (lo, hi, n) = match (mesh, meshfree) {
-        (Some(MeshSpec::Box { min, max, .. }), _) => (*min, *max, 10),
-        (None, Some(m)) => (m.min, m.max, 10),
-        _ => ([0.0; 3], [0.0; 3], 0),
-    };
-    let count = if dim == 3 { (n + 1) * (n + 1) * (n + 1) } else { (n + 1) * (n + 1) };
-    for q in 0..count {
-        let idx = [q % (n + 1), (q / (n + 1)) % (n + 1), q / ((n + 1) * (n + 1))];
-        let mut x = [0.0; 3];
-        for k in 0..dim {
-            x[k] = if n == 0 { lo[k] } else { lo[k] + (hi[k] - lo[k]) * idx[k] as f64 / n as f64 };
-        }
+    for x in points {
         for (key, e) in &items {
             let val = e.at(&x);
             if let Some(c) = (0..dim).find(|&c| !val[c].is_finite()) {
@@ -723,6 +729,31 @@ fn check_expressions(
         }
     }
     Ok(())
+}
+
+impl Scene {
+    /// The scene's expressions at the nodes of a Gmsh mesh, once it is read
+    /// (a box's are checked on a grid when the scene is validated).
+    pub fn check_expressions_at(&self, dim: usize, points: &[[f64; 3]]) -> Result<(), SceneError> {
+        let temperature = temperature_data(self.thermal.as_ref());
+        let c = Expressions {
+            dirichlet: &self.dirichlet,
+            neumann: &self.neumann,
+            body_force: self.body_force.as_ref(),
+            temperature: temperature.as_ref(),
+        };
+        check_expressions_at(&V { path: &self.path }, dim, &c, points.iter().copied())
+    }
+}
+
+/// The temperature as one-component data, when it is an expression.
+fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
+    match thermal.map(|t| &t.temperature) {
+        Some(crate::thermal::Temperature::Expr(e)) => {
+            Some(Data::Expr(crate::expr::VecExpr::new(vec![crate::expr::Expr::parse(e.text()).expect("parsed once")])))
+        }
+        _ => None,
+    }
 }
 
 /// `[solver]`.

@@ -81,7 +81,9 @@ pub struct RawThermal {
 pub struct RawSpring {
     pub boundary: String,
     /// Per unit area: one number for every component, or one per component.
-    pub stiffness: toml::Value,
+    pub stiffness: Option<toml::Value>,
+    /// Per unit area, along the outward normal (instead of `stiffness`).
+    pub normal: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
