@@ -5,7 +5,7 @@ use crate::scene::Scene;
 
 #[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum ConstraintError {
-    #[error("the body is not held: the Dirichlet conditions leave {free} rigid-body mode(s) free (a floating body has no unique solution); add a `[[dirichlet]]` condition on enough boundaries/components")]
+    #[error("the body is not held: the Dirichlet conditions and springs leave {free} rigid-body mode(s) free (a floating body has no unique solution); add a `[[dirichlet]]` condition (or a `[[spring]]`) on enough boundaries/components")]
     Floating { free: usize },
     #[error("{key}: boundary \"{name}\" has no facets in this mesh")]
     EmptyBoundary { key: String, name: String },
@@ -53,10 +53,11 @@ pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constrain
     Ok(list)
 }
 
-/// The constrained dofs (`Constraint::node` indexing `coords`) hold the
-/// body: the rigid-body modes restricted to them have full rank.
-pub fn held(d: usize, coords: &[[f64; 3]], constrained: &[Constraint]) -> Result<(), ConstraintError> {
-    match free_rigid_modes_at(d, coords, constrained) {
+/// The constrained dofs (`Constraint::node` indexing `coords`), and the
+/// nodes held along a direction (`along`: normal springs), hold the body:
+/// the rigid-body modes restricted to them have full rank.
+pub fn held(d: usize, coords: &[[f64; 3]], constrained: &[Constraint], along: &[(u32, [f64; 3])]) -> Result<(), ConstraintError> {
+    match free_rigid_modes_along(d, coords, constrained, along) {
         0 => Ok(()),
         free => Err(ConstraintError::Floating { free }),
     }
@@ -70,6 +71,12 @@ pub fn free_rigid_modes(mesh: &Mesh, constrained: &[Constraint]) -> usize {
 
 /// [`free_rigid_modes`] for any point set (`Constraint::node` indexes `coords`).
 pub fn free_rigid_modes_at(d: usize, coords: &[[f64; 3]], constrained: &[Constraint]) -> usize {
+    free_rigid_modes_along(d, coords, constrained, &[])
+}
+
+/// [`free_rigid_modes_at`] with nodes also held along directions: the
+/// mode's displacement there projected on the direction.
+pub fn free_rigid_modes_along(d: usize, coords: &[[f64; 3]], constrained: &[Constraint], along: &[(u32, [f64; 3])]) -> usize {
     let nm = if d == 2 { 3 } else { 6 };
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
@@ -82,19 +89,20 @@ pub fn free_rigid_modes_at(d: usize, coords: &[[f64; 3]], constrained: &[Constra
     let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
     let l = (0..d).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max).max(f64::MIN_POSITIVE);
     let mut g = vec![vec![0.0; nm]; nm];
-    for k in constrained {
-        let x = coords[k.node as usize];
+    let unit = |i: usize| std::array::from_fn::<f64, 3, _>(|k| if k == i { 1.0 } else { 0.0 });
+    let rows = constrained.iter().map(|k| (k.node, unit(k.comp as usize))).chain(along.iter().copied());
+    for (node, dir) in rows {
+        let x = coords[node as usize];
         let r: Vec<f64> = (0..3).map(|i| (x[i] - c[i]) / l).collect();
         let mut m = vec![0.0; nm];
-        let i = k.comp as usize;
-        m[i] = 1.0; // translation i
+        // each mode's displacement at x, along dir: translations, then rotations ω × r
+        m[..d].copy_from_slice(&dir[..d]);
         if d == 2 {
-            m[2] = if i == 0 { -r[1] } else { r[0] };
+            m[2] = -r[1] * dir[0] + r[0] * dir[1];
         } else {
-            // rotations about x, y, z: ω × r
             let rot = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]];
             for (q, row) in rot.iter().enumerate() {
-                m[3 + q] = row[i];
+                m[3 + q] = (0..3).map(|i| row[i] * dir[i]).sum();
             }
         }
         for a in 0..nm {

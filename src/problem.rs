@@ -46,11 +46,12 @@ pub struct FeDomain {
 }
 
 impl FeDomain {
-    /// The dofs that hold the body: Dirichlet constraints and springs.
-    pub fn held(&self) -> Vec<Constraint> {
-        let mut h = self.constraints.clone();
-        h.extend(crate::springs::held_fe(&self.mesh, &self.node_cells, &self.springs));
-        h
+    /// What holds the body: the Dirichlet constraints and the springs'
+    /// components, and the nodes that normal springs hold along a direction.
+    pub fn held(&self) -> (Vec<Constraint>, Vec<(u32, [f64; 3])>) {
+        let (mut h, along) = crate::springs::held_fe(&self.mesh, &self.node_cells, &self.springs);
+        h.extend_from_slice(&self.constraints);
+        (h, along)
     }
 }
 
@@ -249,7 +250,8 @@ pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
             (None, Some(_), _) => Problem::Mf(meshfree_alone(scene)?),
             _ => {
                 let fe = fe_domain(scene, build_mesh(scene)?, scene)?;
-                constraints::held(fe.mesh.dim, &fe.mesh.coords, &fe.held())?;
+                let (held, along) = fe.held();
+                constraints::held(fe.mesh.dim, &fe.mesh.coords, &held, &along)?;
                 Problem::Fe(fe)
             }
         })
@@ -385,7 +387,7 @@ fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
         let f = face_id(&s.boundary, d, &format!("spring[{k}].boundary"))?;
         springs.push((f, s.on_axis(f / 2)));
     }
-    constraints::held(d, &cloud.pos, &held_particles(&spec, &cloud, &dirichlet, &springs))?;
+    constraints::held(d, &cloud.pos, &held_particles(&spec, &cloud, &dirichlet, &springs), &[])?;
     let mut neumann = Vec::new();
     for (k, n) in scene.neumann.iter().enumerate() {
         neumann.push((face_id(&n.boundary, d, &format!("neumann[{k}].boundary"))?, n.traction.clone()));
@@ -463,11 +465,11 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let springs: Vec<_> = scene.springs.iter().filter_map(|s| face_of(&s.boundary).map(|f| (f, s.on_axis(f / 2)))).collect();
     // the FE and the meshfree side's held dofs together hold the body (Ξ glues them)
     let mut coords = fe.mesh.coords.clone();
-    let mut held = fe.held();
+    let (mut held, along) = fe.held();
     let n = coords.len() as u32;
     coords.extend_from_slice(&cloud.pos);
     held.extend(held_particles(&spec, &cloud, &dirichlet, &springs).into_iter().map(|c| Constraint { node: c.node + n, ..c }));
-    constraints::held(d, &coords, &held)?;
+    constraints::held(d, &coords, &held, &along)?;
     // Ω_II may be stiffer or softer (meshfree.E): its own material
     let m = scene.material;
     let material = Material::new(spec.young.unwrap_or(m.young), m.poisson, m.plane_stress).with_expansion(m.expansion);

@@ -8,7 +8,8 @@
 //! nodes share a cell, so the pattern already holds the entries); on the
 //! meshfree side the same term is integrated on the box face
 //! ([`crate::efg`]). A spring holds the components it acts on in the
-//! floating-body check.
+//! floating-body check (a normal spring: the displacement along the normal).
+use crate::constraints::Constraint;
 use crate::mesh::{Mesh, MeshError};
 use crate::partition::Partition;
 use crate::sparse::LocalCsr;
@@ -28,15 +29,6 @@ pub struct Spring {
 }
 
 impl Spring {
-    /// The components the spring acts on (along the normal n: the axis of
-    /// n when n is one, else none: it holds no axis alone).
-    pub fn components(&self, d: usize, n: &[f64; 3]) -> Vec<usize> {
-        if self.normal > 0.0 {
-            (0..d).filter(|&i| n[i].abs() > 1.0 - 1e-9).collect()
-        } else {
-            (0..d).filter(|&i| self.stiffness[i] > 0.0).collect()
-        }
-    }
     /// The per-component stiffness on a face whose normal is axis `axis`
     /// (the meshfree box's faces).
     pub fn on_axis(&self, axis: usize) -> [f64; 3] {
@@ -142,19 +134,27 @@ pub fn add_fe(
     Ok(())
 }
 
-/// The (node, component) pairs that the springs hold, for the floating-body
-/// check (natural node ids).
-pub fn held_fe(mesh: &Mesh, node_cells: &crate::mesh::Csr, springs: &[Spring]) -> Vec<crate::constraints::Constraint> {
-    let mut held = Vec::new();
+/// What the springs hold, for the floating-body check (natural node ids):
+/// the (node, component) pairs of per-component springs, and the nodes of
+/// normal springs with the facet's normal.
+pub fn held_fe(mesh: &Mesh, node_cells: &crate::mesh::Csr, springs: &[Spring]) -> (Vec<Constraint>, Vec<(u32, [f64; 3])>) {
+    let (mut held, mut along) = (Vec::new(), Vec::new());
     for sp in springs {
         let Ok(tag) = mesh.boundary_id(&sp.boundary, "") else { continue };
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
-            let n = if sp.normal > 0.0 { mesh.facet_normal(f, node_cells) } else { [0.0; 3] };
-            for &v in mesh.facet(f) {
-                let comps = sp.components(mesh.dim, &n);
-                held.extend(comps.into_iter().map(|comp| crate::constraints::Constraint { node: v, comp: comp as u8, value: 0.0 }));
+            if sp.normal > 0.0 {
+                let n = mesh.facet_normal(f, node_cells);
+                along.extend(mesh.facet(f).iter().map(|&v| (v, n)));
+            } else {
+                for &v in mesh.facet(f) {
+                    held.extend((0..mesh.dim).filter(|&i| sp.stiffness[i] > 0.0).map(|comp| Constraint {
+                        node: v,
+                        comp: comp as u8,
+                        value: 0.0,
+                    }));
+                }
             }
         }
     }
-    held
+    (held, along)
 }

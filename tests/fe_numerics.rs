@@ -1,6 +1,6 @@
 //! Pure numerics of the FE half (no MPI, no PETSc): element kernels,
 //! quadrature, manufactured solutions, rigid-body detection.
-use femfree::constraints::{free_rigid_modes, Constraint};
+use femfree::constraints::{free_rigid_modes, free_rigid_modes_along, Constraint};
 use femfree::exact::Exact;
 use femfree::fe::{self, quadrature, Material};
 use femfree::mesh::box_mesh;
@@ -161,6 +161,20 @@ fn rigid_modes_left_free_by_the_constraints() {
     let left: Vec<u32> = (0..m2.n_facets()).filter(|&f| m2.facet_tags[f] == 0).flat_map(|f| m2.facet(f).to_vec()).collect();
     assert_eq!(free_rigid_modes(&m2, &cons(&left, &[0])), 1, "2D: ux on a line leaves uy free");
     assert_eq!(free_rigid_modes(&m2, &cons(&left, &[0, 1])), 0);
+    // held along directions (normal springs): radial on an arc, the rotation
+    // about its centre stays free; normal on a square's sides, nothing does
+    let arc: Vec<[f64; 3]> =
+        (0..9).map(|k| (k as f64 * std::f64::consts::FRAC_PI_2 / 8.0).sin_cos()).map(|(s, c)| [2.0 * c, 2.0 * s, 0.0]).collect();
+    let radial: Vec<(u32, [f64; 3])> = arc.iter().enumerate().map(|(i, x)| (i as u32, [x[0] / 2.0, x[1] / 2.0, 0.0])).collect();
+    assert_eq!(free_rigid_modes_along(2, &arc, &[], &radial), 1, "normal springs on an arc leave the rotation about its centre");
+    let sq: Vec<[f64; 3]> = vec![[0.5, 0.0, 0.0], [1.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.5, 0.0], [0.2, 0.0, 0.0], [1.0, 0.8, 0.0]];
+    let normals = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]];
+    let along: Vec<(u32, [f64; 3])> = normals.iter().enumerate().map(|(i, n)| (i as u32, *n)).collect();
+    assert_eq!(free_rigid_modes_along(2, &sq, &[], &along), 0, "normal springs around a square hold it");
+    assert_eq!(free_rigid_modes_along(2, &sq, &[], &along[..1]), 2);
+    // the directions reproduce the components: e_x at every node = comp 0
+    let ex: Vec<(u32, [f64; 3])> = left.iter().map(|&n| (n, [1.0, 0.0, 0.0])).collect();
+    assert_eq!(free_rigid_modes_along(2, &m2.coords, &[], &ex), 1);
 }
 
 #[test]
