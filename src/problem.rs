@@ -479,8 +479,9 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
         (0..full.n_cells() as u32).filter(|&c| ov_full.removed[c as usize] || ov_full.cells.binary_search(&c).is_ok()).collect();
     let inner_at = Locator::new(&full, inner.clone());
     check_particles_held(&full, &inner, &inner_at, &mf.cloud)?;
+    // the same locator finds α_I at a point (Glue::alpha_i)
     let glue = Glue {
-        inner: Locator::new(&full, inner),
+        inner: inner_at,
         band_full: ov_full.cells.iter().copied().collect(),
         band: ov.cells.iter().copied().collect(),
         full,

@@ -6,22 +6,20 @@
 //!
 //! assembled with the other loads on both sides; the stresses written out
 //! are σ = C ε − c ΔT I. A scene without `[thermal]` runs none of it.
-use std::sync::Arc;
+use crate::expr::VecExpr;
 
-use crate::expr::Expr;
-
-/// T(x): a constant or an expression of x, y, z.
+/// T(x): a constant or an expression of x, y, z (one component).
 #[derive(Clone)]
 pub enum Temperature {
     Constant(f64),
-    Expr(Arc<Expr>),
+    Expr(VecExpr),
 }
 
 impl std::fmt::Debug for Temperature {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Temperature::Constant(t) => write!(f, "{t}"),
-            Temperature::Expr(e) => write!(f, "{:?}", e.text()),
+            Temperature::Expr(e) => write!(f, "{e:?}"),
         }
     }
 }
@@ -39,7 +37,7 @@ impl Thermal {
     pub fn dt(&self, x: &[f64; 3]) -> f64 {
         match &self.temperature {
             Temperature::Constant(t) => t - self.reference,
-            Temperature::Expr(e) => e.at(x) - self.reference,
+            Temperature::Expr(e) => e.at(x)[0] - self.reference,
         }
     }
     /// Whether ΔT is the same everywhere (then it exerts no body force).

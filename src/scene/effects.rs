@@ -99,7 +99,7 @@ pub(super) fn thermal(v: &V, r: &raw::RawScene, expands: bool) -> Result<Option<
     let temperature = match &t.temperature {
         toml::Value::String(s) => {
             let e = crate::expr::Expr::parse(s).map_err(|why| v.err("thermal.temperature", &t.temperature, why))?;
-            Temperature::Expr(std::sync::Arc::new(e))
+            Temperature::Expr(crate::expr::VecExpr::new(vec![e]))
         }
         x => match x.as_float().or_else(|| x.as_integer().map(|i| i as f64)) {
             Some(n) if n.is_finite() => Temperature::Constant(n),

@@ -749,9 +749,7 @@ impl Scene {
 /// The temperature as one-component data, when it is an expression.
 fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
     match thermal.map(|t| &t.temperature) {
-        Some(crate::thermal::Temperature::Expr(e)) => {
-            Some(Data::Expr(crate::expr::VecExpr::new(vec![crate::expr::Expr::parse(e.text()).expect("parsed once")])))
-        }
+        Some(crate::thermal::Temperature::Expr(e)) => Some(Data::Expr(e.clone())),
         _ => None,
     }
 }
