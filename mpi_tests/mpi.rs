@@ -221,6 +221,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
         // the large scenes at a small size (their own tests run them whole)
         let sets: &[&str] = match name.as_str() {
             n if n.starts_with("bench") => &["mesh.cells=[8,8,8]"],
+            "coupled_large_3d" => &["mesh.cells=[8,8,8]", "meshfree.spacing=0.125", "coupling.layers=1"],
             "crack_penny_3d" => &["mesh.cells=[10,10,20]", "meshfree.spacing=0.03636363636363636", "meshfree.cells=[12,12,12]"],
             "mf_crack_front_3d" => &["meshfree.spacing=0.09090909090909091", "meshfree.cells=[12,12,12]"],
             _ => &[],
@@ -281,7 +282,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 );
                 assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
                 assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
-                if s["solver"] == "schur" {
+                if s["solver"] == "schur" || s["solver"] == "schur_amg" {
                     assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: the Schur preset solves by fieldsplit");
                 } else {
                     assert_eq!(s["solver"], "direct", "{name}: a coupled scene solves by fieldsplit/Schur or MUMPS");
@@ -748,6 +749,59 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
     assert!(regression_guard, "{its:?}");
     // selfp is not spectrally equivalent here (A11 = 0)
     assert!(selfp[0] > 3.0 * its[2], "selfp {selfp:?} vs {its:?}");
+}
+
+#[test]
+fn the_amg_schur_route_matches_mumps_without_a_factorisation_and_stays_bounded_in_h() {
+    // coupled_mms_3d (a lattice at dilatation 1.6) gets "schur_amg": u by
+    // one BoomerAMG V-cycle, no MUMPS anywhere in the solver
+    let (mut its, mut dirs) = (Vec::new(), Vec::new());
+    for k in [1usize, 2, 3] {
+        let sets =
+            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
+        let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+        let d = out_dir(&format!("schur-amg-{k}"));
+        let mut args = vec!["run".to_string(), scene("coupled_mms_3d"), "--out".into(), d.to_str().unwrap().into(), "-ksp_view".into()];
+        for s in &sets {
+            args.extend(["--set".to_string(), s.to_string()]);
+        }
+        let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        let text = ok_run(2, &args);
+        assert!(
+            text.contains("type: hypre") && !text.to_lowercase().contains("mumps"),
+            "k = {k}: u by BoomerAMG, no factorisation:\n{text}"
+        );
+        let s = summary(&d);
+        assert_eq!(s["solver"], "schur_amg", "k = {k}");
+        its.push(f(&s, "coupling.saddle.outer_iterations"));
+        if k == 2 {
+            let m = out_dir("schur-amg-direct");
+            solve(2, "coupled_mms_3d", &m, &[&sets[..], &["solver.preset=\"direct\""]].concat(), &[]);
+            println!("k = 2: schur_amg vs MUMPS {:e}", compare(&d, &m, 1e-8));
+            // 1 = 2 ranks to 1e-10 at a tight rtol (at 1e-10 they differ by 1e-9)
+            let tight = [&sets[..], &["solver.rtol=1e-12"]].concat();
+            let (one, two) = (out_dir("schur-amg-one-rank"), out_dir("schur-amg-two-ranks"));
+            solve(1, "coupled_mms_3d", &one, &tight, &[]);
+            solve(2, "coupled_mms_3d", &two, &tight, &[]);
+            println!("k = 2: 1 vs 2 ranks {:e}", compare(&two, &one, 1e-10));
+        }
+        dirs.push(d);
+    }
+    println!("schur_amg outer iterations {its:?}");
+    // measured 57, 52, 60 (and 70 at k = 4): within 30 % over the sizes
+    assert!(its.iter().all(|&i| i <= 1.3 * its[0]), "{its:?}");
+    // femfree keeps MUMPS on the meshfree block where AMG is measured to fail
+    let sc = scene("coupled_mms_3d");
+    for (set, why) in [
+        ("meshfree.particles=\"clustered\"", "not a lattice"),
+        ("meshfree.dilatation=2.2", "dilatation > 1.8"),
+        ("meshfree.E=1.0", "more than one material"),
+    ] {
+        let text = ok_run(1, &["check", &sc, "--set", set]);
+        assert!(text.contains("solver     schur (") && text.contains(why), "{set}:\n{text}");
+    }
+    let text = ok_run(1, &["check", &sc, "--set", "solver.preset=\"schur\""]);
+    assert!(text.contains("solver     schur (rtol") && !text.contains("chosen"), "a named preset wins:\n{text}");
 }
 
 #[test]

@@ -390,7 +390,8 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
             memory::Bytes(limit)
         );
         println!("nonzeros   about {nnz} ({:.1} per row)", nnz as f64 / total as f64);
-        println!("solver     {:?} (rtol {:e}, max_it {})", scene.solver.preset, scene.solver.rtol, scene.solver.max_it);
+        let why = scene.solver.chosen.map(|w| format!("; chosen by femfree: {w}")).unwrap_or_default();
+        println!("solver     {} (rtol {:e}, max_it {}{why})", scene.solver.preset.name(), scene.solver.rtol, scene.solver.max_it);
         let mut fx = assembly::system::terms(&scene, &problem);
         if scene.exact.is_some() {
             fx.add("exact_error");

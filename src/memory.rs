@@ -72,6 +72,21 @@ const MF_COUPLED_PER_DOF_2D: f64 = 25_000.0;
 /// K = 3 at 1.6 0.77 against 0.76 GiB, K = 4 at 1.6 2.19 against 2.15 GiB,
 /// K = 4 at 2.2 3.10 against 3.05 GiB (README "What femfree refuses").
 const MF_COUPLED_3D: f64 = 2_400.0;
+/// A coupled problem solved by "schur_amg" (no factorisation), per FE and
+/// per meshfree dof: the saddle point, its u block (A + γCᵀC, extracted and
+/// converted), BoomerAMG's hierarchy on it and the EFG shape functions.
+/// Fitted, with [`krylov`], to coupled_mms_3d at K = 4 (0.81 GB per rank on
+/// 2 ranks) and coupled_large_3d (7.30 GB); coupled_mms_2d at dilatation 1.6
+/// and k = 8 (0.21 GB) in 2D.
+const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 8_600.0];
+const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 16_600.0];
+
+/// FGMRES keeps two vectors per outer iteration (V and Z, restart 300).
+/// "schur_amg"'s outer count is not flat in h: about 1.5 n^{1/3} (60, 70
+/// and 151 at 59 k, 135 k and 1.28 M dofs in 3D).
+fn krylov(dofs: f64) -> f64 {
+    2.0 * 8.0 * dofs * (1.5 * dofs.cbrt()).min(300.0)
+}
 
 /// Estimates the size of `scene` without building it.
 pub fn size(scene: &Scene) -> Size {
@@ -103,6 +118,12 @@ pub fn size(scene: &Scene) -> Size {
     }
     let (d, i) = (dim as f64, usize::from(dim == 3));
     let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
+    if scene.coupling.is_some() && scene.solver.preset == crate::scene::Preset::SchurAmg {
+        // the multipliers add about a tenth to the dofs
+        let (fe, mf) = (fe_nodes * d, particles * d);
+        let distributed = fe * FE_COUPLED_AMG_PER_DOF[i] + mf * MF_COUPLED_AMG_PER_DOF[i] + krylov(1.1 * (fe + mf));
+        return Size { fe_nodes, fe_cells, particles, dim, replicated, distributed, key };
+    }
     let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
         (Some(mf), true, 3) => MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2),
         (_, true, _) => MF_COUPLED_PER_DOF_2D,

@@ -89,7 +89,11 @@ pub struct Summary {
     pub nnz: f64,
     pub mallocs: f64,
     pub edge_cut: usize,
+    /// The solver preset (scene-file name).
     pub solver: String,
+    /// Why femfree chose that preset, when the scene named none (coupled).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver_chosen: Option<String>,
     pub ksp_type: String,
     pub pc_type: String,
     pub iterations: usize,
@@ -207,7 +211,8 @@ impl Summary {
             nnz: mat.nnz,
             mallocs: mat.mallocs,
             edge_cut: r.parts.edge_cut(),
-            solver: format!("{:?}", r.scene.solver.preset).to_lowercase(),
+            solver: r.scene.solver.preset.name().to_string(),
+            solver_chosen: r.scene.solver.chosen.map(str::to_string),
             ksp_type: report.ksp_type.clone(),
             pc_type: report.pc_type.clone(),
             iterations: report.iterations,

@@ -159,6 +159,30 @@ fn overrides_reach_any_key() {
     assert_eq!(s.dirichlet[0].value, Data::Constant([0.0; 3]));
 }
 
+// Requirement (issue 11): a coupled scene that names no preset gets the
+// factorisation-free "schur_amg" only where AMG is measured to work; a named
+// preset wins, and "schur_amg" needs a coupled scene.
+#[test]
+fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
+    let load = |name: &str, o: &[&str]| scene::load(&configs().join(name), &o.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    let s = load("coupled_mms_3d.toml", &[]).unwrap();
+    assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurAmg, 10.0));
+    assert!(s.solver.chosen.is_some_and(|w| w.contains("lattice")));
+    for (set, why) in
+        [("meshfree.particles=\"clustered\"", "not a lattice"), ("meshfree.dilatation=2.2", "dilatation"), ("meshfree.E=1.0", "material")]
+    {
+        let s = load("coupled_mms_3d.toml", &[set]).unwrap();
+        assert_eq!((s.solver.preset, s.solver.augment), (Preset::Schur, 100.0), "{set}");
+        assert!(s.solver.chosen.is_some_and(|w| w.contains(why)), "{set}: {:?}", s.solver.chosen);
+    }
+    let s = load("crack_plate_2d.toml", &["solver.preset=\"schur_amg\""]).unwrap();
+    assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));
+    let s = load("coupled_mms_3d.toml", &["solver.preset=\"schur\"", "solver.augment=5"]).unwrap();
+    assert_eq!((s.solver.preset, s.solver.augment, s.solver.chosen), (Preset::Schur, 5.0, None));
+    let e = load("fe_cube.toml", &["solver.preset=\"schur_amg\""]).unwrap_err().to_string();
+    assert!(e.contains("solver.preset") && e.contains("\"schur_amg\"") && e.contains("no [coupling]"), "{e}");
+}
+
 fn err_of(text: &str, overrides: &[&str]) -> String {
     let dir = std::env::temp_dir().join(format!("femfree-scene-{}-{}", std::process::id(), text.len()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -24,7 +24,7 @@ use crate::parallel::Ctx;
 use crate::partition::Partition;
 use crate::petsc::{Int, MatStats, Matrix, Vector};
 use crate::problem::{Coupled, FeDomain, MfDomain, Parts, Problem};
-use crate::scene::{Preset, Scene};
+use crate::scene::Scene;
 use crate::sparse::LocalCsr;
 use crate::Error;
 
@@ -35,7 +35,7 @@ pub struct GlueSystem {
     /// The lumped multiplier mass ∫_Ξ ψ_s (scaled) per local λ row.
     pub lumped: Vec<f64>,
     /// E·A_Ξ (the H¹(Ξ) Gram) on this rank's λ rows, λ-space columns: the
-    /// Schur preconditioner's (preset "schur" only).
+    /// Schur preconditioner's (presets "schur" and "schur_amg" only).
     pub a_xi: Option<LocalCsr>,
     /// The scalar M and R as integrated on this rank (rows: band nodes),
     /// for the π reproduction check.
@@ -243,7 +243,7 @@ fn glue_block(
             }
         }
     }
-    let a_xi = (scene.solver.preset == Preset::Schur).then(|| {
+    let a_xi = scene.solver.preset.is_schur().then(|| {
         // the Schur preconditioner's stiffness: S ~ (1/E_I + 1/E_II) M A⁻¹ M / 2
         let (e1, e2) = (c.fe.material.young, c.mf.material.young);
         let e_schur = 2.0 * e1 * e2 / (e1 + e2);

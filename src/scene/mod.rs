@@ -125,8 +125,32 @@ pub enum Preset {
     Amg,
     Gamg,
     Direct,
-    /// FGMRES + PCFIELDSPLIT Schur on the coupled saddle point.
+    /// FGMRES + PCFIELDSPLIT Schur on the coupled saddle point; the
+    /// meshfree + Ξ block of u by MUMPS Cholesky.
     Schur,
+    /// The same Schur fieldsplit with the whole u block by one BoomerAMG
+    /// V-cycle: no factorisation, for supports AMG can see (dilatation up to
+    /// about 1.8, README "Large coupled runs").
+    #[serde(rename = "schur_amg")]
+    SchurAmg,
+}
+
+impl Preset {
+    /// The key's value that names the preset in scene files and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Amg => "amg",
+            Preset::Gamg => "gamg",
+            Preset::Direct => "direct",
+            Preset::Schur => "schur",
+            Preset::SchurAmg => "schur_amg",
+        }
+    }
+
+    /// The fieldsplit/Schur solve of the saddle point (either u preconditioner).
+    pub fn is_schur(self) -> bool {
+        matches!(self, Preset::Schur | Preset::SchurAmg)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -139,6 +163,8 @@ pub struct Solver {
     pub augment: f64,
     /// The saddle point as one AIJ matrix (false) or a MatNest (true).
     pub nest: bool,
+    /// Why femfree chose the preset, when the scene named none (coupled).
+    pub chosen: Option<&'static str>,
 }
 
 /// `[growth]`: quasi-static crack growth (2D), every tip advancing by
@@ -401,7 +427,8 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
-    let solver = solver_spec(&v, &r, coupling.is_some())?;
+    let coupled = coupling.is_some().then(|| coupled_preset(meshfree.as_ref(), &cracks, &material, &zones));
+    let solver = solver_spec(&v, &r, coupled)?;
     let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
     let name =
         r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
@@ -555,7 +582,7 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
                 return Err(v.err(
                     "solver.preset",
                     format!("\"{p}\""),
-                    "coupled scenes are saddle points: use \"schur\" (FGMRES + fieldsplit, the default) or \"direct\" (MUMPS)",
+                    "coupled scenes are saddle points: use \"schur\" (FGMRES + fieldsplit, the default), \"schur_amg\" (the same with u by AMG, for dilatations up to about 1.8) or \"direct\" (MUMPS)",
                 ));
             }
             let partition = match c.as_ref().and_then(|c| c.partition.as_deref()).unwrap_or("separate") {
@@ -831,16 +858,60 @@ fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
 }
 
 /// `[solver]`.
-fn solver_spec(v: &V, r: &raw::RawScene, coupled: bool) -> Result<Solver, SceneError> {
-    let preset = match r.solver.preset.as_deref().unwrap_or(if coupled { "schur" } else { "amg" }) {
+/// The largest dilatation at which one BoomerAMG cycle sees the EFG rows
+/// (README "Large coupled runs": 52-70 outer iterations at 1.6 in 3D; at
+/// 2.2 and 2.5, 490-690).
+pub const AMG_DILATATION: f64 = 1.8;
+
+/// The preset of a coupled scene that names none, and why: the Schur
+/// fieldsplit with u by AMG where AMG is measured to work (a lattice or
+/// jittered cloud whose supports span at most [`AMG_DILATATION`] spacings,
+/// one material, no crack), else with MUMPS on the meshfree + Ξ block.
+fn coupled_preset(
+    mf: Option<&MeshfreeSpec>,
+    cracks: &[Crack],
+    material: &Material,
+    zones: &[crate::material::Zone],
+) -> (Preset, &'static str) {
+    use crate::particles::Placement;
+    let Some(mf) = mf else { return (Preset::Schur, "no meshfree region") };
+    if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
+        // a graded cloud's supports span up to `grading` × the dilatation
+        // along the fine direction: 342 CG + AMG iterations at grading 4
+        return (Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG");
+    }
+    if mf.dilatation > AMG_DILATATION {
+        return (Preset::Schur, "meshfree.dilatation > 1.8, supports too wide for AMG");
+    }
+    if mf.young.is_some_and(|e| e != material.young) || !zones.is_empty() {
+        // γ and the Schur preconditioner are scaled by material.E: at a
+        // contrast of 1e-6 AMG takes 167 iterations and misses MUMPS by 2e-6
+        return (Preset::Schur, "more than one material");
+    }
+    if !cracks.is_empty() {
+        return (Preset::Schur, "a crack (AMG is not measured there)");
+    }
+    (Preset::SchurAmg, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack")
+}
+
+/// `[solver]`. `coupled`: the preset femfree chooses for a coupled scene.
+fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<(Preset, &'static str)>) -> Result<Solver, SceneError> {
+    let chosen = coupled.filter(|_| r.solver.preset.is_none()).map(|(_, why)| why);
+    let default = match coupled {
+        Some((p, _)) => p.name(),
+        None => "amg",
+    };
+    let coupled = coupled.is_some();
+    let preset = match r.solver.preset.as_deref().unwrap_or(default) {
         "amg" => Preset::Amg,
         "gamg" => Preset::Gamg,
         "direct" => Preset::Direct,
         "schur" if coupled => Preset::Schur,
-        "schur" => {
+        "schur_amg" if coupled => Preset::SchurAmg,
+        o @ ("schur" | "schur_amg") => {
             return Err(v.err(
                 "solver.preset",
-                "\"schur\"",
+                format!("\"{o}\""),
                 "the Schur fieldsplit solves coupled saddle points; this scene has no [coupling]: use \"amg\", \"gamg\" or \"direct\"",
             ))
         }
@@ -848,11 +919,14 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: bool) -> Result<Solver, SceneE
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
-                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\"",
+                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\" or \"schur_amg\"",
             ))
         }
     };
-    let augment = r.solver.augment.unwrap_or(100.0);
+    // γ: 100 E/h² makes the Schur preconditioner nearly exact (4-5 outer
+    // iterations with u exact) and leaves the stiff part to MUMPS; one AMG
+    // cycle on all of u does best at 10 (README "Large coupled runs")
+    let augment = r.solver.augment.unwrap_or(if preset == Preset::SchurAmg { 10.0 } else { 100.0 });
     if !(augment.is_finite() && augment > 0.0) {
         return Err(v.err("solver.augment", augment, "γ of the augmented Lagrangian (in E/h²) must be positive"));
     }
@@ -869,7 +943,7 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: bool) -> Result<Solver, SceneE
     if max_it < 1 {
         return Err(v.err("solver.max_it", max_it, "must be at least 1"));
     }
-    Ok(Solver { preset, rtol, max_it: max_it as usize, petsc: r.solver.petsc.clone().unwrap_or_default(), augment, nest })
+    Ok(Solver { preset, rtol, max_it: max_it as usize, petsc: r.solver.petsc.clone().unwrap_or_default(), augment, nest, chosen })
 }
 
 /// For a Gmsh scene the dimension is known only once the mesh is read; vector

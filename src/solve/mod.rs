@@ -37,6 +37,9 @@ pub fn preset_options(p: Preset) -> &'static str {
         // P (applied by PCMAT); u is split again: FE by one BoomerAMG V-cycle,
         // the (small, AMG-hostile) meshfree block by MUMPS Cholesky
         Preset::Schur => "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type fieldsplit -fieldsplit_u_pc_fieldsplit_type symmetric_multiplicative -fieldsplit_u_fieldsplit_fe_ksp_type preonly -fieldsplit_u_fieldsplit_fe_pc_type hypre -fieldsplit_u_fieldsplit_fe_pc_hypre_type boomeramg -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_nodal_coarsen 6 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_strong_threshold 0.5 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_interp_type ext+i -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_P_max 4 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_agg_nl 1 -fieldsplit_u_fieldsplit_mf_ksp_type preonly -fieldsplit_u_fieldsplit_mf_pc_type cholesky -fieldsplit_u_fieldsplit_mf_pc_factor_mat_solver_type mumps -fieldsplit_u_fieldsplit_mf_mat_mumps_icntl_14 100 -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat",
+        // the same Schur fieldsplit, u (FE, particles and the augmented
+        // Ξ coupling) by one nodal BoomerAMG V-cycle: no factorisation
+        Preset::SchurAmg => "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type hypre -fieldsplit_u_pc_hypre_type boomeramg -fieldsplit_u_pc_hypre_boomeramg_nodal_coarsen 6 -fieldsplit_u_pc_hypre_boomeramg_strong_threshold 0.5 -fieldsplit_u_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_pc_hypre_boomeramg_interp_type ext+i -fieldsplit_u_pc_hypre_boomeramg_P_max 4 -fieldsplit_u_pc_hypre_boomeramg_agg_nl 1 -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat",
     }
 }
 
@@ -128,7 +131,7 @@ pub fn solve_problem(
 ) -> Result<Solution, Error> {
     collective(ctx, configure(&scene.solver, command_line))?;
     match (problem, &sys.glue) {
-        (Problem::Coupled(c), Some(g)) if scene.solver.preset == Preset::Schur => {
+        (Problem::Coupled(c), Some(g)) if scene.solver.preset.is_schur() => {
             let d = layout.dim;
             let part = parts.fe.as_ref().expect("FE");
             let own = part.owned_nodes(layout.rank);
