@@ -1866,6 +1866,29 @@ fn bad_effect_input_is_refused_naming_the_key() {
     let _ = dir;
 }
 
+// Requirement (issue 12): a zone of another material inside the SIF domain
+// of a 3D front is refused, and the error names the front's point in full
+// (x, y, z), not its projection on the xy plane.
+#[test]
+fn a_zone_in_the_sif_domain_of_a_3d_front_names_the_point_of_the_front() {
+    let out = out_dir("zone-front-3d");
+    let sc = scene("crack_penny_3d");
+    let mut args = vec!["run", &sc, "--out", out.to_str().unwrap()];
+    for s in [
+        "mesh.cells=[10,10,20]",
+        "meshfree.spacing=0.03636363636363636",
+        "meshfree.cells=[12,12,12]",
+        "material.zone=[{min = [0.1, 0.1, -0.05], max = [0.6, 0.6, 0.05], E = 3000.0}]",
+    ] {
+        args.extend(["--set", s]);
+    }
+    fails_cleanly(2, &args, &out, &["crack[0]", "SIF domain", "another material"]);
+    let o = mpirun(2, &args);
+    let text = String::from_utf8_lossy(&o.stderr).to_string();
+    let at = text.split("tip at [").nth(1).and_then(|t| t.split(']').next()).unwrap_or_else(|| panic!("{text}"));
+    assert_eq!(at.split(',').count(), 3, "a 3D front point has three coordinates: {text}");
+}
+
 // Requirement (issue 12): a crack in a body of several materials. The SIFs
 // take the material at the tip: the edge-cracked plate made all of a zone
 // twice as stiff keeps K_I (it is loaded by tractions) and halves J; a zone

@@ -250,7 +250,7 @@ pub fn tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) ->
             }
             let sums = ctx.sum_vec(&sums);
             if ctx.sum(mixed) > 0.0 {
-                return Err(crate::crack::CrackError::MixedTipDomain { index, tip: [tip[0], tip[1]], radius: rmax }.into());
+                return Err(crate::crack::CrackError::MixedTipDomain { index, tip: tip[..2].to_vec(), radius: rmax }.into());
             }
             let domains: Vec<Domain> = (0..3)
                 .map(|k| Domain {
@@ -492,7 +492,7 @@ fn front_tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) 
             }
             let sums = ctx.sum_vec(&sums);
             if ctx.sum(mixed) > 0.0 {
-                return Err(crate::crack::CrackError::MixedTipDomain { index, tip: [fp.p[0], fp.p[1]], radius: rmax }.into());
+                return Err(crate::crack::CrackError::MixedTipDomain { index, tip: fp.p.to_vec(), radius: rmax }.into());
             }
             let domains: Vec<Domain> = (0..3)
                 .map(|k| {

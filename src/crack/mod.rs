@@ -98,8 +98,9 @@ pub enum CrackError {
     Shape { index: usize, why: String },
     #[error("particle {particle} at {point:?} lies on crack[{index}] (within {tol:.1e}): it would see both faces and bridge the crack; shift the cloud (meshfree.spacing, or the region) so that no particle sits on a crack")]
     ParticleOnCrack { index: usize, particle: usize, point: [f64; 3], tol: f64 },
+    /// `tip`: a 2D tip (x, y), or a point of a 3D front (x, y, z).
     #[error("crack[{index}]: the SIF domain around the tip at {tip:?} (radius {radius:.4}) reaches a zone of another material, and the interaction integral assumes one material: move the zone (material.zone) at least that far from the tip")]
-    MixedTipDomain { index: usize, tip: [f64; 2], radius: f64 },
+    MixedTipDomain { index: usize, tip: Vec<f64>, radius: f64 },
     #[error("crack[{index}].points: point {point:?} lies outside the meshfree region {min:?}..{max:?}")]
     Outside { index: usize, point: [f64; 3], min: [f64; 3], max: [f64; 3] },
 }
