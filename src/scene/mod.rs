@@ -582,7 +582,7 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
                 return Err(v.err(
                     "solver.preset",
                     format!("\"{p}\""),
-                    "coupled scenes are saddle points: use \"schur\" (FGMRES + fieldsplit, the default), \"schur_amg\" (the same with u by AMG, for dilatations up to about 1.8) or \"direct\" (MUMPS)",
+                    "coupled scenes are saddle points: use \"schur\" (FGMRES + fieldsplit, MUMPS on the meshfree block), \"schur_amg\" (the same with u by AMG, for dilatations up to about 1.8) or \"direct\" (MUMPS); with none named femfree picks one of the first two",
                 ));
             }
             let partition = match c.as_ref().and_then(|c| c.partition.as_deref()).unwrap_or("separate") {
@@ -857,10 +857,9 @@ fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
     }
 }
 
-/// `[solver]`.
 /// The largest dilatation at which one BoomerAMG cycle sees the EFG rows
-/// (README "Large coupled runs": 52-70 outer iterations at 1.6 in 3D; at
-/// 2.2 and 2.5, 490-690).
+/// (README "Large coupled runs": 52-70 outer iterations at 1.6 in 3D; 458
+/// at 2.2 in 3D and 489-687 at 2.5 in 2D).
 pub const AMG_DILATATION: f64 = 1.8;
 
 /// The preset of a coupled scene that names none, and why: the Schur
