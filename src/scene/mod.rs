@@ -895,13 +895,12 @@ fn coupled_preset(
 
 /// `[solver]`. `coupled`: the preset femfree chooses for a coupled scene.
 fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<(Preset, &'static str)>) -> Result<Solver, SceneError> {
-    let chosen = coupled.filter(|_| r.solver.preset.is_none()).map(|(_, why)| why);
-    let default = match coupled {
-        Some((p, _)) => p.name(),
-        None => "amg",
+    let Some(name) = r.solver.preset.as_deref() else {
+        let (preset, chosen) = coupled.map_or((Preset::Amg, None), |(p, why)| (p, Some(why)));
+        return solver_options(v, r, preset, chosen);
     };
     let coupled = coupled.is_some();
-    let preset = match r.solver.preset.as_deref().unwrap_or(default) {
+    let preset = match name {
         "amg" => Preset::Amg,
         "gamg" => Preset::Gamg,
         "direct" => Preset::Direct,
@@ -922,6 +921,11 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<(Preset, &'static str)>
             ))
         }
     };
+    solver_options(v, r, preset, None)
+}
+
+/// `[solver]`'s other keys, for `preset` (`chosen`: why femfree chose it).
+fn solver_options(v: &V, r: &raw::RawScene, preset: Preset, chosen: Option<&'static str>) -> Result<Solver, SceneError> {
     // γ: 100 E/h² makes the Schur preconditioner nearly exact (4-5 outer
     // iterations with u exact) and leaves the stiff part to MUMPS; one AMG
     // cycle on all of u does best at 10 (README "Large coupled runs")

@@ -22,13 +22,48 @@ pub enum SolveError {
     Petsc(#[from] petsc::PetscError),
 }
 
+/// The BoomerAMG options of every preset that uses it, for the options
+/// prefix `$p` ("" or a split's "fieldsplit_…_"): nodal (block) coarsening
+/// on the d×d blocks, HMIS, ext+i interpolation, one aggressive level.
+macro_rules! boomeramg {
+    ($p:literal) => {
+        concat!(
+            "-",
+            $p,
+            "pc_type hypre -",
+            $p,
+            "pc_hypre_type boomeramg -",
+            $p,
+            "pc_hypre_boomeramg_nodal_coarsen 6 -",
+            $p,
+            "pc_hypre_boomeramg_strong_threshold 0.5 -",
+            $p,
+            "pc_hypre_boomeramg_coarsen_type HMIS -",
+            $p,
+            "pc_hypre_boomeramg_interp_type ext+i -",
+            $p,
+            "pc_hypre_boomeramg_P_max 4 -",
+            $p,
+            "pc_hypre_boomeramg_agg_nl 1"
+        )
+    };
+}
+
+/// The Schur fieldsplit on (u, λ), P as λ's preconditioner (PCMAT), and
+/// u's preconditioner `$u` (options of the prefix fieldsplit_u_).
+macro_rules! schur {
+    ($u:expr) => {
+        concat!("-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly ", $u, " -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat")
+    };
+}
+
 /// PETSc options of a preset.
 pub fn preset_options(p: Preset) -> &'static str {
     match p {
         // BoomerAMG for vector problems: nodal (block) coarsening on the
         // d×d blocks; `-pc_hypre_boomeramg_vec_interp_variant 2` would add the
         // rigid-body interpolation (slower here, see README).
-        Preset::Amg => "-ksp_type cg -pc_type hypre -pc_hypre_type boomeramg -pc_hypre_boomeramg_nodal_coarsen 6 -pc_hypre_boomeramg_strong_threshold 0.5 -pc_hypre_boomeramg_coarsen_type HMIS -pc_hypre_boomeramg_interp_type ext+i -pc_hypre_boomeramg_P_max 4 -pc_hypre_boomeramg_agg_nl 1",
+        Preset::Amg => concat!("-ksp_type cg ", boomeramg!("")),
         Preset::Gamg => "-ksp_type cg -pc_type gamg -pc_gamg_type agg -pc_gamg_agg_nsmooths 1 -mg_levels_ksp_type chebyshev -mg_levels_pc_type jacobi",
         // ICNTL(14): 100 % more workspace than MUMPS estimates; saddle points
         // with a stiffness contrast delay many pivots (INFOG(1) = -9 at 20 %)
@@ -36,10 +71,14 @@ pub fn preset_options(p: Preset) -> &'static str {
         // saddle.rs: splits u and lm, the Schur preconditioner is the matrix
         // P (applied by PCMAT); u is split again: FE by one BoomerAMG V-cycle,
         // the (small, AMG-hostile) meshfree block by MUMPS Cholesky
-        Preset::Schur => "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type fieldsplit -fieldsplit_u_pc_fieldsplit_type symmetric_multiplicative -fieldsplit_u_fieldsplit_fe_ksp_type preonly -fieldsplit_u_fieldsplit_fe_pc_type hypre -fieldsplit_u_fieldsplit_fe_pc_hypre_type boomeramg -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_nodal_coarsen 6 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_strong_threshold 0.5 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_interp_type ext+i -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_P_max 4 -fieldsplit_u_fieldsplit_fe_pc_hypre_boomeramg_agg_nl 1 -fieldsplit_u_fieldsplit_mf_ksp_type preonly -fieldsplit_u_fieldsplit_mf_pc_type cholesky -fieldsplit_u_fieldsplit_mf_pc_factor_mat_solver_type mumps -fieldsplit_u_fieldsplit_mf_mat_mumps_icntl_14 100 -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat",
+        Preset::Schur => schur!(concat!(
+            "-fieldsplit_u_pc_type fieldsplit -fieldsplit_u_pc_fieldsplit_type symmetric_multiplicative -fieldsplit_u_fieldsplit_fe_ksp_type preonly ",
+            boomeramg!("fieldsplit_u_fieldsplit_fe_"),
+            " -fieldsplit_u_fieldsplit_mf_ksp_type preonly -fieldsplit_u_fieldsplit_mf_pc_type cholesky -fieldsplit_u_fieldsplit_mf_pc_factor_mat_solver_type mumps -fieldsplit_u_fieldsplit_mf_mat_mumps_icntl_14 100"
+        )),
         // the same Schur fieldsplit, u (FE, particles and the augmented
         // Ξ coupling) by one nodal BoomerAMG V-cycle: no factorisation
-        Preset::SchurAmg => "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly -fieldsplit_u_pc_type hypre -fieldsplit_u_pc_hypre_type boomeramg -fieldsplit_u_pc_hypre_boomeramg_nodal_coarsen 6 -fieldsplit_u_pc_hypre_boomeramg_strong_threshold 0.5 -fieldsplit_u_pc_hypre_boomeramg_coarsen_type HMIS -fieldsplit_u_pc_hypre_boomeramg_interp_type ext+i -fieldsplit_u_pc_hypre_boomeramg_P_max 4 -fieldsplit_u_pc_hypre_boomeramg_agg_nl 1 -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat",
+        Preset::SchurAmg => schur!(boomeramg!("fieldsplit_u_")),
     }
 }
 
