@@ -197,7 +197,7 @@ pub fn solve_problem(
                 gamma: scene.solver.augment,
                 nest: scene.solver.nest,
             };
-            let (rep, times) = saddle::solve(ctx, &sys.a, &sys.b, &mut sys.x, spec)?;
+            let (rep, times) = saddle::solve(ctx, &mut sys.a, &sys.b, &mut sys.x, spec)?;
             Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })
         }
         _ => {

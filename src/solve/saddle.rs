@@ -59,9 +59,11 @@ pub struct SaddleReport {
     pub matrix: &'static str,
 }
 
-/// Solves the augmented saddle point `a x = b` (a assembled, Dirichlet rows
-/// eliminated) with the options in PETSc's database (collective).
-pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), Error> {
+/// Solves the saddle point `a x = b` (a assembled, Dirichlet rows
+/// eliminated) with the options in PETSc's database (collective). `a` is
+/// augmented in place (its u block becomes A_γ; the solution is the same,
+/// since B u = 0): no copy of the u block is kept beside it.
+pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), Error> {
     let t0 = std::time::Instant::now();
     let l = s.layout;
     let d = l.dim;
@@ -70,25 +72,22 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
     let (lm_first, u_first) = (l.lm_space_first(), l.u_space_first());
     let is_u = IndexSet::stride(u_rows.start, n_u, d)?;
     let is_lm = IndexSet::stride(lm_rows.start, n_lm, d)?;
-    let mut k = a.sub(&is_u, &is_u)?;
-    let bb = a.sub(&is_lm, &is_u)?;
-    let bt = a.sub(&is_u, &is_lm)?;
-    // γ Bᵀ W⁻¹ B = γ CᵀC with C = W^{-1/2} B
+    // γ Bᵀ W⁻¹ B = CᵀC with C = (γ/W)^{1/2} B: B is a's λ rows over all
+    // its columns (nonzero in the u columns only), so CᵀC lies in the u
+    // block; a ← CᵀC + a, the assembled a (our storage) then freed
     let mut w_isqrt = Vector::mpi(n_lm, d)?;
     w_isqrt.with_local_mut(|v| {
         for (o, w) in v.iter_mut().zip(s.lumped) {
-            *o = 1.0 / w.sqrt();
+            *o = (s.gamma / w).sqrt();
         }
     })?;
-    let mut c = bb.copy()?;
+    let mut c = a.sub(&is_lm, &IndexSet::stride(l.first(), l.local_rows(), d)?)?;
     c.scale_rows(&w_isqrt)?;
-    let ctc = c.transpose_mat_mult(&c)?;
+    let mut a_gamma = c.transpose_mat_mult(&c)?;
     drop(c);
-    k.axpy(s.gamma, &ctc)?;
-    drop(ctc);
-    k.set_block_size(d)?;
+    a_gamma.axpy(1.0, a)?;
+    *a = a_gamma;
     let coords = coordinates(&s.u_coords[..n_u / d], d)?;
-    k.set_rigid_body_near_null_space(&coords)?;
     is_u.set_rigid_body_near_null_space(&coords)?;
     // P = −W⁻¹ (E A_Ξ + γ W) W⁻¹ on the λ space
     let LocalCsr { rowptr, cols, mut vals } = s.a_xi;
@@ -109,9 +108,19 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
         }
     })?;
     p.scale_rows_columns(&w_inv)?;
-    let nest = Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?;
-    let op = if s.nest { nest } else { nest.to_aij()? };
-    let mut ksp = super::collective(ctx, Ksp::saddle(&op, [("u", &is_u), ("lm", &is_lm)], &p))?;
+    // the blocks of A_γ joined as a MatNest (referenced, not copied), or a itself
+    let nest = match s.nest {
+        true => {
+            let mut k = a.sub(&is_u, &is_u)?;
+            k.set_block_size(d)?;
+            k.set_rigid_body_near_null_space(&coords)?;
+            let (bb, bt) = (a.sub(&is_lm, &is_u)?, a.sub(&is_u, &is_lm)?);
+            Some(Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?)
+        }
+        false => None,
+    };
+    let op: &Matrix = nest.as_ref().unwrap_or(a);
+    let mut ksp = super::collective(ctx, Ksp::saddle(op, [("u", &is_u), ("lm", &is_lm)], &p))?;
     super::collective(ctx, ksp.set_up())?;
     // a fieldsplit on u (the default) splits it into FE and particles
     let is_fe = IndexSet::stride(u_first, n_fe, d)?;
