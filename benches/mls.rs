@@ -90,6 +90,15 @@ fn main() {
         total_nb as f64 / pts.len() as f64,
         best * 1e6
     );
+    let mut best_values = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        for (p, nb) in pts.iter().zip(&lists) {
+            mls.values(p, nb, &mut sh).unwrap();
+        }
+        best_values = best_values.min(t.elapsed().as_secs_f64() / pts.len() as f64);
+    }
+    println!("| MLS shape functions alone (`Mls::values`, for R) | {:.2} µs per point |", best_values * 1e6);
     println!("| k-d tree query (kiddo) | {:.2} µs per point |", t_query * 1e6);
 
     // 2. EFG assembly per quadrature point (one rank)
@@ -131,6 +140,49 @@ fn main() {
         local.pattern_nnz as f64 / dofs as f64,
         dofs,
         local.pattern_nnz as f64 * 12.0 / 1048576.0
+    );
+
+    // 2b. R per band point: `coupled_mms_3d` at K = 4 (32³ cells, 4 layers,
+    // particles at 1/32, dilatation 1.6), its whole band on one rank
+    let m3 = femfree::mesh::box_mesh([0.0; 3], [1.0; 3], &[32, 32, 32]);
+    let (lo, hi) = ([0.25; 3], [0.75; 3]);
+    let ov = femfree::coupling::overlap(&m3, &m3.node_cells(), lo, hi, 4).unwrap();
+    let cloud = Cloud::build(3, lo, hi, 1.0 / 32.0, 1.6, &Placement::Lattice).unwrap();
+    let bg = Background::new(3, lo, hi, &[16, 16, 16], 3);
+    let efg = Efg { mls, cloud: &cloud, cracks: &cracks, bg: &bg };
+    let n_points = ov.cells.len() * 27;
+    let t = Instant::now();
+    let r = femfree::coupling::coupling(&m3, &ov, &efg, 3).unwrap();
+    let t_r = t.elapsed().as_secs_f64();
+    let entries: usize = r.rows.iter().map(|row| row.len()).sum();
+    // the same points searched one by one, with the full shape functions
+    let (mut ws, mut phi, mut nbs) = (efg::Workspace::default(), Vec::new(), Vec::new());
+    let t = Instant::now();
+    femfree::coupling::for_each_band_point(&m3, &ov.cells, 3, |_, _, x, _| {
+        efg.shape_values(x, &mut ws, &mut phi)?;
+        nbs.push(phi.len());
+        Ok::<(), femfree::mls::MlsError>(())
+    })
+    .unwrap();
+    let t_point_by_point = t.elapsed().as_secs_f64();
+    let mean_nb = nbs.iter().sum::<usize>() as f64 / nbs.len() as f64;
+    println!(
+        "| R of `coupled_mms_3d` at K = 4 on one rank: {} band cells, {} points, {:.1} particles per point, {} entries | {:.2} s, {:.2} µs per point |",
+        ov.cells.len(),
+        n_points,
+        mean_nb,
+        entries,
+        t_r,
+        t_r / n_points as f64 * 1e6
+    );
+    println!(
+        "| … its kernel (`Mls::values`, above) | {:.2} µs per point: whole point / kernel {:.2}× |",
+        best_values * 1e6,
+        t_r / n_points as f64 / best_values
+    );
+    println!(
+        "| … searched point by point with gradients (before) | {:.2} µs per point, without the summation |",
+        t_point_by_point / n_points as f64 * 1e6
     );
 
     // 3. meshfree against FE at equal DOF

@@ -217,8 +217,8 @@ impl<'a> Clock<'a> {
         Ok(r)
     }
 
-    pub(crate) fn times(&self, solve: solve::SolveTimes) -> summary::Times {
-        summary::Times::new(self.ctx, self.times, solve, self.start)
+    pub(crate) fn times(&self, assembly: assembly::system::AssemblyTimes, solve: solve::SolveTimes) -> summary::Times {
+        summary::Times::new(self.ctx, self.times, assembly, solve, self.start)
     }
 }
 
@@ -289,7 +289,7 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
         fx.add("stress_intensity");
     }
     let u_norm = system.x.norm2()?;
-    let times = clock.times(solution.times);
+    let times = clock.times(system.times, solution.times);
     let summary = Summary::new(summary::Run {
         ctx,
         scene: &scene,
@@ -335,6 +335,10 @@ fn describe_system(layout: &BlockLayout, s: &assembly::system::System) -> String
     t += &format!(", {:.0} nonzeros ({:.0} per row), {} mallocs", s.stats.nnz, s.stats.nnz / n as f64, s.stats.mallocs);
     if s.quadrature_points > 0 {
         t += &format!(", {} quadrature points", s.quadrature_points);
+    }
+    let a = &s.times;
+    if a.glue > 0.0 || a.efg > 0.0 {
+        t += &format!("; rank 0: FE {:.2} s, glue {:.2} s, EFG {:.2} s, matrix {:.2} s", a.fe, a.glue, a.efg, a.matrix);
     }
     t
 }

@@ -6,6 +6,7 @@
 //! and carries the first failing rank's message, so all ranks stop together
 //! with one message and nobody waits in a collective that never comes.
 use mpi::collective::SystemOperation;
+use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 
@@ -72,6 +73,23 @@ impl Ctx {
         let mut v = vec![0.0; self.size];
         self.world.all_gather_into(&x, &mut v[..]);
         v
+    }
+
+    /// Sends `to[q]` to rank q (collective, MPI_Alltoallv) and returns what
+    /// every rank sent to this one, in rank order.
+    pub fn exchange(&self, to: &[Vec<f64>]) -> Vec<f64> {
+        assert_eq!(to.len(), self.size, "one buffer per rank");
+        let counts: Vec<i32> = to.iter().map(|b| i32::try_from(b.len()).expect("an exchange of under 2^31 values")).collect();
+        let mut from_counts = vec![0i32; self.size];
+        self.world.all_to_all_into(&counts[..], &mut from_counts[..]);
+        let displs = |c: &[i32]| c.iter().scan(0, |acc, &n| Some(std::mem::replace(acc, *acc + n))).collect::<Vec<i32>>();
+        let send: Vec<f64> = to.concat();
+        let mut recv = vec![0.0; from_counts.iter().map(|&n| n as usize).sum()];
+        let (sd, rd) = (displs(&counts), displs(&from_counts));
+        let out = Partition::new(&send[..], &counts[..], &sd[..]);
+        let mut into = PartitionMut::new(&mut recv[..], &from_counts[..], &rd[..]);
+        self.world.all_to_all_varcount_into(&out, &mut into);
+        recv
     }
 
     /// The ranks that share this rank's node (and its memory).

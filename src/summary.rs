@@ -21,6 +21,17 @@ pub struct Times {
     pub solve_phase: f64,
     pub output: f64,
     pub total: f64,
+    /// The assemble stage's parts (max over ranks; 0 where a part is
+    /// absent): K_I, the glue (M, R, W, A_Ξ), K_II, the matrix (rows
+    /// merged, PETSc matrix, Dirichlet rows).
+    #[serde(default)]
+    pub assemble_fe: f64,
+    #[serde(default)]
+    pub assemble_glue: f64,
+    #[serde(default)]
+    pub assemble_efg: f64,
+    #[serde(default)]
+    pub assemble_matrix: f64,
 }
 
 impl Times {
@@ -32,8 +43,18 @@ impl Times {
 
     /// Phase times (already max over ranks: mesh, partition, assemble, solve,
     /// output), the solver's own split and the run's start (collective).
-    pub fn new(ctx: &Ctx, phases: [f64; 5], solve: crate::solve::SolveTimes, start: std::time::Instant) -> Times {
+    pub fn new(
+        ctx: &Ctx,
+        phases: [f64; 5],
+        assembly: crate::assembly::system::AssemblyTimes,
+        solve: crate::solve::SolveTimes,
+        start: std::time::Instant,
+    ) -> Times {
         Times {
+            assemble_fe: ctx.max(assembly.fe),
+            assemble_glue: ctx.max(assembly.glue),
+            assemble_efg: ctx.max(assembly.efg),
+            assemble_matrix: ctx.max(assembly.matrix),
             mesh: phases[0],
             partition: phases[1],
             assemble: phases[2],

@@ -1,6 +1,6 @@
 //! The coupling core (serial): overlap band, energy weights, M, R and the
 //! transfer operator π = M⁻¹R reproducing constants and linear fields.
-use femfree::coupling::{coupling, mass, overlap, transfer};
+use femfree::coupling::{coupling, for_each_band_point, mass, overlap, transfer};
 use femfree::crack::Cracks;
 use femfree::efg::{Background, Efg};
 use femfree::mesh::box_mesh;
@@ -63,6 +63,53 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
                 let err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - g(&m.coords[s as usize])).abs()).fold(0.0, f64::max);
                 println!("{dim}D {placement:?} field {field}: max π error {err:e}");
                 assert!(err < 1e-12, "{dim}D {placement:?} field {field}: π error {err:e}");
+            }
+        }
+    }
+}
+
+// R is integrated with each band cell's particles searched once and φ
+// alone computed: the same entries as a point-by-point search with the
+// full shape functions.
+#[test]
+fn r_with_one_search_per_cell_equals_r_searched_point_by_point() {
+    for (dim, cells, min, max, spacing) in [
+        (2usize, vec![16usize, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0], 0.05),
+        (3, vec![8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75], 0.0625),
+    ] {
+        let m = box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], &cells);
+        let ov = overlap(&m, &m.node_cells(), min, max, 2).unwrap();
+        for placement in [Placement::Lattice, Placement::Jittered { amount: 0.4, seed: 5 }] {
+            let cloud = Cloud::build(dim, min, max, spacing, 1.9, &placement).unwrap();
+            let n_bg: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round() as usize).collect();
+            let bg = Background::new(dim, min, max, &n_bg, 2);
+            let cracks = Cracks::new(Vec::new());
+            let efg = quartic_linear(dim, &cloud, &cracks, &bg);
+            let r = coupling(&m, &ov, &efg, 3).unwrap();
+            let mut want = vec![std::collections::BTreeMap::<u32, f64>::new(); ov.nodes.len()];
+            let (mut ws, mut phi) = (femfree::efg::Workspace::default(), Vec::new());
+            for_each_band_point(&m, &ov.cells, 3, |nodes, psi, x, w| {
+                efg.shape_values(x, &mut ws, &mut phi)?;
+                for (&s, &l) in nodes.iter().zip(psi) {
+                    let row = &mut want[ov.nodes.binary_search(&s).unwrap()];
+                    for &(a, v) in &phi {
+                        *row.entry(a).or_default() += w * l * v;
+                    }
+                }
+                Ok::<(), femfree::mls::MlsError>(())
+            })
+            .unwrap();
+            let scale = want.iter().flat_map(|row| row.values()).fold(0.0f64, |m, v| m.max(v.abs()));
+            for (k, row) in want.iter().enumerate() {
+                let got: std::collections::BTreeMap<u32, f64> = r.rows[k].iter().copied().collect();
+                let keys = |m: &std::collections::BTreeMap<u32, f64>| {
+                    m.iter().filter(|e| e.1.abs() > 1e-14 * scale).map(|e| *e.0).collect::<Vec<_>>()
+                };
+                assert_eq!(keys(&got), keys(row), "{dim}D {placement:?}: the particles of R's row {k}");
+                for (a, v) in row {
+                    let g = got.get(a).copied().unwrap_or(0.0);
+                    assert!((g - v).abs() <= 1e-13 * scale, "{dim}D {placement:?}: R[{k}][{a}] = {g:e}, point by point {v:e}");
+                }
             }
         }
     }

@@ -126,6 +126,33 @@ fn gradients_match_finite_differences() {
 }
 
 #[test]
+fn the_values_alone_are_the_same_bits_as_the_full_shape_functions_and_fail_alike() {
+    let points = [[0.43, 0.31, 0.27], [0.0, 0.0, 0.0], [0.97, 0.79, 0.6], [0.55, 0.05, 0.33]];
+    for (dim, cloud, kind) in clouds() {
+        for basis in [Basis::Linear, Basis::Quadratic] {
+            for weight in [Weight::Cubic, Weight::Quartic, Weight::Wendland] {
+                let mls = Mls { dim, weight, basis, min_rcond: 1e-12 };
+                let (mut full, mut vals) = (Shape::default(), Shape::default());
+                for x0 in points {
+                    let x = if dim == 2 { [x0[0], x0[1], 0.0] } else { x0 };
+                    let nb = nbrs(&cloud, &x);
+                    mls.shape(&x, &nb, &mut full).unwrap();
+                    mls.values(&x, &nb, &mut vals).unwrap();
+                    assert_eq!(full.phi, vals.phi, "{dim}D {kind} {basis:?} {weight:?} at {x:?}");
+                }
+            }
+        }
+    }
+    // a singular moment matrix is the same error
+    let cloud = Cloud::build(2, [0.0; 3], [1.0, 1.0, 0.0], 0.1, 0.65, &Placement::Lattice).unwrap();
+    let mls = Mls { dim: 2, weight: Weight::Cubic, basis: Basis::Linear, min_rcond: 1e-12 };
+    let x = [0.52, 0.5, 0.0];
+    let nb = nbrs(&cloud, &x);
+    let (a, b) = (mls.shape(&x, &nb, &mut Shape::default()).unwrap_err(), mls.values(&x, &nb, &mut Shape::default()).unwrap_err());
+    assert_eq!(a.to_string(), b.to_string());
+}
+
+#[test]
 fn too_small_a_support_is_a_clear_error() {
     let cloud = Cloud::build(2, [0.0; 3], [1.0, 1.0, 0.0], 0.1, 0.65, &Placement::Lattice).unwrap();
     let mls = Mls { dim: 2, weight: Weight::Cubic, basis: Basis::Linear, min_rcond: 1e-12 };

@@ -27,6 +27,7 @@ use crate::problem::{Coupled, FeDomain, MfDomain, Parts, Problem};
 use crate::scene::Scene;
 use crate::sparse::LocalCsr;
 use crate::Error;
+use std::time::Instant;
 
 /// What the glue leaves for the solver and the post-processing.
 pub struct GlueSystem {
@@ -53,6 +54,20 @@ pub struct System {
     /// EFG quadrature points, summed over the ranks (0 without Ω_II).
     pub quadrature_points: u64,
     pub glue: Option<GlueSystem>,
+    /// Where the stage's time went, on this rank.
+    pub times: AssemblyTimes,
+}
+
+/// The assemble stage's parts on one rank, in seconds: K_I and f_I, the
+/// glue (M, R, W and A_Ξ), K_II and f_II, and the matrix (a coupled
+/// problem's rows merged, the PETSc matrix and vectors made, the Dirichlet
+/// rows, the near-null space).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AssemblyTimes {
+    pub fe: f64,
+    pub glue: f64,
+    pub efg: f64,
+    pub matrix: f64,
 }
 
 /// The assemble stage (collective).
@@ -68,17 +83,22 @@ pub fn assemble(
     let mut rhs = vec![0.0; layout.local_rows()];
     let mut qp = 0;
     let mut glue = None;
+    let mut times = AssemblyTimes::default();
+    let since = |t: Instant| t.elapsed().as_secs_f64();
+    let t = Instant::now();
     // one block straight into PETSc, or blocks merged with the glue
     let csr = match problem {
         Problem::Fe(fe) => {
             let (k, f) = fe_block(ctx, scene, fe, parts.fe.as_ref().expect("FE"), None, fx)?;
             rhs.copy_from_slice(&f);
+            times.fe = since(t);
             k
         }
         Problem::Mf(mf) => {
             let (k, f, q) = mf_block(ctx, scene, mf, parts.mf.as_ref().expect("MF"), None, fx)?;
             rhs.copy_from_slice(&f);
             qp = q;
+            times.efg = since(t);
             k
         }
         Problem::Coupled(c) => {
@@ -90,16 +110,25 @@ pub fn assemble(
             rows.push_csr(0, &k_i, |col| layout.fe(col / d, col % d));
             rhs[..f_i.len()].copy_from_slice(&f_i);
             drop(k_i);
+            times.fe = since(t);
+            let t = Instant::now();
             glue = Some(glue_block(ctx, scene, c, fe_part, mf_part, layout, &mut rows, fx)?);
+            times.glue = since(t);
+            let t = Instant::now();
             let alpha_ii = |x: &[f64; 3]| c.glue.alpha_ii(x);
             let (k_ii, f_ii, q) = mf_block(ctx, scene, &c.mf, mf_part, Some(&alpha_ii), fx)?;
             let off = layout.nodes_of(ctx.rank)[0] * d;
             rows.push_csr(off, &k_ii, |col| layout.mf(col / d, col % d));
             rhs[off..off + f_ii.len()].copy_from_slice(&f_ii);
             qp = q;
-            rows.into_csr()
+            times.efg = since(t);
+            let t = Instant::now();
+            let csr = rows.into_csr();
+            times.matrix = since(t);
+            csr
         }
     };
+    let t = Instant::now();
     let mut a = Matrix::aij_in_place(layout.first(), d, csr.rowptr, csr.cols, csr.vals)?;
     a.assemble()?;
     let mut b = Vector::mpi(layout.local_rows(), d)?;
@@ -119,7 +148,8 @@ pub fn assemble(
         a.set_rigid_body_near_null_space(&coords)?;
     }
     let stats = a.stats()?;
-    Ok(System { a, b, x, stats, quadrature_points: ctx.sum(qp as f64) as u64, glue })
+    times.matrix += since(t);
+    Ok(System { a, b, x, stats, quadrature_points: ctx.sum(qp as f64) as u64, glue, times })
 }
 
 /// The positions of this rank's u rows' nodes: its FE nodes, then its
@@ -224,11 +254,13 @@ fn glue_block(
             }
         }
     });
-    // −R and −Rᵀ on the band cells that reach this rank's rows; φ is
-    // rational and δ may be below h: the rule follows meshfree.gauss
-    let mine = coupling::band_cells_of_rank(mesh, ov, &c.mf.cloud, fe_part, mf_part, me);
+    // −R and −Rᵀ: each band cell integrated by its owner, the entries then
+    // handed to the ranks whose rows hold them; φ is rational and δ may be
+    // below h: the rule follows meshfree.gauss
+    let mine = coupling::band_cells_of_rank(ov, fe_part, me);
     let r_res = coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), c.mf.spec.gauss.max(3), |s, a, v| r_xi.add(pos(s), a, v));
     ctx.agree(r_res.map_err(Error::from))?;
+    coupling::share_r(ctx, &mut r_xi, ov, fe_part, mf_part);
     for (k, row) in r_xi.rows.iter().enumerate() {
         for &(a, v) in row {
             let an = mf_part.new_of_old[a as usize] as usize;

@@ -172,24 +172,40 @@ pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
     pairs
 }
 
-/// The band cells whose R entries reach rank `me`'s rows: a cell with a
-/// node it owns (its multiplier rows), or one an owned particle's support
-/// may meet (within the cell's circumradius + ρ_max of its center).
-pub fn band_cells_of_rank(mesh: &Mesh, ov: &Overlap, cloud: &Cloud, fe: &Partition, mf: &Partition, me: usize) -> Vec<u32> {
-    let mut near = Vec::new();
-    let mut x = [[0.0; 3]; 4];
-    ov.cells
-        .iter()
-        .copied()
-        .filter(|&c| {
-            if mesh.cell(c as usize).iter().any(|&v| fe.node_part[v as usize] as usize == me) {
-                return true;
+/// The band cells rank `me` integrates R on: those it owns in the FE
+/// partition, so that each cell is integrated once ([`share_r`] then hands
+/// each entry to the ranks whose rows hold it).
+pub fn band_cells_of_rank(ov: &Overlap, fe: &Partition, me: usize) -> Vec<u32> {
+    ov.cells.iter().copied().filter(|&c| fe.cell_part[c as usize] as usize == me).collect()
+}
+
+/// Completes this rank's R (rows: positions in `ov.nodes`, columns:
+/// particles) from the others' partial sums: after it, R's entries are
+/// whole in the rows of this rank's multipliers (its band nodes) and in the
+/// columns of its particles (collective). Each rank sends an entry it
+/// integrated to the owner of its node and to the owner of its particle.
+pub fn share_r(ctx: &crate::parallel::Ctx, r: &mut Rows, ov: &Overlap, fe: &Partition, mf: &Partition) {
+    if ctx.size == 1 {
+        return;
+    }
+    let mut to = vec![Vec::new(); ctx.size];
+    for (k, row) in r.rows.iter().enumerate() {
+        let ps = fe.node_part[ov.nodes[k] as usize] as usize;
+        for &(a, v) in row {
+            let pa = mf.node_part[a as usize] as usize;
+            // positions and particle ids are exact in f64 (< 2^53)
+            let e = [k as f64, a as f64, v];
+            if ps != ctx.rank {
+                to[ps].extend_from_slice(&e);
             }
-            let (center, radius) = cell_ball(mesh, c, &mut x);
-            cloud.within(&center, radius + cloud.rho_max(), &mut near);
-            near.iter().any(|&a| mf.node_part[a as usize] as usize == me)
-        })
-        .collect()
+            if pa != ctx.rank && pa != ps {
+                to[pa].extend_from_slice(&e);
+            }
+        }
+    }
+    for e in ctx.exchange(&to).chunks_exact(3) {
+        r.add(e[0] as usize, e[1] as u32, e[2]);
+    }
 }
 
 /// Refuses a crack that cuts a cell of Ξ (the glue would close it).
@@ -321,9 +337,13 @@ pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, n: usize, mut f: imp
     // the cell's entries: (particle, ∫_T ψ_s φ_a for the cell's nodes s)
     let mut acc: Vec<(u32, [f64; 4])> = Vec::new();
     let mut slot = vec![u32::MAX; efg.cloud.len()];
+    let (mut candidates, mut x) = (Vec::new(), [[0.0; 3]; 4]);
     for &c in cells {
+        // one search per cell: the particles whose support may meet it
+        let (center, radius) = cell_ball(mesh, c, &mut x);
+        efg.cloud.within(&center, radius + efg.cloud.rho_max(), &mut candidates);
         for_each_band_point(mesh, &[c], n, |_, psi, p, w| {
-            efg.shape_values(p, &mut ws, &mut phi)?;
+            efg.shape_values_among(p, &candidates, &mut ws, &mut phi)?;
             for &(a, v) in &phi {
                 let k = match slot[a as usize] {
                     u32::MAX => {

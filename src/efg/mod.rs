@@ -56,6 +56,17 @@ impl Background {
     pub fn h(&self, k: usize) -> f64 {
         (self.max[k] - self.min[k]) / self.n[k] as f64
     }
+    /// The center of cell c and the radius of the ball through its corners.
+    pub fn cell_ball(&self, c: usize) -> ([f64; 3], f64) {
+        let ijk = self.ijk(c);
+        let mut center = [0.0; 3];
+        let mut r2 = 0.0;
+        for k in 0..self.dim {
+            center[k] = self.min[k] + (ijk[k] as f64 + 0.5) * self.h(k);
+            r2 += 0.25 * self.h(k) * self.h(k);
+        }
+        (center, r2.sqrt())
+    }
     /// The smallest cell size (Nitsche's h).
     pub fn h_min(&self) -> f64 {
         (0..self.dim).map(|k| self.h(k)).fold(f64::INFINITY, f64::min)
@@ -164,6 +175,8 @@ struct Qp {
     x: [f64; 3],
     w: f64,
     kind: Kind,
+    /// The background cell the point belongs to.
+    cell: u32,
 }
 
 /// A meshfree discretisation: MLS on a cloud, cracks, background grid.
@@ -217,15 +230,53 @@ impl Efg<'_> {
         self.cloud.near(x, ids);
         out.clear();
         for &i in ids.iter() {
-            let xi = self.cloud.pos[i as usize];
-            let rho = self.cloud.rho[i as usize];
-            let seen = if self.cracks.is_empty() { Some(crate::mls::euclidean(x, &xi)) } else { self.cracks.distance(x, &xi) };
-            if let Some((dist, grad_dist)) = seen {
-                if dist < rho {
-                    out.push(Neighbour { index: i, pos: xi, rho, dist, grad_dist });
-                }
+            self.seen_from(x, i, out);
+        }
+    }
+
+    /// [`Efg::neighbours`] of x among `candidates`, a superset of the
+    /// particles whose support holds x (those within a cell's ball + ρ_max,
+    /// searched once for all the cell's points): the same neighbours.
+    pub fn neighbours_among(&self, x: &[f64; 3], candidates: &[u32], out: &mut Vec<Neighbour>) {
+        out.clear();
+        for &i in candidates {
+            let (xi, rho) = (&self.cloud.pos[i as usize], self.cloud.rho[i as usize]);
+            let r2 = (0..3).map(|k| (x[k] - xi[k]) * (x[k] - xi[k])).sum::<f64>();
+            if r2 < rho * rho {
+                self.seen_from(x, i, out);
             }
         }
+    }
+
+    /// Particle i as seen from x (its support holds x): pushed when the
+    /// cracks let it see x within its support.
+    #[inline]
+    fn seen_from(&self, x: &[f64; 3], i: u32, out: &mut Vec<Neighbour>) {
+        let xi = self.cloud.pos[i as usize];
+        let rho = self.cloud.rho[i as usize];
+        let seen = if self.cracks.is_empty() { Some(crate::mls::euclidean(x, &xi)) } else { self.cracks.distance(x, &xi) };
+        if let Some((dist, grad_dist)) = seen {
+            if dist < rho {
+                out.push(Neighbour { index: i, pos: xi, rho, dist, grad_dist });
+            }
+        }
+    }
+
+    /// The nonzero shape functions at x as (particle, φ), the neighbours
+    /// searched among `candidates` ([`Efg::neighbours_among`]) and φ alone
+    /// computed ([`Mls::values`]).
+    pub fn shape_values_among(
+        &self,
+        x: &[f64; 3],
+        candidates: &[u32],
+        ws: &mut Workspace,
+        out: &mut Vec<(u32, f64)>,
+    ) -> Result<(), MlsError> {
+        self.neighbours_among(x, candidates, &mut ws.nbrs);
+        self.mls.values(x, &ws.nbrs, &mut ws.shape)?;
+        out.clear();
+        out.extend(ws.nbrs.iter().zip(&ws.shape.phi).map(|(n, &p)| (n.index, p)));
+        Ok(())
     }
 
     /// The nonzero shape functions at x as (particle, φ).
@@ -340,20 +391,20 @@ fn quadrature_points(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> V
     let mut buf = Vec::new();
     for c in (0..bg.n_cells()).filter(|&c| mark[c]) {
         bg.volume_points(c, &mut buf);
-        qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Volume }));
+        qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Volume, cell: c as u32 }));
         for (k, (f, _, _)) in bc.dirichlet.iter().enumerate() {
             if bg.face_points(c, *f, &mut buf) {
-                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Dirichlet { f: *f, k } }));
+                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Dirichlet { f: *f, k }, cell: c as u32 }));
             }
         }
         for (k, (f, _)) in bc.neumann.iter().enumerate() {
             if bg.face_points(c, *f, &mut buf) {
-                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Neumann { f: *f, k } }));
+                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Neumann { f: *f, k }, cell: c as u32 }));
             }
         }
         for (k, (f, _)) in bc.springs.iter().enumerate() {
             if bg.face_points(c, *f, &mut buf) {
-                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Spring { k } }));
+                qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Spring { k }, cell: c as u32 }));
             }
         }
     }
@@ -384,8 +435,16 @@ fn points(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> Result<Po
         seen: vec![Vec::new(); layout.nodes.len()],
         shape_seconds: 0.0,
     };
+    // the points come cell by cell: one search per cell for the particles
+    // whose support may meet it
+    let (mut cell, mut candidates) = (u32::MAX, Vec::new());
     for (qi, q) in qps.iter().enumerate() {
-        efg.neighbours(&q.x, &mut ws.ids, &mut ws.nbrs);
+        if q.cell != cell {
+            cell = q.cell;
+            let (center, radius) = efg.bg.cell_ball(cell as usize);
+            efg.cloud.within(&center, radius + efg.cloud.rho_max(), &mut candidates);
+        }
+        efg.neighbours_among(&q.x, &candidates, &mut ws.nbrs);
         let ts = std::time::Instant::now();
         efg.mls.shape(&q.x, &ws.nbrs, &mut ws.shape)?;
         p.shape_seconds += ts.elapsed().as_secs_f64();

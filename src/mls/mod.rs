@@ -167,6 +167,61 @@ impl Mls {
         Ok(())
     }
 
+    /// φ_i(x) alone, into `out.phi` (`out.dphi` is left as it was): the
+    /// moments without their gradients, for integrals of φ (R). The same
+    /// arithmetic as [`Mls::shape`]'s φ, so the values are the same bits.
+    pub fn values(&self, x: &[f64; 3], nbrs: &[Neighbour], out: &mut Shape) -> Result<(), MlsError> {
+        let d = self.dim;
+        let m = self.basis.size(d);
+        let n = nbrs.len();
+        out.phi.resize(n, 0.0);
+        out.p.resize(n * m, 0.0);
+        out.w.resize(n, 0.0);
+        let singular = |rcond: f64| MlsError::SingularMoment { point: *x, neighbours: n, rcond, needed: m, min_rcond: self.min_rcond };
+        if n < m {
+            return Err(singular(0.0));
+        }
+        let s = nbrs.iter().map(|b| b.rho).sum::<f64>() / n as f64;
+        let mut a = [0.0; 100];
+        for (i, nb) in nbrs.iter().enumerate() {
+            let mut y = [0.0; 3];
+            for k in 0..d {
+                y[k] = (nb.pos[k] - x[k]) / s;
+            }
+            let pi = &mut out.p[i * m..(i + 1) * m];
+            self.basis.eval(d, &y, pi);
+            let w = self.weight.eval(nb.dist / nb.rho).0;
+            out.w[i] = w;
+            for r in 0..m {
+                for c in r..m {
+                    a[r * m + c] += w * (pi[r] * pi[c]);
+                }
+            }
+        }
+        for r in 0..m {
+            for c in 0..r {
+                a[r * m + c] = a[c * m + r];
+            }
+        }
+        let invb = inverse(&a, m, out).ok_or_else(|| singular(0.0))?;
+        let inv = |r: usize, c: usize| invb[c * m + r];
+        let norm1 = |f: &dyn Fn(usize, usize) -> f64| (0..m).map(|c| (0..m).map(|r| f(r, c).abs()).sum::<f64>()).fold(0.0, f64::max);
+        let rcond = 1.0 / (norm1(&|r, c| a[r * m + c]) * norm1(&inv));
+        if rcond.is_nan() || rcond < self.min_rcond {
+            return Err(singular(rcond));
+        }
+        let mut gamma = [0.0; 10];
+        for r in 0..m {
+            gamma[r] = inv(r, 0);
+        }
+        for i in 0..n {
+            let pi = &out.p[i * m..(i + 1) * m];
+            let pg: f64 = (0..m).map(|r| pi[r] * gamma[r]).sum();
+            out.phi[i] = out.w[i] * pg;
+        }
+        Ok(())
+    }
+
     /// The moment matrix A and its gradient ∂_k A at x (m × m, column-major,
     /// symmetric), with the shifted and scaled basis p_i and the weights w_i,
     /// ∇w_i of the neighbours left in `out`.
