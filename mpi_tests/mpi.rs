@@ -1126,6 +1126,36 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
         assert!(f(two, 5) < f(sep, 5), "R stays more local: {c}");
     }
     assert!(rows.chunks(3).any(|p| f(&p[1], 2).max(f(&p[1], 3)) > 1.5), "one constraint unbalances a phase: {c}");
+    // FE runs: the assemble stage is all FE
+    let (head, rows) = read_csv(&dir.join("results.csv"));
+    let at = |name: &str| head.iter().position(|h| h == name).unwrap_or_else(|| panic!("column {name}: {head:?}"));
+    let v = |r: &Vec<String>, c: &str| r[at(c)].parse::<f64>().unwrap();
+    assert!(rows.iter().all(|r| v(r, "t_assemble_fe") > 0.0 && v(r, "t_glue") == 0.0 && v(r, "t_assemble_efg") == 0.0), "{rows:?}");
+
+    // a coupled scene: every phase timed, the measured work per FE node and per particle
+    let file = out.join("scaling_coupled.toml");
+    std::fs::write(&file, format!("scene = \"{ROOT}/configs/coupled_mms_3d.toml\"\nranks = [1, 2]\n")).unwrap();
+    let dir = out.join("coupled");
+    let o = Command::new(FEMFREE)
+        .args(["study", "scaling", file.to_str().unwrap(), "--out", dir.to_str().unwrap()])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let (head, rows) = read_csv(&dir.join("results.csv"));
+    let at = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let v = |r: &Vec<String>, c: &str| r[at(c)].parse::<f64>().unwrap();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    for r in &rows {
+        for c in ["t_assemble_fe", "t_glue", "t_assemble_efg", "t_matrix"] {
+            assert!(v(r, c) > 0.0 && v(r, c) <= v(r, "t_assemble"), "{c}: {r:?}");
+        }
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for h in ["Time per phase", "EFG assembly", "glue (M, R)", "µs per FE node", "µs per particle"] {
+        assert!(report.contains(h), "{h}:\n{report}");
+    }
 }
 
 // Requirement (issue 13): a kill while the output is written leaves the

@@ -41,6 +41,11 @@ impl Times {
         [self.mesh, self.partition, self.assemble, self.solve_setup, self.solve, self.output, self.total]
     }
 
+    /// The assemble stage's parts: FE, glue, EFG, matrix.
+    pub fn assembly_columns(&self) -> [f64; 4] {
+        [self.assemble_fe, self.assemble_glue, self.assemble_efg, self.assemble_matrix]
+    }
+
     /// Phase times (already max over ranks: mesh, partition, assemble, solve,
     /// output), the solver's own split and the run's start (collective).
     pub fn new(

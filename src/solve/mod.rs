@@ -49,11 +49,18 @@ macro_rules! boomeramg {
     };
 }
 
-/// The Schur fieldsplit on (u, λ), P as λ's preconditioner (PCMAT), and
-/// u's preconditioner `$u` (options of the prefix fieldsplit_u_).
+/// The Schur fieldsplit on (u, λ) with the factorisation `$fact` (full or
+/// upper), P as λ's preconditioner (PCMAT), and u's preconditioner `$u`
+/// (options of the prefix fieldsplit_u_).
 macro_rules! schur {
-    ($u:expr) => {
-        concat!("-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full -fieldsplit_u_ksp_type preonly ", $u, " -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat")
+    ($fact:literal, $u:expr) => {
+        concat!(
+            "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type ",
+            $fact,
+            " -fieldsplit_u_ksp_type preonly ",
+            $u,
+            " -fieldsplit_lm_ksp_type preonly -fieldsplit_lm_pc_type mat"
+        )
     };
 }
 
@@ -71,14 +78,14 @@ pub fn preset_options(p: Preset) -> &'static str {
         // saddle.rs: splits u and lm, the Schur preconditioner is the matrix
         // P (applied by PCMAT); u is split again: FE by one BoomerAMG V-cycle,
         // the (small, AMG-hostile) meshfree block by MUMPS Cholesky
-        Preset::Schur => schur!(concat!(
+        Preset::Schur => schur!("full", concat!(
             "-fieldsplit_u_pc_type fieldsplit -fieldsplit_u_pc_fieldsplit_type symmetric_multiplicative -fieldsplit_u_fieldsplit_fe_ksp_type preonly ",
             boomeramg!("fieldsplit_u_fieldsplit_fe_"),
             " -fieldsplit_u_fieldsplit_mf_ksp_type preonly -fieldsplit_u_fieldsplit_mf_pc_type cholesky -fieldsplit_u_fieldsplit_mf_pc_factor_mat_solver_type mumps -fieldsplit_u_fieldsplit_mf_mat_mumps_icntl_14 100"
         )),
         // the same Schur fieldsplit, u (FE, particles and the augmented
         // Ξ coupling) by one nodal BoomerAMG V-cycle: no factorisation
-        Preset::SchurAmg => schur!(boomeramg!("fieldsplit_u_")),
+        Preset::SchurAmg => schur!("upper", boomeramg!("fieldsplit_u_")),
     }
 }
 

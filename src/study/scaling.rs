@@ -63,6 +63,11 @@ pub struct RunRow {
     pub iterations: f64,
     /// mesh, partition, assemble, setup, solve, output, total (s).
     pub t: [f64; 7],
+    /// The assemble stage's parts: FE, glue (M, R), EFG, matrix (s).
+    pub assembly: [f64; 4],
+    /// FE nodes and particles of the run.
+    pub nodes: f64,
+    pub particles: f64,
     pub rss: f64,
     pub status: String,
 }
@@ -140,6 +145,9 @@ fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: Optio
         dofs: v.map_or(f64::NAN, |s| s.dofs.total as f64),
         iterations: v.map_or(f64::NAN, |s| s.iterations as f64),
         t: v.map_or([f64::NAN; 7], |s| s.time_s.columns()),
+        assembly: v.map_or([f64::NAN; 4], |s| s.time_s.assembly_columns()),
+        nodes: v.map_or(f64::NAN, |s| s.nodes as f64),
+        particles: v.map_or(f64::NAN, |s| s.particles as f64),
         rss: v.map_or(f64::NAN, |s| s.memory.peak_rss_bytes_max),
         status,
     }
@@ -338,6 +346,10 @@ struct RunRecord<'a> {
     t_mesh: f64,
     t_partition: f64,
     t_assemble: f64,
+    t_assemble_fe: f64,
+    t_glue: f64,
+    t_assemble_efg: f64,
+    t_matrix: f64,
     t_setup: f64,
     t_solve: f64,
     t_output: f64,
@@ -349,6 +361,7 @@ struct RunRecord<'a> {
 fn runs_csv(rows: &[RunRow]) -> String {
     super::csv_table(rows.iter().map(|r| {
         let [t_mesh, t_partition, t_assemble, t_setup, t_solve, t_output, t_total] = r.t;
+        let [t_assemble_fe, t_glue, t_assemble_efg, t_matrix] = r.assembly;
         RunRecord {
             series: r.series,
             ranks: r.ranks,
@@ -359,6 +372,10 @@ fn runs_csv(rows: &[RunRow]) -> String {
             t_mesh,
             t_partition,
             t_assemble,
+            t_assemble_fe,
+            t_glue,
+            t_assemble_efg,
+            t_matrix,
             t_setup,
             t_solve,
             t_output,
@@ -433,6 +450,9 @@ fn report(title: &str, file: &Path, rows: &[RunRow], nodes: usize, parts: &[Part
             );
         }
         s += "\n";
+        if sel.iter().any(|r| r.assembly[1] > 0.0 || r.assembly[2] > 0.0) {
+            s += &phase_table(&sel);
+        }
     }
     let size: Vec<&RunRow> = rows.iter().filter(|r| r.series == "size").collect();
     if !size.is_empty() {
@@ -468,6 +488,41 @@ fn report(title: &str, file: &Path, rows: &[RunRow], nodes: usize, parts: &[Part
     }
     s += "\nFiles: `results.csv`, `partition.csv`, `time_vs_ranks`, `time_vs_dofs`, `partition` (`.svg`, `.png`).\n";
     s
+}
+
+/// Time per phase of a meshfree or coupled series, with the assemble stage
+/// split: FE assembly, EFG assembly, the glue (M, R, W, A_Ξ) and the
+/// matrix (rows merged, PETSc), each the maximum over ranks.
+fn phase_table(sel: &[&RunRow]) -> String {
+    let mut s = String::from(
+        "Time per phase (s, maximum over ranks; the assemble stage split into FE, EFG, glue and matrix):\n\n| ranks | DOF | FE assembly | EFG assembly | glue (M, R) | matrix | setup | solve | output | total | peak RSS / rank |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in sel {
+        let [fe, glue, efg, matrix] = r.assembly;
+        s += &format!(
+            "| {} | {} | {fe:.3} | {efg:.3} | {glue:.3} | {matrix:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} MB |\n",
+            r.ranks,
+            r.dofs,
+            r.t[3],
+            r.t[4],
+            r.t[5],
+            r.t[6],
+            r.rss / 1e6
+        );
+    }
+    // the measured work per FE node and per particle (the first run, which
+    // is the 1-rank one of the series): the vertex weights of a partition
+    if let Some(r) = sel.first().filter(|r| r.nodes > 0.0 && r.particles > 0.0) {
+        let (fe, mf) = (r.assembly[0] / r.nodes, (r.assembly[1] + r.assembly[2]) / r.particles);
+        s += &format!(
+            "\nMeasured on {} rank(s): FE assembly {:.2} µs per FE node, EFG + glue {:.1} µs per particle ({:.0}× an FE node). `coupling.partition = \"joint\"` balances the two phases as two METIS constraints, so their ratio does not enter its weights; within the particles the weight is each one's neighbours + 1 (its row's work).\n",
+            r.ranks,
+            fe * 1e6,
+            mf * 1e6,
+            mf / fe
+        );
+    }
+    s + "\n"
 }
 
 fn plots(title: &str, rows: &[RunRow], parts: &[PartRow]) -> (String, String, String) {
