@@ -1,6 +1,6 @@
 //! Scene files: every shipped scene validates, and bad input gives an error
 //! that names the key and says why (no MPI, no PETSc).
-use femfree::scene::{self, Data, MeshSpec, Preset};
+use femfree::scene::{self, Data, MeshSpec, PartitionStrategy, Preset};
 use std::path::{Path, PathBuf};
 
 fn configs() -> PathBuf {
@@ -168,12 +168,17 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let s = load("coupled_mms_3d.toml", &[]).unwrap();
     assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurAmg, 10.0));
     assert!(s.solver.chosen.is_some_and(|w| w.contains("lattice")));
+    // its glue kept on one rank: the joint partition, unless one is named
+    assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
+    let s = load("coupled_mms_3d.toml", &["coupling.partition=\"separate\""]).unwrap();
+    assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Separate));
     for (set, why) in
         [("meshfree.particles=\"clustered\"", "not a lattice"), ("meshfree.dilatation=2.2", "dilatation"), ("meshfree.E=1.0", "material")]
     {
         let s = load("coupled_mms_3d.toml", &[set]).unwrap();
         assert_eq!((s.solver.preset, s.solver.augment), (Preset::Schur, 100.0), "{set}");
         assert!(s.solver.chosen.is_some_and(|w| w.contains(why)), "{set}: {:?}", s.solver.chosen);
+        assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Separate), "{set}");
     }
     let s = load("crack_plate_2d.toml", &["solver.preset=\"schur_amg\""]).unwrap();
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));

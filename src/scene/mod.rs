@@ -429,6 +429,15 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
     let coupled = coupling.is_some().then(|| coupled_preset(meshfree.as_ref(), &cracks, &material, &zones));
     let solver = solver_spec(&v, &r, coupled)?;
+    // "schur_amg"'s V-cycle sees the whole u block, and the augmented glue
+    // couples each band node to its particles: kept on one rank by the
+    // joint partition, 75 against 324 outer iterations on 4 ranks (K = 4)
+    let mut coupling = coupling;
+    if let Some(c) = coupling.as_mut().filter(|_| solver.preset == Preset::SchurAmg) {
+        if r.coupling.as_ref().and_then(|c| c.partition.as_deref()).is_none() {
+            c.partition = PartitionStrategy::Joint;
+        }
+    }
     let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
     let name =
         r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
@@ -592,7 +601,7 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
                     return Err(v.err(
                         "coupling.partition",
                         format!("\"{o}\""),
-                        "expected \"separate\" (FE mesh and particles each alone: the default) or \"joint\" (one graph, both balanced)",
+                        "expected \"separate\" (FE mesh and particles each alone: the default, \"joint\" with \"schur_amg\") or \"joint\" (one graph, both balanced)",
                     ))
                 }
             };
