@@ -19,9 +19,9 @@
 //!   S_γ⁻¹ ≈ P = −W⁻¹ (E A_Ξ + γ W) W⁻¹, a sparse matrix that the λ split
 //!   applies as its preconditioner (PCMAT): spectrally equivalent under
 //!   refinement, unlike `selfp` (A₁₁ = 0 here).
-//! - **Matrix kind.** The blocks are PETSc submatrices of the assembled
-//!   monolithic system (Dirichlet conditions already in), joined as a MatNest
-//!   or converted to one AIJ.
+//! - **Matrix kind.** A_γ replaces A inside the assembled monolithic system
+//!   (Dirichlet conditions already in), which is the operator itself (AIJ),
+//!   or its blocks are copied out and joined as a MatNest.
 use super::SolveTimes;
 use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
@@ -108,7 +108,7 @@ pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &Vector, x: &mut Vector, s: Saddle) -
         }
     })?;
     p.scale_rows_columns(&w_inv)?;
-    // the blocks of A_γ joined as a MatNest (referenced, not copied), or a itself
+    // the blocks of A_γ copied out and joined as a MatNest, or a itself
     let nest = match s.nest {
         true => {
             let mut k = a.sub(&is_u, &is_u)?;
