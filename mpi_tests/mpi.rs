@@ -1069,6 +1069,17 @@ fn the_hard_cases_stay_stable_or_fail_clearly() {
     assert!(r.contains("FAILED") && r.contains("iterations > 3"), "{r}");
 }
 
+/// `femfree study scaling FILE --out DIR` as a plain process: the study
+/// starts mpirun itself.
+fn scaling_study(file: &Path, dir: &Path) -> Output {
+    Command::new(FEMFREE)
+        .args(["study", "scaling", file.to_str().unwrap(), "--out", dir.to_str().unwrap()])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     let out = out_dir("study-scaling");
@@ -1082,13 +1093,7 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     )
     .unwrap();
     let dir = out.join("result");
-    // a plain process: the study starts mpirun itself
-    let o = Command::new(FEMFREE)
-        .args(["study", "scaling", file.to_str().unwrap(), "--out", dir.to_str().unwrap()])
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .output()
-        .unwrap();
+    let o = scaling_study(&file, &dir);
     let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert!(o.status.success(), "{text}");
     let (head, rows) = read_csv(&dir.join("results.csv"));
@@ -1136,12 +1141,7 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     let file = out.join("scaling_coupled.toml");
     std::fs::write(&file, format!("scene = \"{ROOT}/configs/coupled_mms_3d.toml\"\nranks = [1, 2]\n")).unwrap();
     let dir = out.join("coupled");
-    let o = Command::new(FEMFREE)
-        .args(["study", "scaling", file.to_str().unwrap(), "--out", dir.to_str().unwrap()])
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .output()
-        .unwrap();
+    let o = scaling_study(&file, &dir);
     assert!(o.status.success(), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let (head, rows) = read_csv(&dir.join("results.csv"));
     let at = |name: &str| head.iter().position(|h| h == name).unwrap();

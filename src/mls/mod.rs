@@ -130,13 +130,8 @@ impl Mls {
         }
         let s = nbrs.iter().map(|b| b.rho).sum::<f64>() / n as f64;
         let (a, da) = self.moments(x, nbrs, s, out);
-        let invb = inverse(&a, m, out).ok_or_else(|| singular(0.0))?;
+        let invb = self.checked_inverse(x, n, &a, out)?;
         let inv = |r: usize, c: usize| invb[c * m + r];
-        let norm1 = |f: &dyn Fn(usize, usize) -> f64| (0..m).map(|c| (0..m).map(|r| f(r, c).abs()).sum::<f64>()).fold(0.0, f64::max);
-        let rcond = 1.0 / (norm1(&|r, c| a[r * m + c]) * norm1(&inv));
-        if rcond.is_nan() || rcond < self.min_rcond {
-            return Err(singular(rcond));
-        }
         // γ = A⁻¹ e_1; ∂_k γ = A⁻¹ (e_{1+k}/s − ∂_k A γ)
         let mut gamma = [0.0; 10];
         for r in 0..m {
@@ -203,13 +198,8 @@ impl Mls {
                 a[r * m + c] = a[c * m + r];
             }
         }
-        let invb = inverse(&a, m, out).ok_or_else(|| singular(0.0))?;
+        let invb = self.checked_inverse(x, n, &a, out)?;
         let inv = |r: usize, c: usize| invb[c * m + r];
-        let norm1 = |f: &dyn Fn(usize, usize) -> f64| (0..m).map(|c| (0..m).map(|r| f(r, c).abs()).sum::<f64>()).fold(0.0, f64::max);
-        let rcond = 1.0 / (norm1(&|r, c| a[r * m + c]) * norm1(&inv));
-        if rcond.is_nan() || rcond < self.min_rcond {
-            return Err(singular(rcond));
-        }
         let mut gamma = [0.0; 10];
         for r in 0..m {
             gamma[r] = inv(r, 0);
@@ -220,6 +210,20 @@ impl Mls {
             out.phi[i] = out.w[i] * pg;
         }
         Ok(())
+    }
+
+    /// A⁻¹ of the moment matrix `a` at x (n neighbours), refused when the
+    /// factorisation fails or its 1-norm rcond is below `min_rcond`.
+    fn checked_inverse(&self, x: &[f64; 3], n: usize, a: &[f64; 100], out: &mut Shape) -> Result<[f64; 100], MlsError> {
+        let m = self.basis.size(self.dim);
+        let singular = |rcond: f64| MlsError::SingularMoment { point: *x, neighbours: n, rcond, needed: m, min_rcond: self.min_rcond };
+        let invb = inverse(a, m, out).ok_or_else(|| singular(0.0))?;
+        let norm1 = |f: &dyn Fn(usize, usize) -> f64| (0..m).map(|c| (0..m).map(|r| f(r, c).abs()).sum::<f64>()).fold(0.0, f64::max);
+        let rcond = 1.0 / (norm1(&|r, c| a[r * m + c]) * norm1(&|r, c| invb[c * m + r]));
+        if rcond.is_nan() || rcond < self.min_rcond {
+            return Err(singular(rcond));
+        }
+        Ok(invb)
     }
 
     /// The moment matrix A and its gradient ∂_k A at x (m × m, column-major,
