@@ -717,7 +717,7 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
         let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
         let it = out_dir(&format!("schur-{n}"));
         let s = solve(2, "coupled_mms_2d", &it, &sets, &[]);
-        assert_eq!(s["coupling"]["saddle"]["matrix"], "aij");
+        assert_eq!(s["coupling"]["saddle"]["matrix"], "nest");
         its.push(f(&s, "coupling.saddle.outer_iterations"));
         let d = out_dir(&format!("schur-direct-{n}"));
         solve(2, "coupled_mms_2d", &d, &[&sets[..], &["solver.preset=\"direct\""]].concat(), &[]);
@@ -730,9 +730,9 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
             let p = out_dir("schur-selfp");
             let s = solve(2, "coupled_mms_2d", &p, &sets, &["-options_file", &opts("schur_selfp")]);
             selfp.push(f(&s, "coupling.saddle.outer_iterations"));
-            let m = out_dir("schur-nest");
-            let s = solve(2, "coupled_mms_2d", &m, &[&sets[..], &["solver.matrix=\"nest\""]].concat(), &[]);
-            assert_eq!(s["coupling"]["saddle"]["matrix"], "nest");
+            let m = out_dir("schur-aij");
+            let s = solve(2, "coupled_mms_2d", &m, &[&sets[..], &["solver.matrix=\"aij\""]].concat(), &[]);
+            assert_eq!(s["coupling"]["saddle"]["matrix"], "aij");
             compare(&m, &it, 1e-9);
         }
     }

@@ -73,19 +73,21 @@ const MF_COUPLED_PER_DOF_2D: f64 = 25_000.0;
 /// K = 4 at 2.2 3.10 against 3.05 GiB (README "What femfree refuses").
 const MF_COUPLED_3D: f64 = 2_400.0;
 /// A coupled problem solved by "schur_amg" (no factorisation), per FE and
-/// per meshfree dof: the saddle point with A_γ in place of A, the u block
-/// PCFIELDSPLIT extracts, BoomerAMG's hierarchy on it and the EFG shape
-/// functions. Fitted, with [`krylov`], to coupled_mms_3d at K = 4 (677 MiB
-/// per rank on 2 ranks) and coupled_large_3d (6.17 GiB); coupled_mms_2d at
-/// dilatation 1.6 and k = 8 (0.21 GB) in 2D.
-const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 7_500.0];
-const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 8_800.0];
+/// per meshfree dof: the saddle point with A_γ in place of A, its blocks
+/// as a MatNest (nothing copied by the fieldsplit), BoomerAMG's copy and
+/// hierarchy, and the EFG shape functions. In 3D fitted, with [`krylov`],
+/// to coupled_mms_3d at K = 4 (605 MB per rank on 2 ranks) and
+/// coupled_large_3d (4.40 GiB); K = 3, not fitted: 338 against 286 MB.
+/// In 2D coupled_mms_2d at dilatation 1.6 and k = 8 (0.21 GB).
+const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 5_000.0];
+const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 20_700.0];
 
-/// FGMRES keeps two vectors per outer iteration (V and Z, restart 300).
-/// "schur_amg"'s outer count is not flat in h: about 1.75 n^{1/3} (72, 85
-/// and 190 at 59 k, 135 k and 1.28 M dofs in 3D, upper factorisation).
+/// Right-preconditioned GMRES keeps one vector per outer iteration (restart
+/// 300). "schur_amg"'s outer count is not flat in h: about 1.5 n^{1/3} (66,
+/// 73 and 162 at 59 k, 135 k and 1.28 M dofs in 3D, upper factorisation,
+/// joint partition).
 fn krylov(dofs: f64) -> f64 {
-    2.0 * 8.0 * dofs * (1.75 * dofs.cbrt()).min(300.0)
+    8.0 * dofs * (1.5 * dofs.cbrt()).min(300.0)
 }
 
 /// Estimates the size of `scene` without building it.

@@ -209,7 +209,7 @@ unsafe fn is_fieldsplit(pc: ffi::PC) -> bool {
 ///
 /// # Safety
 /// `p` must come from PETSc's allocator (or be null).
-unsafe fn petsc_free(p: *mut std::os::raw::c_void) -> Result<()> {
+pub(super) unsafe fn petsc_free(p: *mut std::os::raw::c_void) -> Result<()> {
     // SAFETY: PetscTrFree is set by PetscInitialize and only read after; p
     // is PETSc's (caller).
     unsafe {

@@ -125,7 +125,7 @@ pub enum Preset {
     Amg,
     Gamg,
     Direct,
-    /// FGMRES + PCFIELDSPLIT Schur on the coupled saddle point; the
+    /// GMRES + PCFIELDSPLIT Schur on the coupled saddle point; the
     /// meshfree + Ξ block of u by MUMPS Cholesky.
     Schur,
     /// The same Schur fieldsplit with the whole u block by one BoomerAMG
@@ -591,7 +591,7 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
                 return Err(v.err(
                     "solver.preset",
                     format!("\"{p}\""),
-                    "coupled scenes are saddle points: use \"schur\" (FGMRES + fieldsplit, MUMPS on the meshfree block), \"schur_amg\" (the same with u by AMG, for dilatations up to about 1.8) or \"direct\" (MUMPS); with none named femfree picks one of the first two",
+                    "coupled scenes are saddle points: use \"schur\" (GMRES + fieldsplit, MUMPS on the meshfree block), \"schur_amg\" (the same with u by AMG, for dilatations up to about 1.8) or \"direct\" (MUMPS); with none named femfree picks one of the first two",
                 ));
             }
             let partition = match c.as_ref().and_then(|c| c.partition.as_deref()).unwrap_or("separate") {
@@ -942,10 +942,20 @@ fn solver_options(v: &V, r: &raw::RawScene, preset: Preset, chosen: Option<&'sta
     if !(augment.is_finite() && augment > 0.0) {
         return Err(v.err("solver.augment", augment, "γ of the augmented Lagrangian (in E/h²) must be positive"));
     }
-    let nest = match r.solver.matrix.as_deref().unwrap_or("aij") {
+    // nest by default: the fieldsplit then takes its blocks as they are,
+    // where it copies the u block out of one AIJ matrix (K = 4 of
+    // coupled_mms_3d: 0.61 against 0.69 GB per rank, README "Large coupled
+    // runs")
+    let nest = match r.solver.matrix.as_deref().unwrap_or("nest") {
         "aij" => false,
         "nest" => true,
-        o => return Err(v.err("solver.matrix", format!("\"{o}\""), "expected \"aij\" (one matrix) or \"nest\" (MatNest of the blocks)")),
+        o => {
+            return Err(v.err(
+                "solver.matrix",
+                format!("\"{o}\""),
+                "expected \"nest\" (MatNest of the blocks, the default) or \"aij\" (one matrix)",
+            ))
+        }
     };
     let rtol = r.solver.rtol.unwrap_or(1e-10);
     if !(rtol > 0.0 && rtol < 1.0) {

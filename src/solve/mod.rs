@@ -51,11 +51,17 @@ macro_rules! boomeramg {
 
 /// The Schur fieldsplit on (u, λ) with the factorisation `$fact` (full or
 /// upper), P as λ's preconditioner (PCMAT), and u's preconditioner `$u`
-/// (options of the prefix fieldsplit_u_).
+/// (options of the prefix fieldsplit_u_). Every split is `preonly`, so the
+/// preconditioner is one fixed linear operator and right-preconditioned
+/// GMRES takes the iterations FGMRES would, keeping one basis vector per
+/// iteration instead of two (FGMRES also keeps the preconditioned ones).
+/// Options that put a Krylov solver inside a split make the
+/// preconditioner vary and must ask for `-ksp_type fgmres` again
+/// (configs/solvers/schur_inner_gmres.opts).
 macro_rules! schur {
     ($fact:literal, $u:expr) => {
         concat!(
-            "-ksp_type fgmres -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type ",
+            "-ksp_type gmres -ksp_pc_side right -ksp_gmres_restart 300 -pc_type fieldsplit -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type ",
             $fact,
             " -fieldsplit_u_ksp_type preonly ",
             $u,
@@ -96,7 +102,28 @@ pub fn configure(s: &Solver, command_line: &[String]) -> Result<(), petsc::Petsc
     Options::insert(preset_options(s.preset))?;
     Options::insert(&format!("-ksp_rtol {:e} -ksp_max_it {}", s.rtol, s.max_it))?;
     Options::insert(&s.petsc)?;
-    Options::insert(&command_line.join(" "))
+    Options::insert(&command_line.join(" "))?;
+    // a Krylov solver inside a split makes the preconditioner vary from one
+    // application to the next, which right-preconditioned GMRES cannot take
+    if needs_flexible(&Options::all()?) {
+        Options::insert("-ksp_type fgmres")?;
+    }
+    Ok(())
+}
+
+/// Whether the options (as [`Options::all`] prints them) ask for GMRES
+/// outside and for a Krylov solver, not `preonly`, inside some split
+/// (`-fieldsplit_u_ksp_type gmres`): the outer solver must then be FGMRES.
+fn needs_flexible(options: &str) -> bool {
+    let words: Vec<&str> = options.split_whitespace().collect();
+    let inner = words.windows(2).any(|w| w[0].starts_with("-fieldsplit_") && w[0].ends_with("_ksp_type") && w[1] != "preonly");
+    option_value(options, "-ksp_type").as_deref() == Some("gmres") && inner
+}
+
+/// The value of `key` in options as [`Options::all`] prints them.
+fn option_value(options: &str, key: &str) -> Option<String> {
+    let words: Vec<&str> = options.split_whitespace().collect();
+    words.windows(2).rev().find(|w| w[0] == key).map(|w| w[1].to_string())
 }
 
 /// Timings of the two solve phases, in seconds.
@@ -142,7 +169,7 @@ pub(crate) fn run(ksp: &mut Ksp, b: &Vector, x: &mut Vector, t0: std::time::Inst
 
 /// What the solve stage did.
 pub struct Solution {
-    /// The outer solve (FGMRES for the saddle point, else the one KSP).
+    /// The outer solve (GMRES for the saddle point, else the one KSP).
     pub report: SolveReport,
     pub times: SolveTimes,
     /// The fieldsplit/Schur solve of a coupled problem (preset "schur").
@@ -211,5 +238,21 @@ pub fn solve_problem(
             let (report, times) = solve(ctx, &sys.a, &sys.b, &mut sys.x)?;
             Ok(Solution { report, times, saddle: None })
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::needs_flexible;
+
+    #[test]
+    fn a_krylov_solver_inside_a_split_needs_a_flexible_outer_one() {
+        let schur = "-ksp_type gmres -ksp_pc_side right -pc_type fieldsplit -fieldsplit_u_ksp_type preonly -fieldsplit_lm_ksp_type preonly";
+        assert!(!needs_flexible(schur));
+        assert!(needs_flexible(&format!("{schur} -fieldsplit_u_ksp_type gmres -fieldsplit_u_ksp_rtol 1e-2")));
+        assert!(needs_flexible(&format!("{schur} -fieldsplit_u_fieldsplit_mf_ksp_type cg")));
+        // already flexible, or no split at all
+        assert!(!needs_flexible(&format!("{schur} -fieldsplit_u_ksp_type gmres -ksp_type fgmres")));
+        assert!(!needs_flexible("-ksp_type cg -pc_type hypre -fieldsplit_u_ksp_type gmres"));
     }
 }

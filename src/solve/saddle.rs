@@ -21,7 +21,7 @@
 //!   refinement, unlike `selfp` (A₁₁ = 0 here).
 //! - **Matrix kind.** A_γ replaces A inside the assembled monolithic system
 //!   (Dirichlet conditions already in), which is the operator itself (AIJ),
-//!   or its blocks are copied out and joined as a MatNest.
+//!   or its blocks are copied out and joined as a MatNest that replaces it.
 use super::SolveTimes;
 use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
@@ -108,18 +108,17 @@ pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &Vector, x: &mut Vector, s: Saddle) -
         }
     })?;
     p.scale_rows_columns(&w_inv)?;
-    // the blocks of A_γ copied out and joined as a MatNest, or a itself
-    let nest = match s.nest {
-        true => {
-            let mut k = a.sub(&is_u, &is_u)?;
-            k.set_block_size(d)?;
-            k.set_rigid_body_near_null_space(&coords)?;
-            let (bb, bt) = (a.sub(&is_lm, &is_u)?, a.sub(&is_u, &is_lm)?);
-            Some(Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?)
-        }
-        false => None,
-    };
-    let op: &Matrix = nest.as_ref().unwrap_or(a);
+    // the blocks of A_γ copied out and joined as a MatNest, which then
+    // replaces the AIJ a (freed): PCFIELDSPLIT takes a MatNest's blocks
+    // as they are, where it copies the u block out of an AIJ matrix
+    if s.nest {
+        let mut k = a.sub(&is_u, &is_u)?;
+        k.set_block_size(d)?;
+        k.set_rigid_body_near_null_space(&coords)?;
+        let (bb, bt) = (a.sub(&is_lm, &is_u)?, a.sub(&is_u, &is_lm)?);
+        *a = Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?;
+    }
+    let op: &Matrix = a;
     let mut ksp = super::collective(ctx, Ksp::saddle(op, [("u", &is_u), ("lm", &is_lm)], &p))?;
     super::collective(ctx, ksp.set_up())?;
     // a fieldsplit on u (the default) splits it into FE and particles
