@@ -152,13 +152,13 @@ fn main() {
     let efg = Efg { mls, cloud: &cloud, cracks: &cracks, bg: &bg };
     let n_points = ov.cells.len() * 27;
     let t = Instant::now();
-    let r = femfree::coupling::coupling(&m3, &ov, &efg, 3).unwrap();
+    let r = femfree::coupling::coupling(&m3, &ov, &efg, &femfree::coupling::r_rule(3, 3)).unwrap();
     let t_r = t.elapsed().as_secs_f64();
     let entries: usize = r.rows.iter().map(|row| row.len()).sum();
     // the same points searched one by one, with the full shape functions
     let (mut ws, mut phi, mut nbs) = (efg::Workspace::default(), Vec::new(), Vec::new());
     let t = Instant::now();
-    femfree::coupling::for_each_band_point(&m3, &ov.cells, 3, |_, _, x, _| {
+    femfree::coupling::for_each_band_point(&m3, &ov.cells, &femfree::coupling::r_rule(3, 3), |_, _, x, _| {
         efg.shape_values(x, &mut ws, &mut phi)?;
         nbs.push(phi.len());
         Ok::<(), femfree::mls::MlsError>(())

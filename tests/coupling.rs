@@ -1,8 +1,9 @@
 //! The coupling core (serial): overlap band, energy weights, M, R and the
 //! transfer operator π = M⁻¹R reproducing constants and linear fields.
-use femfree::coupling::{coupling, for_each_band_point, mass, overlap, transfer};
+use femfree::coupling::{coupling, for_each_band_point, mass, overlap, r_rule, transfer};
 use femfree::crack::Cracks;
 use femfree::efg::{Background, Efg};
+use femfree::fe::quadrature;
 use femfree::mesh::box_mesh;
 use femfree::mls::{Basis, Mls, Weight};
 use femfree::particles::{Cloud, Placement};
@@ -55,7 +56,7 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
             let bg = Background::new(dim, min, max, &n_bg, 2);
             let cracks = Cracks::new(Vec::new());
             let efg = quartic_linear(dim, &cloud, &cracks, &bg);
-            let r = coupling(&m, &ov, &efg, 3).unwrap();
+            let r = coupling(&m, &ov, &efg, &r_rule(dim, 3)).unwrap();
             for field in 0..=dim {
                 let g = |x: &[f64; 3]| if field == 0 { 1.0 } else { 0.3 + 2.0 * x[field - 1] };
                 let u: Vec<f64> = cloud.pos.iter().map(g).collect();
@@ -65,6 +66,45 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
                 assert!(err < 1e-12, "{dim}D {placement:?} field {field}: π error {err:e}");
             }
         }
+    }
+}
+
+// R's default rule (the symmetric degree-5 one: 14 points per tetrahedron,
+// 7 per triangle) against the Duffy rule of 3 points per direction it
+// replaced (27 and 9 points, degree 3 and 4), both measured against a
+// Duffy rule of 8 points per direction. φ_a is smooth only inside its
+// support, whose edges cross the cells (δ < h here), so neither rule's
+// degree is reached: both are a few % off entry by entry (the sums over
+// the particles are exact for linear fields: the test above), and the new
+// rule is as close with about half the points (measured: 2.93 % against
+// 3.13 % in 3D, 6.36 % against 6.32 % in 2D).
+#[test]
+fn r_by_the_degree5_rule_is_as_close_to_the_exact_integral_as_by_the_denser_duffy_rule() {
+    for (dim, cells, min, max, spacing) in [
+        (2usize, vec![16usize, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0], 0.05),
+        (3, vec![8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75], 0.0625),
+    ] {
+        let m = box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], &cells);
+        let ov = overlap(&m, &m.node_cells(), min, max, 1).unwrap();
+        let cloud = Cloud::build(dim, min, max, spacing, 1.6, &Placement::Lattice).unwrap();
+        let n_bg: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round() as usize).collect();
+        let bg = Background::new(dim, min, max, &n_bg, 2);
+        let cracks = Cracks::new(Vec::new());
+        let efg = quartic_linear(dim, &cloud, &cracks, &bg);
+        let dense = |rule: &femfree::fe::quadrature::Rule| {
+            let mut r = vec![0.0; ov.nodes.len() * cloud.len()];
+            femfree::coupling::for_each_r(&m, &ov, &efg, rule, |s, a, v| {
+                r[ov.nodes.binary_search(&s).unwrap() * cloud.len() + a as usize] += v
+            })
+            .unwrap();
+            r
+        };
+        let reference = dense(&quadrature::simplex(dim, 8));
+        let dist = |r: &[f64]| r.iter().zip(&reference).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        let scale = reference.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let (new, old) = (dist(&dense(&r_rule(dim, 3))) / scale, dist(&dense(&quadrature::simplex(dim, 3))) / scale);
+        println!("{dim}D: R's relative error, degree-5 rule {new:e}, 3-point Duffy {old:e}");
+        assert!(new < 1.02 * old, "{dim}D: {new:e} against {old:e}");
     }
 }
 
@@ -85,10 +125,10 @@ fn r_with_one_search_per_cell_equals_r_searched_point_by_point() {
             let bg = Background::new(dim, min, max, &n_bg, 2);
             let cracks = Cracks::new(Vec::new());
             let efg = quartic_linear(dim, &cloud, &cracks, &bg);
-            let r = coupling(&m, &ov, &efg, 3).unwrap();
+            let r = coupling(&m, &ov, &efg, &r_rule(dim, 3)).unwrap();
             let mut want = vec![std::collections::BTreeMap::<u32, f64>::new(); ov.nodes.len()];
             let (mut ws, mut phi) = (femfree::efg::Workspace::default(), Vec::new());
-            for_each_band_point(&m, &ov.cells, 3, |nodes, psi, x, w| {
+            for_each_band_point(&m, &ov.cells, &r_rule(dim, 3), |nodes, psi, x, w| {
                 efg.shape_values(x, &mut ws, &mut phi)?;
                 for (&s, &l) in nodes.iter().zip(psi) {
                     let row = &mut want[ov.nodes.binary_search(&s).unwrap()];

@@ -114,6 +114,38 @@ fn duffy_rules_are_exact_to_their_degree() {
 }
 
 #[test]
+fn the_degree5_rules_integrate_every_monomial_up_to_degree_5() {
+    let fact = |n: u32| (1..=n).map(|k| k as f64).product::<f64>();
+    for (dim, points) in [(2usize, 7usize), (3, 14)] {
+        let r = quadrature::degree5(dim);
+        assert_eq!(r.points.len(), points);
+        assert!(r.weights.iter().all(|&w| w > 0.0));
+        for p in &r.points {
+            assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-15 && p.iter().all(|&l| l >= 0.0), "{p:?}");
+        }
+        let c_max = if dim == 3 { 5 } else { 0 };
+        for a in 0..=5u32 {
+            for b in 0..=5 - a {
+                for c in 0..=c_max.min(5 - a - b) {
+                    let q: f64 = r
+                        .points
+                        .iter()
+                        .zip(&r.weights)
+                        .map(|(p, w)| w * p[1].powi(a as i32) * p[2].powi(b as i32) * p[3].powi(c as i32))
+                        .sum();
+                    let exact = fact(a) * fact(b) * fact(c) * fact(dim as u32) / fact(a + b + c + dim as u32);
+                    assert!((q - exact).abs() < 1e-15, "dim {dim} ({a},{b},{c}): {q} vs {exact}");
+                }
+            }
+        }
+        // and not beyond: λ1⁶ is off
+        let q: f64 = r.points.iter().zip(&r.weights).map(|(p, w)| w * p[1].powi(6)).sum();
+        let exact = fact(6) * fact(dim as u32) / fact(6 + dim as u32);
+        assert!((q - exact).abs() > 1e-8, "dim {dim}: degree 6 integrated exactly?");
+    }
+}
+
+#[test]
 fn manufactured_body_force_is_minus_div_sigma() {
     // Central differences of σ(u) against the closed-form f.
     let ex = Exact::Trig { amplitude: [0.01, -0.02, 0.015], wavenumber: [1.3, 1.1, 0.9], phase: [0.3, 0.5, 0.7] };

@@ -258,7 +258,8 @@ fn glue_block(
     // handed to the ranks whose rows hold them; φ is rational and δ may be
     // below h: the rule follows meshfree.gauss
     let mine = coupling::band_cells_of_rank(ov, fe_part, me);
-    let r_res = coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), c.mf.spec.gauss.max(3), |s, a, v| r_xi.add(pos(s), a, v));
+    let r_res =
+        coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), &coupling::r_rule(mesh.dim, c.mf.spec.gauss), |s, a, v| r_xi.add(pos(s), a, v));
     ctx.agree(r_res.map_err(Error::from))?;
     coupling::share_r(ctx, &mut r_xi, ov, fe_part, mf_part);
     for (k, row) in r_xi.rows.iter().enumerate() {

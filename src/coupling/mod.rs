@@ -12,7 +12,8 @@ mod locate;
 pub use locate::Locator;
 
 use crate::efg::{Efg, Workspace};
-use crate::fe::{p1_gradients, quadrature};
+use crate::fe::p1_gradients;
+use crate::fe::quadrature::{self, Rule};
 use crate::mesh::{Csr, Mesh};
 use crate::mls::MlsError;
 use crate::particles::Cloud;
@@ -292,17 +293,29 @@ pub fn band_diameter(mesh: &Mesh, ov: &Overlap) -> f64 {
     (0..mesh.dim).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
 }
 
-/// Visits the points of a Duffy rule with `n` points per direction on each
-/// of `cells` (band cells): `f(cell nodes, barycentric coordinates (= ψ of
-/// the nodes), x, weight × |T|)`.
+/// The rule R is integrated with on each band cell, for `meshfree.gauss`
+/// = `gauss`: ψ_s φ_a is polynomial × rational, so the rule sets R's error
+/// (method.md, "Quadrature of R and M"). Up to 3 points per direction, the
+/// symmetric degree-5 rule (14 points on a tetrahedron, 7 on a triangle),
+/// which is both cheaper and of higher degree than the 27-point (9-point)
+/// Duffy rule of degree 3 (4) it replaces; beyond, the Duffy rule of
+/// `gauss` points per direction.
+pub fn r_rule(dim: usize, gauss: usize) -> Rule {
+    match gauss {
+        0..=3 => quadrature::degree5(dim),
+        n => quadrature::simplex(dim, n),
+    }
+}
+
+/// Visits the points of `rule` on each of `cells` (band cells): `f(cell
+/// nodes, barycentric coordinates (= ψ of the nodes), x, weight × |T|)`.
 pub fn for_each_band_point<E>(
     mesh: &Mesh,
     cells: &[u32],
-    n: usize,
+    rule: &Rule,
     mut f: impl FnMut(&[u32], &[f64], &[f64; 3], f64) -> Result<(), E>,
 ) -> Result<(), E> {
     let d = mesh.dim;
-    let rule = quadrature::simplex(d, n);
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
     for &c in cells {
@@ -322,16 +335,16 @@ pub fn for_each_band_point<E>(
     Ok(())
 }
 
-/// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per Gauss point of a
-/// Duffy rule with `n` points per direction on each band cell (φ_a is
-/// rational: the rule sets the error), s an FE node id, a a particle.
-pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize, f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
-    for_each_r_on(mesh, &ov.cells, efg, n, f)
+/// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per point of
+/// `rule` on each band cell ([`r_rule`]: φ_a is rational, the rule sets the
+/// error), s an FE node id, a a particle.
+pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, rule: &Rule, f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
+    for_each_r_on(mesh, &ov.cells, efg, rule, f)
 }
 
 /// [`for_each_r`] on some of the band cells: one call per (cell, node,
 /// particle), summed over the cell's points first.
-pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, n: usize, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
+pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, rule: &Rule, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
     let mut ws = Workspace::default();
     let mut phi = Vec::new();
     // the cell's entries: (particle, ∫_T ψ_s φ_a for the cell's nodes s)
@@ -342,7 +355,7 @@ pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, n: usize, mut f: imp
         // one search per cell: the particles whose support may meet it
         let (center, radius) = cell_ball(mesh, c, &mut x);
         efg.cloud.within(&center, radius + efg.cloud.rho_max(), &mut candidates);
-        for_each_band_point(mesh, &[c], n, |_, psi, p, w| {
+        for_each_band_point(mesh, &[c], rule, |_, psi, p, w| {
             efg.shape_values_among(p, &candidates, &mut ws, &mut phi)?;
             for &(a, v) in &phi {
                 let k = match slot[a as usize] {
@@ -381,9 +394,9 @@ pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
 }
 
 /// R (Ξ nodes × particles): ∫_Ξ ψ_s φ_a, see [`for_each_r`].
-pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, n: usize) -> Result<Rows, CouplingError> {
+pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, rule: &Rule) -> Result<Rows, CouplingError> {
     let mut r = Rows::new(ov.nodes.len());
-    for_each_r(mesh, ov, efg, n, |s, a, v| r.add(ov.nodes.binary_search(&s).expect("a band node"), a, v))?;
+    for_each_r(mesh, ov, efg, rule, |s, a, v| r.add(ov.nodes.binary_search(&s).expect("a band node"), a, v))?;
     Ok(r)
 }
 

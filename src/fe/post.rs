@@ -71,10 +71,10 @@ pub fn cell_fields(
 }
 
 /// ‖u − u_h‖²_L2 and |u − u_h|²_H1 (and the exact solution's) on the cells,
-/// with a Duffy rule exact to degree 5.
+/// with the symmetric degree-5 rule (14 points on a tetrahedron).
 pub fn error_sums(mesh: &Mesh, cells: &[u32], exact: &Exact, u: impl Fn(usize) -> [[f64; 3]; 4]) -> ErrorSums {
     let d = mesh.dim;
-    let rule = quadrature::simplex(d, 4);
+    let rule = quadrature::degree5(d);
     let mut s = ErrorSums::default();
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];

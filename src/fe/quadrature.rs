@@ -4,6 +4,8 @@
 //! `simplex(dim, n)` is the collapsed (Duffy) product of n-point Gauss–Legendre
 //! rules: positive weights, exact for polynomials of degree 2n − 1 − (dim − 1)
 //! in the barycentric coordinates (n = 2: degree 1 in 3D; n = 4: degree 5 in 3D).
+//! `degree5(dim)` is the symmetric degree-5 rule with the fewest points
+//! (7 on triangles, 14 on tetrahedra, against 16 and 64 of the Duffy rule).
 
 /// Points as barycentric coordinates (dim + 1 of them) and weights.
 #[derive(Clone, Debug)]
@@ -96,5 +98,50 @@ pub fn degree2(dim: usize) -> Rule {
             Rule { points: vec![[a, b, b, b], [b, a, b, b], [b, b, a, b], [b, b, b, a]], weights: vec![0.25; 4] }
         }
         _ => panic!("degree2 rules are for dim 1..=3"),
+    }
+}
+
+/// The symmetric degree-5 rules: Radon's 7 points on the triangle and
+/// Walkington's 14 on the tetrahedron (4 + 4 points (a, a, a, 1 − 3a), 6
+/// points (b, b, ½ − b, ½ − b)), all weights positive; 3-point Gauss on
+/// segments. The tetrahedron's values were refined to 40 digits by Newton on
+/// the moment equations (here rounded to double); `tests/fe_numerics.rs` checks every monomial up to
+/// degree 5.
+pub fn degree5(dim: usize) -> Rule {
+    match dim {
+        1 => simplex(1, 3),
+        2 => {
+            let s = 15f64.sqrt();
+            let mut r = Rule { points: vec![[1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0, 0.0]], weights: vec![9.0 / 40.0] };
+            for (a, w) in [((6.0 - s) / 21.0, (155.0 - s) / 1200.0), ((6.0 + s) / 21.0, (155.0 + s) / 1200.0)] {
+                for i in 0..3 {
+                    let mut l = [a, a, a, 0.0];
+                    l[i] = 1.0 - 2.0 * a;
+                    r.points.push(l);
+                    r.weights.push(w);
+                }
+            }
+            r
+        }
+        3 => {
+            let mut r = Rule { points: Vec::with_capacity(14), weights: Vec::with_capacity(14) };
+            for (a, w) in [(0.092_735_250_310_891_22, 0.073_493_043_116_361_96), (0.310_885_919_263_300_6, 0.112_687_925_718_015_85)] {
+                for i in 0..4 {
+                    let mut l = [a; 4];
+                    l[i] = 1.0 - 3.0 * a;
+                    r.points.push(l);
+                    r.weights.push(w);
+                }
+            }
+            let b = 0.045_503_704_125_649_65;
+            for (i, j) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
+                let mut l = [0.5 - b; 4];
+                (l[i], l[j]) = (b, b);
+                r.points.push(l);
+                r.weights.push(0.042_546_020_777_081_466);
+            }
+            r
+        }
+        _ => panic!("degree5 rules are for dim 1..=3"),
     }
 }

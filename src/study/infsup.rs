@@ -372,7 +372,7 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
     let g_ii = mls_gram(&efg, &bg, d, il2)?;
     // the paper's multipliers: M (Ξ nodes × FE nodes), M_Ξ, R, A_Ξ, lumped W
     let m_xi = coupling::mass(&mesh, &ov);
-    let r = coupling::coupling(&mesh, &ov, &efg, mf.gauss.max(3))?;
+    let r = coupling::coupling(&mesh, &ov, &efg, &coupling::r_rule(mesh.dim, mf.gauss))?;
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
     let b_i = Rows { rows: m_xi.rows.iter().map(|row| row.iter().map(|&(c, v)| (ov.nodes[c as usize], v)).collect()).collect() };
     let b_ii = Rows { rows: r.rows.iter().map(|row| row.iter().map(|&(a, v)| (a, -v)).collect()).collect() };
@@ -497,11 +497,12 @@ fn meshfree_side(
     let (mut f_i, mut f_ii, mut m_phi, mut a_phi) = (Rows::new(n_lm_mf), Rows::new(n_lm_mf), Rows::new(n_lm_mf), Rows::new(n_lm_mf));
     let sel = |a: u32| Some(slot[a as usize]).filter(|&k| k != u32::MAX);
     let (mut blk_m, mut blk_a) = (Block::new(n_p), Block::new(n_p));
+    let rule = coupling::r_rule(d, mf.gauss);
     for &c in &ov.cells {
         // the cell's points: weight, shapes, and ψ of the cell's nodes
         shapes.clear();
         let mut psis: Vec<[f64; 4]> = Vec::new();
-        coupling::for_each_band_point(mesh, &[c], mf.gauss.max(3), |_, psi, p, wt| {
+        coupling::for_each_band_point(mesh, &[c], &rule, |_, psi, p, wt| {
             let mut sh = Vec::new();
             efg.shape_gradients(p, &mut ws, &mut sh)?;
             shapes.push((wt, sh));
