@@ -555,7 +555,8 @@ pub fn partition(ctx: &Ctx, problem: &Problem) -> Result<Parts, Error> {
     Ok(match problem {
         Problem::Fe(f) => Parts { fe: Some(fe_alone(f)?), mf: None },
         Problem::Mf(m) => Parts { fe: None, mf: Some(mf_alone(m)?) },
-        Problem::Coupled(c) if c.glue.strategy == PartitionStrategy::Separate => {
+        // one rank: one part either way, without the joint graph's pairs
+        Problem::Coupled(c) if c.glue.strategy == PartitionStrategy::Separate || ctx.size == 1 => {
             Parts { fe: Some(fe_alone(&c.fe)?), mf: Some(mf_alone(&c.mf)?) }
         }
         Problem::Coupled(c) => {
