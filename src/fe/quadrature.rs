@@ -105,8 +105,8 @@ pub fn degree2(dim: usize) -> Rule {
 /// Walkington's 14 on the tetrahedron (4 + 4 points (a, a, a, 1 − 3a), 6
 /// points (b, b, ½ − b, ½ − b)), all weights positive; 3-point Gauss on
 /// segments. The tetrahedron's values were refined to 40 digits by Newton on
-/// the moment equations (here rounded to double); `tests/fe_numerics.rs` checks every monomial up to
-/// degree 5.
+/// the moment equations (here rounded to double); `tests/fe_numerics.rs`
+/// checks every monomial up to degree 5.
 pub fn degree5(dim: usize) -> Rule {
     match dim {
         1 => simplex(1, 3),

@@ -56,7 +56,7 @@ macro_rules! boomeramg {
 /// GMRES takes the iterations FGMRES would, keeping one basis vector per
 /// iteration instead of two (FGMRES also keeps the preconditioned ones).
 /// Options that put a Krylov solver inside a split make the
-/// preconditioner vary and must ask for `-ksp_type fgmres` again
+/// preconditioner vary: `configure` then makes the outer solver FGMRES
 /// (configs/solvers/schur_inner_gmres.opts).
 macro_rules! schur {
     ($fact:literal, $u:expr) => {
