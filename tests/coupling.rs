@@ -42,18 +42,14 @@ fn the_band_is_element_aligned_and_alpha_ramps_across_it() {
 
 #[test]
 fn the_transfer_operator_reproduces_constants_and_linear_fields() {
-    for (dim, cells, min, max, spacing) in [
-        (2usize, vec![16usize, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0], 0.05),
-        (3, vec![8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75], 0.0625),
-    ] {
-        let m = box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], &cells);
+    for (dim, cells, min, max, spacing) in BANDS {
+        let m = band_mesh(dim, cells);
         let nc = m.node_cells();
         let ov = overlap(&m, &nc, min, max, 1).unwrap();
         let mm = mass(&m, &ov);
         for placement in [Placement::Lattice, Placement::Jittered { amount: 0.4, seed: 5 }] {
             let cloud = Cloud::build(dim, min, max, spacing, 2.6, &placement).unwrap();
-            let n_bg: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round() as usize).collect();
-            let bg = Background::new(dim, min, max, &n_bg, 2);
+            let bg = background(dim, min, max, spacing);
             let cracks = Cracks::new(Vec::new());
             let efg = quartic_linear(dim, &cloud, &cracks, &bg);
             let r = coupling(&m, &ov, &efg, &r_rule(dim, 3)).unwrap();
@@ -80,15 +76,11 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
 // 3.13 % in 3D, 6.36 % against 6.32 % in 2D).
 #[test]
 fn r_by_the_degree5_rule_is_as_close_to_the_exact_integral_as_by_the_denser_duffy_rule() {
-    for (dim, cells, min, max, spacing) in [
-        (2usize, vec![16usize, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0], 0.05),
-        (3, vec![8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75], 0.0625),
-    ] {
-        let m = box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], &cells);
+    for (dim, cells, min, max, spacing) in BANDS {
+        let m = band_mesh(dim, cells);
         let ov = overlap(&m, &m.node_cells(), min, max, 1).unwrap();
         let cloud = Cloud::build(dim, min, max, spacing, 1.6, &Placement::Lattice).unwrap();
-        let n_bg: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round() as usize).collect();
-        let bg = Background::new(dim, min, max, &n_bg, 2);
+        let bg = background(dim, min, max, spacing);
         let cracks = Cracks::new(Vec::new());
         let efg = quartic_linear(dim, &cloud, &cracks, &bg);
         let dense = |rule: &femfree::fe::quadrature::Rule| {
@@ -113,16 +105,12 @@ fn r_by_the_degree5_rule_is_as_close_to_the_exact_integral_as_by_the_denser_duff
 // full shape functions.
 #[test]
 fn r_with_one_search_per_cell_equals_r_searched_point_by_point() {
-    for (dim, cells, min, max, spacing) in [
-        (2usize, vec![16usize, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0], 0.05),
-        (3, vec![8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75], 0.0625),
-    ] {
-        let m = box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], &cells);
+    for (dim, cells, min, max, spacing) in BANDS {
+        let m = band_mesh(dim, cells);
         let ov = overlap(&m, &m.node_cells(), min, max, 2).unwrap();
         for placement in [Placement::Lattice, Placement::Jittered { amount: 0.4, seed: 5 }] {
             let cloud = Cloud::build(dim, min, max, spacing, 1.9, &placement).unwrap();
-            let n_bg: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round() as usize).collect();
-            let bg = Background::new(dim, min, max, &n_bg, 2);
+            let bg = background(dim, min, max, spacing);
             let cracks = Cracks::new(Vec::new());
             let efg = quartic_linear(dim, &cloud, &cracks, &bg);
             let r = coupling(&m, &ov, &efg, &r_rule(dim, 3)).unwrap();
@@ -155,6 +143,25 @@ fn r_with_one_search_per_cell_equals_r_searched_point_by_point() {
     }
 }
 
+/// A band case: dim, FE cells of the box [0, 2] × [0, 1] (2D) or of the
+/// unit cube, the meshfree box's corners and the particle spacing.
+type Band = (usize, &'static [usize], [f64; 3], [f64; 3], f64);
+
+/// The 2D and 3D cases of the band tests.
+const BANDS: [Band; 2] =
+    [(2, &[16, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0], 0.05), (3, &[8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75], 0.0625)];
+
+/// The FE mesh of a [`BANDS`] case.
+fn band_mesh(dim: usize, cells: &[usize]) -> femfree::mesh::Mesh {
+    box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], cells)
+}
+
+/// Background cells of the meshfree box, one per particle spacing.
+fn background(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Background {
+    let n_bg: Vec<usize> = (0..dim).map(|k| ((max[k] - min[k]) / spacing).round() as usize).collect();
+    Background::new(dim, min, max, &n_bg, 2)
+}
+
 /// EFG with the quartic weight and the linear basis.
 fn quartic_linear<'a>(dim: usize, cloud: &'a Cloud, cracks: &'a Cracks, bg: &'a Background) -> Efg<'a> {
     Efg { mls: Mls { dim, weight: Weight::Quartic, basis: Basis::Linear, min_rcond: 1e-12 }, cloud, cracks, bg }
@@ -176,10 +183,8 @@ fn one_part(n: usize) -> femfree::partition::Partition {
 // Requirement: M is symmetric positive definite on the nodes of Ξ (π = M⁻¹R exists).
 #[test]
 fn the_multiplier_mass_is_symmetric_positive_definite() {
-    for (dim, cells, min, max) in
-        [(2usize, vec![16usize, 8], [0.5, 0.25, 0.0], [1.5, 0.75, 0.0]), (3, vec![8, 8, 8], [0.25, 0.25, 0.25], [0.75, 0.75, 0.75])]
-    {
-        let m = box_mesh([0.0; 3], [if dim == 2 { 2.0 } else { 1.0 }, 1.0, if dim == 3 { 1.0 } else { 0.0 }], &cells);
+    for (dim, cells, min, max, _) in BANDS {
+        let m = band_mesh(dim, cells);
         let ov = overlap(&m, &m.node_cells(), min, max, 1).unwrap();
         let mm = mass(&m, &ov);
         let n = ov.nodes.len();

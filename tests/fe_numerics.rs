@@ -83,10 +83,22 @@ fn element_stiffness_is_symmetric_and_annihilates_rigid_motions() {
     }
 }
 
+fn fact(n: u32) -> f64 {
+    (1..=n).map(|k| k as f64).product()
+}
+
+/// ∫_T λ1^a λ2^b λ3^c / |T| by the rule (weights summing to 1).
+fn monomial(r: &quadrature::Rule, [a, b, c]: [u32; 3]) -> f64 {
+    r.points.iter().zip(&r.weights).map(|(p, w)| w * p[1].powi(a as i32) * p[2].powi(b as i32) * p[3].powi(c as i32)).sum()
+}
+
+/// ∫_T λ1^a λ2^b λ3^c = a! b! c! d! / (a+b+c+d)! |T| (normalised weights: × d!).
+fn exact_monomial(dim: usize, [a, b, c]: [u32; 3]) -> f64 {
+    fact(a) * fact(b) * fact(c) * fact(dim as u32) / fact(a + b + c + dim as u32)
+}
+
 #[test]
 fn duffy_rules_are_exact_to_their_degree() {
-    // ∫_T λ1^a λ2^b λ3^c = a! b! c! d! / (a+b+c+d)! |T| (normalised weights: × d!)
-    let fact = |n: u32| (1..=n).map(|k| k as f64).product::<f64>();
     for dim in [2usize, 3] {
         for n in [2usize, 3, 4] {
             let deg = 2 * n - 1 - (dim - 1);
@@ -96,26 +108,18 @@ fn duffy_rules_are_exact_to_their_degree() {
             for a in 0..=deg as u32 {
                 for b in 0..=(deg as u32 - a) {
                     let c = if dim == 3 { deg as u32 - a - b } else { 0 };
-                    let q: f64 = r
-                        .points
-                        .iter()
-                        .zip(&r.weights)
-                        .map(|(p, w)| w * p[1].powi(a as i32) * p[2].powi(b as i32) * p[3].powi(c as i32))
-                        .sum();
-                    let exact = fact(a) * fact(b) * fact(c) * fact(dim as u32) / fact(a + b + c + dim as u32);
+                    let (q, exact) = (monomial(&r, [a, b, c]), exact_monomial(dim, [a, b, c]));
                     assert!((q - exact).abs() < 1e-13, "dim {dim} n {n} ({a},{b},{c}): {q} vs {exact}");
                 }
             }
         }
         let r = quadrature::degree2(dim);
-        let q: f64 = r.points.iter().zip(&r.weights).map(|(p, w)| w * p[1] * p[1]).sum();
-        assert!((q - 2.0 * fact(dim as u32) / fact(dim as u32 + 2)).abs() < 1e-14);
+        assert!((monomial(&r, [2, 0, 0]) - exact_monomial(dim, [2, 0, 0])).abs() < 1e-14);
     }
 }
 
 #[test]
 fn the_degree5_rules_integrate_every_monomial_up_to_degree_5() {
-    let fact = |n: u32| (1..=n).map(|k| k as f64).product::<f64>();
     for (dim, points) in [(2usize, 7usize), (3, 14)] {
         let r = quadrature::degree5(dim);
         assert_eq!(r.points.len(), points);
@@ -127,20 +131,13 @@ fn the_degree5_rules_integrate_every_monomial_up_to_degree_5() {
         for a in 0..=5u32 {
             for b in 0..=5 - a {
                 for c in 0..=c_max.min(5 - a - b) {
-                    let q: f64 = r
-                        .points
-                        .iter()
-                        .zip(&r.weights)
-                        .map(|(p, w)| w * p[1].powi(a as i32) * p[2].powi(b as i32) * p[3].powi(c as i32))
-                        .sum();
-                    let exact = fact(a) * fact(b) * fact(c) * fact(dim as u32) / fact(a + b + c + dim as u32);
+                    let (q, exact) = (monomial(&r, [a, b, c]), exact_monomial(dim, [a, b, c]));
                     assert!((q - exact).abs() < 1e-15, "dim {dim} ({a},{b},{c}): {q} vs {exact}");
                 }
             }
         }
         // and not beyond: λ1⁶ is off
-        let q: f64 = r.points.iter().zip(&r.weights).map(|(p, w)| w * p[1].powi(6)).sum();
-        let exact = fact(6) * fact(dim as u32) / fact(6 + dim as u32);
+        let (q, exact) = (monomial(&r, [6, 0, 0]), exact_monomial(dim, [6, 0, 0]));
         assert!((q - exact).abs() > 1e-8, "dim {dim}: degree 6 integrated exactly?");
     }
 }

@@ -116,14 +116,9 @@ pub fn configure(s: &Solver, command_line: &[String]) -> Result<(), petsc::Petsc
 /// (`-fieldsplit_u_ksp_type gmres`): the outer solver must then be FGMRES.
 fn needs_flexible(options: &str) -> bool {
     let words: Vec<&str> = options.split_whitespace().collect();
+    let outer = words.windows(2).rev().find(|w| w[0] == "-ksp_type").map(|w| w[1]);
     let inner = words.windows(2).any(|w| w[0].starts_with("-fieldsplit_") && w[0].ends_with("_ksp_type") && w[1] != "preonly");
-    option_value(options, "-ksp_type").as_deref() == Some("gmres") && inner
-}
-
-/// The value of `key` in options as [`Options::all`] prints them.
-fn option_value(options: &str, key: &str) -> Option<String> {
-    let words: Vec<&str> = options.split_whitespace().collect();
-    words.windows(2).rev().find(|w| w[0] == key).map(|w| w[1].to_string())
+    outer == Some("gmres") && inner
 }
 
 /// Timings of the two solve phases, in seconds.

@@ -118,8 +118,7 @@ pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &Vector, x: &mut Vector, s: Saddle) -
         let (bb, bt) = (a.sub(&is_lm, &is_u)?, a.sub(&is_u, &is_lm)?);
         *a = Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?;
     }
-    let op: &Matrix = a;
-    let mut ksp = super::collective(ctx, Ksp::saddle(op, [("u", &is_u), ("lm", &is_lm)], &p))?;
+    let mut ksp = super::collective(ctx, Ksp::saddle(a, [("u", &is_u), ("lm", &is_lm)], &p))?;
     super::collective(ctx, ksp.set_up())?;
     // a fieldsplit on u (the default) splits it into FE and particles
     let is_fe = IndexSet::stride(u_first, n_fe, d)?;
