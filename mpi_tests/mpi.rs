@@ -94,6 +94,10 @@ fn patch_tests_reproduce_affine_fields_to_round_off() {
                 let (l2, h1) = (f(&s, "error.l2_relative"), f(&s, "error.h1_relative"));
                 assert!(l2 < 1e-12 && h1 < 1e-10, "{name} {preset} on {ranks}: L2 {l2:e}, H1 {h1:e}");
                 assert_eq!(f(&s, "mallocs"), 0.0, "exact preallocation");
+                // the nodes on xmin and ymin (and zmin), held in every
+                // component, leave the system: 9·6 − 8·5 and 7·4·5 − 6·3·4 nodes
+                let held = if name == "fe_patch_2d" { 14.0 * 2.0 } else { 68.0 * 3.0 };
+                assert_eq!(f(&s, "dofs.held"), held, "{name}: dofs left out of the system");
             }
         }
     }

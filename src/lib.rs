@@ -332,7 +332,10 @@ fn describe_system(layout: &BlockLayout, s: &assembly::system::System) -> String
     if [fe, mf, lm].iter().filter(|&&x| x > 0).count() > 1 {
         t += &format!(" (FE {fe}, MLS {mf}, λ {lm})");
     }
-    t += &format!(", {:.0} nonzeros ({:.0} per row), {} mallocs", s.stats.nnz, s.stats.nnz / n as f64, s.stats.mallocs);
+    if s.held > 0 {
+        t += &format!(", {} held by Dirichlet conditions and left out", s.held);
+    }
+    t += &format!(", {:.0} nonzeros ({:.0} per row), {} mallocs", s.stats.nnz, s.stats.nnz / (n - s.held).max(1) as f64, s.stats.mallocs);
     if s.quadrature_points > 0 {
         t += &format!(", {} quadrature points", s.quadrature_points);
     }

@@ -78,6 +78,10 @@ pub struct Dofs {
     pub mf: usize,
     pub lm: usize,
     pub total: usize,
+    /// The dofs of FE nodes held by Dirichlet conditions in every component,
+    /// left out of the solved system (plain FE): it has total − held rows.
+    #[serde(default)]
+    pub held: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -233,7 +237,7 @@ impl Summary {
             dim: r.problem.dim(),
             nodes: mesh.map_or(0, |m| m.n_nodes()),
             cells: mesh.map_or(0, |m| m.n_cells()),
-            dofs: Dofs { fe, mf, lm, total: r.layout.global_rows() },
+            dofs: Dofs { fe, mf, lm, total: r.layout.global_rows(), held: r.system.held },
             nnz: mat.nnz,
             mallocs: mat.mallocs,
             edge_cut: r.parts.edge_cut(),

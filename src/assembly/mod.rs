@@ -8,7 +8,9 @@
 //! contiguous node range. Each rank computes the rows it owns (owner
 //! computes): nothing travels between ranks during assembly, except the
 //! load vector's contributions to facets' nodes of other ranks (VecAssembly).
-//! Dirichlet conditions are removed symmetrically (`MatZeroRowsColumns`).
+//! Plain FE eliminates its Dirichlet conditions before the matrix is made
+//! ([`eliminate`]: nodes held in every component leave the system); a
+//! coupled problem removes them symmetrically (`MatZeroRowsColumns`).
 pub mod system;
 
 use crate::fe::{self, quadrature};
@@ -245,4 +247,236 @@ pub fn assemble_loads(
     b.set_values(&idx, &val, true)?;
     b.assemble()?;
     Ok(())
+}
+
+/// A plain FE system with its Dirichlet conditions eliminated
+/// ([`eliminate`]).
+pub struct Eliminated {
+    /// The kept rows, columns renumbered to the kept dofs.
+    pub csr: LocalCsr,
+    /// This rank's first row in the kept numbering.
+    pub first: usize,
+    /// The local rows (of the full numbering) that `csr` keeps, in order.
+    pub kept: Vec<usize>,
+}
+
+/// Eliminates the Dirichlet conditions from this rank's rows of a plain FE
+/// system (FE numbering, dof = new·d + component), before any PETSc matrix
+/// is made.
+///
+/// - A node held in every component leaves the system: its rows go, and so
+///   do its columns, whose values are moved to `rhs` (b_k −= K_kc u_c). The
+///   system then has no rows the solver would iterate on for nothing and the
+///   AMG hierarchy no isolated points, as in PETSc's DMPlex examples (snes
+///   ex17), whose sections leave constrained dofs out.
+/// - A node held in some components only keeps all its d rows, so that the
+///   kept rows stay in whole d×d blocks for nodal coarsening: a held row
+///   becomes the mean |diagonal| (over all ranks) times the identity, its
+///   right-hand side that times the value, and its column goes to `rhs` as
+///   above.
+///
+/// `x0` gets the Dirichlet values on the held rows. The kept numbering is a
+/// prefix count of the kept nodes in partition order, so every rank keeps a
+/// contiguous range. The constraint list is the same on every rank, so each
+/// rank renumbers its columns without communication; one sum over the ranks
+/// (`sum`, collective) gives the mean diagonal.
+#[allow(clippy::too_many_arguments)]
+pub fn eliminate(
+    rank: usize,
+    sum: impl Fn(f64) -> f64,
+    mut csr: LocalCsr,
+    rhs: &mut [f64],
+    x0: &mut [f64],
+    constraints: &[crate::constraints::Constraint],
+    part: &Partition,
+    d: usize,
+) -> Eliminated {
+    let n = part.node_part.len();
+    let own = part.owned_nodes(rank);
+    let first_row = own.start * d;
+    let mut value = vec![f64::NAN; n * d];
+    let mut held = vec![0u8; n];
+    for c in constraints {
+        let p = part.new_of_old[c.node as usize] as usize;
+        value[p * d + c.comp as usize] = c.value;
+        held[p] += 1;
+    }
+    // each dof's column in the kept numbering (kept nodes before it, times
+    // d, plus its component), −1 for a held one
+    let mut column = vec![-1 as Int; n * d];
+    let (mut next, mut first) = (0, 0);
+    for p in 0..n {
+        if p == own.start {
+            first = next;
+        }
+        if (held[p] as usize) < d {
+            for c in 0..d {
+                if value[p * d + c].is_nan() {
+                    column[p * d + c] = (next + c) as Int;
+                }
+            }
+            next += d;
+        }
+    }
+    if own.start == n {
+        first = next;
+    }
+    let diag: f64 = (0..csr.rows()).map(|r| csr.row(r).find(|&(c, _)| c as usize == first_row + r).map_or(0.0, |(_, v)| v.abs())).sum();
+    let dscale = (sum(diag) / (n * d) as f64).max(f64::MIN_POSITIVE);
+    // compacted in place: no kept row is longer than it was
+    let mut kept = Vec::with_capacity(csr.rows());
+    let (mut w, mut start) = (0, 0);
+    for r in 0..csr.rows() {
+        let (p, g) = (own.start + r / d, first_row + r);
+        let end = csr.rowptr[r + 1] as usize;
+        if !value[g].is_nan() {
+            x0[r] = value[g];
+        }
+        if held[p] as usize == d {
+            start = end;
+            continue;
+        }
+        kept.push(r);
+        if !value[g].is_nan() {
+            // a held component of a kept node: dscale on its diagonal
+            csr.cols[w] = (first + (kept.len() - 1)) as Int;
+            csr.vals[w] = dscale;
+            w += 1;
+            rhs[r] = dscale * value[g];
+        } else {
+            for k in start..end {
+                let (col, v) = (csr.cols[k] as usize, csr.vals[k]);
+                if column[col] >= 0 {
+                    csr.cols[w] = column[col];
+                    csr.vals[w] = v;
+                    w += 1;
+                } else {
+                    rhs[r] -= v * value[col];
+                }
+            }
+        }
+        start = end;
+        csr.rowptr[kept.len()] = w as Int;
+    }
+    csr.rowptr.truncate(kept.len() + 1);
+    csr.cols.truncate(w);
+    csr.vals.truncate(w);
+    Eliminated { csr, first, kept }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constraints::Constraint;
+
+    /// Gaussian elimination with partial pivoting (dense, small).
+    fn dense_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+        let n = b.len();
+        for k in 0..n {
+            let p = (k..n).max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs())).unwrap();
+            a.swap(k, p);
+            b.swap(k, p);
+            for i in k + 1..n {
+                let f = a[i][k] / a[k][k];
+                for j in k..n {
+                    a[i][j] -= f * a[k][j];
+                }
+                b[i] -= f * b[k];
+            }
+        }
+        let mut x = vec![0.0; n];
+        for k in (0..n).rev() {
+            x[k] = (b[k] - (k + 1..n).map(|j| a[k][j] * x[j]).sum::<f64>()) / a[k][k];
+        }
+        x
+    }
+
+    /// Two ranks, run one after the other on a chain of 6 nodes with 2
+    /// components (permuted numbering): a node held in both components at
+    /// each end and one held in one component. The kept systems of both
+    /// ranks, put together, give the solution of the full system with its
+    /// held dofs moved to the right-hand side, to round-off.
+    #[test]
+    fn the_eliminated_system_of_two_ranks_solves_the_held_problem() {
+        let (n, d) = (6, 2);
+        let new_of_old: Vec<u32> = vec![2, 0, 4, 1, 5, 3];
+        let mut old_of_new = vec![0; n];
+        new_of_old.iter().enumerate().for_each(|(o, &p)| old_of_new[p as usize] = o as u32);
+        let part = Partition {
+            parts: 2,
+            node_part: new_of_old.iter().map(|&p| (p >= 3) as u32).collect(),
+            new_of_old: new_of_old.clone(),
+            old_of_new,
+            node_start: vec![0, 3, 6],
+            cell_part: Vec::new(),
+            edge_cut: 0,
+        };
+        // K in the new numbering: springs along the chain (natural order)
+        let nd = n * d;
+        let mut k = vec![vec![0.0; nd]; nd];
+        let blk = [[2.0, 1.0], [1.0, 3.0]];
+        for e in 0..n - 1 {
+            let (p, q) = (new_of_old[e] as usize, new_of_old[e + 1] as usize);
+            let s = 1.0 + e as f64;
+            for i in 0..d {
+                for j in 0..d {
+                    k[p * d + i][p * d + j] += s * blk[i][j];
+                    k[q * d + i][q * d + j] += s * blk[i][j];
+                    k[p * d + i][q * d + j] -= s * blk[i][j];
+                    k[q * d + i][p * d + j] -= s * blk[i][j];
+                }
+            }
+        }
+        let f: Vec<f64> = (0..nd).map(|i| (i as f64 * 0.7).sin()).collect();
+        let constraints =
+            [(0, 0, 0.1), (0, 1, -0.2), (3, 1, 0.05), (5, 0, 0.3), (5, 1, 0.4)].map(|(node, comp, value)| Constraint { node, comp, value });
+        // the reference: free dofs solved with the held ones on the right
+        let mut held = vec![None; nd];
+        constraints.iter().for_each(|c| held[new_of_old[c.node as usize] as usize * d + c.comp as usize] = Some(c.value));
+        let free: Vec<usize> = (0..nd).filter(|&i| held[i].is_none()).collect();
+        let a_ff = free.iter().map(|&i| free.iter().map(|&j| k[i][j]).collect()).collect();
+        let b_f = free.iter().map(|&i| f[i] - (0..nd).filter_map(|j| held[j].map(|u| k[i][j] * u)).sum::<f64>()).collect();
+        let mut want: Vec<f64> = held.iter().map(|h| h.unwrap_or(0.0)).collect();
+        free.iter().zip(dense_solve(a_ff, b_f)).for_each(|(&i, u)| want[i] = u);
+        // each rank's rows, eliminated
+        let diag: f64 = (0..nd).map(|i| k[i][i].abs()).sum();
+        let mut rows = Vec::new();
+        let mut total = 0;
+        for rank in 0..2 {
+            let range = part.node_start[rank] * d..part.node_start[rank + 1] * d;
+            let mut csr = LocalCsr { rowptr: vec![0], cols: Vec::new(), vals: Vec::new() };
+            for i in range.clone() {
+                for j in (0..nd).filter(|&j| k[i][j] != 0.0) {
+                    csr.cols.push(j as Int);
+                    csr.vals.push(k[i][j]);
+                }
+                csr.rowptr.push(csr.cols.len() as Int);
+            }
+            let (mut rhs, mut x0) = (f[range.clone()].to_vec(), vec![0.0; range.len()]);
+            let e = eliminate(rank, |_| diag, csr, &mut rhs, &mut x0, &constraints, &part, d);
+            assert_eq!(e.first, total, "rank {rank} starts where rank {} ends", rank.saturating_sub(1));
+            total += e.kept.len();
+            rows.push((range.start, e, rhs, x0));
+        }
+        // node new 1 (old 3) is held in one component: it keeps both rows
+        assert_eq!(total, nd - 2 * d);
+        let mut a = vec![vec![0.0; total]; total];
+        let mut b = vec![0.0; total];
+        for (_, e, rhs, _) in &rows {
+            for (i, &r) in e.kept.iter().enumerate() {
+                for (c, v) in e.csr.row(i) {
+                    a[e.first + i][c as usize] = v;
+                }
+                b[e.first + i] = rhs[r];
+            }
+        }
+        let y = dense_solve(a, b);
+        for (start, e, _, x0) in &rows {
+            let mut x = x0.clone();
+            e.kept.iter().enumerate().for_each(|(i, &r)| x[r] = y[e.first + i]);
+            for (i, u) in x.iter().enumerate() {
+                assert!((u - want[start + i]).abs() < 1e-12, "dof {}: {u} against {}", start + i, want[start + i]);
+            }
+        }
+    }
 }

@@ -50,6 +50,11 @@ pub struct System {
     pub b: Vector,
     /// The initial guess, holding the Dirichlet values.
     pub x: Vector,
+    /// The local rows of b and x that `a` keeps, when nodes held in every
+    /// component have left it (plain FE); None when `a` has every row.
+    pub kept: Option<Vec<usize>>,
+    /// The rows left out of `a`, over all ranks.
+    pub held: usize,
     pub stats: MatStats,
     /// EFG quadrature points, summed over the ranks (0 without Ω_II).
     pub quadrature_points: u64,
@@ -129,27 +134,42 @@ pub fn assemble(
         }
     };
     let t = Instant::now();
-    let mut a = Matrix::aij_in_place(layout.first(), d, csr.rowptr, csr.cols, csr.vals)?;
+    let mut x0 = vec![0.0; layout.local_rows()];
+    let (csr, first, kept) = match problem {
+        Problem::Fe(fe) if !fe.constraints.is_empty() => {
+            let e = super::eliminate(ctx.rank, |x| ctx.sum(x), csr, &mut rhs, &mut x0, &fe.constraints, parts.fe.as_ref().expect("FE"), d);
+            (e.csr, e.first, Some(e.kept))
+        }
+        _ => (csr, layout.first(), None),
+    };
+    let mut a = Matrix::aij_in_place(first, d, csr.rowptr, csr.cols, csr.vals)?;
     a.assemble()?;
     let mut b = Vector::mpi(layout.local_rows(), d)?;
     b.with_local_mut(|s| s.copy_from_slice(&rhs))?;
     let mut x = b.duplicate()?;
-    if let (Some(fe), Some(part)) = (problem.fe(), parts.fe.as_ref()) {
-        dirichlet(ctx, &mut a, &mut b, &mut x, fe, part, layout)?;
+    x.with_local_mut(|s| s.copy_from_slice(&x0))?;
+    if let (Problem::Coupled(c), Some(part)) = (problem, parts.fe.as_ref()) {
+        dirichlet(ctx, &mut a, &mut b, &mut x, &c.fe, part, layout)?;
     }
     if !matches!(problem, Problem::Coupled(_)) {
         // the solver of a coupled problem sets the near-null space on its u split
-        let mut coords = b.duplicate()?;
+        let positions = owned_positions(problem, parts, layout);
+        let nodes: Vec<usize> = match &kept {
+            Some(k) => k.iter().step_by(d).map(|&r| r / d).collect(),
+            None => (0..positions.len()).collect(),
+        };
+        let mut coords = Vector::mpi(nodes.len() * d, d)?;
         coords.with_local_mut(|s| {
-            for (i, p) in owned_positions(problem, parts, layout).iter().enumerate() {
-                s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+            for (i, &n) in nodes.iter().enumerate() {
+                s[i * d..(i + 1) * d].copy_from_slice(&positions[n][..d]);
             }
         })?;
         a.set_rigid_body_near_null_space(&coords)?;
     }
     let stats = a.stats()?;
     times.matrix += since(t);
-    Ok(System { a, b, x, stats, quadrature_points: ctx.sum(qp as f64) as u64, glue, times })
+    let held = layout.global_rows() - ctx.sum(kept.as_ref().map_or(layout.local_rows(), |k| k.len()) as f64) as usize;
+    Ok(System { a, b, x, kept, held, stats, quadrature_points: ctx.sum(qp as f64) as u64, glue, times })
 }
 
 /// The positions of this rank's u rows' nodes: its FE nodes, then its
@@ -375,9 +395,10 @@ fn glue_terms(glue: &crate::problem::Glue, fx: &mut Effects) {
     });
 }
 
-/// The FE Dirichlet values into x, removed symmetrically from A and b with
-/// the mean |diagonal| on their rows, which keeps the matrix's scale for the
-/// preconditioner (collective).
+/// The FE Dirichlet values of a coupled problem into x, removed
+/// symmetrically from A and b with the mean |diagonal| on their rows, which
+/// keeps the matrix's scale for the preconditioner (collective). Plain FE
+/// leaves its held rows out before A is made ([`super::eliminate`]).
 fn dirichlet(
     ctx: &Ctx,
     a: &mut Matrix,

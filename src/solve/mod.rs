@@ -136,6 +136,23 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector) -> Result<(Solve
     Ok(run(&mut ksp, b, x, t0)?)
 }
 
+/// Solves A x_k = b_k on the kept rows of b and x (this rank's local rows
+/// `kept`, which A alone holds) and writes x_k back into x; the other rows
+/// of x keep their Dirichlet values.
+fn solve_kept(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, kept: &[usize], d: usize) -> Result<(SolveReport, SolveTimes), Error> {
+    let sub = |v: &Vector| -> Result<Vector, petsc::PetscError> {
+        let mut k = Vector::mpi(kept.len(), d)?;
+        let vals = v.with_local(|s| kept.iter().map(|&r| s[r]).collect::<Vec<f64>>())?;
+        k.with_local_mut(|s| s.copy_from_slice(&vals))?;
+        Ok(k)
+    };
+    let (bk, mut xk) = (collective(ctx, sub(b))?, collective(ctx, sub(x))?);
+    let out = solve(ctx, a, &bk, &mut xk)?;
+    let vals = xk.with_local(|s| s.to_vec()).map_err(SolveError::from)?;
+    x.with_local_mut(|s| kept.iter().zip(&vals).for_each(|(&r, &v)| s[r] = v)).map_err(SolveError::from)?;
+    Ok(out)
+}
+
 /// A PETSc error of the solver's set-up (a bad option, an unknown type):
 /// every rank raises it, so every rank agrees on it and rank 0 reports it
 /// once, with no abort.
@@ -230,7 +247,10 @@ pub fn solve_problem(
             Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })
         }
         _ => {
-            let (report, times) = solve(ctx, &sys.a, &sys.b, &mut sys.x)?;
+            let (report, times) = match &sys.kept {
+                None => solve(ctx, &sys.a, &sys.b, &mut sys.x)?,
+                Some(kept) => solve_kept(ctx, &sys.a, &sys.b, &mut sys.x, kept, layout.dim)?,
+            };
             Ok(Solution { report, times, saddle: None })
         }
     }
