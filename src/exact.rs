@@ -21,6 +21,38 @@
 //!   tips K_I = S√(πa) and K_II = T√(πa); f = 0 and the faces are free.
 use crate::material::Material;
 
+/// A base point of [`Exact::value_and_gradient_near`].
+#[derive(Clone, Copy, Debug)]
+pub struct Near {
+    x0: [f64; 3],
+    s: [f64; 3],
+    c: [f64; 3],
+}
+
+/// sin δ and cos δ by their Taylor series for |δ| ≤ 1/4: to δ⁷ and δ⁸ for
+/// |δ| ≤ 1/32 (a cell's points about its centroid, on any mesh fine enough
+/// for the field), to δ¹¹ and δ¹² beyond; the remainders stay below 3e-18.
+/// None for |δ| > 1/4.
+#[inline(always)]
+fn small_sin_cos(delta: f64) -> Option<(f64, f64)> {
+    // Horner in z = δ² with the coefficients ±1/n! (multiplications only)
+    const S: [f64; 5] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0, -1.0 / 39916800.0];
+    const C: [f64; 6] = [-1.0 / 2.0, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0, 1.0 / 479001600.0];
+    let z = delta * delta;
+    if delta.abs() <= 1.0 / 32.0 {
+        // remainders δ⁹/9! < 8e-20 and δ¹⁰/10! < 3e-22
+        let sin = delta * (1.0 + z * (S[0] + z * (S[1] + z * S[2])));
+        let cos = 1.0 + z * (C[0] + z * (C[1] + z * (C[2] + z * C[3])));
+        return Some((sin, cos));
+    }
+    if delta.abs() > 0.25 {
+        return None;
+    }
+    let sin = delta * (1.0 + z * (S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * S[4])))));
+    let cos = 1.0 + z * (C[0] + z * (C[1] + z * (C[2] + z * (C[3] + z * (C[4] + z * C[5])))));
+    Some((sin, cos))
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub enum Exact {
     Linear {
@@ -91,7 +123,10 @@ impl Exact {
         (u, g)
     }
 
-    /// Scalar factor φ, its gradient and Hessian (trig only).
+    /// Scalar factor φ, its gradient and Hessian (trig only). Inlined, so
+    /// that the callers that drop the Hessian (the error norms at every
+    /// quadrature point) do not compute it.
+    #[inline(always)]
     fn phi(&self, x: &[f64; 3], dim: usize) -> (f64, [f64; 3], [[f64; 3]; 3]) {
         let Exact::Trig { wavenumber: k, phase: c, .. } = self else { unreachable!("phi is for trig") };
         let mut s = [1.0; 3];
@@ -99,6 +134,13 @@ impl Exact {
         for j in 0..dim {
             (s[j], co[j]) = (k[j] * x[j] + c[j]).sin_cos();
         }
+        Self::phi_of(k, &s, &co, dim)
+    }
+
+    /// φ, its gradient and Hessian from the sines and cosines of
+    /// k_j x_j + c_j.
+    #[inline(always)]
+    fn phi_of(k: &[f64; 3], s: &[f64; 3], co: &[f64; 3], dim: usize) -> (f64, [f64; 3], [[f64; 3]; 3]) {
         // products of the sines over the coordinates other than `skip`
         let prod_except = |a: usize, b: usize| (0..dim).filter(|&j| j != a && j != b).map(|j| s[j]).product::<f64>();
         let phi = prod_except(usize::MAX, usize::MAX);
@@ -111,6 +153,48 @@ impl Exact {
             }
         }
         (phi, g, h)
+    }
+
+    /// The base of [`Exact::value_and_gradient_near`] at `x0`: a trig
+    /// field's sines and cosines there.
+    pub fn near(&self, x0: &[f64; 3], dim: usize) -> Near {
+        let mut n = Near { x0: *x0, s: [1.0; 3], c: [0.0; 3] };
+        if let Exact::Trig { wavenumber: k, phase: c, .. } = self {
+            for j in 0..dim {
+                (n.s[j], n.c[j]) = (k[j] * x0[j] + c[j]).sin_cos();
+            }
+        }
+        n
+    }
+
+    /// [`Exact::value_and_gradient`] at a point x near `near.x0` (one cell's
+    /// quadrature points about its centroid): a trig field takes
+    /// sin(θ₀ + δ) = sin θ₀ cos δ + cos θ₀ sin δ, with sin δ and cos δ
+    /// from their Taylor series while |δ| = |k_j (x_j − x0_j)| ≤ 1/4
+    /// (remainders below 3e-18), and the library's sin_cos otherwise. The
+    /// same values to round-off, at a fraction of the cost (the error norms:
+    /// 14 points per tetrahedron).
+    #[inline(always)]
+    pub fn value_and_gradient_near(&self, near: &Near, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
+        let Exact::Trig { amplitude, wavenumber: k, phase: c } = self else { return self.value_and_gradient(x, dim) };
+        let (mut s, mut co) = ([1.0; 3], [0.0; 3]);
+        for j in 0..dim {
+            let delta = k[j] * (x[j] - near.x0[j]);
+            (s[j], co[j]) = match small_sin_cos(delta) {
+                Some((sd, cd)) => (near.s[j] * cd + near.c[j] * sd, near.c[j] * cd - near.s[j] * sd),
+                None => (k[j] * x[j] + c[j]).sin_cos(),
+            };
+        }
+        let (phi, g, _) = Self::phi_of(k, &s, &co, dim);
+        let mut u = [0.0; 3];
+        let mut gr = [[0.0; 3]; 3];
+        for i in 0..dim {
+            u[i] = amplitude[i] * phi;
+            for j in 0..dim {
+                gr[i][j] = amplitude[i] * g[j];
+            }
+        }
+        (u, gr)
     }
 
     /// u(x) and its gradient G_ij = ∂u_i/∂x_j together.
@@ -305,6 +389,35 @@ pub fn williams(k1: f64, k2: f64, mu: f64, kappa: f64, x1: f64, x2: f64) -> ([f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_trig_field_near_a_base_point_is_the_field_to_round_off() {
+        let e = Exact::Trig { amplitude: [0.01, -0.02, 0.015], wavenumber: [1.3, 1.1, 4.0], phase: [0.3, 0.5, 0.7] };
+        let x0 = [0.2, 0.7, 0.4];
+        for dim in [2, 3] {
+            let near = e.near(&x0, dim);
+            // a cell's points (|δ| ≤ 1/4) and points beyond, where the library's sin_cos takes over
+            for (i, h) in [1e-3, 1e-2, 6e-3, 0.1, 0.5, 2.0].into_iter().enumerate() {
+                let x = [x0[0] + h, x0[1] - 0.7 * h, x0[2] + 0.3 * h * (i as f64 - 2.0)];
+                let ((u, g), (un, gn)) = (e.value_and_gradient(&x, dim), e.value_and_gradient_near(&near, &x, dim));
+                // a few ulps of the field's scale, |a| and |a| k (the angles
+                // k x + c themselves carry an ulp of their size, 2.3 here)
+                let (su, sg) = (0.02 * 1e-15, 0.02 * 4.0 * 1e-15);
+                for a in 0..dim {
+                    assert!((u[a] - un[a]).abs() <= su, "{dim}D, h {h}: u_{a} {} against {}", un[a], u[a]);
+                    for b in 0..dim {
+                        assert!((g[a][b] - gn[a][b]).abs() <= sg, "{dim}D, h {h}: G_{a}{b} {} against {}", gn[a][b], g[a][b]);
+                    }
+                }
+            }
+        }
+        // the series at their bounds
+        for delta in [1.0 / 32.0, 0.25, -0.25] {
+            let (s, c) = small_sin_cos(delta).unwrap();
+            assert!((s - delta.sin()).abs() < 1e-16 && (c - delta.cos()).abs() < 1e-16, "δ = {delta}");
+        }
+        assert!(small_sin_cos(0.2501).is_none());
+    }
 
     const A: f64 = 0.3;
     const MAT: (f64, f64) = (1000.0, 0.3);

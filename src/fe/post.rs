@@ -73,36 +73,54 @@ pub fn cell_fields(
 /// ‖u − u_h‖²_L2 and |u − u_h|²_H1 (and the exact solution's) on the cells,
 /// with the symmetric degree-5 rule (14 points on a tetrahedron).
 pub fn error_sums(mesh: &Mesh, cells: &[u32], exact: &Exact, u: impl Fn(usize) -> [[f64; 3]; 4]) -> ErrorSums {
-    let d = mesh.dim;
-    let rule = quadrature::degree5(d);
+    match mesh.dim {
+        2 => error_sums_d::<2>(mesh, cells, exact, u),
+        _ => error_sums_d::<3>(mesh, cells, exact, u),
+    }
+}
+
+fn error_sums_d<const D: usize>(mesh: &Mesh, cells: &[u32], exact: &Exact, u: impl Fn(usize) -> [[f64; 3]; 4]) -> ErrorSums {
+    let rule = quadrature::degree5(D);
     let mut s = ErrorSums::default();
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
     for &c in cells {
         let c = c as usize;
         mesh.cell_coords(c, &mut x);
-        let vol = p1_gradients(d, &x, &mut g).unwrap_or(0.0);
+        let vol = p1_gradients(D, &x, &mut g).unwrap_or(0.0);
         let uc = u(c);
-        let gh = p1_displacement_gradient(d, &g, &uc);
+        let gh = p1_displacement_gradient(D, &g, &uc);
+        let centroid: [f64; 3] = std::array::from_fn(|k| (0..=D).map(|a| x[a][k]).sum::<f64>() / (D + 1) as f64);
+        let near = exact.near(&centroid, D);
+        let mut c = ErrorSums::default();
         for (l, w) in rule.points.iter().zip(&rule.weights) {
             let mut p = [0.0; 3];
             let mut uh = [0.0; 3];
-            for a in 0..=d {
-                for k in 0..3 {
+            for a in 0..=D {
+                for k in 0..D {
                     p[k] += l[a] * x[a][k];
                     uh[k] += l[a] * uc[a][k];
                 }
             }
-            let (ue, ge) = exact.value_and_gradient(&p, d);
-            for i in 0..d {
-                s.l2 += w * vol * (ue[i] - uh[i]).powi(2);
-                s.exact_l2 += w * vol * ue[i].powi(2);
-                for j in 0..d {
-                    s.h1 += w * vol * (ge[i][j] - gh[i][j]).powi(2);
-                    s.exact_h1 += w * vol * ge[i][j].powi(2);
+            let (ue, ge) = exact.value_and_gradient_near(&near, &p, D);
+            let (mut l2, mut el2, mut h1, mut eh1) = (0.0, 0.0, 0.0, 0.0);
+            for i in 0..D {
+                l2 += (ue[i] - uh[i]).powi(2);
+                el2 += ue[i].powi(2);
+                for j in 0..D {
+                    h1 += (ge[i][j] - gh[i][j]).powi(2);
+                    eh1 += ge[i][j].powi(2);
                 }
             }
+            c.l2 += w * l2;
+            c.exact_l2 += w * el2;
+            c.h1 += w * h1;
+            c.exact_h1 += w * eh1;
         }
+        s.l2 += vol * c.l2;
+        s.exact_l2 += vol * c.exact_l2;
+        s.h1 += vol * c.h1;
+        s.exact_h1 += vol * c.exact_h1;
     }
     s
 }
