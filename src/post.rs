@@ -207,8 +207,7 @@ fn fe_fields(
     let cells = crate::assembly::owned_cells(part, ctx.rank);
     let nodes: Vec<u32> = part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]).collect();
     let cell_u = |c: usize| vals.cell(mesh, c);
-    let cf = fe::post::cell_fields(mesh, &cells, &fe.materials, scene.thermal.as_ref(), cell_u);
-    let errors = scene.exact.as_ref().map(|e| fe::post::error_sums(mesh, &cells, e, cell_u));
+    let (cf, errors) = fe::post::cell_fields(mesh, &cells, &fe.materials, scene.thermal.as_ref(), scene.exact.as_ref(), cell_u);
     let u: Vec<[f64; 3]> = nodes.iter().map(|&v| vals.fe(v)).collect();
     let u_max = u.iter().flat_map(|u| u[..d].iter()).fold(0.0f64, |a, b| a.max(b.abs()));
     let vm_max = cf.von_mises.iter().copied().fold(0.0, f64::max);
