@@ -113,11 +113,13 @@ fn gather<'a>(
         // probes may lie in any rank's cells
         Problem::Fe(fe) if scene.probes.is_empty() => {
             let part = parts.fe.as_ref().expect("FE");
-            let mut need: Vec<u32> =
-                crate::assembly::owned_cells(part, layout.rank).iter().flat_map(|&c| fe.mesh.cell(c as usize).iter().copied()).collect();
-            need.sort_unstable();
-            need.dedup();
-            need.iter().flat_map(|&n| (0..d).map(move |c| layout.fe(part.new_of_old[n as usize] as usize, c) as Int)).collect()
+            // the owned cells' nodes, marked (sorted and without repeats)
+            let mut need = vec![false; fe.mesh.n_nodes()];
+            for c in crate::assembly::owned_cells(part, layout.rank) {
+                fe.mesh.cell(c as usize).iter().for_each(|&n| need[n as usize] = true);
+            }
+            let nodes = need.iter().enumerate().filter(|&(_, &k)| k).map(|(n, _)| n);
+            nodes.flat_map(|n| (0..d).map(move |c| layout.fe(part.new_of_old[n] as usize, c) as Int)).collect()
         }
         _ => (0..layout.global_rows() as Int).collect(),
     };
