@@ -186,6 +186,12 @@ impl Exact {
             };
         }
         let (phi, g, _) = Self::phi_of(k, &s, &co, dim);
+        Self::trig_value_and_gradient(amplitude, phi, &g, dim)
+    }
+
+    /// u = a φ and G = a ⊗ ∇φ of a trig field.
+    #[inline(always)]
+    fn trig_value_and_gradient(amplitude: &[f64; 3], phi: f64, g: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
         let mut u = [0.0; 3];
         let mut gr = [[0.0; 3]; 3];
         for i in 0..dim {
@@ -205,15 +211,7 @@ impl Exact {
             Exact::Griffith { .. } => self.griffith_at(x),
             Exact::Trig { amplitude, .. } => {
                 let (phi, g, _) = self.phi(x, dim);
-                let mut u = [0.0; 3];
-                let mut gr = [[0.0; 3]; 3];
-                for i in 0..dim {
-                    u[i] = amplitude[i] * phi;
-                    for j in 0..dim {
-                        gr[i][j] = amplitude[i] * g[j];
-                    }
-                }
-                (u, gr)
+                Self::trig_value_and_gradient(amplitude, phi, &g, dim)
             }
         }
     }
