@@ -128,13 +128,9 @@ impl Exact {
     /// quadrature point) do not compute it.
     #[inline(always)]
     fn phi(&self, x: &[f64; 3], dim: usize) -> (f64, [f64; 3], [[f64; 3]; 3]) {
-        let Exact::Trig { wavenumber: k, phase: c, .. } = self else { unreachable!("phi is for trig") };
-        let mut s = [1.0; 3];
-        let mut co = [0.0; 3];
-        for j in 0..dim {
-            (s[j], co[j]) = (k[j] * x[j] + c[j]).sin_cos();
-        }
-        Self::phi_of(k, &s, &co, dim)
+        let Exact::Trig { wavenumber: k, .. } = self else { unreachable!("phi is for trig") };
+        let n = self.near(x, dim);
+        Self::phi_of(k, &n.s, &n.c, dim)
     }
 
     /// φ, its gradient and Hessian from the sines and cosines of
@@ -156,7 +152,8 @@ impl Exact {
     }
 
     /// The base of [`Exact::value_and_gradient_near`] at `x0`: a trig
-    /// field's sines and cosines there.
+    /// field's sines and cosines there (and [`Exact::phi`]'s).
+    #[inline(always)]
     pub fn near(&self, x0: &[f64; 3], dim: usize) -> Near {
         let mut n = Near { x0: *x0, s: [1.0; 3], c: [0.0; 3] };
         if let Exact::Trig { wavenumber: k, phase: c, .. } = self {
