@@ -152,7 +152,7 @@ impl Exact {
     }
 
     /// The base of [`Exact::value_and_gradient_near`] at `x0`: a trig
-    /// field's sines and cosines there (and [`Exact::phi`]'s).
+    /// field's sines and cosines there (and `Exact::phi`'s).
     #[inline(always)]
     pub fn near(&self, x0: &[f64; 3], dim: usize) -> Near {
         let mut n = Near { x0: *x0, s: [1.0; 3], c: [0.0; 3] };
