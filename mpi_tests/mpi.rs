@@ -286,7 +286,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 );
                 assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
                 assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
-                if s["solver"] == "schur" || s["solver"] == "schur_amg" {
+                if ["schur", "schur_amg", "schur_aux"].iter().any(|p| s["solver"] == *p) {
                     assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: the Schur preset solves by fieldsplit");
                 } else {
                     assert_eq!(s["solver"], "direct", "{name}: a coupled scene solves by fieldsplit/Schur or MUMPS");
@@ -756,15 +756,18 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
 }
 
 #[test]
-fn the_amg_schur_route_matches_mumps_without_a_factorisation_and_stays_bounded_in_h() {
-    // coupled_mms_3d (a lattice at dilatation 1.6) gets "schur_amg": u by
-    // one BoomerAMG V-cycle, no MUMPS anywhere in the solver
+fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
+    // coupled_mms_3d (a lattice at dilatation 1.6) gets "schur_aux": u by a
+    // symmetric SOR sweep on A_γ around P1 on the full mesh by one
+    // BoomerAMG V-cycle, no MUMPS anywhere in the solver
     let (mut its, mut dirs) = (Vec::new(), Vec::new());
+    let sets_of = |k: usize, spacing: f64| {
+        [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", spacing / k as f64), format!("coupling.layers={k}")]
+    };
     for k in [1usize, 2, 3] {
-        let sets =
-            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
+        let sets = sets_of(k, 0.125);
         let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-        let d = out_dir(&format!("schur-amg-{k}"));
+        let d = out_dir(&format!("schur-aux-{k}"));
         let mut args = vec!["run".to_string(), scene("coupled_mms_3d"), "--out".into(), d.to_str().unwrap().into(), "-ksp_view".into()];
         for s in &sets {
             args.extend(["--set".to_string(), s.to_string()]);
@@ -772,28 +775,50 @@ fn the_amg_schur_route_matches_mumps_without_a_factorisation_and_stays_bounded_i
         let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
         let text = ok_run(2, &args);
         assert!(
-            text.contains("type: hypre") && !text.to_lowercase().contains("mumps"),
-            "k = {k}: u by BoomerAMG, no factorisation:\n{text}"
+            text.contains("type: mg")
+                && text.contains("type: sor")
+                && text.contains("type: hypre")
+                && !text.to_lowercase().contains("mumps"),
+            "k = {k}: u by two levels around BoomerAMG, no factorisation:\n{text}"
         );
         let s = summary(&d);
-        assert_eq!(s["solver"], "schur_amg", "k = {k}");
+        assert_eq!(s["solver"], "schur_aux", "k = {k}");
         its.push(f(&s, "coupling.saddle.outer_iterations"));
         if k == 2 {
-            let m = out_dir("schur-amg-direct");
+            let m = out_dir("schur-aux-direct");
             solve(2, "coupled_mms_3d", &m, &[&sets[..], &["solver.preset=\"direct\""]].concat(), &[]);
-            println!("k = 2: schur_amg vs MUMPS {:e}", compare(&d, &m, 1e-8));
-            // 1 = 2 ranks to 1e-10 at a tight rtol (at 1e-10 they differ by 1e-9)
-            let tight = [&sets[..], &["solver.rtol=1e-12"]].concat();
-            let (one, two) = (out_dir("schur-amg-one-rank"), out_dir("schur-amg-two-ranks"));
-            solve(1, "coupled_mms_3d", &one, &tight, &[]);
-            solve(2, "coupled_mms_3d", &two, &tight, &[]);
-            println!("k = 2: 1 vs 2 ranks {:e}", compare(&two, &one, 1e-10));
+            for preset in ["schur_aux", "schur_amg"] {
+                let p = format!("solver.preset=\"{preset}\"");
+                let mine = out_dir(&format!("{preset}-k2"));
+                solve(2, "coupled_mms_3d", &mine, &[&sets[..], &[p.as_str()]].concat(), &[]);
+                println!("k = 2: {preset} vs MUMPS {:e}", compare(&mine, &m, 1e-8));
+                // 1 = 2 ranks to 1e-10 at a tight rtol (at 1e-10 they differ by 1e-9)
+                let tight = [&sets[..], &["solver.rtol=1e-12", p.as_str()]].concat();
+                let (one, two) = (out_dir(&format!("{preset}-one-rank")), out_dir(&format!("{preset}-two-ranks")));
+                solve(1, "coupled_mms_3d", &one, &tight, &[]);
+                solve(2, "coupled_mms_3d", &two, &tight, &[]);
+                println!("k = 2: {preset}, 1 vs 2 ranks {:e}", compare(&two, &one, 1e-10));
+            }
         }
         dirs.push(d);
     }
-    println!("schur_amg outer iterations {its:?}");
-    // measured 57, 52, 60 (and 70 at k = 4): within 30 % over the sizes
+    println!("schur_aux outer iterations {its:?}");
+    // measured 64, 54, 56 (and 56, 62, 62 at k = 4, 5, 6): within 30 % over the sizes
     assert!(its.iter().all(|&i| i <= 1.3 * its[0]), "{its:?}");
+    // particles off the FE nodes (spacing 1.13 h): the auxiliary space keeps
+    // them apart from the nodes, one AMG cycle on A_γ does not (75 against 104)
+    let off = sets_of(2, 0.125 * 70.0 / 62.0);
+    let off: Vec<&str> = off.iter().map(|s| s.as_str()).collect();
+    let count = |preset: &str| {
+        let d = out_dir(&format!("off-nodes-{preset}"));
+        f(
+            &solve(2, "coupled_mms_3d", &d, &[&off[..], &[&format!("solver.preset=\"{preset}\"")]].concat(), &[]),
+            "coupling.saddle.outer_iterations",
+        )
+    };
+    let (aux, amg) = (count("schur_aux"), count("schur_amg"));
+    println!("off the nodes: schur_aux {aux}, schur_amg {amg} outer iterations");
+    assert!(aux < 0.85 * amg, "{aux} against {amg}");
     // femfree keeps MUMPS on the meshfree block where AMG is measured to fail
     let sc = scene("coupled_mms_3d");
     for (set, why) in [

@@ -120,7 +120,7 @@ pub fn size(scene: &Scene) -> Size {
     }
     let (d, i) = (dim as f64, usize::from(dim == 3));
     let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
-    if scene.coupling.is_some() && scene.solver.preset == crate::scene::Preset::SchurAmg {
+    if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {
         // the multipliers add about a tenth to the dofs
         let (fe, mf) = (fe_nodes * d, particles * d);
         let distributed = fe * FE_COUPLED_AMG_PER_DOF[i] + mf * MF_COUPLED_AMG_PER_DOF[i] + krylov(1.1 * (fe + mf));

@@ -142,6 +142,12 @@ impl Glue {
         }
     }
 
+    /// The cell of the full mesh in the meshfree box (core or Ξ) holding x,
+    /// and x's barycentric coordinates there.
+    pub fn locate_in_box(&self, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
+        self.inner.find(&self.full, x)
+    }
+
     /// α_II = 1 − α_I (1 without weighting).
     pub fn alpha_ii(&self, x: &[f64; 3]) -> f64 {
         match self.weights {

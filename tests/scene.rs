@@ -160,14 +160,18 @@ fn overrides_reach_any_key() {
 }
 
 // Requirement (issue 11): a coupled scene that names no preset gets the
-// factorisation-free "schur_amg" only where AMG is measured to work; a named
-// preset wins, and "schur_amg" needs a coupled scene.
+// factorisation-free "schur_aux" only where AMG is measured to work
+// ("schur_amg" with springs, which the auxiliary space lacks); a named
+// preset wins, and "schur_amg" and "schur_aux" need a coupled scene.
 #[test]
 fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let load = |name: &str, o: &[&str]| scene::load(&configs().join(name), &o.iter().map(|s| s.to_string()).collect::<Vec<_>>());
     let s = load("coupled_mms_3d.toml", &[]).unwrap();
-    assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurAmg, 10.0));
+    assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurAux, 10.0));
     assert!(s.solver.chosen.is_some_and(|w| w.contains("lattice")));
+    let sprung = load("coupled_mms_3d.toml", &["spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
+    assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAmg, 10.0));
+    assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
     // its glue kept on one rank: the joint partition, unless one is named
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
     let s = load("coupled_mms_3d.toml", &["coupling.partition=\"separate\""]).unwrap();
@@ -184,8 +188,10 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));
     let s = load("coupled_mms_3d.toml", &["solver.preset=\"schur\"", "solver.augment=5"]).unwrap();
     assert_eq!((s.solver.preset, s.solver.augment, s.solver.chosen), (Preset::Schur, 5.0, None));
-    let e = load("fe_cube.toml", &["solver.preset=\"schur_amg\""]).unwrap_err().to_string();
-    assert!(e.contains("solver.preset") && e.contains("\"schur_amg\"") && e.contains("no [coupling]"), "{e}");
+    for p in ["schur_amg", "schur_aux"] {
+        let e = load("fe_cube.toml", &[&format!("solver.preset=\"{p}\"")]).unwrap_err().to_string();
+        assert!(e.contains("solver.preset") && e.contains(&format!("\"{p}\"")) && e.contains("no [coupling]"), "{e}");
+    }
 }
 
 fn err_of(text: &str, overrides: &[&str]) -> String {

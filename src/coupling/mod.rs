@@ -116,22 +116,35 @@ pub fn overlap(mesh: &Mesh, node_cells: &Csr, min: [f64; 3], max: [f64; 3], laye
     Ok(Overlap { cells, removed, nodes, alpha_fe })
 }
 
+/// Each node's id in the mesh [`reduce`] makes (`u32::MAX` for a node of
+/// the removed cells alone): the kept nodes in order of first use.
+pub fn kept_nodes(mesh: &Mesh, removed: &[bool]) -> Vec<u32> {
+    let mut map = vec![u32::MAX; mesh.n_nodes()];
+    let mut next = 0;
+    for c in (0..mesh.n_cells()).filter(|&c| !removed[c]) {
+        for &v in mesh.cell(c) {
+            if map[v as usize] == u32::MAX {
+                map[v as usize] = next;
+                next += 1;
+            }
+        }
+    }
+    map
+}
+
 /// The FE mesh with the meshfree core (`removed` cells) cut out, nodes
 /// renumbered in order of first use, facets kept where all their nodes stay.
 pub fn reduce(mesh: &Mesh, removed: &[bool]) -> Mesh {
-    let mut map = vec![u32::MAX; mesh.n_nodes()];
-    let mut coords = Vec::new();
+    let map = kept_nodes(mesh, removed);
+    let mut coords = vec![[0.0; 3]; map.iter().filter(|&&m| m != u32::MAX).count()];
+    for (v, &m) in map.iter().enumerate().filter(|(_, &m)| m != u32::MAX) {
+        coords[m as usize] = mesh.coords[v];
+    }
     let mut cells = Vec::new();
     let mut cell_groups = Vec::new();
     for c in (0..mesh.n_cells()).filter(|&c| !removed[c]) {
         cell_groups.extend(mesh.cell_groups.get(c));
-        for &v in mesh.cell(c) {
-            if map[v as usize] == u32::MAX {
-                map[v as usize] = coords.len() as u32;
-                coords.push(mesh.coords[v as usize]);
-            }
-            cells.push(map[v as usize]);
-        }
+        cells.extend(mesh.cell(c).iter().map(|&v| map[v as usize]));
     }
     let mut facets = Vec::new();
     let mut facet_tags = Vec::new();

@@ -162,7 +162,7 @@ fn metis_parts(graph: &Csr, ncon: usize, w: &[metis::Idx], comm: &SimpleCommunic
 
 /// The partition of `graph` into `parts` given the part of each vertex:
 /// vertices renumbered part by part, and the edge cut.
-fn from_parts(graph: &Csr, parts: usize, node_part: Vec<u32>) -> Partition {
+pub fn from_parts(graph: &Csr, parts: usize, node_part: Vec<u32>) -> Partition {
     let n = node_part.len();
     let mut count = vec![0usize; parts + 1];
     for &p in &node_part {

@@ -108,6 +108,54 @@ impl<'m> Ksp<'m> {
         }
     }
 
+    /// After [`Ksp::set_up`]: the type of split `which`'s preconditioner
+    /// (None when the PC is not a set-up PCFIELDSPLIT).
+    pub fn split_pc_type(&self, which: usize) -> Result<Option<String>> {
+        // SAFETY: valid handles (sub_ksp); PETSc returns a static string.
+        unsafe {
+            let Some(sub) = self.sub_ksp(which)? else { return Ok(None) };
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(sub, &mut pc))?;
+            let mut pt: *const std::os::raw::c_char = std::ptr::null();
+            chk!(PCGetType(pc, &mut pt))?;
+            Ok(Some(owned(pt)))
+        }
+    }
+
+    /// After [`Ksp::set_up`], when split `which`'s preconditioner is a
+    /// two-level PCMG (from the options): its interpolation from the
+    /// coarse space and the coarse operator, which the coarse solver
+    /// takes as its matrix (no Galerkin product). PETSc references both:
+    /// they must outlive this solver.
+    pub fn two_level(&mut self, which: usize, interp: &'m Matrix, coarse: &'m Matrix) -> Result<()> {
+        // SAFETY: valid handles; the PC is not set up yet (as in
+        // nest_splits), so its levels' operators may be set; PETSc takes
+        // references to both matrices, which the borrow keeps alive.
+        unsafe {
+            let Some(sub) = self.sub_ksp(which)? else { return Ok(()) };
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(sub, &mut pc))?;
+            let mut levels: Int = 0;
+            chk!(PCMGGetLevels(pc, &mut levels))?;
+            if levels != 2 {
+                return Err(super::PetscError {
+                    code: 62,
+                    call: "PCMGGetLevels",
+                    file: file!(),
+                    line: line!(),
+                    message: format!(
+                        "the split's multigrid has {levels} levels; the auxiliary space needs two (-fieldsplit_u_pc_mg_levels 2)"
+                    ),
+                });
+            }
+            chk!(PCMGSetGalerkin(pc, ffi::PC_MG_GALERKIN_NONE))?;
+            chk!(PCMGSetInterpolation(pc, 1, interp.raw))?;
+            let mut coarse_ksp: ffi::KSP = std::ptr::null_mut();
+            chk!(PCMGGetCoarseSolve(pc, &mut coarse_ksp))?;
+            chk!(KSPSetOperators(coarse_ksp, coarse.raw, coarse.raw))
+        }
+    }
+
     /// The KSP of split `which` when the PC is a set-up PCFIELDSPLIT.
     ///
     /// # Safety

@@ -42,12 +42,26 @@ impl Matrix {
     /// exactly the given one.
     pub fn aij_in_place(first: usize, bs: usize, rowptr: Vec<Int>, cols: Vec<Int>, vals: Vec<f64>) -> Result<Matrix> {
         let local = rowptr.len() - 1;
+        Matrix::aij_rect_in_place(first..first + local, bs, rowptr, cols, vals)
+    }
+
+    /// A rectangular AIJ matrix, as [`Matrix::aij_in_place`]: this rank's
+    /// rows (the ranks' rows follow each other), and its columns `own_cols`
+    /// (the diagonal block's; the ranks' ranges follow each other too).
+    pub fn aij_rect_in_place(
+        own_cols: std::ops::Range<usize>,
+        bs: usize,
+        rowptr: Vec<Int>,
+        cols: Vec<Int>,
+        vals: Vec<f64>,
+    ) -> Result<Matrix> {
+        let local = rowptr.len() - 1;
         assert_eq!(cols.len(), vals.len(), "one value per column index");
         assert_eq!(*rowptr.last().unwrap_or(&0) as usize, cols.len(), "rowptr ends at nnz");
         let mut size = 0;
         // SAFETY: writes the communicator size.
         unsafe { ffi::MPI_Comm_size(comm_world(), &mut size) };
-        let (lo, hi) = (first as Int, (first + local) as Int);
+        let (lo, hi) = (own_cols.start as Int, own_cols.end as Int);
         let st = if size == 1 {
             CsrStorage { di: rowptr, dj: cols, da: vals, oi: Vec::new(), oj: Vec::new(), oa: Vec::new() }
         } else {
@@ -79,17 +93,17 @@ impl Matrix {
         };
         let mut st = Box::new(st);
         let mut raw: ffi::Mat = std::ptr::null_mut();
-        let n = local as Int;
+        let (m, n) = (local as Int, own_cols.len() as Int);
         // SAFETY: PETSc keeps pointers into the boxed arrays, which live in
         // the returned Matrix until after MatDestroy and are never touched
         // from Rust again; their lengths match the row pointers (built above).
         unsafe {
             if size == 1 {
-                chk!(MatCreateSeqAIJWithArrays(comm_world(), n, n, st.di.as_mut_ptr(), st.dj.as_mut_ptr(), st.da.as_mut_ptr(), &mut raw))?;
+                chk!(MatCreateSeqAIJWithArrays(comm_world(), m, n, st.di.as_mut_ptr(), st.dj.as_mut_ptr(), st.da.as_mut_ptr(), &mut raw))?;
             } else {
                 chk!(MatCreateMPIAIJWithSplitArrays(
                     comm_world(),
-                    n,
+                    m,
                     n,
                     ffi::PETSC_DETERMINE,
                     ffi::PETSC_DETERMINE,

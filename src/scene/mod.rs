@@ -133,6 +133,12 @@ pub enum Preset {
     /// about 1.8, README "Large coupled runs").
     #[serde(rename = "schur_amg")]
     SchurAmg,
+    /// The same Schur fieldsplit with u by two levels: a symmetric SOR sweep
+    /// on A_γ around P1 on the full mesh, that by one BoomerAMG V-cycle
+    /// (src/solve/aux.rs): no factorisation, and particles off the FE nodes
+    /// cost it little.
+    #[serde(rename = "schur_aux")]
+    SchurAux,
 }
 
 impl Preset {
@@ -144,12 +150,18 @@ impl Preset {
             Preset::Direct => "direct",
             Preset::Schur => "schur",
             Preset::SchurAmg => "schur_amg",
+            Preset::SchurAux => "schur_aux",
         }
     }
 
     /// The fieldsplit/Schur solve of the saddle point (either u preconditioner).
     pub fn is_schur(self) -> bool {
-        matches!(self, Preset::Schur | Preset::SchurAmg)
+        matches!(self, Preset::Schur | Preset::SchurAmg | Preset::SchurAux)
+    }
+
+    /// A Schur fieldsplit whose u split has no factorisation.
+    pub fn is_factorisation_free(self) -> bool {
+        matches!(self, Preset::SchurAmg | Preset::SchurAux)
     }
 }
 
@@ -427,13 +439,14 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
-    let coupled = coupling.is_some().then(|| coupled_preset(meshfree.as_ref(), &cracks, &material, &zones));
+    let coupled = coupling.is_some().then(|| coupled_preset(meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty()));
     let solver = solver_spec(&v, &r, coupled)?;
-    // "schur_amg"'s V-cycle sees the whole u block, and the augmented glue
-    // couples each band node to its particles: kept on one rank by the
-    // joint partition, 75 against 324 outer iterations on 4 ranks (K = 4)
+    // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
+    // block, and the augmented glue couples each band node to its
+    // particles: kept on one rank by the joint partition, 75 against 324
+    // outer iterations on 4 ranks (K = 4, "schur_amg")
     let mut coupling = coupling;
-    if let Some(c) = coupling.as_mut().filter(|_| solver.preset == Preset::SchurAmg) {
+    if let Some(c) = coupling.as_mut().filter(|_| solver.preset.is_factorisation_free()) {
         if r.coupling.as_ref().and_then(|c| c.partition.as_deref()).is_none() {
             c.partition = PartitionStrategy::Joint;
         }
@@ -591,7 +604,7 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
                 return Err(v.err(
                     "solver.preset",
                     format!("\"{p}\""),
-                    "coupled scenes are saddle points: use \"schur\" (GMRES + fieldsplit, MUMPS on the meshfree block), \"schur_amg\" (the same with u by AMG, for dilatations up to about 1.8) or \"direct\" (MUMPS); with none named femfree picks one of the first two",
+                    "coupled scenes are saddle points: use \"schur\" (GMRES + fieldsplit, MUMPS on the meshfree block), \"schur_aux\" or \"schur_amg\" (the same with u by two levels around AMG or by one AMG cycle, for dilatations up to about 1.8) or \"direct\" (MUMPS); with none named femfree picks \"schur\" or \"schur_aux\"",
                 ));
             }
             let partition = match c.as_ref().and_then(|c| c.partition.as_deref()).unwrap_or("separate") {
@@ -601,7 +614,7 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
                     return Err(v.err(
                         "coupling.partition",
                         format!("\"{o}\""),
-                        "expected \"separate\" (FE mesh and particles each alone: the default, \"joint\" with \"schur_amg\") or \"joint\" (one graph, both balanced)",
+                        "expected \"separate\" (FE mesh and particles each alone: the default, \"joint\" with \"schur_aux\" and \"schur_amg\") or \"joint\" (one graph, both balanced)",
                     ))
                 }
             };
@@ -880,6 +893,7 @@ fn coupled_preset(
     cracks: &[Crack],
     material: &Material,
     zones: &[crate::material::Zone],
+    springs: bool,
 ) -> (Preset, &'static str) {
     use crate::particles::Placement;
     let Some(mf) = mf else { return (Preset::Schur, "no meshfree region") };
@@ -899,7 +913,11 @@ fn coupled_preset(
     if !cracks.is_empty() {
         return (Preset::Schur, "a crack (AMG is not measured there)");
     }
-    (Preset::SchurAmg, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack")
+    if springs {
+        // the auxiliary space is held by the Dirichlet conditions alone
+        return (Preset::SchurAmg, "springs (the auxiliary space of \"schur_aux\" has none)");
+    }
+    (Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack, no springs")
 }
 
 /// `[solver]`. `coupled`: the preset femfree chooses for a coupled scene.
@@ -915,7 +933,8 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<(Preset, &'static str)>
         "direct" => Preset::Direct,
         "schur" if coupled => Preset::Schur,
         "schur_amg" if coupled => Preset::SchurAmg,
-        o @ ("schur" | "schur_amg") => {
+        "schur_aux" if coupled => Preset::SchurAux,
+        o @ ("schur" | "schur_amg" | "schur_aux") => {
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
@@ -926,7 +945,7 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<(Preset, &'static str)>
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
-                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\" or \"schur_amg\"",
+                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\", \"schur_aux\" or \"schur_amg\"",
             ))
         }
     };
@@ -938,7 +957,7 @@ fn solver_options(v: &V, r: &raw::RawScene, preset: Preset, chosen: Option<&'sta
     // γ: 100 E/h² makes the Schur preconditioner nearly exact (4-5 outer
     // iterations with u exact) and leaves the stiff part to MUMPS; one AMG
     // cycle on all of u does best at 10 (README "Large coupled runs")
-    let augment = r.solver.augment.unwrap_or(if preset == Preset::SchurAmg { 10.0 } else { 100.0 });
+    let augment = r.solver.augment.unwrap_or(if preset.is_factorisation_free() { 10.0 } else { 100.0 });
     if !(augment.is_finite() && augment > 0.0) {
         return Err(v.err("solver.augment", augment, "γ of the augmented Lagrangian (in E/h²) must be positive"));
     }

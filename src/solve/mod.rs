@@ -4,6 +4,7 @@
 //! `solver.petsc`, and options on the command line win over both (they are
 //! inserted last). The preconditioner sees block size d and the rigid-body
 //! near-null space (BoomerAMG nodal coarsening, GAMG's smoothed aggregation).
+pub mod aux;
 pub mod saddle;
 
 use crate::assembly::system::{owned_positions, System};
@@ -92,6 +93,12 @@ pub fn preset_options(p: Preset) -> &'static str {
         // the same Schur fieldsplit, u (FE, particles and the augmented
         // Ξ coupling) by one nodal BoomerAMG V-cycle: no factorisation
         Preset::SchurAmg => schur!("upper", boomeramg!("fieldsplit_u_")),
+        // the same, u by two levels (aux.rs): one symmetric SOR sweep on
+        // A_γ before and after P1 on the full mesh, by one V-cycle
+        Preset::SchurAux => schur!("upper", concat!(
+            "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 -fieldsplit_u_mg_levels_pc_type sor -fieldsplit_u_mg_coarse_ksp_type preonly ",
+            boomeramg!("fieldsplit_u_mg_coarse_")
+        )),
     }
 }
 
@@ -117,7 +124,9 @@ pub fn configure(s: &Solver, command_line: &[String]) -> Result<(), petsc::Petsc
 fn needs_flexible(options: &str) -> bool {
     let words: Vec<&str> = options.split_whitespace().collect();
     let outer = words.windows(2).rev().find(|w| w[0] == "-ksp_type").map(|w| w[1]);
-    let inner = words.windows(2).any(|w| w[0].starts_with("-fieldsplit_") && w[0].ends_with("_ksp_type") && w[1] != "preonly");
+    // a smoother's fixed number of Richardson or Chebyshev steps is linear
+    let fixed = ["preonly", "richardson", "chebyshev"];
+    let inner = words.windows(2).any(|w| w[0].starts_with("-fieldsplit_") && w[0].ends_with("_ksp_type") && !fixed.contains(&w[1]));
     outer == Some("gmres") && inner
 }
 
@@ -242,6 +251,7 @@ pub fn solve_problem(
                 // γ = augment · E/h² in the unscaled system
                 gamma: scene.solver.augment,
                 nest: scene.solver.nest,
+                aux: Box::new(|| aux::build(scene, c, parts, layout)),
             };
             let (rep, times) = saddle::solve(ctx, &mut sys.a, &sys.b, &mut sys.x, spec)?;
             Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })
@@ -266,6 +276,9 @@ mod tests {
         assert!(!needs_flexible(schur));
         assert!(needs_flexible(&format!("{schur} -fieldsplit_u_ksp_type gmres -fieldsplit_u_ksp_rtol 1e-2")));
         assert!(needs_flexible(&format!("{schur} -fieldsplit_u_fieldsplit_mf_ksp_type cg")));
+        // a multigrid's smoothers take a fixed number of steps
+        assert!(!needs_flexible(&format!("{schur} -fieldsplit_u_pc_type mg -fieldsplit_u_mg_levels_ksp_type richardson")));
+        assert!(!needs_flexible(&format!("{schur} -fieldsplit_u_mg_levels_ksp_type chebyshev")));
         // already flexible, or no split at all
         assert!(!needs_flexible(&format!("{schur} -fieldsplit_u_ksp_type gmres -ksp_type fgmres")));
         assert!(!needs_flexible("-ksp_type cg -pc_type hypre -fieldsplit_u_ksp_type gmres"));

@@ -47,6 +47,9 @@ pub struct Saddle<'a> {
     pub gamma: f64,
     /// Join the blocks as MatNest (true) or one AIJ (false).
     pub nest: bool,
+    /// The auxiliary space of a two-level u split (`-fieldsplit_u_pc_type
+    /// mg`), built only when the options ask for one.
+    pub aux: Box<dyn FnOnce() -> Result<super::aux::AuxSpace, Error> + 'a>,
 }
 
 /// What the iterative saddle-point solve did.
@@ -118,8 +121,14 @@ pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &Vector, x: &mut Vector, s: Saddle) -
         let (bb, bt) = (a.sub(&is_lm, &is_u)?, a.sub(&is_u, &is_lm)?);
         *a = Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?;
     }
+    // declared before the solver, which references its matrices
+    let aux;
     let mut ksp = super::collective(ctx, Ksp::saddle(a, [("u", &is_u), ("lm", &is_lm)], &p))?;
     super::collective(ctx, ksp.set_up())?;
+    if super::collective(ctx, ksp.split_pc_type(0))?.as_deref() == Some("mg") {
+        aux = ctx.agree((s.aux)())?;
+        super::collective(ctx, ksp.two_level(0, &aux.interp, &aux.op))?;
+    }
     // a fieldsplit on u (the default) splits it into FE and particles
     let is_fe = IndexSet::stride(u_first, n_fe, d)?;
     let mf_rows: Vec<Int> = s.band_fe_rows.iter().copied().chain(n_fe..n_u).map(|r| (u_first + r) as Int).collect();

@@ -1,0 +1,175 @@
+//! The auxiliary space of the u split: P1 on the full mesh.
+//!
+//! One BoomerAMG V-cycle on A_γ (FE nodes and particles together) takes 1.5
+//! to 3 times more outer iterations when the particles sit off the FE nodes
+//! (README, "What the outer count of schur_amg depends on"): the penalty
+//! γBᵀW⁻¹B ties each particle to the nodes of its cell with weights that
+//! change from particle to particle, and AMG's strong connections cross
+//! between the two point sets. A two-level method keeps them apart
+//! (auxiliary-space preconditioning, Xu 1996; Hiptmair–Xu 2007):
+//!
+//! ```text
+//!   B⁻¹ = S ∘ (P A_aux⁻¹ Pᵀ) ∘ S      (PCMG, two levels, multiplicative)
+//! ```
+//!
+//! - **The auxiliary space** V_aux is P1 on the full mesh (the meshfree core
+//!   not cut out), with the scene's Dirichlet conditions.
+//! - **P : V_aux → u** is the identity on the FE nodes and P1 interpolation
+//!   at the particles: MLS reproduces linear fields, so Pv is, on both
+//!   sides, the field v_h up to O(h²), and B(Pv) = M v − R I_h v is small.
+//!   The penalty vanishes on the coarse space, which is the smooth part
+//!   of the error.
+//! - **A_aux** is the plain P1 stiffness of the full mesh (α_I + α_II = 1
+//!   on Ξ), not the Galerkin PᵀA_γP: that product couples nodes up to 2ρ +
+//!   2h apart through the EFG rows and would be denser than K_II. A_aux is
+//!   spectrally equivalent to it on smooth fields and is what BoomerAMG
+//!   solves best (plain FE: 30 CG iterations at 1 M dofs).
+//! - **S** is a smoother on A_γ itself (options of the prefix
+//!   `fieldsplit_u_mg_levels_`): it takes what P cannot represent, the
+//!   particles' misfit against the interpolant, which the penalty makes
+//!   stiff.
+//!
+//! Ownership: an FE node stays with its FE owner, a node of the core alone
+//! goes to the owner of the particle nearest to it. The mesh and the cloud
+//! are replicated, so every rank computes the same partition.
+use crate::assembly::{fe_pattern, stiffness_csr};
+use crate::constraints;
+use crate::coupling::{self, Locator};
+use crate::layout::{BlockLayout, Layout};
+use crate::material::PerCell;
+use crate::partition::{self, Partition};
+use crate::petsc::{Int, Matrix};
+use crate::problem::{Coupled, Parts};
+use crate::scene::Scene;
+use crate::Error;
+
+/// The coarse level of the u split: P (u rows, V_aux columns) and A_aux.
+pub struct AuxSpace {
+    pub interp: Matrix,
+    pub op: Matrix,
+}
+
+/// The nodes of the full mesh over the ranks: FE nodes with their FE
+/// owner, core nodes with the owner of their nearest particle.
+fn aux_partition(c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32], graph: &crate::mesh::Csr) -> Partition {
+    let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
+    let full = &c.glue.full;
+    let cloud = &c.mf.cloud;
+    let mut near = Vec::new();
+    let node_part = (0..full.n_nodes())
+        .map(|v| match reduced[v] {
+            u32::MAX => {
+                let x = &full.coords[v];
+                cloud.near(x, &mut near);
+                let d2 = |i: u32| (0..3).map(|k| (cloud.pos[i as usize][k] - x[k]).powi(2)).sum::<f64>();
+                near.iter().copied().min_by(|&a, &b| d2(a).total_cmp(&d2(b))).map_or(0, |i| mf_part.node_part[i as usize])
+            }
+            r => fe_part.node_part[r as usize],
+        })
+        .collect();
+    partition::from_parts(graph, ranks, node_part)
+}
+
+/// P and A_aux on this rank's rows (collective: the matrices are made).
+pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Result<AuxSpace, Error> {
+    let d = layout.dim;
+    let rank = layout.rank;
+    let full = &c.glue.full;
+    let reduced = coupling::kept_nodes(full, &c.glue.ov_full.removed);
+    let node_cells = full.node_cells();
+    let graph = full.node_graph(&node_cells);
+    let aux = aux_partition(c, parts, layout.ranks(), &reduced, &graph);
+    let own = Layout::of(d, &aux, rank);
+    let aux_dofs = own.nodes.start * d..own.nodes.end * d;
+    // held: the scene's Dirichlet conditions on the full mesh
+    let mut held = vec![false; full.n_nodes() * d];
+    for k in constraints::dirichlet_constraints(scene, full)? {
+        held[aux.new_of_old[k.node as usize] as usize * d + k.comp as usize] = true;
+    }
+    // A_aux: the P1 stiffness of the full mesh, held rows and columns
+    // removed (the row keeps its diagonal)
+    let pattern = fe_pattern(&graph, &aux, &own);
+    let materials = PerCell::new(&scene.materials(), d, full.n_cells(), |e| (full.centroid(e), full.group_of(e)));
+    let k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
+    drop(pattern);
+    let (mut rowptr, mut cols, mut vals) = (vec![0 as Int], Vec::with_capacity(k.cols.len()), Vec::with_capacity(k.cols.len()));
+    for r in 0..k.rows() {
+        let g = aux_dofs.start + r;
+        for (col, v) in k.row(r) {
+            let keep = if held[g] { col as usize == g } else { !held[col as usize] };
+            if keep {
+                cols.push(col);
+                vals.push(v);
+            }
+        }
+        rowptr.push(cols.len() as Int);
+    }
+    drop(k);
+    let mut op = Matrix::aij_in_place(aux_dofs.start, d, rowptr, cols, vals)?;
+    op.assemble()?;
+    // P: the identity on this rank's FE nodes, P1 interpolation at its
+    // particles (in the u space's numbering); nothing to or from a held dof
+    let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
+    let mut full_of_reduced = vec![0u32; fe_part.node_part.len()];
+    for (v, &r) in reduced.iter().enumerate().filter(|(_, &r)| r != u32::MAX) {
+        full_of_reduced[r as usize] = v as u32;
+    }
+    let mut fe_held = vec![false; fe_part.node_part.len() * d];
+    for k in &c.fe.constraints {
+        fe_held[k.node as usize * d + k.comp as usize] = true;
+    }
+    let (mut rowptr, mut cols, mut vals) = (vec![0 as Int], Vec::new(), Vec::new());
+    for p in fe_part.owned_nodes(rank) {
+        let old = fe_part.old_of_new[p] as usize;
+        let col = aux.new_of_old[full_of_reduced[old] as usize] as usize * d;
+        for k in 0..d {
+            if !fe_held[old * d + k] && !held[col + k] {
+                cols.push((col + k) as Int);
+                vals.push(1.0);
+            }
+            rowptr.push(cols.len() as Int);
+        }
+    }
+    // particles in cells that the box's faces cut (Ω_I's, α_I = 1) are
+    // found among the cells whose ball meets the box
+    let mine = mf_part.owned_nodes(rank);
+    let pos = |a: usize| &c.mf.cloud.pos[mf_part.old_of_new[a] as usize];
+    let outside = mine.clone().any(|a| c.glue.locate_in_box(pos(a)).is_none());
+    let around = outside.then(|| around_box(full, &c.mf.spec.min, &c.mf.spec.max));
+    let mut entries: Vec<(Int, f64)> = Vec::with_capacity(4);
+    for a in mine {
+        let x = pos(a);
+        entries.clear();
+        if let Some((cell, l)) = c.glue.locate_in_box(x).or_else(|| around.as_ref().and_then(|l| l.find(full, x))) {
+            for (&v, &w) in full.cell(cell as usize).iter().zip(&l).filter(|(_, w)| w.abs() > 1e-14) {
+                entries.push((aux.new_of_old[v as usize] as Int * d as Int, w));
+            }
+            entries.sort_unstable_by_key(|e| e.0);
+        }
+        for k in 0..d as Int {
+            for &(col, w) in entries.iter().filter(|e| !held[(e.0 + k) as usize]) {
+                cols.push(col + k);
+                vals.push(w);
+            }
+            rowptr.push(cols.len() as Int);
+        }
+    }
+    let mut interp = Matrix::aij_rect_in_place(aux_dofs, d, rowptr, cols, vals)?;
+    interp.assemble()?;
+    Ok(AuxSpace { interp, op })
+}
+
+/// A locator of the full mesh's cells whose bounding ball meets the box
+/// `min..max`.
+fn around_box(full: &crate::mesh::Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
+    let d = full.dim;
+    let mut x = [[0.0; 3]; 4];
+    let cells = (0..full.n_cells() as u32)
+        .filter(|&e| {
+            let (m, r) = coupling::cell_ball(full, e, &mut x);
+            let gap: f64 = (0..d).map(|k| (min[k] - m[k]).max(m[k] - max[k]).max(0.0).powi(2)).sum();
+            gap <= r * r
+        })
+        .collect();
+    Locator::new(full, cells)
+}
