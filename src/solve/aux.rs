@@ -20,7 +20,9 @@
 //!   The penalty vanishes on the coarse space, which is the smooth part
 //!   of the error.
 //! - **A_aux** is the plain P1 stiffness of the full mesh (α_I + α_II = 1
-//!   on Ξ), not the Galerkin PᵀA_γP: that product couples nodes up to 2ρ +
+//!   on Ξ) in the scene's materials (a `meshfree.E` of its own is not
+//!   seen there: femfree does not choose this route then), not the
+//!   Galerkin PᵀA_γP: that product couples nodes up to 2ρ +
 //!   2h apart through the EFG rows and would be denser than K_II. A_aux is
 //!   spectrally equivalent to it on smooth fields and is what BoomerAMG
 //!   solves best (plain FE: 30 CG iterations at 1 M dofs).
