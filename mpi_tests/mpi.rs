@@ -819,6 +819,14 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     let (aux, amg) = (count("schur_aux"), count("schur_amg"));
     println!("off the nodes: schur_aux {aux}, schur_amg {amg} outer iterations");
     assert!(aux < 0.85 * amg, "{aux} against {amg}");
+    // the box half a cell off the node planes (as coupled_large_3d's): the
+    // particles on its faces sit in cells the faces cut, and P finds them
+    // among the cells around the box
+    let cut = [&off[..], &["meshfree.min=[0.28125,0.28125,0.28125]", "meshfree.max=[0.71875,0.71875,0.71875]"]].concat();
+    let (a, m) = (out_dir("cut-box-aux"), out_dir("cut-box-direct"));
+    solve(2, "coupled_mms_3d", &a, &cut, &[]);
+    solve(2, "coupled_mms_3d", &m, &[&cut[..], &["solver.preset=\"direct\""]].concat(), &[]);
+    println!("box off the node planes: schur_aux vs MUMPS {:e}", compare(&a, &m, 1e-7));
     // femfree keeps MUMPS on the meshfree block where AMG is measured to fail
     let sc = scene("coupled_mms_3d");
     for (set, why) in [
