@@ -270,7 +270,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 let nitsche = s["effects"].as_array().unwrap().iter().any(|e| e == "nitsche_dirichlet");
                 assert_eq!(
                     nitsche,
-                    ["coupled_patch_2d", "crack_mode_i_2d", "crack_penny_3d"].contains(&name.as_str()),
+                    ["coupled_patch_2d", "crack_mode_i_2d", "crack_mode_i_gmsh_2d", "crack_penny_3d"].contains(&name.as_str()),
                     "{name}: {:?}",
                     s["effects"]
                 );
@@ -442,21 +442,32 @@ fn bad_input_fails_cleanly_on_two_ranks() {
 #[test]
 fn a_failure_on_one_rank_ends_every_rank() {
     // Rank 1 fails alone while rank 0 is inside PETSc's collectives: the job
-    // must end (abort), with the message and a non-zero exit, not hang.
-    for kind in ["error", "panic"] {
-        let out = out_dir(&format!("fault-{kind}"));
-        let sc = scene("fe_cube");
+    // must end (abort), with the message and a non-zero exit, not hang. And
+    // an MLS error in the post-processing or in the stress intensity
+    // factors on rank 1 alone (its quadrature points, then collectives):
+    // agreed before the collectives, one message
+    let cases = [
+        ("error", "solve", "fe_cube"),
+        ("panic", "solve", "fe_cube"),
+        ("error", "post", "crack_mode_i_2d"),
+        ("error", "fracture", "crack_mode_i_2d"),
+    ];
+    for (kind, at, name) in cases {
+        let out = out_dir(&format!("fault-{kind}-{at}"));
         let t = Instant::now();
         let o = mpirun_env(
             2,
-            &["run", &sc, "--quiet", "--out", out.to_str().unwrap()],
-            &[("FEMFREE_FAULT", kind), ("FEMFREE_FAULT_RANK", "1")],
+            &["run", &scene(name), "--quiet", "--out", out.to_str().unwrap()],
+            &[("FEMFREE_FAULT", kind), ("FEMFREE_FAULT_RANK", "1"), ("FEMFREE_FAULT_AT", at)],
         );
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success(), "{kind}: must fail");
-        assert!(err.contains("injected fault") && err.contains("rank 1"), "{kind}: the message reaches the user: {err}");
-        assert!(t.elapsed() < Duration::from_secs(60), "{kind}: ended by abort, not by a time-out");
-        assert!(!out.exists(), "{kind}: no output folder");
+        assert!(!o.status.success(), "{kind} at {at}: must fail");
+        assert!(err.contains("injected fault") && err.contains("rank 1"), "{kind} at {at}: the message reaches the user: {err}");
+        if at != "solve" {
+            assert_eq!(err.lines().filter(|l| l.starts_with("femfree: error")).count(), 1, "{at}: one error line: {err}");
+        }
+        assert!(t.elapsed() < Duration::from_secs(60), "{kind} at {at}: ended by abort, not by a time-out");
+        assert!(!out.exists(), "{kind} at {at}: no output folder");
     }
 }
 
@@ -559,6 +570,8 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
     let ck = scene("crack_plate_2d");
     let fc = scene("fe_cube");
     let cc = scene("crack_centre_exact_2d");
+    let ph = scene("fe_plate_hole_2d");
+    let gm = scene("crack_mode_i_gmsh_2d");
     let cases: Vec<(&str, Vec<String>, Vec<&str>)> = vec![
         (&sc, vec!["meshfree.dilatation=0.9".into()], vec!["singular", "dilatation", "rcond"]),
         (
@@ -582,6 +595,21 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
             vec!["overlap", "empty"],
         ),
         // a region placed around the cracks (no [meshfree]): issue 12's bad input
+        // on a Gmsh mesh: a crack point in the hole, a mouth on the hole (not
+        // a face of the bounding box), a region reaching the held edge
+        // "left" (not a face of its box), growth
+        (&ph, vec!["crack=[{points=[[0.2, 0.2], [2.0, 2.0]]}]".into()], vec!["crack[0].points", "outside the body", "plate_hole_2d.msh"]),
+        (
+            &ph,
+            vec!["crack=[{points=[[0.5555702344107367, 0.8314696113730189], [2.0, 3.0]]}]".into()],
+            vec!["crack[0].points", "on the body's boundary away from the faces of its bounding box"],
+        ),
+        (
+            &ph,
+            vec!["crack=[{points=[[0.0, 5.0], [1.5, 5.0]]}]".into(), "solver.preset=\"direct\"".into()],
+            vec!["dirichlet[0].boundary = \"left\"", "meshfree core reaches"],
+        ),
+        (&gm, vec!["growth.steps=2".into(), "growth.increment=0.3".into()], vec!["growth", "Gmsh"]),
         (&ck, vec!["!meshfree".into(), "crack.0.points=[[0.0, 1.0], [2.5, 1.0]]".into()], vec!["crack[0].points", "outside the body"]),
         (&ck, vec!["!meshfree".into(), "meshfree.margin=3".into()], vec!["meshfree.margin", "at least 4"]),
         (&ck, vec!["!meshfree".into(), "meshfree.margin=40".into()], vec!["meshfree.margin", "covers the whole body"]),
@@ -1464,6 +1492,48 @@ fn a_crack_without_a_meshfree_region_gets_one_placed_around_it() {
     assert_eq!(hand["meshfree_region"]["placed"], Value::Bool(false));
     assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
     assert!((k[1] - kh).abs() < 0.02 * kh, "placed {} against hand-named {kh}", k[1]);
+}
+
+// Requirement (issue 12): placement on a Gmsh mesh
+// (configs/crack_mode_i_gmsh_2d.toml: Williams' mode-I field on a jittered,
+// unstructured square, no region named). The box is sized by the cell size
+// at the crack, clipped to the mesh's bounding box but not snapped; the
+// lattice particles no cell of Ξ or of the core holds are dropped. K_I is
+// within 1 % (diffraction at spacing 1/31, as on the box mesh), J over the
+// three domains within 1 %, on 1 and 2 ranks alike.
+#[test]
+fn a_crack_on_a_gmsh_mesh_gets_a_region_placed_around_it() {
+    let mut k = Vec::new();
+    for ranks in [1, 2] {
+        let out = out_dir(&format!("placed-gmsh-{ranks}"));
+        let sets = ["crack.0.criterion=\"diffraction\"", "meshfree.spacing=0.03225806451612903", "solver.rtol=1e-12"];
+        let s = solve(ranks, "crack_mode_i_gmsh_2d", &out, &sets, &[]);
+        let r = &s["meshfree_region"];
+        assert_eq!(r["placed"], Value::Bool(true));
+        let (h, spacing) = (f(r, "cell_size"), f(r, "spacing"));
+        assert!(h > 0.1 && h < 0.15, "the cell size at the crack of 20 cells over 2: {h}");
+        let v = |key: &str| -> Vec<f64> { r[key].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+        let (min, max) = (v("min"), v("max"));
+        // the mouth's side on x = -1; the others 2 layers + 5 cells from the crack, off the mesh lines
+        assert_eq!(min[0], -1.0);
+        for (got, want) in [(max[0], 7.0 * h), (min[1], -7.0 * h), (max[1], 7.0 * h)] {
+            assert!((got - want).abs() < 1e-12, "{got} against {want}");
+        }
+        let lattice: f64 = (0..2).map(|k| ((max[k] - min[k]) / spacing).round() + 1.0).product();
+        let kept = f(&s, "particles");
+        println!("{ranks} rank(s): h {h:.4}, {kept} of the box's {lattice} lattice particles kept");
+        assert!(kept < lattice && kept > 0.9 * lattice, "the particles of the cut cells dropped: {kept} of {lattice}");
+        let t = &s["fracture"]["tips"][0];
+        let (k1, k2) = (f(t, "K_I"), f(t, "K_II"));
+        println!("{ranks} rank(s): K_I {k1:.6}, K_II {k2:.2e}");
+        assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
+        assert!(k2.abs() < 0.01, "K_II {k2} against 0");
+        let js: Vec<f64> = t["domains"].as_array().unwrap().iter().map(|d| f(d, "J")).collect();
+        let (lo, hi) = (js.iter().copied().fold(f64::INFINITY, f64::min), js.iter().copied().fold(0.0, f64::max));
+        assert!(hi - lo < 0.01 * hi, "J over the domains {js:?}");
+        k.push(k1);
+    }
+    assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
 }
 
 // Requirement (issue 12): a handbook specimen with the geometry its formula

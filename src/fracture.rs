@@ -214,40 +214,46 @@ pub fn tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) ->
             } else {
                 (3.0 - 4.0 * m.poisson, m.young / (1.0 - m.poisson * m.poisson))
             };
-            let mut mixed = 0.0;
             let big = largest_disk(ctx, mf, glue, &tip);
             let radii = DOMAINS.map(|f| f * big);
             let (rmax, h) = (radii[2], 2.0 * radii[2] / GRID as f64);
-            // per domain: I (mode I aux), I (mode II aux), J
-            let mut sums = [0.0; 9];
-            for cell in (0..GRID * GRID).filter(|c| c % ctx.size == ctx.rank) {
-                let (ci, cj) = ((cell % GRID) as f64, (cell / GRID) as f64);
-                for (a, wa) in gp.iter().zip(&gw) {
-                    for (b, wb) in gp.iter().zip(&gw) {
-                        let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
-                        let r = x1.hypot(x2);
-                        if r >= rmax || r <= 0.5 * radii[0] {
-                            continue;
-                        }
-                        let x = [tip[0] + x1 * e1[0] - x2 * e1[1], tip[1] + x1 * e1[1] + x2 * e1[0], 0.0];
-                        if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m {
-                            mixed = 1.0;
-                        }
-                        let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                        let p = Fields::at(&gg, &e1, lam, mu, kappa, x1, x2);
-                        for (k, &rr) in radii.iter().enumerate() {
-                            let dq = q_gradient(x1, x2, r, rr);
-                            if dq == [0.0; 2] {
+            // per domain: I (mode I aux), I (mode II aux), J; an MLS error
+            // on one rank is agreed before the sums (collective)
+            let local = (|| -> Result<([f64; 9], f64), crate::Error> {
+                crate::parallel::injected_fault(ctx.rank, "fracture")?;
+                let mut sums = [0.0; 9];
+                let mut mixed = 0.0;
+                for cell in (0..GRID * GRID).filter(|c| c % ctx.size == ctx.rank) {
+                    let (ci, cj) = ((cell % GRID) as f64, (cell / GRID) as f64);
+                    for (a, wa) in gp.iter().zip(&gw) {
+                        for (b, wb) in gp.iter().zip(&gw) {
+                            let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
+                            let r = x1.hypot(x2);
+                            if r >= rmax || r <= 0.5 * radii[0] {
                                 continue;
                             }
-                            let w = h * h * wa * wb;
-                            sums[3 * k] += w * interaction(&p.s, &p.g, &p.s1, &p.g1, &dq);
-                            sums[3 * k + 1] += w * interaction(&p.s, &p.g, &p.s2, &p.g2, &dq);
-                            sums[3 * k + 2] += w * j_integrand(&p.s, &p.g, &dq);
+                            let x = [tip[0] + x1 * e1[0] - x2 * e1[1], tip[1] + x1 * e1[1] + x2 * e1[0], 0.0];
+                            if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m {
+                                mixed = 1.0;
+                            }
+                            let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
+                            let p = Fields::at(&gg, &e1, lam, mu, kappa, x1, x2);
+                            for (k, &rr) in radii.iter().enumerate() {
+                                let dq = q_gradient(x1, x2, r, rr);
+                                if dq == [0.0; 2] {
+                                    continue;
+                                }
+                                let w = h * h * wa * wb;
+                                sums[3 * k] += w * interaction(&p.s, &p.g, &p.s1, &p.g1, &dq);
+                                sums[3 * k + 1] += w * interaction(&p.s, &p.g, &p.s2, &p.g2, &dq);
+                                sums[3 * k + 2] += w * j_integrand(&p.s, &p.g, &dq);
+                            }
                         }
                     }
                 }
-            }
+                Ok((sums, mixed))
+            })();
+            let (sums, mixed) = ctx.agree(local)?;
             let sums = ctx.sum_vec(&sums);
             if ctx.sum(mixed) > 0.0 {
                 return Err(crate::crack::CrackError::MixedTipDomain { index, tip: tip[..2].to_vec(), radius: rmax }.into());
@@ -426,70 +432,78 @@ fn front_tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) 
             let radii = DOMAINS.map(|f| f * big);
             let rmax = radii[2];
             let (h, ht) = (2.0 * rmax / GRID_3D as f64, 2.0 * rmax / ALONG_3D as f64);
-            // per domain: Ī for the three auxiliary modes, and J
-            let mut sums = [0.0; 12];
-            let mut mixed = 0.0;
-            let cells = GRID_3D * GRID_3D * ALONG_3D;
-            for cell in (0..cells).filter(|c| c % ctx.size == ctx.rank) {
-                let (ci, cj, ck) = ((cell % GRID_3D) as f64, ((cell / GRID_3D) % GRID_3D) as f64, (cell / (GRID_3D * GRID_3D)) as f64);
-                for (a, wa) in gp.iter().zip(&gw) {
-                    for (b, wb) in gp.iter().zip(&gw) {
-                        let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
-                        let r = x1.hypot(x2);
-                        if r >= rmax {
-                            continue;
-                        }
-                        for (c, wc) in gp.iter().zip(&gw) {
-                            let t = -rmax + ht * (ck + c);
-                            let (x, e1, e3) = fp.at(x1, x2, t);
-                            if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 3) != m {
-                                mixed = 1.0;
+            // per domain: Ī for the three auxiliary modes, and J; an MLS
+            // error on one rank is agreed before the sums (collective)
+            let local = (|| -> Result<([f64; 12], f64), crate::Error> {
+                crate::parallel::injected_fault(ctx.rank, "fracture")?;
+                let mut sums = [0.0; 12];
+                let mut mixed = 0.0;
+                let cells = GRID_3D * GRID_3D * ALONG_3D;
+                for cell in (0..cells).filter(|c| c % ctx.size == ctx.rank) {
+                    let (ci, cj, ck) = ((cell % GRID_3D) as f64, ((cell / GRID_3D) % GRID_3D) as f64, (cell / (GRID_3D * GRID_3D)) as f64);
+                    for (a, wa) in gp.iter().zip(&gw) {
+                        for (b, wb) in gp.iter().zip(&gw) {
+                            let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
+                            let r = x1.hypot(x2);
+                            if r >= rmax {
+                                continue;
                             }
-                            let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                            // the gradient in the frame (e₁, n, e₃): Q G Qᵀ
-                            let q = [e1, fp.n, e3];
-                            let mut g = [[0.0; 3]; 3];
-                            for i in 0..3 {
-                                for j in 0..3 {
-                                    g[i][j] =
-                                        (0..3).flat_map(|k| (0..3).map(move |l| (k, l))).map(|(k, l)| q[i][k] * gg[k][l] * q[j][l]).sum();
+                            for (c, wc) in gp.iter().zip(&gw) {
+                                let t = -rmax + ht * (ck + c);
+                                let (x, e1, e3) = fp.at(x1, x2, t);
+                                if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 3) != m {
+                                    mixed = 1.0;
                                 }
-                            }
-                            let s = m.stress_of_gradient(&g, 3);
-                            let aux = |k1: f64, k2: f64, k3: f64| {
-                                let (_, w) = williams(k1, k2, mu, kappa_pl, x1, x2);
-                                let (_, w3) = crate::exact::antiplane(k3, mu, x1, x2);
-                                let ga = [[w[0][0], w[0][1], 0.0], [w[1][0], w[1][1], 0.0], [w3[0], w3[1], 0.0]];
-                                (ga, m.stress_of_gradient(&ga, 3))
-                            };
-                            let fields = [aux(1.0, 0.0, 0.0), aux(0.0, 1.0, 0.0), aux(0.0, 0.0, 1.0)];
-                            let mut p1 = [[0.0; 3]; 4];
-                            let mut p33 = [0.0; 4];
-                            for (m, (ga, sa)) in fields.iter().enumerate() {
-                                (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)));
-                            }
-                            (p1[3], p33[3]) = p_terms(&s, &g, None);
-                            let jac = 1.0 + fp.kappa * x1;
-                            let w = h * h * ht * wa * wb * wc * jac;
-                            for (k, &rr) in radii.iter().enumerate() {
-                                let ((qr, dqr), (qs, dqs)) = (step(r, rr), step(t.abs(), rr));
-                                if qr * qs == 0.0 && dqr * qs == 0.0 && qr * dqs == 0.0 {
-                                    continue;
+                                let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
+                                // the gradient in the frame (e₁, n, e₃): Q G Qᵀ
+                                let q = [e1, fp.n, e3];
+                                let mut g = [[0.0; 3]; 3];
+                                for i in 0..3 {
+                                    for j in 0..3 {
+                                        g[i][j] = (0..3)
+                                            .flat_map(|k| (0..3).map(move |l| (k, l)))
+                                            .map(|(k, l)| q[i][k] * gg[k][l] * q[j][l])
+                                            .sum();
+                                    }
                                 }
-                                let dq = [
-                                    if r > 0.0 { qs * dqr * x1 / r } else { 0.0 },
-                                    if r > 0.0 { qs * dqr * x2 / r } else { 0.0 },
-                                    qr * dqs * t.signum() / jac,
-                                ];
-                                let curv = qr * qs * fp.kappa / jac;
-                                for mode in 0..4 {
-                                    sums[4 * k + mode] += w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode]);
+                                let s = m.stress_of_gradient(&g, 3);
+                                let aux = |k1: f64, k2: f64, k3: f64| {
+                                    let (_, w) = williams(k1, k2, mu, kappa_pl, x1, x2);
+                                    let (_, w3) = crate::exact::antiplane(k3, mu, x1, x2);
+                                    let ga = [[w[0][0], w[0][1], 0.0], [w[1][0], w[1][1], 0.0], [w3[0], w3[1], 0.0]];
+                                    (ga, m.stress_of_gradient(&ga, 3))
+                                };
+                                let fields = [aux(1.0, 0.0, 0.0), aux(0.0, 1.0, 0.0), aux(0.0, 0.0, 1.0)];
+                                let mut p1 = [[0.0; 3]; 4];
+                                let mut p33 = [0.0; 4];
+                                for (m, (ga, sa)) in fields.iter().enumerate() {
+                                    (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)));
+                                }
+                                (p1[3], p33[3]) = p_terms(&s, &g, None);
+                                let jac = 1.0 + fp.kappa * x1;
+                                let w = h * h * ht * wa * wb * wc * jac;
+                                for (k, &rr) in radii.iter().enumerate() {
+                                    let ((qr, dqr), (qs, dqs)) = (step(r, rr), step(t.abs(), rr));
+                                    if qr * qs == 0.0 && dqr * qs == 0.0 && qr * dqs == 0.0 {
+                                        continue;
+                                    }
+                                    let dq = [
+                                        if r > 0.0 { qs * dqr * x1 / r } else { 0.0 },
+                                        if r > 0.0 { qs * dqr * x2 / r } else { 0.0 },
+                                        qr * dqs * t.signum() / jac,
+                                    ];
+                                    let curv = qr * qs * fp.kappa / jac;
+                                    for mode in 0..4 {
+                                        sums[4 * k + mode] += w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode]);
+                                    }
                                 }
                             }
                         }
                     }
                 }
-            }
+                Ok((sums, mixed))
+            })();
+            let (sums, mixed) = ctx.agree(local)?;
             let sums = ctx.sum_vec(&sums);
             if ctx.sum(mixed) > 0.0 {
                 return Err(crate::crack::CrackError::MixedTipDomain { index, tip: fp.p.to_vec(), radius: rmax }.into());

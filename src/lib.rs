@@ -354,7 +354,7 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
     let problem = problem::discretise(ctx, &scene)?;
     if let Some(mf) = problem.mf() {
         // every quadrature point's moment matrix, the cells split over the ranks
-        ctx.agree(problem::check_moments(ctx, mf).map_err(Error::from))?;
+        ctx.agree(problem::check_moments(ctx, mf, problem.glue()).map_err(Error::from))?;
     }
     let parts = problem::partition(ctx, &problem)?;
     let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());

@@ -275,22 +275,29 @@ fn mf_fields(
     let glue = problem.glue();
     let alpha_ii = |x: &[f64; 3]| glue.map_or(1.0, |g| g.alpha_ii(x));
     let own: Vec<u32> = part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]).collect();
-    let (mut u, mut stress, mut vm) = (Vec::with_capacity(own.len()), Vec::new(), Vec::new());
-    for &i in &own {
-        let x = &mf.cloud.pos[i as usize];
-        let (ui, g) = efg.evaluate(x, coef, &mut ws)?;
-        let s = mf.materials.at(x, d).stress_with_temperature(&g, d, crate::thermal::dt(scene.thermal.as_ref(), x));
-        u.push(ui);
-        stress.push([s[0][0], s[0][1], s[0][2], s[1][1], s[1][2], s[2][2]]);
-        vm.push(fe::von_mises(&s));
-    }
-    let errors = match &scene.exact {
-        Some(ex) => {
-            let w: Option<&efg::Weight> = if glue.is_some() { Some(&alpha_ii) } else { None };
-            Some(efg::error_sums(&efg, (0..mf.bg.n_cells()).filter(|c| c % ctx.size == ctx.rank), ex, coef, w, &mut ws)?)
+    // the MLS at this rank's particles and quadrature points; an error on
+    // one rank is agreed before the fields are written (collective)
+    let local = (|| -> Result<_, Error> {
+        crate::parallel::injected_fault(ctx.rank, "post")?;
+        let (mut u, mut stress, mut vm) = (Vec::with_capacity(own.len()), Vec::new(), Vec::new());
+        for &i in &own {
+            let x = &mf.cloud.pos[i as usize];
+            let (ui, g) = efg.evaluate(x, coef, &mut ws)?;
+            let s = mf.materials.at(x, d).stress_with_temperature(&g, d, crate::thermal::dt(scene.thermal.as_ref(), x));
+            u.push(ui);
+            stress.push([s[0][0], s[0][1], s[0][2], s[1][1], s[1][2], s[2][2]]);
+            vm.push(fe::von_mises(&s));
         }
-        None => None,
-    };
+        let errors = match &scene.exact {
+            Some(ex) => {
+                let w: Option<&efg::Weight> = if glue.is_some() { Some(&alpha_ii) } else { None };
+                Some(efg::error_sums(&efg, (0..mf.bg.n_cells()).filter(|c| c % ctx.size == ctx.rank), ex, coef, w, &mut ws)?)
+            }
+            None => None,
+        };
+        Ok((u, stress, vm, errors))
+    })();
+    let (u, stress, vm, errors) = ctx.agree(local)?;
     let u_max = u.iter().flat_map(|u| u[..d].iter()).fold(0.0f64, |a, b| a.max(b.abs()));
     let vm_max = vm.iter().copied().fold(0.0, f64::max);
     let n = mf.cloud.len();
@@ -384,9 +391,14 @@ fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values) -> Result<
     let mut ws = Workspace::default();
     let loc = problem.fe().map(|f| Locator::new(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
     for p in &scene.probes {
-        // a meshfree problem evaluates anywhere; a coupled one inside the box
-        let in_box =
-            problem.mf().filter(|m| problem.fe().is_none() || (0..m.spec.dim).all(|k| p[k] > m.spec.min[k] && p[k] < m.spec.max[k]));
+        // a meshfree problem evaluates anywhere; a coupled one inside the
+        // box, in a cell of Ξ or of the core (a box placed on a Gmsh mesh
+        // cuts cells: those stay FE)
+        let in_box = problem.mf().filter(|m| {
+            problem.fe().is_none()
+                || ((0..m.spec.dim).all(|k| p[k] > m.spec.min[k] && p[k] < m.spec.max[k])
+                    && problem.glue().is_none_or(|g| g.locate_in_box(p).is_some()))
+        });
         let u = match (in_box, problem.fe(), &loc) {
             (Some(m), _, _) => m.efg().evaluate(p, |i| vals.mf(i), &mut ws)?.0,
             (None, Some(f), Some(l)) => match l.find(&f.mesh, p) {

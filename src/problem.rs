@@ -430,7 +430,19 @@ pub fn geometry(scene: &Scene) -> Result<Geometry, Error> {
     let ov_full = coupling::overlap(&full, &full.node_cells(), spec.min, spec.max, cp.layers)?;
     let mesh = coupling::reduce(&full, &ov_full.removed);
     let ov = coupling::overlap(&mesh, &mesh.node_cells(), spec.min, spec.max, cp.layers)?;
-    let (cloud, cracks, bg, mls) = mf_parts(scene)?;
+    let (mut cloud, cracks, bg, mls) = mf_parts(scene)?;
+    if placed_on_gmsh(scene) {
+        // a box placed on a Gmsh mesh cuts cells: its lattice particles
+        // whose supports hold no quadrature point with α_II > 0 would have
+        // empty rows, and are dropped
+        let keep = energetic_particles(&full, &ov_full, cp.weights, &bg, &cloud);
+        if keep.iter().any(|&k| !k) {
+            cloud = cloud.subset(&keep);
+        }
+        if cloud.is_empty() {
+            return Err(Error::Particles(crate::particles::ParticleError::Empty { min: spec.min, max: spec.max }));
+        }
+    }
     coupling::check_cracks(&mesh, &ov, &cracks)?;
     Ok(Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls })
 }
@@ -465,6 +477,7 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
         }
     };
     let face_of = |name: &str| FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_face(f));
+    check_conditions_kept(scene, &full, &ov_full, &face_of, (spec.min, spec.max))?;
     let dirichlet: Vec<_> =
         scene.dirichlet.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.components.clone(), c.value.clone()))).collect();
     let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
@@ -481,10 +494,12 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let material = Material::new(spec.young.unwrap_or(m.young), m.poisson, m.plane_stress).with_expansion(m.expansion);
     let materials = Materials { default: material, ..scene.materials() };
     let mf = MfDomain { spec, cloud, cracks, bg, mls, material, materials, dirichlet, neumann, springs };
-    let inner: Vec<u32> =
-        (0..full.n_cells() as u32).filter(|&c| ov_full.removed[c as usize] || ov_full.cells.binary_search(&c).is_ok()).collect();
+    let inner = inner_cells(&ov_full);
     let inner_at = Locator::new(&full, inner.clone());
-    check_particles_held(&full, &inner, &inner_at, &mf.cloud)?;
+    if !placed_on_gmsh(scene) {
+        // (a region placed on a Gmsh mesh kept only such particles: geometry)
+        check_particles_held(&full, &inner, &inner_at, &mf.cloud)?;
+    }
     // the same locator finds α_I at a point (Glue::alpha_i)
     let glue = Glue {
         inner: inner_at,
@@ -500,6 +515,46 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     Ok(Coupled { fe, mf, glue })
 }
 
+/// A condition on a boundary whose facets the meshfree core cuts away
+/// would be lost there: Ω_I's mesh drops those facets, and the MLS side
+/// holds conditions only on the faces of its box (Nitsche), when the
+/// boundary has a face's name and its dropped facets lie on that face. On a
+/// box mesh that always holds; on a Gmsh mesh, a region reaching a held or
+/// loaded boundary elsewhere is refused.
+fn check_conditions_kept(
+    scene: &Scene,
+    full: &Mesh,
+    ov_full: &Overlap,
+    face_of: &dyn Fn(&str) -> Option<usize>,
+    (min, max): ([f64; 3], [f64; 3]),
+) -> Result<(), Error> {
+    let kept = coupling::kept_nodes(full, &ov_full.removed);
+    let d = full.dim;
+    let tol = 1e-9 * (0..d).map(|k| max[k] - min[k]).fold(0.0, f64::max);
+    let named = scene.dirichlet.iter().enumerate().map(|(k, c)| (format!("dirichlet[{k}].boundary"), &c.boundary));
+    let named = named.chain(scene.neumann.iter().enumerate().map(|(k, c)| (format!("neumann[{k}].boundary"), &c.boundary)));
+    let named = named.chain(scene.springs.iter().enumerate().map(|(k, c)| (format!("spring[{k}].boundary"), &c.boundary)));
+    for (key, name) in named {
+        let Ok(tag) = full.boundary_id(name, &key) else { continue };
+        let face = face_of(name);
+        for f in (0..full.n_facets()).filter(|&f| full.facet_tags[f] == tag) {
+            let nodes = full.facet(f);
+            if nodes.iter().all(|&v| kept[v as usize] != u32::MAX) {
+                continue;
+            }
+            let on_face = face.is_some_and(|face| {
+                let (k, at) = (face / 2, if face % 2 == 0 { min[face / 2] } else { max[face / 2] });
+                nodes.iter().all(|&v| (full.coords[v as usize][k] - at).abs() <= tol)
+            });
+            if !on_face {
+                let at = full.coords[nodes[0] as usize];
+                return Err(coupling::CouplingError::ConditionInCore { key, boundary: name.clone(), at }.into());
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Every particle's energy weight α_II must be positive somewhere in its
 /// support, else its rows are empty and the system singular. That happens
 /// when the box's faces cut through FE cells (an unstructured mesh): the
@@ -507,6 +562,52 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
 /// see only them. A particle is held when it lies in a cell of Ξ or of the
 /// core, or one of their nodes lies in its support.
 fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &Cloud) -> Result<(), Error> {
+    match held_particles_mask(full, inner, inner_at, cloud).iter().position(|&h| !h) {
+        Some(i) => Err(coupling::CouplingError::ParticleOutsideOverlap { particle: i, at: cloud.pos[i] }.into()),
+        None => Ok(()),
+    }
+}
+
+/// Whether femfree placed the meshfree region on a Gmsh mesh (its box then
+/// cuts cells: [`energetic_particles`]).
+fn placed_on_gmsh(scene: &Scene) -> bool {
+    scene.meshfree.as_ref().is_some_and(|m| m.placed.is_some()) && matches!(scene.mesh, Some(MeshSpec::Gmsh { .. }))
+}
+
+/// The cells of the full mesh in Ω_II: the core and Ξ.
+fn inner_cells(ov_full: &Overlap) -> Vec<u32> {
+    let n = ov_full.removed.len() as u32;
+    (0..n).filter(|&c| ov_full.removed[c as usize] || ov_full.cells.binary_search(&c).is_ok()).collect()
+}
+
+/// Per particle: whether its support holds a background quadrature point
+/// where α_II > 0 (in a cell of Ξ or of the core, off Ξ's outer boundary
+/// for ramp weights), so that its row of K_II is not empty.
+fn energetic_particles(full: &Mesh, ov_full: &Overlap, weights: Weights, bg: &Background, cloud: &Cloud) -> Vec<bool> {
+    let at = Locator::new(full, inner_cells(ov_full));
+    let mut keep = vec![false; cloud.len()];
+    let (mut pts, mut ids) = (Vec::new(), Vec::new());
+    for c in 0..bg.n_cells() {
+        bg.volume_points(c, &mut pts);
+        for (p, _) in &pts {
+            let Some((cell, l)) = at.find(full, p) else { continue };
+            let alpha_ii = match weights {
+                Weights::Ramp => 1.0 - full.cell(cell as usize).iter().zip(&l).map(|(&v, w)| w * ov_full.alpha_fe[v as usize]).sum::<f64>(),
+                Weights::Half | Weights::None => 1.0,
+            };
+            if alpha_ii > 1e-12 {
+                cloud.near(p, &mut ids);
+                for &i in &ids {
+                    keep[i as usize] = true;
+                }
+            }
+        }
+    }
+    keep
+}
+
+/// Per particle: held ([`check_particles_held`]).
+fn held_particles_mask(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &Cloud) -> Vec<bool> {
     let mut held = vec![false; cloud.len()];
     let mut ids = Vec::new();
     let mut seen = vec![false; full.n_nodes()];
@@ -520,10 +621,10 @@ fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &
             }
         }
     }
-    match (0..cloud.len()).find(|&i| !held[i] && inner_at.find(full, &cloud.pos[i]).is_none()) {
-        Some(i) => Err(coupling::CouplingError::ParticleOutsideOverlap { particle: i, at: cloud.pos[i] }.into()),
-        None => Ok(()),
+    for (i, h) in held.iter_mut().enumerate() {
+        *h = *h || inner_at.find(full, &cloud.pos[i]).is_some();
     }
+    held
 }
 
 /// The partitions of a problem's FE nodes and particles.
@@ -577,14 +678,15 @@ pub fn partition(ctx: &Ctx, problem: &Problem) -> Result<Parts, Error> {
 /// The moment matrix at every quadrature point of the background cells of
 /// this rank's share (cells c with c mod ranks = rank): what `femfree
 /// check` verifies before anything is assembled.
-pub fn check_moments(ctx: &Ctx, mf: &MfDomain) -> Result<usize, crate::mls::MlsError> {
+pub fn check_moments(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>) -> Result<usize, crate::mls::MlsError> {
     let efg = mf.efg();
     let mut ws = efg::Workspace::default();
     let mut pts = Vec::new();
     let mut count = 0;
     for c in (0..mf.bg.n_cells()).filter(|c| c % ctx.size == ctx.rank) {
         mf.bg.volume_points(c, &mut pts);
-        for (p, _) in &pts {
+        // (the assembly skips the points where α_II vanishes)
+        for (p, _) in pts.iter().filter(|(p, _)| glue.is_none_or(|g| g.alpha_ii(p) != 0.0)) {
             efg.evaluate(p, |_| [0.0; 3], &mut ws)?;
             count += 1;
         }

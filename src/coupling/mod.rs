@@ -32,6 +32,8 @@ pub enum CouplingError {
     CrackInOverlap { index: usize, cell: u32, at: [f64; 3] },
     #[error("particle {particle} at {at:?}: its support reaches no FE cell of Ξ or of the meshfree core, so nothing holds it (α_II = 0 there): the meshfree box's faces cut through FE cells; on a Gmsh mesh make the box a volume of the geometry, so that its faces are mesh faces")]
     ParticleOutsideOverlap { particle: usize, at: [f64; 3] },
+    #[error("{key} = \"{boundary}\": the meshfree core reaches that boundary (at {at:?}), where the FE mesh is cut away and the meshfree side holds conditions only on the faces of its box: keep the region off it (a smaller meshfree.margin, or meshfree.min and meshfree.max)")]
+    ConditionInCore { key: String, boundary: String, at: [f64; 3] },
     #[error("the multiplier mass M on the {nodes} nodes of Ξ is not positive definite (a degenerate band cell?); check the mesh around the meshfree region")]
     MassNotSpd { nodes: usize },
     #[error(transparent)]

@@ -334,6 +334,10 @@ pub fn error_sums(
         efg.bg.volume_points(c, &mut pts);
         for &(p, w0) in &pts {
             let w = weight.map_or(w0, |a| w0 * a(&p));
+            if w == 0.0 {
+                // outside Ξ and the core (a box that cuts FE cells): no MLS there
+                continue;
+            }
             let (uh, gh) = efg.evaluate(&p, coef, ws)?;
             let (ue, ge) = exact.value_and_gradient(&p, d);
             for i in 0..d {
@@ -407,6 +411,15 @@ fn quadrature_points(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> V
                 qps.extend(buf.iter().map(|&(x, w)| Qp { x, w, kind: Kind::Spring { k }, cell: c as u32 }));
             }
         }
+    }
+    // α_II weights the whole energy, volume and boundary terms alike; a
+    // point where it vanishes (outside Ξ and the core: a box that cuts FE
+    // cells) adds nothing, and its MLS is not evaluated
+    if let Some(alpha) = bc.alpha {
+        qps.retain_mut(|q| {
+            q.w *= alpha(&q.x);
+            q.w != 0.0
+        });
     }
     qps
 }
@@ -504,8 +517,8 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
     let mut values_added = 0u64;
     // pass 2: values
     let h_min = efg.bg.h_min();
-    // α_II weights the whole energy: volume and boundary terms alike
-    let w: Vec<f64> = qps.iter().map(|q| bc.alpha.map_or(q.w, |alpha| q.w * alpha(&q.x))).collect();
+    // (α_II is in the weights: quadrature_points)
+    let w: Vec<f64> = qps.iter().map(|q| q.w).collect();
     let data: Vec<[f64; 3]> = qps.iter().map(|q| point_data(bc, q, d)).collect();
     // c ΔT at the volume points and on the held faces (thermal strain)
     let thermal: Vec<f64> = match bc.thermal {

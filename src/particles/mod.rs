@@ -169,6 +169,17 @@ impl Cloud {
         self.pos.len()
     }
 
+    /// The particles `keep` marks, in order, with their supports (a region
+    /// placed on a Gmsh mesh drops those no FE cell of Ω_II holds).
+    pub fn subset(&self, keep: &[bool]) -> Cloud {
+        let ids = (0..self.len()).filter(|&i| keep[i]);
+        let pos: Vec<[f64; 3]> = ids.clone().map(|i| self.pos[i]).collect();
+        let rho: Vec<f64> = ids.map(|i| self.rho[i]).collect();
+        let rho_max = rho.iter().copied().fold(0.0, f64::max);
+        let tree = ImmutableKdTree::new_from_slice(&pos);
+        Cloud { dim: self.dim, pos, rho, spacing: self.spacing, rho_max, tree }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.pos.is_empty()
     }

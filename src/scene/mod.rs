@@ -451,7 +451,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
             c.partition = PartitionStrategy::Joint;
         }
     }
-    let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
+    let growth = growth_spec(&v, &r, (mesh.as_ref(), meshfree.as_ref()), &cracks)?;
     let name =
         r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
     let output_dir = PathBuf::from(r.output.dir.clone().unwrap_or_else(|| format!("out/{name}")));
@@ -483,10 +483,17 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
 fn growth_spec(
     v: &V,
     r: &raw::RawScene,
-    meshfree: Option<&MeshfreeSpec>,
+    (mesh, meshfree): (Option<&MeshSpec>, Option<&MeshfreeSpec>),
     cracks: &[crate::crack::Crack],
 ) -> Result<Option<Growth>, SceneError> {
     let Some(g) = &r.growth else { return Ok(None) };
+    if matches!(mesh, Some(MeshSpec::Gmsh { .. })) {
+        return Err(v.err(
+            "growth",
+            "given with a Gmsh mesh",
+            "cracks grow on box meshes only (the region re-placed at each step is snapped to the mesh lines): use a box [mesh], or drop [growth]",
+        ));
+    }
     if !(1..=200).contains(&g.steps) {
         return Err(v.err("growth.steps", g.steps, "give 1 to 200 growth steps"));
     }
@@ -1040,7 +1047,8 @@ fn placement(
 }
 
 /// `[meshfree]` as the scene names it, or placed around the cracks
-/// ([`place`]) when the scene has a box mesh and cracks and names no region.
+/// ([`place`]) when the scene has a mesh (a box or Gmsh) and cracks and
+/// names no region.
 fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec>) -> Result<Option<MeshfreeSpec>, SceneError> {
     let named = r.meshfree.as_ref().is_some_and(|m| m.min.is_some() || m.max.is_some());
     if named || r.crack.is_empty() {
@@ -1050,7 +1058,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             return Err(v.err(
                 key,
                 "missing",
-                "give the region's min and max (femfree places the region itself only around a [[crack]] in a scene with a box [mesh])",
+                "give the region's min and max (femfree places the region itself only around a [[crack]] in a scene with a [mesh])",
             ));
         };
         if mf.margin.is_some() {
@@ -1079,28 +1087,67 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             "a scene without a [mesh] names its meshfree region: give meshfree.min and meshfree.max",
         ));
     };
-    let MeshSpec::Box { min: lo, max: hi, cells } = mesh else {
-        return Err(v.err(
-            "meshfree",
-            "no region named, with a Gmsh mesh",
-            "femfree places the meshfree region around cracks on box meshes; with a Gmsh mesh, name it: [meshfree] min = [...], max = [...], spacing = ...",
-        ));
+    // a Gmsh mesh is read here: its bounds and its cell size at the cracks size the region
+    let gmsh = match mesh {
+        MeshSpec::Box { .. } => None,
+        MeshSpec::Gmsh { file } => {
+            let m = crate::mesh::read_gmsh(file).map_err(|e| v.err("mesh.file", file.display(), e.to_string()))?;
+            let all = crate::coupling::Locator::new(&m, (0..m.n_cells() as u32).collect());
+            let node_cells = m.node_cells();
+            Some((m, all, node_cells, file))
+        }
     };
-    let dim = cells.len();
+    let (dim, lo, hi) = match (mesh, &gmsh) {
+        (MeshSpec::Box { min, max, cells }, _) => (cells.len(), *min, *max),
+        (_, Some((m, ..))) => {
+            let (lo, hi) = m.bounds();
+            (m.dim, lo, hi)
+        }
+        (MeshSpec::Gmsh { .. }, None) => unreachable!("read above"),
+    };
+    let (lo, hi) = (&lo, &hi);
     let default = raw::RawMeshfree::default();
     let mf = r.meshfree.as_ref().unwrap_or(&default);
     let mut points = Vec::new();
     let tol = 1e-12 * (0..dim).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
     let outside = |x: &[f64; 3]| (0..dim).any(|k| x[k] < lo[k] - tol || x[k] > hi[k] + tol);
     let why = format!("lies outside the body {:?}..{:?}: move it inside or enlarge [mesh]", &lo[..dim], &hi[..dim]);
+    // on a Gmsh mesh: every crack point in a cell, a point on the body's
+    // boundary only on a face of its bounding box (where the box's face is)
+    let in_body = |key: &str, x: &[f64; 3]| -> Result<(), SceneError> {
+        let Some((m, all, node_cells, file)) = &gmsh else { return Ok(()) };
+        let on_bbox = (0..dim).any(|k| (x[k] - lo[k]).abs() <= tol || (x[k] - hi[k]).abs() <= tol);
+        match all.find(m, x) {
+            None => Err(v.err(key, format!("{:?}", &x[..dim]), format!("lies outside the body: no cell of {} holds it; move it inside", file.display()))),
+            Some((c, l)) if !on_bbox && place::on_boundary(m, node_cells, c, &l) => Err(v.err(
+                key,
+                format!("{:?}", &x[..dim]),
+                format!(
+                    "lies on the body's boundary away from the faces of its bounding box {:?}..{:?}: a region femfree places on a Gmsh mesh has its crack mouths on those faces; move the point inside or name the region (meshfree.min, meshfree.max, meshfree.spacing)",
+                    &lo[..dim],
+                    &hi[..dim]
+                ),
+            )),
+            Some(_) => Ok(()),
+        }
+    };
     for (i, c) in r.crack.iter().enumerate() {
         let shape = CrackShape::read(v, i, c, dim)?;
         if let CrackShape::Disc { center, .. } = shape {
-            // a disc may leave the body (cut by planes of symmetry): the
-            // region is placed round its part inside, its centre inside
             if outside(&center) {
                 return Err(v.err(&format!("crack[{i}].center"), format!("{center:?}"), &why));
             }
+            if gmsh.is_some() {
+                // on a Gmsh mesh a disc lies wholly inside the body
+                in_body(&format!("crack[{i}].center"), &center)?;
+                for x in shape.points() {
+                    in_body(&format!("crack[{i}].radius"), &x)?;
+                    points.push(x);
+                }
+                continue;
+            }
+            // a disc may leave the body (cut by planes of symmetry): the
+            // region is placed round its part inside, its centre inside
             points.extend(shape.points().into_iter().map(|x| [0, 1, 2].map(|k| x[k].clamp(lo[k], hi[k]))));
             continue;
         }
@@ -1109,6 +1156,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             if outside(&x) {
                 return Err(v.err(&key, format!("{:?}", &x[..dim]), &why));
             }
+            in_body(&key, &x)?;
             points.push(x);
         }
     }
@@ -1125,8 +1173,16 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             ),
         ));
     }
-    let (min, max) = place::region_box(dim, *lo, *hi, cells, &points, margin);
-    let h = place::cell_size(dim, *lo, *hi, cells);
+    let ((min, max), h) = match (mesh, &gmsh) {
+        (MeshSpec::Box { cells, .. }, _) => {
+            (place::region_box(dim, *lo, *hi, cells, &points, margin), place::cell_size(dim, *lo, *hi, cells))
+        }
+        (_, Some((m, all, ..))) => {
+            let h = place::local_size(m, all, &points).expect("checked: every crack point lies in a cell");
+            (place::region_box_unstructured(dim, *lo, *hi, &points, margin, h), h)
+        }
+        (MeshSpec::Gmsh { .. }, None) => unreachable!("read above"),
+    };
     let target = mf.spacing.unwrap_or(h / place::CELLS_PER_SPACING);
     if !(target.is_finite() && target > 0.0) {
         return Err(v.err("meshfree.spacing", target, "the particle spacing must be positive"));
@@ -1134,9 +1190,15 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     let (min, max, spacing) = if mf.particles.as_deref().unwrap_or("lattice") == "lattice" {
         let mut cracks = Vec::new();
         for (i, c) in r.crack.iter().enumerate() {
-            cracks.push(CrackShape::read(v, i, c, dim)?.build(v, i, c, dim, Criterion::Visibility, (min, max), Some((*lo, *hi)))?);
+            // a box mesh's body may cut a disc (as crack_specs builds it)
+            let body = gmsh.is_none().then_some((*lo, *hi));
+            cracks.push(CrackShape::read(v, i, c, dim)?.build(v, i, c, dim, Criterion::Visibility, (min, max), body)?);
         }
-        place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks).ok_or_else(|| {
+        let cleared = match mesh {
+            MeshSpec::Box { cells, .. } => place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks),
+            MeshSpec::Gmsh { .. } => place::clear_region_unstructured(dim, (*lo, *hi), (min, max), h, target, &cracks),
+        };
+        cleared.ok_or_else(|| {
             v.err("meshfree.spacing", target, "no lattice spacing up to 55 % below it keeps the particles off the cracks; give another")
         })?
     } else {

@@ -17,7 +17,18 @@
 //!
 //! Several cracks share one box. The scene can override `margin`,
 //! `spacing` and every other `[meshfree]` key.
+//!
+//! On a Gmsh mesh the same rule runs with two changes: h is the local cell
+//! size at the cracks ([`local_size`]), and the box is clipped to the
+//! mesh's bounding box but not snapped (an unstructured mesh has no mesh
+//! lines, [`region_box_unstructured`]). The cells its faces cut stay in
+//! Ω_I with α_I = 1, Ξ is the outer layers of the cells wholly inside, and
+//! the lattice particles that no cell of Ξ or of the core holds are
+//! dropped (`problem::geometry`). A crack's mouth must then lie on a face
+//! of the mesh's bounding box, where the box's face is ([`on_boundary`]).
+use crate::coupling::Locator;
 use crate::crack::Crack;
+use crate::mesh::{Csr, Mesh};
 
 /// The default margin is the overlap's layers plus this many FE cells: a
 /// tip then lies this far inside the meshfree core.
@@ -57,6 +68,113 @@ pub fn region_box(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize], point
     (min, max)
 }
 
+/// Steps 1–2 on an unstructured mesh: the box around `points` widened by
+/// `margin_cells` × h on every side and clipped to the mesh's bounding box
+/// `lo..hi`.
+pub fn region_box_unstructured(
+    dim: usize,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    points: &[[f64; 3]],
+    margin_cells: f64,
+    h: f64,
+) -> ([f64; 3], [f64; 3]) {
+    let (mut min, mut max) = ([0.0; 3], [0.0; 3]);
+    for k in 0..dim {
+        min[k] = (points.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min) - margin_cells * h).max(lo[k]);
+        max[k] = (points.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max) + margin_cells * h).min(hi[k]);
+    }
+    (min, max)
+}
+
+/// The FE cell size h at the cracks on an unstructured mesh: the largest
+/// mean edge length of the cells holding the points `points` (a point in
+/// no cell is skipped; None when none lies in one).
+pub fn local_size(mesh: &Mesh, at: &Locator, points: &[[f64; 3]]) -> Option<f64> {
+    let n = mesh.nodes_per_cell();
+    let mut x = [[0.0; 3]; 4];
+    let mut h: Option<f64> = None;
+    for p in points {
+        let Some((c, _)) = at.find(mesh, p) else { continue };
+        mesh.cell_coords(c as usize, &mut x);
+        let (mut sum, mut edges) = (0.0, 0);
+        for a in 0..n {
+            for b in a + 1..n {
+                sum += (0..3).map(|k| (x[a][k] - x[b][k]).powi(2)).sum::<f64>().sqrt();
+                edges += 1;
+            }
+        }
+        let mean = sum / edges as f64;
+        h = Some(h.map_or(mean, |h| h.max(mean)));
+    }
+    h
+}
+
+/// Whether x lies on the boundary of the mesh: x is in cell `c` with
+/// barycentric coordinates `l`, on the sub-simplex of the nodes where l is
+/// not zero (a facet, an edge or a node), which is on the boundary when a
+/// facet holding it belongs to one cell only.
+pub fn on_boundary(mesh: &Mesh, node_cells: &Csr, c: u32, l: &[f64; 4]) -> bool {
+    let n = mesh.nodes_per_cell();
+    let nodes = mesh.cell(c as usize);
+    let sub: Vec<u32> = (0..n).filter(|&a| l[a].abs() >= 1e-9).map(|a| nodes[a]).collect();
+    if sub.len() == n {
+        return false;
+    }
+    let holds = |d: u32, vs: &[u32]| vs.iter().all(|v| mesh.cell(d as usize).contains(v));
+    // the facets holding `sub`: of each cell holding it, its facets (all but
+    // one node) holding it; a boundary facet has no other cell
+    node_cells.row(sub[0] as usize).iter().filter(|&&d| holds(d, &sub)).any(|&d| {
+        let cell = mesh.cell(d as usize);
+        (0..n).filter(|&a| !sub.contains(&cell[a])).any(|a| {
+            let facet: Vec<u32> = (0..n).filter(|&b| b != a).map(|b| cell[b]).collect();
+            !node_cells.row(facet[0] as usize).iter().any(|&e| e != d && holds(e, &facet))
+        })
+    })
+}
+
+/// Step 3 on an unstructured mesh, with the fallback of [`clear_region`]:
+/// when no spacing clears the cracks, the box grows by h/2 in one
+/// coordinate (at its max side, or its min side where the max is the
+/// body's), the first coordinate that works.
+pub fn clear_region_unstructured(
+    dim: usize,
+    (lo, hi): ([f64; 3], [f64; 3]),
+    (min, max): ([f64; 3], [f64; 3]),
+    h: f64,
+    target: f64,
+    cracks: &[Crack],
+) -> Option<([f64; 3], [f64; 3], f64)> {
+    clear_or_grow(dim, (min, max), target, cracks, |k, mut a, mut b| {
+        if b[k] + 0.25 * h < hi[k] {
+            b[k] = (b[k] + 0.5 * h).min(hi[k]);
+        } else if a[k] - 0.25 * h > lo[k] {
+            a[k] = (a[k] - 0.5 * h).max(lo[k]);
+        } else {
+            return None;
+        }
+        Some((a, b))
+    })
+}
+
+/// Step 3, then the box `grow(k, min, max)` gives (None where it cannot
+/// grow in coordinate k), the first coordinate that clears the cracks.
+fn clear_or_grow(
+    dim: usize,
+    (min, max): ([f64; 3], [f64; 3]),
+    target: f64,
+    cracks: &[Crack],
+    grow: impl Fn(usize, [f64; 3], [f64; 3]) -> Option<([f64; 3], [f64; 3])>,
+) -> Option<([f64; 3], [f64; 3], f64)> {
+    if let Some(d) = clear_spacing(dim, min, max, target, cracks) {
+        return Some((min, max, d));
+    }
+    (0..dim).find_map(|k| {
+        let (a, b) = grow(k, min, max)?;
+        clear_spacing(dim, a, b, target, cracks).map(|d| (a, b, d))
+    })
+}
+
 /// The FE cell size h of a box mesh (its largest cell side).
 pub fn cell_size(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize]) -> f64 {
     (0..dim).map(|k| (hi[k] - lo[k]) / cells[k] as f64).fold(0.0, f64::max)
@@ -89,11 +207,7 @@ pub fn clear_region(
     target: f64,
     cracks: &[Crack],
 ) -> Option<([f64; 3], [f64; 3], f64)> {
-    if let Some(d) = clear_spacing(dim, min, max, target, cracks) {
-        return Some((min, max, d));
-    }
-    for k in 0..dim {
-        let (mut a, mut b) = (min, max);
+    clear_or_grow(dim, (min, max), target, cracks, |k, mut a, mut b| {
         let h = (hi[k] - lo[k]) / cells[k] as f64;
         // the next mesh line by index, exact on the lines
         let line = |x: f64| ((x - lo[k]) / h).round();
@@ -104,13 +218,10 @@ pub fn clear_region(
             let i = line(a[k]) - 1.0;
             a[k] = if i <= 0.0 { lo[k] } else { lo[k] + h * i };
         } else {
-            continue;
+            return None;
         }
-        if let Some(d) = clear_spacing(dim, a, b, target, cracks) {
-            return Some((a, b, d));
-        }
-    }
-    None
+        Some((a, b))
+    })
 }
 
 #[cfg(test)]
@@ -135,6 +246,31 @@ mod tests {
         }
         let crack = Crack::new(0, 2, pts.to_vec(), Criterion::Visibility, min, max).unwrap();
         assert_eq!(crack.tip_frames().len(), 1, "the end on x = 0 is a mouth, not a tip");
+    }
+
+    #[test]
+    fn on_a_gmsh_mesh_the_box_is_clipped_not_snapped_and_the_boundary_is_found() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/meshes");
+        let m = crate::mesh::read_gmsh(&dir.join("plate_hole_2d.msh")).unwrap();
+        let (all, nc) = (Locator::new(&m, (0..m.n_cells() as u32).collect()), m.node_cells());
+        let boundary = |x: [f64; 3]| {
+            let (c, l) = all.find(&m, &x).expect("in the body");
+            on_boundary(&m, &nc, c, &l)
+        };
+        // a node of the hole's arc, a point on an edge x = 0, a point inside
+        let arc = m.coords.iter().copied().find(|x| (x[0].hypot(x[1]) - 1.0).abs() < 1e-9 && x[0] > 0.3 && x[1] > 0.3).unwrap();
+        assert!(boundary(arc), "{arc:?} on the hole");
+        assert!(boundary([0.0, 5.0, 0.0]), "on x = 0");
+        assert!(!boundary([5.0, 5.0, 0.0]), "inside");
+        assert!(all.find(&m, &[0.2, 0.2, 0.0]).is_none(), "in the hole");
+        // h: the mean edge of the cell at the point; the box clipped at x = 0, off the mesh lines
+        let h = local_size(&m, &all, &[[0.0, 5.0, 0.0], [1.5, 5.0, 0.0]]).unwrap();
+        assert!(h > 0.1 && h < 2.0, "{h}");
+        let (min, max) = region_box_unstructured(2, [0.0; 3], [10.0, 10.0, 0.0], &[[0.0, 5.0, 0.0], [1.5, 5.0, 0.0]], 3.0, h);
+        assert_eq!(min[0], 0.0);
+        for (got, want) in [(max[0], 1.5 + 3.0 * h), (min[1], 5.0 - 3.0 * h), (max[1], 5.0 + 3.0 * h)] {
+            assert!((got - want).abs() < 1e-12, "{got} against {want}");
+        }
     }
 
     #[test]
