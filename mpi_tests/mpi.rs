@@ -597,7 +597,7 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
         // a region placed around the cracks (no [meshfree]): issue 12's bad input
         // on a Gmsh mesh: a crack point in the hole, a mouth on the hole (not
         // a face of the bounding box), a region reaching the held edge
-        // "left" (not a face of its box), growth
+        // "left" (not a face of its box), a growth step shorter than h
         (&ph, vec!["crack=[{points=[[0.2, 0.2], [2.0, 2.0]]}]".into()], vec!["crack[0].points", "outside the body", "plate_hole_2d.msh"]),
         (
             &ph,
@@ -609,7 +609,7 @@ fn bad_meshfree_input_fails_cleanly_on_two_ranks() {
             vec!["crack=[{points=[[0.0, 5.0], [1.5, 5.0]]}]".into(), "solver.preset=\"direct\"".into()],
             vec!["dirichlet[0].boundary = \"left\"", "meshfree core reaches"],
         ),
-        (&gm, vec!["growth.steps=2".into(), "growth.increment=0.3".into()], vec!["growth", "Gmsh"]),
+        (&gm, vec!["growth.steps=2".into(), "growth.increment=0.05".into()], vec!["growth.increment", "h = 0.1264"]),
         (&ck, vec!["!meshfree".into(), "crack.0.points=[[0.0, 1.0], [2.5, 1.0]]".into()], vec!["crack[0].points", "outside the body"]),
         (&ck, vec!["!meshfree".into(), "meshfree.margin=3".into()], vec!["meshfree.margin", "at least 4"]),
         (&ck, vec!["!meshfree".into(), "meshfree.margin=40".into()], vec!["meshfree.margin", "covers the whole body"]),
@@ -1534,6 +1534,16 @@ fn a_crack_on_a_gmsh_mesh_gets_a_region_placed_around_it() {
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
+    // it grows there too, the region re-placed around the tip each step:
+    // straight in mode I (2 steps of 0.15, more than h)
+    let out = out_dir("placed-gmsh-growth");
+    let s = solve(2, "crack_mode_i_gmsh_2d", &out, &["growth.steps=2", "growth.increment=0.15", "probes=[]"], &[]);
+    assert_eq!(growth_steps(&s).len(), 3, "steps 0..=2");
+    let path: Vec<[f64; 2]> = serde_json::from_value(s["fracture"]["paths"][0].clone()).unwrap();
+    let deviation = path.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
+    println!("grown on the Gmsh mesh: tip at {:?}, deviation {deviation:.2e}", path[path.len() - 1]);
+    assert!((path[path.len() - 1][0] - 0.3).abs() < 1e-3 && deviation < 1e-3 * 1.3, "{path:?}");
+    assert_eq!(paraview(&out.join("fields.xdmf"))["times"], serde_json::json!([0.0, 1.0, 2.0]));
 }
 
 // Requirement (issue 12): a handbook specimen with the geometry its formula

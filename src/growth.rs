@@ -98,7 +98,14 @@ fn points_toml(line: &[[f64; 3]]) -> String {
 pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> {
     let g = scene.growth.expect("a growth scene");
     let t0 = std::time::Instant::now();
-    let Some(MeshSpec::Box { min: lo, max: hi, .. }) = &scene.mesh else { unreachable!("validated: growth has a box mesh") };
+    // the body's box: a tip leaving it ends the growth (a tip that runs into
+    // a hole of a Gmsh mesh is refused by the next step's validation)
+    let (lo, hi) = match &scene.mesh {
+        Some(MeshSpec::Box { min, max, .. }) => (*min, *max),
+        Some(MeshSpec::Gmsh { file }) => ctx.agree(crate::mesh::read_gmsh(file).map(|m| m.bounds()).map_err(Error::from))?,
+        None => unreachable!("validated: growth places its region on a mesh"),
+    };
+    let (lo, hi) = (&lo, &hi);
     let mut staging = ctx.agree(Staging::begin(ctx, &scene.output_dir).map_err(Error::from))?;
     let steps_dir = staging.part("steps");
     let mut polylines: Vec<Vec<[f64; 3]>> = scene.cracks.iter().map(|c| c.given.clone()).collect();

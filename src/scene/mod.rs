@@ -451,7 +451,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
             c.partition = PartitionStrategy::Joint;
         }
     }
-    let growth = growth_spec(&v, &r, (mesh.as_ref(), meshfree.as_ref()), &cracks)?;
+    let growth = growth_spec(&v, &r, meshfree.as_ref(), &cracks)?;
     let name =
         r.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
     let output_dir = PathBuf::from(r.output.dir.clone().unwrap_or_else(|| format!("out/{name}")));
@@ -483,17 +483,10 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
 fn growth_spec(
     v: &V,
     r: &raw::RawScene,
-    (mesh, meshfree): (Option<&MeshSpec>, Option<&MeshfreeSpec>),
+    meshfree: Option<&MeshfreeSpec>,
     cracks: &[crate::crack::Crack],
 ) -> Result<Option<Growth>, SceneError> {
     let Some(g) = &r.growth else { return Ok(None) };
-    if matches!(mesh, Some(MeshSpec::Gmsh { .. })) {
-        return Err(v.err(
-            "growth",
-            "given with a Gmsh mesh",
-            "cracks grow on box meshes only (the region re-placed at each step is snapped to the mesh lines): use a box [mesh], or drop [growth]",
-        ));
-    }
     if !(1..=200).contains(&g.steps) {
         return Err(v.err("growth.steps", g.steps, "give 1 to 200 growth steps"));
     }
@@ -507,7 +500,7 @@ fn growth_spec(
         return Err(v.err(
             "growth",
             "given with a named meshfree region",
-            "the meshfree region must follow the tips: let femfree place it (drop meshfree.min and meshfree.max; a box [mesh] is needed)",
+            "the meshfree region must follow the tips: let femfree place it (drop meshfree.min and meshfree.max; a [mesh] is needed)",
         ));
     };
     let h = mf.placed.expect("filtered").cell_size;
