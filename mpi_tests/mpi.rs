@@ -1429,13 +1429,15 @@ fn fifty_runs_in_one_study_do_not_grow() {
 // depend on the domain (three sizes within 1 %); on 1 and 2 ranks alike.
 // The diffraction criterion (smooth shape functions around the tip) at
 // spacing 1/31; README "Fracture" has the figures of the others.
+/// The mode-I benchmark's SIF settings: diffraction at spacing 1/31.
+const MODE_I_SETS: [&str; 3] = ["crack.0.criterion=\"diffraction\"", "meshfree.spacing=0.03225806451612903", "solver.rtol=1e-12"];
+
 #[test]
 fn stress_intensity_factors_of_the_exact_mode_one_field() {
     let mut k = Vec::new();
     for ranks in [1, 2] {
         let out = out_dir(&format!("sif-mode-i-{ranks}"));
-        let sets = ["crack.0.criterion=\"diffraction\"", "meshfree.spacing=0.03225806451612903", "solver.rtol=1e-12"];
-        let s = solve(ranks, "crack_mode_i_2d", &out, &sets, &[]);
+        let s = solve(ranks, "crack_mode_i_2d", &out, &MODE_I_SETS, &[]);
         assert!(s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity"), "{:?}", s["effects"]);
         let tips = s["fracture"]["tips"].as_array().unwrap();
         assert_eq!(tips.len(), 1, "one tip");
@@ -1445,10 +1447,8 @@ fn stress_intensity_factors_of_the_exact_mode_one_field() {
         assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
         assert!(k2.abs() < 0.01, "K_II {k2} against 0");
         assert!((j - jk).abs() < 0.02 * jk, "J {j:e} against (K_I² + K_II²)/E' {jk:e}");
-        let js: Vec<f64> = t["domains"].as_array().unwrap().iter().map(|d| f(d, "J")).collect();
-        assert_eq!(js.len(), 3);
-        let (lo, hi) = (js.iter().copied().fold(f64::INFINITY, f64::min), js.iter().copied().fold(0.0, f64::max));
-        assert!(hi - lo < 0.01 * hi, "J over the domains {js:?}");
+        assert_eq!(t["domains"].as_array().unwrap().len(), 3);
+        assert_j_independent_of_the_domain(t);
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
@@ -1506,8 +1506,7 @@ fn a_crack_on_a_gmsh_mesh_gets_a_region_placed_around_it() {
     let mut k = Vec::new();
     for ranks in [1, 2] {
         let out = out_dir(&format!("placed-gmsh-{ranks}"));
-        let sets = ["crack.0.criterion=\"diffraction\"", "meshfree.spacing=0.03225806451612903", "solver.rtol=1e-12"];
-        let s = solve(ranks, "crack_mode_i_gmsh_2d", &out, &sets, &[]);
+        let s = solve(ranks, "crack_mode_i_gmsh_2d", &out, &MODE_I_SETS, &[]);
         let r = &s["meshfree_region"];
         assert_eq!(r["placed"], Value::Bool(true));
         let (h, spacing) = (f(r, "cell_size"), f(r, "spacing"));
@@ -1528,9 +1527,7 @@ fn a_crack_on_a_gmsh_mesh_gets_a_region_placed_around_it() {
         println!("{ranks} rank(s): K_I {k1:.6}, K_II {k2:.2e}");
         assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
         assert!(k2.abs() < 0.01, "K_II {k2} against 0");
-        let js: Vec<f64> = t["domains"].as_array().unwrap().iter().map(|d| f(d, "J")).collect();
-        let (lo, hi) = (js.iter().copied().fold(f64::INFINITY, f64::min), js.iter().copied().fold(0.0, f64::max));
-        assert!(hi - lo < 0.01 * hi, "J over the domains {js:?}");
+        assert_j_independent_of_the_domain(t);
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
@@ -1566,9 +1563,7 @@ fn the_edge_cracked_plate_in_tension_matches_the_handbook() {
         println!("{ranks} rank(s): K_I {k1:.6} against Tada {exact:.6} ({:+.2} %), K_II {k2:.2e}", 100.0 * (k1 / exact - 1.0));
         assert!((k1 - exact).abs() < 0.01 * exact, "K_I {k1} against {exact}");
         assert!(k2.abs() < 0.005 * exact, "K_II {k2}");
-        let js: Vec<f64> = t["domains"].as_array().unwrap().iter().map(|d| f(d, "J")).collect();
-        let (lo, hi) = (js.iter().copied().fold(f64::INFINITY, f64::min), js.iter().copied().fold(0.0, f64::max));
-        assert!(hi - lo < 0.01 * hi, "J over the domains {js:?}");
+        assert_j_independent_of_the_domain(t);
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
@@ -2140,6 +2135,13 @@ fn a_ring_on_an_elastic_foundation_matches_lame() {
         &out,
         &["rigid"],
     );
+}
+
+/// A tip's J over its integration domains agrees within 1 %.
+fn assert_j_independent_of_the_domain(t: &Value) {
+    let js: Vec<f64> = t["domains"].as_array().unwrap().iter().map(|d| f(d, "J")).collect();
+    let (lo, hi) = (js.iter().copied().fold(f64::INFINITY, f64::min), js.iter().copied().fold(0.0, f64::max));
+    assert!(hi - lo < 0.01 * hi, "J over the domains {js:?}");
 }
 
 /// A 3D tip's K_I, K_II, K_III and J, and its J over the three domains.

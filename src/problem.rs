@@ -414,6 +414,9 @@ pub struct Geometry {
     pub cracks: Cracks,
     pub bg: Background,
     pub mls: Mls,
+    /// The full mesh's cells in the meshfree box (core and Ξ), and their locator.
+    pub inner: Vec<u32>,
+    pub inner_at: Locator,
 }
 
 /// Builds and checks a coupled scene's [`Geometry`] (the inf-sup and
@@ -431,11 +434,13 @@ pub fn geometry(scene: &Scene) -> Result<Geometry, Error> {
     let mesh = coupling::reduce(&full, &ov_full.removed);
     let ov = coupling::overlap(&mesh, &mesh.node_cells(), spec.min, spec.max, cp.layers)?;
     let (mut cloud, cracks, bg, mls) = mf_parts(scene)?;
+    let inner = inner_cells(&ov_full);
+    let inner_at = Locator::new(&full, inner.clone());
     if placed_on_gmsh(scene) {
         // a box placed on a Gmsh mesh cuts cells: its lattice particles
         // whose supports hold no quadrature point with α_II > 0 would have
         // empty rows, and are dropped
-        let keep = energetic_particles(&full, &ov_full, cp.weights, &bg, &cloud);
+        let keep = energetic_particles(&full, (&ov_full, &inner_at), cp.weights, &bg, &cloud);
         if keep.iter().any(|&k| !k) {
             cloud = cloud.subset(&keep);
         }
@@ -444,7 +449,7 @@ pub fn geometry(scene: &Scene) -> Result<Geometry, Error> {
         }
     }
     coupling::check_cracks(&mesh, &ov, &cracks)?;
-    Ok(Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls })
+    Ok(Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls, inner, inner_at })
 }
 
 /// A coupled scene: its geometry, Ω_I's Dirichlet conditions, the box
@@ -453,7 +458,7 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let spec = scene.meshfree.clone().expect("coupled");
     let cp = scene.coupling.expect("coupled");
     let d = spec.dim;
-    let Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls } = geometry(scene)?;
+    let Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls, inner, inner_at } = geometry(scene)?;
     let (lo, hi) = full.bounds();
     // FE Dirichlet data on the boundaries the FE mesh still has (a boundary
     // wholly inside the meshfree box is held by Nitsche on the MLS side)
@@ -494,8 +499,6 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let material = Material::new(spec.young.unwrap_or(m.young), m.poisson, m.plane_stress).with_expansion(m.expansion);
     let materials = Materials { default: material, ..scene.materials() };
     let mf = MfDomain { spec, cloud, cracks, bg, mls, material, materials, dirichlet, neumann, springs };
-    let inner = inner_cells(&ov_full);
-    let inner_at = Locator::new(&full, inner.clone());
     if !placed_on_gmsh(scene) {
         // (a region placed on a Gmsh mesh kept only such particles: geometry)
         check_particles_held(&full, &inner, &inner_at, &mf.cloud)?;
@@ -562,7 +565,20 @@ fn check_conditions_kept(
 /// see only them. A particle is held when it lies in a cell of Ξ or of the
 /// core, or one of their nodes lies in its support.
 fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &Cloud) -> Result<(), Error> {
-    match held_particles_mask(full, inner, inner_at, cloud).iter().position(|&h| !h) {
+    let mut held = vec![false; cloud.len()];
+    let mut ids = Vec::new();
+    let mut seen = vec![false; full.n_nodes()];
+    for &c in inner {
+        for &v in full.cell(c as usize) {
+            if !std::mem::replace(&mut seen[v as usize], true) {
+                cloud.near(&full.coords[v as usize], &mut ids);
+                for &i in &ids {
+                    held[i as usize] = true;
+                }
+            }
+        }
+    }
+    match (0..cloud.len()).find(|&i| !held[i] && inner_at.find(full, &cloud.pos[i]).is_none()) {
         Some(i) => Err(coupling::CouplingError::ParticleOutsideOverlap { particle: i, at: cloud.pos[i] }.into()),
         None => Ok(()),
     }
@@ -583,8 +599,7 @@ fn inner_cells(ov_full: &Overlap) -> Vec<u32> {
 /// Per particle: whether its support holds a background quadrature point
 /// where α_II > 0 (in a cell of Ξ or of the core, off Ξ's outer boundary
 /// for ramp weights), so that its row of K_II is not empty.
-fn energetic_particles(full: &Mesh, ov_full: &Overlap, weights: Weights, bg: &Background, cloud: &Cloud) -> Vec<bool> {
-    let at = Locator::new(full, inner_cells(ov_full));
+fn energetic_particles(full: &Mesh, (ov_full, at): (&Overlap, &Locator), weights: Weights, bg: &Background, cloud: &Cloud) -> Vec<bool> {
     let mut keep = vec![false; cloud.len()];
     let (mut pts, mut ids) = (Vec::new(), Vec::new());
     for c in 0..bg.n_cells() {
@@ -604,27 +619,6 @@ fn energetic_particles(full: &Mesh, ov_full: &Overlap, weights: Weights, bg: &Ba
         }
     }
     keep
-}
-
-/// Per particle: held ([`check_particles_held`]).
-fn held_particles_mask(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &Cloud) -> Vec<bool> {
-    let mut held = vec![false; cloud.len()];
-    let mut ids = Vec::new();
-    let mut seen = vec![false; full.n_nodes()];
-    for &c in inner {
-        for &v in full.cell(c as usize) {
-            if !std::mem::replace(&mut seen[v as usize], true) {
-                cloud.near(&full.coords[v as usize], &mut ids);
-                for &i in &ids {
-                    held[i as usize] = true;
-                }
-            }
-        }
-    }
-    for (i, h) in held.iter_mut().enumerate() {
-        *h = *h || inner_at.find(full, &cloud.pos[i]).is_some();
-    }
-    held
 }
 
 /// The partitions of a problem's FE nodes and particles.

@@ -517,8 +517,6 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
     let mut values_added = 0u64;
     // pass 2: values
     let h_min = efg.bg.h_min();
-    // (α_II is in the weights: quadrature_points)
-    let w: Vec<f64> = qps.iter().map(|q| q.w).collect();
     let data: Vec<[f64; 3]> = qps.iter().map(|q| point_data(bc, q, d)).collect();
     // c ΔT at the volume points and on the held faces (thermal strain)
     let thermal: Vec<f64> = match bc.thermal {
@@ -559,7 +557,8 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
             let [lam, mu, beta] = elastic[qi as usize];
             let th = thermal.get(qi as usize).copied().unwrap_or(0.0);
             let pt = Point {
-                w: w[qi as usize],
+                // (α_II is in the weight: quadrature_points)
+                w: q.w,
                 data: data[qi as usize],
                 thermal: th,
                 phi: &pts.phi[l0..l1],

@@ -1039,6 +1039,15 @@ fn placement(
     })
 }
 
+/// The mesh a region is placed on: a box mesh's lines (the region snaps to
+/// them), or a Gmsh mesh read for the placement (the region cuts its cells).
+// One value per placement: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+enum Body<'a> {
+    Lines(&'a [usize]),
+    Cut { mesh: crate::mesh::Mesh, at: crate::coupling::Locator, node_cells: crate::mesh::Csr, file: &'a Path },
+}
+
 /// `[meshfree]` as the scene names it, or placed around the cracks
 /// ([`place`]) when the scene has a mesh (a box or Gmsh) and cracks and
 /// names no region.
@@ -1081,22 +1090,14 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
         ));
     };
     // a Gmsh mesh is read here: its bounds and its cell size at the cracks size the region
-    let gmsh = match mesh {
-        MeshSpec::Box { .. } => None,
+    let (dim, lo, hi, body) = match mesh {
+        MeshSpec::Box { min, max, cells } => (cells.len(), *min, *max, Body::Lines(cells)),
         MeshSpec::Gmsh { file } => {
             let m = crate::mesh::read_gmsh(file).map_err(|e| v.err("mesh.file", file.display(), e.to_string()))?;
-            let all = crate::coupling::Locator::new(&m, (0..m.n_cells() as u32).collect());
-            let node_cells = m.node_cells();
-            Some((m, all, node_cells, file))
-        }
-    };
-    let (dim, lo, hi) = match (mesh, &gmsh) {
-        (MeshSpec::Box { min, max, cells }, _) => (cells.len(), *min, *max),
-        (_, Some((m, ..))) => {
             let (lo, hi) = m.bounds();
-            (m.dim, lo, hi)
+            let at = crate::coupling::Locator::new(&m, (0..m.n_cells() as u32).collect());
+            (m.dim, lo, hi, Body::Cut { node_cells: m.node_cells(), mesh: m, at, file })
         }
-        (MeshSpec::Gmsh { .. }, None) => unreachable!("read above"),
     };
     let (lo, hi) = (&lo, &hi);
     let default = raw::RawMeshfree::default();
@@ -1108,7 +1109,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     // on a Gmsh mesh: every crack point in a cell, a point on the body's
     // boundary only on a face of its bounding box (where the box's face is)
     let in_body = |key: &str, x: &[f64; 3]| -> Result<(), SceneError> {
-        let Some((m, all, node_cells, file)) = &gmsh else { return Ok(()) };
+        let Body::Cut { mesh: m, at: all, node_cells, file } = &body else { return Ok(()) };
         let on_bbox = (0..dim).any(|k| (x[k] - lo[k]).abs() <= tol || (x[k] - hi[k]).abs() <= tol);
         match all.find(m, x) {
             None => Err(v.err(key, format!("{:?}", &x[..dim]), format!("lies outside the body: no cell of {} holds it; move it inside", file.display()))),
@@ -1130,7 +1131,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             if outside(&center) {
                 return Err(v.err(&format!("crack[{i}].center"), format!("{center:?}"), &why));
             }
-            if gmsh.is_some() {
+            if matches!(body, Body::Cut { .. }) {
                 // on a Gmsh mesh a disc lies wholly inside the body
                 in_body(&format!("crack[{i}].center"), &center)?;
                 for x in shape.points() {
@@ -1166,15 +1167,12 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             ),
         ));
     }
-    let ((min, max), h) = match (mesh, &gmsh) {
-        (MeshSpec::Box { cells, .. }, _) => {
-            (place::region_box(dim, *lo, *hi, cells, &points, margin), place::cell_size(dim, *lo, *hi, cells))
-        }
-        (_, Some((m, all, ..))) => {
-            let h = place::local_size(m, all, &points).expect("checked: every crack point lies in a cell");
+    let ((min, max), h) = match &body {
+        Body::Lines(cells) => (place::region_box(dim, *lo, *hi, cells, &points, margin), place::cell_size(dim, *lo, *hi, cells)),
+        Body::Cut { mesh: m, at, .. } => {
+            let h = place::local_size(m, at, &points).expect("checked: every crack point lies in a cell");
             (place::region_box_unstructured(dim, *lo, *hi, &points, margin, h), h)
         }
-        (MeshSpec::Gmsh { .. }, None) => unreachable!("read above"),
     };
     let target = mf.spacing.unwrap_or(h / place::CELLS_PER_SPACING);
     if !(target.is_finite() && target > 0.0) {
@@ -1184,12 +1182,12 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
         let mut cracks = Vec::new();
         for (i, c) in r.crack.iter().enumerate() {
             // a box mesh's body may cut a disc (as crack_specs builds it)
-            let body = gmsh.is_none().then_some((*lo, *hi));
-            cracks.push(CrackShape::read(v, i, c, dim)?.build(v, i, c, dim, Criterion::Visibility, (min, max), body)?);
+            let cut_by = matches!(body, Body::Lines(_)).then_some((*lo, *hi));
+            cracks.push(CrackShape::read(v, i, c, dim)?.build(v, i, c, dim, Criterion::Visibility, (min, max), cut_by)?);
         }
-        let cleared = match mesh {
-            MeshSpec::Box { cells, .. } => place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks),
-            MeshSpec::Gmsh { .. } => place::clear_region_unstructured(dim, (*lo, *hi), (min, max), h, target, &cracks),
+        let cleared = match &body {
+            Body::Lines(cells) => place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks),
+            Body::Cut { .. } => place::clear_region_unstructured(dim, (*lo, *hi), (min, max), h, target, &cracks),
         };
         cleared.ok_or_else(|| {
             v.err("meshfree.spacing", target, "no lattice spacing up to 55 % below it keeps the particles off the cracks; give another")
