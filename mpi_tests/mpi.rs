@@ -1454,6 +1454,52 @@ fn stress_intensity_factors_of_the_exact_mode_one_field() {
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
 }
 
+// Requirement (issue 12, effects as units): thermal strain with cracks. A
+// linear ΔT expands a body without stress, so Williams' field plus that
+// free expansion (exact.free_expansion) is exact for the heated scene and
+// its K and J are the unheated field's. The interaction integral's thermal
+// term makes them so: crack_mode_i_2d heated (ΔT = 100x − 60y, α = 1e-5:
+// thermal strains as large as Williams') gives K_I 1.0063 against 1.0059
+// cold, J over the domains within 0.4 %; without the term it gave K_I
+// 0.872 and J falling 19 % over the domains (measured once, README). 1 = 2
+// ranks; the 3D front (mf_crack_front_3d, ΔT = 100x − 60y + 40z) within
+// 1e-3 of its cold K_I, K_II, K_III.
+#[test]
+fn a_linear_temperature_leaves_the_stress_intensity_factors_as_they_were() {
+    let heat =
+        ["material.expansion=1e-5", "thermal.temperature=\"20 + 100*x - 60*y\"", "thermal.reference=20", "exact.free_expansion=true"];
+    let mut k = Vec::new();
+    for ranks in [1, 2] {
+        let sets: Vec<&str> = MODE_I_SETS.iter().chain(&heat).copied().collect();
+        let s = solve(ranks, "crack_mode_i_2d", &out_dir(&format!("sif-heat-{ranks}")), &sets, &[]);
+        assert!(has_effect(&s, "thermal_strain") && has_effect(&s, "stress_intensity"), "{:?}", s["effects"]);
+        let t = &s["fracture"]["tips"][0];
+        let (k1, k2, j, jk) = (f(t, "K_I"), f(t, "K_II"), f(t, "J"), f(t, "J_from_K"));
+        println!("{ranks} rank(s), heated: K_I {k1:.6}, K_II {k2:.2e}, J {j:.6e}, (K_I² + K_II²)/E' {jk:.6e}");
+        assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
+        assert!(k2.abs() < 0.01, "K_II {k2} against 0");
+        assert!((j - jk).abs() < 0.02 * jk, "J {j:e} against (K_I² + K_II²)/E' {jk:e}");
+        assert_j_independent_of_the_domain(t);
+        k.push(k1);
+    }
+    assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
+    let coarse = ["meshfree.spacing=0.09090909090909091", "meshfree.cells=[12,12,12]"];
+    let cold = solve(2, "mf_crack_front_3d", &out_dir("sif-heat-3d-cold"), &coarse, &[]);
+    let heat3 = [
+        "material.expansion=1e-5",
+        "thermal.temperature=\"20 + 100*x - 60*y + 40*z\"",
+        "thermal.reference=20",
+        "exact.free_expansion=true",
+    ];
+    let sets: Vec<&str> = coarse.iter().chain(&heat3).copied().collect();
+    let hot = solve(2, "mf_crack_front_3d", &out_dir("sif-heat-3d"), &sets, &[]);
+    let (c, h) = (front_figures(&cold["fracture"]["tips"][0]).0, front_figures(&hot["fracture"]["tips"][0]).0);
+    println!("3D front: K_I, K_II, K_III, J {h:?} heated, {c:?} cold");
+    for m in 0..3 {
+        assert!((h[m] - c[m]).abs() < 1e-3 * c[m].abs(), "mode {m}: heated {} against cold {}", h[m], c[m]);
+    }
+}
+
 // Requirement (issue 12): a scene with a crack and no [meshfree] gets a
 // region placed around the crack (scene::place): `femfree run
 // configs/crack_plate_2d.toml --set '!meshfree' --set '!coupling'` reports
@@ -1986,7 +2032,12 @@ fn bad_effect_input_is_refused_naming_the_key() {
             vec!["material.zone.0.min=[1.0, 0.0, 0.0]", "material.zone.0.max=[1.01, 0.2, 0.2]"],
             vec!["material.zone[0]", "no cell's centroid"],
         ),
-        (&crack, vec!["material.expansion=1e-5", "thermal.temperature=10"], vec!["thermal", "interaction integral"]),
+        (&crack, vec!["exact={kind = \"mode_i\", free_expansion = true}"], vec!["exact.free_expansion", "give [thermal]"]),
+        (
+            &crack,
+            vec!["material.expansion=1e-5", "thermal.temperature=\"x * x\"", "exact={kind = \"mode_i\", free_expansion = true}"],
+            vec!["exact.free_expansion", "not linear in x"],
+        ),
         (
             &sent,
             vec!["material.zone=[{min = [0.35, -0.05], max = [0.45, 0.05], E = 3000.0}]"],

@@ -19,6 +19,14 @@
 //!   2μ u₂ = (κ+1)/2 Im(S w) − x₂ Re(S Z) − (κ−1)/2 Re(T w) − x₂ Im(T Z),
 //!   w = √(z² − a²), plus the uniform σ'_xx − S along the crack. At both
 //!   tips K_I = S√(πa) and K_II = T√(πa); f = 0 and the faces are free.
+//! * any of these plus the free expansion of a temperature linear in x
+//!   (`exact.free_expansion`): with ε*(x) = b + a·x the isotropic thermal
+//!   strain (in the plane for 2D, [`Material::thermal_strain`]), the field
+//!   u*_i = ε*(x) x_i − ½ a_i |x|² has ∇u* = ε* I + (x ⊗ a − a ⊗ x), its
+//!   strain is ε* I, so it adds no stress: the heated body carries the
+//!   base field's stress, body force and tractions (the crack faces stay
+//!   free, K and J are the base field's). Only plane strain's σ_zz, which
+//!   holds the body in z, changes, by −E α ΔT.
 use crate::material::Material;
 
 /// A base point of [`Exact::value_and_gradient_near`].
@@ -85,9 +93,41 @@ pub enum Exact {
         mu: f64,
         kappa: f64,
     },
+    /// `base` plus the stress-free expansion of ε*(x) = `b` + `a`·x.
+    Expanded {
+        base: Box<Exact>,
+        b: f64,
+        a: [f64; 3],
+    },
 }
 
 impl Exact {
+    /// The free expansion's u* and ∇u* at x (see the module's notes).
+    fn expansion_at(b: f64, a: &[f64; 3], x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
+        let e: f64 = b + (0..dim).map(|k| a[k] * x[k]).sum::<f64>();
+        let r2: f64 = (0..dim).map(|k| x[k] * x[k]).sum();
+        let (mut u, mut g) = ([0.0; 3], [[0.0; 3]; 3]);
+        for i in 0..dim {
+            u[i] = e * x[i] - 0.5 * a[i] * r2;
+            for j in 0..dim {
+                g[i][j] = a[j] * x[i] - a[i] * x[j] + if i == j { e } else { 0.0 };
+            }
+        }
+        (u, g)
+    }
+
+    /// The base field's (u, ∇u) plus the free expansion's.
+    fn plus_expansion(base: ([f64; 3], [[f64; 3]; 3]), b: f64, a: &[f64; 3], x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
+        let ((mut u, mut g), (ue, ge)) = (base, Self::expansion_at(b, a, x, dim));
+        for i in 0..dim {
+            u[i] += ue[i];
+            for j in 0..dim {
+                g[i][j] += ge[i][j];
+            }
+        }
+        (u, g)
+    }
+
     /// Williams' field: u and ∇u at x (2D), the crack along −x from the tip.
     fn williams_at(&self, x: &[f64; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
         let Exact::Williams { tip, k1, k2, k3, mu, kappa } = *self else { unreachable!("williams_at is for Williams") };
@@ -156,6 +196,9 @@ impl Exact {
     #[inline(always)]
     pub fn near(&self, x0: &[f64; 3], dim: usize) -> Near {
         let mut n = Near { x0: *x0, s: [1.0; 3], c: [0.0; 3] };
+        if let Exact::Expanded { base, .. } = self {
+            return base.near(x0, dim);
+        }
         if let Exact::Trig { wavenumber: k, phase: c, .. } = self {
             for j in 0..dim {
                 (n.s[j], n.c[j]) = (k[j] * x0[j] + c[j]).sin_cos();
@@ -173,6 +216,9 @@ impl Exact {
     /// 14 points per tetrahedron).
     #[inline(always)]
     pub fn value_and_gradient_near(&self, near: &Near, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
+        if let Exact::Expanded { base, b, a } = self {
+            return Self::plus_expansion(base.value_and_gradient_near(near, x, dim), *b, a, x, dim);
+        }
         let Exact::Trig { amplitude, wavenumber: k, phase: c } = self else { return self.value_and_gradient(x, dim) };
         let (mut s, mut co) = ([1.0; 3], [0.0; 3]);
         for j in 0..dim {
@@ -206,6 +252,7 @@ impl Exact {
             Exact::Linear { .. } => (self.displacement(x, dim), self.gradient(x, dim)),
             Exact::Williams { .. } => self.williams_at(x),
             Exact::Griffith { .. } => self.griffith_at(x),
+            Exact::Expanded { base, b, a } => Self::plus_expansion(base.value_and_gradient(x, dim), *b, a, x, dim),
             Exact::Trig { amplitude, .. } => {
                 let (phi, g, _) = self.phi(x, dim);
                 Self::trig_value_and_gradient(amplitude, phi, &g, dim)
@@ -229,6 +276,7 @@ impl Exact {
             }
             Exact::Williams { .. } => u = self.williams_at(x).0,
             Exact::Griffith { .. } => u = self.griffith_at(x).0,
+            Exact::Expanded { .. } => u = self.value_and_gradient(x, dim).0,
         }
         u
     }
@@ -252,6 +300,7 @@ impl Exact {
             }
             Exact::Williams { .. } => gr = self.williams_at(x).1,
             Exact::Griffith { .. } => gr = self.griffith_at(x).1,
+            Exact::Expanded { .. } => gr = self.value_and_gradient(x, dim).1,
         }
         gr
     }
@@ -275,6 +324,10 @@ impl Exact {
 
     /// f = −div σ(u).
     pub fn body_force(&self, x: &[f64; 3], dim: usize, m: &Material) -> [f64; 3] {
+        if let Exact::Expanded { base, .. } = self {
+            // the expansion's strain is ε* I: it adds no stress
+            return base.body_force(x, dim, m);
+        }
         let mut f = [0.0; 3];
         if let Exact::Trig { amplitude: a, .. } = self {
             let (_, _, h) = self.phi(x, dim);
@@ -384,6 +437,50 @@ pub fn williams(k1: f64, k2: f64, mu: f64, kappa: f64, x1: f64, x2: f64) -> ([f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The free expansion carries no stress: heated by its linear ΔT, the
+    /// expanded field's stress is the base field's, in plane strain (in the
+    /// plane), plane stress and 3D; its gradient is its displacement's (central
+    /// differences), near a base point too.
+    #[test]
+    fn a_freely_expanded_field_carries_the_base_fields_stress() {
+        let base = Exact::Trig { amplitude: [0.01, -0.02, 0.015], wavenumber: [1.3, 1.1, 4.0], phase: [0.3, 0.5, 0.7] };
+        let (tb, ta) = (15.0, [40.0, -25.0, 10.0]);
+        for (dim, plane_stress) in [(2, false), (2, true), (3, false)] {
+            let m = Material::new(1000.0, 0.3, plane_stress).with_expansion(2e-5);
+            let e = m.thermal_strain(dim);
+            let ex = Exact::Expanded { base: Box::new(base.clone()), b: e * tb, a: ta.map(|a| e * a) };
+            let x = [0.3, -0.7, 0.45];
+            let dt = tb + (0..dim).map(|k| ta[k] * x[k]).sum::<f64>();
+            let (s0, s1) = (m.stress_of_gradient(&base.gradient(&x, dim), dim), m.stress_with_temperature(&ex.gradient(&x, dim), dim, dt));
+            // plane strain holds the body in z: σ_zz takes −E α ΔT
+            let zz = if dim == 2 && !plane_stress { -m.young * m.expansion * dt } else { 0.0 };
+            assert!((s1[2][2] - s0[2][2] - zz).abs() < 1e-12, "σ_zz {} against {} + {zz}", s1[2][2], s0[2][2]);
+            for i in 0..dim {
+                for j in 0..dim {
+                    assert!(
+                        (s0[i][j] - s1[i][j]).abs() < 1e-12,
+                        "dim {dim}, plane stress {plane_stress}: σ_{i}{j} {} against {}",
+                        s1[i][j],
+                        s0[i][j]
+                    );
+                }
+            }
+            let (u, g) = ex.value_and_gradient(&x, dim);
+            let (un, gn) = ex.value_and_gradient_near(&ex.near(&[0.28, -0.69, 0.4], dim), &x, dim);
+            let h = 1e-6;
+            for j in 0..dim {
+                let (mut a, mut b) = (x, x);
+                a[j] += h;
+                b[j] -= h;
+                let (ua, ub) = (ex.displacement(&a, dim), ex.displacement(&b, dim));
+                for i in 0..dim {
+                    assert!((g[i][j] - (ua[i] - ub[i]) / (2.0 * h)).abs() < 1e-8, "∂u_{i}/∂x_{j}");
+                    assert!((gn[i][j] - g[i][j]).abs() < 1e-15 && (un[i] - u[i]).abs() < 1e-15);
+                }
+            }
+        }
+    }
 
     #[test]
     fn the_trig_field_near_a_base_point_is_the_field_to_round_off() {

@@ -9,7 +9,18 @@
 //!   I = ∫_A (σ_ij ∂u_i^aux/∂x₁ + σ_ij^aux ∂u_i/∂x₁ − σ_ik ε_ik^aux δ_1j) ∂q/∂x_j dA,
 //!
 //! with the auxiliary Williams field of unit K_I (then K_I = E' I / 2) or of
-//! unit K_II (K_II = E' I / 2). The integrals run over a grid of Gauss
+//! unit K_II (K_II = E' I / 2).
+//!
+//! With heat (`[thermal]`), σ = C(ε − ε* I) is the stress the body carries
+//! (ε* = e ΔT: [`crate::material::Material::thermal_strain`], the in-plane
+//! strain in 2D), W = ½ σ : (ε − ε* I), and both integrals gain the domain
+//! term of the strain that is not elastic (Shih, Moran & Nakamura 1986):
+//!
+//!   J += ∫_A q σ_kk ∂ε*/∂x₁ dA,     I += ∫_A q σ_kk^aux ∂ε*/∂x₁ dA,
+//!
+//! over the whole disk (q = 1 at the tip), so these points run too; ∇ΔT by
+//! central differences. Without it, a body that expands freely under a
+//! linear ΔT shows K ≠ 0 although it carries no stress. The integrals run over a grid of Gauss
 //! points in the tip's frame whose cell edges hold the crack faces, with the
 //! MLS field, inside the disk r < R that lies in the region where α_II = 1
 //! (the meshfree core: no FE field shares the energy there). R is shown at three sizes, 0.4, 0.6 and
@@ -32,6 +43,8 @@
 //! and K = Ī / ∫q ds with ∫q ds = 3L/2: K_I = E' Ī_I / 2, K_II = E' Ī_II / 2
 //! (E' = E/(1 − ν²)), K_III = μ Ī_III, with the plane-strain Williams fields
 //! and the antiplane field as auxiliary fields in the frame at each point.
+//! With heat, as in 2D: Ī += ∫_V q σ_kk^aux ∂ε*/∂x₁ dV (ε* = α ΔT, the 3D
+//! trace).
 //! The auxiliary fields are those of a straight front: on a curved one the
 //! figures carry an error of order κR, which the domains show.
 use serde::{Deserialize, Serialize};
@@ -40,6 +53,7 @@ use crate::efg::Workspace;
 pub use crate::exact::williams;
 use crate::parallel::Ctx;
 use crate::problem::{Glue, MfDomain};
+use crate::thermal::Thermal;
 
 /// The domain sizes, as fractions of the largest disk in the core.
 pub const DOMAINS: [f64; 3] = [0.4, 0.6, 0.8];
@@ -116,9 +130,12 @@ fn interaction(s: &[[f64; 2]; 2], g: &[[f64; 2]; 2], sa: &[[f64; 2]; 2], ga: &[[
     (0..2).map(|j| ((0..2).map(|i| s[i][j] * ga[i][0] + sa[i][j] * g[i][0]).sum::<f64>() - if j == 0 { w } else { 0.0 }) * dq[j]).sum()
 }
 
-/// The J integrand at a point.
-fn j_integrand(s: &[[f64; 2]; 2], g: &[[f64; 2]; 2], dq: &[f64; 2]) -> f64 {
-    let w: f64 = 0.5 * (0..2).flat_map(|i| (0..2).map(move |k| (i, k))).map(|(i, k)| s[i][k] * 0.5 * (g[i][k] + g[k][i])).sum::<f64>();
+/// The J integrand at a point, with W = ½ σ : (ε − ε* I) (ε* the
+/// thermal strain there; 0 without heat).
+fn j_integrand(s: &[[f64; 2]; 2], g: &[[f64; 2]; 2], eps_star: f64, dq: &[f64; 2]) -> f64 {
+    let w: f64 = 0.5
+        * ((0..2).flat_map(|i| (0..2).map(move |k| (i, k))).map(|(i, k)| s[i][k] * 0.5 * (g[i][k] + g[k][i])).sum::<f64>()
+            - eps_star * (s[0][0] + s[1][1]));
     (0..2).map(|j| ((0..2).map(|i| s[i][j] * g[i][0]).sum::<f64>() - if j == 0 { w } else { 0.0 }) * dq[j]).sum()
 }
 
@@ -159,6 +176,22 @@ fn q_gradient(x1: f64, x2: f64, r: f64, big_r: f64) -> [f64; 2] {
     [dqdr * x1 / r, dqdr * x2 / r]
 }
 
+/// q itself (see [`q_gradient`]): the thermal term weighs by it.
+fn q_value(r: f64, big_r: f64) -> f64 {
+    if r <= 0.5 * big_r {
+        return 1.0;
+    }
+    if r >= big_r {
+        return 0.0;
+    }
+    let t = (r - 0.5 * big_r) / (0.5 * big_r);
+    1.0 - 3.0 * t * t + 2.0 * t * t * t
+}
+
+/// The FD step of ∇ΔT, against the domain's radius R (exact for a linear
+/// T, a relative error of order 1e-8 for a smooth one).
+const GRADIENT_STEP: f64 = 1e-4;
+
 /// The MLS field's gradient and stress in the tip's frame, and both
 /// auxiliary fields', at one point.
 struct Fields {
@@ -171,7 +204,9 @@ struct Fields {
 }
 
 impl Fields {
-    fn at(gg: &[[f64; 3]; 3], e1: &[f64; 3], lam: f64, mu: f64, kappa: f64, x1: f64, x2: f64) -> Fields {
+    /// With heat, σ = C ε − c ΔT I (`thermal_stress` = c ΔT).
+    #[allow(clippy::too_many_arguments)]
+    fn at(gg: &[[f64; 3]; 3], e1: &[f64; 3], lam: f64, mu: f64, kappa: f64, thermal_stress: f64, x1: f64, x2: f64) -> Fields {
         // the gradient in the tip's frame: Q G Qᵀ, Q's rows e1, e2
         let q = [[e1[0], e1[1]], [-e1[1], e1[0]]];
         let mut g = [[0.0; 2]; 2];
@@ -182,7 +217,10 @@ impl Fields {
         }
         let (_, g1) = williams(1.0, 0.0, mu, kappa, x1, x2);
         let (_, g2) = williams(0.0, 1.0, mu, kappa, x1, x2);
-        Fields { s: stress(lam, mu, &g), g, s1: stress(lam, mu, &g1), g1, s2: stress(lam, mu, &g2), g2 }
+        let mut s = stress(lam, mu, &g);
+        s[0][0] -= thermal_stress;
+        s[1][1] -= thermal_stress;
+        Fields { s, g, s1: stress(lam, mu, &g1), g1, s2: stress(lam, mu, &g2), g2 }
     }
 }
 
@@ -198,9 +236,15 @@ pub fn applies(mf: &MfDomain) -> bool {
 /// K_I, K_II and J at every tip of the 2D cracks of Ω_II (collective), in
 /// the material at the tip; a domain that reaches another material is an
 /// error.
-pub fn tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) -> [f64; 3] + Copy) -> Result<Fracture, crate::Error> {
+pub fn tips(
+    ctx: &Ctx,
+    mf: &MfDomain,
+    glue: Option<&Glue>,
+    thermal: Option<&Thermal>,
+    coef: impl Fn(u32) -> [f64; 3] + Copy,
+) -> Result<Fracture, crate::Error> {
     if mf.spec.dim == 3 {
-        return Ok(Fracture { tips: front_tips(ctx, mf, glue, coef)?, steps: Vec::new(), paths: Vec::new() });
+        return Ok(Fracture { tips: front_tips(ctx, mf, glue, thermal, coef)?, steps: Vec::new(), paths: Vec::new() });
     }
     let (efg, mut ws) = (mf.efg(), Workspace::default());
     let (gp, gw) = crate::fe::quadrature::gauss_legendre(GAUSS);
@@ -214,6 +258,8 @@ pub fn tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) ->
             } else {
                 (3.0 - 4.0 * m.poisson, m.young / (1.0 - m.poisson * m.poisson))
             };
+            let heated = thermal.filter(|_| m.expansion != 0.0);
+            let graded = heated.is_some_and(|t| !t.uniform());
             let big = largest_disk(ctx, mf, glue, &tip);
             let radii = DOMAINS.map(|f| f * big);
             let (rmax, h) = (radii[2], 2.0 * radii[2] / GRID as f64);
@@ -229,24 +275,35 @@ pub fn tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) ->
                         for (b, wb) in gp.iter().zip(&gw) {
                             let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
                             let r = x1.hypot(x2);
-                            if r >= rmax || r <= 0.5 * radii[0] {
+                            // without heat only the ring where ∇q ≠ 0 enters;
+                            // the thermal term weighs the whole disk by q
+                            if r >= rmax || (!graded && r <= 0.5 * radii[0]) {
                                 continue;
                             }
                             let x = [tip[0] + x1 * e1[0] - x2 * e1[1], tip[1] + x1 * e1[1] + x2 * e1[0], 0.0];
                             if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m {
                                 mixed = 1.0;
                             }
+                            // ΔT and ∂ΔT/∂x₁ (the tip's frame) at x; ε* = e ΔT
+                            let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
+                                let gt = t.gradient(&x, 2, GRADIENT_STEP * rmax);
+                                (t.dt(&x), gt[0] * e1[0] + gt[1] * e1[1])
+                            });
+                            let (eps_star, deps) = (m.thermal_strain(2) * dt, m.thermal_strain(2) * dt1);
                             let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                            let p = Fields::at(&gg, &e1, lam, mu, kappa, x1, x2);
+                            let p = Fields::at(&gg, &e1, lam, mu, kappa, m.thermal_modulus(2) * dt, x1, x2);
+                            let w = h * h * wa * wb;
                             for (k, &rr) in radii.iter().enumerate() {
                                 let dq = q_gradient(x1, x2, r, rr);
-                                if dq == [0.0; 2] {
+                                let q = if deps == 0.0 { 0.0 } else { q_value(r, rr) };
+                                if dq == [0.0; 2] && q == 0.0 {
                                     continue;
                                 }
-                                let w = h * h * wa * wb;
-                                sums[3 * k] += w * interaction(&p.s, &p.g, &p.s1, &p.g1, &dq);
-                                sums[3 * k + 1] += w * interaction(&p.s, &p.g, &p.s2, &p.g2, &dq);
-                                sums[3 * k + 2] += w * j_integrand(&p.s, &p.g, &dq);
+                                // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
+                                let tr = |s: &[[f64; 2]; 2]| q * deps * (s[0][0] + s[1][1]);
+                                sums[3 * k] += w * (interaction(&p.s, &p.g, &p.s1, &p.g1, &dq) + tr(&p.s1));
+                                sums[3 * k + 1] += w * (interaction(&p.s, &p.g, &p.s2, &p.g2, &dq) + tr(&p.s2));
+                                sums[3 * k + 2] += w * (j_integrand(&p.s, &p.g, eps_star, &dq) + tr(&p.s));
                             }
                         }
                     }
@@ -390,16 +447,17 @@ const ALONG_3D: usize = 8;
 const GAUSS_3D: usize = 3;
 
 /// P_kj for k = 1 and the P_33 of the curvature term, for an auxiliary field
-/// (ga, sa), or for J (aux None: σ_ij ∂u_i/∂x_k − W δ_kj).
+/// (ga, sa), or for J (aux None: σ_ij ∂u_i/∂x_k − W δ_kj, ε* the thermal
+/// strain).
 /// A 3×3 tensor (a gradient or a stress) in the front's frame.
 type T3 = [[f64; 3]; 3];
 
-fn p_terms(s: &T3, g: &T3, aux: Option<(&T3, &T3)>) -> ([f64; 3], f64) {
+fn p_terms(s: &T3, g: &T3, aux: Option<(&T3, &T3)>, eps_star: f64) -> ([f64; 3], f64) {
     let pairs = || (0..3).flat_map(|i| (0..3).map(move |l| (i, l)));
-    // σ : ε^aux, or W = ½ σ : ε (once, not per entry)
+    // σ : ε^aux, or W = ½ σ : (ε − ε* I) (once, not per entry)
     let w: f64 = match aux {
         Some((ga, _)) => pairs().map(|(i, l)| s[i][l] * 0.5 * (ga[i][l] + ga[l][i])).sum(),
-        None => 0.5 * pairs().map(|(i, l)| s[i][l] * 0.5 * (g[i][l] + g[l][i])).sum::<f64>(),
+        None => 0.5 * (pairs().map(|(i, l)| s[i][l] * 0.5 * (g[i][l] + g[l][i])).sum::<f64>() - eps_star * (s[0][0] + s[1][1] + s[2][2])),
     };
     let p = |k: usize, j: usize| -> f64 {
         let d = if k == j { w } else { 0.0 };
@@ -415,7 +473,13 @@ fn p_terms(s: &T3, g: &T3, aux: Option<(&T3, &T3)>) -> ([f64; 3], f64) {
 /// (collective). A point whose largest tube is under 2.5 particle spacings
 /// (its smallest domain under one) is left out: there is no field to
 /// integrate there.
-fn front_tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) -> [f64; 3] + Copy) -> Result<Vec<Tip>, crate::Error> {
+fn front_tips(
+    ctx: &Ctx,
+    mf: &MfDomain,
+    glue: Option<&Glue>,
+    thermal: Option<&Thermal>,
+    coef: impl Fn(u32) -> [f64; 3] + Copy,
+) -> Result<Vec<Tip>, crate::Error> {
     let (efg, mut ws) = (mf.efg(), Workspace::default());
     let (gp, gw) = crate::fe::quadrature::gauss_legendre(GAUSS_3D);
     let mut out = Vec::new();
@@ -427,6 +491,7 @@ fn front_tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) 
                 continue;
             }
             let m = *mf.materials.at(&fp.p, 3);
+            let heated = thermal.filter(|_| m.expansion != 0.0);
             let (mu, nu) = (m.mu, m.poisson);
             let (kappa_pl, e_prime) = (3.0 - 4.0 * nu, m.young / (1.0 - nu * nu));
             let radii = DOMAINS.map(|f| f * big);
@@ -466,7 +531,12 @@ fn front_tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) 
                                             .sum();
                                     }
                                 }
-                                let s = m.stress_of_gradient(&g, 3);
+                                let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
+                                    let gt = t.gradient(&x, 3, GRADIENT_STEP * rmax);
+                                    (t.dt(&x), (0..3).map(|k| gt[k] * e1[k]).sum())
+                                });
+                                let (eps_star, deps) = (m.expansion * dt, m.expansion * dt1);
+                                let s = m.stress_with_temperature(&g, 3, dt);
                                 let aux = |k1: f64, k2: f64, k3: f64| {
                                     let (_, w) = williams(k1, k2, mu, kappa_pl, x1, x2);
                                     let (_, w3) = crate::exact::antiplane(k3, mu, x1, x2);
@@ -476,10 +546,13 @@ fn front_tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) 
                                 let fields = [aux(1.0, 0.0, 0.0), aux(0.0, 1.0, 0.0), aux(0.0, 0.0, 1.0)];
                                 let mut p1 = [[0.0; 3]; 4];
                                 let mut p33 = [0.0; 4];
+                                let mut traces = [0.0; 4];
                                 for (m, (ga, sa)) in fields.iter().enumerate() {
-                                    (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)));
+                                    (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)), eps_star);
+                                    traces[m] = sa[0][0] + sa[1][1] + sa[2][2];
                                 }
-                                (p1[3], p33[3]) = p_terms(&s, &g, None);
+                                (p1[3], p33[3]) = p_terms(&s, &g, None, eps_star);
+                                traces[3] = s[0][0] + s[1][1] + s[2][2];
                                 let jac = 1.0 + fp.kappa * x1;
                                 let w = h * h * ht * wa * wb * wc * jac;
                                 for (k, &rr) in radii.iter().enumerate() {
@@ -493,8 +566,11 @@ fn front_tips(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, coef: impl Fn(u32) 
                                         qr * dqs * t.signum() / jac,
                                     ];
                                     let curv = qr * qs * fp.kappa / jac;
+                                    // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
+                                    let heat = qr * qs * deps;
                                     for mode in 0..4 {
-                                        sums[4 * k + mode] += w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode]);
+                                        sums[4 * k + mode] +=
+                                            w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode] + heat * traces[mode]);
                                     }
                                 }
                             }

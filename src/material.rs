@@ -39,6 +39,17 @@ impl Material {
         }
     }
 
+    /// ε* per unit ΔT: the isotropic strain α ΔT I that the thermal
+    /// stress c ΔT I balances (in the plane for 2D): c / (2(λ* + μ)) in 2D
+    /// (α in plane stress, (1 + ν) α in plane strain), α in 3D.
+    pub fn thermal_strain(&self, dim: usize) -> f64 {
+        if dim == 2 {
+            self.thermal_modulus(2) / (2.0 * (self.lambda_eff() + self.mu))
+        } else {
+            self.expansion
+        }
+    }
+
     /// ε_zz of plane stress (σ_zz = 0) from the in-plane trace of ε and ΔT:
     /// (−λ tr ε + (3λ + 2μ) α ΔT) / (λ + 2μ), with the 3D λ.
     pub fn plane_stress_strain_zz(&self, trace: f64, dt: f64) -> f64 {

@@ -188,7 +188,9 @@ pub fn post_process(
     let probes = ctx.agree(probes(ctx, scene, problem, &vals))?;
     // stress intensity factors only where a 2D crack has a tip
     let fracture = match problem.mf() {
-        Some(mf) if crate::fracture::applies(mf) => Some(ctx.agree(crate::fracture::tips(ctx, mf, problem.glue(), |i| vals.mf(i)))?),
+        Some(mf) if crate::fracture::applies(mf) => {
+            Some(ctx.agree(crate::fracture::tips(ctx, mf, problem.glue(), scene.thermal.as_ref(), |i| vals.mf(i)))?)
+        }
         _ => None,
     };
     Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue, fracture })

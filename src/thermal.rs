@@ -44,6 +44,45 @@ impl Thermal {
     pub fn uniform(&self) -> bool {
         matches!(self.temperature, Temperature::Constant(_))
     }
+
+    /// ∇ΔT at x by central differences of step `step` (zero for a
+    /// constant T; exact to round-off for a T linear in x, O(step²) else).
+    pub fn gradient(&self, x: &[f64; 3], dim: usize, step: f64) -> [f64; 3] {
+        let mut g = [0.0; 3];
+        if self.uniform() {
+            return g;
+        }
+        for (k, gk) in g.iter_mut().enumerate().take(dim) {
+            let (mut a, mut b) = (*x, *x);
+            a[k] += step;
+            b[k] -= step;
+            *gk = (self.dt(&a) - self.dt(&b)) / (2.0 * step);
+        }
+        g
+    }
+
+    /// ΔT = b + a·x when the temperature is linear in x: (b, a), found from
+    /// ΔT at the origin and the unit points and checked at three more
+    /// points (to 1e-9 of the largest ΔT met); None otherwise.
+    pub fn linear(&self, dim: usize) -> Option<(f64, [f64; 3])> {
+        let b = self.dt(&[0.0; 3]);
+        let mut a = [0.0; 3];
+        for (k, ak) in a.iter_mut().enumerate().take(dim) {
+            let mut e = [0.0; 3];
+            e[k] = 1.0;
+            *ak = self.dt(&e) - b;
+        }
+        let checks = [[0.37, -0.71, 0.23], [-2.9, 1.3, 4.1], [11.0, 7.0, -5.0]];
+        let mut scale = b.abs() + a.iter().map(|v| v.abs()).sum::<f64>();
+        for x in &checks {
+            let (got, want) = (self.dt(x), b + (0..dim).map(|k| a[k] * x[k]).sum::<f64>());
+            scale = scale.max(got.abs());
+            if !got.is_finite() || (got - want).abs() > 1e-9 * scale.max(f64::MIN_POSITIVE) {
+                return None;
+            }
+        }
+        Some((b, a))
+    }
 }
 
 /// ΔT at x of an optional thermal effect (0 without one).

@@ -113,13 +113,6 @@ pub(super) fn thermal(v: &V, r: &raw::RawScene, expands: bool) -> Result<Option<
             "no material expands (material.expansion is 0 or absent): give the expansion coefficient, e.g. material.expansion = 1.2e-5",
         ));
     }
-    if !r.crack.is_empty() {
-        return Err(v.err(
-            "thermal",
-            "given with [[crack]]",
-            "the interaction integral has no thermal term yet, so K and J would be wrong: drop [thermal] or the cracks",
-        ));
-    }
     Ok(Some(Thermal { temperature, reference }))
 }
 

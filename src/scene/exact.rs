@@ -140,3 +140,31 @@ pub(super) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result
         }
     }
 }
+
+/// `exact.free_expansion = true`: `base` plus the stress-free expansion of
+/// the scene's temperature, which must be linear in x (one material: zones
+/// are refused with `[exact]`).
+pub(super) fn with_free_expansion(
+    v: &super::V,
+    base: Exact,
+    thermal: Option<&crate::thermal::Thermal>,
+    m: &Material,
+    dim: usize,
+) -> Result<Exact, super::SceneError> {
+    let Some(t) = thermal else {
+        return Err(v.err(
+            "exact.free_expansion",
+            "true",
+            "it adds the expansion of the scene's temperature: give [thermal] (or drop the key)",
+        ));
+    };
+    let Some((b, a)) = t.linear(dim) else {
+        return Err(v.err(
+            "exact.free_expansion",
+            "true",
+            format!("thermal.temperature = {:?} is not linear in x: only a linear ΔT expands a body without stress", t.temperature),
+        ));
+    };
+    let e = m.thermal_strain(dim);
+    Ok(Exact::Expanded { base: Box::new(base), b: e * b, a: a.map(|x| e * x) })
+}

@@ -409,6 +409,11 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         None => None,
         Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
     };
+    let exact = match (exact, r.exact.as_ref().and_then(|e| e.free_expansion)) {
+        (Some(base), Some(true)) => Some(exact::with_free_expansion(&v, base, thermal.as_ref(), &material, dim.unwrap_or(3))?),
+        (exact, _) => exact,
+    };
+    let expanded = matches!(exact, Some(Exact::Expanded { .. }));
     if let Some(Exact::Griffith { center, a, angle, .. }) = &exact {
         // the exact field's crack is one of the scene's
         let e = [a * angle.cos(), a * angle.sin()];
@@ -428,11 +433,11 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         }
     }
     let (dirichlet, neumann, body_force) = conditions(&v, &r, dim, exact.is_some())?;
-    if body_force == Some(Data::Exact) && thermal.as_ref().is_some_and(|t| !t.uniform()) {
+    if body_force == Some(Data::Exact) && thermal.as_ref().is_some_and(|t| !t.uniform()) && !expanded {
         return Err(v.err(
             "body_force",
             "\"exact\"",
-            "with a temperature that varies, the body force that balances the exact field needs ∇T: give the body force itself",
+            "with a temperature that varies, the body force that balances the exact field needs ∇T: give the body force itself, or add exact.free_expansion = true (a temperature linear in x expands the body without stress)",
         ));
     }
     let temperature = temperature_data(thermal.as_ref());

@@ -106,6 +106,8 @@ pub struct RawExact {
     pub half_length: Option<f64>,
     pub angle: Option<f64>,
     pub remote: Option<Vec<f64>>,
+    /// Add the free expansion of the scene's temperature (linear in x).
+    pub free_expansion: Option<bool>,
 }
 
 #[derive(Debug, Deserialize)]
