@@ -1615,6 +1615,51 @@ fn the_edge_cracked_plate_in_tension_matches_the_handbook() {
     assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
 }
 
+// Requirement (issue 12): several cracks give several patches, or one
+// where they are close. The double-edge-cracked plate in tension
+// (configs/crack_double_edge_2d.toml, a/b = 0.4, no region named) gets a
+// box around each crack: two patches with FE between them, 29 % fewer
+// particles than one box round both (meshfree.patches = "one"), and K_I
+// at both tips within 0.01 % of the one box's and within 1 % of Tada's
+// 1.2684 (measured +0.24 %); on 1 and 2 ranks alike. Boxes closer than
+// place::GAP_CELLS FE cells merge into one.
+#[test]
+fn cracks_far_apart_get_a_meshfree_patch_each() {
+    let a: f64 = 0.4;
+    let t = (std::f64::consts::FRAC_PI_2 * a).tan();
+    let fa = (1.0 + 0.122 * (std::f64::consts::FRAC_PI_2 * a).cos().powi(4)) * (2.0 / (std::f64::consts::PI * a) * t).sqrt();
+    let exact = fa * (std::f64::consts::PI * a).sqrt();
+    let tips = |s: &Value| -> Vec<f64> { s["fracture"]["tips"].as_array().unwrap().iter().map(|t| f(t, "K_I")).collect() };
+    let one = solve(2, "crack_double_edge_2d", &out_dir("dent-one"), &["meshfree.patches=\"one\""], &[]);
+    assert!(one["meshfree_region"].get("patches").is_none(), "one box: {}", one["meshfree_region"]);
+    let mut k = Vec::new();
+    for ranks in [1, 2] {
+        let s = solve(ranks, "crack_double_edge_2d", &out_dir(&format!("dent-{ranks}")), &[], &[]);
+        let patches = s["meshfree_region"]["patches"].as_array().expect("two patches");
+        assert_eq!(patches.len(), 2, "{}", s["meshfree_region"]);
+        // FE between them: the patches leave x = 0 to Ω_I
+        let x = |p: &Value, end: &str| p[end][0].as_f64().unwrap();
+        assert!(x(&patches[0], "max") < 0.0 && x(&patches[1], "min") > 0.0, "{patches:?}");
+        let (n, n1) = (s["particles"].as_u64().unwrap(), one["particles"].as_u64().unwrap());
+        println!(
+            "{ranks} rank(s): K_I {:?} with 2 patches ({n} particles), {:?} with one box ({n1}); Tada {exact:.5}",
+            tips(&s),
+            tips(&one)
+        );
+        assert!((n as f64) < 0.8 * n1 as f64, "{n} particles against {n1}");
+        for (k1, k0) in tips(&s).into_iter().zip(tips(&one)) {
+            assert!((k1 - exact).abs() < 0.01 * exact, "K_I {k1} against Tada {exact}");
+            assert!((k1 - k0).abs() < 1e-4 * k0, "K_I {k1} with 2 patches against {k0} with one box");
+        }
+        k.push(tips(&s));
+    }
+    assert!(k[0].iter().zip(&k[1]).all(|(a, b)| (a - b).abs() < 1e-8 * a), "1 and 2 ranks: {k:?}");
+    // cracks 6 FE cells apart, with margins of 3, share one box
+    let sets = ["crack.0.points=[[-1.0, 0.0], [-0.8, 0.0]]", "crack.1.points=[[-0.2, 0.0], [-0.5, 0.0]]", "meshfree.margin=3"];
+    let near = solve(2, "crack_double_edge_2d", &out_dir("dent-near"), &sets, &[]);
+    assert!(near["meshfree_region"].get("patches").is_none(), "close cracks: {}", near["meshfree_region"]);
+}
+
 /// The growth steps of a summary: per step, per tip, (K_I, K_II, kink°).
 fn growth_steps(s: &Value) -> Vec<Vec<(f64, f64, Option<f64>)>> {
     let steps = s["fracture"]["steps"].as_array().expect("fracture.steps");
@@ -2004,6 +2049,7 @@ fn bad_effect_input_is_refused_naming_the_key() {
     let springs = scene("fe_bar_springs_2d");
     let crack = scene("crack_plate_2d");
     let sent = scene("crack_edge_tension_2d");
+    let dent = scene("crack_double_edge_2d");
     let cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
         (
             &bar,
@@ -2043,6 +2089,9 @@ fn bad_effect_input_is_refused_naming_the_key() {
             vec!["material.zone=[{min = [0.35, -0.05], max = [0.45, 0.05], E = 3000.0}]"],
             vec!["crack[0]", "SIF domain", "another material"],
         ),
+        (&dent, vec!["meshfree.patches=\"two\""], vec!["meshfree.patches", "per_crack"]),
+        (&dent, vec!["meshfree.cells=[10, 10]"], vec!["meshfree.cells", "2 boxes"]),
+        (&crack, vec!["meshfree.patches=\"one\""], vec!["meshfree.patches", "named"]),
         (&springs, vec!["spring.0.stiffness=-1.0"], vec!["spring[0].stiffness"]),
         (&springs, vec!["spring.0.normal=5.0"], vec!["spring[0]", "either stiffness"]),
         (&springs, vec!["spring=[{boundary = \"xmin\", normal = -5.0}]"], vec!["spring[0].normal"]),

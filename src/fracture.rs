@@ -139,11 +139,13 @@ fn j_integrand(s: &[[f64; 2]; 2], g: &[[f64; 2]; 2], eps_star: f64, dq: &[f64; 2
     (0..2).map(|j| ((0..2).map(|i| s[i][j] * g[i][0]).sum::<f64>() - if j == 0 { w } else { 0.0 }) * dq[j]).sum()
 }
 
-/// The radius of the largest disk around `tip` inside the meshfree box
+/// The radius of the largest disk around `tip` inside its meshfree box
 /// and, in a coupled problem, inside the core (α_II = 1 at every Gauss point).
 fn largest_disk(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, tip: &[f64; 3]) -> f64 {
     let d = |x: &[f64; 3]| (x[0] - tip[0]).hypot(x[1] - tip[1]);
-    let mut r = (0..2).map(|k| (tip[k] - mf.spec.min[k]).min(mf.spec.max[k] - tip[k])).fold(f64::INFINITY, f64::min);
+    // the tip's patch (the region's box when it is one)
+    let (min, max) = mf.spec.patch_of(tip).map_or((mf.spec.min, mf.spec.max), |p| (p.min, p.max));
+    let mut r = (0..2).map(|k| (tip[k] - min[k]).min(max[k] - tip[k])).fold(f64::INFINITY, f64::min);
     if let Some(g) = glue {
         let mut pts = Vec::new();
         for c in (0..mf.bg.n_cells()).filter(|c| c % ctx.size == ctx.rank) {

@@ -371,11 +371,9 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
         if let Some(m) = problem.mf() {
             println!("meshfree   {}D, {}", m.spec.dim, m.describe());
             if let Some(p) = m.spec.placed {
-                let d = m.spec.dim;
                 println!(
-                    "region     placed around the cracks: {:.4?}..{:.4?}, {} FE cells of {:.4} around them, δ = {:.5}",
-                    &m.spec.min[..d],
-                    &m.spec.max[..d],
+                    "region     placed around the cracks: {}, {} FE cells of {:.4} around them, δ = {:.5}",
+                    m.spec.boxes_text(),
                     p.margin_cells,
                     p.cell_size,
                     m.spec.spacing

@@ -112,7 +112,11 @@ pub fn size(scene: &Scene) -> Size {
         dim = mf.dim;
         particles = match &mf.placement {
             crate::particles::Placement::File(p) => std::fs::read_to_string(p).map_or(0.0, |t| t.lines().count() as f64),
-            _ => (0..mf.dim).map(|k| ((mf.max[k] - mf.min[k]) / mf.spacing).round().max(1.0) + 1.0).product(),
+            _ => mf
+                .patches
+                .iter()
+                .map(|p| (0..mf.dim).map(|k| ((p.max[k] - p.min[k]) / p.spacing).round().max(1.0) + 1.0).product::<f64>())
+                .sum(),
         };
         if scene.mesh.is_none() || particles > fe_nodes {
             key = "meshfree.spacing";

@@ -398,7 +398,7 @@ fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values) -> Result<
         // cuts cells: those stay FE)
         let in_box = problem.mf().filter(|m| {
             problem.fe().is_none()
-                || ((0..m.spec.dim).all(|k| p[k] > m.spec.min[k] && p[k] < m.spec.max[k])
+                || (m.spec.patches.iter().any(|b| (0..m.spec.dim).all(|k| p[k] > b.min[k] && p[k] < b.max[k]))
                     && problem.glue().is_none_or(|g| g.locate_in_box(p).is_some()))
         });
         let u = match (in_box, problem.fe(), &loc) {

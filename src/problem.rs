@@ -232,14 +232,12 @@ impl Problem {
                 c.glue.full.n_cells() - c.fe.mesh.n_cells(),
                 c.mf.cloud.len(),
                 c.mf.spec.placed.map_or(String::new(), |p| {
-                    let (s, d) = (&c.mf.spec, c.mf.spec.dim);
                     format!(
-                        "; meshfree region placed around the cracks: {:.4?}..{:.4?} ({} FE cells of {:.4} around them), δ = {:.5}",
-                        &s.min[..d],
-                        &s.max[..d],
+                        "; meshfree region placed around the cracks: {} ({} FE cells of {:.4} around them), δ = {:.5}",
+                        c.mf.spec.boxes_text(),
                         p.margin_cells,
                         p.cell_size,
-                        s.spacing
+                        c.mf.spec.spacing
                     )
                 })
             ),
@@ -343,13 +341,33 @@ fn face_id(name: &str, dim: usize, key: &str) -> Result<usize, Error> {
     })
 }
 
-/// The particles, cracks and background cells of `[meshfree]`.
-fn mf_parts(scene: &Scene) -> Result<(Cloud, Cracks, Background, Mls), Error> {
+/// The particles, cracks and background cells of `[meshfree]`: one box, or
+/// a placed region's patches, each with its lattice and grid; a patch's
+/// face takes the region's conditions where it lies on the face of the
+/// body's box `body` (every face of the box of a meshfree scene, `None`).
+fn mf_parts(scene: &Scene, body: Option<([f64; 3], [f64; 3])>) -> Result<(Cloud, Cracks, Background, Mls), Error> {
     let mf = scene.meshfree.as_ref().expect("a meshfree scene");
-    let cloud = Cloud::build(mf.dim, mf.min, mf.max, mf.spacing, mf.dilatation, &mf.placement)?;
+    let cloud = match &mf.patches[..] {
+        [p] => Cloud::build(mf.dim, p.min, p.max, p.spacing, mf.dilatation, &mf.placement)?,
+        patches => {
+            let mut clouds = Vec::new();
+            for p in patches {
+                clouds.push(Cloud::build(mf.dim, p.min, p.max, p.spacing, mf.dilatation, &mf.placement)?);
+            }
+            Cloud::join(clouds, mf.dilatation)?
+        }
+    };
     let cracks = Cracks::new(scene.cracks.clone());
     cracks.check_particles(&cloud.pos, mf.spacing)?;
-    let bg = Background::new(mf.dim, mf.min, mf.max, &mf.cells, mf.gauss);
+    let faces = |p: &crate::scene::Patch| {
+        let Some((lo, hi)) = body else { return [true; 6] };
+        std::array::from_fn(|f| {
+            let k = f / 2;
+            k < mf.dim && if f % 2 == 0 { (p.min[k] - lo[k]).abs() < 1e-12 } else { (p.max[k] - hi[k]).abs() < 1e-12 }
+        })
+    };
+    let grids: Vec<_> = mf.patches.iter().map(|p| (p.min, p.max, &p.cells[..], faces(p))).collect();
+    let bg = Background::patches(mf.dim, &grids, mf.gauss);
     let mls = Mls { dim: mf.dim, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond };
     Ok((cloud, cracks, bg, mls))
 }
@@ -366,10 +384,11 @@ fn held_particles(
     let sprung = springs.iter().map(|(f, k)| (*f, (0..spec.dim).filter(|&i| k[i] > 0.0).collect::<Vec<_>>()));
     for (f, comps) in dirichlet.iter().map(|(f, c, _)| (*f, c.clone())).chain(sprung) {
         let comps = &comps;
+        // the face f of the region's box; a patch's particles there are held
         let (axis, at) = (f / 2, if f % 2 == 0 { spec.min[f / 2] } else { spec.max[f / 2] });
-        let tol = 1e-9 * (spec.max[axis] - spec.min[axis]);
         for (i, x) in cloud.pos.iter().enumerate() {
-            if (x[axis] - at).abs() <= tol {
+            let p = spec.patch_of(x).expect("a particle lies in its patch");
+            if (x[axis] - at).abs() <= 1e-9 * (p.max[axis] - p.min[axis]) {
                 held.extend(comps.iter().map(|&comp| Constraint { node: i as u32, comp: comp as u8, value: 0.0 }));
             }
         }
@@ -382,7 +401,7 @@ fn held_particles(
 fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
     let spec = scene.meshfree.clone().expect("a meshfree scene");
     let d = spec.dim;
-    let (cloud, cracks, bg, mls) = mf_parts(scene)?;
+    let (cloud, cracks, bg, mls) = mf_parts(scene, None)?;
     let mut dirichlet = Vec::new();
     for (k, c) in scene.dirichlet.iter().enumerate() {
         let f = face_id(&c.boundary, d, &format!("dirichlet[{k}].boundary"))?;
@@ -430,10 +449,11 @@ pub fn geometry(scene: &Scene) -> Result<Geometry, Error> {
     if (0..d).any(|k| spec.min[k] < lo[k] - 1e-12 || spec.max[k] > hi[k] + 1e-12) {
         return Err(Error::Coupling(coupling::CouplingError::OutsideMesh { min: spec.min, max: spec.max }));
     }
-    let ov_full = coupling::overlap(&full, &full.node_cells(), spec.min, spec.max, cp.layers)?;
+    let boxes = spec.boxes();
+    let ov_full = coupling::overlap_of_boxes(&full, &full.node_cells(), &boxes, cp.layers)?;
     let mesh = coupling::reduce(&full, &ov_full.removed);
-    let ov = coupling::overlap(&mesh, &mesh.node_cells(), spec.min, spec.max, cp.layers)?;
-    let (mut cloud, cracks, bg, mls) = mf_parts(scene)?;
+    let ov = coupling::overlap_of_boxes(&mesh, &mesh.node_cells(), &boxes, cp.layers)?;
+    let (mut cloud, cracks, bg, mls) = mf_parts(scene, Some((lo, hi)))?;
     let inner = inner_cells(&ov_full);
     let inner_at = Locator::new(&full, inner.clone());
     if placed_on_gmsh(scene) {
@@ -472,7 +492,8 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
         ..scene.clone()
     };
     let fe = fe_domain(scene, mesh, &fe_bcs)?;
-    // the box's faces on the domain boundary take the scene's conditions there
+    // the box's faces on the domain boundary take the scene's conditions
+    // there (a patch's faces, where they lie on the body's: mf_parts)
     let on_face = |f: usize| {
         let k = f / 2;
         if f.is_multiple_of(2) {

@@ -165,6 +165,17 @@ pub struct RegionFigures {
     pub placed: bool,
     pub margin_cells: Option<f64>,
     pub cell_size: Option<f64>,
+    /// A region placed around cracks far apart: its boxes (absent for one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub patches: Vec<PatchFigures>,
+}
+
+/// One box of a region made of several.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PatchFigures {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+    pub spacing: f64,
 }
 
 /// The overlap, the transfer operator and the error on each side.
@@ -274,6 +285,13 @@ impl Summary {
                 placed: m.spec.placed.is_some(),
                 margin_cells: m.spec.placed.map(|p| p.margin_cells),
                 cell_size: m.spec.placed.map(|p| p.cell_size),
+                patches: match &m.spec.patches[..] {
+                    [_] => Vec::new(),
+                    ps => ps
+                        .iter()
+                        .map(|p| PatchFigures { min: p.min[..m.spec.dim].to_vec(), max: p.max[..m.spec.dim].to_vec(), spacing: p.spacing })
+                        .collect(),
+                },
             }),
             coupling: r.problem.glue().map(|g| {
                 let fig = r.post.glue.as_ref().expect("coupled");

@@ -62,13 +62,21 @@ fn inside(x: &[f64; 3], min: &[f64; 3], max: &[f64; 3], dim: usize) -> bool {
 
 /// Builds Ξ with `layers` element layers inside the box `min..max`.
 pub fn overlap(mesh: &Mesh, node_cells: &Csr, min: [f64; 3], max: [f64; 3], layers: usize) -> Result<Overlap, CouplingError> {
+    overlap_of_boxes(mesh, node_cells, &[(min, max)], layers)
+}
+
+/// Builds Ξ with `layers` element layers inside the union of `boxes`: a
+/// cell is inside when its nodes all lie in one box, and the layers are
+/// counted from the union's boundary.
+pub fn overlap_of_boxes(mesh: &Mesh, node_cells: &Csr, boxes: &[([f64; 3], [f64; 3])], layers: usize) -> Result<Overlap, CouplingError> {
     if layers == 0 {
         return Err(CouplingError::NoLayers(layers));
     }
     let d = mesh.dim;
     let n = mesh.n_nodes();
-    let inner: Vec<bool> =
-        (0..mesh.n_cells()).map(|c| mesh.cell(c).iter().all(|&v| inside(&mesh.coords[v as usize], &min, &max, d))).collect();
+    let inner: Vec<bool> = (0..mesh.n_cells())
+        .map(|c| boxes.iter().any(|(min, max)| mesh.cell(c).iter().all(|&v| inside(&mesh.coords[v as usize], min, max, d))))
+        .collect();
     // node layer: 0 on nodes touched by an outside cell, then one more per cell layer
     let mut layer = vec![usize::MAX; n];
     for c in (0..mesh.n_cells()).filter(|&c| !inner[c]) {
@@ -104,6 +112,7 @@ pub fn overlap(mesh: &Mesh, node_cells: &Csr, min: [f64; 3], max: [f64; 3], laye
         }
     }
     if cells.is_empty() {
+        let (min, max) = bounding(boxes);
         return Err(CouplingError::EmptyOverlap { min, max });
     }
     let mut nodes: Vec<u32> = cells.iter().flat_map(|&c| mesh.cell(c as usize).iter().copied()).collect();
@@ -116,6 +125,18 @@ pub fn overlap(mesh: &Mesh, node_cells: &Csr, min: [f64; 3], max: [f64; 3], laye
         })
         .collect();
     Ok(Overlap { cells, removed, nodes, alpha_fe })
+}
+
+/// The bounding box of `boxes`.
+pub fn bounding(boxes: &[([f64; 3], [f64; 3])]) -> ([f64; 3], [f64; 3]) {
+    let mut b = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for (min, max) in boxes {
+        for k in 0..3 {
+            b.0[k] = b.0[k].min(min[k]);
+            b.1[k] = b.1[k].max(max[k]);
+        }
+    }
+    b
 }
 
 /// Each node's id in the mesh [`reduce`] makes (`u32::MAX` for a node of

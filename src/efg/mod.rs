@@ -29,71 +29,99 @@ use crate::partition::Partition;
 use crate::scene::Data;
 use crate::sparse::{BlockPattern, LocalCsr};
 
-/// The background integration grid over the meshfree box.
+/// The background integration grid over the meshfree region: one grid per
+/// box of the region (a region placed around cracks far apart has several,
+/// [`crate::scene::Patch`]), its cells numbered patch after patch.
 #[derive(Clone, Debug)]
 pub struct Background {
     pub dim: usize,
-    pub min: [f64; 3],
-    pub max: [f64; 3],
-    pub n: [usize; 3],
+    grids: Vec<Grid>,
+    /// The first cell of each grid, and the total at the end.
+    first: Vec<usize>,
     gp: Vec<f64>,
     gw: Vec<f64>,
 }
+
+/// One box's grid; `faces[f]`: whether its face f takes the conditions of
+/// the region's face f (every face of a lone box; of a patch, the faces on
+/// the body's boundary).
+#[derive(Clone, Debug)]
+struct Grid {
+    min: [f64; 3],
+    max: [f64; 3],
+    n: [usize; 3],
+    faces: [bool; 6],
+}
+
+/// One box of a [`Background`]: min, max, the cells per direction, and
+/// which of its faces take the region's conditions.
+pub type GridBox<'a> = ([f64; 3], [f64; 3], &'a [usize], [bool; 6]);
 
 /// The boundary names of the meshfree box, as for box meshes.
 pub const FACES: [&str; 6] = ["xmin", "xmax", "ymin", "ymax", "zmin", "zmax"];
 
 impl Background {
+    /// The grid of one box `min..max` with `cells` cells per direction.
     pub fn new(dim: usize, min: [f64; 3], max: [f64; 3], cells: &[usize], gauss: usize) -> Background {
-        let mut n = [1; 3];
-        n[..dim].copy_from_slice(&cells[..dim]);
+        Background::patches(dim, &[(min, max, cells, [true; 6])], gauss)
+    }
+    /// The grids of several boxes, in order.
+    pub fn patches(dim: usize, boxes: &[GridBox], gauss: usize) -> Background {
         let (gp, gw) = gauss_legendre(gauss);
-        Background { dim, min, max, n, gp, gw }
+        let mut first = vec![0];
+        let grids: Vec<Grid> = boxes
+            .iter()
+            .map(|&(min, max, cells, faces)| {
+                let mut n = [1; 3];
+                n[..dim].copy_from_slice(&cells[..dim]);
+                first.push(first.last().copied().unwrap_or(0) + n[0] * n[1] * n[2]);
+                Grid { min, max, n, faces }
+            })
+            .collect();
+        Background { dim, grids, first, gp, gw }
     }
     pub fn n_cells(&self) -> usize {
-        self.n[0] * self.n[1] * self.n[2]
+        *self.first.last().expect("one grid at least")
     }
-    pub fn h(&self, k: usize) -> f64 {
-        (self.max[k] - self.min[k]) / self.n[k] as f64
+    /// The grid of cell c and c's index in it.
+    fn grid(&self, c: usize) -> (&Grid, usize) {
+        let g = self.first.partition_point(|&f| f <= c) - 1;
+        (&self.grids[g], c - self.first[g])
     }
     /// The center of cell c and the radius of the ball through its corners.
     pub fn cell_ball(&self, c: usize) -> ([f64; 3], f64) {
-        let ijk = self.ijk(c);
+        let (g, c) = self.grid(c);
+        let ijk = g.ijk(c);
         let mut center = [0.0; 3];
         let mut r2 = 0.0;
         for k in 0..self.dim {
-            center[k] = self.min[k] + (ijk[k] as f64 + 0.5) * self.h(k);
-            r2 += 0.25 * self.h(k) * self.h(k);
+            center[k] = g.min[k] + (ijk[k] as f64 + 0.5) * g.h(k);
+            r2 += 0.25 * g.h(k) * g.h(k);
         }
         (center, r2.sqrt())
     }
     /// The smallest cell size (Nitsche's h).
     pub fn h_min(&self) -> f64 {
-        (0..self.dim).map(|k| self.h(k)).fold(f64::INFINITY, f64::min)
-    }
-    fn ijk(&self, c: usize) -> [usize; 3] {
-        [c % self.n[0], (c / self.n[0]) % self.n[1], c / (self.n[0] * self.n[1])]
-    }
-    fn index(&self, i: [usize; 3]) -> usize {
-        i[0] + self.n[0] * (i[1] + self.n[1] * i[2])
+        self.grids.iter().flat_map(|g| (0..self.dim).map(|k| g.h(k))).fold(f64::INFINITY, f64::min)
     }
     /// Marks the cells that meet the box lo..hi.
     pub fn mark_box(&self, lo: [f64; 3], hi: [f64; 3], mark: &mut [bool]) {
-        let mut r = [(0usize, 0usize); 3];
-        for k in 0..3 {
-            if k >= self.dim {
-                r[k] = (0, 0);
+        for (g, &first) in self.grids.iter().zip(&self.first) {
+            if (0..self.dim).any(|k| hi[k] < g.min[k] || lo[k] > g.max[k]) {
                 continue;
             }
-            let h = self.h(k);
-            let a = ((lo[k] - self.min[k]) / h).floor().max(0.0) as usize;
-            let b = (((hi[k] - self.min[k]) / h).floor() as isize).clamp(0, self.n[k] as isize - 1) as usize;
-            r[k] = (a.min(self.n[k] - 1), b);
-        }
-        for k in r[2].0..=r[2].1 {
-            for j in r[1].0..=r[1].1 {
-                for i in r[0].0..=r[0].1 {
-                    mark[self.index([i, j, k])] = true;
+            let mut r = [(0usize, 0usize); 3];
+            for k in 0..self.dim {
+                let h = g.h(k);
+                let a = ((lo[k] - g.min[k]) / h).floor().max(0.0) as usize;
+                let b = (((hi[k] - g.min[k]) / h).floor() as isize).clamp(0, g.n[k] as isize - 1) as usize;
+                r[k] = (a.min(g.n[k] - 1), b);
+            }
+            for k in r[2].0..=r[2].1 {
+                for j in r[1].0..=r[1].1 {
+                    for i in r[0].0..=r[0].1 {
+                        mark[first + g.index([i, j, k])] = true;
+                    }
                 }
             }
         }
@@ -101,7 +129,8 @@ impl Background {
     /// Gauss points of cell c (position, weight).
     pub fn volume_points(&self, c: usize, out: &mut Vec<([f64; 3], f64)>) {
         out.clear();
-        let ijk = self.ijk(c);
+        let (grid, c) = self.grid(c);
+        let ijk = grid.ijk(c);
         let g = self.gp.len();
         let nz = if self.dim == 3 { g } else { 1 };
         for q in 0..nz {
@@ -111,8 +140,8 @@ impl Background {
                     let mut x = [0.0; 3];
                     let mut w = 1.0;
                     for k in 0..self.dim {
-                        let h = self.h(k);
-                        x[k] = self.min[k] + h * (ijk[k] as f64 + self.gp[idx[k]]);
+                        let h = grid.h(k);
+                        x[k] = grid.min[k] + h * (ijk[k] as f64 + self.gp[idx[k]]);
                         w *= h * self.gw[idx[k]];
                     }
                     out.push((x, w));
@@ -120,13 +149,15 @@ impl Background {
             }
         }
     }
-    /// Gauss points on face `f` (0..2d, as `FACES`) of cell c, if c lies on it.
+    /// Gauss points on face `f` (0..2d, as `FACES`) of cell c, if c lies on
+    /// it and the face of its grid takes the region's conditions.
     pub fn face_points(&self, c: usize, f: usize, out: &mut Vec<([f64; 3], f64)>) -> bool {
         out.clear();
-        let ijk = self.ijk(c);
+        let (grid, c) = self.grid(c);
+        let ijk = grid.ijk(c);
         let axis = f / 2;
-        let on = if f.is_multiple_of(2) { ijk[axis] == 0 } else { ijk[axis] == self.n[axis] - 1 };
-        if !on {
+        let on = if f.is_multiple_of(2) { ijk[axis] == 0 } else { ijk[axis] == grid.n[axis] - 1 };
+        if !on || !grid.faces[f] {
             return false;
         }
         let others: Vec<usize> = (0..self.dim).filter(|&k| k != axis).collect();
@@ -134,19 +165,31 @@ impl Background {
         let count = g.pow(others.len() as u32);
         for t in 0..count {
             let mut x = [0.0; 3];
-            x[axis] = if f.is_multiple_of(2) { self.min[axis] } else { self.max[axis] };
+            x[axis] = if f.is_multiple_of(2) { grid.min[axis] } else { grid.max[axis] };
             let mut w = 1.0;
             let mut rem = t;
             for &k in &others {
                 let a = rem % g;
                 rem /= g;
-                let h = self.h(k);
-                x[k] = self.min[k] + h * (ijk[k] as f64 + self.gp[a]);
+                let h = grid.h(k);
+                x[k] = grid.min[k] + h * (ijk[k] as f64 + self.gp[a]);
                 w *= h * self.gw[a];
             }
             out.push((x, w));
         }
         true
+    }
+}
+
+impl Grid {
+    fn h(&self, k: usize) -> f64 {
+        (self.max[k] - self.min[k]) / self.n[k] as f64
+    }
+    fn ijk(&self, c: usize) -> [usize; 3] {
+        [c % self.n[0], (c / self.n[0]) % self.n[1], c / (self.n[0] * self.n[1])]
+    }
+    fn index(&self, i: [usize; 3]) -> usize {
+        i[0] + self.n[0] * (i[1] + self.n[1] * i[2])
     }
 }
 

@@ -169,6 +169,24 @@ impl Cloud {
         self.pos.len()
     }
 
+    /// The particles of several clouds (of boxes apart: a placed region's
+    /// patches) as one, in order, checked for gaps; the spacing is the
+    /// largest.
+    pub fn join(parts: Vec<Cloud>, factor: f64) -> Result<Cloud, ParticleError> {
+        let dim = parts.first().map_or(2, |c| c.dim);
+        let spacing = parts.iter().map(|c| c.spacing).fold(0.0, f64::max);
+        let (mut pos, mut rho) = (Vec::new(), Vec::new());
+        for c in parts {
+            pos.extend(c.pos);
+            rho.extend(c.rho);
+        }
+        let rho_max = rho.iter().copied().fold(0.0, f64::max);
+        let tree = ImmutableKdTree::new_from_slice(&pos);
+        let cloud = Cloud { dim, pos, rho, spacing, rho_max, tree };
+        cloud.check_gaps(factor)?;
+        Ok(cloud)
+    }
+
     /// The particles `keep` marks, in order, with their supports (a region
     /// placed on a Gmsh mesh drops those no FE cell of Ω_II holds).
     pub fn subset(&self, keep: &[bool]) -> Cloud {

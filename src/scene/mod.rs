@@ -85,18 +85,33 @@ pub enum PartitionStrategy {
     Separate,
 }
 
+/// One box of the meshfree region, its particle spacing and background
+/// cells. A named region is one box; a region placed around cracks far
+/// apart is one box per group of cracks ([`place`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Patch {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    pub spacing: f64,
+    pub cells: Vec<usize>,
+}
+
 /// The meshfree region Ω_II and its discretisation.
 #[derive(Clone, Debug)]
 pub struct MeshfreeSpec {
     pub dim: usize,
+    /// The bounding box of the patches (the region itself when it is one).
     pub min: [f64; 3],
     pub max: [f64; 3],
+    /// The largest patch spacing (the region's when it is one box).
     pub spacing: f64,
     pub placement: crate::particles::Placement,
     pub dilatation: f64,
     pub weight: crate::mls::Weight,
     pub basis: crate::mls::Basis,
-    pub cells: Vec<usize>,
+    /// The boxes of the region, disjoint (one unless placed around cracks
+    /// far apart).
+    pub patches: Vec<Patch>,
     pub gauss: usize,
     pub nitsche: f64,
     pub min_rcond: f64,
@@ -104,6 +119,28 @@ pub struct MeshfreeSpec {
     pub young: Option<f64>,
     /// Some when femfree placed the region around the cracks ([`place`]).
     pub placed: Option<place::Placed>,
+}
+
+impl MeshfreeSpec {
+    /// The boxes of the patches.
+    pub fn boxes(&self) -> Vec<([f64; 3], [f64; 3])> {
+        self.patches.iter().map(|p| (p.min, p.max)).collect()
+    }
+    /// The region's box(es) for the progress lines: `min..max`, or the
+    /// patches' boxes.
+    pub fn boxes_text(&self) -> String {
+        let d = self.dim;
+        let one = |min: &[f64; 3], max: &[f64; 3]| format!("{:.4?}..{:.4?}", &min[..d], &max[..d]);
+        match &self.patches[..] {
+            [_] => one(&self.min, &self.max),
+            ps => format!("{} boxes {}", ps.len(), ps.iter().map(|p| one(&p.min, &p.max)).collect::<Vec<_>>().join(", ")),
+        }
+    }
+    /// The patch whose box holds x (its closure), if any.
+    pub fn patch_of(&self, x: &[f64; 3]) -> Option<&Patch> {
+        let tol = 1e-12 * (0..self.dim).map(|k| self.max[k] - self.min[k]).fold(0.0, f64::max);
+        self.patches.iter().find(|p| (0..self.dim).all(|k| x[k] >= p.min[k] - tol && x[k] <= p.max[k] + tol))
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -718,7 +755,18 @@ fn crack_specs(v: &V, r: &raw::RawScene, meshfree: Option<&MeshfreeSpec>, mesh: 
             "diffraction" => Criterion::Diffraction,
             o => return Err(v.err(&format!("crack[{i}].criterion"), format!("\"{o}\""), "expected \"visibility\" or \"diffraction\"")),
         };
-        cracks.push(shape.build(v, i, c, mf.dim, criterion, (mf.min, mf.max), body)?);
+        // the patch that holds the crack (a placed region's; the region
+        // itself when it is one box)
+        let clamp = |x: [f64; 3]| body.map_or(x, |(lo, hi)| [0, 1, 2].map(|k| x[k].clamp(lo[k], hi[k])));
+        let holds = |p: &&Patch| {
+            let tol = 1e-12 * (0..mf.dim).map(|k| p.max[k] - p.min[k]).fold(0.0, f64::max);
+            shape.points().into_iter().map(clamp).all(|x| (0..mf.dim).all(|k| x[k] >= p.min[k] - tol && x[k] <= p.max[k] + tol))
+        };
+        let region = match &mf.patches[..] {
+            [_, _, ..] => mf.patches.iter().find(holds).map_or((mf.min, mf.max), |p| (p.min, p.max)),
+            _ => (mf.min, mf.max),
+        };
+        cracks.push(shape.build(v, i, c, mf.dim, criterion, region, body)?);
     }
     if let Some((i, j, at)) = crate::crack::first_crossing(&cracks, 1e-9) {
         let why = if i == j {
@@ -1068,6 +1116,13 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
                 "give the region's min and max (femfree places the region itself only around a [[crack]] in a scene with a [mesh])",
             ));
         };
+        if mf.patches.is_some() && named {
+            return Err(v.err(
+                "meshfree.patches",
+                "given",
+                "the patches split a region femfree places around the cracks; this one is named by meshfree.min and meshfree.max: drop one or the other",
+            ));
+        }
         if mf.margin.is_some() {
             return Err(v.err(
                 "meshfree.margin",
@@ -1084,7 +1139,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             return Err(v.err("meshfree.max", format!("{max:?}"), format!("must exceed meshfree.min = {min:?} in every coordinate")));
         }
         let spacing = mf.spacing.ok_or_else(|| v.err("meshfree.spacing", "missing", "give the particle spacing δ"))?;
-        return Ok(Some(meshfree_spec(v, path, mf, dim, lo, hi, spacing, None)?));
+        return Ok(Some(meshfree_spec(v, path, mf, dim, &[(lo, hi, spacing)], None)?));
     }
     // cracks, and no region named: place one
     let Some(mesh) = mesh else {
@@ -1107,7 +1162,6 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     let (lo, hi) = (&lo, &hi);
     let default = raw::RawMeshfree::default();
     let mf = r.meshfree.as_ref().unwrap_or(&default);
-    let mut points = Vec::new();
     let tol = 1e-12 * (0..dim).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
     let outside = |x: &[f64; 3]| (0..dim).any(|k| x[k] < lo[k] - tol || x[k] > hi[k] + tol);
     let why = format!("lies outside the body {:?}..{:?}: move it inside or enlarge [mesh]", &lo[..dim], &hi[..dim]);
@@ -1130,8 +1184,11 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             Some(_) => Ok(()),
         }
     };
+    // each crack's points
+    let mut crack_points: Vec<Vec<[f64; 3]>> = Vec::new();
     for (i, c) in r.crack.iter().enumerate() {
         let shape = CrackShape::read(v, i, c, dim)?;
+        let mut points = Vec::new();
         if let CrackShape::Disc { center, .. } = shape {
             if outside(&center) {
                 return Err(v.err(&format!("crack[{i}].center"), format!("{center:?}"), &why));
@@ -1143,11 +1200,13 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
                     in_body(&format!("crack[{i}].radius"), &x)?;
                     points.push(x);
                 }
+                crack_points.push(points);
                 continue;
             }
             // a disc may leave the body (cut by planes of symmetry): the
             // region is placed round its part inside, its centre inside
             points.extend(shape.points().into_iter().map(|x| [0, 1, 2].map(|k| x[k].clamp(lo[k], hi[k]))));
+            crack_points.push(points);
             continue;
         }
         let key = format!("crack[{i}].points");
@@ -1158,7 +1217,9 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             in_body(&key, &x)?;
             points.push(x);
         }
+        crack_points.push(points);
     }
+    let points: Vec<[f64; 3]> = crack_points.iter().flatten().copied().collect();
     // coupling.layers out of range is reported by coupling_spec; count 1 here then
     let layers = r.coupling.as_ref().and_then(|c| c.layers).filter(|l| (1..=64).contains(l)).unwrap_or(1) as f64;
     let margin = mf.margin.unwrap_or(layers + place::CORE_CELLS);
@@ -1172,67 +1233,108 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             ),
         ));
     }
-    let ((min, max), h) = match &body {
-        Body::Lines(cells) => (place::region_box(dim, *lo, *hi, cells, &points, margin), place::cell_size(dim, *lo, *hi, cells)),
-        Body::Cut { mesh: m, at, .. } => {
-            let h = place::local_size(m, at, &points).expect("checked: every crack point lies in a cell");
-            (place::region_box_unstructured(dim, *lo, *hi, &points, margin, h), h)
-        }
+    let h = match &body {
+        Body::Lines(cells) => place::cell_size(dim, *lo, *hi, cells),
+        Body::Cut { mesh: m, at, .. } => place::local_size(m, at, &points).expect("checked: every crack point lies in a cell"),
+    };
+    let region_box = |pts: &[[f64; 3]]| match &body {
+        Body::Lines(cells) => place::region_box(dim, *lo, *hi, cells, pts, margin),
+        Body::Cut { .. } => place::region_box_unstructured(dim, *lo, *hi, pts, margin, h),
     };
     let target = mf.spacing.unwrap_or(h / place::CELLS_PER_SPACING);
     if !(target.is_finite() && target > 0.0) {
         return Err(v.err("meshfree.spacing", target, "the particle spacing must be positive"));
     }
-    let (min, max, spacing) = if mf.particles.as_deref().unwrap_or("lattice") == "lattice" {
-        let mut cracks = Vec::new();
-        for (i, c) in r.crack.iter().enumerate() {
-            // a box mesh's body may cut a disc (as crack_specs builds it)
-            let cut_by = matches!(body, Body::Lines(_)).then_some((*lo, *hi));
-            cracks.push(CrackShape::read(v, i, c, dim)?.build(v, i, c, dim, Criterion::Visibility, (min, max), cut_by)?);
+    let lattice = mf.particles.as_deref().unwrap_or("lattice") == "lattice";
+    let apart = match mf.patches.as_deref().unwrap_or("per_crack") {
+        "per_crack" => lattice,
+        "one" => false,
+        o => {
+            return Err(v.err(
+                "meshfree.patches",
+                format!("\"{o}\""),
+                "expected \"per_crack\" (a box per group of cracks close together) or \"one\" (one box round all)",
+            ))
         }
-        let cleared = match &body {
-            Body::Lines(cells) => place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks),
-            Body::Cut { .. } => place::clear_region_unstructured(dim, (*lo, *hi), (min, max), h, target, &cracks),
-        };
-        cleared.ok_or_else(|| {
-            v.err("meshfree.spacing", target, "no lattice spacing up to 55 % below it keeps the particles off the cracks; give another")
-        })?
-    } else {
-        (min, max, target)
     };
-    if (0..dim).all(|k| min[k] == lo[k] && max[k] == hi[k]) {
-        return Err(v.err(
-            "meshfree.margin",
-            margin,
-            format!(
-                "the region placed {margin} FE cells (h = {h}) around the cracks covers the whole body, leaving no FE part: lower the margin, refine [mesh], or drop [mesh] for an all-meshfree scene"
-            ),
-        ));
+    // the groups of cracks that share a box: every crack alone, then
+    // merged while two boxes come closer than place::GAP_CELLS cells
+    let mut groups: Vec<Vec<usize>> =
+        if apart { (0..r.crack.len()).map(|i| vec![i]).collect() } else { vec![(0..r.crack.len()).collect()] };
+    let boxes = loop {
+        let mut boxes = Vec::new();
+        for g in &groups {
+            let pts: Vec<[f64; 3]> = g.iter().flat_map(|&i| crack_points[i].iter().copied()).collect();
+            let (min, max) = region_box(&pts);
+            let (min, max, spacing) = if lattice {
+                let mut cracks = Vec::new();
+                for &i in g {
+                    // a box mesh's body may cut a disc (as crack_specs builds it)
+                    let cut_by = matches!(body, Body::Lines(_)).then_some((*lo, *hi));
+                    let c = &r.crack[i];
+                    cracks.push(CrackShape::read(v, i, c, dim)?.build(v, i, c, dim, Criterion::Visibility, (min, max), cut_by)?);
+                }
+                let cleared = match &body {
+                    Body::Lines(cells) => place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks),
+                    Body::Cut { .. } => place::clear_region_unstructured(dim, (*lo, *hi), (min, max), h, target, &cracks),
+                };
+                cleared.ok_or_else(|| {
+                    v.err(
+                        "meshfree.spacing",
+                        target,
+                        "no lattice spacing up to 55 % below it keeps the particles off the cracks; give another",
+                    )
+                })?
+            } else {
+                (min, max, target)
+            };
+            boxes.push((min, max, spacing));
+        }
+        match place::close_pair(dim, &boxes.iter().map(|b| (b.0, b.1)).collect::<Vec<_>>(), place::GAP_CELLS * h) {
+            Some((a, b)) => {
+                let merged = groups.remove(b);
+                groups[a].extend(merged);
+            }
+            None => break boxes,
+        }
+    };
+    if let [(min, max, _)] = boxes[..] {
+        if (0..dim).all(|k| min[k] == lo[k] && max[k] == hi[k]) {
+            return Err(v.err(
+                "meshfree.margin",
+                margin,
+                format!(
+                    "the region placed {margin} FE cells (h = {h}) around the cracks covers the whole body, leaving no FE part: lower the margin, refine [mesh], or drop [mesh] for an all-meshfree scene"
+                ),
+            ));
+        }
     }
-    Ok(Some(meshfree_spec(v, path, mf, dim, min, max, spacing, Some(place::Placed { margin_cells: margin, cell_size: h }))?))
+    Ok(Some(meshfree_spec(v, path, mf, dim, &boxes, Some(place::Placed { margin_cells: margin, cell_size: h }))?))
 }
 
-/// The keys of `[meshfree]` for the region `min..max` with spacing δ.
-#[allow(clippy::too_many_arguments)]
+/// The keys of `[meshfree]` for the region made of the boxes `boxes`
+/// (min, max, spacing δ): one, or one per patch of a placed region.
 fn meshfree_spec(
     v: &V,
     path: &Path,
     r: &raw::RawMeshfree,
     dim: usize,
-    min: [f64; 3],
-    max: [f64; 3],
-    spacing: f64,
+    boxes: &[([f64; 3], [f64; 3], f64)],
     placed: Option<place::Placed>,
 ) -> Result<MeshfreeSpec, SceneError> {
     use crate::mls::{Basis, Weight};
-    let size = (0..dim).map(|k| max[k] - min[k]).fold(f64::INFINITY, f64::min);
-    if !(spacing > 0.0 && spacing <= size) {
-        return Err(v.err(
-            "meshfree.spacing",
-            spacing,
-            format!("the particle spacing must lie in (0, {size}], the region's smallest side"),
-        ));
+    for &(min, max, spacing) in boxes {
+        let size = (0..dim).map(|k| max[k] - min[k]).fold(f64::INFINITY, f64::min);
+        if !(spacing > 0.0 && spacing <= size) {
+            return Err(v.err(
+                "meshfree.spacing",
+                spacing,
+                format!("the particle spacing must lie in (0, {size}], the region's smallest side"),
+            ));
+        }
     }
+    let (min, max) = crate::coupling::bounding(&boxes.iter().map(|b| (b.0, b.1)).collect::<Vec<_>>());
+    let spacing = boxes.iter().map(|b| b.2).fold(0.0, f64::max);
     let placement = placement(v, path, r, dim, min, max)?;
     let dilatation = r.dilatation.unwrap_or(2.5);
     if !(dilatation > 0.0 && dilatation.is_finite()) {
@@ -1249,11 +1351,27 @@ fn meshfree_spec(
         "quadratic" => Basis::Quadratic,
         o => return Err(v.err("meshfree.basis", format!("\"{o}\""), "expected \"linear\" or \"quadratic\"")),
     };
-    let cells: Vec<usize> = match &r.cells {
-        None => (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect(),
-        Some(c) if c.len() == dim && c.iter().all(|&x| x >= 1) => c.iter().map(|&x| x as usize).collect(),
-        Some(c) => return Err(v.err("meshfree.cells", format!("{c:?}"), format!("give {dim} background cell counts, each at least 1"))),
-    };
+    let mut patches = Vec::new();
+    for &(min, max, spacing) in boxes {
+        let cells: Vec<usize> = match &r.cells {
+            None => (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect(),
+            Some(c) if boxes.len() > 1 => {
+                return Err(v.err(
+                    "meshfree.cells",
+                    format!("{c:?}"),
+                    format!(
+                        "the region placed around the cracks is {} boxes, and the cell counts size one: drop meshfree.cells (each box then has a cell per particle spacing), or set meshfree.patches = \"one\"",
+                        boxes.len()
+                    ),
+                ))
+            }
+            Some(c) if c.len() == dim && c.iter().all(|&x| x >= 1) => c.iter().map(|&x| x as usize).collect(),
+            Some(c) => {
+                return Err(v.err("meshfree.cells", format!("{c:?}"), format!("give {dim} background cell counts, each at least 1")))
+            }
+        };
+        patches.push(Patch { min, max, spacing, cells });
+    }
     let gauss = r.gauss.unwrap_or(4);
     if !(1..=12).contains(&gauss) {
         return Err(v.err("meshfree.gauss", gauss, "Gauss points per direction must lie in 1..=12"));
@@ -1281,7 +1399,7 @@ fn meshfree_spec(
         dilatation,
         weight,
         basis,
-        cells,
+        patches,
         gauss: gauss as usize,
         nitsche,
         min_rcond,

@@ -15,7 +15,11 @@
 //!    sees both faces); when no step does, the box grows by one FE cell in
 //!    one coordinate and the steps are tried again.
 //!
-//! Several cracks share one box. The scene can override `margin`,
+//! Each crack gets its box; two boxes closer than [`GAP_CELLS`] FE cells
+//! (or overlapping) merge into the box round both cracks, until no two
+//! are that close: cracks far apart get a patch each, and the region is
+//! their union (`meshfree.patches = "one"` puts all in one box, as does a
+//! cloud that is not a lattice). The scene can override `margin`,
 //! `spacing` and every other `[meshfree]` key.
 //!
 //! On a Gmsh mesh the same rule runs with two changes: h is the local cell
@@ -40,6 +44,19 @@ pub const CELLS_PER_SPACING: f64 = 2.5;
 const MAX_PARTICLES: f64 = 2e7;
 /// How close (in δ) a lattice particle may come to a crack.
 const CLEARANCE: f64 = 1e-2;
+
+/// Two boxes of cracks closer than this many FE cells share one box.
+pub const GAP_CELLS: f64 = 2.0;
+
+/// The first pair of boxes (a, b), a < b, that overlap or lie closer than
+/// `gap` in every coordinate (their boxes grown by gap/2 meet).
+pub fn close_pair(dim: usize, boxes: &[([f64; 3], [f64; 3])], gap: f64) -> Option<(usize, usize)> {
+    let tol = 1e-9 * gap;
+    (0..boxes.len()).flat_map(|a| (a + 1..boxes.len()).map(move |b| (a, b))).find(|&(a, b)| {
+        let ((amin, amax), (bmin, bmax)) = (boxes[a], boxes[b]);
+        (0..dim).all(|k| amin[k] < bmax[k] + gap - tol && bmin[k] < amax[k] + gap - tol)
+    })
+}
 
 /// How a region was placed (reported in `summary.json`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -228,6 +245,21 @@ pub fn clear_region(
 mod tests {
     use super::*;
     use crate::crack::Criterion;
+
+    #[test]
+    fn boxes_closer_than_the_gap_pair_up() {
+        let b = |x0: f64, x1: f64| ([x0, 0.0, 0.0], [x1, 1.0, 0.0]);
+        // 0.3 apart along x: paired at a gap of 0.4, not at 0.2
+        let boxes = [b(0.0, 1.0), b(1.3, 2.0), b(5.0, 6.0)];
+        assert_eq!(close_pair(2, &boxes, 0.4), Some((0, 1)));
+        assert_eq!(close_pair(2, &boxes, 0.2), None);
+        // apart in y alone is apart
+        let above = [b(0.0, 1.0), ([0.0, 1.5, 0.0], [1.0, 2.0, 0.0])];
+        assert_eq!(close_pair(2, &above, 0.4), None);
+        assert_eq!(close_pair(2, &above, 0.6), Some((0, 1)));
+        // overlapping boxes always pair
+        assert_eq!(close_pair(2, &[b(0.0, 1.0), b(0.5, 1.5)], 0.0), Some((0, 1)));
+    }
 
     #[test]
     fn the_edge_crack_box_is_snapped_clipped_and_keeps_the_mouth() {

@@ -152,6 +152,9 @@ pub struct RawMeshfree {
     pub spacing: Option<f64>,
     /// A placed region: the distance from the cracks to its edge, in FE cells.
     pub margin: Option<f64>,
+    /// A placed region: "per_crack" (a box per group of cracks close
+    /// together, the default) or "one" (one box round all).
+    pub patches: Option<String>,
     pub particles: Option<String>,
     pub jitter: Option<f64>,
     pub seed: Option<u64>,
