@@ -1483,6 +1483,9 @@ fn a_linear_temperature_leaves_the_stress_intensity_factors_as_they_were() {
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
+    let cold = solve(2, "crack_mode_i_2d", &out_dir("sif-heat-cold"), &MODE_I_SETS, &[]);
+    let kc = f(&cold["fracture"]["tips"][0], "K_I");
+    assert!((k[1] - kc).abs() < 1e-3 * kc, "K_I heated {} against cold {kc}", k[1]);
     let coarse = ["meshfree.spacing=0.09090909090909091", "meshfree.cells=[12,12,12]"];
     let cold = solve(2, "mf_crack_front_3d", &out_dir("sif-heat-3d-cold"), &coarse, &[]);
     let heat3 = [
@@ -1613,6 +1616,42 @@ fn the_edge_cracked_plate_in_tension_matches_the_handbook() {
         k.push(k1);
     }
     assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
+}
+
+// A 2D Gmsh scene learns its dimension from the mesh: a Dirichlet condition
+// without `components` holds the mesh's 2 (it took 3 and wrote the third
+// into the next node's x: a translation held on every boundary came out
+// 2–4 % off, or the run panicked), and a component the mesh lacks is an
+// error naming the key. So a linear field held on every boundary of the
+// plate with a hole is exact to round-off on 1 and 2 ranks, and its free
+// thermal expansion (plane strain: (1 + ν) α ΔT) converges like P1.
+#[test]
+fn a_2d_gmsh_scene_holds_the_components_its_mesh_has() {
+    let all = "dirichlet=[{boundary=\"left\",value=\"exact\"},{boundary=\"bottom\",value=\"exact\"},{boundary=\"right\",value=\"exact\"},{boundary=\"top\",value=\"exact\"},{boundary=\"hole\",value=\"exact\"}]";
+    let linear = "exact={kind=\"linear\", offset=[0.1, -0.2], gradient=[[0.05, 0.01], [-0.02, 0.03]]}";
+    for ranks in [1, 2] {
+        let s = solve(ranks, "fe_plate_hole_2d", &out_dir(&format!("gmsh2d-linear-{ranks}")), &["!neumann", all, linear], &[]);
+        let (l2, h1) = (f(&s, "error.l2_relative"), f(&s, "error.h1_relative"));
+        println!("{ranks} rank(s): a linear field held on every boundary: L2 {l2:.2e}, H1 {h1:.2e}");
+        assert!(l2 < 1e-9 && h1 < 1e-8, "L2 {l2:e}, H1 {h1:e}");
+    }
+    let heat = [
+        "material.plane=\"strain\"",
+        "material.expansion=1e-3",
+        "thermal.temperature=\"10*x + 5*y\"",
+        "exact={kind=\"linear\", free_expansion=true}",
+        "dirichlet=[{boundary=\"left\",value=\"exact\"},{boundary=\"bottom\",value=\"exact\"},{boundary=\"right\",value=\"exact\"},{boundary=\"top\",value=\"exact\"}]",
+        "neumann=[{boundary=\"hole\",traction=\"exact\"}]",
+        "body_force=\"exact\"",
+    ];
+    let s = solve(2, "fe_plate_hole_2d", &out_dir("gmsh2d-expansion"), &heat, &[]);
+    let h1 = f(&s, "error.h1_relative");
+    println!("free expansion, plane strain: H1 {h1:.3e} (α instead of (1 + ν) α: above 0.2)");
+    assert!(h1 < 0.06, "H1 {h1:e}");
+    let (dir, out) = bad_input_dir("gmsh2d-component");
+    let args = ["run", &scene("fe_plate_hole_2d"), "--out", out.to_str().unwrap(), "--set", "dirichlet.0.components=[2]"];
+    fails_cleanly(2, &args, &out, &["dirichlet[0].components", "component 2", "2D mesh"]);
+    let _ = dir;
 }
 
 // Requirement (issue 12): several cracks give several patches, or one

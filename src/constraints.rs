@@ -9,6 +9,8 @@ pub enum ConstraintError {
     Floating { free: usize },
     #[error("{key}: boundary \"{name}\" has no facets in this mesh")]
     EmptyBoundary { key: String, name: String },
+    #[error("{key} = {given:?}: component {component} does not exist in this {dim}D mesh; the components are 0..{last}")]
+    Component { key: String, given: Vec<usize>, component: usize, dim: usize, last: usize },
     #[error(transparent)]
     Mesh(#[from] MeshError),
 }
@@ -30,13 +32,20 @@ pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constrain
     for (k, dc) in scene.dirichlet.iter().enumerate() {
         let key = format!("dirichlet[{k}].boundary");
         let tag = mesh.boundary_id(&dc.boundary, &key)?;
+        let components = dc.components(d).map_err(|component| ConstraintError::Component {
+            key: format!("dirichlet[{k}].components"),
+            given: dc.given.clone().unwrap_or_default(),
+            component,
+            dim: d,
+            last: d - 1,
+        })?;
         let mut any = false;
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
             any = true;
             for &n in mesh.facet(f) {
                 let x = mesh.coords[n as usize];
                 let u = dc.value.at(scene.exact.as_ref(), &x, |e, p| e.displacement(p, d));
-                for &c in &dc.components {
+                for &c in &components {
                     value[n as usize * d + c] = Some(u[c]);
                 }
             }

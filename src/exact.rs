@@ -93,16 +93,21 @@ pub enum Exact {
         mu: f64,
         kappa: f64,
     },
-    /// `base` plus the stress-free expansion of ε*(x) = `b` + `a`·x.
+    /// `base` plus the stress-free expansion of ε*(x) = e (`b` + `a`·x),
+    /// ΔT = b + a·x and e = `per_dt[0]` in 2D, `per_dt[1]` in 3D
+    /// ([`Material::thermal_strain`]: the dimension is known when the field
+    /// is evaluated).
     Expanded {
         base: Box<Exact>,
         b: f64,
         a: [f64; 3],
+        per_dt: [f64; 2],
     },
 }
 
 impl Exact {
-    /// The free expansion's u* and ∇u* at x (see the module's notes).
+    /// The free expansion's u* and ∇u* at x for ε* = b + a·x (see the
+    /// module's notes).
     fn expansion_at(b: f64, a: &[f64; 3], x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
         let e: f64 = b + (0..dim).map(|k| a[k] * x[k]).sum::<f64>();
         let r2: f64 = (0..dim).map(|k| x[k] * x[k]).sum();
@@ -116,9 +121,16 @@ impl Exact {
         (u, g)
     }
 
-    /// The base field's (u, ∇u) plus the free expansion's.
-    fn plus_expansion(base: ([f64; 3], [[f64; 3]; 3]), b: f64, a: &[f64; 3], x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
-        let ((mut u, mut g), (ue, ge)) = (base, Self::expansion_at(b, a, x, dim));
+    /// The base field's (u, ∇u) plus the free expansion's, for ΔT = b + a·x
+    /// and ε* per unit ΔT `per_dt` (2D, 3D).
+    fn plus_expansion(
+        base: ([f64; 3], [[f64; 3]; 3]),
+        (b, a, per_dt): (f64, &[f64; 3], &[f64; 2]),
+        x: &[f64; 3],
+        dim: usize,
+    ) -> ([f64; 3], [[f64; 3]; 3]) {
+        let e = per_dt[usize::from(dim == 3)];
+        let ((mut u, mut g), (ue, ge)) = (base, Self::expansion_at(e * b, &a.map(|v| e * v), x, dim));
         for i in 0..dim {
             u[i] += ue[i];
             for j in 0..dim {
@@ -216,8 +228,8 @@ impl Exact {
     /// 14 points per tetrahedron).
     #[inline(always)]
     pub fn value_and_gradient_near(&self, near: &Near, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
-        if let Exact::Expanded { base, b, a } = self {
-            return Self::plus_expansion(base.value_and_gradient_near(near, x, dim), *b, a, x, dim);
+        if let Exact::Expanded { base, b, a, per_dt } = self {
+            return Self::plus_expansion(base.value_and_gradient_near(near, x, dim), (*b, a, per_dt), x, dim);
         }
         let Exact::Trig { amplitude, wavenumber: k, phase: c } = self else { return self.value_and_gradient(x, dim) };
         let (mut s, mut co) = ([1.0; 3], [0.0; 3]);
@@ -252,7 +264,7 @@ impl Exact {
             Exact::Linear { .. } => (self.displacement(x, dim), self.gradient(x, dim)),
             Exact::Williams { .. } => self.williams_at(x),
             Exact::Griffith { .. } => self.griffith_at(x),
-            Exact::Expanded { base, b, a } => Self::plus_expansion(base.value_and_gradient(x, dim), *b, a, x, dim),
+            Exact::Expanded { base, b, a, per_dt } => Self::plus_expansion(base.value_and_gradient(x, dim), (*b, a, per_dt), x, dim),
             Exact::Trig { amplitude, .. } => {
                 let (phi, g, _) = self.phi(x, dim);
                 Self::trig_value_and_gradient(amplitude, phi, &g, dim)
@@ -305,7 +317,9 @@ impl Exact {
         gr
     }
 
-    /// Cauchy stress σ(u(x)).
+    /// Cauchy stress σ(u(x)) without heat (of an `Expanded` field, the
+    /// stress of its whole gradient: heated, [`Exact::stress_with_temperature`]
+    /// gives the base field's).
     pub fn stress(&self, x: &[f64; 3], dim: usize, m: &Material) -> [[f64; 3]; 3] {
         m.stress_of_gradient(&self.gradient(x, dim), dim)
     }
@@ -448,8 +462,7 @@ mod tests {
         let (tb, ta) = (15.0, [40.0, -25.0, 10.0]);
         for (dim, plane_stress) in [(2, false), (2, true), (3, false)] {
             let m = Material::new(1000.0, 0.3, plane_stress).with_expansion(2e-5);
-            let e = m.thermal_strain(dim);
-            let ex = Exact::Expanded { base: Box::new(base.clone()), b: e * tb, a: ta.map(|a| e * a) };
+            let ex = Exact::Expanded { base: Box::new(base.clone()), b: tb, a: ta, per_dt: [m.thermal_strain(2), m.thermal_strain(3)] };
             let x = [0.3, -0.7, 0.45];
             let dt = tb + (0..dim).map(|k| ta[k] * x[k]).sum::<f64>();
             let (s0, s1) = (m.stress_of_gradient(&base.gradient(&x, dim), dim), m.stress_with_temperature(&ex.gradient(&x, dim), dim, dt));

@@ -168,7 +168,8 @@ const GAUSS: usize = 4;
 
 /// ∇q in the tip's frame for the domain of radius R: q = 1 for r ≤ R/2,
 /// then the C¹ step 1 − 3t² + 2t³ (t = 2r/R − 1) to 0 at r = R. ∇q vanishes
-/// near the tip, so the r^(−1/2) stresses there do not enter the integral.
+/// near the tip, so the r^(−1/2) stresses there do not enter the integral
+/// (only the thermal term of a graded ΔT reaches them, integrably).
 fn q_gradient(x1: f64, x2: f64, r: f64, big_r: f64) -> [f64; 2] {
     if r <= 0.5 * big_r || r >= big_r {
         return [0.0; 2];
@@ -410,13 +411,15 @@ fn step(d: f64, size: f64) -> (f64, f64) {
 /// that lies inside the meshfree box and, coupled, in the core (α_II = 1),
 /// by bisection over a set of the tube's points (collective).
 fn largest_tube(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, fp: &FrontPoint) -> f64 {
+    // the front point's patch (the region's box when it is one)
+    let (min, max) = mf.spec.patch_of(&fp.p).map_or((mf.spec.min, mf.spec.max), |p| (p.min, p.max));
     let fits = |s: f64| {
         for t in [-1.0, -0.5, 0.0, 0.5, 1.0] {
             for (r, k) in [(1.0, 16), (0.5, 8), (0.0, 1)] {
                 for i in 0..k {
                     let (sn, cs) = (2.0 * std::f64::consts::PI * i as f64 / k as f64).sin_cos();
                     let (x, _, _) = fp.at(s * r * cs, s * r * sn, s * t);
-                    if (0..3).any(|d| x[d] <= mf.spec.min[d] || x[d] >= mf.spec.max[d]) {
+                    if (0..3).any(|d| x[d] <= min[d] || x[d] >= max[d]) {
                         return false;
                     }
                     if glue.is_some_and(|g| g.alpha_ii(&x) < 1.0 - 1e-12) {
@@ -427,7 +430,7 @@ fn largest_tube(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, fp: &FrontPoint) 
         }
         true
     };
-    let (mut lo, mut hi) = (0.0, (0..3).map(|d| mf.spec.max[d] - mf.spec.min[d]).fold(0.0, f64::max));
+    let (mut lo, mut hi) = (0.0, (0..3).map(|d| max[d] - min[d]).fold(0.0, f64::max));
     if fp.kappa > 0.0 {
         hi = hi.min(0.5 / fp.kappa);
     }
@@ -448,12 +451,12 @@ const GRID_3D: usize = 16;
 const ALONG_3D: usize = 8;
 const GAUSS_3D: usize = 3;
 
-/// P_kj for k = 1 and the P_33 of the curvature term, for an auxiliary field
-/// (ga, sa), or for J (aux None: σ_ij ∂u_i/∂x_k − W δ_kj, ε* the thermal
-/// strain).
 /// A 3×3 tensor (a gradient or a stress) in the front's frame.
 type T3 = [[f64; 3]; 3];
 
+/// P_kj for k = 1 and the P_33 of the curvature term, for an auxiliary field
+/// (ga, sa), or for J (aux None: σ_ij ∂u_i/∂x_k − W δ_kj, ε* the thermal
+/// strain).
 fn p_terms(s: &T3, g: &T3, aux: Option<(&T3, &T3)>, eps_star: f64) -> ([f64; 3], f64) {
     let pairs = || (0..3).flat_map(|i| (0..3).map(move |l| (i, l)));
     // σ : ε^aux, or W = ½ σ : (ε − ε* I) (once, not per entry)

@@ -175,7 +175,10 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
         };
         series.push((k as f64, format!("steps/{k:03}/"), ctx.agree(text)?));
         if let Some(r) = &s.meshfree_region {
-            regions.push(([r.min[0], r.min[1]], [r.max[0], r.max[1]]));
+            regions.push(match &r.patches[..] {
+                [] => vec![([r.min[0], r.min[1]], [r.max[0], r.max[1]])],
+                ps => ps.iter().map(|p| ([p.min[0], p.min[1]], [p.max[0], p.max[1]])).collect(),
+            });
         }
         last = Some(s);
     }

@@ -39,9 +39,9 @@ impl Material {
         }
     }
 
-    /// ε* per unit ΔT: the isotropic strain α ΔT I that the thermal
-    /// stress c ΔT I balances (in the plane for 2D): c / (2(λ* + μ)) in 2D
-    /// (α in plane stress, (1 + ν) α in plane strain), α in 3D.
+    /// e, the isotropic strain e ΔT I per unit ΔT that the thermal stress
+    /// c ΔT I balances (in the plane for 2D): c / (2(λ* + μ)) in 2D (α in
+    /// plane stress, (1 + ν) α in plane strain), α in 3D.
     pub fn thermal_strain(&self, dim: usize) -> f64 {
         if dim == 2 {
             self.thermal_modulus(2) / (2.0 * (self.lambda_eff() + self.mu))

@@ -321,7 +321,9 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     }
     for (k, z) in scene.zones.iter().enumerate() {
         let in_mf = |mf: &MeshfreeSpec| match &z.place {
-            crate::material::Place::Box { min, max } => (0..mesh.dim).all(|i| max[i] > mf.min[i] && min[i] < mf.max[i]),
+            crate::material::Place::Box { min, max } => {
+                mf.patches.iter().any(|p| (0..mesh.dim).all(|i| max[i] > p.min[i] && min[i] < p.max[i]))
+            }
             crate::material::Place::Group(_) => false,
         };
         if !held[k] && !scene.meshfree.as_ref().is_some_and(in_mf) {
@@ -333,6 +335,15 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     let springs =
         bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();
     Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs })
+}
+
+/// The components a Dirichlet condition holds on a meshfree face (the
+/// scene's dimension is known there: the check is the FE side's).
+fn mf_components(c: &crate::scene::Dirichlet, k: usize, d: usize) -> Result<Vec<usize>, Error> {
+    c.components(d).map_err(|component| {
+        let given = c.given.clone().unwrap_or_default();
+        constraints::ConstraintError::Component { key: format!("dirichlet[{k}].components"), given, component, dim: d, last: d - 1 }.into()
+    })
 }
 
 fn face_id(name: &str, dim: usize, key: &str) -> Result<usize, Error> {
@@ -405,7 +416,7 @@ fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
     let mut dirichlet = Vec::new();
     for (k, c) in scene.dirichlet.iter().enumerate() {
         let f = face_id(&c.boundary, d, &format!("dirichlet[{k}].boundary"))?;
-        dirichlet.push((f, c.components.clone(), c.value.clone()));
+        dirichlet.push((f, mf_components(c, k, d)?, c.value.clone()));
     }
     let mut springs = Vec::new();
     for (k, s) in scene.springs.iter().enumerate() {
@@ -504,8 +515,12 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     };
     let face_of = |name: &str| FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_face(f));
     check_conditions_kept(scene, &full, &ov_full, &face_of, (spec.min, spec.max))?;
-    let dirichlet: Vec<_> =
-        scene.dirichlet.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.components.clone(), c.value.clone()))).collect();
+    let mut dirichlet = Vec::new();
+    for (k, c) in scene.dirichlet.iter().enumerate() {
+        if let Some(f) = face_of(&c.boundary) {
+            dirichlet.push((f, mf_components(c, k, d)?, c.value.clone()));
+        }
+    }
     let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
     let springs: Vec<_> = scene.springs.iter().filter_map(|s| face_of(&s.boundary).map(|f| (f, s.on_axis(f / 2)))).collect();
     // the FE and the meshfree side's held dofs together hold the body (Ξ glues them)

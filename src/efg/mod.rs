@@ -100,9 +100,10 @@ impl Background {
         }
         (center, r2.sqrt())
     }
-    /// The smallest cell size (Nitsche's h).
-    pub fn h_min(&self) -> f64 {
-        self.grids.iter().flat_map(|g| (0..self.dim).map(|k| g.h(k))).fold(f64::INFINITY, f64::min)
+    /// The smallest cell size of the grid that holds cell c (Nitsche's h).
+    pub fn h_min(&self, c: usize) -> f64 {
+        let (g, _) = self.grid(c);
+        (0..self.dim).map(|k| g.h(k)).fold(f64::INFINITY, f64::min)
     }
     /// Marks the cells that meet the box lo..hi.
     pub fn mark_box(&self, lo: [f64; 3], hi: [f64; 3], mark: &mut [bool]) {
@@ -559,7 +560,6 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
     let ta = std::time::Instant::now();
     let mut values_added = 0u64;
     // pass 2: values
-    let h_min = efg.bg.h_min();
     let data: Vec<[f64; 3]> = qps.iter().map(|q| point_data(bc, q, d)).collect();
     // c ΔT at the volume points and on the held faces (thermal strain)
     let thermal: Vec<f64> = match bc.thermal {
@@ -578,7 +578,7 @@ pub fn assemble(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Result
         .map(|q| {
             let m = bc.materials.at(&q.x, d);
             let (lam, mu) = (m.lambda_eff(), m.mu);
-            [lam, mu, bc.nitsche * (lam + 2.0 * mu) / h_min]
+            [lam, mu, bc.nitsche * (lam + 2.0 * mu) / efg.bg.h_min(q.cell as usize)]
         })
         .collect();
     let mut vals = vec![0.0; pattern.nnz(d)];

@@ -149,7 +149,7 @@ pub(super) fn with_free_expansion(
     base: Exact,
     thermal: Option<&crate::thermal::Thermal>,
     m: &Material,
-    dim: usize,
+    dim: Option<usize>,
 ) -> Result<Exact, super::SceneError> {
     let Some(t) = thermal else {
         return Err(v.err(
@@ -158,13 +158,14 @@ pub(super) fn with_free_expansion(
             "it adds the expansion of the scene's temperature: give [thermal] (or drop the key)",
         ));
     };
-    let Some((b, a)) = t.linear(dim) else {
+    // a Gmsh scene's dimension is known once its mesh is read: the
+    // expansion keeps ΔT's coefficients and both dimensions' factors
+    let Some((b, a)) = t.linear(dim.unwrap_or(3)) else {
         return Err(v.err(
             "exact.free_expansion",
             "true",
             format!("thermal.temperature = {:?} is not linear in x: only a linear ΔT expands a body without stress", t.temperature),
         ));
     };
-    let e = m.thermal_strain(dim);
-    Ok(Exact::Expanded { base: Box::new(base), b: e * b, a: a.map(|x| e * x) })
+    Ok(Exact::Expanded { base: Box::new(base), b, a, per_dt: [m.thermal_strain(2), m.thermal_strain(3)] })
 }

@@ -146,8 +146,22 @@ impl MeshfreeSpec {
 #[derive(Clone, Debug)]
 pub struct Dirichlet {
     pub boundary: String,
-    pub components: Vec<usize>,
+    /// The components given, checked against the scene's dimension when it
+    /// is known (a Gmsh mesh's is known once it is read:
+    /// [`Dirichlet::components`]); None: all of them.
+    pub given: Option<Vec<usize>>,
     pub value: Data,
+}
+
+impl Dirichlet {
+    /// The components held in a `d`-dimensional problem: the given ones,
+    /// or all d; a component ≥ d is refused (`Err` holds it).
+    pub fn components(&self, d: usize) -> Result<Vec<usize>, usize> {
+        match &self.given {
+            None => Ok((0..d).collect()),
+            Some(c) => c.iter().find(|&&k| k >= d).map_or(Ok(c.clone()), |&k| Err(k)),
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -446,11 +460,6 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         None => None,
         Some(e) => Some(exact::from_raw(e, &material, dim).map_err(|(key, value, why)| v.err(&key, value, why))?),
     };
-    let exact = match (exact, r.exact.as_ref().and_then(|e| e.free_expansion)) {
-        (Some(base), Some(true)) => Some(exact::with_free_expansion(&v, base, thermal.as_ref(), &material, dim.unwrap_or(3))?),
-        (exact, _) => exact,
-    };
-    let expanded = matches!(exact, Some(Exact::Expanded { .. }));
     if let Some(Exact::Griffith { center, a, angle, .. }) = &exact {
         // the exact field's crack is one of the scene's
         let e = [a * angle.cos(), a * angle.sin()];
@@ -469,6 +478,11 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
             ));
         }
     }
+    let exact = match (exact, r.exact.as_ref().and_then(|e| e.free_expansion)) {
+        (Some(base), Some(true)) => Some(exact::with_free_expansion(&v, base, thermal.as_ref(), &material, dim)?),
+        (exact, _) => exact,
+    };
+    let expanded = matches!(exact, Some(Exact::Expanded { .. }));
     let (dirichlet, neumann, body_force) = conditions(&v, &r, dim, exact.is_some())?;
     if body_force == Some(Data::Exact) && thermal.as_ref().is_some_and(|t| !t.uniform()) && !expanded {
         return Err(v.err(
@@ -820,16 +834,18 @@ fn conditions(v: &V, r: &raw::RawScene, dim: Option<usize>, has_exact: bool) -> 
     for (i, d) in r.dirichlet.iter().enumerate() {
         let key = format!("dirichlet[{i}]");
         let value = v.data(&format!("{key}.value"), &d.value, ddim_or(dim, &d.value), has_exact)?;
-        let components: Vec<usize> = match &d.components {
-            None => (0..ddim).collect(),
+        // with a Gmsh mesh alone the dimension is the mesh's: all components
+        // by default, and given ones checked once it is read
+        let given: Option<Vec<usize>> = match &d.components {
+            None => None,
             Some(c) => {
                 if c.is_empty() || c.iter().any(|&k| k < 0 || k >= ddim as i64) {
                     return Err(v.err(&format!("{key}.components"), format!("{c:?}"), format!("components are 0..{}", ddim - 1)));
                 }
-                c.iter().map(|&k| k as usize).collect()
+                Some(c.iter().map(|&k| k as usize).collect())
             }
         };
-        dirichlet.push(Dirichlet { boundary: d.boundary.clone(), components, value });
+        dirichlet.push(Dirichlet { boundary: d.boundary.clone(), given, value });
     }
     let mut neumann = Vec::new();
     for (i, n) in r.neumann.iter().enumerate() {
@@ -1258,15 +1274,31 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
         }
     };
     // the groups of cracks that share a box: every crack alone, then
-    // merged while two boxes come closer than place::GAP_CELLS cells
+    // merged while two boxes come closer than place::GAP_CELLS cells (the
+    // boxes as placed, then as cleared: clearing may grow one)
     let mut groups: Vec<Vec<usize>> =
         if apart { (0..r.crack.len()).map(|i| vec![i]).collect() } else { vec![(0..r.crack.len()).collect()] };
+    let group_box = |g: &[usize]| region_box(&g.iter().flat_map(|&i| crack_points[i].iter().copied()).collect::<Vec<_>>());
+    let merge_close =
+        |groups: &mut Vec<Vec<usize>>, boxes: &[([f64; 3], [f64; 3])]| match place::close_pair(dim, boxes, place::GAP_CELLS * h) {
+            Some((a, b)) => {
+                let merged = groups.remove(b);
+                groups[a].extend(merged);
+                true
+            }
+            None => false,
+        };
     let boxes = loop {
+        loop {
+            let placed: Vec<_> = groups.iter().map(|g| group_box(g)).collect();
+            if !merge_close(&mut groups, &placed) {
+                break;
+            }
+        }
         let mut boxes = Vec::new();
         for g in &groups {
-            let pts: Vec<[f64; 3]> = g.iter().flat_map(|&i| crack_points[i].iter().copied()).collect();
-            let (min, max) = region_box(&pts);
-            let (min, max, spacing) = if lattice {
+            let (min, max) = group_box(g);
+            boxes.push(if lattice {
                 let mut cracks = Vec::new();
                 for &i in g {
                     // a box mesh's body may cut a disc (as crack_specs builds it)
@@ -1287,15 +1319,10 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
                 })?
             } else {
                 (min, max, target)
-            };
-            boxes.push((min, max, spacing));
+            });
         }
-        match place::close_pair(dim, &boxes.iter().map(|b| (b.0, b.1)).collect::<Vec<_>>(), place::GAP_CELLS * h) {
-            Some((a, b)) => {
-                let merged = groups.remove(b);
-                groups[a].extend(merged);
-            }
-            None => break boxes,
+        if !merge_close(&mut groups, &boxes.iter().map(|b| (b.0, b.1)).collect::<Vec<_>>()) {
+            break boxes;
         }
     };
     if let [(min, max, _)] = boxes[..] {

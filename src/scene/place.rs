@@ -3,9 +3,10 @@
 //! `min` and `max`). The rule, in FE cells h (the box mesh's largest cell
 //! side):
 //!
-//! 1. the box around all crack points, widened by `margin` cells on every
-//!    side (default: the overlap's layers + [`CORE_CELLS`]): every tip then
-//!    lies `margin − layers` cells inside the core, away from the band;
+//! 1. the box around a crack's points (or a group's: below), widened by
+//!    `margin` cells on every side (default: the overlap's layers +
+//!    [`CORE_CELLS`]): every tip then lies `margin − layers` cells inside
+//!    the core, away from the band;
 //! 2. snapped outward to the mesh lines (Ξ is whole cells) and clipped to
 //!    the mesh (a crack mouth on the body's boundary stays a mouth: no
 //!    overlap forms on a face of the body);

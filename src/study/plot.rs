@@ -116,7 +116,7 @@ pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series], ringed
 pub fn crack_paths(
     title: &str,
     (lo, hi): ([f64; 2], [f64; 2]),
-    regions: &[([f64; 2], [f64; 2])],
+    regions: &[Vec<([f64; 2], [f64; 2])>],
     given: &[Vec<[f64; 2]>],
     paths: &[Vec<[f64; 2]>],
 ) -> String {
@@ -139,7 +139,8 @@ pub fn crack_paths(
         bh * scale
     );
     let n = regions.len().max(1) as f64;
-    for (k, (a, b)) in regions.iter().enumerate() {
+    // each step's box(es), later steps darker
+    for (k, (a, b)) in regions.iter().enumerate().flat_map(|(k, r)| r.iter().map(move |b| (k, b))) {
         let o = 0.25 + 0.75 * (k as f64 + 1.0) / n;
         s += &format!(
             "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"none\" stroke=\"{}\" stroke-opacity=\"{o:.2}\" stroke-dasharray=\"4 2\"/>\n",
