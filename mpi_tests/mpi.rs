@@ -1455,14 +1455,14 @@ fn stress_intensity_factors_of_the_exact_mode_one_field() {
 }
 
 // Requirement (issue 12, effects as units): thermal strain with cracks. A
-// linear ΔT expands a body without stress, so Williams' field plus that
+// linear ΔT (in 2D also a harmonic quadratic) expands a body without stress, so Williams' field plus that
 // free expansion (exact.free_expansion) is exact for the heated scene and
 // its K and J are the unheated field's. The interaction integral's thermal
 // term makes them so: crack_mode_i_2d heated (ΔT = 100x − 60y, α = 1e-5:
 // thermal strains as large as Williams') gives K_I 1.0063 against 1.0059
 // cold, J over the domains within 0.4 %; without the term it gave K_I
-// 0.872 and J falling 19 % over the domains (measured once, README). 1 = 2
-// ranks; the 3D front (mf_crack_front_3d, ΔT = 100x − 60y + 40z) within
+// 0.872 and J falling 19 % over the domains (measured once, README); a
+// harmonic quadratic ΔT gives 1.0053. 1 = 2 ranks; the 3D front (mf_crack_front_3d, ΔT = 100x − 60y + 40z) within
 // 1e-3 of its cold K_I, K_II, K_III.
 #[test]
 fn a_linear_temperature_leaves_the_stress_intensity_factors_as_they_were() {
@@ -1486,6 +1486,15 @@ fn a_linear_temperature_leaves_the_stress_intensity_factors_as_they_were() {
     let cold = solve(2, "crack_mode_i_2d", &out_dir("sif-heat-cold"), &MODE_I_SETS, &[]);
     let kc = f(&cold["fracture"]["tips"][0], "K_I");
     assert!((k[1] - kc).abs() < 1e-3 * kc, "K_I heated {} against cold {kc}", k[1]);
+    // a harmonic quadratic ΔT expands a 2D body without stress too; its
+    // gradient varies over the domain
+    let quad = "thermal.temperature=\"20 + 100*x - 60*y + 80*(x*x - y*y) + 50*x*y\"";
+    let sets: Vec<&str> = MODE_I_SETS.iter().chain(&heat).copied().chain([quad]).collect();
+    let s = solve(2, "crack_mode_i_2d", &out_dir("sif-heat-quadratic"), &sets, &[]);
+    let t = &s["fracture"]["tips"][0];
+    println!("harmonic quadratic ΔT: K_I {:.6} against cold {kc:.6}", f(t, "K_I"));
+    assert!((f(t, "K_I") - kc).abs() < 1e-3 * kc && f(t, "K_II").abs() < 0.01, "K_I {} K_II {}", f(t, "K_I"), f(t, "K_II"));
+    assert_j_independent_of_the_domain(t);
     let coarse = ["meshfree.spacing=0.09090909090909091", "meshfree.cells=[12,12,12]"];
     let cold = solve(2, "mf_crack_front_3d", &out_dir("sif-heat-3d-cold"), &coarse, &[]);
     let heat3 = [
@@ -2121,7 +2130,7 @@ fn bad_effect_input_is_refused_naming_the_key() {
         (
             &crack,
             vec!["material.expansion=1e-5", "thermal.temperature=\"x * x\"", "exact={kind = \"mode_i\", free_expansion = true}"],
-            vec!["exact.free_expansion", "not linear in x"],
+            vec!["exact.free_expansion", "neither linear in x nor (2D) a harmonic quadratic"],
         ),
         (
             &sent,

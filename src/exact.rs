@@ -19,11 +19,13 @@
 //!   2μ u₂ = (κ+1)/2 Im(S w) − x₂ Re(S Z) − (κ−1)/2 Re(T w) − x₂ Im(T Z),
 //!   w = √(z² − a²), plus the uniform σ'_xx − S along the crack. At both
 //!   tips K_I = S√(πa) and K_II = T√(πa); f = 0 and the faces are free.
-//! * any of these plus the free expansion of a temperature linear in x
-//!   (`exact.free_expansion`): with ε*(x) = b + a·x the isotropic thermal
-//!   strain (in the plane for 2D, [`Material::thermal_strain`]), the field
-//!   u*_i = ε*(x) x_i − ½ a_i |x|² has ∇u* = ε* I + (x ⊗ a − a ⊗ x), its
-//!   strain is ε* I, so it adds no stress: the heated body carries the
+//! * any of these plus the free expansion of a temperature linear in x, or
+//!   in 2D a harmonic quadratic (`exact.free_expansion`): with ε*(x) = b +
+//!   a·x the isotropic thermal strain (in the plane for 2D,
+//!   [`Material::thermal_strain`]), the field u*_i = ε*(x) x_i − ½ a_i |x|²
+//!   has ∇u* = ε* I + (x ⊗ a − a ⊗ x); a quadratic part Re(k z²) of ε* (z =
+//!   x + iy) adds u*_x + i u*_y = k z³/3 (analytic: its strain is
+//!   Re(k z²) I). The strain is ε* I, so it adds no stress: the heated body carries the
 //!   base field's stress, body force and tractions (the crack faces stay
 //!   free, K and J are the base field's). Only plane strain's σ_zz, which
 //!   holds the body in z, changes, by −E α ΔT.
@@ -93,44 +95,56 @@ pub enum Exact {
         mu: f64,
         kappa: f64,
     },
-    /// `base` plus the stress-free expansion of ε*(x) = e (`b` + `a`·x),
-    /// ΔT = b + a·x and e = `per_dt[0]` in 2D, `per_dt[1]` in 3D
-    /// ([`Material::thermal_strain`]: the dimension is known when the field
-    /// is evaluated).
+    /// `base` plus the stress-free expansion of ε*(x) = e ΔT(x), e =
+    /// `per_dt[0]` in 2D, `per_dt[1]` in 3D ([`Material::thermal_strain`]:
+    /// the dimension is known when the field is evaluated).
     Expanded {
         base: Box<Exact>,
-        b: f64,
-        a: [f64; 3],
+        dt: crate::thermal::Compatible,
         per_dt: [f64; 2],
     },
 }
 
 impl Exact {
-    /// The free expansion's u* and ∇u* at x for ε* = b + a·x (see the
-    /// module's notes).
-    fn expansion_at(b: f64, a: &[f64; 3], x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
-        let e: f64 = b + (0..dim).map(|k| a[k] * x[k]).sum::<f64>();
+    /// The free expansion's u* and ∇u* at x for ε* = e ΔT (see the
+    /// module's notes): the linear part's, plus in 2D the quadratic part's
+    /// u*_x + i u*_y = e (c − i d/2) z³/3, whose strain is
+    /// Re(e (c − i d/2) z²) I = e (c (x² − y²) + d x y) I.
+    fn expansion_at(dt: &crate::thermal::Compatible, e: f64, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
+        let (b, a) = (e * dt.b, dt.a.map(|v| e * v));
+        let lin: f64 = b + (0..dim).map(|k| a[k] * x[k]).sum::<f64>();
         let r2: f64 = (0..dim).map(|k| x[k] * x[k]).sum();
         let (mut u, mut g) = ([0.0; 3], [[0.0; 3]; 3]);
         for i in 0..dim {
-            u[i] = e * x[i] - 0.5 * a[i] * r2;
+            u[i] = lin * x[i] - 0.5 * a[i] * r2;
             for j in 0..dim {
-                g[i][j] = a[j] * x[i] - a[i] * x[j] + if i == j { e } else { 0.0 };
+                g[i][j] = a[j] * x[i] - a[i] * x[j] + if i == j { lin } else { 0.0 };
             }
+        }
+        if dim == 2 && (dt.c != 0.0 || dt.d != 0.0) {
+            let k = Cx(e * dt.c, -0.5 * e * dt.d);
+            let z = Cx(x[0], x[1]);
+            let z2 = z.mul(z);
+            let (f, fp) = (k.mul(z2.mul(z)).scale(1.0 / 3.0), k.mul(z2));
+            u[0] += f.0;
+            u[1] += f.1;
+            // ∂/∂x = F', ∂/∂y = i F'
+            g[0][0] += fp.0;
+            g[1][0] += fp.1;
+            g[0][1] -= fp.1;
+            g[1][1] += fp.0;
         }
         (u, g)
     }
 
-    /// The base field's (u, ∇u) plus the free expansion's, for ΔT = b + a·x
-    /// and ε* per unit ΔT `per_dt` (2D, 3D).
+    /// The base field's (u, ∇u) plus the free expansion's.
     fn plus_expansion(
         base: ([f64; 3], [[f64; 3]; 3]),
-        (b, a, per_dt): (f64, &[f64; 3], &[f64; 2]),
+        (dt, per_dt): (&crate::thermal::Compatible, &[f64; 2]),
         x: &[f64; 3],
         dim: usize,
     ) -> ([f64; 3], [[f64; 3]; 3]) {
-        let e = per_dt[usize::from(dim == 3)];
-        let ((mut u, mut g), (ue, ge)) = (base, Self::expansion_at(e * b, &a.map(|v| e * v), x, dim));
+        let ((mut u, mut g), (ue, ge)) = (base, Self::expansion_at(dt, per_dt[usize::from(dim == 3)], x, dim));
         for i in 0..dim {
             u[i] += ue[i];
             for j in 0..dim {
@@ -228,8 +242,8 @@ impl Exact {
     /// 14 points per tetrahedron).
     #[inline(always)]
     pub fn value_and_gradient_near(&self, near: &Near, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
-        if let Exact::Expanded { base, b, a, per_dt } = self {
-            return Self::plus_expansion(base.value_and_gradient_near(near, x, dim), (*b, a, per_dt), x, dim);
+        if let Exact::Expanded { base, dt, per_dt } = self {
+            return Self::plus_expansion(base.value_and_gradient_near(near, x, dim), (dt, per_dt), x, dim);
         }
         let Exact::Trig { amplitude, wavenumber: k, phase: c } = self else { return self.value_and_gradient(x, dim) };
         let (mut s, mut co) = ([1.0; 3], [0.0; 3]);
@@ -264,7 +278,7 @@ impl Exact {
             Exact::Linear { .. } => (self.displacement(x, dim), self.gradient(x, dim)),
             Exact::Williams { .. } => self.williams_at(x),
             Exact::Griffith { .. } => self.griffith_at(x),
-            Exact::Expanded { base, b, a, per_dt } => Self::plus_expansion(base.value_and_gradient(x, dim), (*b, a, per_dt), x, dim),
+            Exact::Expanded { base, dt, per_dt } => Self::plus_expansion(base.value_and_gradient(x, dim), (dt, per_dt), x, dim),
             Exact::Trig { amplitude, .. } => {
                 let (phi, g, _) = self.phi(x, dim);
                 Self::trig_value_and_gradient(amplitude, phi, &g, dim)
@@ -460,11 +474,15 @@ mod tests {
     fn a_freely_expanded_field_carries_the_base_fields_stress() {
         let base = Exact::Trig { amplitude: [0.01, -0.02, 0.015], wavenumber: [1.3, 1.1, 4.0], phase: [0.3, 0.5, 0.7] };
         let (tb, ta) = (15.0, [40.0, -25.0, 10.0]);
+        // in 2D with a harmonic quadratic part too
+        let quad = |dim: usize| if dim == 2 { (30.0, -20.0) } else { (0.0, 0.0) };
         for (dim, plane_stress) in [(2, false), (2, true), (3, false)] {
             let m = Material::new(1000.0, 0.3, plane_stress).with_expansion(2e-5);
-            let ex = Exact::Expanded { base: Box::new(base.clone()), b: tb, a: ta, per_dt: [m.thermal_strain(2), m.thermal_strain(3)] };
+            let (c, d) = quad(dim);
+            let compat = crate::thermal::Compatible { b: tb, a: ta, c, d };
+            let ex = Exact::Expanded { base: Box::new(base.clone()), dt: compat, per_dt: [m.thermal_strain(2), m.thermal_strain(3)] };
             let x = [0.3, -0.7, 0.45];
-            let dt = tb + (0..dim).map(|k| ta[k] * x[k]).sum::<f64>();
+            let dt = compat.at(&x, dim);
             let (s0, s1) = (m.stress_of_gradient(&base.gradient(&x, dim), dim), m.stress_with_temperature(&ex.gradient(&x, dim), dim, dt));
             // plane strain holds the body in z: σ_zz takes −E α ΔT
             let zz = if dim == 2 && !plane_stress { -m.young * m.expansion * dt } else { 0.0 };

@@ -61,27 +61,54 @@ impl Thermal {
         g
     }
 
-    /// ΔT = b + a·x when the temperature is linear in x: (b, a), found from
-    /// ΔT at the origin and the unit points and checked at three more
-    /// points (to 1e-9 of the largest ΔT met); None otherwise.
-    pub fn linear(&self, dim: usize) -> Option<(f64, [f64; 3])> {
-        let b = self.dt(&[0.0; 3]);
+    /// ΔT when it expands a free body without stress: linear in x, or in
+    /// 2D a harmonic quadratic (the isotropic strain ε* I is compatible iff
+    /// ∇²ε* = 0 in 2D, iff ε* is linear in 3D). Found from ΔT at the origin
+    /// and at ±1 and (1, 1) along the axes, and checked at three more points
+    /// (to 1e-9 of the largest ΔT met); None otherwise.
+    pub fn compatible(&self, dim: usize) -> Option<Compatible> {
+        let at = |x: f64, y: f64, z: f64| self.dt(&[x, y, z]);
+        let b = at(0.0, 0.0, 0.0);
         let mut a = [0.0; 3];
-        for (k, ak) in a.iter_mut().enumerate().take(dim) {
-            let mut e = [0.0; 3];
-            e[k] = 1.0;
-            *ak = self.dt(&e) - b;
+        let mut curv = [0.0; 3];
+        for k in 0..dim {
+            let (mut p, mut m) = ([0.0; 3], [0.0; 3]);
+            p[k] = 1.0;
+            m[k] = -1.0;
+            let (tp, tm) = (self.dt(&p), self.dt(&m));
+            a[k] = 0.5 * (tp - tm);
+            curv[k] = 0.5 * (tp + tm) - b;
         }
+        let (c, d) = if dim == 2 { (curv[0], at(1.0, 1.0, 0.0) - b - a[0] - a[1] - curv[0] - curv[1]) } else { (0.0, 0.0) };
+        let fit = Compatible { b, a, c, d };
         let checks = [[0.37, -0.71, 0.23], [-2.9, 1.3, 4.1], [11.0, 7.0, -5.0]];
-        let mut scale = b.abs() + a.iter().map(|v| v.abs()).sum::<f64>();
+        let mut scale = b.abs() + a.iter().map(|v| v.abs()).sum::<f64>() + c.abs() + d.abs();
         for x in &checks {
-            let (got, want) = (self.dt(x), b + (0..dim).map(|k| a[k] * x[k]).sum::<f64>());
+            let (got, want) = (self.dt(x), fit.at(x, dim));
             scale = scale.max(got.abs());
             if !got.is_finite() || (got - want).abs() > 1e-9 * scale.max(f64::MIN_POSITIVE) {
                 return None;
             }
         }
-        Some((b, a))
+        Some(fit)
+    }
+}
+
+/// A temperature change that expands a free body without stress:
+/// ΔT = b + a·x + c (x² − y²) + d x y (c = d = 0 in 3D).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Compatible {
+    pub b: f64,
+    pub a: [f64; 3],
+    pub c: f64,
+    pub d: f64,
+}
+
+impl Compatible {
+    /// ΔT at x.
+    pub fn at(&self, x: &[f64; 3], dim: usize) -> f64 {
+        let q = if dim == 2 { self.c * (x[0] * x[0] - x[1] * x[1]) + self.d * x[0] * x[1] } else { 0.0 };
+        self.b + (0..dim).map(|k| self.a[k] * x[k]).sum::<f64>() + q
     }
 }
 

@@ -142,8 +142,8 @@ pub(super) fn from_raw(r: &RawExact, m: &Material, dim: Option<usize>) -> Result
 }
 
 /// `exact.free_expansion = true`: `base` plus the stress-free expansion of
-/// the scene's temperature, which must be linear in x (one material: zones
-/// are refused with `[exact]`).
+/// the scene's temperature, which must be linear in x or, in 2D, a
+/// harmonic quadratic (one material: zones are refused with `[exact]`).
 pub(super) fn with_free_expansion(
     v: &super::V,
     base: Exact,
@@ -158,14 +158,17 @@ pub(super) fn with_free_expansion(
             "it adds the expansion of the scene's temperature: give [thermal] (or drop the key)",
         ));
     };
-    // a Gmsh scene's dimension is known once its mesh is read: the
-    // expansion keeps ΔT's coefficients and both dimensions' factors
-    let Some((b, a)) = t.linear(dim.unwrap_or(3)) else {
+    // a Gmsh scene's dimension is known once its mesh is read: until then
+    // the 3D rule (ΔT linear) holds, and the factors of both are kept
+    let Some(dt) = t.compatible(dim.unwrap_or(3)) else {
         return Err(v.err(
             "exact.free_expansion",
             "true",
-            format!("thermal.temperature = {:?} is not linear in x: only a linear ΔT expands a body without stress", t.temperature),
+            format!(
+                "thermal.temperature = {:?} is neither linear in x nor (2D) a harmonic quadratic b + a·x + c (x² − y²) + d x y: only such a ΔT expands a body without stress (a scene whose dimension comes from its Gmsh mesh takes a linear one)",
+                t.temperature
+            ),
         ));
     };
-    Ok(Exact::Expanded { base: Box::new(base), b, a, per_dt: [m.thermal_strain(2), m.thermal_strain(3)] })
+    Ok(Exact::Expanded { base: Box::new(base), dt, per_dt: [m.thermal_strain(2), m.thermal_strain(3)] })
 }

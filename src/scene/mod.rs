@@ -488,7 +488,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         return Err(v.err(
             "body_force",
             "\"exact\"",
-            "with a temperature that varies, the body force that balances the exact field needs ∇T: give the body force itself, or add exact.free_expansion = true (a temperature linear in x expands the body without stress)",
+            "with a temperature that varies, the body force that balances the exact field needs ∇T: give the body force itself, or add exact.free_expansion = true (a temperature linear in x, or in 2D a harmonic quadratic, expands the body without stress)",
         ));
     }
     let temperature = temperature_data(thermal.as_ref());
