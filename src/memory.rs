@@ -102,8 +102,9 @@ pub fn size(scene: &Scene) -> Size {
         }
         Some(MeshSpec::Gmsh { file }) => {
             key = "mesh.file";
-            (fe_nodes, fe_cells) = gmsh_counts(file);
-            dim = scene.dim.unwrap_or(3);
+            let (nodes, cells, file_dim) = gmsh_counts(file);
+            (fe_nodes, fe_cells) = (nodes, cells);
+            dim = scene.dim.or(file_dim).unwrap_or(3);
         }
         None => {}
     }
@@ -147,19 +148,21 @@ impl Size {
 }
 
 /// Nodes and elements from a Gmsh 4.1 file's section headers (0 if unread).
-fn gmsh_counts(path: &Path) -> (f64, f64) {
-    let Ok(text) = std::fs::read_to_string(path) else { return (0.0, 0.0) };
+fn gmsh_counts(path: &Path) -> (f64, f64, Option<usize>) {
+    let Ok(text) = std::fs::read_to_string(path) else { return (0.0, 0.0, None) };
     let mut lines = text.lines();
-    let (mut nodes, mut elems) = (0.0, 0.0);
+    let (mut nodes, mut elems, mut dim) = (0.0, 0.0, None);
     while let Some(l) = lines.next() {
-        let second = |l: Option<&str>| l.and_then(|h| h.split_whitespace().nth(1)).and_then(|t| t.parse::<f64>().ok()).unwrap_or(0.0);
+        let nth = |l: Option<&str>, n: usize| l.and_then(|h| h.split_whitespace().nth(n)).and_then(|t| t.parse::<f64>().ok());
         match l.trim() {
-            "$Nodes" => nodes = second(lines.next()),
-            "$Elements" => elems = second(lines.next()),
+            "$Nodes" => nodes = nth(lines.next(), 1).unwrap_or(0.0),
+            "$Elements" => elems = nth(lines.next(), 1).unwrap_or(0.0),
+            // the entity counts: points, curves, surfaces, volumes
+            "$Entities" => dim = nth(lines.next(), 3).map(|volumes| if volumes > 0.0 { 3 } else { 2 }),
             _ => {}
         }
     }
-    (nodes, elems)
+    (nodes, elems, dim)
 }
 
 /// The memory this rank may use: `--max-memory` if given, else the smaller

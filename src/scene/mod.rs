@@ -1253,9 +1253,14 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
         Body::Lines(cells) => place::cell_size(dim, *lo, *hi, cells),
         Body::Cut { mesh: m, at, .. } => place::local_size(m, at, &points).expect("checked: every crack point lies in a cell"),
     };
+    // a group's own cell size on a Gmsh mesh (the largest, h, reported)
+    let h_of = |pts: &[[f64; 3]]| match &body {
+        Body::Lines(_) => h,
+        Body::Cut { mesh: m, at, .. } => place::local_size(m, at, pts).unwrap_or(h),
+    };
     let region_box = |pts: &[[f64; 3]]| match &body {
         Body::Lines(cells) => place::region_box(dim, *lo, *hi, cells, pts, margin),
-        Body::Cut { .. } => place::region_box_unstructured(dim, *lo, *hi, pts, margin, h),
+        Body::Cut { .. } => place::region_box_unstructured(dim, *lo, *hi, pts, margin, h_of(pts)),
     };
     let target = mf.spacing.unwrap_or(h / place::CELLS_PER_SPACING);
     if !(target.is_finite() && target > 0.0) {
@@ -1298,6 +1303,8 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
         let mut boxes = Vec::new();
         for g in &groups {
             let (min, max) = group_box(g);
+            let hg = h_of(&g.iter().flat_map(|&i| crack_points[i].iter().copied()).collect::<Vec<_>>());
+            let target = mf.spacing.unwrap_or(hg / place::CELLS_PER_SPACING);
             boxes.push(if lattice {
                 let mut cracks = Vec::new();
                 for &i in g {
@@ -1308,7 +1315,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
                 }
                 let cleared = match &body {
                     Body::Lines(cells) => place::clear_region(dim, (*lo, *hi, cells), (min, max), target, &cracks),
-                    Body::Cut { .. } => place::clear_region_unstructured(dim, (*lo, *hi), (min, max), h, target, &cracks),
+                    Body::Cut { .. } => place::clear_region_unstructured(dim, (*lo, *hi), (min, max), hg, target, &cracks),
                 };
                 cleared.ok_or_else(|| {
                     v.err(
