@@ -1442,16 +1442,23 @@ fn stress_intensity_factors_of_the_exact_mode_one_field() {
         let tips = s["fracture"]["tips"].as_array().unwrap();
         assert_eq!(tips.len(), 1, "one tip");
         let t = &tips[0];
-        let (k1, k2, j, jk) = (f(t, "K_I"), f(t, "K_II"), f(t, "J"), f(t, "J_from_K"));
-        println!("{ranks} rank(s): K_I {k1:.6}, K_II {k2:.2e}, J {j:.6e}, (K_I² + K_II²)/E' {jk:.6e}");
-        assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
-        assert!(k2.abs() < 0.01, "K_II {k2} against 0");
-        assert!((j - jk).abs() < 0.02 * jk, "J {j:e} against (K_I² + K_II²)/E' {jk:e}");
         assert_eq!(t["domains"].as_array().unwrap().len(), 3);
-        assert_j_independent_of_the_domain(t);
-        k.push(k1);
+        k.push(assert_mode_one_tip(t, &format!("{ranks} rank(s)")));
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
+}
+
+/// The checks of a tip of Williams' unit mode-I field: K_I within 1 %,
+/// |K_II| < 0.01, J against (K_I² + K_II²)/E' within 2 %, and J over the
+/// three domains within 1 %; K_I returned.
+fn assert_mode_one_tip(t: &Value, label: &str) -> f64 {
+    let (k1, k2, j, jk) = (f(t, "K_I"), f(t, "K_II"), f(t, "J"), f(t, "J_from_K"));
+    println!("{label}: K_I {k1:.6}, K_II {k2:.2e}, J {j:.6e}, (K_I² + K_II²)/E' {jk:.6e}");
+    assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
+    assert!(k2.abs() < 0.01, "K_II {k2} against 0");
+    assert!((j - jk).abs() < 0.02 * jk, "J {j:e} against (K_I² + K_II²)/E' {jk:e}");
+    assert_j_independent_of_the_domain(t);
+    k1
 }
 
 // Requirement (issue 12, effects as units): thermal strain with cracks. A
@@ -1473,14 +1480,7 @@ fn a_linear_temperature_leaves_the_stress_intensity_factors_as_they_were() {
         let sets: Vec<&str> = MODE_I_SETS.iter().chain(&heat).copied().collect();
         let s = solve(ranks, "crack_mode_i_2d", &out_dir(&format!("sif-heat-{ranks}")), &sets, &[]);
         assert!(has_effect(&s, "thermal_strain") && has_effect(&s, "stress_intensity"), "{:?}", s["effects"]);
-        let t = &s["fracture"]["tips"][0];
-        let (k1, k2, j, jk) = (f(t, "K_I"), f(t, "K_II"), f(t, "J"), f(t, "J_from_K"));
-        println!("{ranks} rank(s), heated: K_I {k1:.6}, K_II {k2:.2e}, J {j:.6e}, (K_I² + K_II²)/E' {jk:.6e}");
-        assert!((k1 - 1.0).abs() < 0.01, "K_I {k1} against 1");
-        assert!(k2.abs() < 0.01, "K_II {k2} against 0");
-        assert!((j - jk).abs() < 0.02 * jk, "J {j:e} against (K_I² + K_II²)/E' {jk:e}");
-        assert_j_independent_of_the_domain(t);
-        k.push(k1);
+        k.push(assert_mode_one_tip(&s["fracture"]["tips"][0], &format!("{ranks} rank(s), heated")));
     }
     assert!((k[0] - k[1]).abs() < 1e-8, "1 and 2 ranks: {k:?}");
     let cold = solve(2, "crack_mode_i_2d", &out_dir("sif-heat-cold"), &MODE_I_SETS, &[]);

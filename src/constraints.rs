@@ -23,6 +23,25 @@ pub struct Constraint {
     pub value: f64,
 }
 
+/// The components `dirichlet[k]` holds in a `d`-dimensional problem: the
+/// given ones, or all d (a scene with a Gmsh mesh alone learns d from the
+/// mesh); a component ≥ d is an error naming the key.
+pub fn components(dc: &crate::scene::Dirichlet, k: usize, d: usize) -> Result<Vec<usize>, ConstraintError> {
+    match &dc.given {
+        None => Ok((0..d).collect()),
+        Some(c) => match c.iter().find(|&&i| i >= d) {
+            None => Ok(c.clone()),
+            Some(&component) => Err(ConstraintError::Component {
+                key: format!("dirichlet[{k}].components"),
+                given: c.clone(),
+                component,
+                dim: d,
+                last: d - 1,
+            }),
+        },
+    }
+}
+
 /// All Dirichlet constraints (every rank computes the same list). Whether
 /// they hold the body is [`held`]'s question: in a coupled scene the
 /// meshfree side's faces may hold it instead.
@@ -32,13 +51,7 @@ pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constrain
     for (k, dc) in scene.dirichlet.iter().enumerate() {
         let key = format!("dirichlet[{k}].boundary");
         let tag = mesh.boundary_id(&dc.boundary, &key)?;
-        let components = dc.components(d).map_err(|component| ConstraintError::Component {
-            key: format!("dirichlet[{k}].components"),
-            given: dc.given.clone().unwrap_or_default(),
-            component,
-            dim: d,
-            last: d - 1,
-        })?;
+        let components = components(dc, k, d)?;
         let mut any = false;
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
             any = true;

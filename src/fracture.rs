@@ -144,7 +144,7 @@ fn j_integrand(s: &[[f64; 2]; 2], g: &[[f64; 2]; 2], eps_star: f64, dq: &[f64; 2
 fn largest_disk(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, tip: &[f64; 3]) -> f64 {
     let d = |x: &[f64; 3]| (x[0] - tip[0]).hypot(x[1] - tip[1]);
     // the tip's patch (the region's box when it is one)
-    let (min, max) = mf.spec.patch_of(tip).map_or((mf.spec.min, mf.spec.max), |p| (p.min, p.max));
+    let (min, max) = mf.spec.box_of(&[*tip]);
     let mut r = (0..2).map(|k| (tip[k] - min[k]).min(max[k] - tip[k])).fold(f64::INFINITY, f64::min);
     if let Some(g) = glue {
         let mut pts = Vec::new();
@@ -263,6 +263,8 @@ pub fn tips(
             };
             let heated = thermal.filter(|_| m.expansion != 0.0);
             let graded = heated.is_some_and(|t| !t.uniform());
+            // ε* and σ_th per unit ΔT
+            let (e_star, c_th) = (m.thermal_strain(2), m.thermal_modulus(2));
             let big = largest_disk(ctx, mf, glue, &tip);
             let radii = DOMAINS.map(|f| f * big);
             let (rmax, h) = (radii[2], 2.0 * radii[2] / GRID as f64);
@@ -292,9 +294,9 @@ pub fn tips(
                                 let gt = t.gradient(&x, 2, GRADIENT_STEP * rmax);
                                 (t.dt(&x), gt[0] * e1[0] + gt[1] * e1[1])
                             });
-                            let (eps_star, deps) = (m.thermal_strain(2) * dt, m.thermal_strain(2) * dt1);
+                            let (eps_star, deps) = (e_star * dt, e_star * dt1);
                             let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                            let p = Fields::at(&gg, &e1, lam, mu, kappa, m.thermal_modulus(2) * dt, x1, x2);
+                            let p = Fields::at(&gg, &e1, lam, mu, kappa, c_th * dt, x1, x2);
                             let w = h * h * wa * wb;
                             for (k, &rr) in radii.iter().enumerate() {
                                 let dq = q_gradient(x1, x2, r, rr);
@@ -412,7 +414,7 @@ fn step(d: f64, size: f64) -> (f64, f64) {
 /// by bisection over a set of the tube's points (collective).
 fn largest_tube(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, fp: &FrontPoint) -> f64 {
     // the front point's patch (the region's box when it is one)
-    let (min, max) = mf.spec.patch_of(&fp.p).map_or((mf.spec.min, mf.spec.max), |p| (p.min, p.max));
+    let (min, max) = mf.spec.box_of(&[fp.p]);
     let fits = |s: f64| {
         for t in [-1.0, -0.5, 0.0, 0.5, 1.0] {
             for (r, k) in [(1.0, 16), (0.5, 8), (0.0, 1)] {

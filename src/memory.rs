@@ -113,11 +113,7 @@ pub fn size(scene: &Scene) -> Size {
         dim = mf.dim;
         particles = match &mf.placement {
             crate::particles::Placement::File(p) => std::fs::read_to_string(p).map_or(0.0, |t| t.lines().count() as f64),
-            _ => mf
-                .patches
-                .iter()
-                .map(|p| (0..mf.dim).map(|k| ((p.max[k] - p.min[k]) / p.spacing).round().max(1.0) + 1.0).product::<f64>())
-                .sum(),
+            _ => mf.patches.iter().map(|p| crate::particles::lattice_len(mf.dim, p.min, p.max, p.spacing) as f64).sum(),
         };
         if scene.mesh.is_none() || particles > fe_nodes {
             key = "meshfree.spacing";

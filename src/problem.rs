@@ -136,7 +136,7 @@ impl Glue {
                 None => 1.0,
             },
             Weights::Ramp => match self.inner.find(&self.full, x) {
-                Some((c, l)) => self.full.cell(c as usize).iter().zip(&l).map(|(&v, w)| w * self.ov_full.alpha_fe[v as usize]).sum(),
+                Some((c, l)) => ramp_alpha_i(&self.full, &self.ov_full, c, &l),
                 None => 1.0,
             },
         }
@@ -337,13 +337,15 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs })
 }
 
-/// The components a Dirichlet condition holds on a meshfree face (the
-/// scene's dimension is known there: the check is the FE side's).
-fn mf_components(c: &crate::scene::Dirichlet, k: usize, d: usize) -> Result<Vec<usize>, Error> {
-    c.components(d).map_err(|component| {
-        let given = c.given.clone().unwrap_or_default();
-        constraints::ConstraintError::Component { key: format!("dirichlet[{k}].components"), given, component, dim: d, last: d - 1 }.into()
-    })
+/// Whether face f (as `FACES`) of the box `min..max` lies on the same face
+/// of the body's box `lo..hi`.
+fn on_body_face((lo, hi): ([f64; 3], [f64; 3]), (min, max): ([f64; 3], [f64; 3]), f: usize) -> bool {
+    let k = f / 2;
+    if f.is_multiple_of(2) {
+        (min[k] - lo[k]).abs() < 1e-12
+    } else {
+        (max[k] - hi[k]).abs() < 1e-12
+    }
 }
 
 fn face_id(name: &str, dim: usize, key: &str) -> Result<usize, Error> {
@@ -358,24 +360,16 @@ fn face_id(name: &str, dim: usize, key: &str) -> Result<usize, Error> {
 /// body's box `body` (every face of the box of a meshfree scene, `None`).
 fn mf_parts(scene: &Scene, body: Option<([f64; 3], [f64; 3])>) -> Result<(Cloud, Cracks, Background, Mls), Error> {
     let mf = scene.meshfree.as_ref().expect("a meshfree scene");
-    let cloud = match &mf.patches[..] {
-        [p] => Cloud::build(mf.dim, p.min, p.max, p.spacing, mf.dilatation, &mf.placement)?,
-        patches => {
-            let mut clouds = Vec::new();
-            for p in patches {
-                clouds.push(Cloud::build(mf.dim, p.min, p.max, p.spacing, mf.dilatation, &mf.placement)?);
-            }
-            Cloud::join(clouds, mf.dilatation)?
-        }
-    };
+    let mut clouds = Vec::new();
+    for p in &mf.patches {
+        clouds.push(Cloud::build(mf.dim, p.min, p.max, p.spacing, mf.dilatation, &mf.placement)?);
+    }
+    let cloud = if clouds.len() == 1 { clouds.remove(0) } else { Cloud::join(clouds, mf.dilatation)? };
     let cracks = Cracks::new(scene.cracks.clone());
     cracks.check_particles(&cloud.pos, mf.spacing)?;
-    let faces = |p: &crate::scene::Patch| {
-        let Some((lo, hi)) = body else { return [true; 6] };
-        std::array::from_fn(|f| {
-            let k = f / 2;
-            k < mf.dim && if f % 2 == 0 { (p.min[k] - lo[k]).abs() < 1e-12 } else { (p.max[k] - hi[k]).abs() < 1e-12 }
-        })
+    let faces = |p: &crate::scene::Patch| match body {
+        None => [true; 6],
+        Some(body) => std::array::from_fn(|f| f < 2 * mf.dim && on_body_face(body, (p.min, p.max), f)),
     };
     let grids: Vec<_> = mf.patches.iter().map(|p| (p.min, p.max, &p.cells[..], faces(p))).collect();
     let bg = Background::patches(mf.dim, &grids, mf.gauss);
@@ -395,11 +389,11 @@ fn held_particles(
     let sprung = springs.iter().map(|(f, k)| (*f, (0..spec.dim).filter(|&i| k[i] > 0.0).collect::<Vec<_>>()));
     for (f, comps) in dirichlet.iter().map(|(f, c, _)| (*f, c.clone())).chain(sprung) {
         let comps = &comps;
-        // the face f of the region's box; a patch's particles there are held
+        // the face f of the region's box: a patch's particles there are held
         let (axis, at) = (f / 2, if f % 2 == 0 { spec.min[f / 2] } else { spec.max[f / 2] });
+        let tol = 1e-9 * (spec.max[axis] - spec.min[axis]);
         for (i, x) in cloud.pos.iter().enumerate() {
-            let p = spec.patch_of(x).expect("a particle lies in its patch");
-            if (x[axis] - at).abs() <= 1e-9 * (p.max[axis] - p.min[axis]) {
+            if (x[axis] - at).abs() <= tol {
                 held.extend(comps.iter().map(|&comp| Constraint { node: i as u32, comp: comp as u8, value: 0.0 }));
             }
         }
@@ -416,7 +410,7 @@ fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
     let mut dirichlet = Vec::new();
     for (k, c) in scene.dirichlet.iter().enumerate() {
         let f = face_id(&c.boundary, d, &format!("dirichlet[{k}].boundary"))?;
-        dirichlet.push((f, mf_components(c, k, d)?, c.value.clone()));
+        dirichlet.push((f, constraints::components(c, k, d)?, c.value.clone()));
     }
     let mut springs = Vec::new();
     for (k, s) in scene.springs.iter().enumerate() {
@@ -505,20 +499,12 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let fe = fe_domain(scene, mesh, &fe_bcs)?;
     // the box's faces on the domain boundary take the scene's conditions
     // there (a patch's faces, where they lie on the body's: mf_parts)
-    let on_face = |f: usize| {
-        let k = f / 2;
-        if f.is_multiple_of(2) {
-            (spec.min[k] - lo[k]).abs() < 1e-12
-        } else {
-            (spec.max[k] - hi[k]).abs() < 1e-12
-        }
-    };
-    let face_of = |name: &str| FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_face(f));
+    let face_of = |name: &str| FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_body_face((lo, hi), (spec.min, spec.max), f));
     check_conditions_kept(scene, &full, &ov_full, &face_of, (spec.min, spec.max))?;
     let mut dirichlet = Vec::new();
     for (k, c) in scene.dirichlet.iter().enumerate() {
         if let Some(f) = face_of(&c.boundary) {
-            dirichlet.push((f, mf_components(c, k, d)?, c.value.clone()));
+            dirichlet.push((f, constraints::components(c, k, d)?, c.value.clone()));
         }
     }
     let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
@@ -620,6 +606,12 @@ fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &
     }
 }
 
+/// The ramp's α_I at barycentric coordinates `l` of cell c of the full mesh
+/// (the P1 interpolant of the nodes' α_I).
+fn ramp_alpha_i(full: &Mesh, ov_full: &Overlap, c: u32, l: &[f64; 4]) -> f64 {
+    full.cell(c as usize).iter().zip(l).map(|(&v, w)| w * ov_full.alpha_fe[v as usize]).sum()
+}
+
 /// Whether femfree placed the meshfree region on a Gmsh mesh (its box then
 /// cuts cells: [`energetic_particles`]).
 fn placed_on_gmsh(scene: &Scene) -> bool {
@@ -643,7 +635,7 @@ fn energetic_particles(full: &Mesh, (ov_full, at): (&Overlap, &Locator), weights
         for (p, _) in &pts {
             let Some((cell, l)) = at.find(full, p) else { continue };
             let alpha_ii = match weights {
-                Weights::Ramp => 1.0 - full.cell(cell as usize).iter().zip(&l).map(|(&v, w)| w * ov_full.alpha_fe[v as usize]).sum::<f64>(),
+                Weights::Ramp => 1.0 - ramp_alpha_i(full, ov_full, cell, &l),
                 Weights::Half | Weights::None => 1.0,
             };
             if alpha_ii > 1e-12 {

@@ -55,6 +55,11 @@ fn lattice_counts(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec
     (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect()
 }
 
+/// The number of particles [`lattice`] places.
+pub fn lattice_len(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> usize {
+    lattice_counts(dim, min, max, spacing).iter().map(|n| n + 1).product()
+}
+
 /// The lattice of spacing about δ on the box `min..max` (its corners and
 /// faces included), x fastest.
 pub fn lattice(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec<[f64; 3]> {

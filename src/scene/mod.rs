@@ -136,10 +136,12 @@ impl MeshfreeSpec {
             ps => format!("{} boxes {}", ps.len(), ps.iter().map(|p| one(&p.min, &p.max)).collect::<Vec<_>>().join(", ")),
         }
     }
-    /// The patch whose box holds x (its closure), if any.
-    pub fn patch_of(&self, x: &[f64; 3]) -> Option<&Patch> {
+    /// The box of the patch that holds all of `points` (in its closure),
+    /// or the region's bounding box when none does (a named region: its box).
+    pub fn box_of(&self, points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
         let tol = 1e-12 * (0..self.dim).map(|k| self.max[k] - self.min[k]).fold(0.0, f64::max);
-        self.patches.iter().find(|p| (0..self.dim).all(|k| x[k] >= p.min[k] - tol && x[k] <= p.max[k] + tol))
+        let holds = |p: &&Patch| points.iter().all(|x| (0..self.dim).all(|k| x[k] >= p.min[k] - tol && x[k] <= p.max[k] + tol));
+        self.patches.iter().find(holds).map_or((self.min, self.max), |p| (p.min, p.max))
     }
 }
 
@@ -148,20 +150,9 @@ pub struct Dirichlet {
     pub boundary: String,
     /// The components given, checked against the scene's dimension when it
     /// is known (a Gmsh mesh's is known once it is read:
-    /// [`Dirichlet::components`]); None: all of them.
+    /// [`crate::constraints::components`]); None: all of them.
     pub given: Option<Vec<usize>>,
     pub value: Data,
-}
-
-impl Dirichlet {
-    /// The components held in a `d`-dimensional problem: the given ones,
-    /// or all d; a component ≥ d is refused (`Err` holds it).
-    pub fn components(&self, d: usize) -> Result<Vec<usize>, usize> {
-        match &self.given {
-            None => Ok((0..d).collect()),
-            Some(c) => c.iter().find(|&&k| k >= d).map_or(Ok(c.clone()), |&k| Err(k)),
-        }
-    }
 }
 
 #[derive(Clone, Debug)]
@@ -772,15 +763,8 @@ fn crack_specs(v: &V, r: &raw::RawScene, meshfree: Option<&MeshfreeSpec>, mesh: 
         // the patch that holds the crack (a placed region's; the region
         // itself when it is one box)
         let clamp = |x: [f64; 3]| body.map_or(x, |(lo, hi)| [0, 1, 2].map(|k| x[k].clamp(lo[k], hi[k])));
-        let holds = |p: &&Patch| {
-            let tol = 1e-12 * (0..mf.dim).map(|k| p.max[k] - p.min[k]).fold(0.0, f64::max);
-            shape.points().into_iter().map(clamp).all(|x| (0..mf.dim).all(|k| x[k] >= p.min[k] - tol && x[k] <= p.max[k] + tol))
-        };
-        let region = match &mf.patches[..] {
-            [_, _, ..] => mf.patches.iter().find(holds).map_or((mf.min, mf.max), |p| (p.min, p.max)),
-            _ => (mf.min, mf.max),
-        };
-        cracks.push(shape.build(v, i, c, mf.dim, criterion, region, body)?);
+        let points: Vec<[f64; 3]> = shape.points().into_iter().map(clamp).collect();
+        cracks.push(shape.build(v, i, c, mf.dim, criterion, mf.box_of(&points), body)?);
     }
     if let Some((i, j, at)) = crate::crack::first_crossing(&cracks, 1e-9) {
         let why = if i == j {
@@ -1253,15 +1237,6 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
         Body::Lines(cells) => place::cell_size(dim, *lo, *hi, cells),
         Body::Cut { mesh: m, at, .. } => place::local_size(m, at, &points).expect("checked: every crack point lies in a cell"),
     };
-    // a group's own cell size on a Gmsh mesh (the largest, h, reported)
-    let h_of = |pts: &[[f64; 3]]| match &body {
-        Body::Lines(_) => h,
-        Body::Cut { mesh: m, at, .. } => place::local_size(m, at, pts).unwrap_or(h),
-    };
-    let region_box = |pts: &[[f64; 3]]| match &body {
-        Body::Lines(cells) => place::region_box(dim, *lo, *hi, cells, pts, margin),
-        Body::Cut { .. } => place::region_box_unstructured(dim, *lo, *hi, pts, margin, h_of(pts)),
-    };
     let target = mf.spacing.unwrap_or(h / place::CELLS_PER_SPACING);
     if !(target.is_finite() && target > 0.0) {
         return Err(v.err("meshfree.spacing", target, "the particle spacing must be positive"));
@@ -1283,7 +1258,18 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     // boxes as placed, then as cleared: clearing may grow one)
     let mut groups: Vec<Vec<usize>> =
         if apart { (0..r.crack.len()).map(|i| vec![i]).collect() } else { vec![(0..r.crack.len()).collect()] };
-    let group_box = |g: &[usize]| region_box(&g.iter().flat_map(|&i| crack_points[i].iter().copied()).collect::<Vec<_>>());
+    // a group's box and its cell size (on a Gmsh mesh its own; the
+    // largest, h, is reported)
+    let group_box = |g: &[usize]| {
+        let pts: Vec<[f64; 3]> = g.iter().flat_map(|&i| crack_points[i].iter().copied()).collect();
+        match &body {
+            Body::Lines(cells) => (place::region_box(dim, *lo, *hi, cells, &pts, margin), h),
+            Body::Cut { mesh: m, at, .. } => {
+                let hg = place::local_size(m, at, &pts).unwrap_or(h);
+                (place::region_box_unstructured(dim, *lo, *hi, &pts, margin, hg), hg)
+            }
+        }
+    };
     let merge_close =
         |groups: &mut Vec<Vec<usize>>, boxes: &[([f64; 3], [f64; 3])]| match place::close_pair(dim, boxes, place::GAP_CELLS * h) {
             Some((a, b)) => {
@@ -1294,16 +1280,14 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
             None => false,
         };
     let boxes = loop {
-        loop {
+        let placed = loop {
             let placed: Vec<_> = groups.iter().map(|g| group_box(g)).collect();
-            if !merge_close(&mut groups, &placed) {
-                break;
+            if !merge_close(&mut groups, &placed.iter().map(|p| p.0).collect::<Vec<_>>()) {
+                break placed;
             }
-        }
+        };
         let mut boxes = Vec::new();
-        for g in &groups {
-            let (min, max) = group_box(g);
-            let hg = h_of(&g.iter().flat_map(|&i| crack_points[i].iter().copied()).collect::<Vec<_>>());
+        for (g, &((min, max), hg)) in groups.iter().zip(&placed) {
             let target = mf.spacing.unwrap_or(hg / place::CELLS_PER_SPACING);
             boxes.push(if lattice {
                 let mut cracks = Vec::new();
