@@ -669,32 +669,43 @@ fn coupled_patch_test_and_the_energy_weights() {
     }
     assert!(ramp[1].0 * 100.0 < other[0] && other[0] * 5.0 < other[1], "ramp ≪ half < none: {:?} {other:?}", ramp[1]);
     // λ = σ ∇α_I (method.md §3): constant on the planar band, here
-    // ∇α_I = (−1/w, 0) with w = 2 layers × h = 0.25; checked on the multiplier
-    // nodes clear of the Dirichlet boundary ymin (where both sides hold the
-    // condition and λ carries a boundary mode, see README "Limits")
+    // ∇α_I = (−1/w, 0) with w = 2 layers × h = 0.25, on every multiplier
+    // node, those on the Dirichlet boundary ymin too (where the held values
+    // enter the constraint rows' right-hand side)
     let h5 = out_dir_keep("coupled-patch-g6").join("fields.h5");
     let read = |n: &str| femfree::output::read_f64(&h5, n).unwrap();
-    let (xyz, lam) = (read("geometry/coordinates"), read("point/lambda"));
+    let lam = read("point/lambda");
     let (e, nu) = (70e3, 0.33);
     let (lame, mu) = (e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu)));
     let (exx, eyy, exy) = (1e-3, 2e-3, 0.5 * (-4e-4 + 6e-4));
     let want = [-4.0 * (lame * (exx + eyy) + 2.0 * mu * exx), -4.0 * 2.0 * mu * exy];
     let mut worst: f64 = 0.0;
     let mut n = 0;
-    for (p, l) in xyz.chunks(3).zip(lam.chunks(3)) {
-        if (l[0] != 0.0 || l[1] != 0.0) && p[1] > 0.2 {
+    for l in lam.chunks(3) {
+        if l[0] != 0.0 || l[1] != 0.0 {
             worst = worst.max(((l[0] - want[0]).powi(2) + (l[1] - want[1]).powi(2)).sqrt() / want[0].hypot(want[1]));
             n += 1;
         }
     }
     println!("λ = σ∇α_I on {n} multiplier nodes: worst relative deviation {worst:e}");
-    assert!(n >= 20 && worst < 2e-3, "{n} nodes, {worst:e}");
+    assert!(n >= 27 && worst < 2e-3, "{n} nodes, {worst:e}");
     // 1 vs 2 ranks, whole solution (FE, MLS and multipliers)
     let a = out_dir("coupled-patch-1");
     solve(1, "coupled_patch_2d", &a, &["solver.rtol=1e-13"], &[]);
     let b = out_dir("coupled-patch-2");
     solve(2, "coupled_patch_2d", &b, &["solver.rtol=1e-13"], &[]);
     compare(&a, &b, 1e-10);
+    // the augmented Lagrangian's multipliers are the saddle point's own:
+    // MUMPS on the plain system as the oracle (the band meets ymin, where
+    // the held values are nonzero; λ was shifted by γ W⁻¹ B x_held there, 100 %)
+    let m = out_dir("coupled-patch-direct");
+    solve(1, "coupled_patch_2d", &m, &["solver.preset=\"direct\""], &[]);
+    let lam = |d: &Path| femfree::output::read_f64(&d.join("fields.h5"), "point/lambda").unwrap();
+    let (la, lm) = (lam(&a), lam(&m));
+    let diff = la.iter().zip(&lm).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt() / lm.iter().map(|x| x * x).sum::<f64>().sqrt();
+    println!("λ of schur against MUMPS: relative difference {diff:e}");
+    // measured 4.0e-7 at rtol 1e-13
+    assert!(diff < 1e-5, "{diff:e}");
 }
 
 fn out_dir_keep(test: &str) -> PathBuf {

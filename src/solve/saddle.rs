@@ -63,10 +63,11 @@ pub struct SaddleReport {
 }
 
 /// Solves the saddle point `a x = b` (a assembled, Dirichlet rows
-/// eliminated) with the options in PETSc's database (collective). `a` is
-/// augmented in place (its u block becomes A_γ; the solution is the same,
-/// since B u = 0): no copy of the u block is kept beside it.
-pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), Error> {
+/// eliminated) with the options in PETSc's database (collective). `a` and
+/// `b` are augmented in place (the u block becomes A_γ, b_u gains
+/// γ Bᵀ W⁻¹ b_λ; the solution is the same): no copy of the u block is kept
+/// beside it.
+pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &mut Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), Error> {
     let t0 = std::time::Instant::now();
     let l = s.layout;
     let d = l.dim;
@@ -84,6 +85,25 @@ pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &Vector, x: &mut Vector, s: Saddle) -
             *o = (s.gamma / w).sqrt();
         }
     })?;
+    // the right-hand side augmented alike, b_u += γ Bᵀ W⁻¹ b_λ: b_λ is
+    // −B x_held, nonzero where the band meets a prescribed displacement,
+    // and without the term λ would come out shifted by γ W⁻¹ b_λ (u is the
+    // same either way). Bᵀ t is a's u rows times t on the λ rows.
+    let mut t = b.duplicate()?;
+    let lm_local = lm_rows.start - l.first()..lm_rows.end - l.first();
+    let b_lm = b.with_local(|v| v[lm_local.clone()].to_vec())?;
+    t.with_local_mut(|v| {
+        v.fill(0.0);
+        for ((o, bl), w) in v[lm_local.clone()].iter_mut().zip(&b_lm).zip(s.lumped) {
+            *o = s.gamma / w * bl;
+        }
+    })?;
+    let mut bt_t = b.duplicate()?;
+    a.mult(&t, &mut bt_t)?;
+    drop(t);
+    let bt_t = bt_t.with_local(|v| v.to_vec())?;
+    b.with_local_mut(|v| v.iter_mut().zip(&bt_t).for_each(|(o, y)| *o += y))?;
+    drop(bt_t);
     let mut c = a.sub(&is_lm, &IndexSet::stride(l.first(), l.local_rows(), d)?)?;
     c.scale_rows(&w_isqrt)?;
     let mut a_gamma = c.transpose_mat_mult(&c)?;
