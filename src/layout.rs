@@ -207,6 +207,30 @@ impl BlockLayout {
     }
 }
 
+/// Where a global row of the block system lies: in the u space (FE nodes
+/// and particles) or in the λ space, with its index there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Space {
+    U(usize),
+    Lm(usize),
+}
+
+impl BlockLayout {
+    /// The u-space or λ-space index of global row `g` (both numberings are
+    /// increasing in g within their space).
+    #[inline]
+    pub fn space(&self, g: usize) -> Space {
+        let r = owner(&self.base, g);
+        let (off, [nf, nm, _]) = (g - self.base[r], self.nodes_of(r));
+        let n_u = (nf + nm) * self.dim;
+        if off < n_u {
+            Space::U((self.fe_start[r] + self.mf_start[r]) * self.dim + off)
+        } else {
+            Space::Lm(self.lm_start[r] * self.dim + off - n_u)
+        }
+    }
+}
+
 /// The rank whose range of `start` holds `i`.
 #[inline]
 fn owner(start: &[usize], i: usize) -> usize {
@@ -277,6 +301,19 @@ mod tests {
         assert_eq!(l1.local(11), None);
         assert_eq!((l1.u_space_first(), l1.lm_space_first()), (8, 4));
         assert_eq!(l1.lm_space(3, 1), 7);
+        // the u and λ spaces: each rank's u rows, then its λ rows, in order
+        let (mut u, mut lm) = (Vec::new(), Vec::new());
+        for g in 0..28 {
+            match l1.space(g) {
+                Space::U(j) => u.push(j),
+                Space::Lm(j) => lm.push(j),
+            }
+        }
+        assert_eq!((u, lm), ((0..20).collect(), (0..8).collect()));
+        assert_eq!((l1.space(12), l1.space(24)), (Space::U(8), Space::Lm(4)));
+        for k in 0..4 {
+            assert_eq!(l1.space(l1.lm(k, 1)), Space::Lm(l1.lm_space(k, 1)));
+        }
     }
 
     // Requirement: a plain FE problem numbers dof = new·d + component.

@@ -211,6 +211,9 @@ impl<'a> Clock<'a> {
         drop(g);
         let dt = self.ctx.max(t0.elapsed().as_secs_f64());
         self.times[p as usize] += dt;
+        // the freed heap back to the system: the next phase's large
+        // arrays are fresh mappings that could not reuse it
+        petsc::release_free_heap();
         if self.on && self.ctx.rank == 0 {
             println!("femfree: {name:<10} {dt:8.3} s  {}", detail(&r));
         }

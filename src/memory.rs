@@ -79,8 +79,8 @@ const MF_COUPLED_3D: f64 = 2_400.0;
 /// to coupled_mms_3d at K = 4 (605 MB per rank on 2 ranks) and
 /// coupled_large_3d (4.40 GiB); K = 3, not fitted: 338 against 286 MB.
 /// In 2D coupled_mms_2d at dilatation 1.6 and k = 8 (0.21 GB).
-const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 5_000.0];
-const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 20_700.0];
+const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 2_500.0];
+const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 21_200.0];
 
 /// Right-preconditioned GMRES keeps one vector per outer iteration (restart
 /// 300). "schur_amg"'s outer count is not flat in h: about 1.5 n^{1/3} (66,

@@ -11,6 +11,7 @@
 //! Plain FE eliminates its Dirichlet conditions before the matrix is made
 //! ([`eliminate`]: nodes held in every component leave the system); a
 //! coupled problem removes them symmetrically (`MatZeroRowsColumns`).
+pub mod augment;
 pub mod system;
 
 use crate::fe::{self, quadrature};

@@ -129,11 +129,36 @@ pub fn assemble(
             times.efg = since(t);
             let t = Instant::now();
             let csr = rows.into_csr();
+            // the rows' many small allocations freed: back to the system
+            // before PETSc's arrays are mapped
+            crate::petsc::release_free_heap();
             times.matrix = since(t);
             csr
         }
     };
     let t = Instant::now();
+    // the iterative Schur solvers take the augmented blocks
+    if let (Problem::Coupled(c), Some(g)) = (problem, glue.as_ref()) {
+        if scene.solver.preset.is_schur() {
+            let part = parts.fe.as_ref().expect("FE");
+            let mut held = vec![f64::NAN; layout.global_rows()];
+            for k in &c.fe.constraints {
+                held[layout.fe(part.new_of_old[k.node as usize] as usize, k.comp as usize)] = k.value;
+            }
+            let u_coords = owned_positions(problem, parts, layout);
+            let spec = super::augment::Augment {
+                held,
+                lumped: &g.lumped,
+                gamma: scene.solver.augment,
+                nest: scene.solver.nest,
+                u_coords: &u_coords,
+            };
+            let aug = super::augment::augment(ctx, layout, csr, rhs, spec)?;
+            times.matrix += since(t);
+            let quadrature_points = ctx.sum(qp as f64) as u64;
+            return Ok(System { a: aug.a, b: aug.b, x: aug.x, kept: None, held: 0, stats: aug.stats, quadrature_points, glue, times });
+        }
+    }
     let mut x0 = vec![0.0; layout.local_rows()];
     let (csr, first, kept) = match problem {
         Problem::Fe(fe) if !fe.constraints.is_empty() => {

@@ -1,6 +1,5 @@
 //! Distributed sparse matrices (MPIAIJ with a block size).
 use super::error::chk;
-use super::is::IndexSet;
 use super::vec::Vector;
 use super::{comm_world, Int, Result};
 use femfree_ffi as ffi;
@@ -11,6 +10,9 @@ pub struct Matrix {
     /// CSR arrays PETSc works on in place (see [`Matrix::aij_in_place`]);
     /// dropped after `MatDestroy` (fields drop after `Drop::drop`).
     _storage: Option<Box<CsrStorage>>,
+    /// The blocks a MatNest made by [`Matrix::nest_of`] references, whose
+    /// in-place storage must outlive it (dropped after `MatDestroy` too).
+    _blocks: Vec<Matrix>,
 }
 
 /// The diagonal ("d") and off-diagonal ("o") CSR blocks of this rank's rows.
@@ -65,31 +67,33 @@ impl Matrix {
         let st = if size == 1 {
             CsrStorage { di: rowptr, dj: cols, da: vals, oi: Vec::new(), oj: Vec::new(), oa: Vec::new() }
         } else {
-            let mut st = CsrStorage {
-                di: Vec::with_capacity(local + 1),
-                dj: Vec::with_capacity(cols.len()),
-                da: Vec::with_capacity(cols.len()),
-                oi: Vec::with_capacity(local + 1),
-                oj: Vec::new(),
-                oa: Vec::new(),
-            };
-            st.di.push(0);
-            st.oi.push(0);
+            // split in place: the diagonal block's entries move forward in
+            // the given arrays (never past where they are read), the few
+            // off-diagonal ones (columns of other ranks) go to their own
+            let (mut di, mut dj, mut da) = (rowptr, cols, vals);
+            let (mut oi, mut oj, mut oa) = (Vec::with_capacity(local + 1), Vec::new(), Vec::new());
+            oi.push(0);
+            let (mut w, mut start) = (0, 0);
             for r in 0..local {
-                for k in rowptr[r] as usize..rowptr[r + 1] as usize {
-                    let c = cols[k];
+                let end = di[r + 1] as usize;
+                for k in start..end {
+                    let c = dj[k];
                     if (lo..hi).contains(&c) {
-                        st.dj.push(c - lo);
-                        st.da.push(vals[k]);
+                        dj[w] = c - lo;
+                        da[w] = da[k];
+                        w += 1;
                     } else {
-                        st.oj.push(c);
-                        st.oa.push(vals[k]);
+                        oj.push(c);
+                        oa.push(da[k]);
                     }
                 }
-                st.di.push(st.dj.len() as Int);
-                st.oi.push(st.oj.len() as Int);
+                di[r + 1] = w as Int;
+                oi.push(oj.len() as Int);
+                start = end;
             }
-            st
+            dj.truncate(w);
+            da.truncate(w);
+            CsrStorage { di, dj, da, oi, oj, oa }
         };
         let mut st = Box::new(st);
         let mut raw: ffi::Mat = std::ptr::null_mut();
@@ -116,7 +120,7 @@ impl Matrix {
                     &mut raw
                 ))?;
             }
-            let m = Matrix { raw, _storage: Some(st) };
+            let m = Matrix { raw, _storage: Some(st), _blocks: Vec::new() };
             chk!(MatSetBlockSize(m.raw, bs as Int))?;
             chk!(MatSetOption(m.raw, ffi::MAT_NEW_NONZERO_ALLOCATION_ERR, ffi::PETSC_TRUE))?;
             Ok(m)
@@ -167,24 +171,7 @@ impl Matrix {
 
     /// A matrix PETSc made and owns the storage of.
     fn owned(raw: ffi::Mat) -> Matrix {
-        Matrix { raw, _storage: None }
-    }
-
-    /// The block of the given rows and columns: each rank lists its own rows
-    /// and the columns of its diagonal part (collective).
-    pub fn sub(&self, rows: &IndexSet, cols: &IndexSet) -> Result<Matrix> {
-        let mut raw: ffi::Mat = std::ptr::null_mut();
-        // SAFETY: handles valid; a new Mat is written.
-        unsafe { chk!(MatCreateSubMatrix(self.raw, rows.raw, cols.raw, ffi::MAT_INITIAL_MATRIX, &mut raw))? };
-        Ok(Matrix::owned(raw))
-    }
-
-    /// A copy, values and pattern (collective).
-    pub fn copy(&self) -> Result<Matrix> {
-        let mut raw: ffi::Mat = std::ptr::null_mut();
-        // SAFETY: handle valid; a new Mat owning its storage is written.
-        unsafe { chk!(MatDuplicate(self.raw, ffi::MAT_COPY_VALUES, &mut raw))? };
-        Ok(Matrix::owned(raw))
+        Matrix { raw, _storage: None, _blocks: Vec::new() }
     }
 
     /// Rows scaled: A ← diag(l) A.
@@ -199,20 +186,34 @@ impl Matrix {
         unsafe { chk!(MatDiagonalScale(self.raw, l.raw, l.raw)) }
     }
 
-    /// Selfᵀ · other, a new matrix (collective).
-    pub fn transpose_mat_mult(&self, other: &Matrix) -> Result<Matrix> {
+    /// The Gram product AᵀA (collective), on several ranks by PETSc's
+    /// "nonscalable" algorithm, which forms Aᵀ: at 1.3 M dofs it takes 7 s where the
+    /// default for many columns ("scalable") takes 13 s, for 0.4 GB more
+    /// transient memory per rank.
+    pub fn gram(&self) -> Result<Matrix> {
         let mut raw: ffi::Mat = std::ptr::null_mut();
-        // SAFETY: handles valid; PETSC_DEFAULT fill estimate; a new Mat is written.
-        unsafe { chk!(MatTransposeMatMult(self.raw, other.raw, ffi::MAT_INITIAL_MATRIX, ffi::PETSC_DEFAULT as f64, &mut raw))? };
-        Ok(Matrix::owned(raw))
-    }
-
-    /// self ← self + a·x, with x's pattern merged in (collective). Only for
-    /// matrices PETSc owns the storage of: ours in place keep their pattern.
-    pub fn axpy(&mut self, a: f64, x: &Matrix) -> Result<()> {
-        assert!(self._storage.is_none(), "axpy changes the pattern: not on a matrix built in place");
-        // SAFETY: handles valid; PETSc replaces our Mat's contents in place.
-        unsafe { chk!(MatAXPY(self.raw, a, x.raw, ffi::DIFFERENT_NONZERO_PATTERN)) }
+        // SAFETY: handle valid; the product object is created, configured and
+        // computed in order; the algorithm name is NUL-terminated static.
+        unsafe {
+            chk!(MatProductCreate(self.raw, self.raw, std::ptr::null_mut(), &mut raw))?;
+            let m = Matrix::owned(raw);
+            chk!(MatProductSetType(m.raw, ffi::MATPRODUCT_AtB))?;
+            // MatProductSetFromOptions picks its own default for AᵀB over
+            // ours: the algorithm goes through the options, under a prefix
+            // of this product alone
+            // (on several ranks: MPIAIJ's names; SeqAIJ has others)
+            let mut size = 0;
+            ffi::MPI_Comm_size(comm_world(), &mut size);
+            if size > 1 {
+                chk!(MatSetOptionsPrefix(m.raw, c"femfree_gram_".as_ptr()))?;
+                chk!(PetscOptionsSetValue(std::ptr::null_mut(), c"-femfree_gram_mat_product_algorithm".as_ptr(), c"nonscalable".as_ptr()))?;
+            }
+            chk!(MatProductSetFill(m.raw, ffi::PETSC_DEFAULT as f64))?;
+            chk!(MatProductSetFromOptions(m.raw))?;
+            chk!(MatProductSymbolic(m.raw))?;
+            chk!(MatProductNumeric(m.raw))?;
+            Ok(m)
+        }
     }
 
     /// The 2×2 block matrix [a00 a01; a10 a11] (MatNest; a missing block is
@@ -228,6 +229,17 @@ impl Matrix {
         Ok(Matrix::owned(raw))
     }
 
+    /// The 2×2 block matrix of [`Matrix::nest`] that owns its blocks (ours
+    /// in place among them), so they live as long as it does.
+    pub fn nest_of(blocks: [[Option<Matrix>; 2]; 2]) -> Result<Matrix> {
+        let mut m = {
+            let [[a, b], [c, e]] = &blocks;
+            Matrix::nest([[a.as_ref(), b.as_ref()], [c.as_ref(), e.as_ref()]])?
+        };
+        m._blocks = blocks.into_iter().flatten().flatten().collect();
+        Ok(m)
+    }
+
     /// The same operator as one AIJ matrix (collective).
     pub fn to_aij(&self) -> Result<Matrix> {
         let mut raw: ffi::Mat = std::ptr::null_mut();
@@ -237,6 +249,29 @@ impl Matrix {
     }
 
     /// Sets the block size (rows and columns).
+    /// This rank's rows, as global row indices.
+    pub fn row_range(&self) -> Result<std::ops::Range<usize>> {
+        let (mut lo, mut hi) = (0, 0);
+        // SAFETY: valid handle; writes the ownership range.
+        unsafe { chk!(MatGetOwnershipRange(self.raw, &mut lo, &mut hi))? };
+        Ok(lo as usize..hi as usize)
+    }
+
+    /// `f` of the (sorted, global) columns and the values of global row `r`,
+    /// one of this rank's.
+    pub fn with_row<R>(&self, r: usize, f: impl FnOnce(&[Int], &[f64]) -> R) -> Result<R> {
+        let (mut n, mut c, mut v): (Int, *const Int, *const f64) = (0, std::ptr::null(), std::ptr::null());
+        // SAFETY: r is a local row; PETSc lends n columns and values until
+        // the paired MatRestoreRow, and the slices do not outlive it.
+        unsafe {
+            chk!(MatGetRow(self.raw, r as Int, &mut n, &mut c, &mut v))?;
+            let out =
+                if n > 0 { f(std::slice::from_raw_parts(c, n as usize), std::slice::from_raw_parts(v, n as usize)) } else { f(&[], &[]) };
+            chk!(MatRestoreRow(self.raw, r as Int, &mut n, &mut c, &mut v))?;
+            Ok(out)
+        }
+    }
+
     pub fn set_block_size(&mut self, bs: usize) -> Result<()> {
         // SAFETY: valid handle.
         unsafe { chk!(MatSetBlockSize(self.raw, bs as Int)) }

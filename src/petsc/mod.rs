@@ -85,3 +85,15 @@ impl Drop for Petsc {
 pub(crate) fn cstring(s: &str) -> CString {
     CString::new(s).unwrap_or_else(|_| CString::new(s.replace('\0', "")).expect("NULs removed"))
 }
+
+extern "C" {
+    /// glibc: returns the heap's free pages to the system.
+    fn malloc_trim(pad: usize) -> i32;
+}
+
+/// Returns the free pages of the C heap (where Rust's and PETSc's small
+/// allocations live) to the system.
+pub fn release_free_heap() {
+    // SAFETY: malloc_trim only reads and madvises the allocator's own free lists.
+    unsafe { malloc_trim(0) };
+}

@@ -253,7 +253,7 @@ pub fn solve_problem(
                 nest: scene.solver.nest,
                 aux: Box::new(|| aux::build(scene, c, parts, layout)),
             };
-            let (rep, times) = saddle::solve(ctx, &mut sys.a, &mut sys.b, &mut sys.x, spec)?;
+            let (rep, times) = saddle::solve(ctx, &sys.a, &sys.b, &mut sys.x, spec)?;
             Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })
         }
         _ => {

@@ -19,9 +19,9 @@
 //!   S_γ⁻¹ ≈ P = −W⁻¹ (E A_Ξ + γ W) W⁻¹, a sparse matrix that the λ split
 //!   applies as its preconditioner (PCMAT): spectrally equivalent under
 //!   refinement, unlike `selfp` (A₁₁ = 0 here).
-//! - **Matrix kind.** A_γ replaces A inside the assembled monolithic system
-//!   (Dirichlet conditions already in), which is the operator itself (AIJ),
-//!   or its blocks are copied out and joined as a MatNest that replaces it.
+//! - **Matrix kind.** The assembly hands over A_γ, Bᵀ and B as a MatNest
+//!   (PCFIELDSPLIT takes its blocks as they are) or joined as one AIJ
+//!   (`solver.nest = false`; the split then copies its u block out).
 use super::SolveTimes;
 use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
@@ -62,12 +62,10 @@ pub struct SaddleReport {
     pub matrix: &'static str,
 }
 
-/// Solves the saddle point `a x = b` (a assembled, Dirichlet rows
-/// eliminated) with the options in PETSc's database (collective). `a` and
-/// `b` are augmented in place (the u block becomes A_γ, b_u gains
-/// γ Bᵀ W⁻¹ b_λ; the solution is the same): no copy of the u block is kept
-/// beside it.
-pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &mut Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), Error> {
+/// Solves the augmented saddle point `a x = b` (assembly::augment: A_γ in
+/// the u block, the Dirichlet rows out) with the options in PETSc's
+/// database (collective).
+pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Result<(SaddleReport, SolveTimes), Error> {
     let t0 = std::time::Instant::now();
     let l = s.layout;
     let d = l.dim;
@@ -76,40 +74,6 @@ pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &mut Vector, x: &mut Vector, s: Saddl
     let (lm_first, u_first) = (l.lm_space_first(), l.u_space_first());
     let is_u = IndexSet::stride(u_rows.start, n_u, d)?;
     let is_lm = IndexSet::stride(lm_rows.start, n_lm, d)?;
-    // γ Bᵀ W⁻¹ B = CᵀC with C = (γ/W)^{1/2} B: B is a's λ rows over all
-    // its columns (nonzero in the u columns only), so CᵀC lies in the u
-    // block; a ← CᵀC + a, the assembled a (our storage) then freed
-    let mut w_isqrt = Vector::mpi(n_lm, d)?;
-    w_isqrt.with_local_mut(|v| {
-        for (o, w) in v.iter_mut().zip(s.lumped) {
-            *o = (s.gamma / w).sqrt();
-        }
-    })?;
-    // the right-hand side augmented alike, b_u += γ Bᵀ W⁻¹ b_λ: b_λ is
-    // −B x_held, nonzero where the band meets a prescribed displacement,
-    // and without the term λ would come out shifted by γ W⁻¹ b_λ (u is the
-    // same either way). Bᵀ t is a's u rows times t on the λ rows.
-    let mut t = b.duplicate()?;
-    let lm_local = lm_rows.start - l.first()..lm_rows.end - l.first();
-    let b_lm = b.with_local(|v| v[lm_local.clone()].to_vec())?;
-    t.with_local_mut(|v| {
-        v.fill(0.0);
-        for ((o, bl), w) in v[lm_local.clone()].iter_mut().zip(&b_lm).zip(s.lumped) {
-            *o = s.gamma / w * bl;
-        }
-    })?;
-    let mut bt_t = b.duplicate()?;
-    a.mult(&t, &mut bt_t)?;
-    drop(t);
-    let bt_t = bt_t.with_local(|v| v.to_vec())?;
-    b.with_local_mut(|v| v.iter_mut().zip(&bt_t).for_each(|(o, y)| *o += y))?;
-    drop(bt_t);
-    let mut c = a.sub(&is_lm, &IndexSet::stride(l.first(), l.local_rows(), d)?)?;
-    c.scale_rows(&w_isqrt)?;
-    let mut a_gamma = c.transpose_mat_mult(&c)?;
-    drop(c);
-    a_gamma.axpy(1.0, a)?;
-    *a = a_gamma;
     let coords = coordinates(&s.u_coords[..n_u / d], d)?;
     is_u.set_rigid_body_near_null_space(&coords)?;
     // P = −W⁻¹ (E A_Ξ + γ W) W⁻¹ on the λ space
@@ -131,16 +95,6 @@ pub fn solve(ctx: &Ctx, a: &mut Matrix, b: &mut Vector, x: &mut Vector, s: Saddl
         }
     })?;
     p.scale_rows_columns(&w_inv)?;
-    // the blocks of A_γ copied out and joined as a MatNest, which then
-    // replaces the AIJ a (freed): PCFIELDSPLIT takes a MatNest's blocks
-    // as they are, where it copies the u block out of an AIJ matrix
-    if s.nest {
-        let mut k = a.sub(&is_u, &is_u)?;
-        k.set_block_size(d)?;
-        k.set_rigid_body_near_null_space(&coords)?;
-        let (bb, bt) = (a.sub(&is_lm, &is_u)?, a.sub(&is_u, &is_lm)?);
-        *a = Matrix::nest([[Some(&k), Some(&bt)], [Some(&bb), None]])?;
-    }
     // declared before the solver, which references its matrices
     let aux;
     let mut ksp = super::collective(ctx, Ksp::saddle(a, [("u", &is_u), ("lm", &is_lm)], &p))?;
