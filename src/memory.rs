@@ -76,13 +76,13 @@ const MF_COUPLED_3D: f64 = 2_400.0;
 /// per meshfree dof: the saddle point with A_γ in place of A, its blocks
 /// as a MatNest (nothing copied by the fieldsplit), BoomerAMG's copy and
 /// hierarchy, and the EFG shape functions. In 3D fitted, with [`krylov`],
-/// to coupled_mms_3d at K = 4 (450 MiB per rank on 2 ranks) and
-/// coupled_large_3d (3.15 GiB), with A_γ built in place
-/// (assembly::augment); K = 3, not fitted: 268 against 192 MiB. In 2D
-/// coupled_mms_2d at dilatation 1.6 and k = 8 (fitted to 0.21 GB before
-/// A_γ was built in place; 186 against 134 MiB now).
+/// to coupled_large_3d (2.89 GiB per rank on 2 ranks, A_γ built in place
+/// by assembly::augment); not fitted: coupled_mms_3d at K = 4 411 against
+/// 361 MiB, K = 3 250 against 191 MiB. In 2D fitted to coupled_mms_2d at
+/// dilatation 1.6 and k = 8 before A_γ was built in place (0.21 GB; 186
+/// against 113 MiB now): the guard errs on the safe side there.
 const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 2_500.0];
-const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 21_200.0];
+const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 15_300.0];
 
 /// Right-preconditioned GMRES keeps one vector per outer iteration (restart
 /// 300). "schur_amg"'s outer count is not flat in h: about 1.5 n^{1/3} (66,

@@ -79,7 +79,8 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
     for r in 0..n_u {
         let end = rowptr[r + 1] as usize;
         if let Some(x) = held(first + r) {
-            assert!(w < end, "a held row holds its diagonal");
+            // its one entry goes where the row's first was read (w ≤ start)
+            assert!(w < end, "a held FE row is not empty (it holds its stiffness)");
             cols[w] = u_index(first + r);
             vals[w] = dscale;
             w += 1;
@@ -188,6 +189,8 @@ fn merge_from_the_back<E>(rowptr: &mut [Int], cols: &mut Vec<Int>, vals: &mut Ve
         merged[r + 1] = merged[r] + n;
     }
     let total = merged[rows] as usize;
+    cols.reserve_exact(total - cols.len());
+    vals.reserve_exact(total - vals.len());
     cols.resize(total, 0);
     vals.resize(total, 0.0);
     for r in (0..rows).rev() {

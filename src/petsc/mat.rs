@@ -192,8 +192,9 @@ impl Matrix {
     /// transient memory per rank.
     pub fn gram(&self) -> Result<Matrix> {
         let mut raw: ffi::Mat = std::ptr::null_mut();
-        // SAFETY: handle valid; the product object is created, configured and
-        // computed in order; the algorithm name is NUL-terminated static.
+        // SAFETY: handle valid; the product object is created, configured,
+        // computed and cleared in order (it references `self` only until
+        // MatProductClear); the option strings are NUL-terminated statics.
         unsafe {
             chk!(MatProductCreate(self.raw, self.raw, std::ptr::null_mut(), &mut raw))?;
             let m = Matrix::owned(raw);
@@ -212,6 +213,11 @@ impl Matrix {
             chk!(MatProductSetFromOptions(m.raw))?;
             chk!(MatProductSymbolic(m.raw))?;
             chk!(MatProductNumeric(m.raw))?;
+            // the product holds references to `self` and the algorithm's
+            // intermediates until cleared: released here, so that `self`
+            // (whose in-place arrays its owner may free) is not held past
+            // its owner's drop, and the intermediates go at once
+            chk!(MatProductClear(m.raw))?;
             Ok(m)
         }
     }
@@ -248,7 +254,6 @@ impl Matrix {
         Ok(Matrix::owned(raw))
     }
 
-    /// Sets the block size (rows and columns).
     /// This rank's rows, as global row indices.
     pub fn row_range(&self) -> Result<std::ops::Range<usize>> {
         let (mut lo, mut hi) = (0, 0);
@@ -272,6 +277,7 @@ impl Matrix {
         }
     }
 
+    /// Sets the block size (rows and columns).
     pub fn set_block_size(&mut self, bs: usize) -> Result<()> {
         // SAFETY: valid handle.
         unsafe { chk!(MatSetBlockSize(self.raw, bs as Int)) }
