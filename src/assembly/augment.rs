@@ -126,13 +126,7 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
     crate::petsc::release_free_heap();
     let mut k = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, rowptr, cols, vals)?;
     k.assemble()?;
-    let mut coords = Vector::mpi(n_u, d)?;
-    coords.with_local_mut(|s| {
-        for (i, p) in g.u_coords.iter().enumerate() {
-            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
-        }
-    })?;
-    k.set_rigid_body_near_null_space(&coords)?;
+    k.set_rigid_body_near_null_space(&super::system::coordinates(g.u_coords, d)?)?;
     let mut bt = Matrix::aij_rect_in_place(lm_first..lm_first + n_lm, d, bt_ptr, bt_cols, bt_vals)?;
     bt.assemble()?;
     let mut bb = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, b_ptr, b_cols, b_vals)?;
@@ -155,7 +149,7 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
             memory_bytes: s.memory_bytes + m.memory_bytes,
         })
     })?;
-    let nest = Matrix::nest_of([[Some(k), Some(bt)], [Some(bb), None]])?;
+    let nest = Matrix::nest([[Some(k), Some(bt)], [Some(bb), None]])?;
     let a = if g.nest { nest } else { nest.to_aij()? };
     Ok(Augmented { a, b, x, stats })
 }

@@ -142,8 +142,8 @@ pub fn assemble(
         if scene.solver.preset.is_schur() {
             let part = parts.fe.as_ref().expect("FE");
             let mut held = vec![f64::NAN; layout.global_rows()];
-            for k in &c.fe.constraints {
-                held[layout.fe(part.new_of_old[k.node as usize] as usize, k.comp as usize)] = k.value;
+            for (g, v) in held_dofs(&c.fe, part, layout) {
+                held[g] = v;
             }
             let u_coords = owned_positions(problem, parts, layout);
             let spec = super::augment::Augment {
@@ -179,22 +179,33 @@ pub fn assemble(
     if !matches!(problem, Problem::Coupled(_)) {
         // the solver of a coupled problem sets the near-null space on its u split
         let positions = owned_positions(problem, parts, layout);
-        let nodes: Vec<usize> = match &kept {
-            Some(k) => k.iter().step_by(d).map(|&r| r / d).collect(),
-            None => (0..positions.len()).collect(),
+        let kept_points: Vec<[f64; 3]> = match &kept {
+            Some(k) => k.iter().step_by(d).map(|&r| positions[r / d]).collect(),
+            None => positions,
         };
-        let mut coords = Vector::mpi(nodes.len() * d, d)?;
-        coords.with_local_mut(|s| {
-            for (i, &n) in nodes.iter().enumerate() {
-                s[i * d..(i + 1) * d].copy_from_slice(&positions[n][..d]);
-            }
-        })?;
-        a.set_rigid_body_near_null_space(&coords)?;
+        a.set_rigid_body_near_null_space(&coordinates(&kept_points, d)?)?;
     }
     let stats = a.stats()?;
     times.matrix += since(t);
     let held = layout.global_rows() - ctx.sum(kept.as_ref().map_or(layout.local_rows(), |k| k.len()) as f64) as usize;
     Ok(System { a, b, x, kept, held, stats, quadrature_points: ctx.sum(qp as f64) as u64, glue, times })
+}
+
+/// Points as a vector of block size d (the rigid-body near-null space's
+/// input), this rank's part.
+pub fn coordinates(points: &[[f64; 3]], d: usize) -> Result<Vector, crate::petsc::PetscError> {
+    let mut v = Vector::mpi(points.len() * d, d)?;
+    v.with_local_mut(|s| {
+        for (i, p) in points.iter().enumerate() {
+            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
+        }
+    })?;
+    Ok(v)
+}
+
+/// The global rows and values of the FE Dirichlet conditions, all ranks'.
+fn held_dofs<'a>(fe: &'a FeDomain, part: &'a Partition, layout: &'a BlockLayout) -> impl Iterator<Item = (usize, f64)> + 'a {
+    fe.constraints.iter().map(|c| (layout.fe(part.new_of_old[c.node as usize] as usize, c.comp as usize), c.value))
 }
 
 /// The positions of this rank's u rows' nodes: its FE nodes, then its
@@ -433,14 +444,8 @@ fn dirichlet(
     part: &Partition,
     layout: &BlockLayout,
 ) -> Result<(), Error> {
-    let (rows, vals): (Vec<Int>, Vec<f64>) = fe
-        .constraints
-        .iter()
-        .filter_map(|c| {
-            let g = layout.fe(part.new_of_old[c.node as usize] as usize, c.comp as usize);
-            layout.local(g).map(|_| (g as Int, c.value))
-        })
-        .unzip();
+    let (rows, vals): (Vec<Int>, Vec<f64>) =
+        held_dofs(fe, part, layout).filter(|&(g, _)| layout.local(g).is_some()).map(|(g, v)| (g as Int, v)).unzip();
     x.set_values(&rows, &vals, false)?;
     x.assemble()?;
     let mut diag = b.duplicate()?;

@@ -10,7 +10,7 @@ pub struct Matrix {
     /// CSR arrays PETSc works on in place (see [`Matrix::aij_in_place`]);
     /// dropped after `MatDestroy` (fields drop after `Drop::drop`).
     _storage: Option<Box<CsrStorage>>,
-    /// The blocks a MatNest made by [`Matrix::nest_of`] references, whose
+    /// The blocks a MatNest made by [`Matrix::nest`] references, whose
     /// in-place storage must outlive it (dropped after `MatDestroy` too).
     _blocks: Vec<Matrix>,
 }
@@ -224,24 +224,17 @@ impl Matrix {
 
     /// The 2×2 block matrix [a00 a01; a10 a11] (MatNest; a missing block is
     /// zero). Each rank's rows are its rows of block row 0, then of block row
-    /// 1: the layout of the monolithic matrix. The blocks are referenced, not
-    /// copied.
-    pub fn nest(blocks: [[Option<&Matrix>; 2]; 2]) -> Result<Matrix> {
-        let mats: Vec<ffi::Mat> = blocks.iter().flatten().map(|b| b.map_or(std::ptr::null_mut(), |m| m.raw)).collect();
+    /// 1: the layout of the monolithic matrix. PETSc references the blocks,
+    /// and the nest owns them (ours in place among them), so they live as
+    /// long as it does.
+    pub fn nest(blocks: [[Option<Matrix>; 2]; 2]) -> Result<Matrix> {
+        let mats: Vec<ffi::Mat> = blocks.iter().flatten().map(|b| b.as_ref().map_or(std::ptr::null_mut(), |m| m.raw)).collect();
         let mut raw: ffi::Mat = std::ptr::null_mut();
         // SAFETY: four handles (or null) in row-major order; null IS lists
-        // make the contiguous per-rank layout; PETSc references the blocks.
+        // make the contiguous per-rank layout; the blocks are kept in the
+        // returned Matrix, dropped after its MatDestroy.
         unsafe { chk!(MatCreateNest(comm_world(), 2, std::ptr::null(), 2, std::ptr::null(), mats.as_ptr(), &mut raw))? };
-        Ok(Matrix::owned(raw))
-    }
-
-    /// The 2×2 block matrix of [`Matrix::nest`] that owns its blocks (ours
-    /// in place among them), so they live as long as it does.
-    pub fn nest_of(blocks: [[Option<Matrix>; 2]; 2]) -> Result<Matrix> {
-        let mut m = {
-            let [[a, b], [c, e]] = &blocks;
-            Matrix::nest([[a.as_ref(), b.as_ref()], [c.as_ref(), e.as_ref()]])?
-        };
+        let mut m = Matrix::owned(raw);
         m._blocks = blocks.into_iter().flatten().flatten().collect();
         Ok(m)
     }

@@ -23,6 +23,7 @@
 //!   (PCFIELDSPLIT takes its blocks as they are) or joined as one AIJ
 //!   (`solver.nest = false`; the split then copies its u block out).
 use super::SolveTimes;
+use crate::assembly::system::coordinates;
 use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
 use crate::petsc::{IndexSet, Int, Ksp, Matrix, SolveReport, Vector};
@@ -112,15 +113,4 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
     let (rep, times) = super::run(&mut ksp, b, x, t0)?;
     let split_iterations = ksp.split_iterations()?;
     Ok((SaddleReport { outer: rep, split_iterations, gamma: s.gamma, matrix: if s.nest { "nest" } else { "aij" } }, times))
-}
-
-/// The nodes' positions as a vector of block size d, this rank's part.
-fn coordinates(points: &[[f64; 3]], d: usize) -> Result<Vector, crate::petsc::PetscError> {
-    let mut v = Vector::mpi(points.len() * d, d)?;
-    v.with_local_mut(|s| {
-        for (i, p) in points.iter().enumerate() {
-            s[i * d..(i + 1) * d].copy_from_slice(&p[..d]);
-        }
-    })?;
-    Ok(v)
 }
