@@ -201,6 +201,12 @@ impl BlockLayout {
         (self.fe_start[self.rank] + self.mf_start[self.rank]) * self.dim
     }
 
+    /// Each rank's first row in the u space alone, and the u space's size
+    /// last (len ranks + 1).
+    pub fn u_space_starts(&self) -> Vec<usize> {
+        (0..=self.ranks()).map(|r| (self.fe_start[r] + self.mf_start[r]) * self.dim).collect()
+    }
+
     /// This rank's first row in the λ space alone.
     pub fn lm_space_first(&self) -> usize {
         self.lm_start[self.rank] * self.dim

@@ -110,19 +110,15 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
     rowptr.truncate(n_u + 1);
     cols.truncate(w);
     vals.truncate(w);
-    // CᵀC with C = (γ/W)^{1/2} B, on this rank's u rows
+    // CᵀC with C = (γ/W)^{1/2} B, row by row into this rank's u rows
     let scale: Vec<f64> = g.lumped.iter().map(|w| (g.gamma / w).sqrt()).collect();
     let c_vals: Vec<f64> =
         (0..n_lm).flat_map(|r| (b_ptr[r]..b_ptr[r + 1]).map(move |k| (r, k as usize))).map(|(r, k)| scale[r] * b_vals[k]).collect();
-    let ctc = {
-        let mut c = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, b_ptr.clone(), b_cols.clone(), c_vals)?;
-        c.assemble()?;
-        c.gram()?
-    };
-    let lo = ctc.row_range()?.start;
-    assert_eq!(ctc.row_range()?.len(), n_u, "CᵀC has the u rows");
-    merge_from_the_back(&mut rowptr, &mut cols, &mut vals, &|r, f| ctc.with_row(lo + r, |c, v| f(c, v)))?;
-    drop(ctc);
+    {
+        let c = CRows::gather(ctx, layout, &b_ptr, &b_cols, c_vals);
+        let mut gram = Gram::new(&c, &bt_ptr, &bt_cols, u_first, *layout.u_space_starts().last().expect("ranks + 1"));
+        merge_from_the_back(&mut rowptr, &mut cols, &mut vals, &mut |r, f| gram.row(r, f));
+    }
     crate::petsc::release_free_heap();
     let mut k = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, rowptr, cols, vals)?;
     k.assemble()?;
@@ -156,13 +152,13 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
 
 /// A sparse matrix's row r as sorted columns and values, handed to the
 /// closure it is given.
-type RowOf<'a, E> = &'a dyn Fn(usize, &mut dyn FnMut(&[Int], &[f64])) -> Result<(), E>;
+type RowOf<'a> = &'a mut dyn FnMut(usize, &mut dyn FnMut(&[Int], &[f64]));
 
 /// Rows (`rowptr`, `cols`, `vals`, columns sorted) ← themselves + `add`
 /// (the same rows), in the same arrays: they grow to the merged size and
 /// each row is merged from its end, last row first, so an entry is only
 /// ever written at or after the place it is read from.
-fn merge_from_the_back<E>(rowptr: &mut [Int], cols: &mut Vec<Int>, vals: &mut Vec<f64>, add: RowOf<E>) -> Result<(), E> {
+fn merge_from_the_back(rowptr: &mut [Int], cols: &mut Vec<Int>, vals: &mut Vec<f64>, add: RowOf) {
     let rows = rowptr.len() - 1;
     let mut merged = vec![0 as Int; rows + 1];
     for r in 0..rows {
@@ -179,7 +175,7 @@ fn merge_from_the_back<E>(rowptr: &mut [Int], cols: &mut Vec<Int>, vals: &mut Ve
                 }
                 n += 1;
             }
-        })?;
+        });
         merged[r + 1] = merged[r] + n;
     }
     let total = merged[rows] as usize;
@@ -205,11 +201,127 @@ fn merge_from_the_back<E>(rowptr: &mut [Int], cols: &mut Vec<Int>, vals: &mut Ve
                     j -= 1;
                 }
             }
-        })?;
+        });
         debug_assert_eq!(p, merged[r] as usize);
     }
     rowptr.copy_from_slice(&merged);
-    Ok(())
+}
+
+/// The rows of C = (γ/W)^{1/2} B that this rank's rows of CᵀC read: its
+/// own λ rows, and the other ranks' λ rows with a column among its u rows
+/// (sent by their owners, one exchange). Columns are u-space indices.
+struct CRows<'a> {
+    /// This rank's rows: λ-space indices `first..first + ptr.len() - 1`.
+    first: usize,
+    ptr: &'a [Int],
+    cols: &'a [Int],
+    vals: Vec<f64>,
+    /// The other ranks' rows, by increasing λ-space index.
+    ghost: Vec<usize>,
+    ghost_rows: LocalCsr,
+}
+
+impl<'a> CRows<'a> {
+    /// This rank's rows (`ptr`, `cols`, the scaled `vals`) and the others'
+    /// (collective).
+    fn gather(ctx: &Ctx, layout: &BlockLayout, ptr: &'a [Int], cols: &'a [Int], vals: Vec<f64>) -> CRows<'a> {
+        let first = layout.lm_space_first();
+        let starts = layout.u_space_starts();
+        let owner = |c: Int| starts.partition_point(|&s| s <= c as usize) - 1;
+        let mut to = vec![Vec::new(); ctx.size];
+        for r in 0..ptr.len() - 1 {
+            let (a, b) = (ptr[r] as usize, ptr[r + 1] as usize);
+            // the columns are sorted, so their owners come in order
+            let mut last = None;
+            for &c in &cols[a..b] {
+                let q = owner(c);
+                if q != ctx.rank && last != Some(q) {
+                    // integers below 2^53 travel exactly as f64
+                    let m = &mut to[q];
+                    m.extend([(first + r) as f64, (b - a) as f64]);
+                    m.extend(cols[a..b].iter().map(|&c| c as f64));
+                    m.extend_from_slice(&vals[a..b]);
+                }
+                last = Some(q);
+            }
+        }
+        let got = if ctx.size > 1 { ctx.exchange(&to) } else { Vec::new() };
+        drop(to);
+        // in rank order, each rank's rows in order: by increasing index
+        let mut ghost = Vec::new();
+        let mut g = LocalCsr { rowptr: vec![0], cols: Vec::new(), vals: Vec::new() };
+        let mut at = 0;
+        while at < got.len() {
+            let (j, n) = (got[at] as usize, got[at + 1] as usize);
+            ghost.push(j);
+            g.cols.extend(got[at + 2..at + 2 + n].iter().map(|&c| c as Int));
+            g.vals.extend_from_slice(&got[at + 2 + n..at + 2 + 2 * n]);
+            g.rowptr.push(g.cols.len() as Int);
+            at += 2 + 2 * n;
+        }
+        debug_assert!(ghost.windows(2).all(|w| w[0] < w[1]));
+        CRows { first, ptr, cols, vals, ghost, ghost_rows: g }
+    }
+
+    /// The columns and values of row j (λ-space index).
+    fn row(&self, j: usize) -> (&[Int], &[f64]) {
+        if j >= self.first && j + 1 < self.first + self.ptr.len() {
+            let r = j - self.first;
+            let (a, b) = (self.ptr[r] as usize, self.ptr[r + 1] as usize);
+            return (&self.cols[a..b], &self.vals[a..b]);
+        }
+        let r = self.ghost.binary_search(&j).expect("a λ row with a column here was sent here");
+        let (a, b) = (self.ghost_rows.rowptr[r] as usize, self.ghost_rows.rowptr[r + 1] as usize);
+        (&self.ghost_rows.cols[a..b], &self.ghost_rows.vals[a..b])
+    }
+}
+
+/// Rows of CᵀC, one at a time: (CᵀC)_{r·} = Σ_j C_{jr} C_{j·} over the λ
+/// rows j of Bᵀ's row r (B's pattern is symmetric to Bᵀ's, and C_{jr} is
+/// read from row j, so CᵀC is symmetric to the last bit), summed in a
+/// dense accumulator over the u space.
+struct Gram<'a> {
+    c: &'a CRows<'a>,
+    bt_ptr: &'a [Int],
+    bt_cols: &'a [Int],
+    u_first: usize,
+    acc: Vec<f64>,
+    stamp: Vec<u32>,
+    now: u32,
+    touched: Vec<Int>,
+    vals: Vec<f64>,
+}
+
+impl<'a> Gram<'a> {
+    fn new(c: &'a CRows<'a>, bt_ptr: &'a [Int], bt_cols: &'a [Int], u_first: usize, u_dofs: usize) -> Gram<'a> {
+        Gram { c, bt_ptr, bt_cols, u_first, acc: vec![0.0; u_dofs], stamp: vec![0; u_dofs], now: 0, touched: Vec::new(), vals: Vec::new() }
+    }
+
+    /// Row r (a local u row) of CᵀC, sorted, handed to `f`.
+    fn row(&mut self, r: usize, f: &mut dyn FnMut(&[Int], &[f64])) {
+        self.now += 1;
+        self.touched.clear();
+        let me = (self.u_first + r) as Int;
+        for &j in &self.bt_cols[self.bt_ptr[r] as usize..self.bt_ptr[r + 1] as usize] {
+            let (cols, vals) = self.c.row(j as usize);
+            // held columns are out of C and their rows have no Bᵀ entries
+            let Ok(at) = cols.binary_search(&me) else { continue };
+            let cjr = vals[at];
+            for (&q, &v) in cols.iter().zip(vals) {
+                let q_ = q as usize;
+                if self.stamp[q_] != self.now {
+                    self.stamp[q_] = self.now;
+                    self.acc[q_] = 0.0;
+                    self.touched.push(q);
+                }
+                self.acc[q_] += cjr * v;
+            }
+        }
+        self.touched.sort_unstable();
+        self.vals.clear();
+        self.vals.extend(self.touched.iter().map(|&q| self.acc[q as usize]));
+        f(&self.touched, &self.vals);
+    }
 }
 
 #[cfg(test)]
@@ -222,12 +334,11 @@ mod tests {
     fn rows_merged_from_the_back_are_the_sorted_union() {
         let (mut rowptr, mut cols, mut vals) = (vec![0, 2, 2, 5, 6], vec![1, 4, 0, 2, 9, 3], vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
         let add = LocalCsr { rowptr: vec![0, 1, 3, 5, 5], cols: vec![4, 0, 7, 1, 9], vals: vec![10.0, 20.0, 30.0, 40.0, 50.0] };
-        let row = |r: usize, f: &mut dyn FnMut(&[Int], &[f64])| -> Result<(), ()> {
+        let mut row = |r: usize, f: &mut dyn FnMut(&[Int], &[f64])| {
             let (a, b) = (add.rowptr[r] as usize, add.rowptr[r + 1] as usize);
             f(&add.cols[a..b], &add.vals[a..b]);
-            Ok(())
         };
-        merge_from_the_back(&mut rowptr, &mut cols, &mut vals, &row).unwrap();
+        merge_from_the_back(&mut rowptr, &mut cols, &mut vals, &mut row);
         assert_eq!(rowptr, vec![0, 2, 4, 8, 9]);
         assert_eq!(cols, vec![1, 4, 0, 7, 0, 1, 2, 9, 3]);
         assert_eq!(vals, vec![1.0, 12.0, 20.0, 30.0, 3.0, 40.0, 4.0, 55.0, 6.0]);

@@ -186,42 +186,6 @@ impl Matrix {
         unsafe { chk!(MatDiagonalScale(self.raw, l.raw, l.raw)) }
     }
 
-    /// The Gram product AᵀA (collective), on several ranks by PETSc's
-    /// "nonscalable" algorithm, which forms Aᵀ: at 1.3 M dofs it takes 7 s where the
-    /// default for many columns ("scalable") takes 13 s, for 0.4 GB more
-    /// transient memory per rank.
-    pub fn gram(&self) -> Result<Matrix> {
-        let mut raw: ffi::Mat = std::ptr::null_mut();
-        // SAFETY: handle valid; the product object is created, configured,
-        // computed and cleared in order (it references `self` only until
-        // MatProductClear); the option strings are NUL-terminated statics.
-        unsafe {
-            chk!(MatProductCreate(self.raw, self.raw, std::ptr::null_mut(), &mut raw))?;
-            let m = Matrix::owned(raw);
-            chk!(MatProductSetType(m.raw, ffi::MATPRODUCT_AtB))?;
-            // MatProductSetFromOptions picks its own default for AᵀB over
-            // ours: the algorithm goes through the options, under a prefix
-            // of this product alone
-            // (on several ranks: MPIAIJ's names; SeqAIJ has others)
-            let mut size = 0;
-            ffi::MPI_Comm_size(comm_world(), &mut size);
-            if size > 1 {
-                chk!(MatSetOptionsPrefix(m.raw, c"femfree_gram_".as_ptr()))?;
-                chk!(PetscOptionsSetValue(std::ptr::null_mut(), c"-femfree_gram_mat_product_algorithm".as_ptr(), c"nonscalable".as_ptr()))?;
-            }
-            chk!(MatProductSetFill(m.raw, ffi::PETSC_DEFAULT as f64))?;
-            chk!(MatProductSetFromOptions(m.raw))?;
-            chk!(MatProductSymbolic(m.raw))?;
-            chk!(MatProductNumeric(m.raw))?;
-            // the product holds references to `self` and the algorithm's
-            // intermediates until cleared: released here, so that `self`
-            // (whose in-place arrays its owner may free) is not held past
-            // its owner's drop, and the intermediates go at once
-            chk!(MatProductClear(m.raw))?;
-            Ok(m)
-        }
-    }
-
     /// The 2×2 block matrix [a00 a01; a10 a11] (MatNest; a missing block is
     /// zero). Each rank's rows are its rows of block row 0, then of block row
     /// 1: the layout of the monolithic matrix. PETSc references the blocks,
@@ -253,21 +217,6 @@ impl Matrix {
         // SAFETY: valid handle; writes the ownership range.
         unsafe { chk!(MatGetOwnershipRange(self.raw, &mut lo, &mut hi))? };
         Ok(lo as usize..hi as usize)
-    }
-
-    /// `f` of the (sorted, global) columns and the values of global row `r`,
-    /// one of this rank's.
-    pub fn with_row<R>(&self, r: usize, f: impl FnOnce(&[Int], &[f64]) -> R) -> Result<R> {
-        let (mut n, mut c, mut v): (Int, *const Int, *const f64) = (0, std::ptr::null(), std::ptr::null());
-        // SAFETY: r is a local row; PETSc lends n columns and values until
-        // the paired MatRestoreRow, and the slices do not outlive it.
-        unsafe {
-            chk!(MatGetRow(self.raw, r as Int, &mut n, &mut c, &mut v))?;
-            let out =
-                if n > 0 { f(std::slice::from_raw_parts(c, n as usize), std::slice::from_raw_parts(v, n as usize)) } else { f(&[], &[]) };
-            chk!(MatRestoreRow(self.raw, r as Int, &mut n, &mut c, &mut v))?;
-            Ok(out)
-        }
     }
 
     /// Sets the block size (rows and columns).
