@@ -60,6 +60,86 @@ impl LocalCsr {
     pub fn rows(&self) -> usize {
         self.rowptr.len() - 1
     }
+
+    /// Maps every column by `f`, in place; `f` must keep a row's columns
+    /// in order (a block's numbering into the block layout's).
+    pub fn map_columns(&mut self, f: impl Fn(usize) -> usize) {
+        self.cols.iter_mut().for_each(|c| *c = f(*c as usize) as Int);
+        debug_assert!(
+            (0..self.rows()).all(|r| self.cols[self.rowptr[r] as usize..self.rowptr[r + 1] as usize].windows(2).all(|w| w[0] < w[1]))
+        );
+    }
+
+    /// The rows of a block system, in the arrays of `self` (its first
+    /// rows): `self`'s rows, then `next`'s, then empty rows, up to the rows
+    /// of `other`, each merged with `other`'s row (their columns disjoint:
+    /// the blocks' entries and the glue's). The arrays grow once to the
+    /// joint size and are filled from the back, last row first, so an entry
+    /// is only ever written at or after where it is read: no second copy of
+    /// the matrix.
+    pub fn join(mut self, next: LocalCsr, other: &LocalCsr) -> LocalCsr {
+        let (n0, n1, n) = (self.rows(), next.rows(), other.rows());
+        assert!(n0 + n1 <= n, "the glue has every row");
+        let len = |m: &LocalCsr, r: usize| (m.rowptr[r + 1] - m.rowptr[r]) as usize;
+        let mut rowptr = vec![0 as Int; n + 1];
+        for r in 0..n {
+            let own = if r < n0 {
+                len(&self, r)
+            } else if r < n0 + n1 {
+                len(&next, r - n0)
+            } else {
+                0
+            };
+            rowptr[r + 1] = rowptr[r] + (own + len(other, r)) as Int;
+        }
+        let total = rowptr[n] as usize;
+        self.cols.reserve_exact(total - self.cols.len());
+        self.vals.reserve_exact(total - self.vals.len());
+        self.cols.resize(total, 0);
+        self.vals.resize(total, 0.0);
+        let (cols, vals) = (&mut self.cols, &mut self.vals);
+        for r in (0..n).rev() {
+            let (b0, mut j) = (other.rowptr[r] as usize, other.rowptr[r + 1] as usize);
+            let mut p = rowptr[r + 1] as usize;
+            let take = |p: &mut usize, c: Int, v: f64, cols: &mut Vec<Int>, vals: &mut Vec<f64>| {
+                *p -= 1;
+                (cols[*p], vals[*p]) = (c, v);
+            };
+            if r >= n0 {
+                // next's row (or none): a separate array
+                let (a0, mut i) = if r < n0 + n1 { (next.rowptr[r - n0] as usize, next.rowptr[r - n0 + 1] as usize) } else { (0, 0) };
+                while i > a0 || j > b0 {
+                    if j == b0 || (i > a0 && next.cols[i - 1] > other.cols[j - 1]) {
+                        i -= 1;
+                        take(&mut p, next.cols[i], next.vals[i], cols, vals);
+                    } else {
+                        j -= 1;
+                        take(&mut p, other.cols[j], other.vals[j], cols, vals);
+                    }
+                }
+            } else {
+                // self's row, in the same arrays: p ≥ i throughout
+                let (a0, mut i) = (self.rowptr[r] as usize, self.rowptr[r + 1] as usize);
+                while i > a0 || j > b0 {
+                    if j == b0 || (i > a0 && cols[i - 1] > other.cols[j - 1]) {
+                        i -= 1;
+                        let (c, v) = (cols[i], vals[i]);
+                        take(&mut p, c, v, cols, vals);
+                    } else {
+                        j -= 1;
+                        take(&mut p, other.cols[j], other.vals[j], cols, vals);
+                    }
+                }
+            }
+            debug_assert_eq!(p, rowptr[r] as usize, "row {r} filled");
+        }
+        self.rowptr = rowptr;
+        debug_assert!(
+            (0..n).all(|r| self.cols[self.rowptr[r] as usize..self.rowptr[r + 1] as usize].windows(2).all(|w| w[0] < w[1])),
+            "disjoint columns"
+        );
+        self
+    }
     /// (column, value) of row r.
     pub fn row(&self, r: usize) -> impl Iterator<Item = (Int, f64)> + '_ {
         let (a, b) = (self.rowptr[r] as usize, self.rowptr[r + 1] as usize);
@@ -69,8 +149,8 @@ impl LocalCsr {
 
 /// A sparse matrix as rows of (column, value): the serial matrices of the
 /// coupling core and the inf-sup test (kept sorted by [`Rows::add`]), and
-/// the rows of a block system being built (appended by [`Rows::push`] and
-/// [`Rows::push_csr`], sorted and merged once by [`Rows::into_csr`]).
+/// the glue's rows of a block system being built (appended by
+/// [`Rows::push`], sorted and merged once by [`Rows::into_csr`]).
 #[derive(Clone, Debug, Default)]
 pub struct Rows {
     pub rows: Vec<Vec<(u32, f64)>>,
@@ -95,16 +175,6 @@ impl Rows {
     #[inline]
     pub fn push(&mut self, r: usize, c: usize, v: f64) {
         self.rows[r].push((c as u32, v));
-    }
-
-    /// Appends block `m` with its row r at row `first + r` and its column c
-    /// at `col(c)`: for [`Rows::into_csr`].
-    pub fn push_csr(&mut self, first: usize, m: &LocalCsr, col: impl Fn(usize) -> usize) {
-        for r in 0..m.rows() {
-            let row = &mut self.rows[first + r];
-            row.reserve(m.rowptr[r + 1] as usize - m.rowptr[r] as usize);
-            row.extend(m.row(r).map(|(c, v)| (col(c as usize) as u32, v)));
-        }
     }
 
     /// Adds a row of (column, value) sorted by column to row `r` (a merge).
@@ -196,19 +266,35 @@ impl Cholesky {
 mod tests {
     use super::*;
 
-    // Requirement: duplicate entries are summed, columns come out sorted,
-    // and a block lands at its offset with its columns mapped.
+    // Requirement: duplicate entries are summed and columns come out sorted.
     #[test]
-    fn rows_merge_blocks_and_entries() {
-        let block = BlockPattern { ptr: vec![0, 2], cols: vec![0, 1] }.into_csr(1, vec![1.0, 2.0]);
+    fn rows_merge_entries() {
         let mut b = Rows::new(2);
         b.push(1, 5, 1.0);
-        b.push_csr(1, &block, |c| c + 3);
         b.push(1, 3, 0.5);
+        b.push(1, 5, 2.0);
         b.push(0, 2, 7.0);
         let m = b.into_csr();
-        assert_eq!(m.rowptr, vec![0, 1, 4]);
-        assert_eq!(m.cols, vec![2, 3, 4, 5]);
-        assert_eq!(m.vals, vec![7.0, 1.5, 2.0, 1.0]);
+        assert_eq!(m.rowptr, vec![0, 1, 3]);
+        assert_eq!(m.cols, vec![2, 3, 5]);
+        assert_eq!(m.vals, vec![7.0, 0.5, 3.0]);
+    }
+
+    // Requirement: the join is the blocks' rows, in order, each the sorted
+    // union with the glue's row, whatever the rows' lengths (empty ones,
+    // rows past both blocks, a glue row that is empty).
+    #[test]
+    fn joined_rows_are_the_blocks_merged_with_the_glue() {
+        let mut k1 = BlockPattern { ptr: vec![0, 2, 3], cols: vec![0, 1, 1] }.into_csr(1, vec![1.0, 2.0, 3.0]);
+        k1.map_columns(|c| 2 * c);
+        let k2 = LocalCsr { rowptr: vec![0, 0, 2], cols: vec![4, 8], vals: vec![4.0, 5.0] };
+        let mut glue = Rows::new(6);
+        for (r, c, v) in [(0, 1, 10.0), (0, 9, 11.0), (2, 3, 12.0), (3, 6, 13.0), (3, 2, 14.0), (4, 0, 15.0), (5, 7, 16.0)] {
+            glue.push(r, c, v);
+        }
+        let m = k1.join(k2, &glue.into_csr());
+        assert_eq!(m.rowptr, vec![0, 4, 5, 6, 10, 11, 12]);
+        assert_eq!(m.cols, vec![0, 1, 2, 9, 2, 3, 2, 4, 6, 8, 0, 7]);
+        assert_eq!(m.vals, vec![1.0, 10.0, 2.0, 11.0, 3.0, 12.0, 14.0, 4.0, 13.0, 5.0, 15.0, 16.0]);
     }
 }

@@ -108,29 +108,30 @@ pub fn assemble(
         }
         Problem::Coupled(c) => {
             let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
-            let mut rows = Rows::new(layout.local_rows());
+            let mut glue_rows = Rows::new(layout.local_rows());
             let cell_alpha = |cell: usize, l: &[f64]| c.glue.cell_alpha(&c.fe.mesh, cell, l);
             let alpha_i = |x: &[f64; 3]| c.glue.alpha_i(x);
-            let (k_i, f_i) = fe_block(ctx, scene, &c.fe, fe_part, Some((&cell_alpha, &alpha_i)), fx)?;
-            rows.push_csr(0, &k_i, |col| layout.fe(col / d, col % d));
+            let (mut k_i, f_i) = fe_block(ctx, scene, &c.fe, fe_part, Some((&cell_alpha, &alpha_i)), fx)?;
+            k_i.map_columns(|col| layout.fe(col / d, col % d));
             rhs[..f_i.len()].copy_from_slice(&f_i);
-            drop(k_i);
             times.fe = since(t);
             let t = Instant::now();
-            glue = Some(glue_block(ctx, scene, c, fe_part, mf_part, layout, &mut rows, fx)?);
+            glue = Some(glue_block(ctx, scene, c, fe_part, mf_part, layout, &mut glue_rows, fx)?);
             times.glue = since(t);
             let t = Instant::now();
             let alpha_ii = |x: &[f64; 3]| c.glue.alpha_ii(x);
-            let (k_ii, f_ii, q) = mf_block(ctx, scene, &c.mf, mf_part, Some(&alpha_ii), fx)?;
+            let (mut k_ii, f_ii, q) = mf_block(ctx, scene, &c.mf, mf_part, Some(&alpha_ii), fx)?;
+            k_ii.map_columns(|col| layout.mf(col / d, col % d));
             let off = layout.nodes_of(ctx.rank)[0] * d;
-            rows.push_csr(off, &k_ii, |col| layout.mf(col / d, col % d));
             rhs[off..off + f_ii.len()].copy_from_slice(&f_ii);
             qp = q;
             times.efg = since(t);
             let t = Instant::now();
-            let csr = rows.into_csr();
-            // the rows' many small allocations freed: back to the system
-            // before PETSc's arrays are mapped
+            // K_I's rows, then K_II's, then the λ rows, each with its glue
+            // entries, in K_I's arrays
+            let csr = k_i.join(k_ii, &glue_rows.into_csr());
+            // the glue rows' many small allocations freed: back to the
+            // system before PETSc's arrays are mapped
             crate::petsc::release_free_heap();
             times.matrix = since(t);
             csr
