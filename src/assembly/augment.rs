@@ -47,7 +47,7 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
     let d = layout.dim;
     let first = layout.first();
     let (n_u, n_lm) = (layout.u_rows().len(), layout.lm_rows().len());
-    let (u_first, lm_first) = (layout.u_space_first(), layout.lm_space_first());
+    let u_first = layout.u_space_first();
     let held = |c: usize| Some(g.held[c]).filter(|v| !v.is_nan());
     let u_index = |c: usize| match layout.space(c) {
         Space::U(j) => j as Int,
@@ -74,7 +74,8 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
     // the u rows cut in place: their u columns stay (moving forward, never
     // past where they are read), their λ columns go to Bᵀ
     let LocalCsr { mut rowptr, mut cols, mut vals } = csr;
-    let (mut bt_ptr, mut bt_cols, mut bt_vals) = (vec![0 as Int], Vec::new(), Vec::new());
+    // Bᵀ's pattern (the rows of C each CᵀC row reads)
+    let (mut bt_ptr, mut bt_cols) = (vec![0 as Int], Vec::new());
     let (mut w, mut start) = (0, 0);
     for r in 0..n_u {
         let end = rowptr[r + 1] as usize;
@@ -96,10 +97,7 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
                         vals[w] = v;
                         w += 1;
                     }
-                    (Space::Lm(j), _) => {
-                        bt_cols.push(j as Int);
-                        bt_vals.push(v);
-                    }
+                    (Space::Lm(j), _) => bt_cols.push(j as Int),
                 }
             }
         }
@@ -123,10 +121,12 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
     let mut k = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, rowptr, cols, vals)?;
     k.assemble()?;
     k.set_rigid_body_near_null_space(&super::system::coordinates(g.u_coords, d)?)?;
-    let mut bt = Matrix::aij_rect_in_place(lm_first..lm_first + n_lm, d, bt_ptr, bt_cols, bt_vals)?;
-    bt.assemble()?;
     let mut bb = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, b_ptr, b_cols, b_vals)?;
     bb.assemble()?;
+    // Bᵀ through B: the assembled u rows' λ columns hold the same
+    // entries, summed in another order; one copy, exactly symmetric
+    drop((bt_ptr, bt_cols));
+    let bt = bb.transpose()?;
     // b_u += γ Bᵀ W⁻¹ g
     let mut t = Vector::mpi(n_lm, d)?;
     t.with_local_mut(|s| s.iter_mut().zip(&rhs[n_u..]).zip(g.lumped).for_each(|((o, gl), w)| *o = g.gamma / w * gl))?;
@@ -137,14 +137,14 @@ pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>
     b.with_local_mut(|s| s.copy_from_slice(&rhs))?;
     let mut x = b.duplicate()?;
     x.with_local_mut(|s| s.copy_from_slice(&x0))?;
-    let stats = [&k, &bt, &bb].iter().map(|m| m.stats()).try_fold(MatStats::default(), |s, m| {
-        m.map(|m| MatStats {
-            nnz: s.nnz + m.nnz,
-            nnz_allocated: s.nnz_allocated + m.nnz_allocated,
-            mallocs: s.mallocs + m.mallocs,
-            memory_bytes: s.memory_bytes + m.memory_bytes,
-        })
-    })?;
+    // the system's nonzeros count Bᵀ's, stored once, in B
+    let (sk, sb) = (k.stats()?, bb.stats()?);
+    let stats = MatStats {
+        nnz: sk.nnz + 2.0 * sb.nnz,
+        nnz_allocated: sk.nnz_allocated + 2.0 * sb.nnz_allocated,
+        mallocs: sk.mallocs + sb.mallocs,
+        memory_bytes: sk.memory_bytes + sb.memory_bytes,
+    };
     let nest = Matrix::nest([[Some(k), Some(bt)], [Some(bb), None]])?;
     let a = if g.nest { nest } else { nest.to_aij()? };
     Ok(Augmented { a, b, x, stats })

@@ -8,8 +8,9 @@ use femfree_ffi as ffi;
 pub struct Matrix {
     pub(crate) raw: ffi::Mat,
     /// CSR arrays PETSc works on in place (see [`Matrix::aij_in_place`]);
-    /// dropped after `MatDestroy` (fields drop after `Drop::drop`).
-    _storage: Option<Box<CsrStorage>>,
+    /// dropped after `MatDestroy` (fields drop after `Drop::drop`), and
+    /// shared with a transpose made of this matrix ([`Matrix::transpose`]).
+    _storage: Option<std::rc::Rc<CsrStorage>>,
     /// The blocks a MatNest made by [`Matrix::nest`] references, whose
     /// in-place storage must outlive it (dropped after `MatDestroy` too).
     _blocks: Vec<Matrix>,
@@ -120,7 +121,7 @@ impl Matrix {
                     &mut raw
                 ))?;
             }
-            let m = Matrix { raw, _storage: Some(st), _blocks: Vec::new() };
+            let m = Matrix { raw, _storage: Some(std::rc::Rc::from(st)), _blocks: Vec::new() };
             chk!(MatSetBlockSize(m.raw, bs as Int))?;
             chk!(MatSetOption(m.raw, ffi::MAT_NEW_NONZERO_ALLOCATION_ERR, ffi::PETSC_TRUE))?;
             Ok(m)
@@ -203,12 +204,42 @@ impl Matrix {
         Ok(m)
     }
 
+    /// Mᵀ, applied without being formed (MATTRANSPOSEVIRTUAL: products by
+    /// MatMultTranspose of this matrix). It references this matrix, whose
+    /// in-place arrays it shares, so either may be dropped first. For an
+    /// AIJ matrix (not a nest).
+    pub fn transpose(&self) -> Result<Matrix> {
+        assert!(self._blocks.is_empty(), "the transpose of an AIJ matrix");
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: handle valid; PETSc takes a reference to it, and the
+        // arrays it works on are kept alive by the shared storage.
+        unsafe { chk!(MatCreateTranspose(self.raw, &mut raw))? };
+        Ok(Matrix { raw, _storage: self._storage.clone(), _blocks: Vec::new() })
+    }
+
     /// The same operator as one AIJ matrix (collective).
     pub fn to_aij(&self) -> Result<Matrix> {
         let mut raw: ffi::Mat = std::ptr::null_mut();
         // SAFETY: handle valid; MATAIJ is a NUL-terminated static string.
         unsafe { chk!(MatConvert(self.raw, ffi::MATAIJ.as_ptr().cast(), ffi::MAT_INITIAL_MATRIX, &mut raw))? };
         Ok(Matrix::owned(raw))
+    }
+
+    /// The same operator as hypre's ParCSR matrix (MATHYPRE; collective),
+    /// this one dropped: PCHYPRE then uses it as it is, where it would
+    /// otherwise keep a converted copy beside the AIJ matrix. The block
+    /// size (BoomerAMG's nodal coarsening) is kept.
+    pub fn into_hypre(self) -> Result<Matrix> {
+        let (mut raw, mut bs): (ffi::Mat, Int) = (std::ptr::null_mut(), 0);
+        // SAFETY: handle valid; MATHYPRE is a NUL-terminated static string;
+        // the new matrix holds copies, so `self` may be dropped after.
+        unsafe {
+            chk!(MatGetBlockSize(self.raw, &mut bs))?;
+            chk!(MatConvert(self.raw, ffi::MATHYPRE.as_ptr().cast(), ffi::MAT_INITIAL_MATRIX, &mut raw))?;
+        }
+        let mut m = Matrix::owned(raw);
+        m.set_block_size(bs as usize)?;
+        Ok(m)
     }
 
     /// This rank's rows, as global row indices.

@@ -109,6 +109,8 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     drop(k);
     let mut op = Matrix::aij_in_place(aux_dofs.start, d, rowptr, cols, vals)?;
     op.assemble()?;
+    // BoomerAMG's own matrix: no AIJ kept beside it
+    let op = op.into_hypre()?;
     // P: the identity on this rank's FE nodes, P1 interpolation at its
     // particles (in the u space's numbering); nothing to or from a held dof
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
