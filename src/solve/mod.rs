@@ -102,11 +102,25 @@ pub fn preset_options(p: Preset) -> &'static str {
     }
 }
 
+/// The outer GMRES restart of the factorisation-free Schur presets in 3D,
+/// the presets of large runs: the basis, one vector per iteration, was the
+/// last large item of the large run's solve (93 outer iterations, 0.47 GB
+/// per rank at 1.28 M dofs), and restarts cost few iterations at that size
+/// (94 against 93 at 1.28 M dofs, 57 against 56 at 135 k; 70 against 64 at
+/// 19 k). In 2D they cost more (106 against 89 at k = 8), the vectors are
+/// small, and "schur" (MUMPS inside) does not run large: the presets' 300
+/// stays there.
+pub const RESTART_3D: usize = 30;
+
 /// Puts the scene's solver options into an emptied PETSc database, then the
-/// command line's again so that they win.
-pub fn configure(s: &Solver, command_line: &[String]) -> Result<(), petsc::PetscError> {
+/// command line's again so that they win. `dim` picks the outer restart of
+/// the factorisation-free Schur presets ([`RESTART_3D`]).
+pub fn configure(s: &Solver, dim: usize, command_line: &[String]) -> Result<(), petsc::PetscError> {
     Options::clear()?;
     Options::insert(preset_options(s.preset))?;
+    if s.preset.is_factorisation_free() && dim == 3 {
+        Options::insert(&format!("-ksp_gmres_restart {RESTART_3D}"))?;
+    }
     Options::insert(&format!("-ksp_rtol {:e} -ksp_max_it {}", s.rtol, s.max_it))?;
     Options::insert(&s.petsc)?;
     Options::insert(&command_line.join(" "))?;
@@ -223,7 +237,7 @@ pub fn solve_problem(
     layout: &BlockLayout,
     sys: &mut System,
 ) -> Result<Solution, Error> {
-    collective(ctx, configure(&scene.solver, command_line))?;
+    collective(ctx, configure(&scene.solver, layout.dim, command_line))?;
     match (problem, &sys.glue) {
         (Problem::Coupled(c), Some(g)) if scene.solver.preset.is_schur() => {
             let d = layout.dim;
