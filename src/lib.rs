@@ -175,6 +175,7 @@ pub(crate) struct Clock<'a> {
     stages: Vec<Stage>,
     start: Instant,
     times: [f64; 5],
+    peaks: [f64; 5],
 }
 
 /// The run's phases, in order.
@@ -193,7 +194,7 @@ impl<'a> Clock<'a> {
             .iter()
             .map(|s| Stage::register(s))
             .collect::<Result<_, _>>()?;
-        Ok(Clock { ctx, on, stages, start: Instant::now(), times: [0.0; 5] })
+        Ok(Clock { ctx, on, stages, start: Instant::now(), times: [0.0; 5], peaks: [0.0; 5] })
     }
 
     /// Runs one phase inside its log stage; its time is the max over ranks,
@@ -211,17 +212,26 @@ impl<'a> Clock<'a> {
         drop(g);
         let dt = self.ctx.max(t0.elapsed().as_secs_f64());
         self.times[p as usize] += dt;
+        let peak = self.ctx.max(parallel::peak_rss_bytes());
+        self.peaks[p as usize] = peak;
         // the freed heap back to the system: the next phase's large
         // arrays are fresh mappings that could not reuse it
         petsc::release_free_heap();
         if self.on && self.ctx.rank == 0 {
-            println!("femfree: {name:<10} {dt:8.3} s  {}", detail(&r));
+            println!("femfree: {name:<10} {dt:8.3} s  {}  [peak {}]", detail(&r), memory::Bytes(peak));
         }
         Ok(r)
     }
 
     pub(crate) fn times(&self, assembly: assembly::system::AssemblyTimes, solve: solve::SolveTimes) -> summary::Times {
         summary::Times::new(self.ctx, self.times, assembly, solve, self.start)
+    }
+
+    /// The peak resident size reached by the end of each phase (max over
+    /// ranks): the phase where it last grows holds the run's peak.
+    pub(crate) fn peaks(&self) -> summary::PhasePeaks {
+        let [mesh, partition, assemble, solve, output] = self.peaks;
+        summary::PhasePeaks { mesh, partition, assemble, solve, output }
     }
 }
 
@@ -304,6 +314,7 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
         post: &post,
         effects: &fx,
         times,
+        peaks: clock.peaks(),
         u_norm,
     });
     ctx.agree(files.commit(ctx, &summary).map_err(Error::from))?;

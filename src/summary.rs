@@ -98,6 +98,20 @@ pub struct Memory {
     /// File descriptors open when the summary was made (max over ranks).
     #[serde(default)]
     pub open_files_max: usize,
+    /// The peak resident size reached by the end of each phase (max over
+    /// ranks): the phase where it last grows holds the peak.
+    #[serde(default)]
+    pub peak_by_phase: PhasePeaks,
+}
+
+/// Bytes per phase of a run (see [`Memory::peak_by_phase`]).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct PhasePeaks {
+    pub mesh: f64,
+    pub partition: f64,
+    pub assemble: f64,
+    pub solve: f64,
+    pub output: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -220,6 +234,7 @@ pub struct Run<'a> {
     pub post: &'a Post,
     pub effects: &'a Effects,
     pub times: Times,
+    pub peaks: PhasePeaks,
     /// ‖x‖₂ of the whole solution vector.
     pub u_norm: f64,
 }
@@ -269,6 +284,7 @@ impl Summary {
                 matrix_bytes: mat.nnz * 12.0 + (fe + mf + ctx.size) as f64 * 4.0,
                 rss_bytes_now_max: ctx.max(crate::parallel::rss_bytes()),
                 open_files_max: ctx.max(crate::parallel::open_files() as f64) as usize,
+                peak_by_phase: r.peaks,
             },
             norms: Norms { displacement_l2: r.u_norm, displacement_max: r.post.u_max, von_mises_max: r.post.vm_max },
             error: r.post.errors,
