@@ -74,22 +74,25 @@ const MF_COUPLED_PER_DOF_2D: f64 = 25_000.0;
 const MF_COUPLED_3D: f64 = 2_400.0;
 /// A coupled problem solved by "schur_amg" (no factorisation), per FE and
 /// per meshfree dof: the saddle point with A_γ in place of A, its blocks
-/// as a MatNest (nothing copied by the fieldsplit), BoomerAMG's copy and
-/// hierarchy, and the EFG shape functions. In 3D fitted, with [`krylov`],
-/// to coupled_large_3d (2.89 GiB per rank on 2 ranks, A_γ built in place
-/// by assembly::augment); not fitted: coupled_mms_3d at K = 4 411 against
-/// 361 MiB, K = 3 250 against 191 MiB. In 2D fitted to coupled_mms_2d at
-/// dilatation 1.6 and k = 8 before A_γ was built in place (0.21 GB; 186
-/// against 113 MiB now): the guard errs on the safe side there.
-const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 2_500.0];
-const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 15_300.0];
+/// as a MatNest (B stored once, Bᵀ its transpose), the auxiliary space's
+/// matrix (hypre's own) and hierarchy, and the EFG shape functions. In 3D
+/// fitted, with [`krylov`], to coupled_large_3d (2.16 GiB per rank on 2
+/// ranks, reached in the assembly); not fitted: coupled_mms_3d at K = 4
+/// 374 against 284 MiB, K = 3 238 against 149 MiB. In 2D fitted to
+/// coupled_mms_2d at dilatation 1.6 and k = 8 before A_γ was built in place
+/// (0.21 GB; 186 against 112 MiB now): the guard errs on the safe side
+/// there.
+const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 2_400.0];
+const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 14_200.0];
 
-/// Right-preconditioned GMRES keeps one vector per outer iteration (restart
-/// 300). "schur_amg"'s outer count is not flat in h: about 1.5 n^{1/3} (66,
-/// 73 and 162 at 59 k, 135 k and 1.28 M dofs in 3D, upper factorisation,
-/// joint partition).
-fn krylov(dofs: f64) -> f64 {
-    8.0 * dofs * (1.5 * dofs.cbrt()).min(300.0)
+/// Right-preconditioned GMRES keeps one vector per outer iteration, up to
+/// its restart (300 in 2D, [`crate::solve::RESTART_3D`] in 3D). The outer
+/// count is not flat in h: about 1.5 n^{1/3} for "schur_amg" (66, 73 and
+/// 162 at 59 k, 135 k and 1.28 M dofs in 3D, upper factorisation, joint
+/// partition).
+fn krylov(dofs: f64, dim: usize) -> f64 {
+    let restart = if dim == 3 { crate::solve::RESTART_3D as f64 } else { 300.0 };
+    8.0 * dofs * (1.5 * dofs.cbrt()).min(restart)
 }
 
 /// Estimates the size of `scene` without building it.
@@ -126,7 +129,7 @@ pub fn size(scene: &Scene) -> Size {
     if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {
         // the multipliers add about a tenth to the dofs
         let (fe, mf) = (fe_nodes * d, particles * d);
-        let distributed = fe * FE_COUPLED_AMG_PER_DOF[i] + mf * MF_COUPLED_AMG_PER_DOF[i] + krylov(1.1 * (fe + mf));
+        let distributed = fe * FE_COUPLED_AMG_PER_DOF[i] + mf * MF_COUPLED_AMG_PER_DOF[i] + krylov(1.1 * (fe + mf), dim);
         return Size { fe_nodes, fe_cells, particles, dim, replicated, distributed, key };
     }
     let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
