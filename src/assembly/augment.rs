@@ -6,14 +6,13 @@
 //!   [ B    0  ] [λ] = [g             ]
 //! ```
 //!
-//! The assembled rows (one CSR, the block layout's global columns) are cut
-//! into the u block, Bᵀ and B in place, the Dirichlet rows and columns taken
-//! out on the way (as MatZeroRowsColumns would: a held row keeps the mean
-//! |diagonal|, its column moves to the right-hand side, which makes g = −B
-//! x_held), and γ Bᵀ W⁻¹ B = CᵀC (C = (γ/W)^{1/2} B, PETSc's product) is
-//! merged into the u block's rows from the back, in the same arrays. So the
-//! system is never held twice: neither a monolithic matrix beside its
-//! blocks nor A beside A_γ. The right-hand side gains γ Bᵀ W⁻¹ g, so the
+//! The assembled rows (one CSR, the block layout's global columns, the
+//! Dirichlet rows and columns already out: [`super::cut_held`], which
+//! makes g = −B x_held) are cut into the u block and B in place, and
+//! γ Bᵀ W⁻¹ B = CᵀC (C = (γ/W)^{1/2} B) is merged into the u block's rows
+//! from the back, row by row, in the same arrays. So the system is never
+//! held twice: neither a monolithic matrix beside its blocks nor A beside
+//! A_γ. The right-hand side gains γ Bᵀ W⁻¹ g, so the
 //! multipliers are the saddle point's own (g is nonzero where the band meets
 //! a prescribed displacement).
 use crate::layout::{BlockLayout, Space};
@@ -30,75 +29,60 @@ pub struct Augmented {
     pub stats: MatStats,
 }
 
-/// What the cut needs besides the rows: the held values of all ranks'
-/// rows (NaN where free), the lumped W of this rank's λ rows, γ, the
-/// matrix kind and the u rows' positions (the near-null space).
+/// What the cut needs besides the rows: the lumped W of this rank's λ
+/// rows, γ, the matrix kind and the u rows' positions (the near-null
+/// space).
 pub struct Augment<'a> {
-    pub held: Vec<f64>,
     pub lumped: &'a [f64],
     pub gamma: f64,
     pub nest: bool,
     pub u_coords: &'a [[f64; 3]],
 }
 
-/// The blocks of `csr` (this rank's rows of the assembled system) and
-/// `rhs`, Dirichlet conditions out and γ Bᵀ W⁻¹ B in (collective).
-pub fn augment(ctx: &Ctx, layout: &BlockLayout, csr: LocalCsr, mut rhs: Vec<f64>, g: Augment) -> Result<Augmented, PetscError> {
+/// The blocks of `csr` (this rank's rows of the assembled system, its
+/// Dirichlet conditions out), `rhs` and the initial `x0`, γ Bᵀ W⁻¹ B in
+/// (collective).
+pub fn augment(
+    ctx: &Ctx,
+    layout: &BlockLayout,
+    csr: LocalCsr,
+    mut rhs: Vec<f64>,
+    x0: Vec<f64>,
+    g: Augment,
+) -> Result<Augmented, PetscError> {
     let d = layout.dim;
-    let first = layout.first();
     let (n_u, n_lm) = (layout.u_rows().len(), layout.lm_rows().len());
     let u_first = layout.u_space_first();
-    let held = |c: usize| Some(g.held[c]).filter(|v| !v.is_nan());
     let u_index = |c: usize| match layout.space(c) {
         Space::U(j) => j as Int,
         Space::Lm(_) => unreachable!("the λλ block is zero"),
     };
-    // the held rows' diagonal: the mean |diagonal| of the whole system
-    let diag: f64 = (0..n_u).map(|r| csr.row(r).find(|&(c, _)| c as usize == first + r).map_or(0.0, |(_, v)| v.abs())).sum();
-    let dscale = (ctx.sum(diag) / layout.global_rows() as f64).max(f64::MIN_POSITIVE);
-    let mut x0 = vec![0.0; layout.local_rows()];
-    // B: the λ rows, held columns to the right-hand side
+    // B: the λ rows
     let (mut b_ptr, mut b_cols, mut b_vals) = (vec![0 as Int], Vec::new(), Vec::new());
     for r in n_u..n_u + n_lm {
         for (c, v) in csr.row(r) {
-            match held(c as usize) {
-                Some(x) => rhs[r] -= v * x,
-                None => {
-                    b_cols.push(u_index(c as usize));
-                    b_vals.push(v);
-                }
-            }
+            b_cols.push(u_index(c as usize));
+            b_vals.push(v);
         }
         b_ptr.push(b_cols.len() as Int);
     }
     // the u rows cut in place: their u columns stay (moving forward, never
-    // past where they are read), their λ columns go to Bᵀ
+    // past where they are read), their λ columns are Bᵀ's pattern (the rows
+    // of C each CᵀC row reads); a held row has its diagonal alone
     let LocalCsr { mut rowptr, mut cols, mut vals } = csr;
-    // Bᵀ's pattern (the rows of C each CᵀC row reads)
     let (mut bt_ptr, mut bt_cols) = (vec![0 as Int], Vec::new());
     let (mut w, mut start) = (0, 0);
     for r in 0..n_u {
         let end = rowptr[r + 1] as usize;
-        if let Some(x) = held(first + r) {
-            // its one entry goes where the row's first was read (w ≤ start)
-            assert!(w < end, "a held FE row is not empty (it holds its stiffness)");
-            cols[w] = u_index(first + r);
-            vals[w] = dscale;
-            w += 1;
-            rhs[r] = dscale * x;
-            x0[r] = x;
-        } else {
-            for k in start..end {
-                let (c, v) = (cols[k] as usize, vals[k]);
-                match (layout.space(c), held(c)) {
-                    (Space::U(_), Some(x)) => rhs[r] -= v * x,
-                    (Space::U(j), None) => {
-                        cols[w] = j as Int;
-                        vals[w] = v;
-                        w += 1;
-                    }
-                    (Space::Lm(j), _) => bt_cols.push(j as Int),
+        for k in start..end {
+            let (c, v) = (cols[k] as usize, vals[k]);
+            match layout.space(c) {
+                Space::U(j) => {
+                    cols[w] = j as Int;
+                    vals[w] = v;
+                    w += 1;
                 }
+                Space::Lm(j) => bt_cols.push(j as Int),
             }
         }
         rowptr[r + 1] = w as Int;

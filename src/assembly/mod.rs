@@ -10,7 +10,8 @@
 //! load vector's contributions to facets' nodes of other ranks (VecAssembly).
 //! Plain FE eliminates its Dirichlet conditions before the matrix is made
 //! ([`eliminate`]: nodes held in every component leave the system); a
-//! coupled problem removes them symmetrically (`MatZeroRowsColumns`).
+//! coupled problem keeps every row and takes the held rows and columns out
+//! in place ([`cut_held`]), before the matrix or its blocks are made.
 pub mod augment;
 pub mod system;
 
@@ -250,6 +251,57 @@ pub fn assemble_loads(
     Ok(())
 }
 
+/// Takes the Dirichlet conditions out of this rank's rows of a coupled
+/// system (global columns, first global row `first`), in place and
+/// symmetrically, as MatZeroRowsColumns would: a held row keeps only its
+/// diagonal, the mean |diagonal| over all rows (`sum`, collective), with
+/// that times the value on the right-hand side; a held column's entries
+/// move to the right-hand side (b_r −= A_rc x_c) and leave the row. `held`
+/// gives the value of a held global row (None if free); `x0` gets the held
+/// values on this rank's held rows. The rows keep their order and the
+/// columns theirs.
+pub fn cut_held(
+    sum: impl Fn(f64) -> f64,
+    global_rows: usize,
+    csr: &mut LocalCsr,
+    first: usize,
+    held: impl Fn(usize) -> Option<f64>,
+    rhs: &mut [f64],
+    x0: &mut [f64],
+) {
+    let diag: f64 = (0..csr.rows()).map(|r| csr.row(r).find(|&(c, _)| c as usize == first + r).map_or(0.0, |(_, v)| v.abs())).sum();
+    let dscale = (sum(diag) / global_rows as f64).max(f64::MIN_POSITIVE);
+    // compacted in place: an entry only ever moves forward
+    let (mut w, mut start) = (0, 0);
+    for r in 0..csr.rows() {
+        let end = csr.rowptr[r + 1] as usize;
+        if let Some(x) = held(first + r) {
+            assert!(w < end, "a held row is not empty (it holds its stiffness)");
+            csr.cols[w] = (first + r) as Int;
+            csr.vals[w] = dscale;
+            w += 1;
+            rhs[r] = dscale * x;
+            x0[r] = x;
+        } else {
+            for k in start..end {
+                let (c, v) = (csr.cols[k], csr.vals[k]);
+                match held(c as usize) {
+                    Some(x) => rhs[r] -= v * x,
+                    None => {
+                        csr.cols[w] = c;
+                        csr.vals[w] = v;
+                        w += 1;
+                    }
+                }
+            }
+        }
+        csr.rowptr[r + 1] = w as Int;
+        start = end;
+    }
+    csr.cols.truncate(w);
+    csr.vals.truncate(w);
+}
+
 /// A plain FE system with its Dirichlet conditions eliminated
 /// ([`eliminate`]).
 pub struct Eliminated {
@@ -390,6 +442,61 @@ mod tests {
             x[k] = (b[k] - (k + 1..n).map(|j| a[k][j] * x[j]).sum::<f64>()) / a[k][k];
         }
         x
+    }
+
+    /// A symmetric 5×5 system, rows 1 and 3 held (one rank): the cut rows
+    /// are symmetric, a held row holds its diagonal alone (the mean
+    /// |diagonal|), and the cut system solves the held problem to round-off.
+    #[test]
+    fn the_cut_system_is_symmetric_and_solves_the_held_problem() {
+        let n = 5;
+        let mut k = vec![vec![0.0; n]; n];
+        for i in 0..n {
+            k[i][i] = 4.0 + i as f64;
+            if i + 1 < n {
+                (k[i][i + 1], k[i + 1][i]) = (-1.0 - 0.1 * i as f64, -1.0 - 0.1 * i as f64);
+            }
+        }
+        k[0][4] = 0.5;
+        k[4][0] = 0.5;
+        let f: Vec<f64> = (0..n).map(|i| 1.0 + i as f64).collect();
+        let held = |g: usize| match g {
+            1 => Some(0.25),
+            3 => Some(-0.5),
+            _ => None,
+        };
+        let mut csr = LocalCsr { rowptr: vec![0], cols: Vec::new(), vals: Vec::new() };
+        for row in &k {
+            for (j, &v) in row.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                csr.cols.push(j as Int);
+                csr.vals.push(v);
+            }
+            csr.rowptr.push(csr.cols.len() as Int);
+        }
+        let (mut rhs, mut x0) = (f.clone(), vec![0.0; n]);
+        cut_held(|x| x, n, &mut csr, 0, held, &mut rhs, &mut x0);
+        let mut a = vec![vec![0.0; n]; n];
+        for (r, row) in a.iter_mut().enumerate() {
+            csr.row(r).for_each(|(c, v)| row[c as usize] = v);
+        }
+        let dscale = (0..n).map(|i| k[i][i]).sum::<f64>() / n as f64;
+        for i in 0..n {
+            for j in 0..n {
+                assert_eq!(a[i][j], a[j][i], "symmetric at ({i}, {j})");
+            }
+        }
+        assert_eq!((a[1][1], a[3][3], x0[1], x0[3]), (dscale, dscale, 0.25, -0.5));
+        assert_eq!(csr.row(1).count() + csr.row(3).count(), 2, "a held row holds its diagonal alone");
+        // the reference: the free dofs solved with the held ones on the right
+        let free = [0, 2, 4];
+        let a_ff = free.iter().map(|&i| free.iter().map(|&j| k[i][j]).collect()).collect();
+        let b_f = free.iter().map(|&i| f[i] - k[i][1] * 0.25 - k[i][3] * -0.5).collect();
+        let want = dense_solve(a_ff, b_f);
+        let got = dense_solve(a, rhs);
+        for (q, &i) in free.iter().enumerate() {
+            assert!((got[i] - want[q]).abs() < 1e-14, "dof {i}: {} against {}", got[i], want[q]);
+        }
+        assert!((got[1] - 0.25).abs() < 1e-15 && (got[3] + 0.5).abs() < 1e-15);
     }
 
     /// Two ranks, run one after the other on a chain of 6 nodes with 2

@@ -22,7 +22,7 @@ use crate::efg;
 use crate::layout::{BlockLayout, Layout};
 use crate::parallel::Ctx;
 use crate::partition::Partition;
-use crate::petsc::{Int, MatStats, Matrix, Vector};
+use crate::petsc::{MatStats, Matrix, Vector};
 use crate::problem::{Coupled, FeDomain, MfDomain, Parts, Problem};
 use crate::scene::Scene;
 use crate::sparse::LocalCsr;
@@ -138,45 +138,40 @@ pub fn assemble(
         }
     };
     let t = Instant::now();
-    // the iterative Schur solvers take the augmented blocks
-    if let (Problem::Coupled(c), Some(g)) = (problem, glue.as_ref()) {
-        if scene.solver.preset.is_schur() {
-            let part = parts.fe.as_ref().expect("FE");
-            let mut held = vec![f64::NAN; layout.global_rows()];
-            for (g, v) in held_dofs(&c.fe, part, layout) {
-                held[g] = v;
-            }
-            let u_coords = owned_positions(problem, parts, layout);
-            let spec = super::augment::Augment {
-                held,
-                lumped: &g.lumped,
-                gamma: scene.solver.augment,
-                nest: scene.solver.nest,
-                u_coords: &u_coords,
-            };
-            let aug = super::augment::augment(ctx, layout, csr, rhs, spec)?;
-            times.matrix += since(t);
-            let quadrature_points = ctx.sum(qp as f64) as u64;
-            return Ok(System { a: aug.a, b: aug.b, x: aug.x, kept: None, held: 0, stats: aug.stats, quadrature_points, glue, times });
-        }
-    }
     let mut x0 = vec![0.0; layout.local_rows()];
-    let (csr, first, kept) = match problem {
+    let (mut csr, first, kept) = match problem {
         Problem::Fe(fe) if !fe.constraints.is_empty() => {
             let e = super::eliminate(ctx.rank, |x| ctx.sum(x), csr, &mut rhs, &mut x0, &fe.constraints, parts.fe.as_ref().expect("FE"), d);
             (e.csr, e.first, Some(e.kept))
         }
         _ => (csr, layout.first(), None),
     };
+    if let Problem::Coupled(c) = problem {
+        let mut held = vec![f64::NAN; layout.global_rows()];
+        for (g, v) in held_dofs(&c.fe, parts.fe.as_ref().expect("FE"), layout) {
+            held[g] = v;
+        }
+        let held = |g: usize| Some(held[g]).filter(|v| !v.is_nan());
+        super::cut_held(|x| ctx.sum(x), layout.global_rows(), &mut csr, first, held, &mut rhs, &mut x0);
+    }
+    // the iterative Schur solvers take the augmented blocks
+    if let (Problem::Coupled(_), Some(g)) = (problem, glue.as_ref()) {
+        if scene.solver.preset.is_schur() {
+            let u_coords = owned_positions(problem, parts, layout);
+            let spec =
+                super::augment::Augment { lumped: &g.lumped, gamma: scene.solver.augment, nest: scene.solver.nest, u_coords: &u_coords };
+            let aug = super::augment::augment(ctx, layout, csr, rhs, x0, spec)?;
+            times.matrix += since(t);
+            let quadrature_points = ctx.sum(qp as f64) as u64;
+            return Ok(System { a: aug.a, b: aug.b, x: aug.x, kept: None, held: 0, stats: aug.stats, quadrature_points, glue, times });
+        }
+    }
     let mut a = Matrix::aij_in_place(first, d, csr.rowptr, csr.cols, csr.vals)?;
     a.assemble()?;
     let mut b = Vector::mpi(layout.local_rows(), d)?;
     b.with_local_mut(|s| s.copy_from_slice(&rhs))?;
     let mut x = b.duplicate()?;
     x.with_local_mut(|s| s.copy_from_slice(&x0))?;
-    if let (Problem::Coupled(c), Some(part)) = (problem, parts.fe.as_ref()) {
-        dirichlet(ctx, &mut a, &mut b, &mut x, &c.fe, part, layout)?;
-    }
     if !matches!(problem, Problem::Coupled(_)) {
         // the solver of a coupled problem sets the near-null space on its u split
         let positions = owned_positions(problem, parts, layout);
@@ -430,29 +425,4 @@ fn glue_terms(glue: &crate::problem::Glue, fx: &mut Effects) {
         crate::scene::Weights::Half => "coupling_half",
         crate::scene::Weights::None => "coupling_unweighted",
     });
-}
-
-/// The FE Dirichlet values of a coupled problem into x, removed
-/// symmetrically from A and b with the mean |diagonal| on their rows, which
-/// keeps the matrix's scale for the preconditioner (collective). Plain FE
-/// leaves its held rows out before A is made ([`super::eliminate`]).
-fn dirichlet(
-    ctx: &Ctx,
-    a: &mut Matrix,
-    b: &mut Vector,
-    x: &mut Vector,
-    fe: &FeDomain,
-    part: &Partition,
-    layout: &BlockLayout,
-) -> Result<(), Error> {
-    let (rows, vals): (Vec<Int>, Vec<f64>) =
-        held_dofs(fe, part, layout).filter(|&(g, _)| layout.local(g).is_some()).map(|(g, v)| (g as Int, v)).unzip();
-    x.set_values(&rows, &vals, false)?;
-    x.assemble()?;
-    let mut diag = b.duplicate()?;
-    a.diagonal(&mut diag)?;
-    let dsum = diag.with_local(|s| s.iter().map(|v| v.abs()).sum::<f64>())?;
-    let dscale = (ctx.sum(dsum) / layout.global_rows() as f64).max(f64::MIN_POSITIVE);
-    a.zero_rows_columns(&rows, dscale, x, b)?;
-    Ok(())
 }

@@ -137,24 +137,10 @@ impl Matrix {
         }
     }
 
-    /// Symmetric elimination of Dirichlet rows (global scalar indices, owned by
-    /// this rank): rows and columns zeroed, `diag` on the diagonal, and
-    /// `b -= A x` for the columns, `b[rows] = diag·x[rows]`.
-    pub fn zero_rows_columns(&mut self, rows: &[Int], diag: f64, x: &Vector, b: &mut Vector) -> Result<()> {
-        // SAFETY: all handles valid; rows read during the call (collective).
-        unsafe { chk!(MatZeroRowsColumns(self.raw, rows.len() as Int, rows.as_ptr(), diag, x.raw, b.raw)) }
-    }
-
     /// y = A x.
     pub fn mult(&self, x: &Vector, y: &mut Vector) -> Result<()> {
         // SAFETY: handles valid, layouts checked by PETSc.
         unsafe { chk!(MatMult(self.raw, x.raw, y.raw)) }
-    }
-
-    /// The diagonal into `d` (same row layout).
-    pub fn diagonal(&self, d: &mut Vector) -> Result<()> {
-        // SAFETY: handles valid, layouts checked by PETSc.
-        unsafe { chk!(MatGetDiagonal(self.raw, d.raw)) }
     }
 
     /// Attaches the rigid-body modes of the nodes in `coords` (block size =
