@@ -70,82 +70,83 @@ impl LocalCsr {
         );
     }
 
-    /// The rows of a block system, in the arrays of `self` (its first
-    /// rows): `self`'s rows, then `next`'s, then empty rows, up to the rows
-    /// of `other`, each merged with `other`'s row (their columns disjoint:
-    /// the blocks' entries and the glue's). The arrays grow once to the
-    /// joint size and are filled from the back, last row first, so an entry
-    /// is only ever written at or after where it is read: no second copy of
-    /// the matrix.
-    pub fn join(mut self, next: LocalCsr, other: &LocalCsr) -> LocalCsr {
-        let (n0, n1, n) = (self.rows(), next.rows(), other.rows());
-        assert!(n0 + n1 <= n, "the glue has every row");
-        let len = |m: &LocalCsr, r: usize| (m.rowptr[r + 1] - m.rowptr[r]) as usize;
-        let mut rowptr = vec![0 as Int; n + 1];
-        for r in 0..n {
-            let own = if r < n0 {
-                len(&self, r)
-            } else if r < n0 + n1 {
-                len(&next, r - n0)
-            } else {
-                0
-            };
-            rowptr[r + 1] = rowptr[r] + (own + len(other, r)) as Int;
-        }
-        let total = rowptr[n] as usize;
-        self.cols.reserve_exact(total - self.cols.len());
-        self.vals.reserve_exact(total - self.vals.len());
-        self.cols.resize(total, 0);
-        self.vals.resize(total, 0.0);
-        let (cols, vals) = (&mut self.cols, &mut self.vals);
-        for r in (0..n).rev() {
-            let (b0, mut j) = (other.rowptr[r] as usize, other.rowptr[r + 1] as usize);
-            let mut p = rowptr[r + 1] as usize;
-            let take = |p: &mut usize, c: Int, v: f64, cols: &mut Vec<Int>, vals: &mut Vec<f64>| {
-                *p -= 1;
-                (cols[*p], vals[*p]) = (c, v);
-            };
-            if r >= n0 {
-                // next's row (or none): a separate array
-                let (a0, mut i) = if r < n0 + n1 { (next.rowptr[r - n0] as usize, next.rowptr[r - n0 + 1] as usize) } else { (0, 0) };
-                while i > a0 || j > b0 {
-                    if j == b0 || (i > a0 && next.cols[i - 1] > other.cols[j - 1]) {
-                        i -= 1;
-                        take(&mut p, next.cols[i], next.vals[i], cols, vals);
-                    } else {
-                        j -= 1;
-                        take(&mut p, other.cols[j], other.vals[j], cols, vals);
-                    }
-                }
-            } else {
-                // self's row, in the same arrays: p ≥ i throughout
-                let (a0, mut i) = (self.rowptr[r] as usize, self.rowptr[r + 1] as usize);
-                while i > a0 || j > b0 {
-                    if j == b0 || (i > a0 && cols[i - 1] > other.cols[j - 1]) {
-                        i -= 1;
-                        let (c, v) = (cols[i], vals[i]);
-                        take(&mut p, c, v, cols, vals);
-                    } else {
-                        j -= 1;
-                        take(&mut p, other.cols[j], other.vals[j], cols, vals);
-                    }
-                }
-            }
-            debug_assert_eq!(p, rowptr[r] as usize, "row {r} filled");
-        }
-        self.rowptr = rowptr;
-        debug_assert!(
-            (0..n).all(|r| self.cols[self.rowptr[r] as usize..self.rowptr[r + 1] as usize].windows(2).all(|w| w[0] < w[1])),
-            "disjoint columns"
-        );
-        self
+    /// Appends `next`'s rows, then empty rows up to `rows` in all, in these
+    /// arrays.
+    pub fn append(&mut self, next: LocalCsr, rows: usize) {
+        assert!(self.rows() + next.rows() <= rows, "no more rows than asked");
+        let end = *self.rowptr.last().expect("rowptr holds 0");
+        self.rowptr.extend(next.rowptr[1..].iter().map(|&p| end + p));
+        self.rowptr.resize(rows + 1, end + next.cols.len() as Int);
+        self.cols.reserve_exact(next.cols.len());
+        self.vals.reserve_exact(next.vals.len());
+        self.cols.extend_from_slice(&next.cols);
+        self.vals.extend_from_slice(&next.vals);
     }
+
+    /// These rows (columns sorted) ← themselves + `add` (the same rows,
+    /// shared columns summed), in the same arrays: they grow once to the
+    /// merged size and each row is merged from its end, last row first, so
+    /// an entry is only ever written at or after the place it is read from.
+    pub fn merge_from_the_back(&mut self, add: RowOf) {
+        let LocalCsr { rowptr, cols, vals } = self;
+        let rows = rowptr.len() - 1;
+        let mut merged = vec![0 as Int; rows + 1];
+        for r in 0..rows {
+            let a = &cols[rowptr[r] as usize..rowptr[r + 1] as usize];
+            let mut n = 0;
+            add(r, &mut |b, _| {
+                let (mut i, mut j) = (0, 0);
+                while i < a.len() || j < b.len() {
+                    match (a.get(i), b.get(j)) {
+                        (Some(x), Some(y)) if x == y => (i, j) = (i + 1, j + 1),
+                        (Some(x), Some(y)) if x < y => i += 1,
+                        (Some(_), None) => i += 1,
+                        _ => j += 1,
+                    }
+                    n += 1;
+                }
+            });
+            merged[r + 1] = merged[r] + n;
+        }
+        let total = merged[rows] as usize;
+        cols.reserve_exact(total - cols.len());
+        vals.reserve_exact(total - vals.len());
+        cols.resize(total, 0);
+        vals.resize(total, 0.0);
+        for r in (0..rows).rev() {
+            let (i0, mut i) = (rowptr[r] as usize, rowptr[r + 1] as usize);
+            let mut p = merged[r + 1] as usize;
+            add(r, &mut |bc, bv| {
+                let mut j = bc.len();
+                while i > i0 || j > 0 {
+                    p -= 1;
+                    if i > i0 && j > 0 && cols[i - 1] == bc[j - 1] {
+                        (cols[p], vals[p]) = (cols[i - 1], vals[i - 1] + bv[j - 1]);
+                        (i, j) = (i - 1, j - 1);
+                    } else if j == 0 || (i > i0 && cols[i - 1] > bc[j - 1]) {
+                        (cols[p], vals[p]) = (cols[i - 1], vals[i - 1]);
+                        i -= 1;
+                    } else {
+                        (cols[p], vals[p]) = (bc[j - 1], bv[j - 1]);
+                        j -= 1;
+                    }
+                }
+            });
+            debug_assert_eq!(p, merged[r] as usize);
+        }
+        rowptr.copy_from_slice(&merged);
+    }
+
     /// (column, value) of row r.
     pub fn row(&self, r: usize) -> impl Iterator<Item = (Int, f64)> + '_ {
         let (a, b) = (self.rowptr[r] as usize, self.rowptr[r + 1] as usize);
         self.cols[a..b].iter().copied().zip(self.vals[a..b].iter().copied())
     }
 }
+
+/// A sparse matrix's row r as sorted columns and values, handed to the
+/// closure it is given.
+pub type RowOf<'a> = &'a mut dyn FnMut(usize, &mut dyn FnMut(&[Int], &[f64]));
 
 /// A sparse matrix as rows of (column, value): the serial matrices of the
 /// coupling core and the inf-sup test (kept sorted by [`Rows::add`]), and
@@ -292,9 +293,33 @@ mod tests {
         for (r, c, v) in [(0, 1, 10.0), (0, 9, 11.0), (2, 3, 12.0), (3, 6, 13.0), (3, 2, 14.0), (4, 0, 15.0), (5, 7, 16.0)] {
             glue.push(r, c, v);
         }
-        let m = k1.join(k2, &glue.into_csr());
+        let glue = glue.into_csr();
+        let mut m = k1;
+        m.append(k2, glue.rows());
+        m.merge_from_the_back(&mut |r, f| {
+            let (a, b) = (glue.rowptr[r] as usize, glue.rowptr[r + 1] as usize);
+            f(&glue.cols[a..b], &glue.vals[a..b])
+        });
         assert_eq!(m.rowptr, vec![0, 4, 5, 6, 10, 11, 12]);
         assert_eq!(m.cols, vec![0, 1, 2, 9, 2, 3, 2, 4, 6, 8, 0, 7]);
         assert_eq!(m.vals, vec![1.0, 10.0, 2.0, 11.0, 3.0, 12.0, 14.0, 4.0, 13.0, 5.0, 15.0, 16.0]);
+    }
+
+    // Requirement: the merge in place gives the sorted union of both rows,
+    // shared columns summed, whatever the rows' lengths (empty ones too).
+    #[test]
+    fn rows_merged_from_the_back_are_the_sorted_union() {
+        let (rowptr, cols, vals) = (vec![0, 2, 2, 5, 6], vec![1, 4, 0, 2, 9, 3], vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        let add = LocalCsr { rowptr: vec![0, 1, 3, 5, 5], cols: vec![4, 0, 7, 1, 9], vals: vec![10.0, 20.0, 30.0, 40.0, 50.0] };
+        let mut row = |r: usize, f: &mut dyn FnMut(&[Int], &[f64])| {
+            let (a, b) = (add.rowptr[r] as usize, add.rowptr[r + 1] as usize);
+            f(&add.cols[a..b], &add.vals[a..b]);
+        };
+        let mut m = LocalCsr { rowptr, cols, vals };
+        m.merge_from_the_back(&mut row);
+        let LocalCsr { rowptr, cols, vals } = m;
+        assert_eq!(rowptr, vec![0, 2, 4, 8, 9]);
+        assert_eq!(cols, vec![1, 4, 0, 7, 0, 1, 2, 9, 3]);
+        assert_eq!(vals, vec![1.0, 12.0, 20.0, 30.0, 3.0, 40.0, 4.0, 55.0, 6.0]);
     }
 }

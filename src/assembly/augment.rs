@@ -92,6 +92,7 @@ pub fn augment(
     rowptr.truncate(n_u + 1);
     cols.truncate(w);
     vals.truncate(w);
+    let mut u = LocalCsr { rowptr, cols, vals };
     // CᵀC with C = (γ/W)^{1/2} B, row by row into this rank's u rows
     let scale: Vec<f64> = g.lumped.iter().map(|w| (g.gamma / w).sqrt()).collect();
     let c_vals: Vec<f64> =
@@ -99,10 +100,10 @@ pub fn augment(
     {
         let c = CRows::gather(ctx, layout, &b_ptr, &b_cols, c_vals);
         let mut gram = Gram::new(&c, &bt_ptr, &bt_cols, u_first, *layout.u_space_starts().last().expect("ranks + 1"));
-        merge_from_the_back(&mut rowptr, &mut cols, &mut vals, &mut |r, f| gram.row(r, f));
+        u.merge_from_the_back(&mut |r, f| gram.row(r, f));
     }
     crate::petsc::release_free_heap();
-    let mut k = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, rowptr, cols, vals)?;
+    let mut k = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, u.rowptr, u.cols, u.vals)?;
     k.assemble()?;
     k.set_rigid_body_near_null_space(&super::system::coordinates(g.u_coords, d)?)?;
     let mut bb = Matrix::aij_rect_in_place(u_first..u_first + n_u, d, b_ptr, b_cols, b_vals)?;
@@ -132,63 +133,6 @@ pub fn augment(
     let nest = Matrix::nest([[Some(k), Some(bt)], [Some(bb), None]])?;
     let a = if g.nest { nest } else { nest.to_aij()? };
     Ok(Augmented { a, b, x, stats })
-}
-
-/// A sparse matrix's row r as sorted columns and values, handed to the
-/// closure it is given.
-type RowOf<'a> = &'a mut dyn FnMut(usize, &mut dyn FnMut(&[Int], &[f64]));
-
-/// Rows (`rowptr`, `cols`, `vals`, columns sorted) ← themselves + `add`
-/// (the same rows), in the same arrays: they grow to the merged size and
-/// each row is merged from its end, last row first, so an entry is only
-/// ever written at or after the place it is read from.
-fn merge_from_the_back(rowptr: &mut [Int], cols: &mut Vec<Int>, vals: &mut Vec<f64>, add: RowOf) {
-    let rows = rowptr.len() - 1;
-    let mut merged = vec![0 as Int; rows + 1];
-    for r in 0..rows {
-        let a = &cols[rowptr[r] as usize..rowptr[r + 1] as usize];
-        let mut n = 0;
-        add(r, &mut |b, _| {
-            let (mut i, mut j) = (0, 0);
-            while i < a.len() || j < b.len() {
-                match (a.get(i), b.get(j)) {
-                    (Some(x), Some(y)) if x == y => (i, j) = (i + 1, j + 1),
-                    (Some(x), Some(y)) if x < y => i += 1,
-                    (Some(_), None) => i += 1,
-                    _ => j += 1,
-                }
-                n += 1;
-            }
-        });
-        merged[r + 1] = merged[r] + n;
-    }
-    let total = merged[rows] as usize;
-    cols.reserve_exact(total - cols.len());
-    vals.reserve_exact(total - vals.len());
-    cols.resize(total, 0);
-    vals.resize(total, 0.0);
-    for r in (0..rows).rev() {
-        let (i0, mut i) = (rowptr[r] as usize, rowptr[r + 1] as usize);
-        let mut p = merged[r + 1] as usize;
-        add(r, &mut |bc, bv| {
-            let mut j = bc.len();
-            while i > i0 || j > 0 {
-                p -= 1;
-                if i > i0 && j > 0 && cols[i - 1] == bc[j - 1] {
-                    (cols[p], vals[p]) = (cols[i - 1], vals[i - 1] + bv[j - 1]);
-                    (i, j) = (i - 1, j - 1);
-                } else if j == 0 || (i > i0 && cols[i - 1] > bc[j - 1]) {
-                    (cols[p], vals[p]) = (cols[i - 1], vals[i - 1]);
-                    i -= 1;
-                } else {
-                    (cols[p], vals[p]) = (bc[j - 1], bv[j - 1]);
-                    j -= 1;
-                }
-            }
-        });
-        debug_assert_eq!(p, merged[r] as usize);
-    }
-    rowptr.copy_from_slice(&merged);
 }
 
 /// The rows of C = (γ/W)^{1/2} B that this rank's rows of CᵀC read: its
@@ -305,26 +249,5 @@ impl<'a> Gram<'a> {
         self.vals.clear();
         self.vals.extend(self.touched.iter().map(|&q| self.acc[q as usize]));
         f(&self.touched, &self.vals);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    // Requirement: the merge in place gives the sorted union of both rows,
-    // shared columns summed, whatever the rows' lengths (empty ones too).
-    #[test]
-    fn rows_merged_from_the_back_are_the_sorted_union() {
-        let (mut rowptr, mut cols, mut vals) = (vec![0, 2, 2, 5, 6], vec![1, 4, 0, 2, 9, 3], vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
-        let add = LocalCsr { rowptr: vec![0, 1, 3, 5, 5], cols: vec![4, 0, 7, 1, 9], vals: vec![10.0, 20.0, 30.0, 40.0, 50.0] };
-        let mut row = |r: usize, f: &mut dyn FnMut(&[Int], &[f64])| {
-            let (a, b) = (add.rowptr[r] as usize, add.rowptr[r + 1] as usize);
-            f(&add.cols[a..b], &add.vals[a..b]);
-        };
-        merge_from_the_back(&mut rowptr, &mut cols, &mut vals, &mut row);
-        assert_eq!(rowptr, vec![0, 2, 4, 8, 9]);
-        assert_eq!(cols, vec![1, 4, 0, 7, 0, 1, 2, 9, 3]);
-        assert_eq!(vals, vec![1.0, 12.0, 20.0, 30.0, 3.0, 40.0, 4.0, 55.0, 6.0]);
     }
 }
