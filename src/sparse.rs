@@ -83,6 +83,15 @@ impl LocalCsr {
         self.vals.extend_from_slice(&next.vals);
     }
 
+    /// These rows ← themselves + `add`'s (the same rows), by
+    /// [`LocalCsr::merge_from_the_back`].
+    pub fn merge(&mut self, add: &LocalCsr) {
+        self.merge_from_the_back(&mut |r, f| {
+            let (c, v) = add.slices(r);
+            f(c, v)
+        });
+    }
+
     /// These rows (columns sorted) ← themselves + `add` (the same rows,
     /// shared columns summed), in the same arrays: they grow once to the
     /// merged size and each row is merged from its end, last row first, so
@@ -135,6 +144,12 @@ impl LocalCsr {
             debug_assert_eq!(p, merged[r] as usize);
         }
         rowptr.copy_from_slice(&merged);
+    }
+
+    /// The columns and values of row r.
+    pub fn slices(&self, r: usize) -> (&[Int], &[f64]) {
+        let (a, b) = (self.rowptr[r] as usize, self.rowptr[r + 1] as usize);
+        (&self.cols[a..b], &self.vals[a..b])
     }
 
     /// (column, value) of row r.
@@ -296,10 +311,7 @@ mod tests {
         let glue = glue.into_csr();
         let mut m = k1;
         m.append(k2, glue.rows());
-        m.merge_from_the_back(&mut |r, f| {
-            let (a, b) = (glue.rowptr[r] as usize, glue.rowptr[r + 1] as usize);
-            f(&glue.cols[a..b], &glue.vals[a..b])
-        });
+        m.merge(&glue);
         assert_eq!(m.rowptr, vec![0, 4, 5, 6, 10, 11, 12]);
         assert_eq!(m.cols, vec![0, 1, 2, 9, 2, 3, 2, 4, 6, 8, 0, 7]);
         assert_eq!(m.vals, vec![1.0, 10.0, 2.0, 11.0, 3.0, 12.0, 14.0, 4.0, 13.0, 5.0, 15.0, 16.0]);
@@ -312,8 +324,8 @@ mod tests {
         let (rowptr, cols, vals) = (vec![0, 2, 2, 5, 6], vec![1, 4, 0, 2, 9, 3], vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
         let add = LocalCsr { rowptr: vec![0, 1, 3, 5, 5], cols: vec![4, 0, 7, 1, 9], vals: vec![10.0, 20.0, 30.0, 40.0, 50.0] };
         let mut row = |r: usize, f: &mut dyn FnMut(&[Int], &[f64])| {
-            let (a, b) = (add.rowptr[r] as usize, add.rowptr[r + 1] as usize);
-            f(&add.cols[a..b], &add.vals[a..b]);
+            let (c, v) = add.slices(r);
+            f(c, v);
         };
         let mut m = LocalCsr { rowptr, cols, vals };
         m.merge_from_the_back(&mut row);

@@ -199,8 +199,7 @@ impl<'a> CRows<'a> {
             return (&self.cols[a..b], &self.vals[a..b]);
         }
         let r = self.ghost.binary_search(&j).expect("a λ row with a column here was sent here");
-        let (a, b) = (self.ghost_rows.rowptr[r] as usize, self.ghost_rows.rowptr[r + 1] as usize);
-        (&self.ghost_rows.cols[a..b], &self.ghost_rows.vals[a..b])
+        self.ghost_rows.slices(r)
     }
 }
 

@@ -132,10 +132,7 @@ pub fn assemble(
             let glue_csr = glue_rows.into_csr();
             let mut csr = k_i;
             csr.append(k_ii, glue_csr.rows());
-            csr.merge_from_the_back(&mut |r, f| {
-                let (a, b) = (glue_csr.rowptr[r] as usize, glue_csr.rowptr[r + 1] as usize);
-                f(&glue_csr.cols[a..b], &glue_csr.vals[a..b])
-            });
+            csr.merge(&glue_csr);
             // the glue rows' many small allocations freed: back to the
             // system before PETSc's arrays are mapped
             crate::petsc::release_free_heap();
