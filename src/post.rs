@@ -355,32 +355,31 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
     let g = sys.glue.as_ref().expect("coupled");
     let (mesh, ov, cloud) = (&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
     let fe_part = parts.fe.as_ref().expect("FE");
-    let (mut err, mut failed): (f64, Option<coupling::CouplingError>) = (0.0, None);
+    let gf = |field: usize, x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
+    // R g for every g, one after the other, in one sum over the ranks
+    let mut mine = Vec::with_capacity((mesh.dim + 1) * ov.nodes.len());
     for field in 0..=mesh.dim {
-        let gf = |x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
-        let u: Vec<f64> = cloud.pos.iter().map(gf).collect();
-        let mine: Vec<f64> =
-            ov.nodes
-                .iter()
-                .zip(&g.r_xi.rows)
-                .map(|(&s, row)| {
-                    if fe_part.node_part[s as usize] as usize == ctx.rank {
-                        row.iter().map(|&(a, v)| v * u[a as usize]).sum()
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-        // a collective: no early return on rank 0 before the others' last one
-        let ru = ctx.sum_vec(&mine);
-        if ctx.rank == 0 && failed.is_none() {
-            match coupling::project(&g.m_xi, ru) {
-                Ok(pu) => err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(&mesh.coords[s as usize])).abs()).fold(err, f64::max),
-                Err(e) => failed = Some(e),
+        let u: Vec<f64> = cloud.pos.iter().map(|x| gf(field, x)).collect();
+        mine.extend(ov.nodes.iter().zip(&g.r_xi.rows).map(|(&s, row)| {
+            if fe_part.node_part[s as usize] as usize == ctx.rank {
+                row.iter().map(|&(a, v)| v * u[a as usize]).sum()
+            } else {
+                0.0
             }
-        }
+        }));
     }
-    failed.map_or(Ok(err), |e| Err(e.into()))
+    let ru = ctx.sum_vec(&mine);
+    if ctx.rank != 0 {
+        return Ok(0.0);
+    }
+    // M factored once for the d + 1 projections
+    let llt = g.m_xi.cholesky().ok_or(coupling::CouplingError::MassNotSpd { nodes: g.m_xi.rows.len() })?;
+    let mut err = 0.0f64;
+    for (field, b) in ru.chunks(ov.nodes.len().max(1)).enumerate() {
+        let pu = llt.solve(b.to_vec());
+        err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(field, &mesh.coords[s as usize])).abs()).fold(err, f64::max);
+    }
+    Ok(err)
 }
 
 /// The displacement at the scene's probe points (rank 0): by MLS inside the

@@ -344,6 +344,24 @@ impl Efg<'_> {
     /// u_h(x) and ∇u_h(x) from particle coefficients `u(i)`.
     pub fn evaluate(&self, x: &[f64; 3], u: impl Fn(u32) -> [f64; 3], ws: &mut Workspace) -> Result<([f64; 3], [[f64; 3]; 3]), MlsError> {
         self.neighbours(x, &mut ws.ids, &mut ws.nbrs);
+        self.sum_at(x, u, ws)
+    }
+
+    /// [`Efg::evaluate`] with the neighbours searched among `candidates`
+    /// ([`Efg::neighbours_among`]): the same value.
+    pub fn evaluate_among(
+        &self,
+        x: &[f64; 3],
+        candidates: &[u32],
+        u: impl Fn(u32) -> [f64; 3],
+        ws: &mut Workspace,
+    ) -> Result<([f64; 3], [[f64; 3]; 3]), MlsError> {
+        self.neighbours_among(x, candidates, &mut ws.nbrs);
+        self.sum_at(x, u, ws)
+    }
+
+    /// u_h(x) and ∇u_h(x) over the neighbours in `ws`.
+    fn sum_at(&self, x: &[f64; 3], u: impl Fn(u32) -> [f64; 3], ws: &mut Workspace) -> Result<([f64; 3], [[f64; 3]; 3]), MlsError> {
         self.mls.shape(x, &ws.nbrs, &mut ws.shape)?;
         let d = self.mls.dim;
         let mut val = [0.0; 3];
@@ -373,16 +391,23 @@ pub fn error_sums(
 ) -> Result<crate::fe::post::ErrorSums, MlsError> {
     let d = efg.mls.dim;
     let mut e = crate::fe::post::ErrorSums::default();
-    let mut pts = Vec::new();
+    let (mut pts, mut candidates) = (Vec::new(), Vec::new());
     for c in cells {
         efg.bg.volume_points(c, &mut pts);
+        // one search per cell for the particles whose support may meet it
+        let mut searched = false;
         for &(p, w0) in &pts {
             let w = weight.map_or(w0, |a| w0 * a(&p));
             if w == 0.0 {
                 // outside Ξ and the core (a box that cuts FE cells): no MLS there
                 continue;
             }
-            let (uh, gh) = efg.evaluate(&p, coef, ws)?;
+            if !searched {
+                let (center, radius) = efg.bg.cell_ball(c);
+                efg.cloud.within(&center, radius + efg.cloud.rho_max(), &mut candidates);
+                searched = true;
+            }
+            let (uh, gh) = efg.evaluate_among(&p, &candidates, coef, ws)?;
             let (ue, ge) = exact.value_and_gradient(&p, d);
             for i in 0..d {
                 e.l2 += w * (ue[i] - uh[i]).powi(2);
