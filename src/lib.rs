@@ -373,7 +373,7 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
     let parts = problem::partition(ctx, &problem)?;
     let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
     let nnz = problem::nonzeros(&problem, &layout);
-    let (size, (limit, src)) = (memory::size(&scene), memory::limit(args.max_memory, ctx.ranks_on_node()));
+    let (size, (limit, src)) = (memory::built(&scene, &problem), memory::limit(args.max_memory, ctx.ranks_on_node()));
     if ctx.rank == 0 {
         let [fe, mf, lm] = layout.total_dofs();
         let total = layout.global_rows();
@@ -403,7 +403,7 @@ pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
         }
         println!("dofs       fe {fe}, mf {mf}, lm {lm}, total {total}");
         println!(
-            "memory     about {} peak per rank on {} rank(s) (the guard's model), {} available per rank ({src})",
+            "memory     about {} peak per rank on {} rank(s) (the guard's model on the built counts), {} available per rank ({src})",
             memory::Bytes(size.per_rank(ctx.size)),
             ctx.size,
             memory::Bytes(limit)

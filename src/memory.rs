@@ -34,7 +34,8 @@ impl std::fmt::Display for Bytes {
     }
 }
 
-/// The size of a scene, from the scene file alone.
+/// The size of a scene, from the scene file alone ([`size`]) or from the
+/// built problem ([`built`]).
 #[derive(Debug, Clone)]
 pub struct Size {
     pub fe_nodes: f64,
@@ -124,6 +125,26 @@ pub fn size(scene: &Scene) -> Size {
             key = "meshfree.spacing";
         }
     }
+    model(scene, fe_nodes, fe_cells, particles, dim, key)
+}
+
+/// [`size`] with the counts of the built problem (`femfree check`): a
+/// placed region's particles after those no FE cell holds are dropped, the
+/// FE nodes after the meshfree core's cells are cut out.
+pub fn built(scene: &Scene, problem: &crate::problem::Problem) -> Size {
+    let s = size(scene);
+    let (mut fe_nodes, mut fe_cells, mut particles) = (0.0, 0.0, 0.0);
+    if let Some(fe) = problem.fe() {
+        (fe_nodes, fe_cells) = (fe.mesh.n_nodes() as f64, fe.mesh.n_cells() as f64);
+    }
+    if let Some(mf) = problem.mf() {
+        particles = mf.cloud.len() as f64;
+    }
+    model(scene, fe_nodes, fe_cells, particles, problem.dim(), s.key)
+}
+
+/// The model on given counts.
+fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, dim: usize, key: &'static str) -> Size {
     let (d, i) = (dim as f64, usize::from(dim == 3));
     let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
     if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {
