@@ -244,3 +244,35 @@ fn the_meshfree_stiffness_is_symmetric_with_the_rigid_modes_in_its_kernel() {
         }
     }
 }
+
+#[test]
+fn the_joint_partitions_pairs_are_the_band_cells_balls_and_hold_rs_pattern() {
+    use femfree::coupling::{cell_ball, r_pairs};
+    for (dim, cells, min, max, spacing) in BANDS {
+        let m = band_mesh(dim, cells);
+        let ov = overlap(&m, &m.node_cells(), min, max, 1).unwrap();
+        let cloud = Cloud::build(dim, min, max, spacing, 2.6, &Placement::Jittered { amount: 0.4, seed: 5 }).unwrap();
+        // the definition: each band cell's nodes with the particles within
+        // its circumradius + ρ_max of its center, sorted, without repeats
+        let mut want = Vec::new();
+        let (mut near, mut x) = (Vec::new(), [[0.0; 3]; 4]);
+        for &c in &ov.cells {
+            let (center, radius) = cell_ball(&m, c, &mut x);
+            cloud.within(&center, radius + cloud.rho_max(), &mut near);
+            for &s in m.cell(c as usize) {
+                want.extend(near.iter().map(|&a| (s, a)));
+            }
+        }
+        want.sort_unstable();
+        want.dedup();
+        let got = r_pairs(&m, &ov, &cloud);
+        assert_eq!(got, want, "{dim}D");
+        let (bg, cracks) = (background(dim, min, max, spacing), Cracks::new(Vec::new()));
+        let r = coupling(&m, &ov, &quartic_linear(dim, &cloud, &cracks, &bg), &r_rule(dim, 3)).unwrap();
+        for (k, row) in r.rows.iter().enumerate() {
+            for &(a, _) in row {
+                assert!(got.binary_search(&(ov.nodes[k], a)).is_ok(), "{dim}D: R's entry (node {}, particle {a})", ov.nodes[k]);
+            }
+        }
+    }
+}

@@ -193,19 +193,49 @@ pub fn cell_ball(mesh: &Mesh, c: u32, x: &mut [[f64; 3]; 4]) -> ([f64; 3], f64) 
 
 /// A superset of R's pattern: (FE node, particle) for the nodes of each
 /// band cell and the particles whose support may meet it (within its
-/// circumradius + ρ_max of its center), sorted.
+/// circumradius + ρ_max of its center), sorted. Built node by node (one
+/// search per Ξ node, kept where one of its cells' balls holds the
+/// particle), so the pairs are never held more than once.
 pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
-    let mut pairs = Vec::new();
-    let (mut near, mut x) = (Vec::new(), [[0.0; 3]; 4]);
+    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
+    // the Ξ cells of each Ξ node (CSR over ov.nodes), with their balls
+    let mut x = [[0.0; 3]; 4];
+    let balls: Vec<([f64; 3], f64)> = ov.cells.iter().map(|&c| cell_ball(mesh, c, &mut x)).collect();
+    let mut ptr = vec![0usize; ov.nodes.len() + 1];
     for &c in &ov.cells {
-        let (center, radius) = cell_ball(mesh, c, &mut x);
-        cloud.within(&center, radius + cloud.rho_max(), &mut near);
-        for &s in mesh.cell(c as usize) {
-            pairs.extend(near.iter().map(|&a| (s, a)));
+        mesh.cell(c as usize).iter().for_each(|&v| ptr[pos(v) + 1] += 1);
+    }
+    for k in 0..ov.nodes.len() {
+        ptr[k + 1] += ptr[k];
+    }
+    let mut fill = ptr.clone();
+    let mut cells_of = vec![0u32; ptr[ov.nodes.len()]];
+    for (i, &c) in ov.cells.iter().enumerate() {
+        for &v in mesh.cell(c as usize) {
+            let k = pos(v);
+            cells_of[fill[k]] = i as u32;
+            fill[k] += 1;
         }
     }
-    pairs.sort_unstable();
-    pairs.dedup();
+    drop(fill);
+    let rho = cloud.rho_max();
+    let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f64>();
+    let (mut pairs, mut near) = (Vec::new(), Vec::new());
+    for (k, &s) in ov.nodes.iter().enumerate() {
+        let mine = &cells_of[ptr[k]..ptr[k + 1]];
+        let xs = &mesh.coords[s as usize];
+        let reach = mine.iter().map(|&i| d2(&balls[i as usize].0, xs).sqrt() + balls[i as usize].1 + rho).fold(0.0, f64::max);
+        cloud.within(xs, reach * (1.0 + 1e-12), &mut near);
+        near.retain(|&a| {
+            let xa = &cloud.pos[a as usize];
+            mine.iter().any(|&i| {
+                let (m, r) = &balls[i as usize];
+                d2(xa, m) < (r + rho) * (r + rho)
+            })
+        });
+        near.sort_unstable();
+        pairs.extend(near.iter().map(|&a| (s, a)));
+    }
     pairs
 }
 
