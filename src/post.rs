@@ -390,7 +390,7 @@ fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values) -> Result<
         return Ok(out);
     }
     let mut ws = Workspace::default();
-    let loc = problem.fe().map(|f| Locator::new(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
+    let loc = problem.fe().map(|f| Locator::for_few_queries(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
     for p in &scene.probes {
         // a meshfree problem evaluates anywhere; a coupled one inside the
         // box, in a cell of Ξ or of the core (a box placed on a Gmsh mesh

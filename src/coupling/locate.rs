@@ -6,15 +6,40 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use crate::fe;
 use crate::mesh::Mesh;
 
-/// A k-d tree of the centers of some cells of a mesh.
+/// A k-d tree of the centers of some cells of a mesh, with each cell's
+/// barycentric map when the locator answers many queries.
 pub struct Locator {
     cells: Vec<u32>,
     tree: ImmutableKdTree<f64, 3>,
     radius: f64,
+    /// Per cell, x₀ then the gradients of λ₁..λ_d (λ_a = g_a·(x − x₀)),
+    /// NaN for a degenerate cell; empty for [`Locator::for_few_queries`].
+    maps: Vec<[f64; 12]>,
 }
 
 impl Locator {
+    /// A locator for many queries (a quadrature point or a particle each):
+    /// the cells' barycentric maps are computed once, 96 bytes a cell.
     pub fn new(mesh: &Mesh, cells: Vec<u32>) -> Locator {
+        let mut l = Locator::for_few_queries(mesh, cells);
+        let (mut xs, mut g) = ([[0.0; 3]; 4], [[0.0; 3]; 4]);
+        l.maps = l
+            .cells
+            .iter()
+            .map(|&c| {
+                mesh.cell_coords(c as usize, &mut xs);
+                match fe::p1_gradients(mesh.dim, &xs, &mut g) {
+                    Some(_) => std::array::from_fn(|i| if i < 3 { xs[0][i] } else { g[1 + (i - 3) / 3][(i - 3) % 3] }),
+                    None => [f64::NAN; 12],
+                }
+            })
+            .collect();
+        l
+    }
+
+    /// A locator without the barycentric maps, each computed when a query
+    /// meets its cell (a whole mesh for a few probes).
+    pub fn for_few_queries(mesh: &Mesh, cells: Vec<u32>) -> Locator {
         let mut radius: f64 = 0.0;
         let mut x = [[0.0; 3]; 4];
         let cent: Vec<[f64; 3]> = cells
@@ -25,7 +50,7 @@ impl Locator {
                 m
             })
             .collect();
-        Locator { tree: ImmutableKdTree::new_from_slice(&cent), cells, radius: radius * 1.000001 }
+        Locator { tree: ImmutableKdTree::new_from_slice(&cent), cells, radius: radius * 1.000001, maps: Vec::new() }
     }
 
     /// The cell of `mesh` (the one given to [`Locator::new`]) holding x, and
@@ -37,11 +62,21 @@ impl Locator {
         let mut g = [[0.0; 3]; 4];
         for nb in self.tree.within_unsorted::<SquaredEuclidean>(x, self.radius * self.radius) {
             let c = self.cells[nb.item as usize];
-            mesh.cell_coords(c as usize, &mut xs);
-            fe::p1_gradients(d, &xs, &mut g)?;
             let mut l = [0.0; 4];
-            for a in 1..=d {
-                l[a] = (0..d).map(|k| g[a][k] * (x[k] - xs[0][k])).sum();
+            match self.maps.get(nb.item as usize) {
+                Some(m) if m[0].is_nan() => return None,
+                Some(m) => {
+                    for a in 1..=d {
+                        l[a] = (0..d).map(|k| m[3 + 3 * (a - 1) + k] * (x[k] - m[k])).sum();
+                    }
+                }
+                None => {
+                    mesh.cell_coords(c as usize, &mut xs);
+                    fe::p1_gradients(d, &xs, &mut g)?;
+                    for a in 1..=d {
+                        l[a] = (0..d).map(|k| g[a][k] * (x[k] - xs[0][k])).sum();
+                    }
+                }
             }
             l[0] = 1.0 - l[1..=d].iter().sum::<f64>();
             let worst = l[..=d].iter().copied().fold(f64::INFINITY, f64::min);
