@@ -42,6 +42,9 @@ pub struct GlueSystem {
     /// for the π reproduction check.
     pub m_xi: Rows,
     pub r_xi: Rows,
+    /// The positions of this rank's u rows' nodes ([`owned_positions`]),
+    /// for the u split's near-null space (the Schur presets only).
+    pub u_coords: Option<Vec<[f64; 3]>>,
 }
 
 /// The assembled system of this rank.
@@ -158,11 +161,10 @@ pub fn assemble(
         super::cut_held(|x| ctx.sum(x), layout.global_rows(), &mut csr, first, held, &mut rhs, &mut x0);
     }
     // the iterative Schur solvers take the augmented blocks
-    if let (Problem::Coupled(_), Some(g)) = (problem, glue.as_ref()) {
+    if let (Problem::Coupled(_), Some(g)) = (problem, glue.as_mut()) {
         if scene.solver.preset.is_schur() {
-            let u_coords = owned_positions(problem, parts, layout);
-            let spec =
-                super::augment::Augment { lumped: &g.lumped, gamma: scene.solver.augment, nest: scene.solver.nest, u_coords: &u_coords };
+            let u_coords = g.u_coords.insert(owned_positions(problem, parts, layout));
+            let spec = super::augment::Augment { lumped: &g.lumped, gamma: scene.solver.augment, nest: scene.solver.nest, u_coords };
             let aug = super::augment::augment(ctx, layout, csr, rhs, x0, spec)?;
             times.matrix += since(t);
             let quadrature_points = ctx.sum(qp as f64) as u64;
@@ -346,7 +348,7 @@ fn glue_block(
         });
         ax.into_csr()
     });
-    Ok(GlueSystem { scale, lumped, a_xi, m_xi, r_xi })
+    Ok(GlueSystem { scale, lumped, a_xi, m_xi, r_xi, u_coords: None })
 }
 
 /// The terms that the assembly of `problem` runs, in order: what `femfree

@@ -7,7 +7,7 @@
 pub mod aux;
 pub mod saddle;
 
-use crate::assembly::system::{owned_positions, System};
+use crate::assembly::system::System;
 use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
 use crate::petsc::{self, Ksp, Matrix, Options, SolveReport, Vector};
@@ -255,11 +255,10 @@ pub fn solve_problem(
                 .flat_map(|r0| r0..r0 + d)
                 .collect();
             band_fe_rows.sort_unstable();
-            let u_coords = owned_positions(problem, parts, layout);
             let spec = saddle::Saddle {
                 layout,
                 band_fe_rows,
-                u_coords: &u_coords,
+                u_coords: g.u_coords.as_deref().expect("kept by the assembly for the schur presets"),
                 lumped: &g.lumped,
                 a_xi: g.a_xi.clone().expect("assembled for the schur preset"),
                 // γ = augment · E/h² in the unscaled system
