@@ -1638,6 +1638,74 @@ fn the_edge_cracked_plate_in_tension_matches_the_handbook() {
     assert!((k[0] - k[1]).abs() < 1e-8 * k[0], "1 and 2 ranks: {k:?}");
 }
 
+// Requirement (issue 12): a temperature that loads a crack. The edge-cracked
+// plate cooled with its ends held (configs/crack_thermal_edge_2d.toml) is,
+// by superposition, its cold mechanical twin with the ends displaced by
+// minus the free shrinkage u* (u = u_m + u*, ε(u*) = ε* I without stress),
+// so K and J are the twin's. With a uniform ΔT, u* is linear and FE, MLS
+// and the glue reproduce it: K matches to the solver's tolerance, J (whose
+// σ_1j u*_i,1 part vanishes only by the discrete equilibrium) to 0.2 %. With
+// ΔT linear in x, u* is quadratic (u*_x = ε₀x + ½ε₁(x² − y²), u*_y = ε₀y +
+// ε₁xy, ε* = ε₀ + ε₁x): the interaction integral's term ∫ q σ_kk ∂ε*/∂x₁
+// is then in play, and K and J match within 1 %. 1 and 2 ranks alike.
+#[test]
+fn a_temperature_that_loads_a_crack_gives_the_k_of_its_mechanical_twin() {
+    // ε₀ = (1 + ν) α ΔT = 1.3e-5 · (−70), ε₁ = 1.3e-5 · 40 (ΔT = −70 + 40x)
+    let (e0, e1) = (1.3e-5 * -70.0, 1.3e-5 * 40.0);
+    let twin = |e1: f64| {
+        // the ends held against the free shrinkage: u = −u* at y = ∓2
+        let bottom = format!("dirichlet.0.value=[\"{} * x - {} * (x^2 - 4)\", \"{} + {} * x\"]", -e0, 0.5 * e1, 2.0 * e0, 2.0 * e1);
+        let top = format!("dirichlet.1.value=[0, \"{} - {} * x\"]", -2.0 * e0, 2.0 * e1);
+        [bottom, top]
+    };
+    let figures = |s: &Value| -> Vec<[f64; 3]> {
+        let t = &s["fracture"]["tips"][0];
+        t["domains"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|d| [f(d, "K_I"), f(d, "K_II"), f(d, "J")])
+            .chain([[f(t, "K_I"), f(t, "K_II"), f(t, "J")]])
+            .collect()
+    };
+    let mut cooled = Vec::new();
+    for ranks in [1, 2] {
+        let s = solve(ranks, "crack_thermal_edge_2d", &out_dir(&format!("thermal-crack-{ranks}")), &[], &[]);
+        let effects: Vec<&str> = s["effects"].as_array().unwrap().iter().map(|e| e.as_str().unwrap()).collect();
+        assert!(effects.contains(&"thermal_strain") && effects.contains(&"stress_intensity"), "{effects:?}");
+        cooled.push(figures(&s));
+    }
+    for (a, b) in cooled[0].iter().zip(&cooled[1]) {
+        let scale = [a[0], a[0], a[2]];
+        assert!((0..3).all(|i| (a[i] - b[i]).abs() <= 1e-8 * scale[i].abs()), "1 and 2 ranks: {a:?} against {b:?}");
+    }
+    let [bottom, top] = twin(0.0);
+    let cold = figures(&solve(2, "crack_thermal_edge_2d", &out_dir("thermal-crack-twin"), &["!thermal", &bottom, &top], &[]));
+    for (h, c) in cooled[1].iter().zip(&cold) {
+        println!(
+            "uniform ΔT: K_I {:.7} against the twin's {:.7}, K_II {:.2e} / {:.2e}, J {:.6e} / {:.6e}",
+            h[0], c[0], h[1], c[1], h[2], c[2]
+        );
+        assert!(h[0] > 1.0, "cooling opens the crack: K_I {}", h[0]);
+        assert!((h[0] - c[0]).abs() < 1e-5 * c[0] && (h[1] - c[1]).abs() < 1e-5 * c[0], "K {h:?} against the twin's {c:?}");
+        assert!((h[2] - c[2]).abs() < 2e-3 * c[2], "J {} against the twin's {}", h[2], c[2]);
+    }
+    let graded = "thermal.temperature=\"-50 + 40 * x\"";
+    let heated = figures(&solve(2, "crack_thermal_edge_2d", &out_dir("thermal-crack-graded"), &[graded], &[]));
+    let [bottom, top] = twin(e1);
+    let cold = figures(&solve(2, "crack_thermal_edge_2d", &out_dir("thermal-crack-graded-twin"), &["!thermal", &bottom, &top], &[]));
+    for (h, c) in heated.iter().zip(&cold) {
+        println!(
+            "ΔT = −70 + 40x: K_I {:.6} against the twin's {:.6} ({:+.3} %), J {:+.3} %",
+            h[0],
+            c[0],
+            100.0 * (h[0] / c[0] - 1.0),
+            100.0 * (h[2] / c[2] - 1.0)
+        );
+        assert!((h[0] - c[0]).abs() < 0.01 * c[0] && (h[2] - c[2]).abs() < 0.01 * c[2], "K_I and J {h:?} against the twin's {c:?}");
+    }
+}
+
 // A 2D Gmsh scene learns its dimension from the mesh: a Dirichlet condition
 // without `components` holds the mesh's 2 (it took 3 and wrote the third
 // into the next node's x: a translation held on every boundary came out
