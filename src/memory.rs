@@ -99,7 +99,6 @@ fn krylov(dofs: f64, dim: usize) -> f64 {
 /// Estimates the size of `scene` without building it.
 pub fn size(scene: &Scene) -> Size {
     let (mut fe_nodes, mut fe_cells, mut dim) = (0.0, 0.0, 2);
-    let mut key = "mesh.cells";
     match &scene.mesh {
         Some(MeshSpec::Box { cells, .. }) => {
             dim = cells.len();
@@ -107,7 +106,6 @@ pub fn size(scene: &Scene) -> Size {
             fe_cells = cells.iter().map(|&c| c as f64).product::<f64>() * if dim == 3 { 6.0 } else { 2.0 };
         }
         Some(MeshSpec::Gmsh { file }) => {
-            key = "mesh.file";
             let (nodes, cells, file_dim) = gmsh_counts(file);
             (fe_nodes, fe_cells) = (nodes, cells);
             dim = scene.dim.or(file_dim).unwrap_or(3);
@@ -121,18 +119,14 @@ pub fn size(scene: &Scene) -> Size {
             crate::particles::Placement::File(p) => std::fs::read_to_string(p).map_or(0.0, |t| t.lines().count() as f64),
             _ => mf.patches.iter().map(|p| crate::particles::lattice_len(mf.dim, p.min, p.max, p.spacing) as f64).sum(),
         };
-        if scene.mesh.is_none() || particles > fe_nodes {
-            key = "meshfree.spacing";
-        }
     }
-    model(scene, fe_nodes, fe_cells, particles, dim, key)
+    model(scene, fe_nodes, fe_cells, particles, dim)
 }
 
 /// [`size`] with the counts of the built problem (`femfree check`): a
 /// placed region's particles after those no FE cell holds are dropped, the
 /// FE nodes after the meshfree core's cells are cut out.
 pub fn built(scene: &Scene, problem: &crate::problem::Problem) -> Size {
-    let s = size(scene);
     let (mut fe_nodes, mut fe_cells, mut particles) = (0.0, 0.0, 0.0);
     if let Some(fe) = problem.fe() {
         (fe_nodes, fe_cells) = (fe.mesh.n_nodes() as f64, fe.mesh.n_cells() as f64);
@@ -140,11 +134,19 @@ pub fn built(scene: &Scene, problem: &crate::problem::Problem) -> Size {
     if let Some(mf) = problem.mf() {
         particles = mf.cloud.len() as f64;
     }
-    model(scene, fe_nodes, fe_cells, particles, problem.dim(), s.key)
+    model(scene, fe_nodes, fe_cells, particles, problem.dim())
 }
 
-/// The model on given counts.
-fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, dim: usize, key: &'static str) -> Size {
+/// The model on given counts; the key that sets the size is the particle
+/// spacing where the particles outnumber the FE nodes.
+fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, dim: usize) -> Size {
+    let key = if scene.meshfree.is_some() && (scene.mesh.is_none() || particles > fe_nodes) {
+        "meshfree.spacing"
+    } else if matches!(scene.mesh, Some(MeshSpec::Gmsh { .. })) {
+        "mesh.file"
+    } else {
+        "mesh.cells"
+    };
     let (d, i) = (dim as f64, usize::from(dim == 3));
     let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
     if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {

@@ -739,7 +739,7 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
             g.ov.nodes
                 .iter()
                 .map(|&s| {
-                    m.cloud.within(&f.mesh.coords[s as usize], h + m.cloud.rho_max(), &mut near);
+                    m.cloud.reaching(&f.mesh.coords[s as usize], h, &mut near);
                     near.len()
                 })
                 .sum();

@@ -22,18 +22,7 @@ impl Locator {
     /// the cells' barycentric maps are computed once, 96 bytes a cell.
     pub fn new(mesh: &Mesh, cells: Vec<u32>) -> Locator {
         let mut l = Locator::for_few_queries(mesh, cells);
-        let (mut xs, mut g) = ([[0.0; 3]; 4], [[0.0; 3]; 4]);
-        l.maps = l
-            .cells
-            .iter()
-            .map(|&c| {
-                mesh.cell_coords(c as usize, &mut xs);
-                match fe::p1_gradients(mesh.dim, &xs, &mut g) {
-                    Some(_) => std::array::from_fn(|i| if i < 3 { xs[0][i] } else { g[1 + (i - 3) / 3][(i - 3) % 3] }),
-                    None => [f64::NAN; 12],
-                }
-            })
-            .collect();
+        l.maps = l.cells.iter().map(|&c| barycentric_map(mesh, c)).collect();
         l
     }
 
@@ -58,25 +47,15 @@ impl Locator {
     pub fn find(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
         let d = mesh.dim;
         let mut best: Option<(f64, u32, [f64; 4])> = None;
-        let mut xs = [[0.0; 3]; 4];
-        let mut g = [[0.0; 3]; 4];
         for nb in self.tree.within_unsorted::<SquaredEuclidean>(x, self.radius * self.radius) {
             let c = self.cells[nb.item as usize];
+            let m = self.maps.get(nb.item as usize).copied().unwrap_or_else(|| barycentric_map(mesh, c));
+            if m[0].is_nan() {
+                return None;
+            }
             let mut l = [0.0; 4];
-            match self.maps.get(nb.item as usize) {
-                Some(m) if m[0].is_nan() => return None,
-                Some(m) => {
-                    for a in 1..=d {
-                        l[a] = (0..d).map(|k| m[3 + 3 * (a - 1) + k] * (x[k] - m[k])).sum();
-                    }
-                }
-                None => {
-                    mesh.cell_coords(c as usize, &mut xs);
-                    fe::p1_gradients(d, &xs, &mut g)?;
-                    for a in 1..=d {
-                        l[a] = (0..d).map(|k| g[a][k] * (x[k] - xs[0][k])).sum();
-                    }
-                }
+            for a in 1..=d {
+                l[a] = (0..d).map(|k| m[3 + 3 * (a - 1) + k] * (x[k] - m[k])).sum();
             }
             l[0] = 1.0 - l[1..=d].iter().sum::<f64>();
             let worst = l[..=d].iter().copied().fold(f64::INFINITY, f64::min);
@@ -85,5 +64,16 @@ impl Locator {
             }
         }
         best.filter(|b| b.0 > -1e-9).map(|b| (b.1, b.2))
+    }
+}
+
+/// Cell c's barycentric map: x₀ then the gradients of λ₁..λ₃ (λ_a =
+/// g_a·(x − x₀)); NaN for a degenerate cell.
+fn barycentric_map(mesh: &Mesh, c: u32) -> [f64; 12] {
+    let (mut xs, mut g) = ([[0.0; 3]; 4], [[0.0; 3]; 4]);
+    mesh.cell_coords(c as usize, &mut xs);
+    match fe::p1_gradients(mesh.dim, &xs, &mut g) {
+        Some(_) => std::array::from_fn(|i| if i < 3 { xs[0][i] } else { g[1 + (i - 3) / 3][(i - 3) % 3] }),
+        None => [f64::NAN; 12],
     }
 }

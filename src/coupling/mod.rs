@@ -420,7 +420,7 @@ pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, rule: &Rule, mut f: 
     for &c in cells {
         // one search per cell: the particles whose support may meet it
         let (center, radius) = cell_ball(mesh, c, &mut x);
-        efg.cloud.within(&center, radius + efg.cloud.rho_max(), &mut candidates);
+        efg.cloud.reaching(&center, radius, &mut candidates);
         for_each_band_point(mesh, &[c], rule, |_, psi, p, w| {
             efg.shape_values_among(p, &candidates, &mut ws, &mut phi)?;
             for &(a, v) in &phi {

@@ -404,7 +404,7 @@ pub fn error_sums(
             }
             if !searched {
                 let (center, radius) = efg.bg.cell_ball(c);
-                efg.cloud.within(&center, radius + efg.cloud.rho_max(), &mut candidates);
+                efg.cloud.reaching(&center, radius, &mut candidates);
                 searched = true;
             }
             let (uh, gh) = efg.evaluate_among(&p, &candidates, coef, ws)?;
@@ -524,7 +524,7 @@ fn points(efg: &Efg, part: &Partition, layout: &Layout, qps: &[Qp]) -> Result<Po
         if q.cell != cell {
             cell = q.cell;
             let (center, radius) = efg.bg.cell_ball(cell as usize);
-            efg.cloud.within(&center, radius + efg.cloud.rho_max(), &mut candidates);
+            efg.cloud.reaching(&center, radius, &mut candidates);
         }
         efg.neighbours_among(&q.x, &candidates, &mut ws.nbrs);
         let ts = std::time::Instant::now();

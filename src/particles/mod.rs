@@ -215,6 +215,12 @@ impl Cloud {
         );
     }
 
+    /// Particles whose support may meet the ball (`center`, `r`): those
+    /// within r + ρ_max of its center (a superset), unsorted, into `out`.
+    pub fn reaching(&self, center: &[f64; 3], r: f64, out: &mut Vec<u32>) {
+        self.within(center, r + self.rho_max, out);
+    }
+
     /// The largest support radius.
     pub fn rho_max(&self) -> f64 {
         self.rho_max
