@@ -1234,6 +1234,68 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     }
 }
 
+/// `femfree study bench FILE --out DIR`, a plain process like the scaling study.
+fn bench_study(file: &Path, dir: &Path) -> Output {
+    Command::new(FEMFREE)
+        .args(["study", "bench", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--quiet"])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .unwrap()
+}
+
+// Requirement (issue 11): a bench command gives medians over repeated
+// runs, the variants interleaved, and each variant's ratio to a baseline.
+#[test]
+fn a_bench_reports_medians_of_interleaved_runs_and_ratios_to_its_baseline() {
+    let out = out_dir("study-bench");
+    std::fs::create_dir_all(&out).unwrap();
+    let file = out.join("bench.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "scene = \"{ROOT}/configs/coupled_mms_3d.toml\"\nranks = 2\nrepeat = 3\nbaseline = \"plain FE\"\n[[variant]]\nname = \"coupled\"\n[[variant]]\nname = \"plain FE\"\nset = [\"!meshfree\", \"!coupling\", 'solver.preset=\"amg\"']\nbinary = \"{FEMFREE}\"\n"
+        ),
+    )
+    .unwrap();
+    let dir = out.join("result");
+    let o = bench_study(&file, &dir);
+    assert!(o.status.success(), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let (head, rows) = read_csv(&dir.join("results.csv"));
+    let at = |name: &str| head.iter().position(|h| h == name).unwrap_or_else(|| panic!("column {name}: {head:?}"));
+    // interleaved: round by round, the variants in their order
+    let order: Vec<(String, String)> = rows.iter().map(|r| (r[at("variant")].clone(), r[at("round")].clone())).collect();
+    let want: Vec<(String, String)> =
+        (1..=3).flat_map(|k| ["coupled", "plain FE"].map(|v| (v.to_string(), k.to_string()))).collect();
+    assert_eq!(order, want);
+    assert!(rows.iter().all(|r| r[at("status")] == "ok"), "{rows:?}");
+    let v = |r: &Vec<String>, c: &str| r[at(c)].parse::<f64>().unwrap();
+    let totals = |name: &str| -> Vec<f64> { rows.iter().filter(|r| r[at("variant")] == name).map(|r| v(r, "t_total")).collect() };
+    let med = |mut t: Vec<f64>| {
+        t.sort_by(f64::total_cmp);
+        t[1]
+    };
+    let (c, p) = (totals("coupled"), totals("plain FE"));
+    let ratio = med(c.clone()) / med(p.clone());
+    let paired = med(c.iter().zip(&p).map(|(a, b)| a / b).collect());
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains(&format!("| coupled | {ratio:.2}× | {paired:.2}× |")), "{ratio} {paired}:\n{report}");
+    assert!(report.contains("| plain FE | 1.00× | 1.00× | 1.00× |"), "{report}");
+    // the same run three times: one iteration count, one error
+    assert!(rows.iter().filter(|r| r[at("variant")] == "coupled").all(|r| r[at("iterations")] == rows[0][at("iterations")]), "{rows:?}");
+    // run again: every run is kept, with its times
+    let o = bench_study(&file, &dir);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again = read_csv(&dir.join("results.csv")).1;
+    assert!(again.iter().all(|r| r[at("status")] == "resumed"), "{again:?}");
+    assert_eq!(again.iter().map(|r| r[at("t_total")].clone()).collect::<Vec<_>>(), rows.iter().map(|r| r[at("t_total")].clone()).collect::<Vec<_>>());
+    // a baseline that names no variant: the key, the value and the names
+    std::fs::write(&file, format!("scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = 1\nrepeat = 1\nbaseline = \"plain\"\n[[variant]]\nname = \"a\"\n")).unwrap();
+    let o = bench_study(&file, &out.join("bad"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("baseline = \"plain\"") && err.contains("[\"a\"]"), "{err}");
+}
+
 // Requirement (issue 13): a kill while the output is written leaves the
 // output folder as it was (the previous complete result, or none), never a
 // partial file; a study killed mid-way resumes and ends with the same results.

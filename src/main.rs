@@ -93,6 +93,11 @@ enum StudyKind {
     /// femfree run` runs, and METIS partition quality up to P = 1024. Run
     /// this one as a plain process, without mpirun.
     Scaling,
+    /// Time per phase as medians over repeated runs of variants of a scene
+    /// (overrides, or another femfree build), interleaved, with each
+    /// variant's ratio to a baseline. Run it as a plain process, without
+    /// mpirun.
+    Bench,
 }
 
 /// Splits argv into femfree's arguments and PETSc's: a PETSc option starts
@@ -127,9 +132,10 @@ fn main() -> ExitCode {
             return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
         }
     };
-    // the scaling study launches its own mpirun jobs: no MPI in this process
-    if let Cmd::Study { kind: StudyKind::Scaling, file, out, quiet } = &cli.cmd {
-        return scaling(file, out.clone(), *quiet);
+    // the scaling study and the bench launch their own mpirun jobs: no MPI
+    // in this process
+    if let Cmd::Study { kind: kind @ (StudyKind::Scaling | StudyKind::Bench), file, out, quiet } = &cli.cmd {
+        return plain_study(*kind, file, out.clone(), *quiet);
     }
     let Some(universe) = mpi::initialize() else {
         eprintln!("femfree: error: MPI could not be initialised");
@@ -165,15 +171,18 @@ fn study_dir(file: &std::path::Path, out: Option<PathBuf>) -> PathBuf {
     })
 }
 
-/// `femfree study scaling`, a plain process that starts its own MPI jobs.
-fn scaling(file: &std::path::Path, out: Option<PathBuf>, quiet: bool) -> ExitCode {
+/// `femfree study scaling | bench`, a plain process that starts its own
+/// MPI jobs.
+fn plain_study(kind: StudyKind, file: &std::path::Path, out: Option<PathBuf>, quiet: bool) -> ExitCode {
     let out = study_dir(file, out);
-    match femfree::study::scaling::run(file, &out, quiet) {
-        Ok(_) => {
-            println!(
-                "femfree: wrote {} (results.csv, partition.csv, report.md, time_vs_ranks, time_vs_dofs, partition as .svg and .png)",
-                out.display()
-            );
+    let done = match kind {
+        StudyKind::Bench => femfree::study::bench::run(file, &out, quiet).map(|_| "results.csv, report.md"),
+        _ => femfree::study::scaling::run(file, &out, quiet)
+            .map(|_| "results.csv, partition.csv, report.md, time_vs_ranks, time_vs_dofs, partition as .svg and .png"),
+    };
+    match done {
+        Ok(files) => {
+            println!("femfree: wrote {} ({files})", out.display());
             ExitCode::SUCCESS
         }
         Err(e) => {
@@ -216,7 +225,7 @@ fn study(ctx: &Ctx, kind: StudyKind, file: &std::path::Path, out: Option<PathBuf
             femfree::study::hardcases::run(ctx, file, &out, quiet, petsc)?;
             "results.csv, report.md"
         }
-        StudyKind::Scaling => unreachable!("run before MPI starts"),
+        StudyKind::Scaling | StudyKind::Bench => unreachable!("run before MPI starts"),
     };
     if ctx.rank == 0 {
         println!("femfree: wrote {} ({files})", out.display());

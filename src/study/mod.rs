@@ -12,6 +12,7 @@
 //!
 //! A run whose folder already holds its `summary.json` and the same
 //! parameters (`params.json`) is not redone: an interrupted study resumes.
+pub mod bench;
 pub mod hardcases;
 pub mod infsup;
 pub mod plot;

@@ -106,8 +106,12 @@ fn invalid(file: &Path, msg: String) -> Error {
 
 /// One `mpirun -n ranks femfree run` (or its finished folder, when it holds
 /// the same parameters).
-fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) -> Result<(Option<Summary>, String), Error> {
-    let params = json!({ "scene": scene, "set": sets, "ranks": ranks });
+/// `build` names the binary in the parameters (null: not named).
+pub(super) fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path, build: &Value) -> Result<(Option<Summary>, String), Error> {
+    let mut params = json!({ "scene": scene, "set": sets, "ranks": ranks });
+    if !build.is_null() {
+        params["build"] = build.clone();
+    }
     let old = std::fs::read_to_string(dir.join("params.json")).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok());
     if old.as_ref() == Some(&params) {
         if let Ok(s) = Summary::read(dir) {
@@ -124,7 +128,7 @@ fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) 
     cmd.env("OMPI_ALLOW_RUN_AS_ROOT", "1").env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
     let o = cmd.output().map_err(|e| StudyError::Invalid {
         path: scene.to_path_buf(),
-        msg: format!("cannot start mpirun ({e}); install openmpi-bin, and run `femfree study scaling` itself without mpirun"),
+        msg: format!("cannot start mpirun ({e}); install openmpi-bin, and run `femfree study scaling` or `bench` itself without mpirun"),
     })?;
     if !o.status.success() {
         let err = String::from_utf8_lossy(&o.stderr);
@@ -136,7 +140,7 @@ fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path) 
     Ok((Some(s), "ok".into()))
 }
 
-fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: Option<&Summary>, status: String) -> RunRow {
+pub(super) fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: Option<&Summary>, status: String) -> RunRow {
     RunRow {
         series,
         ranks,
@@ -288,7 +292,7 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<(Vec<RunRow>, Vec<Par
     for (i, (series, p, k, sets)) in plan.iter().enumerate() {
         let dir = runs.join(slug(&format!("{series}-p{p}-k{k}")));
         let t_run = Instant::now();
-        let (v, status) = run_one(&exe, &scene, *p, sets, &dir)?;
+        let (v, status) = run_one(&exe, &scene, *p, sets, &dir, &Value::Null)?;
         let r = row(series, *p, *k, sets, v.as_ref(), status);
         if r.status == "ok" {
             timed.push((format!("{series}-{p}"), *k, t_run.elapsed().as_secs_f64()));
