@@ -99,7 +99,7 @@ pub fn augment(
         (0..n_lm).flat_map(|r| (b_ptr[r]..b_ptr[r + 1]).map(move |k| (r, k as usize))).map(|(r, k)| scale[r] * b_vals[k]).collect();
     {
         let c = CRows::gather(ctx, layout, &b_ptr, &b_cols, c_vals);
-        let mut gram = Gram::new(&c, &bt_ptr, &bt_cols, u_first, *layout.u_space_starts().last().expect("ranks + 1"));
+        let mut gram = Gram::new(&c, &bt_ptr, &bt_cols, u_first, *layout.u_space_starts().last().expect("ranks + 1"), d);
         u.merge_from_the_back(&mut |r, f| gram.row(r, f));
     }
     crate::petsc::release_free_heap();
@@ -147,6 +147,11 @@ struct CRows<'a> {
     /// The other ranks' rows, by increasing λ-space index.
     ghost: Vec<usize>,
     ghost_rows: LocalCsr,
+    /// The block size, and per λ node (local) or per ghost row whether its
+    /// node's d rows are shifts of one another ([`CRows::shifts`]).
+    d: usize,
+    local_shifts: Vec<bool>,
+    ghost_shifts: Vec<bool>,
 }
 
 impl<'a> CRows<'a> {
@@ -174,6 +179,7 @@ impl<'a> CRows<'a> {
             }
         }
         let got = if ctx.size > 1 { ctx.exchange(&to) } else { Vec::new() };
+        let d = layout.dim;
         drop(to);
         // in rank order, each rank's rows in order: by increasing index
         let mut ghost = Vec::new();
@@ -188,7 +194,38 @@ impl<'a> CRows<'a> {
             at += 2 + 2 * n;
         }
         debug_assert!(ghost.windows(2).all(|w| w[0] < w[1]));
-        CRows { first, ptr, cols, vals, ghost, ghost_rows: g }
+        let mut c = CRows { first, ptr, cols, vals, ghost, ghost_rows: g, d, local_shifts: Vec::new(), ghost_shifts: Vec::new() };
+        c.local_shifts = (0..(c.ptr.len() - 1) / d).map(|s| c.shifts((first + s * d..first + s * d + d).map(|j| c.row(j)))).collect();
+        let mut ghost_shifts = vec![false; c.ghost.len()];
+        for i in 0..c.ghost.len() {
+            let j = c.ghost[i];
+            if j % d == 0 && c.ghost.get(i + d - 1) == Some(&(j + d - 1)) && c.shifts((i..i + d).map(|k| c.ghost_rows.slices(k))) {
+                ghost_shifts[i..i + d].fill(true);
+            }
+        }
+        c.ghost_shifts = ghost_shifts;
+        c
+    }
+
+    /// Whether the d rows of one λ node (component 0 first) are the first
+    /// row shifted by the component: row 0 has columns of component 0
+    /// alone, and row k has column q + k where row 0 has q, with the same
+    /// value. C = c ⊗ I_d makes it so, except where a
+    /// held column is out of some components' rows.
+    fn shifts<'b>(&self, mut rows: impl Iterator<Item = (&'b [Int], &'b [f64])>) -> bool {
+        let Some((c0, v0)) = rows.next() else { return false };
+        // row 0 in component 0's columns alone (u-space index mod d)
+        let d = self.d as Int;
+        c0.iter().all(|&q| q % d == 0)
+            && rows.zip(1 as Int..).all(|((c, v), k)| c.len() == c0.len() && c.iter().zip(c0).all(|(&a, &b)| a == b + k) && v == v0)
+    }
+
+    /// Whether λ row j's node is shifted ([`CRows::shifts`]).
+    fn node_shifts(&self, j: usize) -> bool {
+        if j >= self.first && j + 1 < self.first + self.ptr.len() {
+            return self.local_shifts[(j - self.first) / self.d];
+        }
+        self.ghost.binary_search(&j).is_ok_and(|i| self.ghost_shifts[i])
     }
 
     /// The columns and values of row j (λ-space index).
@@ -207,29 +244,68 @@ impl<'a> CRows<'a> {
 /// rows j of Bᵀ's row r (B's pattern is symmetric to Bᵀ's, and C_{jr} is
 /// read from row j, so CᵀC is symmetric to the last bit), summed in a
 /// dense accumulator over the u space.
+///
+/// C = c ⊗ I_d: the d rows of a u node are then one scalar row shifted by
+/// the component, so a node's first row is computed once and the others
+/// are its shifts, the same sums in the same order (bit for bit). A node
+/// where that fails (a held column or row near it) has each row computed.
 struct Gram<'a> {
     c: &'a CRows<'a>,
     bt_ptr: &'a [Int],
     bt_cols: &'a [Int],
     u_first: usize,
+    d: usize,
     acc: Vec<f64>,
     stamp: Vec<u32>,
     now: u32,
     touched: Vec<Int>,
     vals: Vec<f64>,
+    /// The node whose first row `touched`, `vals` hold, if its rows shift.
+    cached: Option<usize>,
+    shifted: Vec<Int>,
 }
 
 impl<'a> Gram<'a> {
-    fn new(c: &'a CRows<'a>, bt_ptr: &'a [Int], bt_cols: &'a [Int], u_first: usize, u_dofs: usize) -> Gram<'a> {
-        Gram { c, bt_ptr, bt_cols, u_first, acc: vec![0.0; u_dofs], stamp: vec![0; u_dofs], now: 0, touched: Vec::new(), vals: Vec::new() }
+    fn new(c: &'a CRows<'a>, bt_ptr: &'a [Int], bt_cols: &'a [Int], u_first: usize, u_dofs: usize, d: usize) -> Gram<'a> {
+        Gram {
+            c,
+            bt_ptr,
+            bt_cols,
+            u_first,
+            d,
+            acc: vec![0.0; u_dofs],
+            stamp: vec![0; u_dofs],
+            now: 0,
+            touched: Vec::new(),
+            vals: Vec::new(),
+            cached: None,
+            shifted: Vec::new(),
+        }
     }
 
-    /// Row r (a local u row) of CᵀC, sorted, handed to `f`.
-    fn row(&mut self, r: usize, f: &mut dyn FnMut(&[Int], &[f64])) {
+    fn bt_row(&self, r: usize) -> &'a [Int] {
+        &self.bt_cols[self.bt_ptr[r] as usize..self.bt_ptr[r + 1] as usize]
+    }
+
+    /// Whether the rows of local node n are its first row shifted: each
+    /// component's Bᵀ row is the first's shifted, through λ nodes whose
+    /// rows shift.
+    fn node_shifts(&self, n: usize) -> bool {
+        let first = self.bt_row(n * self.d);
+        !first.is_empty()
+            && (1..self.d).all(|k| {
+                let row = self.bt_row(n * self.d + k);
+                row.len() == first.len() && row.iter().zip(first).all(|(&a, &b)| a == b + k as Int)
+            })
+            && first.iter().all(|&j| self.c.node_shifts(j as usize))
+    }
+
+    /// Row r (a local u row) of CᵀC into `touched`, `vals`, sorted.
+    fn compute(&mut self, r: usize) {
         self.now += 1;
         self.touched.clear();
         let me = (self.u_first + r) as Int;
-        for &j in &self.bt_cols[self.bt_ptr[r] as usize..self.bt_ptr[r + 1] as usize] {
+        for &j in self.bt_row(r) {
             let (cols, vals) = self.c.row(j as usize);
             // held columns are out of C and their rows have no Bᵀ entries
             let Ok(at) = cols.binary_search(&me) else { continue };
@@ -247,6 +323,23 @@ impl<'a> Gram<'a> {
         self.touched.sort_unstable();
         self.vals.clear();
         self.vals.extend(self.touched.iter().map(|&q| self.acc[q as usize]));
-        f(&self.touched, &self.vals);
+    }
+
+    /// Row r (a local u row) of CᵀC, sorted, handed to `f`.
+    fn row(&mut self, r: usize, f: &mut dyn FnMut(&[Int], &[f64])) {
+        let (n, k) = (r / self.d, r % self.d);
+        if self.d > 1 && (self.cached == Some(n) || self.node_shifts(n)) {
+            if self.cached != Some(n) {
+                self.compute(n * self.d);
+                self.cached = Some(n);
+            }
+            self.shifted.clear();
+            self.shifted.extend(self.touched.iter().map(|&q| q + k as Int));
+            f(&self.shifted, &self.vals);
+        } else {
+            self.cached = None;
+            self.compute(r);
+            f(&self.touched, &self.vals);
+        }
     }
 }
