@@ -794,6 +794,56 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
     assert!(selfp[0] > 3.0 * its[2], "selfp {selfp:?} vs {its:?}");
 }
 
+// Requirement (issue 11, a solver route measured): M and R by nodal
+// quadrature (coupling.transfer = "interpolation") keep the convergence
+// rates and 1 = 2 ranks with about half the nonzeros and fewer outer
+// iterations, and give up the patch test that the L² projection passes.
+#[test]
+fn the_interpolating_transfer_keeps_the_rates_with_half_the_nonzeros_and_gives_up_the_patch_test() {
+    let (mut l2, mut nnz, mut its) = ([Vec::new(), Vec::new()], [0.0; 2], [0.0; 2]);
+    for k in [2usize, 3] {
+        let sets =
+            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
+        for (i, t) in ["projection", "interpolation"].iter().enumerate() {
+            let tr = format!("coupling.transfer=\"{t}\"");
+            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str()]).collect();
+            let s = solve(2, "coupled_mms_3d", &out_dir(&format!("transfer-{t}-{k}")), &all, &[]);
+            l2[i].push(f(&s, "error.l2"));
+            if k == 3 {
+                (nnz[i], its[i]) = (f(&s, "nnz"), f(&s, "coupling.saddle.outer_iterations"));
+            }
+            // π reproduces linear fields either way
+            assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{t}, k = {k}");
+        }
+    }
+    let hs = [1.0 / 16.0, 1.0 / 24.0];
+    let (rp, ri) = (rate(&l2[0], &hs)[0], rate(&l2[1], &hs)[0]);
+    println!("L² errors {l2:?}, rates {rp:.2} / {ri:.2}; nonzeros {nnz:?}; outer iterations {its:?}");
+    // measured: rates 1.93 / 1.89, errors 1.08-1.09 times the projection's,
+    // 0.54 times its nonzeros, 42 against 57 outer iterations at k = 3
+    assert!(ri > 1.8 && (rp - ri).abs() < 0.1, "{rp} {ri}");
+    assert!(l2[1].iter().zip(&l2[0]).all(|(i, p)| i / p > 1.0 && i / p < 1.2), "{l2:?}");
+    assert!(nnz[1] < 0.6 * nnz[0] && its[1] < its[0], "{nnz:?} {its:?}");
+    // 1 = 2 ranks
+    let sets = [
+        "mesh.cells=[16,16,16]",
+        "meshfree.spacing=0.0625",
+        "coupling.layers=2",
+        "coupling.transfer=\"interpolation\"",
+        "solver.rtol=1e-12",
+    ];
+    let (one, two) = (out_dir("transfer-one-rank"), out_dir("transfer-two-ranks"));
+    solve(1, "coupled_mms_3d", &one, &sets, &[]);
+    solve(2, "coupled_mms_3d", &two, &sets, &[]);
+    println!("interpolation: 1 vs 2 ranks {:e}", compare(&two, &one, 1e-10));
+    // the price: ∫ g (v − I_h v) ≠ 0 for the constant ∇α_I·σ of a linear
+    // field, so the coupled patch test no longer holds (2.3e-3 measured,
+    // against 2.7e-7 at the projection's tolerance)
+    let s = solve(2, "coupled_patch_2d", &out_dir("transfer-patch"), &["coupling.transfer=\"interpolation\""], &[]);
+    let e = f(&s, "error.l2_relative");
+    assert!(e > 1e-4 && e < 1e-2, "{e:e}");
+}
+
 #[test]
 fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     // coupled_mms_3d (a lattice at dilatation 1.6) gets "schur_aux": u by a
@@ -1265,8 +1315,7 @@ fn a_bench_reports_medians_of_interleaved_runs_and_ratios_to_its_baseline() {
     let at = |name: &str| head.iter().position(|h| h == name).unwrap_or_else(|| panic!("column {name}: {head:?}"));
     // interleaved: round by round, the variants in their order
     let order: Vec<(String, String)> = rows.iter().map(|r| (r[at("variant")].clone(), r[at("round")].clone())).collect();
-    let want: Vec<(String, String)> =
-        (1..=3).flat_map(|k| ["coupled", "plain FE"].map(|v| (v.to_string(), k.to_string()))).collect();
+    let want: Vec<(String, String)> = (1..=3).flat_map(|k| ["coupled", "plain FE"].map(|v| (v.to_string(), k.to_string()))).collect();
     assert_eq!(order, want);
     assert!(rows.iter().all(|r| r[at("status")] == "ok"), "{rows:?}");
     let v = |r: &Vec<String>, c: &str| r[at(c)].parse::<f64>().unwrap();
@@ -1288,9 +1337,16 @@ fn a_bench_reports_medians_of_interleaved_runs_and_ratios_to_its_baseline() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let again = read_csv(&dir.join("results.csv")).1;
     assert!(again.iter().all(|r| r[at("status")] == "resumed"), "{again:?}");
-    assert_eq!(again.iter().map(|r| r[at("t_total")].clone()).collect::<Vec<_>>(), rows.iter().map(|r| r[at("t_total")].clone()).collect::<Vec<_>>());
+    assert_eq!(
+        again.iter().map(|r| r[at("t_total")].clone()).collect::<Vec<_>>(),
+        rows.iter().map(|r| r[at("t_total")].clone()).collect::<Vec<_>>()
+    );
     // a baseline that names no variant: the key, the value and the names
-    std::fs::write(&file, format!("scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = 1\nrepeat = 1\nbaseline = \"plain\"\n[[variant]]\nname = \"a\"\n")).unwrap();
+    std::fs::write(
+        &file,
+        format!("scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = 1\nrepeat = 1\nbaseline = \"plain\"\n[[variant]]\nname = \"a\"\n"),
+    )
+    .unwrap();
     let o = bench_study(&file, &out.join("bad"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("baseline = \"plain\"") && err.contains("[\"a\"]"), "{err}");

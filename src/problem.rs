@@ -119,6 +119,8 @@ pub struct Glue {
     pub weights: Weights,
     pub layers: usize,
     pub strategy: PartitionStrategy,
+    /// How M and R are integrated (`coupling.transfer`).
+    pub transfer: crate::scene::Transfer,
     /// The full mesh's cells in the meshfree box (to evaluate α_I at a point).
     inner: Locator,
     band_full: HashSet<u32>,
@@ -536,6 +538,7 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
         weights: cp.weights,
         layers: cp.layers,
         strategy: cp.partition,
+        transfer: cp.transfer,
     };
     Ok(Coupled { fe, mf, glue })
 }

@@ -296,8 +296,11 @@ fn glue_block(
     let lm0 = layout.lm_rows().start - layout.first();
     let mut lumped = vec![0.0; layout.lm_rows().len()];
     let (mut m_xi, mut r_xi) = (Rows::new(ov.nodes.len()), Rows::new(ov.nodes.len()));
-    // M (exact P1 mass on Ξ): rows of owned multipliers (M) and owned FE nodes (Mᵀ)
+    // M (exact P1 mass on Ξ): rows of owned multipliers (M) and owned FE
+    // nodes (Mᵀ); by nodal quadrature, its row sums on the diagonal
+    let nodal = c.glue.transfer == crate::scene::Transfer::Interpolation;
     coupling::for_each_m(mesh, ov, |s, p, v| {
+        let p = if nodal { s } else { p };
         m_xi.add(pos(s), pos(p) as u32, v);
         let pn = fe_part.new_of_old[p as usize] as usize;
         for i in 0..d {
@@ -311,12 +314,18 @@ fn glue_block(
             }
         }
     });
-    // −R and −Rᵀ: each band cell integrated by its owner, the entries then
-    // handed to the ranks whose rows hold them; φ is rational and δ may be
-    // below h: the rule follows meshfree.gauss
-    let mine = coupling::band_cells_of_rank(ov, fe_part, me);
-    let r_res =
-        coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), &coupling::r_rule(mesh.dim, c.mf.spec.gauss), |s, a, v| r_xi.add(pos(s), a, v));
+    let r_res = if nodal {
+        // R_sa = W_s φ_a(x_s) at this rank's nodes of Ξ
+        let w = coupling::lumped_mass(mesh, ov);
+        let mine = ov.nodes.iter().enumerate().filter(|(_, &s)| fe_part.node_part[s as usize] as usize == me);
+        coupling::for_each_r_nodal(mesh, mine, &w, &c.mf.efg(), |k, a, v| r_xi.add(k, a, v))
+    } else {
+        // −R and −Rᵀ: each band cell integrated by its owner, the entries
+        // then handed to the ranks whose rows hold them; φ is rational and
+        // δ may be below h: the rule follows meshfree.gauss
+        let mine = coupling::band_cells_of_rank(ov, fe_part, me);
+        coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), &coupling::r_rule(mesh.dim, c.mf.spec.gauss), |s, a, v| r_xi.add(pos(s), a, v))
+    };
     ctx.agree(r_res.map_err(Error::from))?;
     coupling::share_r(ctx, &mut r_xi, ov, fe_part, mf_part);
     for (k, row) in r_xi.rows.iter().enumerate() {

@@ -451,6 +451,35 @@ pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, rule: &Rule, mut f: 
     Ok(())
 }
 
+/// W_s = ∫_Ξ ψ_s, M's row sums, per position in `ov.nodes`.
+pub fn lumped_mass(mesh: &Mesh, ov: &Overlap) -> Vec<f64> {
+    let mut w = vec![0.0; ov.nodes.len()];
+    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
+    for_each_m(mesh, ov, |s, _, v| w[pos(s)] += v);
+    w
+}
+
+/// R by nodal quadrature (`coupling.transfer = "interpolation"`):
+/// `f(k, a, W_k φ_a(x_k))` for the nodes of Ξ given as (position in
+/// `ov.nodes`, node id), W the lumped mass ([`lumped_mass`]).
+pub fn for_each_r_nodal<'a>(
+    mesh: &Mesh,
+    nodes: impl Iterator<Item = (usize, &'a u32)>,
+    w: &[f64],
+    efg: &Efg,
+    mut f: impl FnMut(usize, u32, f64),
+) -> Result<(), MlsError> {
+    let mut ws = Workspace::default();
+    let mut phi = Vec::new();
+    for (k, &s) in nodes {
+        efg.shape_values(&mesh.coords[s as usize], &mut ws, &mut phi)?;
+        for &(a, v) in &phi {
+            f(k, a, w[k] * v);
+        }
+    }
+    Ok(())
+}
+
 /// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`).
 pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
     let mut m = Rows::new(ov.nodes.len());

@@ -71,6 +71,23 @@ pub struct Coupling {
     pub weights: Weights,
     /// How FE nodes and particles are cut over the ranks.
     pub partition: PartitionStrategy,
+    /// How M and R are integrated.
+    pub transfer: Transfer,
+}
+
+/// `coupling.transfer`: the integrals of the transfer operator π = M⁻¹R.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Transfer {
+    /// The paper's L² projection: M exact, R by a Gauss rule on the band
+    /// cells (`meshfree.gauss`).
+    Projection,
+    /// M and R by nodal quadrature: M lumped to W = diag(∫_Ξ ψ_s) and
+    /// R_sa = W_s φ_a(x_s), so π interpolates the meshfree field at the FE
+    /// nodes of Ξ (pointwise collocation weighted by W). B then couples
+    /// particles no farther apart than the EFG stiffness does, A_γ is about
+    /// as sparse as A, and R costs one MLS evaluation per node of Ξ.
+    Interpolation,
 }
 
 /// `coupling.partition`.
@@ -665,7 +682,18 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
                     ))
                 }
             };
-            Some(Coupling { layers: layers as usize, weights, partition })
+            let transfer = match c.as_ref().and_then(|c| c.transfer.as_deref()).unwrap_or("projection") {
+                "projection" => Transfer::Projection,
+                "interpolation" => Transfer::Interpolation,
+                o => {
+                    return Err(v.err(
+                        "coupling.transfer",
+                        format!("\"{o}\""),
+                        "expected \"projection\" (the paper's L² projection, the default) or \"interpolation\" (M and R by nodal quadrature: π interpolates the meshfree field at the FE nodes)",
+                    ))
+                }
+            };
+            Some(Coupling { layers: layers as usize, weights, partition, transfer })
         }
     })
 }

@@ -191,6 +191,9 @@ pub struct RawCoupling {
     pub layers: Option<i64>,
     pub weights: Option<String>,
     pub partition: Option<String>,
+    /// "projection" (the paper's L² projection, the default) or
+    /// "interpolation" (M and R by nodal quadrature).
+    pub transfer: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]

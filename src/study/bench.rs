@@ -131,7 +131,12 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<Vec<BenchRun>, Error>
         if !exe.is_file() {
             return Err(invalid(
                 file,
-                format!("variant \"{}\": binary = \"{}\" is not a file ({}): give the path of a femfree build", v.name, v.binary.as_deref().unwrap_or(""), exe.display()),
+                format!(
+                    "variant \"{}\": binary = \"{}\" is not a file ({}): give the path of a femfree build",
+                    v.name,
+                    v.binary.as_deref().unwrap_or(""),
+                    exe.display()
+                ),
             ));
         }
         exes.push(exe);
@@ -283,7 +288,11 @@ fn report(title: &str, file: &Path, b: &RawBench, exes: &[PathBuf], baseline: &s
     }
     s += "\nVariants:\n\n";
     for (v, exe) in b.variant.iter().zip(exes) {
-        let set = if v.set.is_empty() { "the scene as it is".to_string() } else { v.set.iter().map(|x| format!("`--set '{x}'`")).collect::<Vec<_>>().join(" ") };
+        let set = if v.set.is_empty() {
+            "the scene as it is".to_string()
+        } else {
+            v.set.iter().map(|x| format!("`--set '{x}'`")).collect::<Vec<_>>().join(" ")
+        };
         s += &format!("- **{}**: {set}; binary `{}`\n", v.name, exe.display());
     }
     let failed: Vec<&BenchRun> = runs.iter().filter(|b| b.row.status.starts_with("failed")).collect();
@@ -301,7 +310,13 @@ fn secs(t: f64) -> String {
     if !t.is_finite() {
         return "–".into();
     }
-    let digits = if t >= 100.0 { 1 } else if t >= 1.0 { 2 } else { 3 };
+    let digits = if t >= 100.0 {
+        1
+    } else if t >= 1.0 {
+        2
+    } else {
+        3
+    };
     format!("{t:.digits$}")
 }
 

@@ -107,7 +107,14 @@ fn invalid(file: &Path, msg: String) -> Error {
 /// One `mpirun -n ranks femfree run` (or its finished folder, when it holds
 /// the same parameters).
 /// `build` names the binary in the parameters (null: not named).
-pub(super) fn run_one(exe: &Path, scene: &Path, ranks: usize, sets: &[String], dir: &Path, build: &Value) -> Result<(Option<Summary>, String), Error> {
+pub(super) fn run_one(
+    exe: &Path,
+    scene: &Path,
+    ranks: usize,
+    sets: &[String],
+    dir: &Path,
+    build: &Value,
+) -> Result<(Option<Summary>, String), Error> {
     let mut params = json!({ "scene": scene, "set": sets, "ranks": ranks });
     if !build.is_null() {
         params["build"] = build.clone();
