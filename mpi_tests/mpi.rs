@@ -836,6 +836,7 @@ fn the_interpolating_transfer_keeps_the_rates_with_half_the_nonzeros_and_gives_u
     solve(1, "coupled_mms_3d", &one, &sets, &[]);
     solve(2, "coupled_mms_3d", &two, &sets, &[]);
     println!("interpolation: 1 vs 2 ranks {:e}", compare(&two, &one, 1e-10));
+    assert_eq!(summary(&two)["coupling"]["transfer"], "interpolation");
     // the price: ∫ g (v − I_h v) ≠ 0 for the constant ∇α_I·σ of a linear
     // field, so the coupled patch test no longer holds (2.3e-3 measured,
     // against 2.7e-7 at the projection's tolerance)

@@ -198,6 +198,9 @@ pub struct CouplingFigures {
     pub layers: usize,
     pub weights: crate::scene::Weights,
     pub partition: crate::scene::PartitionStrategy,
+    /// How M and R were integrated (`coupling.transfer`).
+    #[serde(default)]
+    pub transfer: crate::scene::Transfer,
     pub overlap_cells: usize,
     pub multiplier_nodes: usize,
     /// Multiplier nodes each rank owns (a rank may own none of Ξ).
@@ -315,6 +318,7 @@ impl Summary {
                     layers: g.layers,
                     weights: g.weights,
                     partition: g.strategy,
+                    transfer: g.transfer,
                     overlap_cells: g.ov.cells.len(),
                     multiplier_nodes: g.ov.nodes.len(),
                     multiplier_nodes_per_rank: r.layout.multipliers_per_rank(),

@@ -1,6 +1,6 @@
 //! Scene files: every shipped scene validates, and bad input gives an error
 //! that names the key and says why (no MPI, no PETSc).
-use femfree::scene::{self, Data, MeshSpec, PartitionStrategy, Preset};
+use femfree::scene::{self, Data, MeshSpec, PartitionStrategy, Preset, Transfer};
 use std::path::{Path, PathBuf};
 
 fn configs() -> PathBuf {
@@ -86,6 +86,7 @@ mod random_documents {
         "coupling.layers",
         "coupling.weights",
         "coupling.partition",
+        "coupling.transfer",
         "crack.0.points",
         "crack.0.criterion",
         "no.such.key",
@@ -176,6 +177,12 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
     let s = load("coupled_mms_3d.toml", &["coupling.partition=\"separate\""]).unwrap();
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Separate));
+    // the paper's L² projection unless the scene names the interpolation
+    assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Projection));
+    let s = load("coupled_mms_3d.toml", &["coupling.transfer=\"interpolation\""]).unwrap();
+    assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Interpolation));
+    let e = load("coupled_mms_3d.toml", &["coupling.transfer=\"nodal\""]).unwrap_err().to_string();
+    assert!(e.contains("coupling.transfer") && e.contains("\"nodal\"") && e.contains("\"interpolation\""), "{e}");
     for (set, why) in
         [("meshfree.particles=\"clustered\"", "not a lattice"), ("meshfree.dilatation=2.2", "dilatation"), ("meshfree.E=1.0", "material")]
     {

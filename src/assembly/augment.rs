@@ -199,7 +199,7 @@ impl<'a> CRows<'a> {
         let mut ghost_shifts = vec![false; c.ghost.len()];
         for i in 0..c.ghost.len() {
             let j = c.ghost[i];
-            if j % d == 0 && c.ghost.get(i + d - 1) == Some(&(j + d - 1)) && c.shifts((i..i + d).map(|k| c.ghost_rows.slices(k))) {
+            if j.is_multiple_of(d) && c.ghost.get(i + d - 1) == Some(&(j + d - 1)) && c.shifts((i..i + d).map(|k| c.ghost_rows.slices(k))) {
                 ghost_shifts[i..i + d].fill(true);
             }
         }

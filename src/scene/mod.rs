@@ -76,11 +76,12 @@ pub struct Coupling {
 }
 
 /// `coupling.transfer`: the integrals of the transfer operator π = M⁻¹R.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Transfer {
     /// The paper's L² projection: M exact, R by a Gauss rule on the band
     /// cells (`meshfree.gauss`).
+    #[default]
     Projection,
     /// M and R by nodal quadrature: M lumped to W = diag(∫_Ξ ψ_s) and
     /// R_sa = W_s φ_a(x_s), so π interpolates the meshfree field at the FE
