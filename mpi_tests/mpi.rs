@@ -1196,15 +1196,19 @@ fn the_hard_cases_stay_stable_or_fail_clearly() {
     assert!(r.contains("FAILED") && r.contains("iterations > 3"), "{r}");
 }
 
-/// `femfree study scaling FILE --out DIR` as a plain process: the study
-/// starts mpirun itself.
-fn scaling_study(file: &Path, dir: &Path) -> Output {
+/// `femfree study KIND FILE --out DIR` as a plain process (scaling,
+/// bench): the study starts mpirun itself.
+fn plain_study(kind: &str, file: &Path, dir: &Path) -> Output {
     Command::new(FEMFREE)
-        .args(["study", "scaling", file.to_str().unwrap(), "--out", dir.to_str().unwrap()])
+        .args(["study", kind, file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--quiet"])
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
         .output()
         .unwrap()
+}
+
+fn scaling_study(file: &Path, dir: &Path) -> Output {
+    plain_study("scaling", file, dir)
 }
 
 #[test]
@@ -1285,16 +1289,6 @@ fn a_scaling_study_runs_its_own_mpi_jobs_and_models_the_partition() {
     }
 }
 
-/// `femfree study bench FILE --out DIR`, a plain process like the scaling study.
-fn bench_study(file: &Path, dir: &Path) -> Output {
-    Command::new(FEMFREE)
-        .args(["study", "bench", file.to_str().unwrap(), "--out", dir.to_str().unwrap(), "--quiet"])
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .output()
-        .unwrap()
-}
-
 // Requirement (issue 11): a bench command gives medians over repeated
 // runs, the variants interleaved, and each variant's ratio to a baseline.
 #[test]
@@ -1310,17 +1304,18 @@ fn a_bench_reports_medians_of_interleaved_runs_and_ratios_to_its_baseline() {
     )
     .unwrap();
     let dir = out.join("result");
-    let o = bench_study(&file, &dir);
+    let o = plain_study("bench", &file, &dir);
     assert!(o.status.success(), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let (head, rows) = read_csv(&dir.join("results.csv"));
     let at = |name: &str| head.iter().position(|h| h == name).unwrap_or_else(|| panic!("column {name}: {head:?}"));
     // interleaved: round by round, the variants in their order
-    let order: Vec<(String, String)> = rows.iter().map(|r| (r[at("variant")].clone(), r[at("round")].clone())).collect();
-    let want: Vec<(String, String)> = (1..=3).flat_map(|k| ["coupled", "plain FE"].map(|v| (v.to_string(), k.to_string()))).collect();
+    // (a run's series is its variant, its level the round)
+    let order: Vec<(String, f64)> = rows.iter().map(|r| (r[at("series")].clone(), r[at("level")].parse().unwrap())).collect();
+    let want: Vec<(String, f64)> = (1..=3).flat_map(|k| ["coupled", "plain FE"].map(|v| (v.to_string(), k as f64))).collect();
     assert_eq!(order, want);
     assert!(rows.iter().all(|r| r[at("status")] == "ok"), "{rows:?}");
     let v = |r: &Vec<String>, c: &str| r[at(c)].parse::<f64>().unwrap();
-    let totals = |name: &str| -> Vec<f64> { rows.iter().filter(|r| r[at("variant")] == name).map(|r| v(r, "t_total")).collect() };
+    let totals = |name: &str| -> Vec<f64> { rows.iter().filter(|r| r[at("series")] == name).map(|r| v(r, "t_total")).collect() };
     let med = |mut t: Vec<f64>| {
         t.sort_by(f64::total_cmp);
         t[1]
@@ -1332,9 +1327,9 @@ fn a_bench_reports_medians_of_interleaved_runs_and_ratios_to_its_baseline() {
     assert!(report.contains(&format!("| coupled | {ratio:.2}× | {paired:.2}× |")), "{ratio} {paired}:\n{report}");
     assert!(report.contains("| plain FE | 1.00× | 1.00× | 1.00× |"), "{report}");
     // the same run three times: one iteration count, one error
-    assert!(rows.iter().filter(|r| r[at("variant")] == "coupled").all(|r| r[at("iterations")] == rows[0][at("iterations")]), "{rows:?}");
+    assert!(rows.iter().filter(|r| r[at("series")] == "coupled").all(|r| r[at("iterations")] == rows[0][at("iterations")]), "{rows:?}");
     // run again: every run is kept, with its times
-    let o = bench_study(&file, &dir);
+    let o = plain_study("bench", &file, &dir);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let again = read_csv(&dir.join("results.csv")).1;
     assert!(again.iter().all(|r| r[at("status")] == "resumed"), "{again:?}");
@@ -1348,7 +1343,7 @@ fn a_bench_reports_medians_of_interleaved_runs_and_ratios_to_its_baseline() {
         format!("scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = 1\nrepeat = 1\nbaseline = \"plain\"\n[[variant]]\nname = \"a\"\n"),
     )
     .unwrap();
-    let o = bench_study(&file, &out.join("bad"));
+    let o = plain_study("bench", &file, &out.join("bad"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("baseline = \"plain\"") && err.contains("[\"a\"]"), "{err}");
 }

@@ -15,9 +15,8 @@ use std::time::Instant;
 use serde::Deserialize;
 use serde_json::json;
 
-use super::scaling::{run_one, RunRow};
+use super::scaling::{run_one, runs_csv, RunRow};
 use super::{slug, write_file, StudyError};
-use crate::summary::Summary;
 use crate::Error;
 
 #[derive(Debug, Deserialize)]
@@ -63,14 +62,6 @@ const PHASES: [(&str, usize); 11] = [
     ("total", 6),
 ];
 
-/// One run of a variant.
-pub struct BenchRun {
-    pub variant: String,
-    pub round: usize,
-    pub row: RunRow,
-    pub l2_relative: f64,
-}
-
 fn invalid(file: &Path, msg: String) -> Error {
     Error::from(StudyError::Invalid { path: file.to_path_buf(), msg })
 }
@@ -100,7 +91,8 @@ fn fingerprint(exe: &Path) -> String {
 }
 
 /// Runs the bench from one plain process.
-pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<Vec<BenchRun>, Error> {
+/// Its rows: a run's series is its variant, its level the round.
+pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<Vec<RunRow>, Error> {
     let text = std::fs::read_to_string(file).map_err(|e| StudyError::Unreadable { path: file.to_path_buf(), msg: e.to_string() })?;
     let b: RawBench = super::parse_study(file, &text)?;
     if b.ranks == 0 {
@@ -145,22 +137,21 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<Vec<BenchRun>, Error>
     std::fs::create_dir_all(&runs).map_err(|e| StudyError::Write { path: runs.clone(), msg: e.to_string() })?;
     let n = b.repeat * b.variant.len();
     let bar = super::Progress::new(n, !quiet);
-    let mut done: Vec<BenchRun> = Vec::with_capacity(n);
+    let mut done: Vec<RunRow> = Vec::with_capacity(n);
     let t0 = Instant::now();
     for round in 1..=b.repeat {
         for (v, exe) in b.variant.iter().zip(&exes) {
             let dir = runs.join(slug(&format!("{}-{round}", v.name)));
             let (s, status) = run_one(exe, &scene, b.ranks, &v.set, &dir, &json!(fingerprint(exe)))?;
-            let row = super::scaling::row("bench", b.ranks, round as f64, &v.set, s.as_ref(), status);
-            let l2_relative = s.as_ref().and_then(|s: &Summary| s.error.as_ref()).map_or(f64::NAN, |e| e.l2_relative);
+            let row = super::scaling::row(&v.name, b.ranks, round as f64, &v.set, s.as_ref(), status);
             let i = done.len();
             let left = (n - i - 1) as f64 * t0.elapsed().as_secs_f64() / (i + 1) as f64;
             bar.step(i, &format!("{} round {round}: {:.2} s ({})", v.name, row.t[6], row.status), left);
-            done.push(BenchRun { variant: v.name.clone(), round, row, l2_relative });
+            done.push(row);
         }
     }
     let title = b.title.clone().unwrap_or_else(|| format!("Bench of {}", b.scene));
-    write_file(&out.join("results.csv"), csv(&done))?;
+    write_file(&out.join("results.csv"), runs_csv(&done))?;
     write_file(&out.join("report.md"), report(&title, file, &b, &exes, &baseline, &done))?;
     Ok(done)
 }
@@ -174,80 +165,28 @@ fn phase(r: &RunRow, j: usize) -> f64 {
     }
 }
 
-#[derive(serde::Serialize)]
-struct Record<'a> {
-    variant: &'a str,
-    round: usize,
-    set: &'a str,
-    dofs: f64,
-    iterations: f64,
-    t_mesh: f64,
-    t_partition: f64,
-    t_assemble: f64,
-    t_assemble_fe: f64,
-    t_glue: f64,
-    t_assemble_efg: f64,
-    t_matrix: f64,
-    t_setup: f64,
-    t_solve: f64,
-    t_output: f64,
-    t_total: f64,
-    peak_rss_bytes: f64,
-    l2_relative: f64,
-    status: &'a str,
-}
-
-fn csv(runs: &[BenchRun]) -> String {
-    super::csv_table(runs.iter().map(|b| {
-        let r = &b.row;
-        Record {
-            variant: &b.variant,
-            round: b.round,
-            set: &r.set,
-            dofs: r.dofs,
-            iterations: r.iterations,
-            t_mesh: r.t[0],
-            t_partition: r.t[1],
-            t_assemble: r.t[2],
-            t_assemble_fe: r.assembly[0],
-            t_glue: r.assembly[1],
-            t_assemble_efg: r.assembly[2],
-            t_matrix: r.assembly[3],
-            t_setup: r.t[3],
-            t_solve: r.t[4],
-            t_output: r.t[5],
-            t_total: r.t[6],
-            peak_rss_bytes: r.rss,
-            l2_relative: b.l2_relative,
-            status: &r.status,
-        }
-    }))
-}
-
 /// A variant's runs that finished.
-fn ok<'a>(runs: &'a [BenchRun], name: &str) -> Vec<&'a BenchRun> {
-    runs.iter().filter(|b| b.variant == name && b.row.status != "failed" && !b.row.status.starts_with("failed")).collect()
+fn ok<'a>(runs: &'a [RunRow], name: &str) -> Vec<&'a RunRow> {
+    runs.iter().filter(|r| r.series == name && !r.status.starts_with("failed")).collect()
 }
 
 /// The median of variant `name`'s phase `j`.
-pub fn phase_median(runs: &[BenchRun], name: &str, j: usize) -> f64 {
-    median(&ok(runs, name).iter().map(|b| phase(&b.row, j)).collect::<Vec<_>>())
+pub fn phase_median(runs: &[RunRow], name: &str, j: usize) -> f64 {
+    median(&ok(runs, name).iter().map(|r| phase(r, j)).collect::<Vec<_>>())
 }
 
 /// The median over rounds of (variant's total) / (baseline's total) in the
 /// same round.
-pub fn paired_ratio(runs: &[BenchRun], name: &str, baseline: &str, j: usize) -> f64 {
+pub fn paired_ratio(runs: &[RunRow], name: &str, baseline: &str, j: usize) -> f64 {
     let base = ok(runs, baseline);
-    let r: Vec<f64> = ok(runs, name)
-        .iter()
-        .filter_map(|a| base.iter().find(|b| b.round == a.round).map(|b| phase(&a.row, j) / phase(&b.row, j)))
-        .collect();
+    let r: Vec<f64> =
+        ok(runs, name).iter().filter_map(|a| base.iter().find(|b| b.level == a.level).map(|b| phase(a, j) / phase(b, j))).collect();
     median(&r)
 }
 
-fn report(title: &str, file: &Path, b: &RawBench, exes: &[PathBuf], baseline: &str, runs: &[BenchRun]) -> String {
+fn report(title: &str, file: &Path, b: &RawBench, exes: &[PathBuf], baseline: &str, runs: &[RunRow]) -> String {
     let mut s = format!(
-        "# {title}\n\nStudy file `{}`: `{}` on {} rank(s), {} run(s) per variant, the variants interleaved round by round. Times are wall-clock seconds, the maximum over ranks (FE, glue, EFG and matrix are the assemble phase's parts); each cell is the median over the variant's runs (every run is in `results.csv`).\n\n",
+        "# {title}\n\nStudy file `{}`: `{}` on {} rank(s), {} run(s) per variant, the variants interleaved round by round. Times are wall-clock seconds, the maximum over ranks (FE, glue, EFG and matrix are the assemble phase's parts); each cell is the median over the variant's runs (every run is in `results.csv`: its `series` is the variant, its `level` the round).\n\n",
         file.display(),
         b.scene,
         b.ranks,
@@ -262,17 +201,17 @@ fn report(title: &str, file: &Path, b: &RawBench, exes: &[PathBuf], baseline: &s
     s += "\n";
     for v in &b.variant {
         let mine = ok(runs, &v.name);
-        let med = |f: &dyn Fn(&BenchRun) -> f64| median(&mine.iter().map(|b| f(b)).collect::<Vec<_>>());
-        s += &format!("| {} | {}/{} | {:.0} | {} |", v.name, mine.len(), b.repeat, med(&|b| b.row.dofs), iterations(&mine));
+        let med = |f: &dyn Fn(&RunRow) -> f64| median(&mine.iter().map(|r| f(r)).collect::<Vec<_>>());
+        s += &format!("| {} | {}/{} | {:.0} | {} |", v.name, mine.len(), b.repeat, med(&|r| r.dofs), iterations(&mine));
         for (_, j) in PHASES {
             s += &format!(" {} |", secs(phase_median(runs, &v.name, j)));
         }
-        s += &format!(" {:.0} MiB | {:.4e} |\n", med(&|b| b.row.rss) / (1u64 << 20) as f64, med(&|b| b.l2_relative));
+        s += &format!(" {:.0} MiB | {:.4e} |\n", med(&|r| r.rss) / (1u64 << 20) as f64, med(&|r| r.l2_relative));
     }
     s += &format!("\n## Against the baseline, \"{baseline}\"\n\n| variant | total: ratio of medians | total: median of paired ratios | solve: ratio of medians | total: range | spread (max − min) / median |\n|---|---|---|---|---|---|\n");
     for v in &b.variant {
         let mine = ok(runs, &v.name);
-        let totals: Vec<f64> = mine.iter().map(|b| b.row.t[6]).collect();
+        let totals: Vec<f64> = mine.iter().map(|r| r.t[6]).collect();
         let (lo, hi) = totals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), &t| (a.min(t), z.max(t)));
         let m = median(&totals);
         s += &format!(
@@ -295,11 +234,11 @@ fn report(title: &str, file: &Path, b: &RawBench, exes: &[PathBuf], baseline: &s
         };
         s += &format!("- **{}**: {set}; binary `{}`\n", v.name, exe.display());
     }
-    let failed: Vec<&BenchRun> = runs.iter().filter(|b| b.row.status.starts_with("failed")).collect();
+    let failed: Vec<&RunRow> = runs.iter().filter(|r| r.status.starts_with("failed")).collect();
     if !failed.is_empty() {
         s += "\nFailed runs:\n\n";
         for f in failed {
-            s += &format!("- {} round {}: {}\n", f.variant, f.round, f.row.status);
+            s += &format!("- {} round {}: {}\n", f.series, f.level, f.status);
         }
     }
     s + "\nFiles: `results.csv` (every run), `runs/` (each run's output folder).\n"
@@ -322,8 +261,8 @@ fn secs(t: f64) -> String {
 
 /// The iteration count of a variant's runs: one number when they agree,
 /// else their range.
-fn iterations(runs: &[&BenchRun]) -> String {
-    let it: Vec<f64> = runs.iter().map(|b| b.row.iterations).filter(|x| x.is_finite()).collect();
+fn iterations(runs: &[&RunRow]) -> String {
+    let it: Vec<f64> = runs.iter().map(|r| r.iterations).filter(|x| x.is_finite()).collect();
     let (lo, hi) = it.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), &t| (a.min(t), z.max(t)));
     match it.len() {
         0 => "–".into(),

@@ -55,7 +55,8 @@ struct RawScaling {
 /// One run (a CSV row).
 #[derive(Clone, Debug)]
 pub struct RunRow {
-    pub series: &'static str,
+    /// The series (a bench: the variant).
+    pub series: String,
     pub ranks: usize,
     pub level: f64,
     pub set: String,
@@ -69,6 +70,8 @@ pub struct RunRow {
     pub nodes: f64,
     pub particles: f64,
     pub rss: f64,
+    /// The relative L² error (NaN without an exact solution).
+    pub l2_relative: f64,
     pub status: String,
 }
 
@@ -147,9 +150,9 @@ pub(super) fn run_one(
     Ok((Some(s), "ok".into()))
 }
 
-pub(super) fn row(series: &'static str, ranks: usize, level: f64, sets: &[String], v: Option<&Summary>, status: String) -> RunRow {
+pub(super) fn row(series: &str, ranks: usize, level: f64, sets: &[String], v: Option<&Summary>, status: String) -> RunRow {
     RunRow {
-        series,
+        series: series.to_string(),
         ranks,
         level,
         set: sets.join(" "),
@@ -160,6 +163,7 @@ pub(super) fn row(series: &'static str, ranks: usize, level: f64, sets: &[String
         nodes: v.map_or(f64::NAN, |s| s.nodes as f64),
         particles: v.map_or(f64::NAN, |s| s.particles as f64),
         rss: v.map_or(f64::NAN, |s| s.memory.peak_rss_bytes_max),
+        l2_relative: v.and_then(|s| s.error.as_ref()).map_or(f64::NAN, |e| e.l2_relative),
         status,
     }
 }
@@ -366,15 +370,18 @@ struct RunRecord<'a> {
     t_output: f64,
     t_total: f64,
     peak_rss_bytes: f64,
+    l2_relative: f64,
     status: &'a str,
 }
 
-fn runs_csv(rows: &[RunRow]) -> String {
+/// One row per run (a bench's too: its series is the variant, its level
+/// the round).
+pub(super) fn runs_csv(rows: &[RunRow]) -> String {
     super::csv_table(rows.iter().map(|r| {
         let [t_mesh, t_partition, t_assemble, t_setup, t_solve, t_output, t_total] = r.t;
         let [t_assemble_fe, t_glue, t_assemble_efg, t_matrix] = r.assembly;
         RunRecord {
-            series: r.series,
+            series: &r.series,
             ranks: r.ranks,
             level: r.level,
             set: &r.set,
@@ -392,6 +399,7 @@ fn runs_csv(rows: &[RunRow]) -> String {
             t_output,
             t_total,
             peak_rss_bytes: r.rss,
+            l2_relative: r.l2_relative,
             status: &r.status,
         }
     }))
