@@ -736,7 +736,10 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
     if let Some(g) = problem.glue() {
         let f = problem.fe().expect("coupled");
         let m = problem.mf().expect("coupled");
-        let h = coupling::band_h(&f.mesh, &g.ov);
+        // R_sa reaches the particles whose support meets ψ_s's (radius h),
+        // or, by nodal quadrature, holds x_s; M is then diagonal
+        let nodal = g.transfer == crate::scene::Transfer::Interpolation;
+        let h = if nodal { 0.0 } else { coupling::band_h(&f.mesh, &g.ov) };
         let mut near = Vec::new();
         let r: usize =
             g.ov.nodes
@@ -746,7 +749,7 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
                     near.len()
                 })
                 .sum();
-        let band_graph: usize = g.ov.nodes.iter().map(|&s| f.graph.row(s as usize).len() + 1).sum();
+        let band_graph: usize = g.ov.nodes.iter().map(|&s| if nodal { 1 } else { f.graph.row(s as usize).len() + 1 }).sum();
         // M and Mᵀ, R and Rᵀ, d per node pair
         nnz += 2 * (band_graph + r) * d;
     }
