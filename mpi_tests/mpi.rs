@@ -1346,6 +1346,11 @@ fn a_bench_reports_medians_of_interleaved_runs_and_ratios_to_its_baseline() {
     let o = plain_study("bench", &file, &out.join("bad"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("baseline = \"plain\"") && err.contains("[\"a\"]"), "{err}");
+    // two names, one run folder
+    std::fs::write(&file, format!("scene = \"{ROOT}/configs/fe_cube.toml\"\nranks = 1\nrepeat = 1\n[[variant]]\nname = \"plain FE\"\n[[variant]]\nname = \"plain_FE\"\n")).unwrap();
+    let o = plain_study("bench", &file, &out.join("bad"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("variant.name = \"plain_FE\"") && err.contains("folder name"), "{err}");
 }
 
 // Requirement (issue 13): a kill while the output is written leaves the

@@ -104,9 +104,11 @@ pub fn run(file: &Path, out: &Path, quiet: bool) -> Result<Vec<RunRow>, Error> {
     if b.variant.is_empty() {
         return Err(invalid(file, "no [[variant]]: give at least one, e.g. [[variant]] name = \"default\"".into()));
     }
+    // each variant's runs go to runs/<slug of its name>-<round>
     for (i, v) in b.variant.iter().enumerate() {
-        if b.variant[..i].iter().any(|w| w.name == v.name) {
-            return Err(invalid(file, format!("variant.name = \"{}\" is given twice: name each variant once", v.name)));
+        if let Some(w) = b.variant[..i].iter().find(|w| slug(&w.name) == slug(&v.name)) {
+            let why = if w.name == v.name { "is given twice".to_string() } else { format!("shares its folder name with \"{}\"", w.name) };
+            return Err(invalid(file, format!("variant.name = \"{}\" {why}: give each variant a name of its own", v.name)));
         }
     }
     let baseline = b.baseline.clone().unwrap_or_else(|| b.variant[0].name.clone());
