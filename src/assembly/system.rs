@@ -315,8 +315,8 @@ fn glue_block(
         }
     });
     let r_res = if nodal {
-        // R_sa = W_s φ_a(x_s) at this rank's nodes of Ξ
-        let w = coupling::lumped_mass(mesh, ov);
+        // R_sa = W_s φ_a(x_s) at this rank's nodes of Ξ, W = M's row sums
+        let w = m_xi.mul(&vec![1.0; ov.nodes.len()]);
         let mine = ov.nodes.iter().enumerate().filter(|(_, &s)| fe_part.node_part[s as usize] as usize == me);
         coupling::for_each_r_nodal(mesh, mine, &w, &c.mf.efg(), |k, a, v| r_xi.add(k, a, v))
     } else {

@@ -451,17 +451,9 @@ pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, rule: &Rule, mut f: 
     Ok(())
 }
 
-/// W_s = ∫_Ξ ψ_s, M's row sums, per position in `ov.nodes`.
-pub fn lumped_mass(mesh: &Mesh, ov: &Overlap) -> Vec<f64> {
-    let mut w = vec![0.0; ov.nodes.len()];
-    let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
-    for_each_m(mesh, ov, |s, _, v| w[pos(s)] += v);
-    w
-}
-
 /// R by nodal quadrature (`coupling.transfer = "interpolation"`):
 /// `f(k, a, W_k φ_a(x_k))` for the nodes of Ξ given as (position in
-/// `ov.nodes`, node id), W the lumped mass ([`lumped_mass`]).
+/// `ov.nodes`, node id), W the lumped mass (M's row sums).
 pub fn for_each_r_nodal<'a>(
     mesh: &Mesh,
     nodes: impl Iterator<Item = (usize, &'a u32)>,

@@ -67,7 +67,7 @@ fn invalid(file: &Path, msg: String) -> Error {
 }
 
 /// The median of finite values (NaN when there are none).
-pub fn median(v: &[f64]) -> f64 {
+fn median(v: &[f64]) -> f64 {
     let mut v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
         return f64::NAN;
@@ -173,13 +173,13 @@ fn ok<'a>(runs: &'a [RunRow], name: &str) -> Vec<&'a RunRow> {
 }
 
 /// The median of variant `name`'s phase `j`.
-pub fn phase_median(runs: &[RunRow], name: &str, j: usize) -> f64 {
+fn phase_median(runs: &[RunRow], name: &str, j: usize) -> f64 {
     median(&ok(runs, name).iter().map(|r| phase(r, j)).collect::<Vec<_>>())
 }
 
 /// The median over rounds of (variant's total) / (baseline's total) in the
 /// same round.
-pub fn paired_ratio(runs: &[RunRow], name: &str, baseline: &str, j: usize) -> f64 {
+fn paired_ratio(runs: &[RunRow], name: &str, baseline: &str, j: usize) -> f64 {
     let base = ok(runs, baseline);
     let r: Vec<f64> =
         ok(runs, name).iter().filter_map(|a| base.iter().find(|b| b.level == a.level).map(|b| phase(a, j) / phase(b, j))).collect();

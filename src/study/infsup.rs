@@ -444,16 +444,12 @@ fn mls_gram(efg: &Efg, bg: &crate::efg::Background, d: usize, il2: f64) -> Resul
 /// Collocation: W_s (u_I(x_s) − u_II(x_s)) at the multiplier nodes.
 fn collocation(mesh: &crate::mesh::Mesh, ov: &coupling::Overlap, efg: &Efg, w: &[f64]) -> Result<(Rows, Rows), Error> {
     let n_l = ov.nodes.len();
-    let mut ws = Workspace::default();
     let (mut c_i, mut c_ii) = (Rows::new(n_l), Rows::new(n_l));
-    let mut vals = Vec::new();
     for (s, &node) in ov.nodes.iter().enumerate() {
         c_i.add(s, node, w[s]);
-        efg.shape_values(&mesh.coords[node as usize], &mut ws, &mut vals)?;
-        for &(a, phi) in &vals {
-            c_ii.add(s, a, -w[s] * phi);
-        }
     }
+    // the rows of R by nodal quadrature (`coupling.transfer = "interpolation"`)
+    coupling::for_each_r_nodal(mesh, ov.nodes.iter().enumerate(), w, efg, |s, a, v| c_ii.add(s, a, -v))?;
     Ok((c_i, c_ii))
 }
 
