@@ -242,9 +242,17 @@ impl Exact {
     /// 14 points per tetrahedron).
     #[inline(always)]
     pub fn value_and_gradient_near(&self, near: &Near, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
-        if let Exact::Expanded { base, dt, per_dt } = self {
-            return Self::plus_expansion(base.value_and_gradient_near(near, x, dim), (dt, per_dt), x, dim);
+        match self {
+            Exact::Expanded { base, dt, per_dt } => Self::plus_expansion(base.trig_near(near, x, dim), (dt, per_dt), x, dim),
+            _ => self.trig_near(near, x, dim),
         }
+    }
+
+    /// [`Exact::value_and_gradient_near`] of a field that is not expanded
+    /// (not recursive, so that it inlines into the quadrature loops and
+    /// their dimension is a constant there).
+    #[inline(always)]
+    fn trig_near(&self, near: &Near, x: &[f64; 3], dim: usize) -> ([f64; 3], [[f64; 3]; 3]) {
         let Exact::Trig { amplitude, wavenumber: k, phase: c } = self else { return self.value_and_gradient(x, dim) };
         let (mut s, mut co) = ([1.0; 3], [0.0; 3]);
         for j in 0..dim {

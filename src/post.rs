@@ -218,12 +218,12 @@ fn fe_fields(
     let (nn, nc) = (mesh.n_nodes(), mesh.n_cells());
     let rank = vec![ctx.rank as f64; nodes.len().max(cells.len())];
     let mut fields = vec![
-        Field::natural(ctx, "displacement", "point/displacement", Center::Node, Kind::Vector, nn, &nodes, u.as_flattened())?,
-        Field::natural_i32(ctx, "node_rank", "point/rank", Center::Node, nn, &nodes, &rank[..nodes.len()])?,
-        Field::natural(ctx, "strain", "cell/strain", Center::Cell, Kind::Tensor6, nc, &cells, cf.strain.as_flattened())?,
-        Field::natural(ctx, "stress", "cell/stress", Center::Cell, Kind::Tensor6, nc, &cells, cf.stress.as_flattened())?,
-        Field::natural(ctx, "von_mises", "cell/von_mises", Center::Cell, Kind::Scalar, nc, &cells, &cf.von_mises)?,
-        Field::natural_i32(ctx, "cell_rank", "cell/rank", Center::Cell, nc, &cells, &rank[..cells.len()])?,
+        Field::natural(ctx, "displacement", "point/displacement", Center::Node, Kind::Vector, nn, &nodes, u.as_flattened()),
+        Field::natural_i32(ctx, "node_rank", "point/rank", Center::Node, nn, &nodes, &rank[..nodes.len()]),
+        Field::natural(ctx, "strain", "cell/strain", Center::Cell, Kind::Tensor6, nc, &cells, cf.strain.as_flattened()),
+        Field::natural(ctx, "stress", "cell/stress", Center::Cell, Kind::Tensor6, nc, &cells, cf.stress.as_flattened()),
+        Field::natural(ctx, "von_mises", "cell/von_mises", Center::Cell, Kind::Scalar, nc, &cells, &cf.von_mises),
+        Field::natural_i32(ctx, "cell_rank", "cell/rank", Center::Cell, nc, &cells, &rank[..cells.len()]),
     ];
     if let Problem::Coupled(c) = problem {
         // λ and α_I at the FE nodes, and the blended α_I u_I + α_II u_II (u_II by MLS on Ξ)
@@ -242,9 +242,9 @@ fn fe_fields(
             Ok(())
         });
         ctx.agree(r)?;
-        fields.push(Field::natural(ctx, "lambda", "point/lambda", Center::Node, Kind::Vector, nn, &nodes, lam.as_flattened())?);
-        fields.push(Field::natural(ctx, "alpha_fe", "point/alpha", Center::Node, Kind::Scalar, nn, &nodes, &alpha)?);
-        fields.push(Field::natural(ctx, "blended", "point/blended", Center::Node, Kind::Vector, nn, &nodes, blended.as_flattened())?);
+        fields.push(Field::natural(ctx, "lambda", "point/lambda", Center::Node, Kind::Vector, nn, &nodes, lam.as_flattened()));
+        fields.push(Field::natural(ctx, "alpha_fe", "point/alpha", Center::Node, Kind::Scalar, nn, &nodes, &alpha));
+        fields.push(Field::natural(ctx, "blended", "point/blended", Center::Node, Kind::Vector, nn, &nodes, blended.as_flattened()));
     }
     let chunk = crate::output::chunk(nn, ctx);
     let coords: Vec<f64> = mesh.coords[chunk.clone()].iter().flatten().copied().collect();
@@ -305,7 +305,7 @@ fn mf_fields(
     let n = mf.cloud.len();
     let rank = vec![ctx.rank as f64; own.len()];
     let mut fields =
-        vec![Field::natural(ctx, "displacement", "particles/displacement", Center::Node, Kind::Vector, n, &own, u.as_flattened())?];
+        vec![Field::natural(ctx, "displacement", "particles/displacement", Center::Node, Kind::Vector, n, &own, u.as_flattened())];
     match problem {
         Problem::Coupled(c) => {
             // α_II and the blended field at the particles (u_I by the FE cell of Ξ holding them)
@@ -326,14 +326,14 @@ fn mf_fields(
                 alpha.push(a2);
                 blended.push(std::array::from_fn::<f64, 3, _>(|k| (1.0 - a2) * ui[k] + a2 * uii[k]));
             }
-            fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank)?);
-            fields.push(Field::natural(ctx, "alpha_mf", "particles/alpha", Center::Node, Kind::Scalar, n, &own, &alpha)?);
-            fields.push(Field::natural(ctx, "blended", "particles/blended", Center::Node, Kind::Vector, n, &own, blended.as_flattened())?);
+            fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank));
+            fields.push(Field::natural(ctx, "alpha_mf", "particles/alpha", Center::Node, Kind::Scalar, n, &own, &alpha));
+            fields.push(Field::natural(ctx, "blended", "particles/blended", Center::Node, Kind::Vector, n, &own, blended.as_flattened()));
         }
         _ => {
-            fields.push(Field::natural(ctx, "stress", "particles/stress", Center::Node, Kind::Tensor6, n, &own, stress.as_flattened())?);
-            fields.push(Field::natural(ctx, "von_mises", "particles/von_mises", Center::Node, Kind::Scalar, n, &own, &vm)?);
-            fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank)?);
+            fields.push(Field::natural(ctx, "stress", "particles/stress", Center::Node, Kind::Tensor6, n, &own, stress.as_flattened()));
+            fields.push(Field::natural(ctx, "von_mises", "particles/von_mises", Center::Node, Kind::Scalar, n, &own, &vm));
+            fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank));
         }
     }
     let chunk = crate::output::chunk(n, ctx);

@@ -8,7 +8,6 @@ use ndarray::ArrayView2;
 
 use super::{werr, OutputError};
 use crate::parallel::Ctx;
-use crate::petsc::{Int, PetscError, Vector};
 
 /// Where a field lives.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -108,9 +107,9 @@ impl Field {
         global_rows: usize,
         rows: &[u32],
         data: &[f64],
-    ) -> Result<Field, PetscError> {
-        let (start, v) = redistribute(ctx, global_rows, kind.width(), rows, data)?;
-        Ok(Field { name, path, center, kind, global_rows, start, values: Values::F64(v) })
+    ) -> Field {
+        let (start, v) = redistribute(ctx, global_rows, kind.width(), rows, data);
+        Field { name, path, center, kind, global_rows, start, values: Values::F64(v) }
     }
 
     /// [`Field::natural`] for an integer scalar (ranks).
@@ -122,33 +121,54 @@ impl Field {
         global_rows: usize,
         rows: &[u32],
         data: &[f64],
-    ) -> Result<Field, PetscError> {
-        let (start, v) = redistribute(ctx, global_rows, 1, rows, data)?;
+    ) -> Field {
+        let (start, v) = redistribute(ctx, global_rows, 1, rows, data);
         let v = v.iter().map(|&x| x as i32).collect();
-        Ok(Field { name, path, center, kind: Kind::Scalar, global_rows, start, values: Values::I32(v) })
+        Field { name, path, center, kind: Kind::Scalar, global_rows, start, values: Values::I32(v) }
     }
 }
 
-/// Natural order through a PETSc vector of block size w: each rank sets its
-/// rows, PETSc moves them to their owners (contiguous slabs).
-fn redistribute(ctx: &Ctx, global_rows: usize, w: usize, rows: &[u32], data: &[f64]) -> Result<(usize, Vec<f64>), PetscError> {
-    let mut v = Vector::mpi_global(global_rows * w, w)?;
-    v.set_all(0.0)?;
+/// Natural order: each rank sends its rows to the rank whose slab
+/// ([`super::chunk`]) holds them, in rounds of at most [`ROUND`] of its rows
+/// so that the buffers stay small beside the fields (collective: every rank
+/// takes the same number of rounds). Each row is given by one rank (the
+/// nodes, cells or particles it owns); rows nobody gives stay 0, and
+/// components a rank does not give are 0.
+fn redistribute(ctx: &Ctx, global_rows: usize, w: usize, rows: &[u32], data: &[f64]) -> (usize, Vec<f64>) {
+    let slab = super::chunk(global_rows, ctx);
+    let mut out = vec![0.0; slab.len() * w];
     let given = if rows.is_empty() { w } else { data.len() / rows.len() };
-    let mut idx = Vec::with_capacity(rows.len() * w);
-    let mut val = Vec::with_capacity(rows.len() * w);
-    for (k, &r) in rows.iter().enumerate() {
-        for c in 0..w {
-            idx.push((r as usize * w + c) as Int);
-            val.push(if c < given { data[k * given + c] } else { 0.0 });
+    let take = given.min(w);
+    let mut put = |row: usize, v: &[f64]| {
+        let at = (row - slab.start) * w;
+        out[at..at + v.len()].copy_from_slice(v);
+    };
+    let rounds = ctx.max(rows.len().div_ceil(ROUND) as f64) as usize;
+    for k in 0..rounds {
+        let batch = rows.len().min(k * ROUND)..rows.len().min((k + 1) * ROUND);
+        let mut to = vec![Vec::new(); ctx.size];
+        for i in batch {
+            let (row, v) = (rows[i] as usize, &data[i * given..i * given + take]);
+            match super::chunk_owner(global_rows, ctx.size, row) {
+                o if o == ctx.rank => put(row, v),
+                o => {
+                    let b = &mut to[o];
+                    b.push(row as f64);
+                    b.extend_from_slice(v);
+                    b.resize(b.len() + w - take, 0.0);
+                }
+            }
+        }
+        let got = if ctx.size > 1 { ctx.exchange(&to) } else { Vec::new() };
+        for rec in got.chunks_exact(1 + w) {
+            put(rec[0] as usize, &rec[1..]);
         }
     }
-    v.set_values(&idx, &val, false)?;
-    v.assemble()?;
-    let (lo, _) = v.ownership_range()?;
-    debug_assert_eq!(lo / w, super::chunk(global_rows, ctx).start, "PETSc splits as output::chunk");
-    Ok((lo / w, v.with_local(|s| s.to_vec())?))
+    (slab.start, out)
 }
+
+/// The rows a rank sends in one round of [`redistribute`].
+const ROUND: usize = 1 << 18;
 
 /// Writes every grid's datasets collectively into a new HDF5 file (MPI-IO).
 pub fn write_h5(ctx: &Ctx, path: &Path, grids: &[Grid]) -> Result<(), OutputError> {

@@ -200,9 +200,25 @@ pub fn time_series_xdmf(steps: &[(f64, &str, &str)]) -> String {
 
 /// Rows `start..end` of a replicated array of `n` rows that this rank writes.
 pub fn chunk(n: usize, ctx: &Ctx) -> std::ops::Range<usize> {
-    let (q, r) = (n / ctx.size, n % ctx.size);
-    let start = ctx.rank * q + ctx.rank.min(r);
-    start..start + q + usize::from(ctx.rank < r)
+    chunk_of(n, ctx.size, ctx.rank)
+}
+
+/// Rank `rank`'s rows of `n` split over `size` ranks: the first `n % size`
+/// ranks take one row more.
+fn chunk_of(n: usize, size: usize, rank: usize) -> std::ops::Range<usize> {
+    let (q, r) = (n / size, n % size);
+    let start = rank * q + rank.min(r);
+    start..start + q + usize::from(rank < r)
+}
+
+/// The rank whose [`chunk`] of `n` rows over `size` ranks holds `row`.
+pub fn chunk_owner(n: usize, size: usize, row: usize) -> usize {
+    let (q, r) = (n / size, n % size);
+    if row < r * (q + 1) {
+        row / (q + 1)
+    } else {
+        r + (row - r * (q + 1)) / q
+    }
 }
 
 /// Reads a dataset of a finished run (for `femfree compare`).
@@ -211,4 +227,27 @@ pub fn read_f64(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
     let f = hdf5::File::open(path).map_err(rerr)?;
     let ds = f.dataset(name).map_err(rerr)?;
     ds.read_raw::<f64>().map_err(rerr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_chunks_tile_the_rows_and_chunk_owner_finds_each_rows_rank() {
+        for size in 1..=5 {
+            for n in [0, 1, 2, 3, 4, 7, 10, 11, 1000, 1001] {
+                let mut next = 0;
+                for rank in 0..size {
+                    let c = chunk_of(n, size, rank);
+                    assert_eq!(c.start, next, "n {n}, size {size}, rank {rank}: the chunks are contiguous");
+                    for row in c.clone() {
+                        assert_eq!(chunk_owner(n, size, row), rank, "n {n}, size {size}, row {row}");
+                    }
+                    next = c.end;
+                }
+                assert_eq!(next, n, "n {n}, size {size}: the chunks cover every row");
+            }
+        }
+    }
 }
