@@ -160,8 +160,9 @@ fn overrides_reach_any_key() {
     assert_eq!(s.dirichlet[0].value, Data::Constant([0.0; 3]));
 }
 
-// Requirement (issue 11): a coupled scene that names no preset gets the
-// factorisation-free "schur_aux" only where AMG is measured to work
+// Requirement (issue 11): a coupled scene that names no preset gets MUMPS
+// in 2D, where it is measured fastest, and in 3D the factorisation-free
+// "schur_aux" only where AMG is measured to work
 // ("schur_amg" with springs, which the auxiliary space lacks); a named
 // preset wins, and "schur_amg" and "schur_aux" need a coupled scene.
 #[test]
@@ -190,6 +191,12 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert_eq!((s.solver.preset, s.solver.augment), (Preset::Schur, 100.0), "{set}");
         assert!(s.solver.chosen.is_some_and(|w| w.contains(why)), "{set}: {:?}", s.solver.chosen);
         assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Separate), "{set}");
+    }
+    // in 2D one factorisation of the whole saddle point, cracks or not
+    for (name, set) in [("crack_edge_tension_2d.toml", &[][..]), ("coupled_mms_2d.toml", &["!solver"][..])] {
+        let s = load(name, set).unwrap();
+        assert_eq!(s.solver.preset, Preset::Direct, "{name}");
+        assert!(s.solver.chosen.is_some_and(|w| w.contains("2D")), "{name}: {:?}", s.solver.chosen);
     }
     let s = load("crack_plate_2d.toml", &["solver.preset=\"schur_amg\""]).unwrap();
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));

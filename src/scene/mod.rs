@@ -504,7 +504,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
-    let coupled = coupling.is_some().then(|| coupled_preset(meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty()));
+    let coupled = coupling.is_some().then(|| coupled_preset(dim, meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty()));
     let solver = solver_spec(&v, &r, coupled)?;
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
@@ -966,11 +966,16 @@ fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
 /// at 2.2 in 3D and 489-687 at 2.5 in 2D).
 pub const AMG_DILATATION: f64 = 1.8;
 
-/// The preset of a coupled scene that names none, and why: the Schur
-/// fieldsplit with u by AMG where AMG is measured to work (a lattice or
-/// jittered cloud whose supports span at most [`AMG_DILATATION`] spacings,
-/// one material, no crack), else with MUMPS on the meshfree + Ξ block.
+/// The preset of a coupled scene that names none, and why. In 2D one MUMPS
+/// factorisation of the whole saddle point (the Schur routes' outer counts
+/// grow with h there, and their MUMPS solves on a block cost more than
+/// one factorisation of all: README "Coupled solver, in 2D"). In 3D the
+/// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
+/// or jittered cloud whose supports span at most [`AMG_DILATATION`]
+/// spacings, one material, no crack), else with MUMPS on the meshfree + Ξ
+/// block.
 fn coupled_preset(
+    dim: Option<usize>,
     mf: Option<&MeshfreeSpec>,
     cracks: &[Crack],
     material: &Material,
@@ -978,6 +983,11 @@ fn coupled_preset(
     springs: bool,
 ) -> (Preset, &'static str) {
     use crate::particles::Placement;
+    if dim == Some(2) {
+        // coupled_mms_2d at 150 k dofs: 18.5 s against 69 s ("schur",
+        // dilatation 2.5) and 9.3 s against 45 s ("schur_aux", 1.6)
+        return (Preset::Direct, "2D, where one factorisation of the saddle point is faster than the Schur routes");
+    }
     let Some(mf) = mf else { return (Preset::Schur, "no meshfree region") };
     if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
         // a graded cloud's supports span up to `grading` × the dilatation
