@@ -1867,8 +1867,8 @@ fn a_2d_gmsh_scene_holds_the_components_its_mesh_has() {
 // box around each crack: two patches with FE between them, 29 % fewer
 // particles than one box round both (meshfree.patches = "one"), and K_I
 // at both tips within 0.01 % of the one box's and within 1 % of Tada's
-// 1.2684 (measured +0.24 %); on 1 and 2 ranks alike. Boxes closer than
-// place::GAP_CELLS FE cells merge into one.
+// 1.2684 (measured +0.24 %); on 1 and 2 ranks alike, and so with a
+// jittered cloud. Boxes closer than place::GAP_CELLS FE cells merge into one.
 #[test]
 fn cracks_far_apart_get_a_meshfree_patch_each() {
     let a: f64 = 0.4;
@@ -1900,6 +1900,21 @@ fn cracks_far_apart_get_a_meshfree_patch_each() {
         k.push(tips(&s));
     }
     assert!(k[0].iter().zip(&k[1]).all(|(a, b)| (a - b).abs() < 1e-8 * a), "1 and 2 ranks: {k:?}");
+    // a jittered cloud is jittered per patch: 2 patches, 29 % fewer
+    // particles than its one box, K_I within 1 % (measured +0.6 %, +0.5 %)
+    let jitter = ["meshfree.particles=\"jittered\"", "meshfree.jitter=0.2"];
+    let one = solve(2, "crack_double_edge_2d", &out_dir("dent-jitter-one"), &[&jitter[..], &["meshfree.patches=\"one\""]].concat(), &[]);
+    let mut kj = Vec::new();
+    for ranks in [1, 2] {
+        let s = solve(ranks, "crack_double_edge_2d", &out_dir(&format!("dent-jitter-{ranks}")), &jitter, &[]);
+        assert_eq!(s["meshfree_region"]["patches"].as_array().map(|p| p.len()), Some(2), "{}", s["meshfree_region"]);
+        let (n, n1) = (s["particles"].as_u64().unwrap(), one["particles"].as_u64().unwrap());
+        println!("jittered, {ranks} rank(s): K_I {:?} with 2 patches ({n} particles), {:?} with one box ({n1})", tips(&s), tips(&one));
+        assert!((n as f64) < 0.8 * n1 as f64, "{n} particles against {n1}");
+        assert!(tips(&s).iter().all(|k1| (k1 - exact).abs() < 0.01 * exact), "K_I {:?} against Tada {exact}", tips(&s));
+        kj.push(tips(&s));
+    }
+    assert!(kj[0].iter().zip(&kj[1]).all(|(a, b)| (a - b).abs() < 1e-8 * a), "jittered, 1 and 2 ranks: {kj:?}");
     // cracks 6 FE cells apart, with margins of 3, share one box
     let sets = ["crack.0.points=[[-1.0, 0.0], [-0.8, 0.0]]", "crack.1.points=[[-0.2, 0.0], [-0.5, 0.0]]", "meshfree.margin=3"];
     let near = solve(2, "crack_double_edge_2d", &out_dir("dent-near"), &sets, &[]);

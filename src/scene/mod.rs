@@ -1280,9 +1280,12 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     if !(target.is_finite() && target > 0.0) {
         return Err(v.err("meshfree.spacing", target, "the particle spacing must be positive"));
     }
-    let lattice = mf.particles.as_deref().unwrap_or("lattice") == "lattice";
+    let particles = mf.particles.as_deref().unwrap_or("lattice");
+    let lattice = particles == "lattice";
+    // a lattice or a jittered one is built per patch; a graded cloud grades
+    // toward one centre, and a file's particles are one cloud
     let apart = match mf.patches.as_deref().unwrap_or("per_crack") {
-        "per_crack" => lattice,
+        "per_crack" => lattice || particles == "jittered",
         "one" => false,
         o => {
             return Err(v.err(

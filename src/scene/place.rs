@@ -20,8 +20,10 @@
 //! (or overlapping) merge into the box round both cracks, until no two
 //! are that close: cracks far apart get a patch each, and the region is
 //! their union (`meshfree.patches = "one"` puts all in one box, as does a
-//! cloud that is not a lattice). The scene can override `margin`,
-//! `spacing` and every other `[meshfree]` key.
+//! cloud that is neither a lattice nor a jittered one: a jittered cloud is
+//! jittered per patch, but not cleared of the cracks by step 3). The
+//! scene can override `margin`, `spacing` and every other `[meshfree]`
+//! key.
 //!
 //! On a Gmsh mesh the same rule runs with two changes: h is the local cell
 //! size at the cracks ([`local_size`]), and the box is clipped to the
