@@ -63,9 +63,16 @@ const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
 /// Per meshfree dof: EFG rows are wide (mf_cube_3d at 1/16: 1 303 MiB;
 /// mf_plate_2d at 1/80: 166 MiB).
 const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
-/// Per meshfree dof of a coupled 2D problem, whose meshfree + Ξ block MUMPS
-/// factors (coupled_mms_2d 64 × 32: 247 MiB per rank on 2 ranks).
-const MF_COUPLED_PER_DOF_2D: f64 = 25_000.0;
+/// A coupled 2D problem that MUMPS factors (the saddle point, `"direct"`,
+/// the default in 2D, or the meshfree + Ξ block, `"schur"`): bytes per
+/// meshfree dof = this · (meshfree dofs)^⅓ · (dilatation / 1.6)², the
+/// factor's fill growing with the problem and with the support. Fitted to
+/// coupled_mms_2d on 2 ranks (`"direct"`, peak per rank measured against
+/// the model): k = 8 at 1.6 223 against 230 MiB, k = 16 at 1.6 768 against
+/// 737 MiB, k = 8 at 2.5 383 against 363 MiB, k = 16 at 2.5 1 479 against
+/// 1 568 MiB (`"schur"` 1 660). The constant 25 kB per meshfree dof before
+/// it gave 338 and 952 MiB at any dilatation (−33 % at k = 16, 2.5).
+const MF_COUPLED_2D: f64 = 450.0;
 /// In 3D that factor's fill grows faster than linearly (nested dissection:
 /// per dof ∝ √n) and with the support (∝ dilatation^1.2 here): bytes per
 /// meshfree dof = this · √(meshfree dofs) · (dilatation / 1.6)^1.2. Fitted
@@ -157,7 +164,7 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, dim: usize
     }
     let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
         (Some(mf), true, 3) => MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2),
-        (_, true, _) => MF_COUPLED_PER_DOF_2D,
+        (Some(mf), true, _) => MF_COUPLED_2D * (particles * d).cbrt() * (mf.dilatation / 1.6).powi(2),
         _ => MF_PER_DOF[i],
     };
     let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof;
