@@ -1876,45 +1876,47 @@ fn cracks_far_apart_get_a_meshfree_patch_each() {
     let fa = (1.0 + 0.122 * (std::f64::consts::FRAC_PI_2 * a).cos().powi(4)) * (2.0 / (std::f64::consts::PI * a) * t).sqrt();
     let exact = fa * (std::f64::consts::PI * a).sqrt();
     let tips = |s: &Value| -> Vec<f64> { s["fracture"]["tips"].as_array().unwrap().iter().map(|t| f(t, "K_I")).collect() };
-    let one = solve(2, "crack_double_edge_2d", &out_dir("dent-one"), &["meshfree.patches=\"one\""], &[]);
+    // the one box round both cracks (meshfree.patches = "one") and the
+    // patches on 1 and 2 ranks, for the cloud of `sets`: two patches, under
+    // 0.8 of the one box's particles, K_I within 1 % of Tada's, 1 and 2
+    // ranks alike
+    let against_one = |label: &str, sets: &[&str]| -> (Value, Vec<Value>) {
+        let one_box = [sets, &["meshfree.patches=\"one\""]].concat();
+        let one = solve(2, "crack_double_edge_2d", &out_dir(&format!("dent{label}-one")), &one_box, &[]);
+        let runs: Vec<Value> = [1, 2]
+            .into_iter()
+            .map(|ranks| {
+                let s = solve(ranks, "crack_double_edge_2d", &out_dir(&format!("dent{label}-{ranks}")), sets, &[]);
+                assert_eq!(s["meshfree_region"]["patches"].as_array().map(|p| p.len()), Some(2), "{}", s["meshfree_region"]);
+                let (n, n1) = (s["particles"].as_u64().unwrap(), one["particles"].as_u64().unwrap());
+                println!(
+                    "{label} {ranks} rank(s): K_I {:?} with 2 patches ({n} particles), {:?} with one box ({n1}); Tada {exact:.5}",
+                    tips(&s),
+                    tips(&one)
+                );
+                assert!((n as f64) < 0.8 * n1 as f64, "{n} particles against {n1}");
+                assert!(tips(&s).iter().all(|k1| (k1 - exact).abs() < 0.01 * exact), "K_I {:?} against Tada {exact}", tips(&s));
+                s
+            })
+            .collect();
+        let k: Vec<Vec<f64>> = runs.iter().map(tips).collect();
+        assert!(k[0].iter().zip(&k[1]).all(|(a, b)| (a - b).abs() < 1e-8 * a), "{label} 1 and 2 ranks: {k:?}");
+        (one, runs)
+    };
+    let (one, runs) = against_one("", &[]);
     assert!(one["meshfree_region"].get("patches").is_none(), "one box: {}", one["meshfree_region"]);
-    let mut k = Vec::new();
-    for ranks in [1, 2] {
-        let s = solve(ranks, "crack_double_edge_2d", &out_dir(&format!("dent-{ranks}")), &[], &[]);
-        let patches = s["meshfree_region"]["patches"].as_array().expect("two patches");
-        assert_eq!(patches.len(), 2, "{}", s["meshfree_region"]);
+    for s in &runs {
         // FE between them: the patches leave x = 0 to Ω_I
+        let patches = s["meshfree_region"]["patches"].as_array().unwrap();
         let x = |p: &Value, end: &str| p[end][0].as_f64().unwrap();
         assert!(x(&patches[0], "max") < 0.0 && x(&patches[1], "min") > 0.0, "{patches:?}");
-        let (n, n1) = (s["particles"].as_u64().unwrap(), one["particles"].as_u64().unwrap());
-        println!(
-            "{ranks} rank(s): K_I {:?} with 2 patches ({n} particles), {:?} with one box ({n1}); Tada {exact:.5}",
-            tips(&s),
-            tips(&one)
-        );
-        assert!((n as f64) < 0.8 * n1 as f64, "{n} particles against {n1}");
-        for (k1, k0) in tips(&s).into_iter().zip(tips(&one)) {
-            assert!((k1 - exact).abs() < 0.01 * exact, "K_I {k1} against Tada {exact}");
+        for (k1, k0) in tips(s).into_iter().zip(tips(&one)) {
             assert!((k1 - k0).abs() < 1e-4 * k0, "K_I {k1} with 2 patches against {k0} with one box");
         }
-        k.push(tips(&s));
     }
-    assert!(k[0].iter().zip(&k[1]).all(|(a, b)| (a - b).abs() < 1e-8 * a), "1 and 2 ranks: {k:?}");
     // a jittered cloud is jittered per patch: 2 patches, 29 % fewer
     // particles than its one box, K_I within 1 % (measured +0.6 %, +0.5 %)
-    let jitter = ["meshfree.particles=\"jittered\"", "meshfree.jitter=0.2"];
-    let one = solve(2, "crack_double_edge_2d", &out_dir("dent-jitter-one"), &[&jitter[..], &["meshfree.patches=\"one\""]].concat(), &[]);
-    let mut kj = Vec::new();
-    for ranks in [1, 2] {
-        let s = solve(ranks, "crack_double_edge_2d", &out_dir(&format!("dent-jitter-{ranks}")), &jitter, &[]);
-        assert_eq!(s["meshfree_region"]["patches"].as_array().map(|p| p.len()), Some(2), "{}", s["meshfree_region"]);
-        let (n, n1) = (s["particles"].as_u64().unwrap(), one["particles"].as_u64().unwrap());
-        println!("jittered, {ranks} rank(s): K_I {:?} with 2 patches ({n} particles), {:?} with one box ({n1})", tips(&s), tips(&one));
-        assert!((n as f64) < 0.8 * n1 as f64, "{n} particles against {n1}");
-        assert!(tips(&s).iter().all(|k1| (k1 - exact).abs() < 0.01 * exact), "K_I {:?} against Tada {exact}", tips(&s));
-        kj.push(tips(&s));
-    }
-    assert!(kj[0].iter().zip(&kj[1]).all(|(a, b)| (a - b).abs() < 1e-8 * a), "jittered, 1 and 2 ranks: {kj:?}");
+    against_one("-jitter", &["meshfree.particles=\"jittered\"", "meshfree.jitter=0.2"]);
     // cracks 6 FE cells apart, with margins of 3, share one box
     let sets = ["crack.0.points=[[-1.0, 0.0], [-0.8, 0.0]]", "crack.1.points=[[-0.2, 0.0], [-0.5, 0.0]]", "meshfree.margin=3"];
     let near = solve(2, "crack_double_edge_2d", &out_dir("dent-near"), &sets, &[]);

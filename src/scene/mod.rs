@@ -1285,7 +1285,7 @@ fn meshfree_region(v: &V, path: &Path, r: &raw::RawScene, mesh: Option<&MeshSpec
     // a lattice or a jittered one is built per patch; a graded cloud grades
     // toward one centre, and a file's particles are one cloud
     let apart = match mf.patches.as_deref().unwrap_or("per_crack") {
-        "per_crack" => lattice || particles == "jittered",
+        "per_crack" => matches!(particles, "lattice" | "jittered"),
         "one" => false,
         o => {
             return Err(v.err(
