@@ -84,8 +84,9 @@ const MF_COUPLED_3D: f64 = 2_400.0;
 /// per meshfree dof: the saddle point with A_γ in place of A, its blocks
 /// as a MatNest (B stored once, Bᵀ its transpose), the auxiliary space's
 /// matrix (hypre's own) and hierarchy, and the EFG shape functions. In 3D
-/// fitted, with [`krylov`], to coupled_large_3d (2.16 GiB per rank on 2
-/// ranks, reached in the assembly); not fitted: coupled_mms_3d at K = 4
+/// fitted, with [`krylov`], to coupled_large_3d as it was (dilatation 1.6, 9
+/// layers: 2.16 GiB per rank on 2 ranks, reached in the assembly; at 1.4
+/// and 3 layers, the scene now, 1.73 GiB against the model's 2.1); not fitted: coupled_mms_3d at K = 4
 /// 374 against 284 MiB, K = 3 238 against 149 MiB. In 2D fitted to
 /// coupled_mms_2d at dilatation 1.6 and k = 8 before A_γ was built in place
 /// (0.21 GB; 186 against 112 MiB now): the guard errs on the safe side
