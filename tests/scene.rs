@@ -171,6 +171,9 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let s = load("coupled_mms_3d.toml", &[]).unwrap();
     assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurAux, 10.0));
     assert!(s.solver.chosen.is_some_and(|w| w.contains("lattice")));
+    // 2/3 of a cell is still the factorisation-free route
+    let s = load("coupled_mms_3d.toml", &["meshfree.spacing=0.08333333333333333"]).unwrap();
+    assert_eq!(s.solver.preset, Preset::SchurAux);
     let sprung = load("coupled_mms_3d.toml", &["spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
     assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAmg, 10.0));
     assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
@@ -184,9 +187,13 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Interpolation));
     let e = load("coupled_mms_3d.toml", &["coupling.transfer=\"nodal\""]).unwrap_err().to_string();
     assert!(e.contains("coupling.transfer") && e.contains("\"nodal\"") && e.contains("\"interpolation\""), "{e}");
-    for (set, why) in
-        [("meshfree.particles=\"clustered\"", "not a lattice"), ("meshfree.dilatation=2.2", "dilatation"), ("meshfree.E=1.0", "material")]
-    {
+    for (set, why) in [
+        ("meshfree.particles=\"clustered\"", "not a lattice"),
+        ("meshfree.dilatation=2.2", "dilatation"),
+        ("meshfree.E=1.0", "material"),
+        // 8³ cells of 1/8: particles 1/16 apart, half a cell
+        ("meshfree.spacing=0.0625", "finer"),
+    ] {
         let s = load("coupled_mms_3d.toml", &[set]).unwrap();
         assert_eq!((s.solver.preset, s.solver.augment), (Preset::Schur, 100.0), "{set}");
         assert!(s.solver.chosen.is_some_and(|w| w.contains(why)), "{set}: {:?}", s.solver.chosen);

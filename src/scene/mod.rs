@@ -504,7 +504,8 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
-    let coupled = coupling.is_some().then(|| coupled_preset(dim, meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty()));
+    let coupled =
+        coupling.is_some().then(|| coupled_preset(dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty()));
     let solver = solver_spec(&v, &r, coupled)?;
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
@@ -966,16 +967,27 @@ fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
 /// at 2.2 in 3D and 489-687 at 2.5 in 2D).
 pub const AMG_DILATATION: f64 = 1.8;
 
+/// The finest particle spacing, in FE cells, at which the factorisation-
+/// free routes are chosen: their u preconditioner loses the penalty's
+/// modes when many particles share an FE cell of Ξ (`coupled_mms_3d` on
+/// 16³ cells, 2 layers, `"schur_aux"`: 55 outer iterations at δ = h, 79
+/// at 0.8h, 163 at 2h/3, 325 at 0.62h, 612 at 0.57h, none in 1000 at h/2;
+/// `"schur"` takes 24–27 at every δ. README "When the particles are finer
+/// than the FE cells").
+pub const AUX_SPACING: f64 = 2.0 / 3.0;
+
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point (the Schur routes' outer counts
 /// grow with h there, and their MUMPS solves on a block cost more than
 /// one factorisation of all: README "Coupled solver, in 2D"). In 3D the
 /// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
 /// or jittered cloud whose supports span at most [`AMG_DILATATION`]
-/// spacings, one material, no crack), else with MUMPS on the meshfree + Ξ
-/// block.
+/// spacings, one material, no crack, particles no finer than
+/// [`AUX_SPACING`] of a box mesh's cell), else with MUMPS on the meshfree
+/// + Ξ block.
 fn coupled_preset(
     dim: Option<usize>,
+    mesh: Option<&MeshSpec>,
     mf: Option<&MeshfreeSpec>,
     cracks: &[Crack],
     material: &Material,
@@ -1004,6 +1016,16 @@ fn coupled_preset(
     }
     if !cracks.is_empty() {
         return (Preset::Schur, "a crack (AMG is not measured there)");
+    }
+    // (a Gmsh mesh's cells are known only once it is read)
+    if let Some(MeshSpec::Box { min, max, cells }) = mesh {
+        let h = cells.iter().enumerate().map(|(k, &n)| (max[k] - min[k]) / n as f64).fold(0.0, f64::max);
+        if mf.spacing < AUX_SPACING * h {
+            return (
+                Preset::Schur,
+                "particles finer than 2/3 of an FE cell, where the u preconditioner without MUMPS loses the glue's modes",
+            );
+        }
     }
     if springs {
         // the auxiliary space is held by the Dirichlet conditions alone
