@@ -917,12 +917,24 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     solve(2, "coupled_mms_3d", &a, &cut, &[]);
     solve(2, "coupled_mms_3d", &m, &[&cut[..], &["solver.preset=\"direct\""]].concat(), &[]);
     println!("box off the node planes: schur_aux vs MUMPS {:e}", compare(&a, &m, 1e-7));
+    // as many particles as the core has nodes of its own (27 on 16³ with a
+    // band of 2 layers): P is square, and PCMG, which restricts by P or Pᵀ
+    // as the sizes say, is given Pᵀ (without it: no convergence in 1000 on
+    // 1 rank, a PETSc size error on 2)
+    let square = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.25", "coupling.layers=2"];
+    let (m, one, two) = (out_dir("square-p-direct"), out_dir("square-p-one"), out_dir("square-p-two"));
+    solve(1, "coupled_mms_3d", &m, &[&square[..], &["solver.preset=\"direct\""]].concat(), &[]);
+    let s = solve(1, "coupled_mms_3d", &one, &[&square[..], &["solver.rtol=1e-12"]].concat(), &[]);
+    assert_eq!((s["solver"].as_str(), s["particles"].as_f64()), (Some("schur_aux"), Some(27.0)), "{s}");
+    solve(2, "coupled_mms_3d", &two, &[&square[..], &["solver.rtol=1e-12"]].concat(), &[]);
+    println!("square P: schur_aux vs MUMPS {:e}, 1 vs 2 ranks {:e}", compare(&one, &m, 1e-8), compare(&two, &one, 1e-10));
     // femfree keeps MUMPS on the meshfree block where AMG is measured to fail
     let sc = scene("coupled_mms_3d");
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
         ("meshfree.dilatation=2.2", "dilatation > 1.8"),
         ("meshfree.E=1.0", "more than one material"),
+        ("meshfree.spacing=0.0625", "finer than 2/3 of an FE cell"),
     ] {
         let text = ok_run(1, &["check", &sc, "--set", set]);
         assert!(text.contains("solver     schur (") && text.contains(why), "{set}:\n{text}");

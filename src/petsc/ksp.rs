@@ -150,6 +150,18 @@ impl<'m> Ksp<'m> {
             }
             chk!(PCMGSetGalerkin(pc, ffi::PC_MG_GALERKIN_NONE))?;
             chk!(PCMGSetInterpolation(pc, 1, interp.raw))?;
+            // PCMG restricts by P or Pᵀ as the sizes say (MatRestrict: P
+            // when its rows match the coarse vector's): a square P needs
+            // its transpose given, or it restricts by P itself
+            let (mut m, mut n): (Int, Int) = (0, 0);
+            chk!(MatGetSize(interp.raw, &mut m, &mut n))?;
+            if m == n {
+                let mut pt: ffi::Mat = std::ptr::null_mut();
+                chk!(MatTranspose(interp.raw, ffi::MAT_INITIAL_MATRIX, &mut pt))?;
+                chk!(PCMGSetRestriction(pc, 1, pt))?;
+                // (the PC holds its own reference)
+                chk!(MatDestroy(&mut pt))?;
+            }
             let mut coarse_ksp: ffi::KSP = std::ptr::null_mut();
             chk!(PCMGGetCoarseSolve(pc, &mut coarse_ksp))?;
             chk!(KSPSetOperators(coarse_ksp, coarse.raw, coarse.raw))
