@@ -80,19 +80,26 @@ const MF_COUPLED_2D: f64 = 450.0;
 /// K = 3 at 1.6 0.77 against 0.76 GiB, K = 4 at 1.6 2.19 against 2.15 GiB,
 /// K = 4 at 2.2 3.10 against 3.05 GiB (README "What femfree refuses").
 const MF_COUPLED_3D: f64 = 2_400.0;
-/// A coupled problem solved by "schur_amg" (no factorisation), per FE and
-/// per meshfree dof: the saddle point with A_γ in place of A, its blocks
-/// as a MatNest (B stored once, Bᵀ its transpose), the auxiliary space's
-/// matrix (hypre's own) and hierarchy, and the EFG shape functions. In 3D
-/// fitted, with [`krylov`], to coupled_large_3d as it was (dilatation 1.6, 9
-/// layers: 2.16 GiB per rank on 2 ranks, reached in the assembly; at 1.4
-/// and 3 layers, the scene now, 1.73 GiB against the model's 2.1); not fitted: coupled_mms_3d at K = 4
-/// 374 against 284 MiB, K = 3 238 against 149 MiB. In 2D fitted to
+/// A coupled problem solved without a factorisation (`"schur_amg"`,
+/// `"schur_aux"`), per FE dof, per meshfree dof at dilatation 1.6 and per
+/// multiplier dof: the saddle point with A_γ in place of A, its blocks as a
+/// MatNest (B stored once, Bᵀ its transpose), the auxiliary space's matrix
+/// (hypre's own) and hierarchy, and the EFG shape functions. A meshfree
+/// dof's share grows as its support's volume, (dilatation / 1.6)^d; a
+/// multiplier's is its row of B and its CᵀC entries in the FE rows. In 3D
+/// fitted, with [`krylov`], to six peaks per rank on 2 ranks, all within
+/// 1.5 %: coupled_large_3d at dilatation 1.6, 1.4 and 1.3 with 9 and with 3
+/// layers (2243, 2013, 1937 and 1951, 1774, 1645 MiB: README "Large coupled
+/// runs", tenth and twelfth parts); the model before, without the
+/// dilatation and the multipliers, was 30 % over at 1.3 and 3 layers. Not
+/// fitted: coupled_mms_3d at K = 4 384 against 284 MiB, at K = 3 243
+/// against 149 MiB (the safe side, as before). In 2D fitted to
 /// coupled_mms_2d at dilatation 1.6 and k = 8 before A_γ was built in place
-/// (0.21 GB; 186 against 112 MiB now): the guard errs on the safe side
-/// there.
-const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 2_400.0];
-const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 14_200.0];
+/// (0.21 GB; 186 against 112 MiB now; no multiplier term): the guard errs
+/// on the safe side there.
+const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 1_385.0];
+const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 13_940.0];
+const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 
 /// Right-preconditioned GMRES keeps one vector per outer iteration, up to
 /// its restart (300 in 2D, [`crate::solve::RESTART_3D`] in 3D). The outer
@@ -121,6 +128,26 @@ pub fn size(scene: &Scene) -> Size {
         None => {}
     }
     let mut particles = 0.0;
+    let mut band_nodes = 0.0;
+    if let (Some(mf), Some(c)) = (&scene.meshfree, &scene.coupling) {
+        band_nodes = match &scene.mesh {
+            // Ξ is the box's outer `layers` cells: its nodes are the box's
+            // but those of the core's interior (exact on the node planes,
+            // a few % over off them)
+            Some(MeshSpec::Box { min, max, cells }) => mf
+                .boxes()
+                .iter()
+                .map(|(lo, hi)| {
+                    let n = |k: usize| ((hi[k] - lo[k]) * cells[k] as f64 / (max[k] - min[k])).round();
+                    let all: f64 = (0..dim).map(|k| n(k) + 1.0).product();
+                    let core: f64 = (0..dim).map(|k| (n(k) - 2.0 * c.layers as f64 - 1.0).max(0.0)).product();
+                    all - core
+                })
+                .sum(),
+            // unknown before the mesh is read: a tenth of its nodes
+            _ => 0.1 * fe_nodes,
+        };
+    }
     if let Some(mf) = &scene.meshfree {
         dim = mf.dim;
         particles = match &mf.placement {
@@ -128,7 +155,7 @@ pub fn size(scene: &Scene) -> Size {
             _ => mf.patches.iter().map(|p| crate::particles::lattice_len(mf.dim, p.min, p.max, p.spacing) as f64).sum(),
         };
     }
-    model(scene, fe_nodes, fe_cells, particles, dim)
+    model(scene, fe_nodes, fe_cells, particles, band_nodes, dim)
 }
 
 /// [`size`] with the counts of the built problem (`femfree check`): a
@@ -142,12 +169,13 @@ pub fn built(scene: &Scene, problem: &crate::problem::Problem) -> Size {
     if let Some(mf) = problem.mf() {
         particles = mf.cloud.len() as f64;
     }
-    model(scene, fe_nodes, fe_cells, particles, problem.dim())
+    let band_nodes = problem.glue().map_or(0.0, |g| g.ov.nodes.len() as f64);
+    model(scene, fe_nodes, fe_cells, particles, band_nodes, problem.dim())
 }
 
 /// The model on given counts; the key that sets the size is the particle
 /// spacing where the particles outnumber the FE nodes.
-fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, dim: usize) -> Size {
+fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes: f64, dim: usize) -> Size {
     let key = if scene.meshfree.is_some() && (scene.mesh.is_none() || particles > fe_nodes) {
         "meshfree.spacing"
     } else if matches!(scene.mesh, Some(MeshSpec::Gmsh { .. })) {
@@ -158,9 +186,12 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, dim: usize
     let (d, i) = (dim as f64, usize::from(dim == 3));
     let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
     if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {
-        // the multipliers add about a tenth to the dofs
-        let (fe, mf) = (fe_nodes * d, particles * d);
-        let distributed = fe * FE_COUPLED_AMG_PER_DOF[i] + mf * MF_COUPLED_AMG_PER_DOF[i] + krylov(1.1 * (fe + mf), dim);
+        let (fe, mf, lm) = (fe_nodes * d, particles * d, band_nodes * d);
+        let support = scene.meshfree.as_ref().map_or(1.0, |m| (m.dilatation / 1.6).powi(dim as i32));
+        let distributed = fe * FE_COUPLED_AMG_PER_DOF[i]
+            + mf * MF_COUPLED_AMG_PER_DOF[i] * support
+            + lm * LM_COUPLED_AMG_PER_DOF[i]
+            + krylov(fe + mf + lm, dim);
         return Size { fe_nodes, fe_cells, particles, dim, replicated, distributed, key };
     }
     let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
