@@ -130,7 +130,8 @@ impl<'m> Ksp<'m> {
     pub fn two_level(&mut self, which: usize, interp: &'m Matrix, coarse: &'m Matrix) -> Result<()> {
         // SAFETY: valid handles; the PC is not set up yet (as in
         // nest_splits), so its levels' operators may be set; PETSc takes
-        // references to both matrices, which the borrow keeps alive.
+        // references to both matrices, which the borrow keeps alive, and
+        // to the transpose made here, whose own handle is dropped at once.
         unsafe {
             let Some(sub) = self.sub_ksp(which)? else { return Ok(()) };
             let mut pc: ffi::PC = std::ptr::null_mut();

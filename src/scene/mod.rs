@@ -968,12 +968,12 @@ fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
 pub const AMG_DILATATION: f64 = 1.8;
 
 /// The finest particle spacing, in FE cells, at which the factorisation-
-/// free routes are chosen: their u preconditioner loses the penalty's
-/// modes when many particles share an FE cell of Ξ (`coupled_mms_3d` on
+/// free routes are chosen: the point smoother of their u preconditioner
+/// falls behind when many particles share an FE cell (`coupled_mms_3d` on
 /// 16³ cells, 2 layers, `"schur_aux"`: 55 outer iterations at δ = h, 79
 /// at 0.8h, 163 at 2h/3, 325 at 0.62h, 612 at 0.57h, none in 1000 at h/2;
-/// `"schur"` takes 24–27 at every δ. README "When the particles are finer
-/// than the FE cells").
+/// `"schur"` takes 24–27 at every δ. README "Large coupled runs,
+/// thirteenth part").
 pub const AUX_SPACING: f64 = 2.0 / 3.0;
 
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
@@ -1023,7 +1023,7 @@ fn coupled_preset(
         if mf.spacing < AUX_SPACING * h {
             return (
                 Preset::Schur,
-                "particles finer than 2/3 of an FE cell, where the u preconditioner without MUMPS loses the glue's modes",
+                "particles finer than 2/3 of an FE cell, where the factorisation-free routes are measured not to converge",
             );
         }
     }
