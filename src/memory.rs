@@ -41,6 +41,8 @@ pub struct Size {
     pub fe_nodes: f64,
     pub fe_cells: f64,
     pub particles: f64,
+    /// The multiplier nodes (Ξ's FE nodes).
+    pub band_nodes: f64,
     pub dim: usize,
     /// Bytes every rank holds (the mesh and the cloud, replicated).
     pub replicated: f64,
@@ -192,7 +194,7 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
             + mf * MF_COUPLED_AMG_PER_DOF[i] * support
             + lm * LM_COUPLED_AMG_PER_DOF[i]
             + krylov(fe + mf + lm, dim);
-        return Size { fe_nodes, fe_cells, particles, dim, replicated, distributed, key };
+        return Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key };
     }
     let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
         (Some(mf), true, 3) => MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2),
@@ -200,7 +202,7 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         _ => MF_PER_DOF[i],
     };
     let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof;
-    Size { fe_nodes, fe_cells, particles, dim, replicated, distributed, key }
+    Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key }
 }
 
 impl Size {

@@ -304,3 +304,24 @@ fn a_disc_crack_and_k3_check_their_keys() {
     let e = load(&plate, &["exact.kind=\"williams\"", "exact.k3=0.5"]).expect_err("2D k3").to_string();
     assert!(e.contains("exact.k3") && e.contains("3D front"), "{e}");
 }
+
+// Requirement (issue 11, item 4): the guard's model of a factorisation-free
+// coupled run counts the band's multipliers (exactly, for a box on the node
+// planes: coupled_mms_3d at K = 4 has 4 570) and a meshfree dof's cost
+// grows with its support; before the build the large scene is predicted
+// at 1.77 GiB per rank on 2 ranks, where 1.73 GiB was measured (README
+// "Large coupled runs", thirteenth part).
+#[test]
+fn the_memory_model_sees_the_band_and_the_support() {
+    let load = |name: &str, o: &[&str]| scene::load(&configs().join(name), &o.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();
+    let k4 = ["mesh.cells=[32,32,32]", "meshfree.spacing=0.03125", "coupling.layers=4"];
+    let s = femfree::memory::size(&load("coupled_mms_3d.toml", &k4));
+    assert_eq!(s.band_nodes, 4570.0);
+    let wide = femfree::memory::size(&load("coupled_mms_3d.toml", &[&k4[..], &["meshfree.dilatation=1.8"]].concat()));
+    let band =
+        femfree::memory::size(&load("coupled_mms_3d.toml", &[&k4[..1], &["meshfree.spacing=0.03125", "coupling.layers=2"]].concat()));
+    assert!(wide.per_rank(2) > s.per_rank(2) && band.per_rank(2) < s.per_rank(2), "{wide:?} {s:?} {band:?}");
+    let large = femfree::memory::size(&load("coupled_large_3d.toml", &[])).per_rank(2) / 1024f64.powi(3);
+    println!("coupled_large_3d before the build: {large:.3} GiB per rank on 2 ranks");
+    assert!((1.6..1.9).contains(&large), "{large} GiB");
+}
