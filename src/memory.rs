@@ -129,14 +129,19 @@ pub fn size(scene: &Scene) -> Size {
         }
         None => {}
     }
-    let mut particles = 0.0;
-    let mut band_nodes = 0.0;
-    if let (Some(mf), Some(c)) = (&scene.meshfree, &scene.coupling) {
-        band_nodes = match &scene.mesh {
+    let (mut particles, mut band_nodes) = (0.0, 0.0);
+    if let Some(mf) = &scene.meshfree {
+        dim = mf.dim;
+        particles = match &mf.placement {
+            crate::particles::Placement::File(p) => std::fs::read_to_string(p).map_or(0.0, |t| t.lines().count() as f64),
+            _ => mf.patches.iter().map(|p| crate::particles::lattice_len(mf.dim, p.min, p.max, p.spacing) as f64).sum(),
+        };
+        band_nodes = match (&scene.coupling, &scene.mesh) {
+            (None, _) => 0.0,
             // Ξ is the box's outer `layers` cells: its nodes are the box's
             // but those of the core's interior (exact on the node planes,
             // a few % over off them)
-            Some(MeshSpec::Box { min, max, cells }) => mf
+            (Some(c), Some(MeshSpec::Box { min, max, cells })) => mf
                 .boxes()
                 .iter()
                 .map(|(lo, hi)| {
@@ -147,14 +152,7 @@ pub fn size(scene: &Scene) -> Size {
                 })
                 .sum(),
             // unknown before the mesh is read: a tenth of its nodes
-            _ => 0.1 * fe_nodes,
-        };
-    }
-    if let Some(mf) = &scene.meshfree {
-        dim = mf.dim;
-        particles = match &mf.placement {
-            crate::particles::Placement::File(p) => std::fs::read_to_string(p).map_or(0.0, |t| t.lines().count() as f64),
-            _ => mf.patches.iter().map(|p| crate::particles::lattice_len(mf.dim, p.min, p.max, p.spacing) as f64).sum(),
+            (Some(_), _) => 0.1 * fe_nodes,
         };
     }
     model(scene, fe_nodes, fe_cells, particles, band_nodes, dim)

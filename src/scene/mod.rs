@@ -1019,8 +1019,7 @@ fn coupled_preset(
     }
     // (a Gmsh mesh's cells are known only once it is read)
     if let Some(MeshSpec::Box { min, max, cells }) = mesh {
-        let h = cells.iter().enumerate().map(|(k, &n)| (max[k] - min[k]) / n as f64).fold(0.0, f64::max);
-        if mf.spacing < AUX_SPACING * h {
+        if mf.spacing < AUX_SPACING * place::cell_size(cells.len(), *min, *max, cells) {
             return (
                 Preset::Schur,
                 "particles finer than 2/3 of an FE cell, where the factorisation-free routes are measured not to converge",
