@@ -199,6 +199,16 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert!(s.solver.chosen.is_some_and(|w| w.contains(why)), "{set}: {:?}", s.solver.chosen);
         assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Separate), "{set}");
     }
+    // on a Gmsh mesh, the cells where the patch lies (the shaft's box:
+    // 0.151, so 0.1 is finer than 2/3 of a cell and 0.11 is not)
+    let shaft = |spacing: &str| {
+        let set = ["!crack", "!solver", "meshfree.dilatation=1.6", spacing];
+        load("crack_shaft_shoulder_3d.toml", &set).unwrap().solver
+    };
+    let s = shaft("meshfree.spacing=0.1");
+    assert_eq!((s.preset, s.augment), (Preset::Schur, 100.0));
+    assert!(s.chosen.is_some_and(|w| w.contains("finer")), "{:?}", s.chosen);
+    assert_eq!(shaft("meshfree.spacing=0.11").preset, Preset::SchurAux);
     // in 2D one factorisation of the whole saddle point, cracks or not
     for (name, set) in [("crack_edge_tension_2d.toml", &[][..]), ("coupled_mms_2d.toml", &["!solver"][..])] {
         let s = load(name, set).unwrap();

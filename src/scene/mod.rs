@@ -504,8 +504,10 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
-    let coupled =
-        coupling.is_some().then(|| coupled_preset(dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty()));
+    let coupled = match coupling {
+        Some(_) => Some(coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty())?),
+        None => None,
+    };
     let solver = solver_spec(&v, &r, coupled)?;
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
@@ -983,9 +985,11 @@ pub const AUX_SPACING: f64 = 2.0 / 3.0;
 /// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
 /// or jittered cloud whose supports span at most [`AMG_DILATATION`]
 /// spacings, one material, no crack, particles no finer than
-/// [`AUX_SPACING`] of a box mesh's cell), else with MUMPS on the meshfree
-/// + Ξ block.
+/// [`AUX_SPACING`] of the FE cells where they lie, on a box or a Gmsh
+/// mesh), else with MUMPS on the meshfree + Ξ block.
+#[allow(clippy::too_many_arguments)]
 fn coupled_preset(
+    v: &V,
     dim: Option<usize>,
     mesh: Option<&MeshSpec>,
     mf: Option<&MeshfreeSpec>,
@@ -993,44 +997,59 @@ fn coupled_preset(
     material: &Material,
     zones: &[crate::material::Zone],
     springs: bool,
-) -> (Preset, &'static str) {
+) -> Result<(Preset, &'static str), SceneError> {
     use crate::particles::Placement;
     if dim == Some(2) {
         // coupled_mms_2d at 150 k dofs: 18.5 s against 69 s ("schur",
         // dilatation 2.5) and 9.3 s against 45 s ("schur_aux", 1.6)
-        return (Preset::Direct, "2D, where one factorisation of the saddle point is faster than the Schur routes");
+        return Ok((Preset::Direct, "2D, where one factorisation of the saddle point is faster than the Schur routes"));
     }
-    let Some(mf) = mf else { return (Preset::Schur, "no meshfree region") };
+    let Some(mf) = mf else { return Ok((Preset::Schur, "no meshfree region")) };
     if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
         // a graded cloud's supports span up to `grading` × the dilatation
         // along the fine direction: 342 CG + AMG iterations at grading 4
-        return (Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG");
+        return Ok((Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG"));
     }
     if mf.dilatation > AMG_DILATATION {
-        return (Preset::Schur, "meshfree.dilatation > 1.8, supports too wide for AMG");
+        return Ok((Preset::Schur, "meshfree.dilatation > 1.8, supports too wide for AMG"));
     }
     if mf.young.is_some_and(|e| e != material.young) || !zones.is_empty() {
         // γ and the Schur preconditioner are scaled by material.E: at a
         // contrast of 1e-6 AMG takes 167 iterations and misses MUMPS by 2e-6
-        return (Preset::Schur, "more than one material");
+        return Ok((Preset::Schur, "more than one material"));
     }
     if !cracks.is_empty() {
-        return (Preset::Schur, "a crack (AMG is not measured there)");
+        return Ok((Preset::Schur, "a crack (AMG is not measured there)"));
     }
-    // (a Gmsh mesh's cells are known only once it is read)
-    if let Some(MeshSpec::Box { min, max, cells }) = mesh {
-        if mf.spacing < AUX_SPACING * place::cell_size(cells.len(), *min, *max, cells) {
-            return (
-                Preset::Schur,
-                "particles finer than 2/3 of an FE cell, where the factorisation-free routes are measured not to converge",
-            );
-        }
+    if finer_than_aux(v, mesh, mf)? {
+        return Ok((
+            Preset::Schur,
+            "particles finer than 2/3 of an FE cell, where the factorisation-free routes are measured not to converge",
+        ));
     }
     if springs {
         // the auxiliary space is held by the Dirichlet conditions alone
-        return (Preset::SchurAmg, "springs (the auxiliary space of \"schur_aux\" has none)");
+        return Ok((Preset::SchurAmg, "springs (the auxiliary space of \"schur_aux\" has none)"));
     }
-    (Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack, no springs")
+    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack, no springs"))
+}
+
+/// Whether some patch's particles are finer than [`AUX_SPACING`] of the FE
+/// cells where it lies: a box mesh's cell side, or a Gmsh mesh's cell size
+/// in the patch ([`place::cell_size_in`]; the mesh is read here, as only
+/// a scene that names no preset and passes every other test asks).
+fn finer_than_aux(v: &V, mesh: Option<&MeshSpec>, mf: &MeshfreeSpec) -> Result<bool, SceneError> {
+    Ok(match mesh {
+        Some(MeshSpec::Box { min, max, cells }) => {
+            let h = place::cell_size(cells.len(), *min, *max, cells);
+            mf.patches.iter().any(|p| p.spacing < AUX_SPACING * h)
+        }
+        Some(MeshSpec::Gmsh { file }) => {
+            let m = crate::mesh::read_gmsh(file).map_err(|e| v.err("mesh.file", file.display(), e.to_string()))?;
+            mf.patches.iter().any(|p| place::cell_size_in(&m, p.min, p.max).is_some_and(|h| p.spacing < AUX_SPACING * h))
+        }
+        None => false,
+    })
 }
 
 /// `[solver]`. `coupled`: the preset femfree chooses for a coupled scene.

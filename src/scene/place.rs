@@ -200,6 +200,37 @@ pub fn cell_size(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize]) -> f64
     (0..dim).map(|k| (hi[k] - lo[k]) / cells[k] as f64).fold(0.0, f64::max)
 }
 
+/// The FE cell size of any simplex mesh where the box `lo..hi` lies: the
+/// mean over the cells whose bounding boxes meet it of |det J|^(1/d), the
+/// side of the cube that d! such cells would fill (h for a box mesh's Kuhn
+/// simplices, so the same measure as [`cell_size`]; 0.89 × the edge of a
+/// regular tetrahedron). None when no cell meets the box.
+pub fn cell_size_in(mesh: &Mesh, lo: [f64; 3], hi: [f64; 3]) -> Option<f64> {
+    let d = mesh.dim;
+    let mut x = [[0.0; 3]; 4];
+    let (mut sum, mut n) = (0.0, 0usize);
+    for c in 0..mesh.n_cells() {
+        mesh.cell_coords(c, &mut x);
+        let meets = (0..d).all(|k| {
+            let (a, b) = x[..=d].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[k]), b.max(p[k])));
+            b > lo[k] && a < hi[k]
+        });
+        if !meets {
+            continue;
+        }
+        let e: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|k| if i < d { x[i + 1][k] - x[0][k] } else { 0.0 }));
+        let det = if d == 2 {
+            e[0][0] * e[1][1] - e[0][1] * e[1][0]
+        } else {
+            e[0][0] * (e[1][1] * e[2][2] - e[1][2] * e[2][1]) - e[0][1] * (e[1][0] * e[2][2] - e[1][2] * e[2][0])
+                + e[0][2] * (e[1][0] * e[2][1] - e[1][1] * e[2][0])
+        };
+        sum += det.abs().powf(1.0 / d as f64);
+        n += 1;
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
 /// Step 3: the largest spacing ≤ `target` (in steps of 1.3 %) whose lattice
 /// keeps every particle `CLEARANCE` δ away from every crack; None when 60
 /// steps find none.
@@ -281,6 +312,18 @@ mod tests {
         }
         let crack = Crack::new(0, 2, pts.to_vec(), Criterion::Visibility, min, max).unwrap();
         assert_eq!(crack.tip_frames().len(), 1, "the end on x = 0 is a mouth, not a tip");
+    }
+
+    #[test]
+    fn the_cell_size_in_a_box_is_a_box_meshs_cell_side() {
+        // Kuhn simplices of cells 0.25 × 0.5 (× 0.125): h = (cell volume)^(1/d)
+        let m = crate::mesh::box_mesh([0.0; 3], [1.0, 1.0, 0.0], &[4, 2]);
+        let h = cell_size_in(&m, [0.3, 0.3, 0.0], [0.6, 0.6, 0.0]).unwrap();
+        assert!((h - 0.125f64.sqrt()).abs() < 1e-14, "{h}");
+        let m = crate::mesh::box_mesh([0.0; 3], [1.0, 1.0, 0.5], &[4, 4, 4]);
+        let h = cell_size_in(&m, [0.3, 0.3, 0.1], [0.6, 0.6, 0.2]).unwrap();
+        assert!((h - (0.25f64 * 0.25 * 0.125).cbrt()).abs() < 1e-14, "{h}");
+        assert_eq!(cell_size_in(&m, [2.0; 3], [3.0; 3]), None, "no cell meets a box outside the mesh");
     }
 
     #[test]
