@@ -293,7 +293,7 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
             let files = output::write(ctx, &scene.output_dir, &post.grids)?;
             Ok((post, files))
         },
-        |_| format!("{}", scene.output_dir.display()),
+        |(p, _)| format!("{}, {} rows of x read from other ranks", scene.output_dir.display(), p.ghost_rows),
     )?;
     if scene.exact.is_some() {
         fx.add("exact_error");

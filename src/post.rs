@@ -58,6 +58,8 @@ pub struct Post {
     pub glue: Option<GlueFigures>,
     /// K_I, K_II and J at the tips of 2D cracks (none without a crack tip).
     pub fracture: Option<crate::fracture::Fracture>,
+    /// The rows of x read from other ranks, summed over the ranks.
+    pub ghost_rows: u64,
 }
 
 /// The glue's figures: the transfer operator's reproduction error and the
@@ -68,14 +70,17 @@ pub struct GlueFigures {
     pub error_mf: Option<ErrorNorms>,
 }
 
-/// The solution's values that this rank reads: for a plain FE problem those
-/// of the nodes of its cells, otherwise all (the cloud is replicated and the
-/// MLS sums reach any particle). Indexed by global row.
+/// The solution's values that this rank reads, indexed by global row: its
+/// own rows, and the ghost rows its fields, error sums and probes reach
+/// ([`needed`]); NaN elsewhere. (Indexed by global row like the replicated
+/// mesh and cloud; a distributed mesh will index its ghosts instead.)
 struct Values<'a> {
     all: Vec<f64>,
     layout: &'a BlockLayout,
     parts: &'a Parts,
     scale: f64,
+    /// How many rows came from other ranks.
+    ghosts: usize,
 }
 
 impl Values<'_> {
@@ -100,7 +105,85 @@ impl Values<'_> {
     }
 }
 
-fn gather<'a>(
+/// The FE nodes and the particles whose values this rank's post-process
+/// reads (natural numbering, marked):
+/// - the nodes of its cells and its own nodes (cell fields, nodal fields);
+/// - the particles whose supports hold its particles, and the FE nodes of
+///   Ξ's cell around each of them (u_h and the blended field there);
+/// - the particles whose supports hold its FE nodes of Ξ (the blended
+///   field), and those reaching its background cells (the error sums);
+/// - on rank 0, what the probes reach;
+/// - every particle where a crack tip's J domain is evaluated (its radius
+///   is agreed inside [`crate::fracture::tips`]).
+fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> (Vec<bool>, Vec<bool>) {
+    let mut fe_need = vec![false; problem.fe().map_or(0, |f| f.mesh.n_nodes())];
+    let mut mf_need = vec![false; problem.mf().map_or(0, |m| m.cloud.len())];
+    let mut near = Vec::new();
+    if let (Some(fe), Some(part)) = (problem.fe(), parts.fe.as_ref()) {
+        for c in crate::assembly::owned_cells(part, ctx.rank) {
+            fe.mesh.cell(c as usize).iter().for_each(|&n| fe_need[n as usize] = true);
+        }
+        part.owned_nodes(ctx.rank).for_each(|n| fe_need[part.old_of_new[n] as usize] = true);
+    }
+    if let (Some(mf), Some(part)) = (problem.mf(), parts.mf.as_ref()) {
+        if crate::fracture::applies(mf) {
+            mf_need.fill(true);
+        }
+        for n in part.owned_nodes(ctx.rank) {
+            mf.cloud.near(&mf.cloud.pos[part.old_of_new[n] as usize], &mut near);
+            near.iter().for_each(|&i| mf_need[i as usize] = true);
+        }
+        if scene.exact.is_some() {
+            for c in error_cells(mf, part, ctx.rank) {
+                let (center, r) = mf.bg.cell_ball(c);
+                mf.cloud.reaching(&center, r, &mut near);
+                near.iter().for_each(|&i| mf_need[i as usize] = true);
+            }
+        }
+    }
+    if let (Problem::Coupled(c), Some(fe_part), Some(mf_part)) = (problem, parts.fe.as_ref(), parts.mf.as_ref()) {
+        let (mesh, ov, cloud) = (&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
+        for n in fe_part.owned_nodes(ctx.rank) {
+            let v = fe_part.old_of_new[n];
+            if ov.alpha_fe[v as usize] < 1.0 && ov.nodes.binary_search(&v).is_ok() {
+                cloud.near(&mesh.coords[v as usize], &mut near);
+                near.iter().for_each(|&i| mf_need[i as usize] = true);
+            }
+        }
+        let band = Locator::new(mesh, ov.cells.clone());
+        for n in mf_part.owned_nodes(ctx.rank) {
+            let x = &cloud.pos[mf_part.old_of_new[n] as usize];
+            if let Some((cell, _)) = band.find(mesh, x).filter(|_| c.glue.alpha_ii(x) < 1.0) {
+                mesh.cell(cell as usize).iter().for_each(|&v| fe_need[v as usize] = true);
+            }
+        }
+    }
+    if ctx.rank == 0 && !scene.probes.is_empty() {
+        let loc = problem.fe().map(|f| Locator::for_few_queries(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
+        for p in &scene.probes {
+            if let Some(mf) = problem.mf() {
+                mf.cloud.near(p, &mut near);
+                near.iter().for_each(|&i| mf_need[i as usize] = true);
+            }
+            if let (Some(f), Some((c, _))) = (problem.fe(), loc.as_ref().and_then(|l| l.find(&problem.fe().expect("FE").mesh, p))) {
+                f.mesh.cell(c as usize).iter().for_each(|&v| fe_need[v as usize] = true);
+            }
+        }
+    }
+    (fe_need, mf_need)
+}
+
+/// The background cells whose error sums this rank adds: those whose
+/// centre's nearest particle it owns, so that their particles are mostly
+/// its own.
+fn error_cells(mf: &MfDomain, part: &crate::partition::Partition, rank: usize) -> Vec<usize> {
+    (0..mf.bg.n_cells()).filter(|&c| part.node_part[mf.cloud.nearest(&mf.bg.cell_ball(c).0) as usize] as usize == rank).collect()
+}
+
+/// This rank's rows of x, and the ghost rows [`needed`] names, from their
+/// owners (collective): x is never gathered whole.
+fn read_rows<'a>(
+    ctx: &Ctx,
     x: &Vector,
     scene: &Scene,
     problem: &Problem,
@@ -109,26 +192,26 @@ fn gather<'a>(
     sys: &System,
 ) -> Result<Values<'a>, Error> {
     let d = layout.dim;
-    let idx: Vec<Int> = match problem {
-        // probes may lie in any rank's cells
-        Problem::Fe(fe) if scene.probes.is_empty() => {
-            let part = parts.fe.as_ref().expect("FE");
-            // the owned cells' nodes, marked (sorted and without repeats)
-            let mut need = vec![false; fe.mesh.n_nodes()];
-            for c in crate::assembly::owned_cells(part, layout.rank) {
-                fe.mesh.cell(c as usize).iter().for_each(|&n| need[n as usize] = true);
-            }
-            let nodes = need.iter().enumerate().filter(|&(_, &k)| k).map(|(n, _)| n);
-            nodes.flat_map(|n| (0..d).map(move |c| layout.fe(part.new_of_old[n] as usize, c) as Int)).collect()
+    let (fe_need, mf_need) = needed(ctx, scene, problem, parts);
+    let mut idx: Vec<Int> = Vec::new();
+    let mut rows = |need: &[bool], row: &dyn Fn(usize, usize) -> usize| {
+        for n in need.iter().enumerate().filter(|&(_, &k)| k).map(|(n, _)| n) {
+            idx.extend((0..d).map(|c| row(n, c)).filter(|&g| layout.local(g).is_none()).map(|g| g as Int));
         }
-        _ => (0..layout.global_rows() as Int).collect(),
     };
+    if let Some(p) = parts.fe.as_ref() {
+        rows(&fe_need, &|n, c| layout.fe(p.new_of_old[n] as usize, c));
+    }
+    if let Some(p) = parts.mf.as_ref() {
+        rows(&mf_need, &|n, c| layout.mf(p.new_of_old[n] as usize, c));
+    }
     let vals = x.gather(&idx)?;
     let mut all = vec![f64::NAN; layout.global_rows()];
+    x.with_local(|own| all[layout.first()..layout.first() + own.len()].copy_from_slice(own))?;
     for (&i, v) in idx.iter().zip(vals) {
         all[i as usize] = v;
     }
-    Ok(Values { all, layout, parts, scale: sys.glue.as_ref().map_or(1.0, |g| g.scale) })
+    Ok(Values { all, layout, parts, scale: sys.glue.as_ref().map_or(1.0, |g| g.scale), ghosts: idx.len() })
 }
 
 /// Σ over the ranks, as norms.
@@ -147,7 +230,7 @@ pub fn post_process(
     sys: &System,
     x: &Vector,
 ) -> Result<Post, Error> {
-    let vals = gather(x, scene, problem, parts, layout, sys)?;
+    let vals = read_rows(ctx, x, scene, problem, parts, layout, sys)?;
     let mut grids = Vec::new();
     let (mut e_fe, mut e_mf) = (None, None);
     let (mut u_max, mut vm_max) = (0.0f64, 0.0f64);
@@ -193,7 +276,8 @@ pub fn post_process(
         }
         _ => None,
     };
-    Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue, fracture })
+    let ghost_rows = ctx.sum(vals.ghosts as f64) as u64;
+    Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue, fracture, ghost_rows })
 }
 
 /// Ω_I's grid, its error sums (α_I-weighted when coupled), max |u| and max
@@ -293,7 +377,7 @@ fn mf_fields(
         let errors = match &scene.exact {
             Some(ex) => {
                 let w: Option<&efg::Weight> = if glue.is_some() { Some(&alpha_ii) } else { None };
-                Some(efg::error_sums(&efg, (0..mf.bg.n_cells()).filter(|c| c % ctx.size == ctx.rank), ex, coef, w, &mut ws)?)
+                Some(efg::error_sums(&efg, error_cells(mf, part, ctx.rank).into_iter(), ex, coef, w, &mut ws)?)
             }
             None => None,
         };

@@ -158,6 +158,10 @@ pub struct Summary {
     pub visibility_tests: u64,
     /// Quadrature points integrated, summed over ranks (meshfree).
     pub quadrature_points: u64,
+    /// Rows of the solution the post-process read from other ranks, summed
+    /// over ranks (0 on one rank; x is never gathered whole).
+    #[serde(default)]
+    pub ghost_rows_read: u64,
     pub probes: Vec<Probe>,
     /// Coupled scenes: the figures of the glue.
     pub coupling: Option<CouplingFigures>,
@@ -295,6 +299,7 @@ impl Summary {
             particles: mfd.map_or(0, |m| m.cloud.len()),
             visibility_tests: visibility,
             quadrature_points: r.system.quadrature_points,
+            ghost_rows_read: r.post.ghost_rows,
             probes: r.post.probes.clone(),
             fracture: r.post.fracture.clone(),
             meshfree_region: mfd.map(|m| RegionFigures {

@@ -221,6 +221,12 @@ impl Cloud {
         self.within(center, r + self.rho_max, out);
     }
 
+    /// The particle nearest x (the same one on every rank: the tree is
+    /// built from the same positions).
+    pub fn nearest(&self, x: &[f64; 3]) -> u32 {
+        self.tree.nearest_one::<SquaredEuclidean>(x).item as u32
+    }
+
     /// The largest support radius.
     pub fn rho_max(&self) -> f64 {
         self.rho_max
