@@ -44,26 +44,46 @@ impl Locator {
 
     /// The cell of `mesh` (the one given to [`Locator::new`]) holding x, and
     /// x's barycentric coordinates in it.
+    ///
+    /// The cell whose center is nearest x is tried first: when x lies
+    /// strictly inside it, no other cell holds x and the search of all the
+    /// cells within reach would pick it too (most points: it is the cost of
+    /// α at every quadrature point of Ω_II).
     pub fn find(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
-        let d = mesh.dim;
+        if self.cells.is_empty() {
+            return None;
+        }
+        let first = self.tree.nearest_one::<SquaredEuclidean>(x).item as usize;
+        match self.barycentric(mesh, first, x) {
+            Some((worst, l)) if worst > 0.0 => return Some((self.cells[first], l)),
+            None => return None,
+            _ => {}
+        }
         let mut best: Option<(f64, u32, [f64; 4])> = None;
         for nb in self.tree.within_unsorted::<SquaredEuclidean>(x, self.radius * self.radius) {
-            let c = self.cells[nb.item as usize];
-            let m = self.maps.get(nb.item as usize).copied().unwrap_or_else(|| barycentric_map(mesh, c));
-            if m[0].is_nan() {
-                return None;
-            }
-            let mut l = [0.0; 4];
-            for a in 1..=d {
-                l[a] = (0..d).map(|k| m[3 + 3 * (a - 1) + k] * (x[k] - m[k])).sum();
-            }
-            l[0] = 1.0 - l[1..=d].iter().sum::<f64>();
-            let worst = l[..=d].iter().copied().fold(f64::INFINITY, f64::min);
+            let (worst, l) = self.barycentric(mesh, nb.item as usize, x)?;
             if best.is_none_or(|b| worst > b.0) {
-                best = Some((worst, c, l));
+                best = Some((worst, self.cells[nb.item as usize], l));
             }
         }
         best.filter(|b| b.0 > -1e-9).map(|b| (b.1, b.2))
+    }
+
+    /// x's barycentric coordinates in the i-th cell and the least of them;
+    /// None for a degenerate cell.
+    #[inline]
+    fn barycentric(&self, mesh: &Mesh, i: usize, x: &[f64; 3]) -> Option<(f64, [f64; 4])> {
+        let d = mesh.dim;
+        let m = self.maps.get(i).copied().unwrap_or_else(|| barycentric_map(mesh, self.cells[i]));
+        if m[0].is_nan() {
+            return None;
+        }
+        let mut l = [0.0; 4];
+        for a in 1..=d {
+            l[a] = (0..d).map(|k| m[3 + 3 * (a - 1) + k] * (x[k] - m[k])).sum();
+        }
+        l[0] = 1.0 - l[1..=d].iter().sum::<f64>();
+        Some((l[..=d].iter().copied().fold(f64::INFINITY, f64::min), l))
     }
 }
 
