@@ -70,31 +70,46 @@ pub struct GlueFigures {
     pub error_mf: Option<ErrorNorms>,
 }
 
-/// The solution's values that this rank reads, indexed by global row: its
-/// own rows, and the ghost rows its fields, error sums and probes reach
-/// ([`needed`]); NaN elsewhere. (Indexed by global row like the replicated
-/// mesh and cloud; a distributed mesh will index its ghosts instead.)
+/// The solution's values that this rank reads: its own rows, and the ghost
+/// rows its fields, error sums and probes reach ([`needed`]), sorted by
+/// global row; NaN for any other row.
 struct Values<'a> {
-    all: Vec<f64>,
+    /// This rank's rows, from `layout.first()` on.
+    own: Vec<f64>,
+    /// The ghost rows (sorted) and their values.
+    ghost_rows: Vec<Int>,
+    ghost_vals: Vec<f64>,
     layout: &'a BlockLayout,
     parts: &'a Parts,
     scale: f64,
-    /// How many rows came from other ranks.
-    ghosts: usize,
 }
 
 impl Values<'_> {
+    /// The d values from global row g on (a node's components; a node's
+    /// rows are all owned or all ghosts), zero-padded to 3.
+    #[inline]
+    fn node(&self, g: usize) -> [f64; 3] {
+        let d = self.layout.dim;
+        let at = |vals: &[f64], i: usize| -> [f64; 3] { std::array::from_fn(|c| if c < d { vals[i + c] } else { 0.0 }) };
+        match self.layout.local(g) {
+            Some(i) => at(&self.own, i),
+            None => match self.ghost_rows.binary_search(&(g as Int)) {
+                Ok(i) => at(&self.ghost_vals, i),
+                Err(_) => std::array::from_fn(|c| if c < d { f64::NAN } else { 0.0 }),
+            },
+        }
+    }
     fn fe(&self, v: u32) -> [f64; 3] {
         let p = self.parts.fe.as_ref().expect("FE").new_of_old[v as usize] as usize;
-        std::array::from_fn(|c| if c < self.layout.dim { self.all[self.layout.fe(p, c)] } else { 0.0 })
+        self.node(self.layout.fe(p, 0))
     }
     fn mf(&self, i: u32) -> [f64; 3] {
         let a = self.parts.mf.as_ref().expect("MF").new_of_old[i as usize] as usize;
-        std::array::from_fn(|c| if c < self.layout.dim { self.all[self.layout.mf(a, c)] } else { 0.0 })
+        self.node(self.layout.mf(a, 0))
     }
     /// λ on band node k, in the unscaled system's units.
     fn lm(&self, k: usize) -> [f64; 3] {
-        std::array::from_fn(|c| if c < self.layout.dim { self.scale * self.all[self.layout.lm(k, c)] } else { 0.0 })
+        self.node(self.layout.lm(k, 0)).map(|v| self.scale * v)
     }
     fn cell(&self, mesh: &crate::mesh::Mesh, c: usize) -> [[f64; 3]; 4] {
         let mut u = [[0.0; 3]; 4];
@@ -205,13 +220,10 @@ fn read_rows<'a>(
     if let Some(p) = parts.mf.as_ref() {
         rows(&mf_need, &|n, c| layout.mf(p.new_of_old[n] as usize, c));
     }
-    let vals = x.gather(&idx)?;
-    let mut all = vec![f64::NAN; layout.global_rows()];
-    x.with_local(|own| all[layout.first()..layout.first() + own.len()].copy_from_slice(own))?;
-    for (&i, v) in idx.iter().zip(vals) {
-        all[i as usize] = v;
-    }
-    Ok(Values { all, layout, parts, scale: sys.glue.as_ref().map_or(1.0, |g| g.scale), ghosts: idx.len() })
+    idx.sort_unstable();
+    let ghost_vals = x.gather(&idx)?;
+    let own = x.with_local(|own| own.to_vec())?;
+    Ok(Values { own, ghost_rows: idx, ghost_vals, layout, parts, scale: sys.glue.as_ref().map_or(1.0, |g| g.scale) })
 }
 
 /// Σ over the ranks, as norms.
@@ -276,7 +288,7 @@ pub fn post_process(
         }
         _ => None,
     };
-    let ghost_rows = ctx.sum(vals.ghosts as f64) as u64;
+    let ghost_rows = ctx.sum(vals.ghost_rows.len() as f64) as u64;
     Ok(Post { grids, errors, u_max: ctx.max(u_max), vm_max: ctx.max(vm_max), probes, glue, fracture, ghost_rows })
 }
 
