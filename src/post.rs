@@ -130,7 +130,7 @@ impl Values<'_> {
 /// - on rank 0, what the probes reach;
 /// - every particle where a crack tip's J domain is evaluated (its radius
 ///   is agreed inside [`crate::fracture::tips`]).
-fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> (Vec<bool>, Vec<bool>) {
+fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Reach) -> (Vec<bool>, Vec<bool>) {
     let mut fe_need = vec![false; problem.fe().map_or(0, |f| f.mesh.n_nodes())];
     let mut mf_need = vec![false; problem.mf().map_or(0, |m| m.cloud.len())];
     let mut near = Vec::new();
@@ -148,15 +148,13 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> (Vec<bo
             mf.cloud.near(&mf.cloud.pos[part.old_of_new[n] as usize], &mut near);
             near.iter().for_each(|&i| mf_need[i as usize] = true);
         }
-        if scene.exact.is_some() {
-            for c in error_cells(mf, part, ctx.rank) {
-                let (center, r) = mf.bg.cell_ball(c);
-                mf.cloud.reaching(&center, r, &mut near);
-                near.iter().for_each(|&i| mf_need[i as usize] = true);
-            }
+        for &c in &reach.error_cells {
+            let (center, r) = mf.bg.cell_ball(c);
+            mf.cloud.reaching(&center, r, &mut near);
+            near.iter().for_each(|&i| mf_need[i as usize] = true);
         }
     }
-    if let (Problem::Coupled(c), Some(fe_part), Some(mf_part)) = (problem, parts.fe.as_ref(), parts.mf.as_ref()) {
+    if let (Problem::Coupled(c), Some(fe_part), Some(mf_part), Some(band)) = (problem, parts.fe.as_ref(), parts.mf.as_ref(), &reach.band) {
         let (mesh, ov, cloud) = (&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
         for n in fe_part.owned_nodes(ctx.rank) {
             let v = fe_part.old_of_new[n];
@@ -165,7 +163,6 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> (Vec<bo
                 near.iter().for_each(|&i| mf_need[i as usize] = true);
             }
         }
-        let band = Locator::new(mesh, ov.cells.clone());
         for n in mf_part.owned_nodes(ctx.rank) {
             let x = &cloud.pos[mf_part.old_of_new[n] as usize];
             if let Some((cell, _)) = band.find(mesh, x).filter(|_| c.glue.alpha_ii(x) < 1.0) {
@@ -173,26 +170,53 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> (Vec<bo
             }
         }
     }
-    if ctx.rank == 0 && !scene.probes.is_empty() {
-        let loc = problem.fe().map(|f| Locator::for_few_queries(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
+    if ctx.rank == 0 {
         for p in &scene.probes {
             if let Some(mf) = problem.mf() {
                 mf.cloud.near(p, &mut near);
                 near.iter().for_each(|&i| mf_need[i as usize] = true);
             }
-            if let (Some(f), Some((c, _))) = (problem.fe(), loc.as_ref().and_then(|l| l.find(&problem.fe().expect("FE").mesh, p))) {
-                f.mesh.cell(c as usize).iter().for_each(|&v| fe_need[v as usize] = true);
+            if let (Some(f), Some(l)) = (problem.fe(), &reach.probe_cells) {
+                if let Some((c, _)) = l.find(&f.mesh, p) {
+                    f.mesh.cell(c as usize).iter().for_each(|&v| fe_need[v as usize] = true);
+                }
             }
         }
     }
     (fe_need, mf_need)
 }
 
-/// The background cells whose error sums this rank adds: those whose
-/// centre's nearest particle it owns, so that their particles are mostly
-/// its own.
-fn error_cells(mf: &MfDomain, part: &crate::partition::Partition, rank: usize) -> Vec<usize> {
-    (0..mf.bg.n_cells()).filter(|&c| part.node_part[mf.cloud.nearest(&mf.bg.cell_ball(c).0) as usize] as usize == rank).collect()
+/// Where this rank's post-process looks, built once for [`needed`] and for
+/// the fields that read the values.
+struct Reach {
+    /// The cells of Ξ (coupled): u_I at a particle.
+    band: Option<Locator>,
+    /// The whole mesh, on rank 0 when the scene has probes.
+    probe_cells: Option<Locator>,
+    /// The background cells whose error sums this rank adds: those whose
+    /// centre's nearest particle it owns, so that their particles are
+    /// mostly its own (round-robin cells would reach every particle).
+    error_cells: Vec<usize>,
+}
+
+impl Reach {
+    fn new(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> Reach {
+        let band = match problem {
+            Problem::Coupled(c) => Some(Locator::new(&c.fe.mesh, c.glue.ov.cells.clone())),
+            _ => None,
+        };
+        let probe_cells = problem
+            .fe()
+            .filter(|_| ctx.rank == 0 && !scene.probes.is_empty())
+            .map(|f| Locator::for_few_queries(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
+        let error_cells = match (problem.mf(), parts.mf.as_ref()) {
+            (Some(mf), Some(part)) if scene.exact.is_some() => (0..mf.bg.n_cells())
+                .filter(|&c| part.node_part[mf.cloud.nearest(&mf.bg.cell_ball(c).0) as usize] as usize == ctx.rank)
+                .collect(),
+            _ => Vec::new(),
+        };
+        Reach { band, probe_cells, error_cells }
+    }
 }
 
 /// This rank's rows of x, and the ghost rows [`needed`] names, from their
@@ -205,9 +229,10 @@ fn read_rows<'a>(
     parts: &'a Parts,
     layout: &'a BlockLayout,
     sys: &System,
+    reach: &Reach,
 ) -> Result<Values<'a>, Error> {
     let d = layout.dim;
-    let (fe_need, mf_need) = needed(ctx, scene, problem, parts);
+    let (fe_need, mf_need) = needed(ctx, scene, problem, parts, reach);
     let mut idx: Vec<Int> = Vec::new();
     let mut rows = |need: &[bool], row: &dyn Fn(usize, usize) -> usize| {
         for n in need.iter().enumerate().filter(|&(_, &k)| k).map(|(n, _)| n) {
@@ -242,7 +267,8 @@ pub fn post_process(
     sys: &System,
     x: &Vector,
 ) -> Result<Post, Error> {
-    let vals = read_rows(ctx, x, scene, problem, parts, layout, sys)?;
+    let reach = Reach::new(ctx, scene, problem, parts);
+    let vals = read_rows(ctx, x, scene, problem, parts, layout, sys, &reach)?;
     let mut grids = Vec::new();
     let (mut e_fe, mut e_mf) = (None, None);
     let (mut u_max, mut vm_max) = (0.0f64, 0.0f64);
@@ -252,7 +278,7 @@ pub fn post_process(
         (e_fe, u_max, vm_max) = (e, um, vm);
     }
     if let Some(mf) = problem.mf() {
-        let (grid, e, um, vm) = ctx.agree(mf_fields(ctx, scene, problem, mf, parts, &vals))?;
+        let (grid, e, um, vm) = ctx.agree(mf_fields(ctx, scene, problem, mf, parts, &vals, &reach))?;
         grids.push(grid);
         e_mf = e;
         (u_max, vm_max) = (u_max.max(um), vm_max.max(vm));
@@ -280,7 +306,7 @@ pub fn post_process(
         }),
         _ => None,
     };
-    let probes = ctx.agree(probes(ctx, scene, problem, &vals))?;
+    let probes = ctx.agree(probes(ctx, scene, problem, &vals, &reach))?;
     // stress intensity factors only where a 2D crack has a tip
     let fracture = match problem.mf() {
         Some(mf) if crate::fracture::applies(mf) => {
@@ -365,6 +391,7 @@ fn mf_fields(
     mf: &MfDomain,
     parts: &Parts,
     vals: &Values,
+    reach: &Reach,
 ) -> Result<(Grid, Option<ErrorSums>, f64, f64), Error> {
     let d = mf.spec.dim;
     let part = parts.mf.as_ref().expect("MF");
@@ -389,7 +416,7 @@ fn mf_fields(
         let errors = match &scene.exact {
             Some(ex) => {
                 let w: Option<&efg::Weight> = if glue.is_some() { Some(&alpha_ii) } else { None };
-                Some(efg::error_sums(&efg, error_cells(mf, part, ctx.rank).into_iter(), ex, coef, w, &mut ws)?)
+                Some(efg::error_sums(&efg, reach.error_cells.iter().copied(), ex, coef, w, &mut ws)?)
             }
             None => None,
         };
@@ -405,8 +432,8 @@ fn mf_fields(
     match problem {
         Problem::Coupled(c) => {
             // α_II and the blended field at the particles (u_I by the FE cell of Ξ holding them)
-            let (mesh, ov) = (&c.fe.mesh, &c.glue.ov);
-            let band = Locator::new(mesh, ov.cells.clone());
+            let mesh = &c.fe.mesh;
+            let band = reach.band.as_ref().expect("coupled");
             let mut alpha = Vec::with_capacity(own.len());
             let mut blended = Vec::with_capacity(own.len());
             for (&i, uii) in own.iter().zip(&u) {
@@ -480,13 +507,13 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
 
 /// The displacement at the scene's probe points (rank 0): by MLS inside the
 /// meshfree box, else by the FE cell holding the point (NaN outside both).
-fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values) -> Result<Vec<Probe>, Error> {
+fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values, reach: &Reach) -> Result<Vec<Probe>, Error> {
     let mut out = Vec::new();
     if ctx.rank != 0 || scene.probes.is_empty() {
         return Ok(out);
     }
     let mut ws = Workspace::default();
-    let loc = problem.fe().map(|f| Locator::for_few_queries(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
+    let loc = &reach.probe_cells;
     for p in &scene.probes {
         // a meshfree problem evaluates anywhere; a coupled one inside the
         // box, in a cell of Ξ or of the core (a box placed on a Gmsh mesh
@@ -496,7 +523,7 @@ fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values) -> Result<
                 || (m.spec.patches.iter().any(|b| (0..m.spec.dim).all(|k| p[k] > b.min[k] && p[k] < b.max[k]))
                     && problem.glue().is_none_or(|g| g.locate_in_box(p).is_some()))
         });
-        let u = match (in_box, problem.fe(), &loc) {
+        let u = match (in_box, problem.fe(), loc) {
             (Some(m), _, _) => m.efg().evaluate(p, |i| vals.mf(i), &mut ws)?.0,
             (None, Some(f), Some(l)) => match l.find(&f.mesh, p) {
                 Some((c, bw)) => {
