@@ -504,11 +504,9 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
-    let coupled = match coupling {
-        Some(_) => Some(coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty())?),
-        None => None,
-    };
-    let solver = solver_spec(&v, &r, coupled)?;
+    // chosen only for a scene that names no preset (a Gmsh mesh may be read)
+    let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty());
+    let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose))?;
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
     // particles: kept on one rank by the joint partition, 75 against 324
@@ -1052,10 +1050,17 @@ fn finer_than_aux(v: &V, mesh: Option<&MeshSpec>, mf: &MeshfreeSpec) -> Result<b
     })
 }
 
-/// `[solver]`. `coupled`: the preset femfree chooses for a coupled scene.
-fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<(Preset, &'static str)>) -> Result<Solver, SceneError> {
+/// How femfree chooses the preset of a coupled scene, and why.
+type Choose<'a> = dyn Fn() -> Result<(Preset, &'static str), SceneError> + 'a;
+
+/// `[solver]`. `coupled`: how femfree chooses the preset of a coupled
+/// scene, asked only when the scene names none.
+fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>) -> Result<Solver, SceneError> {
     let Some(name) = r.solver.preset.as_deref() else {
-        let (preset, chosen) = coupled.map_or((Preset::Amg, None), |(p, why)| (p, Some(why)));
+        let (preset, chosen) = match coupled {
+            Some(choose) => choose().map(|(p, why)| (p, Some(why)))?,
+            None => (Preset::Amg, None),
+        };
         return solver_options(v, r, preset, chosen);
     };
     let coupled = coupled.is_some();
