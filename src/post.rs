@@ -135,7 +135,7 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
     let mut mf_need = vec![false; problem.mf().map_or(0, |m| m.cloud.len())];
     let mut near = Vec::new();
     if let (Some(fe), Some(part)) = (problem.fe(), parts.fe.as_ref()) {
-        for c in crate::assembly::owned_cells(part, ctx.rank) {
+        for &c in &reach.fe_cells {
             fe.mesh.cell(c as usize).iter().for_each(|&n| fe_need[n as usize] = true);
         }
         part.owned_nodes(ctx.rank).for_each(|n| fe_need[part.old_of_new[n] as usize] = true);
@@ -154,7 +154,7 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
             near.iter().for_each(|&i| mf_need[i as usize] = true);
         }
     }
-    if let (Problem::Coupled(c), Some(fe_part), Some(mf_part), Some(band)) = (problem, parts.fe.as_ref(), parts.mf.as_ref(), &reach.band) {
+    if let (Problem::Coupled(c), Some(fe_part)) = (problem, parts.fe.as_ref()) {
         let (mesh, ov, cloud) = (&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
         for n in fe_part.owned_nodes(ctx.rank) {
             let v = fe_part.old_of_new[n];
@@ -163,11 +163,8 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
                 near.iter().for_each(|&i| mf_need[i as usize] = true);
             }
         }
-        for n in mf_part.owned_nodes(ctx.rank) {
-            let x = &cloud.pos[mf_part.old_of_new[n] as usize];
-            if let Some((cell, _)) = band.find(mesh, x).filter(|_| c.glue.alpha_ii(x) < 1.0) {
-                mesh.cell(cell as usize).iter().for_each(|&v| fe_need[v as usize] = true);
-            }
+        for (cell, _) in reach.in_band.iter().filter_map(|&(_, at)| at) {
+            mesh.cell(cell as usize).iter().for_each(|&v| fe_need[v as usize] = true);
         }
     }
     if ctx.rank == 0 {
@@ -186,11 +183,18 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
     (fe_need, mf_need)
 }
 
+/// A cell holding a point, and the point's barycentric coordinates there.
+type Located = (u32, [f64; 4]);
+
 /// Where this rank's post-process looks, built once for [`needed`] and for
 /// the fields that read the values.
 struct Reach {
-    /// The cells of Ξ (coupled): u_I at a particle.
-    band: Option<Locator>,
+    /// This rank's FE cells.
+    fe_cells: Vec<u32>,
+    /// At each of this rank's particles (coupled; in the order of its
+    /// rows): α_II, and where α_II < 1 the cell of Ξ holding it with the
+    /// barycentric coordinates there (u_I for the blended field).
+    in_band: Vec<(f64, Option<Located>)>,
     /// The whole mesh, on rank 0 when the scene has probes.
     probe_cells: Option<Locator>,
     /// The background cells whose error sums this rank adds: those whose
@@ -201,9 +205,17 @@ struct Reach {
 
 impl Reach {
     fn new(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> Reach {
-        let band = match problem {
-            Problem::Coupled(c) => Some(Locator::new(&c.fe.mesh, c.glue.ov.cells.clone())),
-            _ => None,
+        let fe_cells = parts.fe.as_ref().map_or_else(Vec::new, |p| crate::assembly::owned_cells(p, ctx.rank));
+        let in_band = match (problem, parts.mf.as_ref()) {
+            (Problem::Coupled(c), Some(part)) => {
+                let (mesh, band) = (&c.fe.mesh, Locator::new(&c.fe.mesh, c.glue.ov.cells.clone()));
+                let at = |x: &[f64; 3]| {
+                    let a2 = c.glue.alpha_ii(x);
+                    (a2, if a2 < 1.0 { band.find(mesh, x) } else { None })
+                };
+                part.owned_nodes(ctx.rank).map(|n| at(&c.mf.cloud.pos[part.old_of_new[n] as usize])).collect()
+            }
+            _ => Vec::new(),
         };
         let probe_cells = problem
             .fe()
@@ -215,7 +227,7 @@ impl Reach {
                 .collect(),
             _ => Vec::new(),
         };
-        Reach { band, probe_cells, error_cells }
+        Reach { fe_cells, in_band, probe_cells, error_cells }
     }
 }
 
@@ -273,7 +285,7 @@ pub fn post_process(
     let (mut e_fe, mut e_mf) = (None, None);
     let (mut u_max, mut vm_max) = (0.0f64, 0.0f64);
     if let Some(fe) = problem.fe() {
-        let (grid, e, um, vm) = fe_fields(ctx, scene, problem, fe, parts, &vals)?;
+        let (grid, e, um, vm) = fe_fields(ctx, scene, problem, fe, parts, &vals, &reach)?;
         grids.push(grid);
         (e_fe, u_max, vm_max) = (e, um, vm);
     }
@@ -327,13 +339,14 @@ fn fe_fields(
     fe: &FeDomain,
     parts: &Parts,
     vals: &Values,
+    reach: &Reach,
 ) -> Result<(Grid, Option<ErrorSums>, f64, f64), Error> {
     let (mesh, d) = (&fe.mesh, fe.mesh.dim);
     let part = parts.fe.as_ref().expect("FE");
-    let cells = crate::assembly::owned_cells(part, ctx.rank);
+    let cells = reach.fe_cells.as_slice();
     let nodes: Vec<u32> = part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]).collect();
     let cell_u = |c: usize| vals.cell(mesh, c);
-    let (cf, errors) = fe::post::cell_fields(mesh, &cells, &fe.materials, scene.thermal.as_ref(), scene.exact.as_ref(), cell_u);
+    let (cf, errors) = fe::post::cell_fields(mesh, cells, &fe.materials, scene.thermal.as_ref(), scene.exact.as_ref(), cell_u);
     let u: Vec<[f64; 3]> = nodes.iter().map(|&v| vals.fe(v)).collect();
     let u_max = u.iter().flat_map(|u| u[..d].iter()).fold(0.0f64, |a, b| a.max(b.abs()));
     let vm_max = cf.von_mises.iter().copied().fold(0.0, f64::max);
@@ -342,10 +355,10 @@ fn fe_fields(
     let mut fields = vec![
         Field::natural(ctx, "displacement", "point/displacement", Center::Node, Kind::Vector, nn, &nodes, u.as_flattened()),
         Field::natural_i32(ctx, "node_rank", "point/rank", Center::Node, nn, &nodes, &rank[..nodes.len()]),
-        Field::natural(ctx, "strain", "cell/strain", Center::Cell, Kind::Tensor6, nc, &cells, cf.strain.as_flattened()),
-        Field::natural(ctx, "stress", "cell/stress", Center::Cell, Kind::Tensor6, nc, &cells, cf.stress.as_flattened()),
-        Field::natural(ctx, "von_mises", "cell/von_mises", Center::Cell, Kind::Scalar, nc, &cells, &cf.von_mises),
-        Field::natural_i32(ctx, "cell_rank", "cell/rank", Center::Cell, nc, &cells, &rank[..cells.len()]),
+        Field::natural(ctx, "strain", "cell/strain", Center::Cell, Kind::Tensor6, nc, cells, cf.strain.as_flattened()),
+        Field::natural(ctx, "stress", "cell/stress", Center::Cell, Kind::Tensor6, nc, cells, cf.stress.as_flattened()),
+        Field::natural(ctx, "von_mises", "cell/von_mises", Center::Cell, Kind::Scalar, nc, cells, &cf.von_mises),
+        Field::natural_i32(ctx, "cell_rank", "cell/rank", Center::Cell, nc, cells, &rank[..cells.len()]),
     ];
     if let Problem::Coupled(c) = problem {
         // λ and α_I at the FE nodes, and the blended α_I u_I + α_II u_II (u_II by MLS on Ξ)
@@ -433,18 +446,15 @@ fn mf_fields(
         Problem::Coupled(c) => {
             // α_II and the blended field at the particles (u_I by the FE cell of Ξ holding them)
             let mesh = &c.fe.mesh;
-            let band = reach.band.as_ref().expect("coupled");
             let mut alpha = Vec::with_capacity(own.len());
             let mut blended = Vec::with_capacity(own.len());
-            for (&i, uii) in own.iter().zip(&u) {
-                let x = &mf.cloud.pos[i as usize];
-                let a2 = alpha_ii(x);
-                let ui = match band.find(mesh, x) {
-                    Some((cell, bw)) if a2 < 1.0 => {
+            for (&(a2, at), uii) in reach.in_band.iter().zip(&u) {
+                let ui = match at {
+                    Some((cell, bw)) => {
                         let uc = vals.cell(mesh, cell as usize);
                         std::array::from_fn(|q| (0..=d).map(|k| bw[k] * uc[k][q]).sum())
                     }
-                    _ => *uii,
+                    None => *uii,
                 };
                 alpha.push(a2);
                 blended.push(std::array::from_fn::<f64, 3, _>(|k| (1.0 - a2) * ui[k] + a2 * uii[k]));

@@ -207,7 +207,7 @@ pub fn cell_size(dim: usize, lo: [f64; 3], hi: [f64; 3], cells: &[usize]) -> f64
 /// regular tetrahedron). None when no cell meets the box.
 pub fn cell_size_in(mesh: &Mesh, lo: [f64; 3], hi: [f64; 3]) -> Option<f64> {
     let d = mesh.dim;
-    let mut x = [[0.0; 3]; 4];
+    let (mut x, mut grads) = ([[0.0; 3]; 4], [[0.0; 3]; 4]);
     let (mut sum, mut n) = (0.0, 0usize);
     for c in 0..mesh.n_cells() {
         mesh.cell_coords(c, &mut x);
@@ -218,15 +218,12 @@ pub fn cell_size_in(mesh: &Mesh, lo: [f64; 3], hi: [f64; 3]) -> Option<f64> {
         if !meets {
             continue;
         }
-        let e: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|k| if i < d { x[i + 1][k] - x[0][k] } else { 0.0 }));
-        let det = if d == 2 {
-            e[0][0] * e[1][1] - e[0][1] * e[1][0]
-        } else {
-            e[0][0] * (e[1][1] * e[2][2] - e[1][2] * e[2][1]) - e[0][1] * (e[1][0] * e[2][2] - e[1][2] * e[2][0])
-                + e[0][2] * (e[1][0] * e[2][1] - e[1][1] * e[2][0])
-        };
-        sum += det.abs().powf(1.0 / d as f64);
-        n += 1;
+        // |det J| = d! × the cell's volume (a degenerate cell has none)
+        if let Some(volume) = crate::fe::p1_gradients(d, &x, &mut grads) {
+            let factorial = if d == 2 { 2.0 } else { 6.0 };
+            sum += (factorial * volume).powf(1.0 / d as f64);
+            n += 1;
+        }
     }
     (n > 0).then(|| sum / n as f64)
 }
