@@ -235,11 +235,9 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
             let s = solve(ranks, &name, &out, sets, &[]);
             assert_eq!(s["converged"], Value::Bool(true));
             // x is not gathered whole: a rank reads the ghost rows its
-            // fields reach (all particles only where a crack tip's J
-            // domain is evaluated)
+            // fields, error sums and J domains reach
             let (ghosts, total) = (f(&s, "ghost_rows_read"), f(&s, "dofs.total"));
-            let sifs = s["effects"].as_array().unwrap().iter().any(|e| e == "stress_intensity");
-            assert!(if ranks == 1 { ghosts == 0.0 } else { ghosts > 0.0 && (sifs || ghosts < 0.7 * total) }, "{name}: {ghosts} of {total}");
+            assert!(if ranks == 1 { ghosts == 0.0 } else { ghosts > 0.0 && ghosts < 0.7 * total }, "{name}: {ghosts} of {total}");
             // requirement (issue 12): `effects` lists exactly the terms the
             // scene's own `# Effects:` line says it calls for
             let text = std::fs::read_to_string(scene(&name)).unwrap();

@@ -236,115 +236,318 @@ pub fn applies(mf: &MfDomain) -> bool {
     }
 }
 
-/// K_I, K_II and J at every tip of the 2D cracks of Ω_II (collective), in
-/// the material at the tip; a domain that reaches another material is an
-/// error.
+/// K_I, K_II and J at every tip of the 2D cracks of Ω_II, or K_I, K_II,
+/// K_III and J along the 3D fronts (collective), over the grids set before
+/// the solution was read ([`Grids::new`]), in the material at the tip; a
+/// domain that reaches another material is an error.
 pub fn tips(
     ctx: &Ctx,
     mf: &MfDomain,
-    glue: Option<&Glue>,
+    grids: &Grids,
     thermal: Option<&Thermal>,
     coef: impl Fn(u32) -> [f64; 3] + Copy,
 ) -> Result<Fracture, crate::Error> {
     if mf.spec.dim == 3 {
-        return Ok(Fracture { tips: front_tips(ctx, mf, glue, thermal, coef)?, steps: Vec::new(), paths: Vec::new() });
+        return Ok(Fracture { tips: front_tips(ctx, mf, grids, thermal, coef)?, steps: Vec::new(), paths: Vec::new() });
     }
     let (efg, mut ws) = (mf.efg(), Workspace::default());
-    let (gp, gw) = crate::fe::quadrature::gauss_legendre(GAUSS);
     let mut out = Vec::new();
-    for (index, crack) in mf.cracks.list.iter().enumerate() {
-        for (tip, e1) in crack.tip_frames() {
-            let m = *mf.materials.at(&tip, 2);
-            let (lam, mu) = (m.lambda_eff(), m.mu);
-            let (kappa, e_prime) = if m.plane_stress {
-                ((3.0 - m.poisson) / (1.0 + m.poisson), m.young)
-            } else {
-                (3.0 - 4.0 * m.poisson, m.young / (1.0 - m.poisson * m.poisson))
-            };
-            let heated = thermal.filter(|_| m.expansion != 0.0);
-            let graded = heated.is_some_and(|t| !t.uniform());
-            // ε* and σ_th per unit ΔT
-            let (e_star, c_th) = (m.thermal_strain(2), m.thermal_modulus(2));
-            let big = largest_disk(ctx, mf, glue, &tip);
-            let radii = DOMAINS.map(|f| f * big);
-            let (rmax, h) = (radii[2], 2.0 * radii[2] / GRID as f64);
-            // per domain: I (mode I aux), I (mode II aux), J; an MLS error
-            // on one rank is agreed before the sums (collective)
-            let local = (|| -> Result<([f64; 9], f64), crate::Error> {
-                crate::parallel::injected_fault(ctx.rank, "fracture")?;
-                let mut sums = [0.0; 9];
-                let mut mixed = 0.0;
-                for cell in (0..GRID * GRID).filter(|c| c % ctx.size == ctx.rank) {
-                    let (ci, cj) = ((cell % GRID) as f64, (cell / GRID) as f64);
-                    for (a, wa) in gp.iter().zip(&gw) {
-                        for (b, wb) in gp.iter().zip(&gw) {
-                            let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
-                            let r = x1.hypot(x2);
-                            // without heat only the ring where ∇q ≠ 0 enters;
-                            // the thermal term weighs the whole disk by q
-                            if r >= rmax || (!graded && r <= 0.5 * radii[0]) {
-                                continue;
-                            }
-                            let x = [tip[0] + x1 * e1[0] - x2 * e1[1], tip[1] + x1 * e1[1] + x2 * e1[0], 0.0];
-                            if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m {
-                                mixed = 1.0;
-                            }
-                            // ΔT and ∂ΔT/∂x₁ (the tip's frame) at x; ε* = e ΔT
-                            let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
-                                let gt = t.gradient(&x, 2, GRADIENT_STEP * rmax);
-                                (t.dt(&x), gt[0] * e1[0] + gt[1] * e1[1])
-                            });
-                            let (eps_star, deps) = (e_star * dt, e_star * dt1);
-                            let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                            let p = Fields::at(&gg, &e1, lam, mu, kappa, c_th * dt, x1, x2);
-                            let w = h * h * wa * wb;
-                            for (k, &rr) in radii.iter().enumerate() {
-                                let dq = q_gradient(x1, x2, r, rr);
-                                let q = if deps == 0.0 { 0.0 } else { q_value(r, rr) };
-                                if dq == [0.0; 2] && q == 0.0 {
-                                    continue;
-                                }
-                                // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
-                                let tr = |s: &[[f64; 2]; 2]| q * deps * (s[0][0] + s[1][1]);
-                                sums[3 * k] += w * (interaction(&p.s, &p.g, &p.s1, &p.g1, &dq) + tr(&p.s1));
-                                sums[3 * k + 1] += w * (interaction(&p.s, &p.g, &p.s2, &p.g2, &dq) + tr(&p.s2));
-                                sums[3 * k + 2] += w * (j_integrand(&p.s, &p.g, eps_star, &dq) + tr(&p.s));
-                            }
+    for site in &grids.sites {
+        let (index, At::Tip { tip, e1 }) = (site.crack, &site.at) else { unreachable!("a 2D grid sits at a tip") };
+        let (tip, e1) = (*tip, *e1);
+        let m = *mf.materials.at(&tip, 2);
+        let (lam, mu) = (m.lambda_eff(), m.mu);
+        let (kappa, e_prime) = if m.plane_stress {
+            ((3.0 - m.poisson) / (1.0 + m.poisson), m.young)
+        } else {
+            (3.0 - 4.0 * m.poisson, m.young / (1.0 - m.poisson * m.poisson))
+        };
+        let heated = thermal.filter(|_| m.expansion != 0.0);
+        let graded = heated.is_some_and(|t| !t.uniform());
+        // ε* and σ_th per unit ΔT
+        let (e_star, c_th) = (m.thermal_strain(2), m.thermal_modulus(2));
+        let radii = DOMAINS.map(|f| f * site.big);
+        let rmax = radii[2];
+        // per domain: I (mode I aux), I (mode II aux), J; an MLS error
+        // on one rank is agreed before the sums (collective)
+        let local = (|| -> Result<([f64; 9], f64), crate::Error> {
+            crate::parallel::injected_fault(ctx.rank, "fracture")?;
+            let mut sums = [0.0; 9];
+            let mut mixed = 0.0;
+            for &cell in &site.cells {
+                site.points(cell as usize, &grids.gp, &grids.gw, |p| -> Result<(), crate::Error> {
+                    let (x1, x2, r, x) = (p.x1, p.x2, p.r, p.x);
+                    // without heat only the ring where ∇q ≠ 0 enters;
+                    // the thermal term weighs the whole disk by q
+                    if !graded && r <= 0.5 * radii[0] {
+                        return Ok(());
+                    }
+                    if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m {
+                        mixed = 1.0;
+                    }
+                    // ΔT and ∂ΔT/∂x₁ (the tip's frame) at x; ε* = e ΔT
+                    let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
+                        let gt = t.gradient(&x, 2, GRADIENT_STEP * rmax);
+                        (t.dt(&x), gt[0] * e1[0] + gt[1] * e1[1])
+                    });
+                    let (eps_star, deps) = (e_star * dt, e_star * dt1);
+                    let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
+                    let f = Fields::at(&gg, &e1, lam, mu, kappa, c_th * dt, x1, x2);
+                    for (k, &rr) in radii.iter().enumerate() {
+                        let dq = q_gradient(x1, x2, r, rr);
+                        let q = if deps == 0.0 { 0.0 } else { q_value(r, rr) };
+                        if dq == [0.0; 2] && q == 0.0 {
+                            continue;
+                        }
+                        // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
+                        let tr = |s: &[[f64; 2]; 2]| q * deps * (s[0][0] + s[1][1]);
+                        sums[3 * k] += p.w * (interaction(&f.s, &f.g, &f.s1, &f.g1, &dq) + tr(&f.s1));
+                        sums[3 * k + 1] += p.w * (interaction(&f.s, &f.g, &f.s2, &f.g2, &dq) + tr(&f.s2));
+                        sums[3 * k + 2] += p.w * (j_integrand(&f.s, &f.g, eps_star, &dq) + tr(&f.s));
+                    }
+                    Ok(())
+                })?;
+            }
+            Ok((sums, mixed))
+        })();
+        let (sums, mixed) = ctx.agree(local)?;
+        let sums = ctx.sum_vec(&sums);
+        if ctx.sum(mixed) > 0.0 {
+            return Err(crate::crack::CrackError::MixedTipDomain { index, tip: tip[..2].to_vec(), radius: rmax }.into());
+        }
+        let domains: Vec<Domain> = (0..3)
+            .map(|k| Domain {
+                radius: radii[k],
+                k_i: e_prime * sums[3 * k] / 2.0,
+                k_ii: e_prime * sums[3 * k + 1] / 2.0,
+                j: sums[3 * k + 2],
+                k_iii: None,
+            })
+            .collect();
+        let last = domains[2];
+        out.push(Tip {
+            crack: index,
+            position: tip,
+            direction: e1,
+            k_i: last.k_i,
+            k_ii: last.k_ii,
+            k_iii: None,
+            tangent: None,
+            j: last.j,
+            j_from_k: (last.k_i * last.k_i + last.k_ii * last.k_ii) / e_prime,
+            domains,
+        });
+    }
+    Ok(Fracture { tips: out, steps: Vec::new(), paths: Vec::new() })
+}
+
+/// Where one J domain sits: a 2D tip (with its unit direction of
+/// extension) or a 3D front's sample point.
+enum At {
+    Tip { tip: [f64; 3], e1: [f64; 3] },
+    Front(FrontPoint),
+}
+
+/// One J domain's integration grid: its crack, where it sits, the largest
+/// domain's scale (the largest disk or tube, agreed by the ranks) and the
+/// grid cells that this rank sums.
+struct Site {
+    crack: usize,
+    at: At,
+    big: f64,
+    cells: Vec<u32>,
+}
+
+/// A Gauss point of a site's grid: (x₁, x₂, t) in its frame (t = 0 in 2D),
+/// r = |(x₁, x₂)|, the point, the frame's e₁ and e₃ there, the weight, and
+/// dV's Jacobian 1 + κx₁ (in the weight already).
+struct GaussPoint {
+    x1: f64,
+    x2: f64,
+    t: f64,
+    r: f64,
+    x: [f64; 3],
+    e1: [f64; 3],
+    e3: [f64; 3],
+    w: f64,
+    jac: f64,
+}
+
+impl Site {
+    /// R of the largest domain.
+    fn rmax(&self) -> f64 {
+        DOMAINS[2] * self.big
+    }
+
+    /// The grid's cells per side of the normal plane and along the front,
+    /// and its cell sizes across (h) and along (ht).
+    fn shape(&self) -> (usize, usize, f64, f64) {
+        let (n, m) = match self.at {
+            At::Tip { .. } => (GRID, 1),
+            At::Front(_) => (GRID_3D, ALONG_3D),
+        };
+        (n, m, 2.0 * self.rmax() / n as f64, 2.0 * self.rmax() / m as f64)
+    }
+
+    /// A cell's indices across, across and along.
+    fn ijk(&self, cell: usize) -> (f64, f64, f64) {
+        let (n, ..) = self.shape();
+        ((cell % n) as f64, ((cell / n) % n) as f64, (cell / (n * n)) as f64)
+    }
+
+    /// A cell's lower corner in the frame: (x₁, x₂, t), t = 0 at a 2D tip.
+    fn corner(&self, cell: usize) -> [f64; 3] {
+        let (_, _, h, ht) = self.shape();
+        let ((ci, cj, ck), rmax) = (self.ijk(cell), self.rmax());
+        let t = match self.at {
+            At::Tip { .. } => 0.0,
+            At::Front(_) => -rmax + ht * ck,
+        };
+        [-rmax + h * ci, -rmax + h * cj, t]
+    }
+
+    /// The point at (x₁, x₂, t) in the frame, and e₁, e₃ there.
+    fn map(&self, x1: f64, x2: f64, t: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
+        match &self.at {
+            At::Tip { tip, e1 } => ([tip[0] + x1 * e1[0] - x2 * e1[1], tip[1] + x1 * e1[1] + x2 * e1[0], 0.0], *e1, [0.0, 0.0, 1.0]),
+            At::Front(fp) => fp.at(x1, x2, t),
+        }
+    }
+
+    /// A cell's centre, as a point.
+    fn centre(&self, cell: usize) -> [f64; 3] {
+        let (_, _, h, ht) = self.shape();
+        let c = self.corner(cell);
+        let t = match self.at {
+            At::Tip { .. } => 0.0,
+            At::Front(_) => c[2] + 0.5 * ht,
+        };
+        self.map(c[0] + 0.5 * h, c[1] + 0.5 * h, t).0
+    }
+
+    /// A ball that holds every point of a cell with r < R, or None when the
+    /// cell lies outside r < R: its centre, and its half-diagonal stretched
+    /// by the map's largest factor 1 + κ|x₁| (its columns are orthonormal
+    /// but for the one along the front, of length 1 + κx₁).
+    fn cell_ball(&self, cell: usize) -> Option<([f64; 3], f64)> {
+        let (_, _, h, ht) = self.shape();
+        let c = self.corner(cell);
+        let gap = |lo: f64| lo.max(-(lo + h)).max(0.0);
+        if gap(c[0]).hypot(gap(c[1])) >= self.rmax() {
+            return None;
+        }
+        let (half, kappa) = match &self.at {
+            At::Tip { .. } => (0.5 * h * std::f64::consts::SQRT_2, 0.0),
+            At::Front(fp) => ((0.5 * h * 0.5 * h * 2.0 + 0.25 * ht * ht).sqrt(), fp.kappa),
+        };
+        let stretch = 1.0 + kappa * (c[0].abs().max((c[0] + h).abs()));
+        Some((self.centre(cell), half * stretch))
+    }
+
+    /// The number of a cell's Gauss points with r < R ([`Site::points`]).
+    fn work(&self, cell: usize, gp: &[f64]) -> usize {
+        let (_, _, h, _) = self.shape();
+        let (rmax, (ci, cj, _)) = (self.rmax(), self.ijk(cell));
+        let across = gp.iter().flat_map(|a| gp.iter().map(move |b| (a, b)));
+        let inside = across.filter(|&(a, b)| (-rmax + h * (ci + a)).hypot(-rmax + h * (cj + b)) < rmax).count();
+        match self.at {
+            At::Tip { .. } => inside,
+            At::Front(_) => inside * gp.len(),
+        }
+    }
+
+    /// Every Gauss point of a cell with r < R, in the order of the sums.
+    fn points<E>(&self, cell: usize, gp: &[f64], gw: &[f64], mut f: impl FnMut(&GaussPoint) -> Result<(), E>) -> Result<(), E> {
+        let (_, _, h, ht) = self.shape();
+        let (rmax, (ci, cj, ck)) = (self.rmax(), self.ijk(cell));
+        for (a, wa) in gp.iter().zip(gw) {
+            for (b, wb) in gp.iter().zip(gw) {
+                let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
+                let r = x1.hypot(x2);
+                if r >= rmax {
+                    continue;
+                }
+                match &self.at {
+                    At::Tip { .. } => {
+                        let (x, e1, e3) = self.map(x1, x2, 0.0);
+                        f(&GaussPoint { x1, x2, t: 0.0, r, x, e1, e3, w: h * h * wa * wb, jac: 1.0 })?;
+                    }
+                    At::Front(fp) => {
+                        for (c, wc) in gp.iter().zip(gw) {
+                            let t = -rmax + ht * (ck + c);
+                            let (x, e1, e3) = fp.at(x1, x2, t);
+                            let jac = 1.0 + fp.kappa * x1;
+                            f(&GaussPoint { x1, x2, t, r, x, e1, e3, w: h * h * ht * wa * wb * wc * jac, jac })?;
                         }
                     }
                 }
-                Ok((sums, mixed))
-            })();
-            let (sums, mixed) = ctx.agree(local)?;
-            let sums = ctx.sum_vec(&sums);
-            if ctx.sum(mixed) > 0.0 {
-                return Err(crate::crack::CrackError::MixedTipDomain { index, tip: tip[..2].to_vec(), radius: rmax }.into());
             }
-            let domains: Vec<Domain> = (0..3)
-                .map(|k| Domain {
-                    radius: radii[k],
-                    k_i: e_prime * sums[3 * k] / 2.0,
-                    k_ii: e_prime * sums[3 * k + 1] / 2.0,
-                    j: sums[3 * k + 2],
-                    k_iii: None,
+        }
+        Ok(())
+    }
+}
+
+/// The integration grids of a run's J domains (2D tips, 3D front points),
+/// set before the solution is read: each domain's scale agreed by the
+/// ranks, and the grid's cells shared out in runs of equal work, in the
+/// order of the rank that owns the particle nearest each cell's centre. So
+/// a rank sums as many points as the next, mostly around its own particles,
+/// and reads only the particles that reach its cells ([`Grids::balls`]).
+pub struct Grids {
+    sites: Vec<Site>,
+    gp: Vec<f64>,
+    gw: Vec<f64>,
+}
+
+impl Grids {
+    /// The grids of `mf`'s tips (collective); `owner` gives the rank that
+    /// owns the particle nearest a point. A 3D front point whose largest
+    /// tube is under 2.5 particle spacings (its smallest domain under one)
+    /// is left out: there is no field to integrate there.
+    pub fn new(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>, owner: impl Fn(&[f64; 3]) -> usize) -> Grids {
+        let mut sites = Vec::new();
+        for (crack, c) in mf.cracks.list.iter().enumerate() {
+            if mf.spec.dim == 2 {
+                for (tip, e1) in c.tip_frames() {
+                    sites.push(Site { crack, big: largest_disk(ctx, mf, glue, &tip), at: At::Tip { tip, e1 }, cells: Vec::new() });
+                }
+            } else {
+                let n = c.normal().expect("a 3D crack has a plane");
+                for fp in c.fronts().iter().flat_map(|f| FrontPoint::along(f, n)) {
+                    let big = largest_tube(ctx, mf, glue, &fp);
+                    if DOMAINS[0] * big >= mf.spec.spacing {
+                        sites.push(Site { crack, big, at: At::Front(fp), cells: Vec::new() });
+                    }
+                }
+            }
+        }
+        let (gp, gw) = crate::fe::quadrature::gauss_legendre(if mf.spec.dim == 2 { GAUSS } else { GAUSS_3D });
+        for s in &mut sites {
+            // the cells by the owner of the particle nearest their centre,
+            // cut into runs of equal work: rank k sums the k-th run, its own
+            // cells when the owners share the grid evenly
+            let (n, m, _, _) = s.shape();
+            let mut cells: Vec<(usize, usize, usize)> = (0..n * n * m).map(|c| (owner(&s.centre(c)), c, s.work(c, &gp))).collect();
+            cells.sort_unstable();
+            let total = cells.iter().map(|c| c.2).sum::<usize>().max(1);
+            let mut before = 0;
+            s.cells = cells
+                .iter()
+                .filter_map(|&(_, c, w)| {
+                    let run = before * ctx.size / total;
+                    before += w;
+                    (run == ctx.rank).then_some(c as u32)
                 })
                 .collect();
-            let last = domains[2];
-            out.push(Tip {
-                crack: index,
-                position: tip,
-                direction: e1,
-                k_i: last.k_i,
-                k_ii: last.k_ii,
-                k_iii: None,
-                tangent: None,
-                j: last.j,
-                j_from_k: (last.k_i * last.k_i + last.k_ii * last.k_ii) / e_prime,
-                domains,
-            });
         }
+        Grids { sites, gp, gw }
     }
-    Ok(Fracture { tips: out, steps: Vec::new(), paths: Vec::new() })
+
+    /// Balls that hold every point this rank's cells integrate at: the
+    /// particles whose supports reach them are those the sums read.
+    pub fn balls(&self) -> impl Iterator<Item = ([f64; 3], f64)> + '_ {
+        self.sites.iter().flat_map(|s| s.cells.iter().filter_map(|&c| s.cell_ball(c as usize)))
+    }
 }
 
 /// A sample point of a 3D front and its frame: e₁ out of the crack, n
@@ -477,147 +680,121 @@ fn p_terms(s: &T3, g: &T3, aux: Option<(&T3, &T3)>, eps_star: f64) -> ([f64; 3],
 }
 
 /// K_I, K_II, K_III and J at the sample points of every 3D front
-/// (collective). A point whose largest tube is under 2.5 particle spacings
-/// (its smallest domain under one) is left out: there is no field to
-/// integrate there.
+/// (collective), at the front points of `grids`.
 fn front_tips(
     ctx: &Ctx,
     mf: &MfDomain,
-    glue: Option<&Glue>,
+    grids: &Grids,
     thermal: Option<&Thermal>,
     coef: impl Fn(u32) -> [f64; 3] + Copy,
 ) -> Result<Vec<Tip>, crate::Error> {
     let (efg, mut ws) = (mf.efg(), Workspace::default());
-    let (gp, gw) = crate::fe::quadrature::gauss_legendre(GAUSS_3D);
     let mut out = Vec::new();
-    for (index, crack) in mf.cracks.list.iter().enumerate() {
-        let n = crack.normal().expect("a 3D crack has a plane");
-        for fp in crack.fronts().iter().flat_map(|f| FrontPoint::along(f, n)) {
-            let big = largest_tube(ctx, mf, glue, &fp);
-            if DOMAINS[0] * big < mf.spec.spacing {
-                continue;
-            }
-            let m = *mf.materials.at(&fp.p, 3);
-            let heated = thermal.filter(|_| m.expansion != 0.0);
-            let (mu, nu) = (m.mu, m.poisson);
-            let (kappa_pl, e_prime) = (3.0 - 4.0 * nu, m.young / (1.0 - nu * nu));
-            let radii = DOMAINS.map(|f| f * big);
-            let rmax = radii[2];
-            let (h, ht) = (2.0 * rmax / GRID_3D as f64, 2.0 * rmax / ALONG_3D as f64);
-            // per domain: Ī for the three auxiliary modes, and J; an MLS
-            // error on one rank is agreed before the sums (collective)
-            let local = (|| -> Result<([f64; 12], f64), crate::Error> {
-                crate::parallel::injected_fault(ctx.rank, "fracture")?;
-                let mut sums = [0.0; 12];
-                let mut mixed = 0.0;
-                let cells = GRID_3D * GRID_3D * ALONG_3D;
-                for cell in (0..cells).filter(|c| c % ctx.size == ctx.rank) {
-                    let (ci, cj, ck) = ((cell % GRID_3D) as f64, ((cell / GRID_3D) % GRID_3D) as f64, (cell / (GRID_3D * GRID_3D)) as f64);
-                    for (a, wa) in gp.iter().zip(&gw) {
-                        for (b, wb) in gp.iter().zip(&gw) {
-                            let (x1, x2) = (-rmax + h * (ci + a), -rmax + h * (cj + b));
-                            let r = x1.hypot(x2);
-                            if r >= rmax {
-                                continue;
-                            }
-                            for (c, wc) in gp.iter().zip(&gw) {
-                                let t = -rmax + ht * (ck + c);
-                                let (x, e1, e3) = fp.at(x1, x2, t);
-                                if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 3) != m {
-                                    mixed = 1.0;
-                                }
-                                let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                                // the gradient in the frame (e₁, n, e₃): Q G Qᵀ
-                                let q = [e1, fp.n, e3];
-                                let mut g = [[0.0; 3]; 3];
-                                for i in 0..3 {
-                                    for j in 0..3 {
-                                        g[i][j] = (0..3)
-                                            .flat_map(|k| (0..3).map(move |l| (k, l)))
-                                            .map(|(k, l)| q[i][k] * gg[k][l] * q[j][l])
-                                            .sum();
-                                    }
-                                }
-                                let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
-                                    let gt = t.gradient(&x, 3, GRADIENT_STEP * rmax);
-                                    (t.dt(&x), (0..3).map(|k| gt[k] * e1[k]).sum())
-                                });
-                                let (eps_star, deps) = (m.expansion * dt, m.expansion * dt1);
-                                let s = m.stress_with_temperature(&g, 3, dt);
-                                let aux = |k1: f64, k2: f64, k3: f64| {
-                                    let (_, w) = williams(k1, k2, mu, kappa_pl, x1, x2);
-                                    let (_, w3) = crate::exact::antiplane(k3, mu, x1, x2);
-                                    let ga = [[w[0][0], w[0][1], 0.0], [w[1][0], w[1][1], 0.0], [w3[0], w3[1], 0.0]];
-                                    (ga, m.stress_of_gradient(&ga, 3))
-                                };
-                                let fields = [aux(1.0, 0.0, 0.0), aux(0.0, 1.0, 0.0), aux(0.0, 0.0, 1.0)];
-                                let mut p1 = [[0.0; 3]; 4];
-                                let mut p33 = [0.0; 4];
-                                let mut traces = [0.0; 4];
-                                for (m, (ga, sa)) in fields.iter().enumerate() {
-                                    (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)), eps_star);
-                                    traces[m] = sa[0][0] + sa[1][1] + sa[2][2];
-                                }
-                                (p1[3], p33[3]) = p_terms(&s, &g, None, eps_star);
-                                traces[3] = s[0][0] + s[1][1] + s[2][2];
-                                let jac = 1.0 + fp.kappa * x1;
-                                let w = h * h * ht * wa * wb * wc * jac;
-                                for (k, &rr) in radii.iter().enumerate() {
-                                    let ((qr, dqr), (qs, dqs)) = (step(r, rr), step(t.abs(), rr));
-                                    if qr * qs == 0.0 && dqr * qs == 0.0 && qr * dqs == 0.0 {
-                                        continue;
-                                    }
-                                    let dq = [
-                                        if r > 0.0 { qs * dqr * x1 / r } else { 0.0 },
-                                        if r > 0.0 { qs * dqr * x2 / r } else { 0.0 },
-                                        qr * dqs * t.signum() / jac,
-                                    ];
-                                    let curv = qr * qs * fp.kappa / jac;
-                                    // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
-                                    let heat = qr * qs * deps;
-                                    for mode in 0..4 {
-                                        sums[4 * k + mode] +=
-                                            w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode] + heat * traces[mode]);
-                                    }
-                                }
-                            }
+    for site in &grids.sites {
+        let (index, At::Front(fp)) = (site.crack, &site.at) else { unreachable!("a 3D grid sits on a front") };
+        let m = *mf.materials.at(&fp.p, 3);
+        let heated = thermal.filter(|_| m.expansion != 0.0);
+        let (mu, nu) = (m.mu, m.poisson);
+        let (kappa_pl, e_prime) = (3.0 - 4.0 * nu, m.young / (1.0 - nu * nu));
+        let radii = DOMAINS.map(|f| f * site.big);
+        let rmax = radii[2];
+        // per domain: Ī for the three auxiliary modes, and J; an MLS
+        // error on one rank is agreed before the sums (collective)
+        let local = (|| -> Result<([f64; 12], f64), crate::Error> {
+            crate::parallel::injected_fault(ctx.rank, "fracture")?;
+            let mut sums = [0.0; 12];
+            let mut mixed = 0.0;
+            for &cell in &site.cells {
+                site.points(cell as usize, &grids.gp, &grids.gw, |p| -> Result<(), crate::Error> {
+                    let (x1, x2, t, r, x, e1, e3, jac) = (p.x1, p.x2, p.t, p.r, p.x, p.e1, p.e3, p.jac);
+                    if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 3) != m {
+                        mixed = 1.0;
+                    }
+                    let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
+                    // the gradient in the frame (e₁, n, e₃): Q G Qᵀ
+                    let q = [e1, fp.n, e3];
+                    let mut g = [[0.0; 3]; 3];
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            g[i][j] = (0..3).flat_map(|k| (0..3).map(move |l| (k, l))).map(|(k, l)| q[i][k] * gg[k][l] * q[j][l]).sum();
                         }
                     }
-                }
-                Ok((sums, mixed))
-            })();
-            let (sums, mixed) = ctx.agree(local)?;
-            let sums = ctx.sum_vec(&sums);
-            if ctx.sum(mixed) > 0.0 {
-                return Err(crate::crack::CrackError::MixedTipDomain { index, tip: fp.p.to_vec(), radius: rmax }.into());
-            }
-            let domains: Vec<Domain> = (0..3)
-                .map(|k| {
-                    let area = 1.5 * radii[k];
-                    Domain {
-                        radius: radii[k],
-                        k_i: e_prime * sums[4 * k] / (2.0 * area),
-                        k_ii: e_prime * sums[4 * k + 1] / (2.0 * area),
-                        k_iii: Some(mu * sums[4 * k + 2] / area),
-                        j: sums[4 * k + 3] / area,
+                    let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
+                        let gt = t.gradient(&x, 3, GRADIENT_STEP * rmax);
+                        (t.dt(&x), (0..3).map(|k| gt[k] * e1[k]).sum())
+                    });
+                    let (eps_star, deps) = (m.expansion * dt, m.expansion * dt1);
+                    let s = m.stress_with_temperature(&g, 3, dt);
+                    let aux = |k1: f64, k2: f64, k3: f64| {
+                        let (_, w) = williams(k1, k2, mu, kappa_pl, x1, x2);
+                        let (_, w3) = crate::exact::antiplane(k3, mu, x1, x2);
+                        let ga = [[w[0][0], w[0][1], 0.0], [w[1][0], w[1][1], 0.0], [w3[0], w3[1], 0.0]];
+                        (ga, m.stress_of_gradient(&ga, 3))
+                    };
+                    let fields = [aux(1.0, 0.0, 0.0), aux(0.0, 1.0, 0.0), aux(0.0, 0.0, 1.0)];
+                    let mut p1 = [[0.0; 3]; 4];
+                    let mut p33 = [0.0; 4];
+                    let mut traces = [0.0; 4];
+                    for (m, (ga, sa)) in fields.iter().enumerate() {
+                        (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)), eps_star);
+                        traces[m] = sa[0][0] + sa[1][1] + sa[2][2];
                     }
-                })
-                .collect();
-            let last = domains[2];
-            let k3 = last.k_iii.expect("3D");
-            out.push(Tip {
-                crack: index,
-                position: fp.p,
-                direction: fp.e1,
-                k_i: last.k_i,
-                k_ii: last.k_ii,
-                k_iii: Some(k3),
-                tangent: Some(fp.e3),
-                j: last.j,
-                j_from_k: (last.k_i * last.k_i + last.k_ii * last.k_ii) / e_prime + k3 * k3 / (2.0 * mu),
-                domains,
-            });
+                    (p1[3], p33[3]) = p_terms(&s, &g, None, eps_star);
+                    traces[3] = s[0][0] + s[1][1] + s[2][2];
+                    for (k, &rr) in radii.iter().enumerate() {
+                        let ((qr, dqr), (qs, dqs)) = (step(r, rr), step(t.abs(), rr));
+                        if qr * qs == 0.0 && dqr * qs == 0.0 && qr * dqs == 0.0 {
+                            continue;
+                        }
+                        let dq = [
+                            if r > 0.0 { qs * dqr * x1 / r } else { 0.0 },
+                            if r > 0.0 { qs * dqr * x2 / r } else { 0.0 },
+                            qr * dqs * t.signum() / jac,
+                        ];
+                        let curv = qr * qs * fp.kappa / jac;
+                        // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
+                        let heat = qr * qs * deps;
+                        for mode in 0..4 {
+                            sums[4 * k + mode] +=
+                                p.w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode] + heat * traces[mode]);
+                        }
+                    }
+                    Ok(())
+                })?;
+            }
+            Ok((sums, mixed))
+        })();
+        let (sums, mixed) = ctx.agree(local)?;
+        let sums = ctx.sum_vec(&sums);
+        if ctx.sum(mixed) > 0.0 {
+            return Err(crate::crack::CrackError::MixedTipDomain { index, tip: fp.p.to_vec(), radius: rmax }.into());
         }
+        let domains: Vec<Domain> = (0..3)
+            .map(|k| {
+                let area = 1.5 * radii[k];
+                Domain {
+                    radius: radii[k],
+                    k_i: e_prime * sums[4 * k] / (2.0 * area),
+                    k_ii: e_prime * sums[4 * k + 1] / (2.0 * area),
+                    k_iii: Some(mu * sums[4 * k + 2] / area),
+                    j: sums[4 * k + 3] / area,
+                }
+            })
+            .collect();
+        let last = domains[2];
+        let k3 = last.k_iii.expect("3D");
+        out.push(Tip {
+            crack: index,
+            position: fp.p,
+            direction: fp.e1,
+            k_i: last.k_i,
+            k_ii: last.k_ii,
+            k_iii: Some(k3),
+            tangent: Some(fp.e3),
+            j: last.j,
+            j_from_k: (last.k_i * last.k_i + last.k_ii * last.k_ii) / e_prime + k3 * k3 / (2.0 * mu),
+            domains,
+        });
     }
     Ok(out)
 }
@@ -660,6 +837,38 @@ mod tests {
         let (c0, c1, c2) = (d(0), d(1), d(2));
         let vol = crate::mesh::dot(crate::mesh::cross(c0, c1), c2).abs();
         assert!((vol - (1.0 + x1 / a)).abs() < 1e-8, "{vol}");
+    }
+
+    // Requirement: a J grid's cell ball holds every Gauss point the cell
+    // sums (on a straight tip and round a curved rim, where the map
+    // stretches along the front), a cell without a ball has no points, and
+    // a cell's work is its number of points.
+    #[test]
+    fn a_grid_cells_ball_holds_its_points() {
+        let n = [0.0, 0.0, 1.0];
+        let rim = crate::crack::Front::Circle { center: [0.0; 3], radius: 0.2, u: [1.0, 0.0, 0.0], v: [0.0, 1.0, 0.0] };
+        let tip = Site { crack: 0, at: At::Tip { tip: [0.3, 0.1, 0.0], e1: [0.6, 0.8, 0.0] }, big: 0.05, cells: Vec::new() };
+        let front = Site { crack: 0, at: At::Front(FrontPoint::along(&rim, n).remove(3)), big: 0.09, cells: Vec::new() };
+        for (site, gauss) in [(tip, GAUSS), (front, GAUSS_3D)] {
+            let (gp, gw) = crate::fe::quadrature::gauss_legendre(gauss);
+            let (cells, along, _, _) = site.shape();
+            let mut seen = 0;
+            for cell in 0..cells * cells * along {
+                let mut count = 0;
+                let ball = site.cell_ball(cell);
+                site.points(cell, &gp, &gw, |p| -> Result<(), ()> {
+                    let (c, r) = ball.expect("a cell with points has a ball");
+                    let d = (0..3).map(|k| (p.x[k] - c[k]).powi(2)).sum::<f64>().sqrt();
+                    assert!(d <= r * (1.0 + 1e-12), "cell {cell}: a point {d} from the centre, radius {r}");
+                    count += 1;
+                    Ok(())
+                })
+                .unwrap();
+                assert_eq!(site.work(cell, &gp), count, "cell {cell}");
+                seen += count;
+            }
+            assert!(seen > 0);
+        }
     }
 
     // Requirement: the auxiliary fields' gradients are those of their

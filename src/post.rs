@@ -128,8 +128,8 @@ impl Values<'_> {
 /// - the particles whose supports hold its FE nodes of Ξ (the blended
 ///   field), and those reaching its background cells (the error sums);
 /// - on rank 0, what the probes reach;
-/// - every particle where a crack tip's J domain is evaluated (its radius
-///   is agreed inside [`crate::fracture::tips`]).
+/// - the particles whose supports reach its cells of the J domains' grids
+///   ([`crate::fracture::Grids`]).
 fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Reach) -> (Vec<bool>, Vec<bool>) {
     let mut fe_need = vec![false; problem.fe().map_or(0, |f| f.mesh.n_nodes())];
     let mut mf_need = vec![false; problem.mf().map_or(0, |m| m.cloud.len())];
@@ -141,8 +141,9 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
         part.owned_nodes(ctx.rank).for_each(|n| fe_need[part.old_of_new[n] as usize] = true);
     }
     if let (Some(mf), Some(part)) = (problem.mf(), parts.mf.as_ref()) {
-        if crate::fracture::applies(mf) {
-            mf_need.fill(true);
+        for (center, r) in reach.j_grids.iter().flat_map(|g| g.balls()) {
+            mf.cloud.reaching(&center, r, &mut near);
+            near.iter().for_each(|&i| mf_need[i as usize] = true);
         }
         for n in part.owned_nodes(ctx.rank) {
             mf.cloud.near(&mf.cloud.pos[part.old_of_new[n] as usize], &mut near);
@@ -201,6 +202,9 @@ struct Reach {
     /// centre's nearest particle it owns, so that their particles are
     /// mostly its own (round-robin cells would reach every particle).
     error_cells: Vec<usize>,
+    /// The J domains' grids, where a crack has a tip or a front; their
+    /// cells go by the same rule as the error cells.
+    j_grids: Option<crate::fracture::Grids>,
 }
 
 impl Reach {
@@ -227,7 +231,13 @@ impl Reach {
                 .collect(),
             _ => Vec::new(),
         };
-        Reach { fe_cells, in_band, probe_cells, error_cells }
+        let j_grids = match (problem.mf(), parts.mf.as_ref()) {
+            (Some(mf), Some(part)) if crate::fracture::applies(mf) => {
+                Some(crate::fracture::Grids::new(ctx, mf, problem.glue(), |x| part.node_part[mf.cloud.nearest(x) as usize] as usize))
+            }
+            _ => None,
+        };
+        Reach { fe_cells, in_band, probe_cells, error_cells, j_grids }
     }
 }
 
@@ -320,10 +330,8 @@ pub fn post_process(
     };
     let probes = ctx.agree(probes(ctx, scene, problem, &vals, &reach))?;
     // stress intensity factors only where a 2D crack has a tip
-    let fracture = match problem.mf() {
-        Some(mf) if crate::fracture::applies(mf) => {
-            Some(ctx.agree(crate::fracture::tips(ctx, mf, problem.glue(), scene.thermal.as_ref(), |i| vals.mf(i)))?)
-        }
+    let fracture = match (problem.mf(), &reach.j_grids) {
+        (Some(mf), Some(grids)) => Some(ctx.agree(crate::fracture::tips(ctx, mf, grids, scene.thermal.as_ref(), |i| vals.mf(i)))?),
         _ => None,
     };
     let ghost_rows = ctx.sum(vals.ghost_rows.len() as f64) as u64;
