@@ -437,8 +437,8 @@ impl Site {
             return None;
         }
         let (half, kappa) = match &self.at {
-            At::Tip { .. } => (0.5 * h * std::f64::consts::SQRT_2, 0.0),
-            At::Front(fp) => ((0.5 * h * 0.5 * h * 2.0 + 0.25 * ht * ht).sqrt(), fp.kappa),
+            At::Tip { .. } => ((0.5 * h).hypot(0.5 * h), 0.0),
+            At::Front(fp) => ((0.5 * h).hypot(0.5 * h).hypot(0.5 * ht), fp.kappa),
         };
         let stretch = 1.0 + kappa * (c[0].abs().max((c[0] + h).abs()));
         Some((self.centre(cell), half * stretch))
@@ -475,7 +475,7 @@ impl Site {
                     At::Front(fp) => {
                         for (c, wc) in gp.iter().zip(gw) {
                             let t = -rmax + ht * (ck + c);
-                            let (x, e1, e3) = fp.at(x1, x2, t);
+                            let (x, e1, e3) = self.map(x1, x2, t);
                             let jac = 1.0 + fp.kappa * x1;
                             f(&GaussPoint { x1, x2, t, r, x, e1, e3, w: h * h * ht * wa * wb * wc * jac, jac })?;
                         }

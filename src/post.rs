@@ -202,12 +202,14 @@ struct Reach {
     /// centre's nearest particle it owns, so that their particles are
     /// mostly its own (round-robin cells would reach every particle).
     error_cells: Vec<usize>,
-    /// The J domains' grids, where a crack has a tip or a front; their
-    /// cells go by the same rule as the error cells.
+    /// The J domains' grids, where a crack has a tip or a front: their
+    /// cells go by the owner of the particle nearest their centre too, in
+    /// runs of equal work ([`crate::fracture::Grids`]).
     j_grids: Option<crate::fracture::Grids>,
 }
 
 impl Reach {
+    /// Collective: the J domains' scales are agreed by the ranks.
     fn new(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> Reach {
         let fe_cells = parts.fe.as_ref().map_or_else(Vec::new, |p| crate::assembly::owned_cells(p, ctx.rank));
         let in_band = match (problem, parts.mf.as_ref()) {
@@ -329,7 +331,7 @@ pub fn post_process(
         _ => None,
     };
     let probes = ctx.agree(probes(ctx, scene, problem, &vals, &reach))?;
-    // stress intensity factors only where a 2D crack has a tip
+    // stress intensity factors only where a crack has a 2D tip or a 3D front
     let fracture = match (problem.mf(), &reach.j_grids) {
         (Some(mf), Some(grids)) => Some(ctx.agree(crate::fracture::tips(ctx, mf, grids, scene.thermal.as_ref(), |i| vals.mf(i)))?),
         _ => None,
