@@ -268,51 +268,38 @@ pub fn tips(
         let (e_star, c_th) = (m.thermal_strain(2), m.thermal_modulus(2));
         let radii = DOMAINS.map(|f| f * site.big);
         let rmax = radii[2];
-        // per domain: I (mode I aux), I (mode II aux), J; an MLS error
-        // on one rank is agreed before the sums (collective)
-        let local = (|| -> Result<([f64; 9], f64), crate::Error> {
-            crate::parallel::injected_fault(ctx.rank, "fracture")?;
-            let mut sums = [0.0; 9];
-            let mut mixed = 0.0;
-            for &cell in &site.cells {
-                site.points(cell as usize, &grids.gp, &grids.gw, |p| -> Result<(), crate::Error> {
-                    let (x1, x2, r, x) = (p.x1, p.x2, p.r, p.x);
-                    // without heat only the ring where ∇q ≠ 0 enters;
-                    // the thermal term weighs the whole disk by q
-                    if !graded && r <= 0.5 * radii[0] {
-                        return Ok(());
-                    }
-                    if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m {
-                        mixed = 1.0;
-                    }
-                    // ΔT and ∂ΔT/∂x₁ (the tip's frame) at x; ε* = e ΔT
-                    let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
-                        let gt = t.gradient(&x, 2, GRADIENT_STEP * rmax);
-                        (t.dt(&x), gt[0] * e1[0] + gt[1] * e1[1])
-                    });
-                    let (eps_star, deps) = (e_star * dt, e_star * dt1);
-                    let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                    let f = Fields::at(&gg, &e1, lam, mu, kappa, c_th * dt, x1, x2);
-                    for (k, &rr) in radii.iter().enumerate() {
-                        let dq = q_gradient(x1, x2, r, rr);
-                        let q = if deps == 0.0 { 0.0 } else { q_value(r, rr) };
-                        if dq == [0.0; 2] && q == 0.0 {
-                            continue;
-                        }
-                        // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
-                        let tr = |s: &[[f64; 2]; 2]| q * deps * (s[0][0] + s[1][1]);
-                        sums[3 * k] += p.w * (interaction(&f.s, &f.g, &f.s1, &f.g1, &dq) + tr(&f.s1));
-                        sums[3 * k + 1] += p.w * (interaction(&f.s, &f.g, &f.s2, &f.g2, &dq) + tr(&f.s2));
-                        sums[3 * k + 2] += p.w * (j_integrand(&f.s, &f.g, eps_star, &dq) + tr(&f.s));
-                    }
-                    Ok(())
-                })?;
+        // per domain: I (mode I aux), I (mode II aux), J
+        let (sums, mixed) = grids.sum::<9>(ctx, site, |p, sums| {
+            let (x1, x2, r, x) = (p.x1, p.x2, p.r, p.x);
+            // without heat only the ring where ∇q ≠ 0 enters;
+            // the thermal term weighs the whole disk by q
+            if !graded && r <= 0.5 * radii[0] {
+                return Ok(false);
             }
-            Ok((sums, mixed))
-        })();
-        let (sums, mixed) = ctx.agree(local)?;
-        let sums = ctx.sum_vec(&sums);
-        if ctx.sum(mixed) > 0.0 {
+            let other = !mf.materials.zones.is_empty() && *mf.materials.at(&x, 2) != m;
+            // ΔT and ∂ΔT/∂x₁ (the tip's frame) at x; ε* = e ΔT
+            let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
+                let gt = t.gradient(&x, 2, GRADIENT_STEP * rmax);
+                (t.dt(&x), gt[0] * e1[0] + gt[1] * e1[1])
+            });
+            let (eps_star, deps) = (e_star * dt, e_star * dt1);
+            let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
+            let f = Fields::at(&gg, &e1, lam, mu, kappa, c_th * dt, x1, x2);
+            for (k, &rr) in radii.iter().enumerate() {
+                let dq = q_gradient(x1, x2, r, rr);
+                let q = if deps == 0.0 { 0.0 } else { q_value(r, rr) };
+                if dq == [0.0; 2] && q == 0.0 {
+                    continue;
+                }
+                // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
+                let tr = |s: &[[f64; 2]; 2]| q * deps * (s[0][0] + s[1][1]);
+                sums[3 * k] += p.w * (interaction(&f.s, &f.g, &f.s1, &f.g1, &dq) + tr(&f.s1));
+                sums[3 * k + 1] += p.w * (interaction(&f.s, &f.g, &f.s2, &f.g2, &dq) + tr(&f.s2));
+                sums[3 * k + 2] += p.w * (j_integrand(&f.s, &f.g, eps_star, &dq) + tr(&f.s));
+            }
+            Ok(other)
+        })?;
+        if mixed {
             return Err(crate::crack::CrackError::MixedTipDomain { index, tip: tip[..2].to_vec(), radius: rmax }.into());
         }
         let domains: Vec<Domain> = (0..3)
@@ -543,6 +530,34 @@ impl Grids {
         Grids { sites, gp, gw }
     }
 
+    /// Σ of `f` over the Gauss points of this rank's cells of `site`,
+    /// summed over the ranks, and whether `f` found a point of another
+    /// material on any rank (collective: an error on one rank, such as an
+    /// MLS one, is agreed before the sums).
+    fn sum<const N: usize>(
+        &self,
+        ctx: &Ctx,
+        site: &Site,
+        mut f: impl FnMut(&GaussPoint, &mut [f64; N]) -> Result<bool, crate::Error>,
+    ) -> Result<([f64; N], bool), crate::Error> {
+        let local = (|| -> Result<([f64; N], f64), crate::Error> {
+            crate::parallel::injected_fault(ctx.rank, "fracture")?;
+            let (mut sums, mut mixed) = ([0.0; N], 0.0);
+            for &cell in &site.cells {
+                site.points(cell as usize, &self.gp, &self.gw, |p| -> Result<(), crate::Error> {
+                    if f(p, &mut sums)? {
+                        mixed = 1.0;
+                    }
+                    Ok(())
+                })?;
+            }
+            Ok((sums, mixed))
+        })();
+        let (sums, mixed) = ctx.agree(local)?;
+        let sums = ctx.sum_vec(&sums);
+        Ok((std::array::from_fn(|k| sums[k]), ctx.sum(mixed) > 0.0))
+    }
+
     /// Balls that hold every point this rank's cells integrate at: the
     /// particles whose supports reach them are those the sums read.
     pub fn balls(&self) -> impl Iterator<Item = ([f64; 3], f64)> + '_ {
@@ -698,75 +713,61 @@ fn front_tips(
         let (kappa_pl, e_prime) = (3.0 - 4.0 * nu, m.young / (1.0 - nu * nu));
         let radii = DOMAINS.map(|f| f * site.big);
         let rmax = radii[2];
-        // per domain: Ī for the three auxiliary modes, and J; an MLS
-        // error on one rank is agreed before the sums (collective)
-        let local = (|| -> Result<([f64; 12], f64), crate::Error> {
-            crate::parallel::injected_fault(ctx.rank, "fracture")?;
-            let mut sums = [0.0; 12];
-            let mut mixed = 0.0;
-            for &cell in &site.cells {
-                site.points(cell as usize, &grids.gp, &grids.gw, |p| -> Result<(), crate::Error> {
-                    let (x1, x2, t, r, x, e1, e3, jac) = (p.x1, p.x2, p.t, p.r, p.x, p.e1, p.e3, p.jac);
-                    if !mf.materials.zones.is_empty() && *mf.materials.at(&x, 3) != m {
-                        mixed = 1.0;
-                    }
-                    let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
-                    // the gradient in the frame (e₁, n, e₃): Q G Qᵀ
-                    let q = [e1, fp.n, e3];
-                    let mut g = [[0.0; 3]; 3];
-                    for i in 0..3 {
-                        for j in 0..3 {
-                            g[i][j] = (0..3).flat_map(|k| (0..3).map(move |l| (k, l))).map(|(k, l)| q[i][k] * gg[k][l] * q[j][l]).sum();
-                        }
-                    }
-                    let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
-                        let gt = t.gradient(&x, 3, GRADIENT_STEP * rmax);
-                        (t.dt(&x), (0..3).map(|k| gt[k] * e1[k]).sum())
-                    });
-                    let (eps_star, deps) = (m.expansion * dt, m.expansion * dt1);
-                    let s = m.stress_with_temperature(&g, 3, dt);
-                    let aux = |k1: f64, k2: f64, k3: f64| {
-                        let (_, w) = williams(k1, k2, mu, kappa_pl, x1, x2);
-                        let (_, w3) = crate::exact::antiplane(k3, mu, x1, x2);
-                        let ga = [[w[0][0], w[0][1], 0.0], [w[1][0], w[1][1], 0.0], [w3[0], w3[1], 0.0]];
-                        (ga, m.stress_of_gradient(&ga, 3))
-                    };
-                    let fields = [aux(1.0, 0.0, 0.0), aux(0.0, 1.0, 0.0), aux(0.0, 0.0, 1.0)];
-                    let mut p1 = [[0.0; 3]; 4];
-                    let mut p33 = [0.0; 4];
-                    let mut traces = [0.0; 4];
-                    for (m, (ga, sa)) in fields.iter().enumerate() {
-                        (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)), eps_star);
-                        traces[m] = sa[0][0] + sa[1][1] + sa[2][2];
-                    }
-                    (p1[3], p33[3]) = p_terms(&s, &g, None, eps_star);
-                    traces[3] = s[0][0] + s[1][1] + s[2][2];
-                    for (k, &rr) in radii.iter().enumerate() {
-                        let ((qr, dqr), (qs, dqs)) = (step(r, rr), step(t.abs(), rr));
-                        if qr * qs == 0.0 && dqr * qs == 0.0 && qr * dqs == 0.0 {
-                            continue;
-                        }
-                        let dq = [
-                            if r > 0.0 { qs * dqr * x1 / r } else { 0.0 },
-                            if r > 0.0 { qs * dqr * x2 / r } else { 0.0 },
-                            qr * dqs * t.signum() / jac,
-                        ];
-                        let curv = qr * qs * fp.kappa / jac;
-                        // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
-                        let heat = qr * qs * deps;
-                        for mode in 0..4 {
-                            sums[4 * k + mode] +=
-                                p.w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode] + heat * traces[mode]);
-                        }
-                    }
-                    Ok(())
-                })?;
+        // per domain: Ī for the three auxiliary modes, and J
+        let (sums, mixed) = grids.sum::<12>(ctx, site, |p, sums| {
+            let (x1, x2, t, r, x, e1, e3, jac) = (p.x1, p.x2, p.t, p.r, p.x, p.e1, p.e3, p.jac);
+            let other = !mf.materials.zones.is_empty() && *mf.materials.at(&x, 3) != m;
+            let (_, gg) = efg.evaluate(&x, coef, &mut ws)?;
+            // the gradient in the frame (e₁, n, e₃): Q G Qᵀ
+            let q = [e1, fp.n, e3];
+            let mut g = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    g[i][j] = (0..3).flat_map(|k| (0..3).map(move |l| (k, l))).map(|(k, l)| q[i][k] * gg[k][l] * q[j][l]).sum();
+                }
             }
-            Ok((sums, mixed))
-        })();
-        let (sums, mixed) = ctx.agree(local)?;
-        let sums = ctx.sum_vec(&sums);
-        if ctx.sum(mixed) > 0.0 {
+            let (dt, dt1) = heated.map_or((0.0, 0.0), |t| {
+                let gt = t.gradient(&x, 3, GRADIENT_STEP * rmax);
+                (t.dt(&x), (0..3).map(|k| gt[k] * e1[k]).sum())
+            });
+            let (eps_star, deps) = (m.expansion * dt, m.expansion * dt1);
+            let s = m.stress_with_temperature(&g, 3, dt);
+            let aux = |k1: f64, k2: f64, k3: f64| {
+                let (_, w) = williams(k1, k2, mu, kappa_pl, x1, x2);
+                let (_, w3) = crate::exact::antiplane(k3, mu, x1, x2);
+                let ga = [[w[0][0], w[0][1], 0.0], [w[1][0], w[1][1], 0.0], [w3[0], w3[1], 0.0]];
+                (ga, m.stress_of_gradient(&ga, 3))
+            };
+            let fields = [aux(1.0, 0.0, 0.0), aux(0.0, 1.0, 0.0), aux(0.0, 0.0, 1.0)];
+            let mut p1 = [[0.0; 3]; 4];
+            let mut p33 = [0.0; 4];
+            let mut traces = [0.0; 4];
+            for (m, (ga, sa)) in fields.iter().enumerate() {
+                (p1[m], p33[m]) = p_terms(&s, &g, Some((ga, sa)), eps_star);
+                traces[m] = sa[0][0] + sa[1][1] + sa[2][2];
+            }
+            (p1[3], p33[3]) = p_terms(&s, &g, None, eps_star);
+            traces[3] = s[0][0] + s[1][1] + s[2][2];
+            for (k, &rr) in radii.iter().enumerate() {
+                let ((qr, dqr), (qs, dqs)) = (step(r, rr), step(t.abs(), rr));
+                if qr * qs == 0.0 && dqr * qs == 0.0 && qr * dqs == 0.0 {
+                    continue;
+                }
+                let dq = [
+                    if r > 0.0 { qs * dqr * x1 / r } else { 0.0 },
+                    if r > 0.0 { qs * dqr * x2 / r } else { 0.0 },
+                    qr * dqs * t.signum() / jac,
+                ];
+                let curv = qr * qs * fp.kappa / jac;
+                // the thermal term q σ_kk ∂ε*/∂x₁ (the module's notes)
+                let heat = qr * qs * deps;
+                for mode in 0..4 {
+                    sums[4 * k + mode] += p.w * ((0..3).map(|j| p1[mode][j] * dq[j]).sum::<f64>() + curv * p33[mode] + heat * traces[mode]);
+                }
+            }
+            Ok(other)
+        })?;
+        if mixed {
             return Err(crate::crack::CrackError::MixedTipDomain { index, tip: fp.p.to_vec(), radius: rmax }.into());
         }
         let domains: Vec<Domain> = (0..3)
