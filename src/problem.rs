@@ -111,8 +111,8 @@ impl MfDomain {
 /// The glue of a coupled problem: Ξ on the full mesh and on Ω_I's mesh, and
 /// the energy weights.
 pub struct Glue {
-    /// The mesh before the meshfree core was removed, and its Ξ.
-    pub full: Mesh,
+    /// Ξ on the mesh before the meshfree core was removed (the full mesh:
+    /// not kept, [`build_mesh`] makes it again for the auxiliary space).
     pub ov_full: Overlap,
     /// Ξ on Ω_I's mesh: its cells, its (multiplier) nodes and α_I at nodes.
     pub ov: Overlap,
@@ -121,7 +121,12 @@ pub struct Glue {
     pub strategy: PartitionStrategy,
     /// How M and R are integrated (`coupling.transfer`).
     pub transfer: crate::scene::Transfer,
-    /// The full mesh's cells in the meshfree box (to evaluate α_I at a point).
+    /// The full mesh's cells in the meshfree box (core and Ξ) as a mesh of
+    /// their own, each one's cell of the full mesh, α_I at their nodes, and
+    /// their locator (α_I at a point).
+    boxed: Mesh,
+    boxed_cells: Vec<u32>,
+    boxed_alpha: Vec<f64>,
     inner: Locator,
     band_full: HashSet<u32>,
     band: HashSet<u32>,
@@ -132,13 +137,13 @@ impl Glue {
     pub fn alpha_i(&self, x: &[f64; 3]) -> f64 {
         match self.weights {
             Weights::None => 1.0,
-            Weights::Half => match self.inner.find(&self.full, x) {
+            Weights::Half => match self.locate_in_box(x) {
                 Some((c, _)) if self.band_full.contains(&c) => 0.5,
                 Some(_) => 0.0,
                 None => 1.0,
             },
-            Weights::Ramp => match self.inner.find(&self.full, x) {
-                Some((c, l)) => ramp_alpha_i(&self.full, &self.ov_full, c, &l),
+            Weights::Ramp => match self.inner.find(&self.boxed, x) {
+                Some((c, l)) => ramp_alpha_i(&self.boxed, &self.boxed_alpha, c, &l),
                 None => 1.0,
             },
         }
@@ -147,7 +152,7 @@ impl Glue {
     /// The cell of the full mesh in the meshfree box (core or Ξ) holding x,
     /// and x's barycentric coordinates there.
     pub fn locate_in_box(&self, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
-        self.inner.find(&self.full, x)
+        self.inner.find(&self.boxed, x).map(|(c, l)| (self.boxed_cells[c as usize], l))
     }
 
     /// α_II = 1 − α_I (1 without weighting).
@@ -231,7 +236,7 @@ impl Problem {
                 c.fe.mesh.n_nodes(),
                 c.fe.mesh.n_cells(),
                 c.glue.ov.cells.len(),
-                c.glue.full.n_cells() - c.fe.mesh.n_cells(),
+                c.glue.ov_full.removed.iter().filter(|&&r| r).count(),
                 c.mf.cloud.len(),
                 c.mf.spec.placed.map_or(String::new(), |p| {
                     format!(
@@ -527,12 +532,24 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
         // (a region placed on a Gmsh mesh kept only such particles: geometry)
         check_particles_held(&full, &inner, &inner_at, &mf.cloud)?;
     }
-    // the same locator finds α_I at a point (Glue::alpha_i)
+    // the box's cells of the full mesh, on their own, find α_I at a point
+    // (Glue::alpha_i); the full mesh is not kept
+    drop(inner_at);
+    let mut outside = vec![true; full.n_cells()];
+    inner.iter().for_each(|&c| outside[c as usize] = false);
+    let boxed = coupling::reduce(&full, &outside);
+    let mut boxed_alpha = vec![0.0; boxed.n_nodes()];
+    for (v, &b) in coupling::kept_nodes(&full, &outside).iter().enumerate().filter(|(_, &b)| b != u32::MAX) {
+        boxed_alpha[b as usize] = ov_full.alpha_fe[v];
+    }
+    drop(full);
     let glue = Glue {
-        inner: inner_at,
+        inner: Locator::new(&boxed, (0..boxed.n_cells() as u32).collect()),
+        boxed,
+        boxed_cells: inner,
+        boxed_alpha,
         band_full: ov_full.cells.iter().copied().collect(),
         band: ov.cells.iter().copied().collect(),
-        full,
         ov_full,
         ov,
         weights: cp.weights,
@@ -611,8 +628,8 @@ fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &
 
 /// The ramp's α_I at barycentric coordinates `l` of cell c of the full mesh
 /// (the P1 interpolant of the nodes' α_I).
-fn ramp_alpha_i(full: &Mesh, ov_full: &Overlap, c: u32, l: &[f64; 4]) -> f64 {
-    full.cell(c as usize).iter().zip(l).map(|(&v, w)| w * ov_full.alpha_fe[v as usize]).sum()
+fn ramp_alpha_i(mesh: &Mesh, alpha_fe: &[f64], c: u32, l: &[f64; 4]) -> f64 {
+    mesh.cell(c as usize).iter().zip(l).map(|(&v, w)| w * alpha_fe[v as usize]).sum()
 }
 
 /// Whether femfree placed the meshfree region on a Gmsh mesh (its box then
@@ -638,7 +655,7 @@ fn energetic_particles(full: &Mesh, (ov_full, at): (&Overlap, &Locator), weights
         for (p, _) in &pts {
             let Some((cell, l)) = at.find(full, p) else { continue };
             let alpha_ii = match weights {
-                Weights::Ramp => 1.0 - ramp_alpha_i(full, ov_full, cell, &l),
+                Weights::Ramp => 1.0 - ramp_alpha_i(full, &ov_full.alpha_fe, cell, &l),
                 Weights::Half | Weights::None => 1.0,
             };
             if alpha_ii > 1e-12 {

@@ -33,12 +33,15 @@
 //!
 //! Ownership: an FE node stays with its FE owner, a node of the core alone
 //! goes to the owner of the particle nearest to it. The mesh and the cloud
-//! are replicated, so every rank computes the same partition.
+//! are replicated, so every rank computes the same partition. The full mesh
+//! is made again from the scene for the build and freed after it (the
+//! coupled problem keeps Ω_I's mesh and the box's cells of the full one).
 use crate::assembly::{fe_pattern, stiffness_csr};
 use crate::constraints;
 use crate::coupling::{self, Locator};
 use crate::layout::{BlockLayout, Layout};
 use crate::material::PerCell;
+use crate::mesh::Mesh;
 use crate::partition::{self, Partition};
 use crate::petsc::{Int, Matrix};
 use crate::problem::{Coupled, Parts};
@@ -53,9 +56,8 @@ pub struct AuxSpace {
 
 /// The nodes of the full mesh over the ranks: FE nodes with their FE
 /// owner, core nodes with the owner of their nearest particle.
-fn aux_partition(c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32], graph: &crate::mesh::Csr) -> Partition {
+fn aux_partition(full: &Mesh, c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32], graph: &crate::mesh::Csr) -> Partition {
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
-    let full = &c.glue.full;
     let cloud = &c.mf.cloud;
     let mut near = Vec::new();
     let node_part = (0..full.n_nodes())
@@ -76,11 +78,13 @@ fn aux_partition(c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32], grap
 pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Result<AuxSpace, Error> {
     let d = layout.dim;
     let rank = layout.rank;
-    let full = &c.glue.full;
+    // the full mesh again (the problem keeps Ω_I's mesh and the box's
+    // cells only), for as long as the build takes
+    let full = &crate::problem::build_mesh(scene)?;
     let reduced = coupling::kept_nodes(full, &c.glue.ov_full.removed);
     let node_cells = full.node_cells();
     let graph = full.node_graph(&node_cells);
-    let aux = aux_partition(c, parts, layout.ranks(), &reduced, &graph);
+    let aux = aux_partition(full, c, parts, layout.ranks(), &reduced, &graph);
     let own = Layout::of(d, &aux, rank);
     let aux_dofs = own.nodes.start * d..own.nodes.end * d;
     // held: the scene's Dirichlet conditions on the full mesh
@@ -165,7 +169,7 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
 
 /// A locator of the full mesh's cells whose bounding ball meets the box
 /// `min..max`.
-fn around_box(full: &crate::mesh::Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
+fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
     let d = full.dim;
     let mut x = [[0.0; 3]; 4];
     let cells = (0..full.n_cells() as u32)
