@@ -81,6 +81,7 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     // the full mesh again (the problem keeps Ω_I's mesh and the box's
     // cells only), for as long as the build takes
     let full = &crate::problem::build_mesh(scene)?;
+    assert_eq!(full.n_cells(), c.glue.ov_full.removed.len(), "the full mesh made again is the one Ξ was found on");
     let reduced = coupling::kept_nodes(full, &c.glue.ov_full.removed);
     let node_cells = full.node_cells();
     let graph = full.node_graph(&node_cells);
