@@ -227,15 +227,17 @@ impl Reach {
             .fe()
             .filter(|_| ctx.rank == 0 && !scene.probes.is_empty())
             .map(|f| Locator::for_few_queries(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
+        // the rank that owns the particle nearest a point
+        let owner = |mf: &MfDomain, part: &crate::partition::Partition, x: &[f64; 3]| part.node_part[mf.cloud.nearest(x) as usize] as usize;
         let error_cells = match (problem.mf(), parts.mf.as_ref()) {
-            (Some(mf), Some(part)) if scene.exact.is_some() => (0..mf.bg.n_cells())
-                .filter(|&c| part.node_part[mf.cloud.nearest(&mf.bg.cell_ball(c).0) as usize] as usize == ctx.rank)
-                .collect(),
+            (Some(mf), Some(part)) if scene.exact.is_some() => {
+                (0..mf.bg.n_cells()).filter(|&c| owner(mf, part, &mf.bg.cell_ball(c).0) == ctx.rank).collect()
+            }
             _ => Vec::new(),
         };
         let j_grids = match (problem.mf(), parts.mf.as_ref()) {
             (Some(mf), Some(part)) if crate::fracture::applies(mf) => {
-                Some(crate::fracture::Grids::new(ctx, mf, problem.glue(), |x| part.node_part[mf.cloud.nearest(x) as usize] as usize))
+                Some(crate::fracture::Grids::new(ctx, mf, problem.glue(), |x| owner(mf, part, x)))
             }
             _ => None,
         };

@@ -538,9 +538,12 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let mut outside = vec![true; full.n_cells()];
     inner.iter().for_each(|&c| outside[c as usize] = false);
     let boxed = coupling::reduce(&full, &outside);
+    // a boxed cell's nodes are its full cell's, in the same order
     let mut boxed_alpha = vec![0.0; boxed.n_nodes()];
-    for (v, &b) in coupling::kept_nodes(&full, &outside).iter().enumerate().filter(|(_, &b)| b != u32::MAX) {
-        boxed_alpha[b as usize] = ov_full.alpha_fe[v];
+    for (k, &c) in inner.iter().enumerate() {
+        for (&b, &v) in boxed.cell(k).iter().zip(full.cell(c as usize)) {
+            boxed_alpha[b as usize] = ov_full.alpha_fe[v as usize];
+        }
     }
     drop(full);
     let glue = Glue {
