@@ -110,8 +110,7 @@ fn main() {
     let m = femfree::fe::Material::new(1000.0, 0.3, false);
     let materials = femfree::material::Materials::uniform(m);
     let bc = Bc::unloaded(&m, &materials, 100.0);
-    let (graph, w) = efg::particle_graph(&cloud);
-    let part = partition::partition_graph(&graph, Some(&w), &ctx.world).unwrap();
+    let part = partition::partition_graph(cloud.len(), || efg::particle_graph(&cloud), &ctx.world).unwrap();
     let layout = Layout::of(3, &part, 0);
     let t = Instant::now();
     let local = efg::assemble(&efg, &bc, &part, &layout).unwrap();

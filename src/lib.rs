@@ -267,8 +267,9 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
 pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result<Summary, Error> {
     let mut clock = Clock::start(ctx, !args.quiet)?;
     let mut fx = Effects::default();
-    let problem = clock.phase(Phase::Mesh, "discretise", || problem::discretise(ctx, &scene), |p| p.describe())?;
+    let mut problem = clock.phase(Phase::Mesh, "discretise", || problem::discretise(ctx, &scene), |p| p.describe())?;
     let parts = clock.phase(Phase::Partition, "partition", || problem::partition(ctx, &problem), |p| p.describe(&problem))?;
+    problem.keep_own_rows(&parts, ctx.rank);
     let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
     let mut system = clock.phase(
         Phase::Assemble,

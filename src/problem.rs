@@ -36,6 +36,9 @@ pub struct FeDomain {
     pub node_cells: Csr,
     /// Nodes sharing a cell (the pattern of K_I and METIS's graph).
     pub graph: Csr,
+    /// `Some(rank)` once `node_cells` and `graph` keep the rows of this
+    /// rank's nodes only ([`FeDomain::keep_own_rows`]).
+    pub own_rows: Option<usize>,
     /// Dirichlet constraints (natural node ids).
     pub constraints: Vec<Constraint>,
     /// The body's default material, and each cell's.
@@ -49,9 +52,20 @@ impl FeDomain {
     /// What holds the body: the Dirichlet constraints and the springs'
     /// components, and the nodes that normal springs hold along a direction.
     pub fn held(&self) -> (Vec<Constraint>, Vec<(u32, [f64; 3])>) {
+        assert!(self.own_rows.is_none(), "the springs' facets are all read, before the rows are cut to a rank's own");
         let (mut h, along) = crate::springs::held_fe(&self.mesh, &self.node_cells, &self.springs);
         h.extend_from_slice(&self.constraints);
         (h, along)
+    }
+
+    /// Once partitioned, keeps the node → cell lists and the graph of this
+    /// rank's nodes only. Assembly reads no others: K_I's rows are its own
+    /// nodes', and a boundary facet it integrates has a node of its own.
+    pub fn keep_own_rows(&mut self, part: &Partition, rank: usize) {
+        let own = |v: usize| part.node_part[v] as usize == rank;
+        self.node_cells = self.node_cells.keep_rows(own);
+        self.graph = self.graph.keep_rows(own);
+        self.own_rows = Some(rank);
     }
 }
 
@@ -205,6 +219,18 @@ impl Problem {
             Problem::Coupled(c) => Some(&c.fe),
         }
     }
+    /// Once partitioned over more than one rank: Ω_I keeps the rows of this
+    /// rank's nodes only (see [`FeDomain::keep_own_rows`]).
+    pub fn keep_own_rows(&mut self, parts: &Parts, rank: usize) {
+        let fe = match self {
+            Problem::Fe(f) => f,
+            Problem::Mf(_) => return,
+            Problem::Coupled(c) => &mut c.fe,
+        };
+        if let Some(part) = parts.fe.as_ref().filter(|p| p.parts > 1) {
+            fe.keep_own_rows(part, rank);
+        }
+    }
     pub fn mf(&self) -> Option<&MfDomain> {
         match self {
             Problem::Fe(_) => None,
@@ -341,7 +367,7 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     // a boundary the mesh no longer has (inside a meshfree box) has its springs on the MLS side
     let springs =
         bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();
-    Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs })
+    Ok(FeDomain { mesh, node_cells, graph, own_rows: None, constraints, material: scene.material, materials, springs })
 }
 
 /// Whether face f (as `FACES`) of the box `min..max` lies on the same face
@@ -701,8 +727,7 @@ impl Parts {
 pub fn partition(ctx: &Ctx, problem: &Problem) -> Result<Parts, Error> {
     let fe_alone = |f: &FeDomain| ctx.agree(partition::partition(&f.mesh, &f.graph, &ctx.world).map_err(Error::from));
     let mf_alone = |m: &MfDomain| {
-        let (graph, w) = efg::particle_graph(&m.cloud);
-        ctx.agree(partition::partition_graph(&graph, Some(&w), &ctx.world).map_err(Error::from))
+        ctx.agree(partition::partition_graph(m.cloud.len(), || efg::particle_graph(&m.cloud), &ctx.world).map_err(Error::from))
     };
     Ok(match problem {
         Problem::Fe(f) => Parts { fe: Some(fe_alone(f)?), mf: None },
@@ -712,9 +737,12 @@ pub fn partition(ctx: &Ctx, problem: &Problem) -> Result<Parts, Error> {
             Parts { fe: Some(fe_alone(&c.fe)?), mf: Some(mf_alone(&c.mf)?) }
         }
         Problem::Coupled(c) => {
-            let (pgraph, pw) = efg::particle_graph(&c.mf.cloud);
-            let pairs = coupling::r_pairs(&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
-            let (fe, mf) = ctx.agree(partition::joint(&c.fe.mesh, &c.fe.graph, &pgraph, &pw, &pairs, &ctx.world).map_err(Error::from))?;
+            // the particles' graphs on rank 0 alone
+            let make = || {
+                let (p_graph, p_work) = efg::particle_graph(&c.mf.cloud);
+                partition::JointGraphs { p_graph, p_work, pairs: coupling::r_pairs(&c.fe.mesh, &c.glue.ov, &c.mf.cloud) }
+            };
+            let (fe, mf) = ctx.agree(partition::joint(&c.fe.mesh, &c.fe.graph, c.mf.cloud.len(), make, &ctx.world).map_err(Error::from))?;
             Parts { fe: Some(fe), mf: Some(mf) }
         }
     })

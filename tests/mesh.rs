@@ -71,6 +71,37 @@ fn normals_point_out_of_the_box() {
 }
 
 #[test]
+fn a_ranks_own_rows_are_the_whole_lists_rows_and_orient_its_facets() {
+    // a rank keeps the cells and the neighbours of its own nodes only: those
+    // rows equal the whole lists' rows, the others are empty, and a facet
+    // with one own node (its first or not) still finds its cell
+    let m = box_mesh([0.0; 3], [1.0; 3], &[3, 2, 2]);
+    let (nc, ng) = (m.node_cells(), m.node_graph(&m.node_cells()));
+    let own = |v: usize| m.coords[v][0] > 0.5;
+    let (nc_own, ng_own) = (m.node_cells_where(own), m.node_graph(&m.node_cells_where(own)));
+    assert_eq!(ng.keep_rows(own).idx, ng_own.idx);
+    assert_eq!(nc.keep_rows(own).ptr, nc_own.ptr);
+    let (mut kept, mut dropped) = (0, 0);
+    for v in 0..m.n_nodes() {
+        if own(v) {
+            assert_eq!(nc_own.row(v), nc.row(v), "node {v}");
+            assert_eq!(ng_own.row(v), ng.row(v), "node {v}");
+            kept += 1;
+        } else {
+            assert!(nc_own.row(v).is_empty() && ng_own.row(v).is_empty(), "node {v}");
+            dropped += 1;
+        }
+    }
+    assert!(kept > 0 && dropped > 0);
+    let mut not_first = 0;
+    for f in (0..m.n_facets()).filter(|&f| m.facet(f).iter().any(|&v| own(v as usize))) {
+        not_first += usize::from(!own(m.facet(f)[0] as usize));
+        assert_eq!(m.facet_normal(f, &nc_own), m.facet_normal(f, &nc), "facet {f}");
+    }
+    assert!(not_first > 0, "some facet's first node is another rank's");
+}
+
+#[test]
 fn gmsh_plate_with_hole_is_read_with_its_physical_names() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/meshes/plate_hole_2d.msh");
     let m = read_gmsh(&path).unwrap();

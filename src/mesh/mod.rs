@@ -58,6 +58,22 @@ impl Csr {
     pub fn row(&self, i: usize) -> &[u32] {
         &self.idx[self.ptr[i]..self.ptr[i + 1]]
     }
+
+    /// The rows i with `keep(i)`, the others left empty (same numbering).
+    pub fn keep_rows(&self, keep: impl Fn(usize) -> bool) -> Csr {
+        let n = self.ptr.len() - 1;
+        let mut ptr = Vec::with_capacity(n + 1);
+        ptr.push(0);
+        let mut idx = Vec::new();
+        for i in 0..n {
+            if keep(i) {
+                idx.extend_from_slice(self.row(i));
+            }
+            ptr.push(idx.len());
+        }
+        idx.shrink_to_fit();
+        Csr { ptr, idx }
+    }
 }
 
 impl Mesh {
@@ -103,18 +119,25 @@ impl Mesh {
 
     /// Cells around each node.
     pub fn node_cells(&self) -> Csr {
+        self.node_cells_where(|_| true)
+    }
+
+    /// Cells around each node n with `keep(n)`; the other nodes' rows are
+    /// empty (a rank's own nodes, without the whole mesh's lists).
+    pub fn node_cells_where(&self, keep: impl Fn(usize) -> bool) -> Csr {
         let k = self.nodes_per_cell();
+        let kept: Vec<bool> = (0..self.n_nodes()).map(keep).collect();
         let mut ptr = vec![0usize; self.n_nodes() + 1];
-        for &n in &self.cells {
+        for &n in self.cells.iter().filter(|&&n| kept[n as usize]) {
             ptr[n as usize + 1] += 1;
         }
         for i in 0..self.n_nodes() {
             ptr[i + 1] += ptr[i];
         }
         let mut fill = ptr.clone();
-        let mut idx = vec![0u32; self.cells.len()];
+        let mut idx = vec![0u32; ptr[self.n_nodes()]];
         for (c, nodes) in self.cells.chunks_exact(k).enumerate() {
-            for &n in nodes {
+            for &n in nodes.iter().filter(|&&n| kept[n as usize]) {
                 idx[fill[n as usize]] = c as u32;
                 fill[n as usize] += 1;
             }
@@ -122,7 +145,9 @@ impl Mesh {
         Csr { ptr, idx }
     }
 
-    /// Nodes sharing a cell with each node (the node itself excluded), sorted.
+    /// Nodes sharing a cell with each node (the node itself excluded),
+    /// sorted; the rows of the nodes that `node_cells` leaves empty are
+    /// empty.
     pub fn node_graph(&self, node_cells: &Csr) -> Csr {
         let mut ptr = Vec::with_capacity(self.n_nodes() + 1);
         ptr.push(0);
@@ -159,7 +184,9 @@ impl Mesh {
             cross(sub(p[1], p[0]), sub(p[2], p[0]))
         };
         // The cell containing all facet nodes; its remaining node is inside.
-        let cell = node_cells.row(nodes[0] as usize).iter().copied().find(|&c| nodes.iter().all(|n| self.cell(c as usize).contains(n)));
+        // (It is listed at each of them; `node_cells` may keep some nodes' rows only.)
+        let holds = |c: u32| nodes.iter().all(|n| self.cell(c as usize).contains(n));
+        let cell = nodes.iter().find_map(|&n| node_cells.row(n as usize).iter().copied().find(|&c| holds(c)));
         if let Some(c) = cell {
             let inner = self.cell(c as usize).iter().find(|n| !nodes.contains(n)).copied().expect("a cell has one node off each facet");
             if dot(nrm, sub(self.coords[inner as usize], p[0])) > 0.0 {

@@ -2,7 +2,8 @@
 //!
 //! The nodal graph (nodes sharing a cell) is cut into `size` parts with
 //! `METIS_PartGraphKway` on rank 0 and broadcast, so every rank sees the same
-//! partition. Nodes are renumbered part by part (natural order inside a part),
+//! partition. The graphs that only METIS reads (the particles', the joint
+//! one) are made on rank 0 alone, and on one rank none is made. Nodes are renumbered part by part (natural order inside a part),
 //! so rank r owns the contiguous range `node_start[r]..node_start[r+1]`.
 //! A cell belongs to the part of its first node (for box meshes, the lowest
 //! corner of its quad/hexahedron, so all cells of one hexahedron stay together).
@@ -41,50 +42,84 @@ impl Partition {
     }
 }
 
-/// Partitions the nodal graph of the FE mesh; collective over `comm`.
+/// Partitions the nodal graph of the FE mesh; collective over `comm`. The
+/// graph is read on rank 0 alone.
 pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
-    let mut p = partition_graph(graph, None, comm)?;
+    let parts = comm.size() as usize;
+    let n = mesh.n_nodes();
+    if n < parts {
+        return Err(PartitionError::TooSmall { nodes: n, ranks: parts });
+    }
+    let (node_part, cut) = on_root(comm, n, || cut_graph(graph, &[], parts))?;
+    let mut p = from_parts(parts, node_part, cut[0] as usize);
     p.cell_part = (0..mesh.n_cells()).map(|c| p.node_part[mesh.cell(c)[0] as usize]).collect();
     Ok(p)
 }
 
-/// Partitions any graph (vertex weights optional: the work per vertex) into
-/// one part per rank, with METIS on rank 0, broadcast; collective.
-pub fn partition_graph(graph: &Csr, vwgt: Option<&[i32]>, comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
+/// Partitions a graph of `n` vertices into one part per rank, with METIS on
+/// rank 0, broadcast; collective. `make` gives the graph and its vertex
+/// weights (the work per vertex, or empty): it runs on rank 0 alone and
+/// only on more than one rank, so no other rank ever holds the graph.
+pub fn partition_graph(n: usize, make: impl FnOnce() -> (Csr, Vec<i32>), comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
     let parts = comm.size() as usize;
-    let n = graph.ptr.len() - 1;
     if n < parts {
         return Err(PartitionError::TooSmall { nodes: n, ranks: parts });
     }
-    let w: Vec<metis::Idx> = vwgt.map(|w| w.iter().map(|&x| x.max(1) as metis::Idx).collect()).unwrap_or_default();
-    let node_part = metis_parts(graph, 1, &w, comm)?;
-    Ok(from_parts(graph, parts, node_part))
+    let (node_part, cut) = on_root(comm, n, || {
+        let (graph, w) = make();
+        cut_graph(&graph, &w, parts)
+    })?;
+    Ok(from_parts(parts, node_part, cut[0] as usize))
 }
 
-/// Partitions the FE nodes and the particles together (collective): one
-/// graph of the FE nodal graph, the particle graph and an edge per coupled
-/// pair (FE node, particle), with two METIS constraints, the FE nodes' count
-/// and the particles' work `p_work`, so both assembly phases balance and
-/// the glue between the two stays on few ranks.
+/// METIS on one graph (one constraint, optional vertex weights): the parts
+/// and the edge cut.
+fn cut_graph(graph: &Csr, w: &[i32], parts: usize) -> Result<(Vec<u32>, [u64; 2]), PartitionError> {
+    let w: Vec<metis::Idx> = w.iter().map(|&x| x.max(1) as metis::Idx).collect();
+    let part = metis_kway(graph, 1, parts, &w)?;
+    let cut = edge_cut(graph, &part);
+    Ok((part, [cut, 0]))
+}
+
+/// What [`joint`] cuts besides the FE graph: the particle graph, the
+/// particles' work (one weight each) and the coupled pairs (FE node,
+/// particle).
+pub struct JointGraphs {
+    pub p_graph: Csr,
+    pub p_work: Vec<i32>,
+    pub pairs: Vec<(u32, u32)>,
+}
+
+/// Partitions the FE nodes and the `n_p` particles together (collective):
+/// one graph of the FE nodal graph, the particle graph and an edge per
+/// coupled pair (FE node, particle), with two METIS constraints, the FE
+/// nodes' count and the particles' work, so both assembly phases balance
+/// and the glue between the two stays on few ranks. `make` gives the
+/// particles' graphs; like the FE graph, it is used on rank 0 alone.
 pub fn joint(
     mesh: &Mesh,
     fe_graph: &Csr,
-    p_graph: &Csr,
-    p_work: &[i32],
-    pairs: &[(u32, u32)],
+    n_p: usize,
+    make: impl FnOnce() -> JointGraphs,
     comm: &SimpleCommunicator,
 ) -> Result<(Partition, Partition), PartitionError> {
     let parts = comm.size() as usize;
-    let (n_fe, n_p) = (fe_graph.ptr.len() - 1, p_graph.ptr.len() - 1);
+    let n_fe = mesh.n_nodes();
     if n_fe.min(n_p) < parts {
         return Err(PartitionError::TooSmall { nodes: n_fe.min(n_p), ranks: parts });
     }
-    let joint = joint_graph(fe_graph, p_graph, pairs);
-    let w = joint_weights(n_fe, p_work);
-    let all = metis_parts(&joint, 2, &w, comm)?;
-    let mut fe = from_parts(fe_graph, parts, all[..n_fe].to_vec());
+    let (all, cut) = on_root(comm, n_fe + n_p, || {
+        let JointGraphs { p_graph, p_work, pairs } = make();
+        let joint = joint_graph(fe_graph, &p_graph, &pairs);
+        drop(pairs);
+        let all = metis_kway(&joint, 2, parts, &joint_weights(n_fe, &p_work))?;
+        drop(joint);
+        let cut = [edge_cut(fe_graph, &all[..n_fe]), edge_cut(&p_graph, &all[n_fe..])];
+        Ok((all, cut))
+    })?;
+    let mut fe = from_parts(parts, all[..n_fe].to_vec(), cut[0] as usize);
     fe.cell_part = (0..mesh.n_cells()).map(|c| fe.node_part[mesh.cell(c)[0] as usize]).collect();
-    Ok((fe, from_parts(p_graph, parts, all[n_fe..].to_vec())))
+    Ok((fe, from_parts(parts, all[n_fe..].to_vec(), cut[1] as usize)))
 }
 
 /// The graph of [`joint`]: FE nodes 0..n_fe, then the particles, with the
@@ -130,15 +165,24 @@ pub fn metis_kway(graph: &Csr, ncon: usize, parts: usize, w: &[metis::Idx]) -> R
     Ok(part.into_iter().map(|p| p as u32).collect())
 }
 
-/// [`metis_kway`] on rank 0, the parts broadcast; collective.
-fn metis_parts(graph: &Csr, ncon: usize, w: &[metis::Idx], comm: &SimpleCommunicator) -> Result<Vec<u32>, PartitionError> {
+/// `cut` on rank 0 (the parts of the `n` vertices and up to two edge
+/// cuts), broadcast; collective. On one rank nothing is cut: every vertex
+/// is in part 0 and `cut` does not run.
+fn on_root(
+    comm: &SimpleCommunicator,
+    n: usize,
+    cut: impl FnOnce() -> Result<(Vec<u32>, [u64; 2]), PartitionError>,
+) -> Result<(Vec<u32>, [u64; 2]), PartitionError> {
     let parts = comm.size() as usize;
-    let mut node_part = vec![0u32; graph.ptr.len() - 1];
+    let (mut node_part, mut cuts) = (vec![0u32; n], [0u64; 2]);
     let mut status: i32 = 0;
     let mut msg = String::new();
     if parts > 1 && comm.rank() == 0 {
-        match metis_kway(graph, ncon, parts, w) {
-            Ok(p) => node_part = p,
+        match cut() {
+            Ok((p, c)) => {
+                assert_eq!(p.len(), n, "a part for every vertex");
+                (node_part, cuts) = (p, c);
+            }
             Err(PartitionError::Metis { msg: m, .. }) => {
                 status = 1;
                 msg = m;
@@ -156,13 +200,24 @@ fn metis_parts(graph: &Csr, ncon: usize, w: &[metis::Idx], comm: &SimpleCommunic
     }
     if parts > 1 {
         root.broadcast_into(&mut node_part[..]);
+        root.broadcast_into(&mut cuts[..]);
     }
-    Ok(node_part)
+    Ok((node_part, cuts))
 }
 
-/// The partition of `graph` into `parts` given the part of each vertex:
-/// vertices renumbered part by part, and the edge cut.
-pub fn from_parts(graph: &Csr, parts: usize, node_part: Vec<u32>) -> Partition {
+/// The edges of `graph` whose ends lie in different parts.
+pub fn edge_cut(graph: &Csr, node_part: &[u32]) -> u64 {
+    let mut cut = 0;
+    for a in 0..node_part.len() {
+        cut += graph.row(a).iter().filter(|&&b| (b as usize) > a && node_part[a] != node_part[b as usize]).count() as u64;
+    }
+    cut
+}
+
+/// The partition into `parts` given the part of each vertex (and the edge
+/// cut, counted by whoever held the graph): vertices renumbered part by
+/// part.
+pub fn from_parts(parts: usize, node_part: Vec<u32>, edge_cut: usize) -> Partition {
     let n = node_part.len();
     let mut count = vec![0usize; parts + 1];
     for &p in &node_part {
@@ -180,14 +235,6 @@ pub fn from_parts(graph: &Csr, parts: usize, node_part: Vec<u32>) -> Partition {
         fill[p as usize] += 1;
         new_of_old[old] = new as u32;
         old_of_new[new] = old as u32;
-    }
-    let mut edge_cut = 0;
-    for a in 0..n {
-        for &b in graph.row(a) {
-            if (b as usize) > a && node_part[a] != node_part[b as usize] {
-                edge_cut += 1;
-            }
-        }
     }
     Partition { parts, node_part, new_of_old, old_of_new, node_start, cell_part: Vec::new(), edge_cut }
 }

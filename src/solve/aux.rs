@@ -35,7 +35,8 @@
 //! goes to the owner of the particle nearest to it. The mesh and the cloud
 //! are replicated, so every rank computes the same partition. The full mesh
 //! is made again from the scene for the build and freed after it (the
-//! coupled problem keeps Ω_I's mesh and the box's cells of the full one).
+//! coupled problem keeps Ω_I's mesh and the box's cells of the full one);
+//! a rank lists the cells and the neighbours of its own nodes only.
 use crate::assembly::{fe_pattern, stiffness_csr};
 use crate::constraints;
 use crate::coupling::{self, Locator};
@@ -56,7 +57,7 @@ pub struct AuxSpace {
 
 /// The nodes of the full mesh over the ranks: FE nodes with their FE
 /// owner, core nodes with the owner of their nearest particle.
-fn aux_partition(full: &Mesh, c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32], graph: &crate::mesh::Csr) -> Partition {
+fn aux_partition(full: &Mesh, c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32]) -> Partition {
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
     let cloud = &c.mf.cloud;
     let mut near = Vec::new();
@@ -71,7 +72,8 @@ fn aux_partition(full: &Mesh, c: &Coupled, parts: &Parts, ranks: usize, reduced:
             r => fe_part.node_part[r as usize],
         })
         .collect();
-    partition::from_parts(graph, ranks, node_part)
+    // (its edge cut is not counted: nothing reads it)
+    partition::from_parts(ranks, node_part, 0)
 }
 
 /// P and A_aux on this rank's rows (collective: the matrices are made).
@@ -83,10 +85,11 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     let full = &crate::problem::build_mesh(scene)?;
     assert_eq!(full.n_cells(), c.glue.ov_full.removed.len(), "the full mesh made again is the one Ξ was found on");
     let reduced = coupling::kept_nodes(full, &c.glue.ov_full.removed);
-    let node_cells = full.node_cells();
-    let graph = full.node_graph(&node_cells);
-    let aux = aux_partition(full, c, parts, layout.ranks(), &reduced, &graph);
+    let aux = aux_partition(full, c, parts, layout.ranks(), &reduced);
     let own = Layout::of(d, &aux, rank);
+    // the cells and the neighbours of this rank's nodes only
+    let node_cells = full.node_cells_where(|v| aux.node_part[v] as usize == rank);
+    let graph = full.node_graph(&node_cells);
     let aux_dofs = own.nodes.start * d..own.nodes.end * d;
     // held: the scene's Dirichlet conditions on the full mesh
     let mut held = vec![false; full.n_nodes() * d];
@@ -96,6 +99,7 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     // A_aux: the P1 stiffness of the full mesh, held rows and columns
     // removed (the row keeps its diagonal)
     let pattern = fe_pattern(&graph, &aux, &own);
+    drop(graph);
     let materials = PerCell::new(&scene.materials(), d, full.n_cells(), |e| (full.centroid(e), full.group_of(e)));
     let k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
     drop(pattern);
