@@ -290,7 +290,7 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 );
                 assert_eq!(s["visibility_tests"].as_f64().unwrap() > 0.0, cracked, "{name}: crack code runs only with a crack");
                 assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
-                if ["schur", "schur_amg", "schur_aux"].iter().any(|p| s["solver"] == *p) {
+                if ["schur", "schur_amg", "schur_aux", "schur_patch"].iter().any(|p| s["solver"] == *p) {
                     assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: the Schur preset solves by fieldsplit");
                 } else {
                     assert_eq!(s["solver"], "direct", "{name}: a coupled scene solves by fieldsplit/Schur or MUMPS");
@@ -932,13 +932,54 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     assert_eq!((s["solver"].as_str(), s["particles"].as_f64()), (Some("schur_aux"), Some(27.0)), "{s}");
     solve(2, "coupled_mms_3d", &two, &[&square[..], &["solver.rtol=1e-12"]].concat(), &[]);
     println!("square P: schur_aux vs MUMPS {:e}, 1 vs 2 ranks {:e}", compare(&one, &m, 1e-8), compare(&two, &one, 1e-10));
+    // particles finer than the FE cells (12³ cells, δ = 0.6h, 2 layers):
+    // femfree chooses "schur_patch", the auxiliary space with SOR and a
+    // block smoother (PCASM: each FE node of Ξ with the particles near it,
+    // an LU each) around it; no MUMPS, MUMPS's answer (at a tight rtol: at
+    // the default the particles differ by 5e-8), 1 = 2 ranks, and
+    // a tenth of "schur_aux"'s outer iterations (36 against 448 measured)
+    let fine = ["mesh.cells=[12,12,12]", "meshfree.spacing=0.05", "coupling.layers=2"];
+    let d = out_dir("patch");
+    let mut args = vec!["run".to_string(), scene("coupled_mms_3d"), "--out".into(), d.to_str().unwrap().into(), "-ksp_view".into()];
+    for s in &fine {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    let text = ok_run(2, &args.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    assert!(
+        ["type: mg", "type: composite", "type: asm", "type: sor", "type: hypre"].iter().all(|t| text.contains(t))
+            && !text.to_lowercase().contains("mumps"),
+        "the patch smoother around the auxiliary space, no MUMPS:\n{text}"
+    );
+    let s = summary(&d);
+    assert_eq!(s["solver"], "schur_patch");
+    let patch = f(&s, "coupling.saddle.outer_iterations");
+    let m = out_dir("patch-direct");
+    solve(2, "coupled_mms_3d", &m, &[&fine[..], &["solver.preset=\"direct\""]].concat(), &[]);
+    let a = out_dir("patch-aux");
+    let aux = f(
+        &solve(2, "coupled_mms_3d", &a, &[&fine[..], &["solver.preset=\"schur_aux\""]].concat(), &[]),
+        "coupling.saddle.outer_iterations",
+    );
+    // (1 = 2 ranks to 1e-10 at rtol 1e-14: at 1e-12 the particles differ by
+    // 1.5e-9, the patches being swept one after the other on one rank and
+    // on both ranks at once on two)
+    let tight = [&fine[..], &["solver.rtol=1e-14"]].concat();
+    let (one, two) = (out_dir("patch-one-rank"), out_dir("patch-two-ranks"));
+    solve(1, "coupled_mms_3d", &one, &tight, &[]);
+    solve(2, "coupled_mms_3d", &two, &tight, &[]);
+    println!(
+        "δ = 0.6h: schur_patch {patch} outer iterations against schur_aux's {aux}; vs MUMPS {:e}, 1 vs 2 ranks {:e}",
+        compare(&two, &m, 1e-8),
+        compare(&two, &one, 1e-10)
+    );
+    assert!(patch < 0.2 * aux, "{patch} against {aux}");
     // femfree keeps MUMPS on the meshfree block where AMG is measured to fail
     let sc = scene("coupled_mms_3d");
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
         ("meshfree.dilatation=2.2", "dilatation > 1.8"),
         ("meshfree.E=1.0", "more than one material"),
-        ("meshfree.spacing=0.0625", "finer than 2/3 of an FE cell"),
+        ("meshfree.spacing=0.0625", "finer than 0.52 of an FE cell"),
     ] {
         let text = ok_run(1, &["check", &sc, "--set", set]);
         assert!(text.contains("solver     schur (") && text.contains(why), "{set}:\n{text}");

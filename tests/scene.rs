@@ -162,7 +162,8 @@ fn overrides_reach_any_key() {
 
 // Requirement (issue 11): a coupled scene that names no preset gets MUMPS
 // in 2D, where it is measured fastest, and in 3D the factorisation-free
-// "schur_aux" only where AMG is measured to work
+// "schur_aux" only where AMG is measured to work, "schur_patch" where the
+// particles are finer than the FE cells
 // ("schur_amg" with springs, which the auxiliary space lacks); a named
 // preset wins, and "schur_amg" and "schur_aux" need a coupled scene.
 #[test]
@@ -171,9 +172,12 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let s = load("coupled_mms_3d.toml", &[]).unwrap();
     assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurAux, 10.0));
     assert!(s.solver.chosen.is_some_and(|w| w.contains("lattice")));
-    // 2/3 of a cell is still the factorisation-free route
-    let s = load("coupled_mms_3d.toml", &["meshfree.spacing=0.08333333333333333"]).unwrap();
-    assert_eq!(s.solver.preset, Preset::SchurAux);
+    // particles finer than 0.9 of a cell (2/3, and 0.55) get the block smoother
+    for spacing in ["meshfree.spacing=0.08333333333333333", "meshfree.spacing=0.06875"] {
+        let s = load("coupled_mms_3d.toml", &[spacing]).unwrap();
+        assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurPatch, 10.0), "{spacing}");
+        assert!(s.solver.chosen.is_some_and(|w| w.contains("block smoother")), "{spacing}: {:?}", s.solver.chosen);
+    }
     let sprung = load("coupled_mms_3d.toml", &["spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
     assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAmg, 10.0));
     assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
@@ -200,15 +204,17 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Separate), "{set}");
     }
     // on a Gmsh mesh, the cells where the patch lies (the shaft's box:
-    // 0.151, so 0.1 is finer than 2/3 of a cell and 0.11 is not)
+    // 0.151, so 0.075 is finer than 0.52 of a cell, 0.1 than 0.9, and 0.14
+    // is not)
     let shaft = |spacing: &str| {
         let set = ["!crack", "!solver", "meshfree.dilatation=1.6", spacing];
         load("crack_shaft_shoulder_3d.toml", &set).unwrap().solver
     };
-    let s = shaft("meshfree.spacing=0.1");
+    let s = shaft("meshfree.spacing=0.075");
     assert_eq!((s.preset, s.augment), (Preset::Schur, 100.0));
     assert!(s.chosen.is_some_and(|w| w.contains("finer")), "{:?}", s.chosen);
-    assert_eq!(shaft("meshfree.spacing=0.11").preset, Preset::SchurAux);
+    assert_eq!(shaft("meshfree.spacing=0.1").preset, Preset::SchurPatch);
+    assert_eq!(shaft("meshfree.spacing=0.14").preset, Preset::SchurAux);
     // in 2D one factorisation of the whole saddle point, cracks or not
     for (name, set) in [("crack_edge_tension_2d.toml", &[][..]), ("coupled_mms_2d.toml", &["!solver"][..])] {
         let s = load(name, set).unwrap();
@@ -219,7 +225,7 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));
     let s = load("coupled_mms_3d.toml", &["solver.preset=\"schur\"", "solver.augment=5"]).unwrap();
     assert_eq!((s.solver.preset, s.solver.augment, s.solver.chosen), (Preset::Schur, 5.0, None));
-    for p in ["schur_amg", "schur_aux"] {
+    for p in ["schur_amg", "schur_aux", "schur_patch"] {
         let e = load("fe_cube.toml", &[&format!("solver.preset=\"{p}\"")]).unwrap_err().to_string();
         assert!(e.contains("solver.preset") && e.contains(&format!("\"{p}\"")) && e.contains("no [coupling]"), "{e}");
     }

@@ -169,6 +169,66 @@ impl<'m> Ksp<'m> {
         }
     }
 
+    /// After [`Ksp::two_level`]: when the fine level's smoother of split
+    /// `which` is PCASM, or a PCCOMPOSITE that holds one (from the
+    /// options; a composite named without its PCs gets SOR and PCASM),
+    /// gives it this rank's subdomains, `patches()`, made only then.
+    /// Returns whether one took them.
+    pub fn patch_smoother(&mut self, which: usize, patches: impl FnOnce() -> Vec<Subdomain>) -> Result<bool> {
+        // SAFETY: valid handles (sub_ksp); the level's PC is not set up yet,
+        // so its subdomains may be set; PETSc references each IS (ours are
+        // dropped after, the array is read during the call only).
+        unsafe {
+            let Some(sub) = self.sub_ksp(which)? else { return Ok(false) };
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(sub, &mut pc))?;
+            if pc_type(pc)? != "mg" {
+                return Ok(false);
+            }
+            let mut smooth: ffi::KSP = std::ptr::null_mut();
+            chk!(PCMGGetSmoother(pc, 1, &mut smooth))?;
+            // the level's options are read at the PC's set-up: read them now
+            chk!(KSPSetFromOptions(smooth))?;
+            let mut lpc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(smooth, &mut lpc))?;
+            let mut asm = Vec::new();
+            match pc_type(lpc)?.as_str() {
+                "asm" => asm.push(lpc),
+                "composite" => {
+                    let mut n: Int = 0;
+                    chk!(PCCompositeGetNumberPC(lpc, &mut n))?;
+                    if n == 0 {
+                        // a composite named without its PCs: SOR, then the patches
+                        chk!(PCCompositeAddPCType(lpc, ffi::PCSOR.as_ptr().cast()))?;
+                        chk!(PCCompositeAddPCType(lpc, ffi::PCASM.as_ptr().cast()))?;
+                        chk!(PCSetFromOptions(lpc))?;
+                        n = 2;
+                    }
+                    for i in 0..n {
+                        let mut p: ffi::PC = std::ptr::null_mut();
+                        chk!(PCCompositeGetPC(lpc, i, &mut p))?;
+                        if pc_type(p)? == "asm" {
+                            asm.push(p);
+                        }
+                    }
+                }
+                _ => {}
+            }
+            if asm.is_empty() {
+                return Ok(false);
+            }
+            let patches = patches();
+            let outer = patches.iter().map(|p| IndexSet::seq(&p.rows)).collect::<Result<Vec<_>>>()?;
+            let inner = patches.iter().map(|p| IndexSet::seq(&p.own)).collect::<Result<Vec<_>>>()?;
+            let mut raw: Vec<ffi::IS> = outer.iter().map(|p| p.raw).collect();
+            let mut raw_in: Vec<ffi::IS> = inner.iter().map(|p| p.raw).collect();
+            for &p in &asm {
+                chk!(PCASMSetLocalSubdomains(p, raw.len() as Int, raw.as_mut_ptr(), raw_in.as_mut_ptr()))?;
+            }
+            Ok(true)
+        }
+    }
+
     /// The KSP of split `which` when the PC is a set-up PCFIELDSPLIT.
     ///
     /// # Safety
@@ -260,6 +320,27 @@ impl<'m> Ksp<'m> {
 ///
 /// # Safety
 /// `pc` must be a valid PC handle.
+/// A subdomain of PCASM on this rank: its rows (a split's global rows,
+/// sorted; other ranks' among them) and those of them this rank owns, where
+/// its correction is kept (restricted additive Schwarz across the ranks).
+pub struct Subdomain {
+    pub rows: Vec<Int>,
+    pub own: Vec<Int>,
+}
+
+/// The type of a PC.
+///
+/// # Safety
+/// `pc` must be a valid handle.
+unsafe fn pc_type(pc: ffi::PC) -> Result<String> {
+    let mut pt: *const std::os::raw::c_char = std::ptr::null();
+    // SAFETY: valid handle (caller); PETSc returns a static string or null.
+    unsafe {
+        chk!(PCGetType(pc, &mut pt))?;
+        Ok(if pt.is_null() { String::new() } else { CStr::from_ptr(pt).to_string_lossy().into_owned() })
+    }
+}
+
 unsafe fn is_fieldsplit(pc: ffi::PC) -> bool {
     let mut pt: *const std::os::raw::c_char = std::ptr::null();
     // SAFETY: valid handle (caller); PETSc returns a static string or null.

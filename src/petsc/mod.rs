@@ -18,7 +18,7 @@ mod vec;
 
 pub use error::PetscError;
 pub use is::IndexSet;
-pub use ksp::{Ksp, SolveReport};
+pub use ksp::{Ksp, SolveReport, Subdomain};
 pub use log::{Stage, StageGuard};
 pub use mat::{MatStats, Matrix};
 pub use options::Options;

@@ -199,6 +199,12 @@ pub enum Preset {
     /// cost it little.
     #[serde(rename = "schur_aux")]
     SchurAux,
+    /// `"schur_aux"` with a block smoother around its SOR sweep: each FE
+    /// node of Ξ solved with the particles near it (src/solve/aux.rs,
+    /// `patches`), for particles finer than the FE cells of Ξ. The blocks
+    /// are small dense LUs of a fixed size; nothing else is factorised.
+    #[serde(rename = "schur_patch")]
+    SchurPatch,
 }
 
 impl Preset {
@@ -211,17 +217,19 @@ impl Preset {
             Preset::Schur => "schur",
             Preset::SchurAmg => "schur_amg",
             Preset::SchurAux => "schur_aux",
+            Preset::SchurPatch => "schur_patch",
         }
     }
 
     /// The fieldsplit/Schur solve of the saddle point (either u preconditioner).
     pub fn is_schur(self) -> bool {
-        matches!(self, Preset::Schur | Preset::SchurAmg | Preset::SchurAux)
+        matches!(self, Preset::Schur | Preset::SchurAmg | Preset::SchurAux | Preset::SchurPatch)
     }
 
-    /// A Schur fieldsplit whose u split has no factorisation.
+    /// A Schur fieldsplit whose u split has no factorisation that grows
+    /// with the problem.
     pub fn is_factorisation_free(self) -> bool {
-        matches!(self, Preset::SchurAmg | Preset::SchurAux)
+        matches!(self, Preset::SchurAmg | Preset::SchurAux | Preset::SchurPatch)
     }
 }
 
@@ -967,14 +975,24 @@ fn temperature_data(thermal: Option<&crate::thermal::Thermal>) -> Option<Data> {
 /// at 2.2 in 3D and 489-687 at 2.5 in 2D).
 pub const AMG_DILATATION: f64 = 1.8;
 
-/// The finest particle spacing, in FE cells, at which the factorisation-
-/// free routes are chosen: the point smoother of their u preconditioner
-/// falls behind when many particles share an FE cell (`coupled_mms_3d` on
-/// 16³ cells, 2 layers, `"schur_aux"`: 55 outer iterations at δ = h, 79
-/// at 0.8h, 163 at 2h/3, 325 at 0.62h, 612 at 0.57h, none in 1000 at h/2;
-/// `"schur"` takes 24–27 at every δ. README "Large coupled runs,
-/// thirteenth part").
-pub const AUX_SPACING: f64 = 2.0 / 3.0;
+/// The finest particle spacing, in FE cells, at which `"schur_aux"`'s
+/// point smoother is chosen: it falls behind when many particles share an
+/// FE cell. `coupled_mms_3d` on 16³ cells, 2 layers, 2 ranks, outer
+/// iterations and solve time at δ/h = 1, 0.8, 2/3, 0.57, 0.53, 0.5
+/// (README "Large coupled runs, sixteenth part"):
+///
+/// | route | 1 | 0.8 | 2/3 | 0.57 | 0.53 | 0.5 |
+/// |---|---|---|---|---|---|---|
+/// | `"schur_aux"` | 55, 0.73 s | 79, 1.54 s | 163, 4.18 s | 611, 22.1 s | none in 1000 | none |
+/// | `"schur_patch"` | 29, 1.11 s | 24, 1.28 s | 25, 2.65 s | 48, 5.95 s | 60, 8.94 s | 143, 25.8 s |
+/// | `"schur"` (MUMPS) | 26, 2.28 s | 26, 3.33 s | 26, 6.72 s | 26, 13.4 s | 27, 14.3 s | 27, 18.8 s |
+pub const AUX_SPACING: f64 = 0.9;
+
+/// The finest particle spacing, in FE cells, at which a factorisation-free
+/// route is chosen (`"schur_patch"`; `"schur"` below, the faster at h/2 in
+/// the table of [`AUX_SPACING`], though 2.4 times heavier: 1 321 against
+/// 541 MiB).
+pub const PATCH_SPACING: f64 = 0.52;
 
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point (the Schur routes' outer counts
@@ -983,8 +1001,9 @@ pub const AUX_SPACING: f64 = 2.0 / 3.0;
 /// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
 /// or jittered cloud whose supports span at most [`AMG_DILATATION`]
 /// spacings, one material, no crack, particles no finer than
-/// [`AUX_SPACING`] of the FE cells where they lie, on a box or a Gmsh
-/// mesh), else with MUMPS on the meshfree + Ξ block.
+/// [`PATCH_SPACING`] of the FE cells where they lie, on a box or a Gmsh
+/// mesh; below [`AUX_SPACING`] with the block smoother of
+/// `"schur_patch"`), else with MUMPS on the meshfree + Ξ block.
 #[allow(clippy::too_many_arguments)]
 fn coupled_preset(
     v: &V,
@@ -1019,34 +1038,45 @@ fn coupled_preset(
     if !cracks.is_empty() {
         return Ok((Preset::Schur, "a crack (AMG is not measured there)"));
     }
-    if finer_than_aux(v, mesh, mf)? {
+    let fine = finest_spacing(v, mesh, mf)?;
+    if fine < PATCH_SPACING {
         return Ok((
             Preset::Schur,
-            "particles finer than 2/3 of an FE cell, where the factorisation-free routes are measured not to converge",
+            "particles finer than 0.52 of an FE cell, where the factorisation-free routes are measured slower than MUMPS or not to converge",
         ));
     }
     if springs {
         // the auxiliary space is held by the Dirichlet conditions alone
         return Ok((Preset::SchurAmg, "springs (the auxiliary space of \"schur_aux\" has none)"));
     }
+    if fine < AUX_SPACING {
+        return Ok((
+            Preset::SchurPatch,
+            "particles finer than 0.9 of an FE cell: the auxiliary space with a block smoother on Ξ's nodes and their particles",
+        ));
+    }
     Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack, no springs"))
 }
 
-/// Whether some patch's particles are finer than [`AUX_SPACING`] of the FE
-/// cells where it lies: a box mesh's cell side, or a Gmsh mesh's cell size
-/// in the patch ([`place::cell_size_in`]; the mesh is read here, as only
-/// a scene that names no preset and passes every other test asks).
-fn finer_than_aux(v: &V, mesh: Option<&MeshSpec>, mf: &MeshfreeSpec) -> Result<bool, SceneError> {
+/// The finest particle spacing among the patches, in FE cells where each
+/// lies: a box mesh's cell side, or a Gmsh mesh's cell size in the patch
+/// ([`place::cell_size_in`]; the mesh is read here, as only a scene that
+/// names no preset and passes every other test asks). Infinite without a
+/// mesh or a cell size.
+fn finest_spacing(v: &V, mesh: Option<&MeshSpec>, mf: &MeshfreeSpec) -> Result<f64, SceneError> {
+    let finest = |h: &dyn Fn(&crate::scene::Patch) -> Option<f64>| {
+        mf.patches.iter().filter_map(|p| h(p).map(|h| p.spacing / h)).fold(f64::INFINITY, f64::min)
+    };
     Ok(match mesh {
         Some(MeshSpec::Box { min, max, cells }) => {
             let h = place::cell_size(cells.len(), *min, *max, cells);
-            mf.patches.iter().any(|p| p.spacing < AUX_SPACING * h)
+            finest(&|_| Some(h))
         }
         Some(MeshSpec::Gmsh { file }) => {
             let m = crate::mesh::read_gmsh(file).map_err(|e| v.err("mesh.file", file.display(), e.to_string()))?;
-            mf.patches.iter().any(|p| place::cell_size_in(&m, p.min, p.max).is_some_and(|h| p.spacing < AUX_SPACING * h))
+            finest(&|p| place::cell_size_in(&m, p.min, p.max))
         }
-        None => false,
+        None => f64::INFINITY,
     })
 }
 
@@ -1071,7 +1101,8 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>) -> Result<Sol
         "schur" if coupled => Preset::Schur,
         "schur_amg" if coupled => Preset::SchurAmg,
         "schur_aux" if coupled => Preset::SchurAux,
-        o @ ("schur" | "schur_amg" | "schur_aux") => {
+        "schur_patch" if coupled => Preset::SchurPatch,
+        o @ ("schur" | "schur_amg" | "schur_aux" | "schur_patch") => {
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
@@ -1082,7 +1113,7 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>) -> Result<Sol
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
-                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\", \"schur_aux\" or \"schur_amg\"",
+                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\", \"schur_aux\", \"schur_patch\" or \"schur_amg\"",
             ))
         }
     };

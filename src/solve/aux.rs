@@ -1,4 +1,5 @@
-//! The auxiliary space of the u split: P1 on the full mesh.
+//! The auxiliary space of the u split: P1 on the full mesh, and the
+//! patches of its block smoother.
 //!
 //! One BoomerAMG V-cycle on A_γ (FE nodes and particles together) takes 1.5
 //! to 3 times more outer iterations when the particles sit off the FE nodes
@@ -29,7 +30,10 @@
 //! - **S** is a smoother on A_γ itself (options of the prefix
 //!   `fieldsplit_u_mg_levels_`): it takes what P cannot represent, the
 //!   particles' misfit against the interpolant, which the penalty makes
-//!   stiff.
+//!   stiff. Where many particles share an FE cell of Ξ a point sweep does
+//!   not reach that misfit: `"schur_patch"` puts a block smoother between
+//!   two SOR sweeps, each FE node of Ξ solved together with the particles
+//!   around it ([`patches`]; README "Large coupled runs, sixteenth part").
 //!
 //! Ownership: an FE node stays with its FE owner, a node of the core alone
 //! goes to the owner of the particle nearest to it. The mesh and the cloud
@@ -44,7 +48,7 @@ use crate::layout::{BlockLayout, Layout};
 use crate::material::PerCell;
 use crate::mesh::Mesh;
 use crate::partition::{self, Partition};
-use crate::petsc::{Int, Matrix};
+use crate::petsc::{Int, Matrix, Subdomain};
 use crate::problem::{Coupled, Parts};
 use crate::scene::Scene;
 use crate::Error;
@@ -185,4 +189,55 @@ fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
         })
         .collect();
     Locator::new(full, cells)
+}
+
+/// The patches of `"schur_patch"`'s block smoother on A_γ (PCASM's
+/// subdomains, in the u space's rows): each of this rank's FE nodes on Ξ
+/// with the particles within its nearest FE neighbour's distance (h on a
+/// box mesh), all d components. Particles of other ranks are in it, its
+/// correction is kept on this rank's rows: without them a rank's border
+/// cuts the patches (`coupled_mms_3d`, 16³, δ = h/2: 640 outer
+/// iterations against 143 with them, 116 on one rank). Measured on `crack_block_3d` (δ =
+/// 0.55h): 0.7, 1 and 1.3 times that radius take 147, 105 and 96 outer
+/// iterations in 7.6, 6.4 and 8.3 s. What the point smoother cannot reach
+/// is there: many particles tied by the penalty γBᵀW⁻¹B to few FE nodes.
+pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomain> {
+    let d = layout.dim;
+    let rank = layout.rank;
+    let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
+    let (fe_own, mf_own) = (fe_part.owned_nodes(rank), mf_part.owned_nodes(rank));
+    let u_first = layout.u_space_first();
+    let coords = &c.fe.mesh.coords;
+    let dist = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let mut near = Vec::new();
+    let mut out = Vec::new();
+    for &v in &c.glue.ov.nodes {
+        let p = fe_part.new_of_old[v as usize] as usize;
+        if !fe_own.contains(&p) {
+            continue;
+        }
+        let x = &coords[v as usize];
+        // (an own node's row of the graph is kept)
+        // (the particles a lattice puts at just that distance are in)
+        let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
+        let radius = h * (1.0 + 1e-9);
+        let mut own: Vec<Int> = (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect();
+        c.mf.cloud.within(x, radius, &mut near);
+        let mut all = own.clone();
+        for &a in &near {
+            let q = mf_part.new_of_old[a as usize] as usize;
+            let u = |k: usize| match layout.space(layout.mf(q, k)) {
+                crate::layout::Space::U(i) => i as Int,
+                crate::layout::Space::Lm(_) => unreachable!("a particle's row is in the u space"),
+            };
+            all.extend((0..d).map(u));
+            if mf_own.contains(&q) {
+                own.extend((0..d).map(u));
+            }
+        }
+        all.sort_unstable();
+        own.sort_unstable();
+        out.push(Subdomain { rows: all, own });
+    }
+    out
 }

@@ -99,6 +99,17 @@ pub fn preset_options(p: Preset) -> &'static str {
             "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 -fieldsplit_u_mg_levels_pc_type sor -fieldsplit_u_mg_coarse_ksp_type preonly ",
             boomeramg!("fieldsplit_u_mg_coarse_")
         )),
+        // the same, with the smoother SOR, then the patches (PCASM on
+        // femfree's subdomains, one after the other within a rank, an LU
+        // each), then SOR again; the composite's two PCs are femfree's
+        // (Ksp::patch_smoother), so the options name none
+        Preset::SchurPatch => schur!("upper", concat!(
+            "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 ",
+            "-fieldsplit_u_mg_levels_pc_type composite -fieldsplit_u_mg_levels_pc_composite_type symmetric_multiplicative ",
+            "-fieldsplit_u_mg_levels_sub_1_pc_asm_local_type multiplicative -fieldsplit_u_mg_levels_sub_1_sub_ksp_type preonly -fieldsplit_u_mg_levels_sub_1_sub_pc_type lu ",
+            "-fieldsplit_u_mg_coarse_ksp_type preonly ",
+            boomeramg!("fieldsplit_u_mg_coarse_")
+        )),
     }
 }
 
@@ -265,6 +276,7 @@ pub fn solve_problem(
                 gamma: scene.solver.augment,
                 nest: scene.solver.nest,
                 aux: Box::new(|| aux::build(scene, c, parts, layout)),
+                patches: Box::new(|| aux::patches(c, parts, layout)),
             };
             let (rep, times) = saddle::solve(ctx, &sys.a, &sys.b, &mut sys.x, spec)?;
             Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })

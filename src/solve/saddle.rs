@@ -26,7 +26,7 @@ use super::SolveTimes;
 use crate::assembly::system::coordinates;
 use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
-use crate::petsc::{IndexSet, Int, Ksp, Matrix, SolveReport, Vector};
+use crate::petsc::{IndexSet, Int, Ksp, Matrix, SolveReport, Subdomain, Vector};
 use crate::sparse::LocalCsr;
 use crate::Error;
 
@@ -51,6 +51,9 @@ pub struct Saddle<'a> {
     /// The auxiliary space of a two-level u split (`-fieldsplit_u_pc_type
     /// mg`), built only when the options ask for one.
     pub aux: Box<dyn FnOnce() -> Result<super::aux::AuxSpace, Error> + 'a>,
+    /// The patches of a block smoother on A_γ (`-fieldsplit_u_mg_levels_pc_type
+    /// asm`, or a composite with one), made only when the options ask.
+    pub patches: Box<dyn FnOnce() -> Vec<Subdomain> + 'a>,
 }
 
 /// What the iterative saddle-point solve did.
@@ -103,6 +106,8 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
     if super::collective(ctx, ksp.split_pc_type(0))?.as_deref() == Some("mg") {
         aux = ctx.agree((s.aux)())?;
         super::collective(ctx, ksp.two_level(0, &aux.interp, &aux.op))?;
+        // a block smoother's patches, when its options name one
+        super::collective(ctx, ksp.patch_smoother(0, s.patches))?;
     }
     // a fieldsplit on u (the default) splits it into FE and particles
     let is_fe = IndexSet::stride(u_first, n_fe, d)?;
