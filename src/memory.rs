@@ -103,6 +103,35 @@ const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 1_385.0];
 const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 13_940.0];
 const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 
+/// `"schur_patch"`'s block smoother, per multiplier node (its patch) and
+/// per particle in a patch, at dilatation 1.6: PCASM's copy of the patch's
+/// rows of A_γ against the union of the patches (its multiplicative sweep
+/// needs it), the patch's matrix, LU, scatters and work vectors. A
+/// particle's share grows as its support's volume, as its row does. Fitted
+/// to `coupled_mms_3d` on 16³ cells, 2 layers, 2 ranks, the peak per rank
+/// above `"schur_aux"`'s at δ/h = 1, 0.8, 2/3, 0.57 (68, 88, 148 and 236
+/// MiB: 0.19–0.67 MiB per patch, about linear in its particles). A Gmsh
+/// mesh's cell size is not known from the scene file: its patches are
+/// taken as at δ/h = [`crate::scene::PATCH_SPACING`], the finest the
+/// route is chosen for.
+const PATCH_PER_NODE: f64 = 64.0 * 1024.0;
+const PATCH_PER_PARTICLE: f64 = 32.0 * 1024.0;
+
+/// The particles within h of an FE node of Ξ (a patch of `"schur_patch"`),
+/// for the scene's finest patch of particles.
+fn patch_particles(scene: &Scene, dim: usize) -> f64 {
+    let Some(mf) = &scene.meshfree else { return 0.0 };
+    let ratio = match &scene.mesh {
+        Some(MeshSpec::Box { min, max, cells }) => {
+            let h = crate::scene::place::cell_size(cells.len(), *min, *max, cells);
+            mf.patches.iter().map(|p| p.spacing / h).fold(f64::INFINITY, f64::min)
+        }
+        _ => crate::scene::PATCH_SPACING,
+    };
+    let ball = if dim == 3 { 4.0 / 3.0 * std::f64::consts::PI } else { std::f64::consts::PI };
+    ball / ratio.powi(dim as i32)
+}
+
 /// Right-preconditioned GMRES keeps one vector per outer iteration, up to
 /// its restart (300 in 2D, [`crate::solve::RESTART_3D`] in 3D). The outer
 /// count is not flat in h: about 1.5 n^{1/3} for "schur_amg" (66, 73 and
@@ -188,10 +217,16 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
     if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {
         let (fe, mf, lm) = (fe_nodes * d, particles * d, band_nodes * d);
         let support = scene.meshfree.as_ref().map_or(1.0, |m| (m.dilatation / 1.6).powi(dim as i32));
+        let patches = if scene.solver.preset == crate::scene::Preset::SchurPatch {
+            band_nodes * (PATCH_PER_NODE + PATCH_PER_PARTICLE * patch_particles(scene, dim) * support)
+        } else {
+            0.0
+        };
         let distributed = fe * FE_COUPLED_AMG_PER_DOF[i]
             + mf * MF_COUPLED_AMG_PER_DOF[i] * support
             + lm * LM_COUPLED_AMG_PER_DOF[i]
-            + krylov(fe + mf + lm, dim);
+            + krylov(fe + mf + lm, dim)
+            + patches;
         return Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key };
     }
     let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
