@@ -3,8 +3,9 @@
 //! The nodal graph (nodes sharing a cell) is cut into `size` parts with
 //! `METIS_PartGraphKway` on rank 0 and broadcast, so every rank sees the same
 //! partition. The graphs that only METIS reads (the particles', the joint
-//! one) are made on rank 0 alone, and on one rank none is made. Nodes are renumbered part by part (natural order inside a part),
-//! so rank r owns the contiguous range `node_start[r]..node_start[r+1]`.
+//! one) are made on rank 0 alone, and on one rank none is made. Nodes are
+//! renumbered part by part (natural order inside a part), so rank r owns
+//! the contiguous range `node_start[r]..node_start[r+1]`.
 //! A cell belongs to the part of its first node (for box meshes, the lowest
 //! corner of its quad/hexahedron, so all cells of one hexahedron stay together).
 use mpi::topology::SimpleCommunicator;
