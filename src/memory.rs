@@ -122,10 +122,7 @@ const PATCH_PER_PARTICLE: f64 = 32.0 * 1024.0;
 fn patch_particles(scene: &Scene, dim: usize) -> f64 {
     let Some(mf) = &scene.meshfree else { return 0.0 };
     let ratio = match &scene.mesh {
-        Some(MeshSpec::Box { min, max, cells }) => {
-            let h = crate::scene::place::cell_size(cells.len(), *min, *max, cells);
-            mf.patches.iter().map(|p| p.spacing / h).fold(f64::INFINITY, f64::min)
-        }
+        Some(MeshSpec::Box { min, max, cells }) => crate::scene::finest_on_box(mf, *min, *max, cells),
         _ => crate::scene::PATCH_SPACING,
     };
     let ball = if dim == 3 { 4.0 / 3.0 * std::f64::consts::PI } else { std::f64::consts::PI };

@@ -47,12 +47,7 @@ impl Partition {
 /// graph is read on rank 0 alone.
 pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
     let parts = comm.size() as usize;
-    let n = mesh.n_nodes();
-    if n < parts {
-        return Err(PartitionError::TooSmall { nodes: n, ranks: parts });
-    }
-    let (node_part, cut) = on_root(comm, n, || cut_graph(graph, &[], parts))?;
-    let mut p = from_parts(parts, node_part, cut[0] as usize);
+    let mut p = one_graph(mesh.n_nodes(), comm, || cut_graph(graph, &[], parts))?;
     p.cell_part = (0..mesh.n_cells()).map(|c| p.node_part[mesh.cell(c)[0] as usize]).collect();
     Ok(p)
 }
@@ -63,13 +58,23 @@ pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<
 /// only on more than one rank, so no other rank ever holds the graph.
 pub fn partition_graph(n: usize, make: impl FnOnce() -> (Csr, Vec<i32>), comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
     let parts = comm.size() as usize;
+    one_graph(n, comm, || {
+        let (graph, w) = make();
+        cut_graph(&graph, &w, parts)
+    })
+}
+
+/// The partition of one graph of `n` vertices that `cut` cuts on rank 0.
+fn one_graph(
+    n: usize,
+    comm: &SimpleCommunicator,
+    cut: impl FnOnce() -> Result<(Vec<u32>, [u64; 2]), PartitionError>,
+) -> Result<Partition, PartitionError> {
+    let parts = comm.size() as usize;
     if n < parts {
         return Err(PartitionError::TooSmall { nodes: n, ranks: parts });
     }
-    let (node_part, cut) = on_root(comm, n, || {
-        let (graph, w) = make();
-        cut_graph(&graph, &w, parts)
-    })?;
+    let (node_part, cut) = on_root(comm, n, cut)?;
     Ok(from_parts(parts, node_part, cut[0] as usize))
 }
 
@@ -207,7 +212,7 @@ fn on_root(
 }
 
 /// The edges of `graph` whose ends lie in different parts.
-pub fn edge_cut(graph: &Csr, node_part: &[u32]) -> u64 {
+fn edge_cut(graph: &Csr, node_part: &[u32]) -> u64 {
     let mut cut = 0;
     for a in 0..node_part.len() {
         cut += graph.row(a).iter().filter(|&&b| (b as usize) > a && node_part[a] != node_part[b as usize]).count() as u64;

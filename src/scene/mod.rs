@@ -1068,16 +1068,20 @@ fn finest_spacing(v: &V, mesh: Option<&MeshSpec>, mf: &MeshfreeSpec) -> Result<f
         mf.patches.iter().filter_map(|p| h(p).map(|h| p.spacing / h)).fold(f64::INFINITY, f64::min)
     };
     Ok(match mesh {
-        Some(MeshSpec::Box { min, max, cells }) => {
-            let h = place::cell_size(cells.len(), *min, *max, cells);
-            finest(&|_| Some(h))
-        }
+        Some(MeshSpec::Box { min, max, cells }) => finest_on_box(mf, *min, *max, cells),
         Some(MeshSpec::Gmsh { file }) => {
             let m = crate::mesh::read_gmsh(file).map_err(|e| v.err("mesh.file", file.display(), e.to_string()))?;
             finest(&|p| place::cell_size_in(&m, p.min, p.max))
         }
         None => f64::INFINITY,
     })
+}
+
+/// [`finest_spacing`] on a box mesh `min..max` of `cells` (no file read):
+/// the finest patch's spacing over the cell side.
+pub fn finest_on_box(mf: &MeshfreeSpec, min: [f64; 3], max: [f64; 3], cells: &[usize]) -> f64 {
+    let h = place::cell_size(cells.len(), min, max, cells);
+    mf.patches.iter().map(|p| p.spacing / h).fold(f64::INFINITY, f64::min)
 }
 
 /// How femfree chooses the preset of a coupled scene, and why.
