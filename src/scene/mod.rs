@@ -1077,7 +1077,7 @@ fn finest_spacing(v: &V, mesh: Option<&MeshSpec>, mf: &MeshfreeSpec) -> Result<f
     })
 }
 
-/// [`finest_spacing`] on a box mesh `min..max` of `cells` (no file read):
+/// `finest_spacing` on a box mesh `min..max` of `cells` (no file read):
 /// the finest patch's spacing over the cell side.
 pub fn finest_on_box(mf: &MeshfreeSpec, min: [f64; 3], max: [f64; 3], cells: &[usize]) -> f64 {
     let h = place::cell_size(cells.len(), min, max, cells);
