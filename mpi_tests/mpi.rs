@@ -977,7 +977,6 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     let sc = scene("coupled_mms_3d");
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
-        ("meshfree.dilatation=2.2", "dilatation > 1.8"),
         ("meshfree.E=1.0", "more than one material"),
         ("meshfree.spacing=0.0625", "finer than 0.52 of an FE cell"),
     ] {
@@ -986,6 +985,38 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     }
     let text = ok_run(1, &["check", &sc, "--set", "solver.preset=\"schur\""]);
     assert!(text.contains("solver     schur (rtol") && !text.contains("chosen"), "a named preset wins:\n{text}");
+}
+
+// Requirement (issue 11, item 2): wide supports and cracks in 3D are
+// solved without a factorisation: femfree chooses "schur_patch", whose
+// patches then cover the meshfree core too (each core node with its
+// particles); MUMPS's answer, 1 = 2 ranks, and the core's patches take
+// crack_block_3d (dilatation 2.2) from 94 to 67 outer iterations (measured
+// on 2 ranks at rtol 1e-10; 81 at 1e-12)
+#[test]
+fn a_cracked_block_with_wide_supports_is_solved_without_a_factorisation() {
+    let d = out_dir("crack-block-patch");
+    let args =
+        ["run", &scene("crack_block_3d"), "--out", d.to_str().unwrap(), "--set", "!solver", "--set", "solver.rtol=1e-12", "-ksp_view"];
+    let text = ok_run(2, &args);
+    assert!(
+        ["type: mg", "type: composite", "type: asm", "type: hypre"].iter().all(|t| text.contains(t))
+            && !text.to_lowercase().contains("mumps"),
+        "the patch smoother around the auxiliary space, no MUMPS:\n{text}"
+    );
+    let s = summary(&d);
+    assert_eq!(s["solver"], "schur_patch");
+    assert!(s["solver_chosen"].as_str().is_some_and(|w| w.contains("dilatation")), "{s}");
+    let its = f(&s, "coupling.saddle.outer_iterations");
+    let (m, one) = (out_dir("crack-block-direct"), out_dir("crack-block-patch-one"));
+    solve(2, "crack_block_3d", &m, &["solver.preset=\"direct\""], &[]);
+    solve(1, "crack_block_3d", &one, &["!solver", "solver.rtol=1e-12"], &[]);
+    println!(
+        "crack_block_3d, schur_patch: {its} outer iterations; vs MUMPS {:e}, 1 vs 2 ranks {:e}",
+        compare(&d, &m, 1e-8),
+        compare(&d, &one, 1e-9)
+    );
+    assert!(its < 90.0, "{its}: the core's patches missing? (94 at rtol 1e-10 without them)");
 }
 
 #[test]

@@ -117,16 +117,21 @@ const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 const PATCH_PER_NODE: f64 = 64.0 * 1024.0;
 const PATCH_PER_PARTICLE: f64 = 32.0 * 1024.0;
 
-/// The particles within h of an FE node of Ξ (a patch of `"schur_patch"`),
-/// for the scene's finest patch of particles.
-fn patch_particles(scene: &Scene, dim: usize) -> f64 {
-    let Some(mf) = &scene.meshfree else { return 0.0 };
+/// The patches of `"schur_patch"` and the particles within h of each, for
+/// the scene's finest patch of particles: one per FE node of Ξ, and, where
+/// the supports are wide (dilatation above
+/// [`crate::scene::AMG_DILATATION`]), one per node of the core too (about
+/// the particles × (δ/h)^d nodes in the box, Ξ's included).
+fn patches(scene: &Scene, dim: usize, particles: f64, band_nodes: f64) -> (f64, f64) {
+    let Some(mf) = &scene.meshfree else { return (0.0, 0.0) };
     let ratio = match &scene.mesh {
         Some(MeshSpec::Box { min, max, cells }) => crate::scene::finest_on_box(mf, *min, *max, cells),
         _ => crate::scene::PATCH_SPACING,
     };
     let ball = if dim == 3 { 4.0 / 3.0 * std::f64::consts::PI } else { std::f64::consts::PI };
-    ball / ratio.powi(dim as i32)
+    let per_node = 1.0 / ratio.powi(dim as i32);
+    let nodes = if mf.dilatation > crate::scene::AMG_DILATATION { band_nodes.max(particles / per_node) } else { band_nodes };
+    (nodes, ball * per_node)
 }
 
 /// Right-preconditioned GMRES keeps one vector per outer iteration, up to
@@ -215,7 +220,8 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         let (fe, mf, lm) = (fe_nodes * d, particles * d, band_nodes * d);
         let support = scene.meshfree.as_ref().map_or(1.0, |m| (m.dilatation / 1.6).powi(dim as i32));
         let patches = if scene.solver.preset == crate::scene::Preset::SchurPatch {
-            band_nodes * (PATCH_PER_NODE + PATCH_PER_PARTICLE * patch_particles(scene, dim) * support)
+            let (nodes, each) = patches(scene, dim, particles, band_nodes);
+            nodes * (PATCH_PER_NODE + PATCH_PER_PARTICLE * each * support)
         } else {
             0.0
         };

@@ -169,6 +169,29 @@ impl Glue {
         self.inner.find(&self.boxed, x).map(|(c, l)| (self.boxed_cells[c as usize], l))
     }
 
+    /// The nodes of the meshfree core (the full mesh's nodes that no cell
+    /// of Ω_I holds), each with its nearest neighbour's distance along the
+    /// core's cells.
+    pub fn core_nodes(&self) -> Vec<([f64; 3], f64)> {
+        let n = self.boxed.n_nodes();
+        let mut in_omega_i = vec![false; n];
+        let mut h = vec![f64::INFINITY; n];
+        for (k, &c) in self.boxed_cells.iter().enumerate() {
+            let cell = self.boxed.cell(k);
+            let kept = !self.ov_full.removed[c as usize];
+            for (i, &a) in cell.iter().enumerate() {
+                in_omega_i[a as usize] |= kept;
+                for &b in &cell[i + 1..] {
+                    let (xa, xb) = (&self.boxed.coords[a as usize], &self.boxed.coords[b as usize]);
+                    let d = (0..3).map(|j| (xa[j] - xb[j]).powi(2)).sum::<f64>().sqrt();
+                    h[a as usize] = h[a as usize].min(d);
+                    h[b as usize] = h[b as usize].min(d);
+                }
+            }
+        }
+        (0..n).filter(|&v| !in_omega_i[v]).map(|v| (self.boxed.coords[v], h[v])).collect()
+    }
+
     /// α_II = 1 − α_I (1 without weighting).
     pub fn alpha_ii(&self, x: &[f64; 3]) -> f64 {
         match self.weights {

@@ -163,7 +163,8 @@ fn overrides_reach_any_key() {
 // Requirement (issue 11): a coupled scene that names no preset gets MUMPS
 // in 2D, where it is measured fastest, and in 3D the factorisation-free
 // "schur_aux" only where AMG is measured to work, "schur_patch" where the
-// particles are finer than the FE cells
+// particles are finer than the FE cells, the supports are wide or a crack
+// cuts them
 // ("schur_amg" with springs, which the auxiliary space lacks); a named
 // preset wins, and "schur_amg" and "schur_aux" need a coupled scene.
 #[test]
@@ -181,6 +182,19 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let sprung = load("coupled_mms_3d.toml", &["spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
     assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAmg, 10.0));
     assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
+    // wide supports and cracks: the block smoother, its patches over the
+    // core too (aux.rs); springs (no auxiliary space) keep MUMPS there
+    let wide = load("coupled_mms_3d.toml", &["meshfree.dilatation=2.2"]).unwrap();
+    assert_eq!(wide.solver.preset, Preset::SchurPatch);
+    assert!(wide.solver.chosen.is_some_and(|w| w.contains("dilatation") && w.contains("core")), "{:?}", wide.solver.chosen);
+    for (set, why) in [(&["!solver"][..], "dilatation"), (&["!solver", "meshfree.dilatation=1.8"][..], "crack")] {
+        let s = load("crack_block_3d.toml", set).unwrap();
+        assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurPatch, 10.0), "{set:?}");
+        assert!(s.solver.chosen.is_some_and(|w| w.contains(why)), "{set:?}: {:?}", s.solver.chosen);
+    }
+    let sprung = load("coupled_mms_3d.toml", &["meshfree.dilatation=2.2", "spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
+    assert_eq!(sprung.solver.preset, Preset::Schur);
+    assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
     // its glue kept on one rank: the joint partition, unless one is named
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
     let s = load("coupled_mms_3d.toml", &["coupling.partition=\"separate\""]).unwrap();
@@ -193,7 +207,6 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert!(e.contains("coupling.transfer") && e.contains("\"nodal\"") && e.contains("\"interpolation\""), "{e}");
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
-        ("meshfree.dilatation=2.2", "dilatation"),
         ("meshfree.E=1.0", "material"),
         // 8³ cells of 1/8: particles 1/16 apart, half a cell
         ("meshfree.spacing=0.0625", "finer"),

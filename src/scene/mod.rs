@@ -1027,16 +1027,10 @@ fn coupled_preset(
         // along the fine direction: 342 CG + AMG iterations at grading 4
         return Ok((Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG"));
     }
-    if mf.dilatation > AMG_DILATATION {
-        return Ok((Preset::Schur, "meshfree.dilatation > 1.8, supports too wide for AMG"));
-    }
     if mf.young.is_some_and(|e| e != material.young) || !zones.is_empty() {
         // γ and the Schur preconditioner are scaled by material.E: at a
         // contrast of 1e-6 AMG takes 167 iterations and misses MUMPS by 2e-6
         return Ok((Preset::Schur, "more than one material"));
-    }
-    if !cracks.is_empty() {
-        return Ok((Preset::Schur, "a crack (AMG is not measured there)"));
     }
     let fine = finest_spacing(v, mesh, mf)?;
     if fine < PATCH_SPACING {
@@ -1045,9 +1039,22 @@ fn coupled_preset(
             "particles finer than 0.52 of an FE cell, where the factorisation-free routes are measured slower than MUMPS or not to converge",
         ));
     }
+    let wide = mf.dilatation > AMG_DILATATION;
     if springs {
         // the auxiliary space is held by the Dirichlet conditions alone
+        if wide || !cracks.is_empty() {
+            return Ok((Preset::Schur, "springs (no auxiliary space) with wide supports or a crack, where one AMG cycle falls behind"));
+        }
         return Ok((Preset::SchurAmg, "springs (the auxiliary space of \"schur_aux\" has none)"));
+    }
+    if wide {
+        return Ok((
+            Preset::SchurPatch,
+            "meshfree.dilatation > 1.8: the auxiliary space with a block smoother on the nodes of Ξ and of the core with their particles",
+        ));
+    }
+    if !cracks.is_empty() {
+        return Ok((Preset::SchurPatch, "a crack: the auxiliary space with a block smoother on Ξ's nodes and their particles"));
     }
     if fine < AUX_SPACING {
         return Ok((

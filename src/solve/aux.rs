@@ -202,6 +202,17 @@ fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
 /// only): 0.7, 1 and 1.3 times it take 147, 105 and 96 outer iterations
 /// in 7.6, 6.4 and 8.3 s. What the point smoother cannot reach is there:
 /// many particles tied by the penalty γBᵀW⁻¹B to few FE nodes.
+///
+/// Where the supports are wide (dilatation above
+/// [`crate::scene::AMG_DILATATION`]), each node of the meshfree core has a
+/// patch too: its particles within the same distance, the patch of the
+/// rank that owns the particle nearest to it. A wide support makes
+/// coefficient vectors that oscillate from particle to particle nearly
+/// free of energy, and a point sweep does not damp them anywhere in the
+/// cloud. Measured on 2 ranks (outer iterations, set-up + solve; README
+/// "Large coupled runs, seventeenth part"): `crack_penny_3d` 190 → 73,
+/// 30.5 → 14.7 s; `crack_block_3d` 94 → 67; at dilatation 1.6 and 1.8 the
+/// counts do not move (25 → 25, 45 → 44) and the patches cost 5–23 %.
 pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomain> {
     let d = layout.dim;
     let rank = layout.rank;
@@ -211,19 +222,11 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     let coords = &c.fe.mesh.coords;
     let dist = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
     let mut near = Vec::new();
-    let mut out = Vec::new();
-    for &v in &c.glue.ov.nodes {
-        let p = fe_part.new_of_old[v as usize] as usize;
-        if !fe_own.contains(&p) {
-            continue;
-        }
-        let x = &coords[v as usize];
-        // (an own node's row of the graph is kept)
+    // a patch: `own` (this rank's rows so far) and `all` the particles
+    // within `radius` of x, theirs and other ranks'
+    let mut patch = |x: &[f64; 3], radius: f64, mut own: Vec<Int>| {
         // (the particles a lattice puts at just that distance are in)
-        let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
-        let radius = h * (1.0 + 1e-9);
-        let mut own: Vec<Int> = (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect();
-        c.mf.cloud.within(x, radius, &mut near);
+        c.mf.cloud.within(x, radius * (1.0 + 1e-9), &mut near);
         let mut all = own.clone();
         for &a in &near {
             let q = mf_part.new_of_old[a as usize] as usize;
@@ -238,7 +241,31 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
         }
         all.sort_unstable();
         own.sort_unstable();
-        out.push(Subdomain { rows: all, own });
+        Subdomain { rows: all, own }
+    };
+    let mut out = Vec::new();
+    for &v in &c.glue.ov.nodes {
+        let p = fe_part.new_of_old[v as usize] as usize;
+        if !fe_own.contains(&p) {
+            continue;
+        }
+        let x = &coords[v as usize];
+        // (an own node's row of the graph is kept)
+        let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
+        out.push(patch(x, h, (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect()));
+    }
+    if c.mf.spec.dilatation > crate::scene::AMG_DILATATION {
+        for (x, h) in c.glue.core_nodes() {
+            let q = mf_part.new_of_old[c.mf.cloud.nearest(&x) as usize] as usize;
+            if mf_own.contains(&q) {
+                // (empty where the nearest particle is farther than h: a
+                // cloud coarser than the cells, where patches do not pay)
+                let s = patch(&x, h, Vec::new());
+                if !s.own.is_empty() {
+                    out.push(s);
+                }
+            }
+        }
     }
     out
 }
