@@ -1003,7 +1003,9 @@ pub const PATCH_SPACING: f64 = 0.52;
 /// spacings, one material, no crack, particles no finer than
 /// [`PATCH_SPACING`] of the FE cells where they lie, on a box or a Gmsh
 /// mesh; below [`AUX_SPACING`] with the block smoother of
-/// `"schur_patch"`), else with MUMPS on the meshfree + Ξ block.
+/// `"schur_patch"`, which also takes wider supports, its patches then in
+/// the core too, and cracks: README "Large coupled runs, seventeenth
+/// part"), else with MUMPS on the meshfree + Ξ block.
 #[allow(clippy::too_many_arguments)]
 fn coupled_preset(
     v: &V,

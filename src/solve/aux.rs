@@ -33,7 +33,9 @@
 //!   stiff. Where many particles share an FE cell of Ξ a point sweep does
 //!   not reach that misfit: `"schur_patch"` puts a block smoother between
 //!   two SOR sweeps, each FE node of Ξ solved together with the particles
-//!   around it ([`patches`]; README "Large coupled runs, sixteenth part").
+//!   around it ([`patches`]; README "Large coupled runs, sixteenth part"),
+//!   and where the supports are wide each node of the core with its
+//!   particles (seventeenth part).
 //!
 //! Ownership: an FE node stays with its FE owner, a node of the core alone
 //! goes to the owner of the particle nearest to it. The mesh and the cloud
