@@ -934,10 +934,12 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     println!("square P: schur_aux vs MUMPS {:e}, 1 vs 2 ranks {:e}", compare(&one, &m, 1e-8), compare(&two, &one, 1e-10));
     // particles finer than the FE cells (12³ cells, δ = 0.6h, 2 layers):
     // femfree chooses "schur_patch", the auxiliary space with SOR and a
-    // block smoother (PCASM: each FE node of Ξ with the particles near it,
-    // an LU each) around it; no MUMPS, MUMPS's answer (at a tight rtol: at
-    // the default the particles differ by 5e-8), 1 = 2 ranks, and
-    // a tenth of "schur_aux"'s outer iterations (36 against 448 measured)
+    // block smoother (femfree's sweep, a shell PC: each FE node of Ξ with
+    // the particles near it, a dense factor each) around it; no MUMPS,
+    // MUMPS's answer (at a tight rtol: at the default the particles differ
+    // by 5e-8), 1 = 2 ranks, a tenth of "schur_aux"'s outer iterations (36
+    // against 448 measured), and PCASM's multiplicative sweep on the same
+    // patches (by options), which the shell is written to equal
     let fine = ["mesh.cells=[12,12,12]", "meshfree.spacing=0.05", "coupling.layers=2"];
     let d = out_dir("patch");
     let mut args = vec!["run".to_string(), scene("coupled_mms_3d"), "--out".into(), d.to_str().unwrap().into(), "-ksp_view".into()];
@@ -946,13 +948,30 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     }
     let text = ok_run(2, &args.iter().map(|s| s.as_str()).collect::<Vec<_>>());
     assert!(
-        ["type: mg", "type: composite", "type: asm", "type: sor", "type: hypre"].iter().all(|t| text.contains(t))
+        ["type: mg", "type: composite", "type: shell", "patches", "type: sor", "type: hypre"].iter().all(|t| text.contains(t))
             && !text.to_lowercase().contains("mumps"),
         "the patch smoother around the auxiliary space, no MUMPS:\n{text}"
     );
     let s = summary(&d);
     assert_eq!(s["solver"], "schur_patch");
     let patch = f(&s, "coupling.saddle.outer_iterations");
+    let asm = [
+        "-fieldsplit_u_mg_levels_pc_composite_pcs",
+        "sor,asm",
+        "-fieldsplit_u_mg_levels_sub_1_pc_asm_local_type",
+        "multiplicative",
+        "-fieldsplit_u_mg_levels_sub_1_sub_ksp_type",
+        "preonly",
+        "-fieldsplit_u_mg_levels_sub_1_sub_pc_type",
+        "lu",
+    ];
+    let (sh, pa) = (out_dir("patch-shell"), out_dir("patch-pcasm"));
+    let tight12 = [&fine[..], &["solver.rtol=1e-12"]].concat();
+    let s_sh = solve(2, "coupled_mms_3d", &sh, &tight12, &[]);
+    let s_pa = solve(2, "coupled_mms_3d", &pa, &tight12, &asm);
+    let (i_sh, i_pa) = (f(&s_sh, "coupling.saddle.outer_iterations"), f(&s_pa, "coupling.saddle.outer_iterations"));
+    println!("the sweep against PCASM's: {i_sh} and {i_pa} outer iterations, {:e} apart", compare(&sh, &pa, 1e-10));
+    assert_eq!(i_sh, i_pa);
     let m = out_dir("patch-direct");
     solve(2, "coupled_mms_3d", &m, &[&fine[..], &["solver.preset=\"direct\""]].concat(), &[]);
     let a = out_dir("patch-aux");
@@ -1000,7 +1019,7 @@ fn a_cracked_block_with_wide_supports_is_solved_without_a_factorisation() {
         ["run", &scene("crack_block_3d"), "--out", d.to_str().unwrap(), "--set", "!solver", "--set", "solver.rtol=1e-12", "-ksp_view"];
     let text = ok_run(2, &args);
     assert!(
-        ["type: mg", "type: composite", "type: asm", "type: hypre"].iter().all(|t| text.contains(t))
+        ["type: mg", "type: composite", "type: shell", "type: hypre"].iter().all(|t| text.contains(t))
             && !text.to_lowercase().contains("mumps"),
         "the patch smoother around the auxiliary space, no MUMPS:\n{text}"
     );

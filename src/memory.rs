@@ -103,19 +103,18 @@ const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 1_385.0];
 const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 13_940.0];
 const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 
-/// `"schur_patch"`'s block smoother, per multiplier node (its patch) and
-/// per particle in a patch, at dilatation 1.6: PCASM's copy of the patch's
-/// rows of A_γ against the union of the patches (its multiplicative sweep
-/// needs it), the patch's matrix, LU, scatters and work vectors. A
+/// `"schur_patch"`'s block smoother, per patch and per particle in a
+/// patch, at dilatation 1.6: the patch's dense factor, and this rank's and
+/// the ghost rows of the patches restricted to them (`solve/patch.rs`). A
 /// particle's share grows as its support's volume, as its row does. Fitted
 /// to `coupled_mms_3d` on 16³ cells, 2 layers, 2 ranks, the peak per rank
-/// above `"schur_aux"`'s at δ/h = 1, 0.8, 2/3, 0.57 (68, 88, 148 and 236
-/// MiB: 0.19–0.67 MiB per patch, about linear in its particles). A Gmsh
-/// mesh's cell size is not known from the scene file: its patches are
-/// taken as at δ/h = [`crate::scene::PATCH_SPACING`], the finest the
-/// route is chosen for.
-const PATCH_PER_NODE: f64 = 64.0 * 1024.0;
-const PATCH_PER_PARTICLE: f64 = 32.0 * 1024.0;
+/// above `"schur_aux"`'s at δ/h = 1, 0.8, 2/3, 0.57 (16, 30, 43 and 75
+/// MiB: 48–224 KB per patch, about linear in its particles; PCASM's, the
+/// sweep before, took 68, 88, 148 and 236 MiB). A Gmsh mesh's cell size is
+/// not known from the scene file: its patches are taken as at δ/h =
+/// [`crate::scene::PATCH_SPACING`], the finest the route is chosen for.
+const PATCH_PER_NODE: f64 = 8.0 * 1024.0;
+const PATCH_PER_PARTICLE: f64 = 10.0 * 1024.0;
 
 /// The patches of `"schur_patch"` and the particles within h of each, for
 /// the scene's finest patch of particles: one per FE node of Ξ, and, where

@@ -5,6 +5,7 @@ use std::marker::PhantomData;
 use super::error::chk;
 use super::is::IndexSet;
 use super::mat::Matrix;
+use super::shell::Smoother;
 use super::vec::Vector;
 use super::{comm_world, Int, Result};
 use femfree_ffi as ffi;
@@ -170,14 +171,22 @@ impl<'m> Ksp<'m> {
     }
 
     /// After [`Ksp::two_level`]: when the fine level's smoother of split
-    /// `which` is PCASM, or a PCCOMPOSITE that holds one (from the
-    /// options; a composite named without its PCs gets SOR and PCASM),
-    /// gives it this rank's subdomains, `patches()`, made only then.
-    /// Returns whether one took them.
-    pub fn patch_smoother(&mut self, which: usize, patches: impl FnOnce() -> Vec<Subdomain>) -> Result<bool> {
+    /// `which` is a PCCOMPOSITE (from the options), gives it this rank's
+    /// patches, `patches()`, made only then. A composite named without its
+    /// PCs gets SOR and a shell PC that sweeps the patches, `sweep(patches)`;
+    /// a PCASM or a shell PC named among its PCs by the options (or as the
+    /// smoother itself) gets them too (the first shell only). Returns
+    /// whether one took them.
+    pub fn patch_smoother(
+        &mut self,
+        which: usize,
+        patches: impl FnOnce() -> Vec<Subdomain>,
+        sweep: impl FnOnce(Vec<Subdomain>) -> Box<dyn Smoother>,
+    ) -> Result<bool> {
         // SAFETY: valid handles (sub_ksp); the level's PC is not set up yet,
-        // so its subdomains may be set; PETSc references each IS (ours are
-        // dropped after, the array is read during the call only).
+        // so its subdomains and the shell's type may be set; PETSc
+        // references each IS (ours are dropped after, the array is read
+        // during the call only).
         unsafe {
             let Some(sub) = self.sub_ksp(which)? else { return Ok(false) };
             let mut pc: ffi::PC = std::ptr::null_mut();
@@ -187,43 +196,70 @@ impl<'m> Ksp<'m> {
             }
             let mut smooth: ffi::KSP = std::ptr::null_mut();
             chk!(PCMGGetSmoother(pc, 1, &mut smooth))?;
-            // the level's options are read at the PC's set-up: read them now
-            chk!(KSPSetFromOptions(smooth))?;
             let mut lpc: ffi::PC = std::ptr::null_mut();
             chk!(KSPGetPC(smooth, &mut lpc))?;
-            let mut asm = Vec::new();
-            match pc_type(lpc)?.as_str() {
-                "asm" => asm.push(lpc),
-                "composite" => {
+            // a composite adds the PCs its options name each time it reads
+            // them (PCSetFromOptions_Composite), and PCMG reads the level's
+            // options at set-up and at its own: once it has them, they are
+            // not named again
+            let once = || -> Result<()> {
+                if pc_type(lpc)? == "composite" {
                     let mut n: Int = 0;
                     chk!(PCCompositeGetNumberPC(lpc, &mut n))?;
-                    if n == 0 {
-                        // a composite named without its PCs: SOR, then the patches
-                        chk!(PCCompositeAddPCType(lpc, ffi::PCSOR.as_ptr().cast()))?;
-                        chk!(PCCompositeAddPCType(lpc, ffi::PCASM.as_ptr().cast()))?;
-                        chk!(PCSetFromOptions(lpc))?;
-                        n = 2;
-                    }
-                    for i in 0..n {
-                        let mut p: ffi::PC = std::ptr::null_mut();
-                        chk!(PCCompositeGetPC(lpc, i, &mut p))?;
-                        if pc_type(p)? == "asm" {
-                            asm.push(p);
-                        }
+                    if n > 0 {
+                        clear_level_option(lpc, "pc_composite_pcs")?;
                     }
                 }
-                _ => {}
+                Ok(())
+            };
+            once()?;
+            // the level's options are read at the PC's set-up: read them now
+            chk!(KSPSetFromOptions(smooth))?;
+            once()?;
+            let (mut asm, mut shells) = (Vec::new(), Vec::new());
+            let mut sort = |p: ffi::PC| -> Result<()> {
+                match pc_type(p)?.as_str() {
+                    "asm" => asm.push(p),
+                    "shell" => shells.push(p),
+                    _ => {}
+                }
+                Ok(())
+            };
+            if pc_type(lpc)? == "composite" {
+                let mut n: Int = 0;
+                chk!(PCCompositeGetNumberPC(lpc, &mut n))?;
+                if n == 0 {
+                    // a composite named without its PCs: SOR, then the sweep
+                    chk!(PCCompositeAddPCType(lpc, ffi::PCSOR.as_ptr().cast()))?;
+                    chk!(PCCompositeAddPCType(lpc, ffi::PCSHELL.as_ptr().cast()))?;
+                    chk!(PCSetFromOptions(lpc))?;
+                    n = 2;
+                }
+                for i in 0..n {
+                    let mut p: ffi::PC = std::ptr::null_mut();
+                    chk!(PCCompositeGetPC(lpc, i, &mut p))?;
+                    sort(p)?;
+                }
+            } else {
+                sort(lpc)?;
             }
-            if asm.is_empty() {
+            if asm.is_empty() && shells.is_empty() {
                 return Ok(false);
             }
             let patches = patches();
-            let outer = patches.iter().map(|p| IndexSet::seq(&p.rows)).collect::<Result<Vec<_>>>()?;
-            let inner = patches.iter().map(|p| IndexSet::seq(&p.own)).collect::<Result<Vec<_>>>()?;
-            let mut raw: Vec<ffi::IS> = outer.iter().map(|p| p.raw).collect();
-            let mut raw_in: Vec<ffi::IS> = inner.iter().map(|p| p.raw).collect();
-            for &p in &asm {
-                chk!(PCASMSetLocalSubdomains(p, raw.len() as Int, raw.as_mut_ptr(), raw_in.as_mut_ptr()))?;
+            if !asm.is_empty() {
+                let outer = patches.iter().map(|p| IndexSet::seq(&p.rows)).collect::<Result<Vec<_>>>()?;
+                let inner = patches.iter().map(|p| IndexSet::seq(&p.own)).collect::<Result<Vec<_>>>()?;
+                let mut raw: Vec<ffi::IS> = outer.iter().map(|p| p.raw).collect();
+                let mut raw_in: Vec<ffi::IS> = inner.iter().map(|p| p.raw).collect();
+                for &p in &asm {
+                    chk!(PCASMSetLocalSubdomains(p, raw.len() as Int, raw.as_mut_ptr(), raw_in.as_mut_ptr()))?;
+                }
+            }
+            // (one sweep: a second shell PC named by the options is left
+            // without one, and PETSc says so when it is applied)
+            if let Some(&p) = shells.first() {
+                super::shell::install(p, "patches", sweep(patches))?;
             }
             Ok(true)
         }
@@ -316,13 +352,11 @@ impl<'m> Ksp<'m> {
     }
 }
 
-/// Whether `pc` is a PCFIELDSPLIT.
-///
-/// # Safety
-/// `pc` must be a valid PC handle.
-/// A subdomain of PCASM on this rank: its rows (a split's global rows,
-/// sorted; other ranks' among them) and those of them this rank owns, where
-/// its correction is kept (restricted additive Schwarz across the ranks).
+/// A subdomain of a patch smoother on this rank: its rows (a split's global
+/// rows, sorted; other ranks' among them) and those of them this rank owns,
+/// where its correction is kept (restricted additive Schwarz across the
+/// ranks).
+#[derive(Clone)]
 pub struct Subdomain {
     pub rows: Vec<Int>,
     pub own: Vec<Int>,
@@ -341,6 +375,36 @@ unsafe fn pc_type(pc: ffi::PC) -> Result<String> {
     }
 }
 
+/// Removes option `name` of `pc` from the database, under its prefix and,
+/// for a multigrid level's prefix (`…_levels_1_`), under the prefix of all
+/// levels (`…_levels_`), which PETSc reads for it too.
+///
+/// # Safety
+/// `pc` must be a valid PC handle.
+unsafe fn clear_level_option(pc: ffi::PC, name: &str) -> Result<()> {
+    let mut prefix: *const std::os::raw::c_char = std::ptr::null();
+    // SAFETY: valid handle (caller); PETSc returns its prefix or null; the
+    // keys are copied by PETSc's lookup.
+    unsafe {
+        chk!(PCGetOptionsPrefix(pc, &mut prefix))?;
+        let prefix = owned(prefix);
+        let mut keys = vec![format!("-{prefix}{name}")];
+        let trimmed = prefix.trim_end_matches('_').trim_end_matches(|c: char| c.is_ascii_digit());
+        if trimmed.len() < prefix.trim_end_matches('_').len() {
+            keys.push(format!("-{trimmed}{name}"));
+        }
+        for k in keys {
+            let k = super::cstring(&k);
+            chk!(PetscOptionsClearValue(std::ptr::null_mut(), k.as_ptr()))?;
+        }
+        Ok(())
+    }
+}
+
+/// Whether `pc` is a PCFIELDSPLIT.
+///
+/// # Safety
+/// `pc` must be a valid PC handle.
 unsafe fn is_fieldsplit(pc: ffi::PC) -> bool {
     let mut pt: *const std::os::raw::c_char = std::ptr::null();
     // SAFETY: valid handle (caller); PETSc returns a static string or null.

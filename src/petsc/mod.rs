@@ -14,6 +14,7 @@ mod ksp;
 mod log;
 mod mat;
 mod options;
+mod shell;
 mod vec;
 
 pub use error::PetscError;
@@ -22,6 +23,7 @@ pub use ksp::{Ksp, SolveReport, Subdomain};
 pub use log::{Stage, StageGuard};
 pub use mat::{MatStats, Matrix};
 pub use options::Options;
+pub use shell::{Operator, Smoother};
 pub use vec::Vector;
 
 use femfree_ffi as ffi;

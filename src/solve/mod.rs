@@ -5,6 +5,7 @@
 //! inserted last). The preconditioner sees block size d and the rigid-body
 //! near-null space (BoomerAMG nodal coarsening, GAMG's smoothed aggregation).
 pub mod aux;
+pub mod patch;
 pub mod saddle;
 
 use crate::assembly::system::System;
@@ -99,14 +100,13 @@ pub fn preset_options(p: Preset) -> &'static str {
             "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 -fieldsplit_u_mg_levels_pc_type sor -fieldsplit_u_mg_coarse_ksp_type preonly ",
             boomeramg!("fieldsplit_u_mg_coarse_")
         )),
-        // the same, with the smoother SOR, then the patches (PCASM on
-        // femfree's subdomains, one after the other within a rank, an LU
-        // each), then SOR again; the composite's two PCs are femfree's
-        // (Ksp::patch_smoother), so the options name none
+        // the same, with the smoother SOR, then the patches (femfree's
+        // sweep, patch.rs: one after the other within a rank, a dense
+        // factor each), then SOR again; the composite's two PCs are
+        // femfree's (Ksp::patch_smoother), so the options name none
         Preset::SchurPatch => schur!("upper", concat!(
             "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 ",
             "-fieldsplit_u_mg_levels_pc_type composite -fieldsplit_u_mg_levels_pc_composite_type symmetric_multiplicative ",
-            "-fieldsplit_u_mg_levels_sub_1_pc_asm_local_type multiplicative -fieldsplit_u_mg_levels_sub_1_sub_ksp_type preonly -fieldsplit_u_mg_levels_sub_1_sub_pc_type lu ",
             "-fieldsplit_u_mg_coarse_ksp_type preonly ",
             boomeramg!("fieldsplit_u_mg_coarse_")
         )),

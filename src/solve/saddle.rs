@@ -107,7 +107,7 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
         aux = ctx.agree((s.aux)())?;
         super::collective(ctx, ksp.two_level(0, &aux.interp, &aux.op))?;
         // a block smoother's patches, when its options name one
-        super::collective(ctx, ksp.patch_smoother(0, s.patches))?;
+        super::collective(ctx, ksp.patch_smoother(0, s.patches, |p| Box::new(super::patch::PatchSweep::new(p))))?;
     }
     // a fieldsplit on u (the default) splits it into FE and particles
     let is_fe = IndexSet::stride(u_first, n_fe, d)?;
