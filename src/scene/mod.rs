@@ -979,19 +979,20 @@ pub const AMG_DILATATION: f64 = 1.8;
 /// point smoother is chosen: it falls behind when many particles share an
 /// FE cell. `coupled_mms_3d` on 16³ cells, 2 layers, 2 ranks, outer
 /// iterations and solve time at δ/h = 1, 0.8, 2/3, 0.57, 0.53, 0.5
-/// (README "Large coupled runs, sixteenth part"):
+/// (README "Large coupled runs", sixteenth and seventeenth parts; the patch
+/// sweep femfree's own):
 ///
 /// | route | 1 | 0.8 | 2/3 | 0.57 | 0.53 | 0.5 |
 /// |---|---|---|---|---|---|---|
 /// | `"schur_aux"` | 55, 0.73 s | 79, 1.54 s | 163, 4.18 s | 611, 22.1 s | none in 1000 | none |
-/// | `"schur_patch"` | 29, 1.11 s | 24, 1.28 s | 25, 2.65 s | 48, 5.95 s | 60, 8.94 s | 143, 25.8 s |
+/// | `"schur_patch"` | 29, 0.95 s | 24, 1.03 s | 25, 1.93 s | 48, 5.01 s | 71, 9.48 s | 143, 23.8 s |
 /// | `"schur"` (MUMPS) | 26, 2.28 s | 26, 3.33 s | 26, 6.72 s | 26, 13.4 s | 27, 14.3 s | 27, 18.8 s |
 pub const AUX_SPACING: f64 = 0.9;
 
 /// The finest particle spacing, in FE cells, at which a factorisation-free
 /// route is chosen (`"schur_patch"`; `"schur"` below, the faster at h/2 in
-/// the table of [`AUX_SPACING`], though 2.4 times heavier: 1 321 against
-/// 541 MiB).
+/// the table of [`AUX_SPACING`], though 4.1 times heavier: 1 321 against
+/// 319 MiB).
 pub const PATCH_SPACING: f64 = 0.52;
 
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS

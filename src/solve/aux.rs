@@ -193,13 +193,13 @@ fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
     Locator::new(full, cells)
 }
 
-/// The patches of `"schur_patch"`'s block smoother on A_γ (PCASM's
-/// subdomains, in the u space's rows): each of this rank's FE nodes on Ξ
-/// with the particles within its nearest FE neighbour's distance (h on a
-/// box mesh), all d components. Particles of other ranks are in it, its
-/// correction is kept on this rank's rows: without them a rank's border
-/// cuts the patches (`coupled_mms_3d`, 16³, δ = h/2: 640 outer
-/// iterations against 143 with them, 116 on one rank). The radius, on
+/// The patches of `"schur_patch"`'s block smoother on A_γ (the sweep's of
+/// [`super::patch`], or a PCASM's subdomains; in the u space's rows): each
+/// of this rank's FE nodes on Ξ with the particles within its nearest FE
+/// neighbour's distance (h on a box mesh), all d components. Particles of
+/// other ranks are in it, its correction is kept on this rank's rows:
+/// without them a rank's border cuts the patches (`coupled_mms_3d`, 16³,
+/// δ = h/2: 640 outer iterations against 143 with them, 116 on one rank). The radius, on
 /// `crack_block_3d` (δ = 0.55h, dilatation 1.8, each rank's own particles
 /// only): 0.7, 1 and 1.3 times it take 147, 105 and 96 outer iterations
 /// in 7.6, 6.4 and 8.3 s. What the point smoother cannot reach is there:
