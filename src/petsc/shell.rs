@@ -83,7 +83,7 @@ impl Operator {
     /// The dense square blocks of the operator on `sets` (sorted global
     /// rows, any rank's), each given to `each` as (its index, n × n values
     /// row by row). Collective: every rank calls it, with its own sets.
-    pub fn blocks(&self, sets: &[Vec<Int>], mut each: impl FnMut(usize, &[f64])) -> Result<()> {
+    pub fn blocks<S: AsRef<[Int]>>(&self, sets: &[S], mut each: impl FnMut(usize, &[f64])) -> Result<()> {
         // the ranks take as many rounds as the rank with the most sets
         let chunks = sets.len().div_ceil(BLOCKS_AT_ONCE) as Int;
         let (local, mut global) = ([chunks, chunks], [0 as Int; 2]);
@@ -93,7 +93,7 @@ impl Operator {
         for round in 0..global[1] as usize {
             let lo = (round * BLOCKS_AT_ONCE).min(sets.len());
             let hi = (lo + BLOCKS_AT_ONCE).min(sets.len());
-            let is = sets[lo..hi].iter().map(|s| IndexSet::seq(s)).collect::<Result<Vec<_>>>()?;
+            let is = sets[lo..hi].iter().map(|s| IndexSet::seq(s.as_ref())).collect::<Result<Vec<_>>>()?;
             let raw: Vec<ffi::IS> = is.iter().map(|s| s.raw).collect();
             let mut subs: *mut ffi::Mat = std::ptr::null_mut();
             // SAFETY: valid handles; PETSc returns an array of hi - lo
@@ -102,7 +102,7 @@ impl Operator {
             unsafe {
                 chk!(MatCreateSubMatrices(self.raw, raw.len() as Int, raw.as_ptr(), raw.as_ptr(), ffi::MAT_INITIAL_MATRIX, &mut subs))?;
                 for (k, set) in sets[lo..hi].iter().enumerate() {
-                    let n = set.len();
+                    let n = set.as_ref().len();
                     dense.clear();
                     dense.resize(n * n, 0.0);
                     let sub = Operator { raw: *subs.add(k) };

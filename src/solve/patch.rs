@@ -145,9 +145,12 @@ impl Smoother for PatchSweep {
             rowptr.push(cols.len());
         })?;
         (self.rowptr, self.cols, self.vals) = (rowptr, cols, vals);
-        // the patches' blocks, factored (the sparse copies freed by rounds)
-        let sets: Vec<Vec<Int>> = std::mem::take(&mut self.subdomains).into_iter().map(|s| s.rows).collect();
+        // the patches' blocks, factored (the sparse copies freed by rounds;
+        // the rows kept: PETSc sets the PC up again when its operator
+        // changes)
+        let sets: Vec<&[Int]> = self.subdomains.iter().map(|s| s.rows.as_slice()).collect();
         let mut patches = Vec::with_capacity(sets.len());
+        self.patches = Vec::new();
         op.blocks(&sets, |i, dense| {
             let n = sets[i].len();
             let a = Mat::from_fn(n, n, |r, c| dense[r * n + c]);
