@@ -173,11 +173,10 @@ impl<'m> Ksp<'m> {
     /// After [`Ksp::two_level`]: when the fine level's smoother of split
     /// `which` is a PCCOMPOSITE, a PCASM or a shell PC (from the options),
     /// gives it this rank's patches, `patches()`, made only then. A
-    /// composite named without its
-    /// PCs gets SOR and a shell PC that sweeps the patches, `sweep(patches)`;
-    /// a PCASM or a shell PC named among its PCs by the options (or as the
-    /// smoother itself) gets them too (the first shell only). Returns
-    /// whether one took them.
+    /// composite named without its PCs gets SOR and a shell PC that sweeps
+    /// the patches, `sweep(patches)`; a PCASM or a shell PC named among its
+    /// PCs by the options (or as the smoother itself) gets them too (the
+    /// first shell only). Returns whether one took them.
     pub fn patch_smoother(
         &mut self,
         which: usize,
