@@ -971,7 +971,9 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     let s_pa = solve(2, "coupled_mms_3d", &pa, &tight12, &asm);
     let (i_sh, i_pa) = (f(&s_sh, "coupling.saddle.outer_iterations"), f(&s_pa, "coupling.saddle.outer_iterations"));
     println!("the sweep against PCASM's: {i_sh} and {i_pa} outer iterations, {:e} apart", compare(&sh, &pa, 1e-10));
-    assert_eq!(i_sh, i_pa);
+    // (the same corrections in the same order; a Cholesky factor against
+    // PCASM's sparse LU may move the count by one at this rtol)
+    assert!((i_sh - i_pa).abs() <= 1.0, "{i_sh} against {i_pa}");
     let m = out_dir("patch-direct");
     solve(2, "coupled_mms_3d", &m, &[&fine[..], &["solver.preset=\"direct\""]].concat(), &[]);
     let a = out_dir("patch-aux");

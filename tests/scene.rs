@@ -182,8 +182,9 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let sprung = load("coupled_mms_3d.toml", &["spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
     assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAmg, 10.0));
     assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
-    // wide supports and cracks: the block smoother, its patches over the
-    // core too (aux.rs); springs (no auxiliary space) keep MUMPS there
+    // wide supports and cracks: the block smoother (with wide supports its
+    // patches cover the core too, aux.rs); springs (no auxiliary space)
+    // keep MUMPS there
     let wide = load("coupled_mms_3d.toml", &["meshfree.dilatation=2.2"]).unwrap();
     assert_eq!(wide.solver.preset, Preset::SchurPatch);
     assert!(wide.solver.chosen.is_some_and(|w| w.contains("dilatation") && w.contains("core")), "{:?}", wide.solver.chosen);

@@ -64,6 +64,13 @@ pub(crate) fn install_handler() -> Result<(), PetscError> {
     check(code, "PetscPushErrorHandler", file!(), line!())
 }
 
+/// Records `message` as the one the next failed call reports: for an error
+/// that a callback of ours hands back to PETSc, whose traceback records no
+/// message of its own.
+pub(crate) fn record_message(message: String) {
+    LAST.with(|l| *l.borrow_mut() = Some(message));
+}
+
 /// Turns a PETSc return code into a `Result`, taking PETSc's recorded message.
 pub(crate) fn check(code: ffi::PetscErrorCode, call: &'static str, file: &'static str, line: u32) -> Result<(), PetscError> {
     if code == 0 {

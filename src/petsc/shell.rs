@@ -84,41 +84,69 @@ impl Operator {
     /// rows, any rank's), each given to `each` as (its index, n × n values
     /// row by row). Collective: every rank calls it, with its own sets.
     pub fn blocks<S: AsRef<[Int]>>(&self, sets: &[S], mut each: impl FnMut(usize, &[f64])) -> Result<()> {
-        // the ranks take as many rounds as the rank with the most sets
+        // the ranks take as many rounds as the rank with the most sets; a
+        // rank that fails goes on taking its rounds, with no sets, so
+        // that no rank waits for it, and reports its first error after
         let chunks = sets.len().div_ceil(BLOCKS_AT_ONCE) as Int;
         let (local, mut global) = ([chunks, chunks], [0 as Int; 2]);
-        // SAFETY: two integers read, two written (the global min and max).
-        unsafe { chk!(PetscGlobalMinMaxInt(comm_world(), local.as_ptr(), global.as_mut_ptr()))? };
+        let mut comm = comm_world();
+        // SAFETY: valid handle (a Mat is a PetscObject); two integers
+        // read, two written (the global min and max).
+        unsafe {
+            chk!(PetscObjectGetComm(self.raw as ffi::PetscObject, &mut comm))?;
+            chk!(PetscGlobalMinMaxInt(comm, local.as_ptr(), global.as_mut_ptr()))?;
+        }
         let mut dense = Vec::new();
+        let mut failed: Option<PetscError> = None;
         for round in 0..global[1] as usize {
-            let lo = (round * BLOCKS_AT_ONCE).min(sets.len());
-            let hi = (lo + BLOCKS_AT_ONCE).min(sets.len());
-            let is = sets[lo..hi].iter().map(|s| IndexSet::seq(s.as_ref())).collect::<Result<Vec<_>>>()?;
+            let (lo, hi) = match failed {
+                Some(_) => (0, 0),
+                None => {
+                    let lo = (round * BLOCKS_AT_ONCE).min(sets.len());
+                    (lo, (lo + BLOCKS_AT_ONCE).min(sets.len()))
+                }
+            };
+            let is = match sets[lo..hi].iter().map(|s| IndexSet::seq(s.as_ref())).collect::<Result<Vec<_>>>() {
+                Ok(is) => is,
+                Err(e) => {
+                    failed.get_or_insert(e);
+                    Vec::new()
+                }
+            };
             let raw: Vec<ffi::IS> = is.iter().map(|s| s.raw).collect();
             let mut subs: *mut ffi::Mat = std::ptr::null_mut();
-            // SAFETY: valid handles; PETSc returns an array of hi - lo
-            // sequential matrices, destroyed below; their rows are read
-            // by MatGetRow/MatRestoreRow within the loop.
-            unsafe {
-                chk!(MatCreateSubMatrices(self.raw, raw.len() as Int, raw.as_ptr(), raw.as_ptr(), ffi::MAT_INITIAL_MATRIX, &mut subs))?;
-                for (k, set) in sets[lo..hi].iter().enumerate() {
-                    let n = set.as_ref().len();
-                    dense.clear();
-                    dense.resize(n * n, 0.0);
-                    let sub = Operator { raw: *subs.add(k) };
-                    for r in 0..n {
-                        sub.row(r as Int, |cols, vals| {
-                            for (&c, &v) in cols.iter().zip(vals) {
-                                dense[r * n + c as usize] = v;
+            // SAFETY: valid handles; PETSc returns an array of raw.len()
+            // sequential matrices, destroyed below; their rows are read by
+            // MatGetRow/MatRestoreRow within the loop.
+            let round = unsafe {
+                chk!(MatCreateSubMatrices(self.raw, raw.len() as Int, raw.as_ptr(), raw.as_ptr(), ffi::MAT_INITIAL_MATRIX, &mut subs))
+                    .and_then(|()| {
+                        let read = (|| {
+                            for (k, set) in sets[lo..lo + raw.len()].iter().enumerate() {
+                                let n = set.as_ref().len();
+                                dense.clear();
+                                dense.resize(n * n, 0.0);
+                                let sub = Operator { raw: *subs.add(k) };
+                                for r in 0..n {
+                                    sub.row(r as Int, |cols, vals| {
+                                        for (&c, &v) in cols.iter().zip(vals) {
+                                            dense[r * n + c as usize] = v;
+                                        }
+                                    })?;
+                                }
+                                each(lo + k, &dense);
                             }
-                        })?;
-                    }
-                    each(lo + k, &dense);
-                }
-                chk!(MatDestroySubMatrices(raw.len() as Int, &mut subs))?;
+                            Ok(())
+                        })();
+                        let freed = chk!(MatDestroySubMatrices(raw.len() as Int, &mut subs));
+                        read.and(freed)
+                    })
+            };
+            if let Err(e) = round {
+                failed.get_or_insert(e);
             }
         }
-        Ok(())
+        failed.map_or(Ok(()), Err)
     }
 }
 
@@ -153,38 +181,55 @@ unsafe fn shell<'a>(pc: ffi::PC) -> std::result::Result<&'a mut Shell, PetscErro
     // the PC's destroy callback.
     unsafe {
         chk!(PCShellGetContext(pc, (&mut ctx as *mut *mut Shell).cast()))?;
+        if ctx.is_null() {
+            return Err(own_error(ffi::PETSC_ERR_ARG_WRONGSTATE, "PCShellGetContext", "a shell PC without femfree's context"));
+        }
         Ok(&mut *ctx)
     }
 }
 
-fn code(r: Result<()>) -> ffi::PetscErrorCode {
-    match r {
-        Ok(()) => 0,
-        Err(e) => e.code,
+/// Runs a callback's body and returns PETSc's code: 0, the error's code
+/// (its message recorded again for the caller's `chk!`), or PETSC_ERR_LIB
+/// for a panic, which must not cross into PETSc.
+fn guarded(body: impl FnOnce() -> Result<()>) -> ffi::PetscErrorCode {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(body)) {
+        Ok(Ok(())) => 0,
+        Ok(Err(e)) => {
+            super::error::record_message(format!("{} (in {} at {}:{})", e.message, e.call, e.file, e.line));
+            e.code
+        }
+        Err(p) => {
+            let what = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default();
+            super::error::record_message(format!("femfree's shell preconditioner failed: {what}"));
+            ffi::PETSC_ERR_LIB as ffi::PetscErrorCode
+        }
     }
+}
+
+/// An error of this module's own making.
+fn own_error(code: u32, call: &'static str, message: &str) -> PetscError {
+    PetscError { code: code as i32, call, file: file!(), line: line!(), message: message.to_string() }
 }
 
 unsafe extern "C" fn set_up(pc: ffi::PC) -> ffi::PetscErrorCode {
     // SAFETY: PETSc calls this on a PC that `install` made a shell of; the
     // operator is valid during the call; the ghost vector and scatter are
     // made here and freed by free_scatter.
-    code(unsafe {
-        (|| {
-            let s = shell(pc)?;
-            let (mut a, mut p): (ffi::Mat, ffi::Mat) = (std::ptr::null_mut(), std::ptr::null_mut());
-            chk!(PCGetOperators(pc, &mut a, &mut p))?;
-            let op = Operator { raw: p };
-            s.smoother.set_up(&op)?;
-            s.free_scatter()?;
-            let ghosts = s.smoother.ghosts();
-            let is = IndexSet::seq(ghosts)?;
-            chk!(VecCreateSeq(comm_self(), ghosts.len() as Int, &mut s.ghost))?;
-            let mut x: ffi::Vec = std::ptr::null_mut();
-            chk!(MatCreateVecs(p, &mut x, std::ptr::null_mut()))?;
-            let made = chk!(VecScatterCreate(x, is.raw, s.ghost, std::ptr::null_mut(), &mut s.scatter));
-            chk!(VecDestroy(&mut x))?;
-            made
-        })()
+    guarded(|| unsafe {
+        let s = shell(pc)?;
+        let (mut a, mut p): (ffi::Mat, ffi::Mat) = (std::ptr::null_mut(), std::ptr::null_mut());
+        chk!(PCGetOperators(pc, &mut a, &mut p))?;
+        let op = Operator { raw: p };
+        s.smoother.set_up(&op)?;
+        s.free_scatter()?;
+        let ghosts = s.smoother.ghosts();
+        let is = IndexSet::seq(ghosts)?;
+        chk!(VecCreateSeq(comm_self(), ghosts.len() as Int, &mut s.ghost))?;
+        let mut x: ffi::Vec = std::ptr::null_mut();
+        chk!(MatCreateVecs(p, &mut x, std::ptr::null_mut()))?;
+        let made = chk!(VecScatterCreate(x, is.raw, s.ghost, std::ptr::null_mut(), &mut s.scatter));
+        chk!(VecDestroy(&mut x))?;
+        made
     })
 }
 
@@ -192,37 +237,36 @@ unsafe extern "C" fn apply(pc: ffi::PC, x: ffi::Vec, y: ffi::Vec) -> ffi::PetscE
     // SAFETY: a PC of ours, set up (its scatter made); x and y are this
     // PC's vectors of the operator's layout; the arrays are lent by PETSc
     // between Get and Restore, and their lengths are the local sizes.
-    code(unsafe {
-        (|| {
-            let s = shell(pc)?;
-            chk!(VecScatterBegin(s.scatter, x, s.ghost, ffi::INSERT_VALUES, ffi::SCATTER_FORWARD))?;
-            chk!(VecScatterEnd(s.scatter, x, s.ghost, ffi::INSERT_VALUES, ffi::SCATTER_FORWARD))?;
-            let (mut n, mut ng): (Int, Int) = (0, 0);
-            chk!(VecGetLocalSize(x, &mut n))?;
-            chk!(VecGetLocalSize(s.ghost, &mut ng))?;
-            let (mut xa, mut ga, mut ya): (*const f64, *const f64, *mut f64) = (std::ptr::null(), std::ptr::null(), std::ptr::null_mut());
-            chk!(VecGetArrayRead(x, &mut xa))?;
-            chk!(VecGetArrayRead(s.ghost, &mut ga))?;
-            chk!(VecGetArray(y, &mut ya))?;
-            let part = |p: *const f64, n: Int| if n > 0 { std::slice::from_raw_parts(p, n as usize) } else { &[] };
-            let yy = if n > 0 { std::slice::from_raw_parts_mut(ya, n as usize) } else { &mut [] };
-            s.smoother.apply(part(xa, n), part(ga, ng), yy);
-            chk!(VecRestoreArray(y, &mut ya))?;
-            chk!(VecRestoreArrayRead(s.ghost, &mut ga))?;
-            chk!(VecRestoreArrayRead(x, &mut xa))
-        })()
+    guarded(|| unsafe {
+        let s = shell(pc)?;
+        if s.scatter.is_null() {
+            return Err(own_error(ffi::PETSC_ERR_ARG_WRONGSTATE, "PCApply", "the patch sweep is applied before it was set up"));
+        }
+        chk!(VecScatterBegin(s.scatter, x, s.ghost, ffi::INSERT_VALUES, ffi::SCATTER_FORWARD))?;
+        chk!(VecScatterEnd(s.scatter, x, s.ghost, ffi::INSERT_VALUES, ffi::SCATTER_FORWARD))?;
+        let (mut n, mut ng): (Int, Int) = (0, 0);
+        chk!(VecGetLocalSize(x, &mut n))?;
+        chk!(VecGetLocalSize(s.ghost, &mut ng))?;
+        let (mut xa, mut ga, mut ya): (*const f64, *const f64, *mut f64) = (std::ptr::null(), std::ptr::null(), std::ptr::null_mut());
+        chk!(VecGetArrayRead(x, &mut xa))?;
+        chk!(VecGetArrayRead(s.ghost, &mut ga))?;
+        chk!(VecGetArray(y, &mut ya))?;
+        let part = |p: *const f64, n: Int| if n > 0 { std::slice::from_raw_parts(p, n as usize) } else { &[] };
+        let yy = if n > 0 { std::slice::from_raw_parts_mut(ya, n as usize) } else { &mut [] };
+        s.smoother.apply(part(xa, n), part(ga, ng), yy);
+        chk!(VecRestoreArray(y, &mut ya))?;
+        chk!(VecRestoreArrayRead(s.ghost, &mut ga))?;
+        chk!(VecRestoreArrayRead(x, &mut xa))
     })
 }
 
 unsafe extern "C" fn destroy(pc: ffi::PC) -> ffi::PetscErrorCode {
     // SAFETY: a PC of ours: its context is the Box `install` leaked, taken
     // back here once.
-    code(unsafe {
-        (|| {
-            let s = shell(pc)?;
-            let mut b = Box::from_raw(s as *mut Shell);
-            b.free_scatter()
-        })()
+    guarded(|| unsafe {
+        let s = shell(pc)?;
+        let mut b = Box::from_raw(s as *mut Shell);
+        b.free_scatter()
     })
 }
 
@@ -238,9 +282,9 @@ pub(crate) unsafe fn install(pc: ffi::PC, name: &str, smoother: Box<dyn Smoother
     unsafe {
         chk!(PCSetType(pc, ffi::PCSHELL.as_ptr().cast()))?;
         chk!(PCShellSetContext(pc, ctx.cast::<c_void>()))?;
+        chk!(PCShellSetDestroy(pc, Some(destroy)))?;
         chk!(PCShellSetSetUp(pc, Some(set_up)))?;
         chk!(PCShellSetApply(pc, Some(apply)))?;
-        chk!(PCShellSetDestroy(pc, Some(destroy)))?;
         chk!(PCShellSetName(pc, name.as_ptr()))
     }
 }

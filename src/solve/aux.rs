@@ -199,11 +199,12 @@ fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
 /// neighbour's distance (h on a box mesh), all d components. Particles of
 /// other ranks are in it, its correction is kept on this rank's rows:
 /// without them a rank's border cuts the patches (`coupled_mms_3d`, 16³,
-/// δ = h/2: 640 outer iterations against 143 with them, 116 on one rank). The radius, on
-/// `crack_block_3d` (δ = 0.55h, dilatation 1.8, each rank's own particles
-/// only): 0.7, 1 and 1.3 times it take 147, 105 and 96 outer iterations
-/// in 7.6, 6.4 and 8.3 s. What the point smoother cannot reach is there:
-/// many particles tied by the penalty γBᵀW⁻¹B to few FE nodes.
+/// δ = h/2: 640 outer iterations against 143 with them, 116 on one rank).
+/// The radius, on `crack_block_3d` (δ = 0.55h, dilatation 1.8, each
+/// rank's own particles only): 0.7, 1 and 1.3 times it take 147, 105 and
+/// 96 outer iterations in 7.6, 6.4 and 8.3 s. What the point smoother
+/// cannot reach is there: many particles tied by the penalty γBᵀW⁻¹B to
+/// few FE nodes.
 ///
 /// Where the supports are wide (dilatation above
 /// [`crate::scene::AMG_DILATATION`]), each node of the meshfree core has a

@@ -4,7 +4,8 @@
 //!
 //! ```text
 //!   r = x;  y = 0
-//!   for each patch P:  δ = A_PP⁻¹ r_P;  y_k += δ_k, r −= A e_k δ_k   (k ∈ P, this rank's)
+//!   for each patch P:  δ = A_PP⁻¹ r_P;  y_k += δ_k, r −= A e_k δ_k   (k ∈ P)
+//!   return y on this rank's rows
 //! ```
 //!
 //! This is PCASM's multiplicative local type with restricted corrections
@@ -16,10 +17,12 @@
 //!   a KSP, scatters and work vectors, and for its residual the patch's rows
 //!   against the union of all patches (`lmats`).
 //! - **The residual** r on the patches' rows (this rank's and the ghost
-//!   rows), updated after each patch by the columns of the rows it
-//!   corrected. A_γ is symmetric, so a column of this rank's row is the row
-//!   itself, which this rank holds: one copy of its patch rows, restricted
-//!   to the patches' rows, and no other rank's rows.
+//!   rows: other ranks' rows in this rank's patches), updated after each
+//!   patch by the columns of the rows it corrected. A_γ is symmetric, so a
+//!   column is read as its row: this rank's rows from its own part of the
+//!   matrix, the ghost rows fetched once, each restricted to the patches'
+//!   rows. The ghost rows' corrections count during the sweep and are
+//!   dropped at its end, as PCASM's are.
 //!
 //! The answer is PCASM's in exact arithmetic: the same corrections in the
 //! same order.
@@ -58,13 +61,15 @@ impl Factor {
 
 /// The sweep over this rank's patches.
 pub struct PatchSweep {
-    subdomains: Vec<Subdomain>,
+    /// Each patch's rows (global indices), kept for a second set-up.
+    sets: Vec<Vec<Int>>,
     /// This rank's rows of the operator.
     first: Int,
     n_own: usize,
     ghosts: Vec<Int>,
     patches: Vec<Patch>,
-    /// This rank's rows, restricted to the patches' rows (local indices).
+    /// This rank's rows (empty where no patch holds one), then the ghost
+    /// rows, restricted to the patches' rows (local indices).
     rowptr: Vec<usize>,
     cols: Vec<u32>,
     vals: Vec<f64>,
@@ -76,7 +81,7 @@ pub struct PatchSweep {
 impl PatchSweep {
     pub fn new(subdomains: Vec<Subdomain>) -> PatchSweep {
         PatchSweep {
-            subdomains,
+            sets: subdomains.into_iter().map(|s| s.rows).collect(),
             first: 0,
             n_own: 0,
             ghosts: Vec::new(),
@@ -106,13 +111,15 @@ impl Smoother for PatchSweep {
     fn set_up(&mut self, op: &Operator) -> Result<(), PetscError> {
         let rows = op.rows()?;
         (self.first, self.n_own) = (rows.start, (rows.end - rows.start) as usize);
-        let mut ghosts: Vec<Int> = self.subdomains.iter().flat_map(|s| s.rows.iter().copied()).filter(|g| !rows.contains(g)).collect();
+        // (a second set-up frees the first's before it builds)
+        (self.patches, self.rowptr, self.cols, self.vals) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut ghosts: Vec<Int> = self.sets.iter().flatten().copied().filter(|g| !rows.contains(g)).collect();
         ghosts.sort_unstable();
         ghosts.dedup();
         self.ghosts = ghosts;
         let mut held = vec![false; self.n_own];
-        for s in &self.subdomains {
-            for &g in s.rows.iter().filter(|g| rows.contains(g)) {
+        for s in &self.sets {
+            for &g in s.iter().filter(|g| rows.contains(g)) {
                 held[(g - self.first) as usize] = true;
             }
         }
@@ -148,10 +155,9 @@ impl Smoother for PatchSweep {
         // the patches' blocks, factored (the sparse copies freed by rounds;
         // the rows kept: PETSc sets the PC up again when its operator
         // changes)
-        let sets: Vec<&[Int]> = self.subdomains.iter().map(|s| s.rows.as_slice()).collect();
+        let sets = &self.sets;
         let mut patches = Vec::with_capacity(sets.len());
-        self.patches = Vec::new();
-        op.blocks(&sets, |i, dense| {
+        op.blocks(sets, |i, dense| {
             let n = sets[i].len();
             let a = Mat::from_fn(n, n, |r, c| dense[r * n + c]);
             let rows = sets[i].iter().map(|&g| self.local(g, &held).expect("a patch's row is held")).collect();

@@ -51,8 +51,9 @@ pub struct Saddle<'a> {
     /// The auxiliary space of a two-level u split (`-fieldsplit_u_pc_type
     /// mg`), built only when the options ask for one.
     pub aux: Box<dyn FnOnce() -> Result<super::aux::AuxSpace, Error> + 'a>,
-    /// The patches of a block smoother on A_γ (`-fieldsplit_u_mg_levels_pc_type
-    /// asm`, or a composite with one), made only when the options ask.
+    /// The patches of a block smoother on A_γ (`"schur_patch"`'s composite
+    /// with femfree's sweep, or a PCASM or a shell PC the options name),
+    /// made only when the options ask.
     pub patches: Box<dyn FnOnce() -> Vec<Subdomain> + 'a>,
 }
 
