@@ -248,8 +248,14 @@ impl<'m> Ksp<'m> {
             }
             let patches = patches();
             if !asm.is_empty() {
+                // a patch's own rows: those of the split's rows on this rank
+                let (mut a, mut op): (ffi::Mat, ffi::Mat) = (std::ptr::null_mut(), std::ptr::null_mut());
+                chk!(KSPGetOperators(sub, &mut a, &mut op))?;
+                let (mut lo, mut hi): (Int, Int) = (0, 0);
+                chk!(MatGetOwnershipRange(op, &mut lo, &mut hi))?;
+                let own = |p: &Subdomain| p.rows.iter().copied().filter(|g| (lo..hi).contains(g)).collect::<Vec<_>>();
                 let outer = patches.iter().map(|p| IndexSet::seq(&p.rows)).collect::<Result<Vec<_>>>()?;
-                let inner = patches.iter().map(|p| IndexSet::seq(&p.own)).collect::<Result<Vec<_>>>()?;
+                let inner = patches.iter().map(|p| IndexSet::seq(&own(p))).collect::<Result<Vec<_>>>()?;
                 let mut raw: Vec<ffi::IS> = outer.iter().map(|p| p.raw).collect();
                 let mut raw_in: Vec<ffi::IS> = inner.iter().map(|p| p.raw).collect();
                 for &p in &asm {
@@ -353,13 +359,10 @@ impl<'m> Ksp<'m> {
 }
 
 /// A subdomain of a patch smoother on this rank: its rows (a split's global
-/// rows, sorted; other ranks' among them) and those of them this rank owns,
-/// where its correction is kept (restricted additive Schwarz across the
-/// ranks).
-#[derive(Clone)]
+/// rows, sorted; other ranks' among them). Its correction is kept on this
+/// rank's rows (restricted additive Schwarz across the ranks).
 pub struct Subdomain {
     pub rows: Vec<Int>,
-    pub own: Vec<Int>,
 }
 
 /// The type of a PC.

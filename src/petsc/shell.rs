@@ -66,18 +66,7 @@ impl Operator {
     /// to `each` as (its index in `rows`, the positions in `cols` of its
     /// entries, their values). Collective.
     pub fn rows_against(&self, rows: &[Int], cols: &[Int], mut each: impl FnMut(usize, &[Int], &[f64])) -> Result<()> {
-        let (r, c) = (IndexSet::seq(rows)?, IndexSet::seq(cols)?);
-        let mut subs: *mut ffi::Mat = std::ptr::null_mut();
-        // SAFETY: valid handles; PETSc returns an array of one sequential
-        // matrix, read row by row and destroyed here.
-        unsafe {
-            chk!(MatCreateSubMatrices(self.raw, 1, &r.raw, &c.raw, ffi::MAT_INITIAL_MATRIX, &mut subs))?;
-            let sub = Operator { raw: *subs };
-            for k in 0..rows.len() {
-                sub.row(k as Int, |cols, vals| each(k, cols, vals))?;
-            }
-            chk!(MatDestroySubMatrices(1, &mut subs))
-        }
+        self.submatrices(&[(rows, cols)], |_, sub| (0..rows.len()).try_for_each(|k| sub.row(k as Int, |c, v| each(k, c, v))))
     }
 
     /// The dense square blocks of the operator on `sets` (sorted global
@@ -99,54 +88,52 @@ impl Operator {
         let mut dense = Vec::new();
         let mut failed: Option<PetscError> = None;
         for round in 0..global[1] as usize {
-            let (lo, hi) = match failed {
-                Some(_) => (0, 0),
-                None => {
-                    let lo = (round * BLOCKS_AT_ONCE).min(sets.len());
-                    (lo, (lo + BLOCKS_AT_ONCE).min(sets.len()))
+            let lo = (round * BLOCKS_AT_ONCE).min(sets.len());
+            let hi = if failed.is_some() { lo } else { (lo + BLOCKS_AT_ONCE).min(sets.len()) };
+            let pairs: Vec<(&[Int], &[Int])> = sets[lo..hi].iter().map(|s| (s.as_ref(), s.as_ref())).collect();
+            let read = self.submatrices(&pairs, |k, sub| {
+                let n = pairs[k].0.len();
+                dense.clear();
+                dense.resize(n * n, 0.0);
+                for r in 0..n {
+                    sub.row(r as Int, |cols, vals| {
+                        for (&c, &v) in cols.iter().zip(vals) {
+                            dense[r * n + c as usize] = v;
+                        }
+                    })?;
                 }
-            };
-            let is = match sets[lo..hi].iter().map(|s| IndexSet::seq(s.as_ref())).collect::<Result<Vec<_>>>() {
-                Ok(is) => is,
-                Err(e) => {
-                    failed.get_or_insert(e);
-                    Vec::new()
-                }
-            };
-            let raw: Vec<ffi::IS> = is.iter().map(|s| s.raw).collect();
-            let mut subs: *mut ffi::Mat = std::ptr::null_mut();
-            // SAFETY: valid handles; PETSc returns an array of raw.len()
-            // sequential matrices, destroyed below; their rows are read by
-            // MatGetRow/MatRestoreRow within the loop.
-            let round = unsafe {
-                chk!(MatCreateSubMatrices(self.raw, raw.len() as Int, raw.as_ptr(), raw.as_ptr(), ffi::MAT_INITIAL_MATRIX, &mut subs))
-                    .and_then(|()| {
-                        let read = (|| {
-                            for (k, set) in sets[lo..lo + raw.len()].iter().enumerate() {
-                                let n = set.as_ref().len();
-                                dense.clear();
-                                dense.resize(n * n, 0.0);
-                                let sub = Operator { raw: *subs.add(k) };
-                                for r in 0..n {
-                                    sub.row(r as Int, |cols, vals| {
-                                        for (&c, &v) in cols.iter().zip(vals) {
-                                            dense[r * n + c as usize] = v;
-                                        }
-                                    })?;
-                                }
-                                each(lo + k, &dense);
-                            }
-                            Ok(())
-                        })();
-                        let freed = chk!(MatDestroySubMatrices(raw.len() as Int, &mut subs));
-                        read.and(freed)
-                    })
-            };
-            if let Err(e) = round {
+                each(lo + k, &dense);
+                Ok(())
+            });
+            if let Err(e) = read {
                 failed.get_or_insert(e);
             }
         }
         failed.map_or(Ok(()), Err)
+    }
+
+    /// The sequential submatrices of the operator on (rows, columns) pairs
+    /// (sorted global indices), each given to `read` with its index, then
+    /// freed. Collective: one `MatCreateSubMatrices`, whatever fails.
+    fn submatrices(&self, pairs: &[(&[Int], &[Int])], mut read: impl FnMut(usize, &Operator) -> Result<()>) -> Result<()> {
+        let sets = |cols: bool| pairs.iter().map(|p| IndexSet::seq(if cols { p.1 } else { p.0 })).collect::<Result<Vec<_>>>();
+        // a rank that cannot make its index sets still takes part, with none
+        let ((rows, cols), failed) = match (sets(false), sets(true)) {
+            (Ok(r), Ok(c)) => ((r, c), None),
+            (Err(e), _) | (_, Err(e)) => ((Vec::new(), Vec::new()), Some(e)),
+        };
+        let r: Vec<ffi::IS> = rows.iter().map(|s| s.raw).collect();
+        let c: Vec<ffi::IS> = cols.iter().map(|s| s.raw).collect();
+        let mut subs: *mut ffi::Mat = std::ptr::null_mut();
+        // SAFETY: valid handles; PETSc returns an array of r.len()
+        // sequential matrices, lent to `read` and destroyed here whatever
+        // it returns.
+        unsafe {
+            chk!(MatCreateSubMatrices(self.raw, r.len() as Int, r.as_ptr(), c.as_ptr(), ffi::MAT_INITIAL_MATRIX, &mut subs))?;
+            let read = (0..r.len()).try_for_each(|k| read(k, &Operator { raw: *subs.add(k) }));
+            let freed = chk!(MatDestroySubMatrices(r.len() as Int, &mut subs));
+            failed.map_or(read, Err).and(freed)
+        }
     }
 }
 

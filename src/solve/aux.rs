@@ -225,26 +225,24 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     let coords = &c.fe.mesh.coords;
     let dist = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
     let mut near = Vec::new();
-    // a patch: `own` (this rank's rows so far) and `all` the particles
-    // within `radius` of x, theirs and other ranks'
-    let mut patch = |x: &[f64; 3], radius: f64, mut own: Vec<Int>| {
+    // a patch: `rows` and those of the particles within `radius` of x,
+    // this rank's and other ranks'; none unless particle `holding` (if
+    // given) is among them
+    let mut patch = |x: &[f64; 3], radius: f64, mut rows: Vec<Int>, holding: Option<u32>| {
         // (the particles a lattice puts at just that distance are in)
         c.mf.cloud.within(x, radius * (1.0 + 1e-9), &mut near);
-        let mut all = own.clone();
+        if holding.is_some_and(|a| !near.contains(&a)) {
+            return None;
+        }
         for &a in &near {
             let q = mf_part.new_of_old[a as usize] as usize;
-            let u = |k: usize| match layout.space(layout.mf(q, k)) {
+            rows.extend((0..d).map(|k| match layout.space(layout.mf(q, k)) {
                 crate::layout::Space::U(i) => i as Int,
                 crate::layout::Space::Lm(_) => unreachable!("a particle's row is in the u space"),
-            };
-            all.extend((0..d).map(u));
-            if mf_own.contains(&q) {
-                own.extend((0..d).map(u));
-            }
+            }));
         }
-        all.sort_unstable();
-        own.sort_unstable();
-        Subdomain { rows: all, own }
+        rows.sort_unstable();
+        Some(Subdomain { rows })
     };
     let mut out = Vec::new();
     for &v in &c.glue.ov.nodes {
@@ -255,18 +253,15 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
         let x = &coords[v as usize];
         // (an own node's row of the graph is kept)
         let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
-        out.push(patch(x, h, (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect()));
+        out.extend(patch(x, h, (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect(), None));
     }
     if c.mf.spec.dilatation > crate::scene::AMG_DILATATION {
         for (x, h) in c.glue.core_nodes() {
-            let q = mf_part.new_of_old[c.mf.cloud.nearest(&x) as usize] as usize;
-            if mf_own.contains(&q) {
-                // (empty where the nearest particle is farther than h: a
+            let a = c.mf.cloud.nearest(&x);
+            if mf_own.contains(&(mf_part.new_of_old[a as usize] as usize)) {
+                // (none where the nearest particle is farther than h: a
                 // cloud coarser than the cells, where patches do not pay)
-                let s = patch(&x, h, Vec::new());
-                if !s.own.is_empty() {
-                    out.push(s);
-                }
+                out.extend(patch(&x, h, Vec::new(), Some(a)));
             }
         }
     }
