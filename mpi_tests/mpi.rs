@@ -1040,6 +1040,43 @@ fn a_cracked_block_with_wide_supports_is_solved_without_a_factorisation() {
     assert!(its < 90.0, "{its}: the core's patches missing? (94 at rtol 1e-10 without them)");
 }
 
+// Requirement (issue 11, item 2): a coupled 3D body on soft springs alone
+// is solved without a factorisation: the auxiliary space holds the springs
+// and, as they alone hold its rigid modes, BoomerAMG interpolates those
+// modes; MUMPS's answer, 1 = 2 ranks. Measured at rtol 1e-12 on 2 ranks:
+// coupled_mms_3d 94 outer iterations (270 without the modes), the cracked
+// block 84 (167 without them; 125 by "schur", which femfree chose before)
+#[test]
+fn a_coupled_body_on_soft_springs_is_solved_without_a_factorisation() {
+    let springs = "spring=[{boundary=\"zmin\", stiffness=50.0},{boundary=\"xmin\", stiffness=50.0}]";
+    let mms = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2", "!dirichlet", springs];
+    let crack = ["!solver", "!dirichlet", springs];
+    for (name, sets, preset, bound) in
+        [("coupled_mms_3d", &mms[..], "schur_aux", 150.0), ("crack_block_3d", &crack[..], "schur_patch", 130.0)]
+    {
+        let d = out_dir(&format!("springs-{name}"));
+        let tight: Vec<&str> = sets.iter().copied().chain(["solver.rtol=1e-12"]).collect();
+        let mut args = vec!["run".to_string(), scene(name), "--out".into(), d.to_str().unwrap().into()];
+        args.extend(tight.iter().flat_map(|s| ["--set".to_string(), s.to_string()]));
+        args.push("-ksp_view".into());
+        let text = ok_run(2, &args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(text.contains("type: mg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "{name}:\n{text}");
+        let s = summary(&d);
+        assert_eq!(s["solver"], preset, "{name}");
+        let its = f(&s, "coupling.saddle.outer_iterations");
+        let (m, one) = (out_dir(&format!("springs-{name}-direct")), out_dir(&format!("springs-{name}-one")));
+        let direct: Vec<&str> = sets.iter().copied().chain(["solver.preset=\"direct\""]).collect();
+        solve(2, name, &m, &direct, &[]);
+        solve(1, name, &one, &tight, &[]);
+        println!(
+            "{name} on springs, {preset}: {its} outer iterations; vs MUMPS {:e}, 1 vs 2 ranks {:e}",
+            compare(&d, &m, 1e-8),
+            compare(&d, &one, 1e-9)
+        );
+        assert!(its < bound, "{name}: {its} outer iterations: the rigid modes missing from the auxiliary space?");
+    }
+}
+
 #[test]
 fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     // edge crack: the faces open behind the tip, not ahead of it; 1 vs 2 ranks

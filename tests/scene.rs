@@ -164,8 +164,7 @@ fn overrides_reach_any_key() {
 // in 2D, where it is measured fastest, and in 3D the factorisation-free
 // "schur_aux" only where AMG is measured to work, "schur_patch" where the
 // particles are finer than the FE cells, the supports are wide or a crack
-// cuts them
-// ("schur_amg" with springs, which the auxiliary space lacks); a named
+// cuts them (springs or not: the auxiliary space holds them); a named
 // preset wins, and "schur_amg" and "schur_aux" need a coupled scene.
 #[test]
 fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
@@ -179,12 +178,10 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurPatch, 10.0), "{spacing}");
         assert!(s.solver.chosen.is_some_and(|w| w.contains("block smoother")), "{spacing}: {:?}", s.solver.chosen);
     }
-    let sprung = load("coupled_mms_3d.toml", &["spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
-    assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAmg, 10.0));
-    assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
+    let sprung = load("coupled_mms_3d.toml", &["!dirichlet", "spring=[{boundary=\"xmin\", stiffness=50.0}]"]).unwrap();
+    assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAux, 10.0));
     // wide supports and cracks: the block smoother (with wide supports its
-    // patches cover the core too, aux.rs); springs (no auxiliary space)
-    // keep MUMPS there
+    // patches cover the core too, aux.rs), springs or not
     let wide = load("coupled_mms_3d.toml", &["meshfree.dilatation=2.2"]).unwrap();
     assert_eq!(wide.solver.preset, Preset::SchurPatch);
     assert!(wide.solver.chosen.is_some_and(|w| w.contains("dilatation") && w.contains("core")), "{:?}", wide.solver.chosen);
@@ -193,9 +190,8 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurPatch, 10.0), "{set:?}");
         assert!(s.solver.chosen.is_some_and(|w| w.contains(why)), "{set:?}: {:?}", s.solver.chosen);
     }
-    let sprung = load("coupled_mms_3d.toml", &["meshfree.dilatation=2.2", "spring=[{boundary=\"xmax\", stiffness=1e3}]"]).unwrap();
-    assert_eq!(sprung.solver.preset, Preset::Schur);
-    assert!(sprung.solver.chosen.is_some_and(|w| w.contains("springs")));
+    let sprung = load("crack_block_3d.toml", &["!solver", "!dirichlet", "spring=[{boundary=\"zmin\", stiffness=50.0}]"]).unwrap();
+    assert_eq!(sprung.solver.preset, Preset::SchurPatch);
     // its glue kept on one rank: the joint partition, unless one is named
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
     let s = load("coupled_mms_3d.toml", &["coupling.partition=\"separate\""]).unwrap();

@@ -513,7 +513,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
     // chosen only for a scene that names no preset (a Gmsh mesh may be read)
-    let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, !springs.is_empty());
+    let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones);
     let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose))?;
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
@@ -1006,8 +1006,8 @@ pub const PATCH_SPACING: f64 = 0.52;
 /// mesh; below [`AUX_SPACING`] with the block smoother of
 /// `"schur_patch"`, which also takes wider supports, its patches then in
 /// the core too, and cracks: README "Large coupled runs, seventeenth
-/// part"), else with MUMPS on the meshfree + Ξ block.
-#[allow(clippy::too_many_arguments)]
+/// part"), else with MUMPS on the meshfree + Ξ block. Springs choose
+/// nothing: the auxiliary space holds them (eighteenth part).
 fn coupled_preset(
     v: &V,
     dim: Option<usize>,
@@ -1016,7 +1016,6 @@ fn coupled_preset(
     cracks: &[Crack],
     material: &Material,
     zones: &[crate::material::Zone],
-    springs: bool,
 ) -> Result<(Preset, &'static str), SceneError> {
     use crate::particles::Placement;
     if dim == Some(2) {
@@ -1042,15 +1041,11 @@ fn coupled_preset(
             "particles finer than 0.52 of an FE cell, where the factorisation-free routes are measured slower than MUMPS or not to converge",
         ));
     }
-    let wide = mf.dilatation > AMG_DILATATION;
-    if springs {
-        // the auxiliary space is held by the Dirichlet conditions alone
-        if wide || !cracks.is_empty() {
-            return Ok((Preset::Schur, "springs (no auxiliary space) with wide supports or a crack, where one AMG cycle falls behind"));
-        }
-        return Ok((Preset::SchurAmg, "springs (the auxiliary space of \"schur_aux\" has none)"));
-    }
-    if wide {
+    // (springs are in the auxiliary space too: a block on soft springs
+    // takes 90 outer iterations against "schur_amg"'s 860, a cracked one
+    // 86 against "schur"'s 287; README "Large coupled runs, eighteenth
+    // part")
+    if mf.dilatation > AMG_DILATATION {
         return Ok((
             Preset::SchurPatch,
             "meshfree.dilatation > 1.8: the auxiliary space with a block smoother on the nodes of Ξ and of the core with their particles",
@@ -1065,7 +1060,7 @@ fn coupled_preset(
             "particles finer than 0.9 of an FE cell: the auxiliary space with a block smoother on Ξ's nodes and their particles",
         ));
     }
-    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack, no springs"))
+    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack"))
 }
 
 /// The finest particle spacing among the patches, in FE cells where each

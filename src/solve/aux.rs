@@ -22,7 +22,10 @@
 //!   of the error.
 //! - **A_aux** is the plain P1 stiffness of the full mesh (α_I + α_II = 1
 //!   on Ξ) in the scene's materials (a `meshfree.E` of its own is not
-//!   seen there: femfree does not choose this route then), not the
+//!   seen there: femfree does not choose this route then), with the
+//!   scene's springs on the full mesh's facets (and, where the springs
+//!   alone hold the body in some rigid mode, the rigid-body modes as its
+//!   near-null space for BoomerAMG's interpolation), not the
 //!   Galerkin PᵀA_γP: that product couples nodes up to 2ρ +
 //!   2h apart through the EFG rows and would be denser than K_II. A_aux is
 //!   spectrally equivalent to it on smooth fields and is what BoomerAMG
@@ -99,16 +102,25 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     let aux_dofs = own.nodes.start * d..own.nodes.end * d;
     // held: the scene's Dirichlet conditions on the full mesh
     let mut held = vec![false; full.n_nodes() * d];
-    for k in constraints::dirichlet_constraints(scene, full)? {
+    let dirichlet = constraints::dirichlet_constraints(scene, full)?;
+    for k in &dirichlet {
         held[aux.new_of_old[k.node as usize] as usize * d + k.comp as usize] = true;
     }
+    // a body that the springs alone hold in some rigid mode: soft springs
+    // leave those modes nearly free of energy, which BoomerAMG's coarse
+    // spaces then need to hold (the presets' `vec_interp_variant`)
+    let on_springs = constraints::free_rigid_modes(full, &dirichlet) > 0;
+    drop(dirichlet);
     // A_aux: the P1 stiffness of the full mesh, held rows and columns
     // removed (the row keeps its diagonal)
     let pattern = fe_pattern(&graph, &aux, &own);
     drop(graph);
     let materials = PerCell::new(&scene.materials(), d, full.n_cells(), |e| (full.centroid(e), full.group_of(e)));
-    let k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
+    let mut k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
     drop(pattern);
+    // the scene's springs on the full mesh's facets (on both sides: they
+    // hold A_aux where the Dirichlet conditions alone leave it floating)
+    crate::springs::add_fe(full, &node_cells, &aux, rank, &scene.springs, aux_dofs.start, &|_| 1.0, &mut k)?;
     let (mut rowptr, mut cols, mut vals) = (vec![0 as Int], Vec::with_capacity(k.cols.len()), Vec::with_capacity(k.cols.len()));
     for r in 0..k.rows() {
         let g = aux_dofs.start + r;
@@ -125,7 +137,11 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     let mut op = Matrix::aij_in_place(aux_dofs.start, d, rowptr, cols, vals)?;
     op.assemble()?;
     // BoomerAMG's own matrix: no AIJ kept beside it
-    let op = op.into_hypre()?;
+    let mut op = op.into_hypre()?;
+    if on_springs {
+        let xs: Vec<[f64; 3]> = own.nodes.clone().map(|n| full.coords[aux.old_of_new[n] as usize]).collect();
+        op.set_rigid_body_near_null_space(&crate::assembly::system::coordinates(&xs, d)?)?;
+    }
     // P: the identity on this rank's FE nodes, P1 interpolation at its
     // particles (in the u space's numbering); nothing to or from a held dof
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));

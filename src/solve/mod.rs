@@ -51,6 +51,23 @@ macro_rules! boomeramg {
     };
 }
 
+/// The auxiliary space's BoomerAMG interpolates the rigid-body modes that
+/// A_aux carries as its near-null space, which it does only where the
+/// Dirichlet conditions leave the body free and springs hold it
+/// ([`aux::build`]); without those vectors the option changes nothing
+/// (the same residuals, bit for bit). On soft springs (k = 50 per unit
+/// area on one face, E = 1000; README "Large coupled runs, eighteenth
+/// part") it takes `coupled_mms_3d` on 24³ cells from 407 to 90 outer
+/// iterations (`"schur_aux"`), and `crack_block_3d` from 218 to 86
+/// (`"schur_patch"`).
+/// Held by Dirichlet conditions, the modes cost set-up time and save no
+/// iteration (K = 4: 57 and 57), so they are not attached there.
+macro_rules! aux_rigid_modes {
+    () => {
+        " -fieldsplit_u_mg_coarse_pc_hypre_boomeramg_vec_interp_variant 1"
+    };
+}
+
 /// The Schur fieldsplit on (u, λ) with the factorisation `$fact` (full or
 /// upper), P as λ's preconditioner (PCMAT), and u's preconditioner `$u`
 /// (options of the prefix fieldsplit_u_). Every split is `preonly`, so the
@@ -98,7 +115,8 @@ pub fn preset_options(p: Preset) -> &'static str {
         // A_γ before and after P1 on the full mesh, by one V-cycle
         Preset::SchurAux => schur!("upper", concat!(
             "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 -fieldsplit_u_mg_levels_pc_type sor -fieldsplit_u_mg_coarse_ksp_type preonly ",
-            boomeramg!("fieldsplit_u_mg_coarse_")
+            boomeramg!("fieldsplit_u_mg_coarse_"),
+            aux_rigid_modes!()
         )),
         // the same, with the smoother SOR, then the patches (femfree's
         // sweep, patch.rs: one after the other within a rank, a dense
@@ -108,7 +126,8 @@ pub fn preset_options(p: Preset) -> &'static str {
             "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 ",
             "-fieldsplit_u_mg_levels_pc_type composite -fieldsplit_u_mg_levels_pc_composite_type symmetric_multiplicative ",
             "-fieldsplit_u_mg_coarse_ksp_type preonly ",
-            boomeramg!("fieldsplit_u_mg_coarse_")
+            boomeramg!("fieldsplit_u_mg_coarse_"),
+            aux_rigid_modes!()
         )),
     }
 }
