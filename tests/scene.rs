@@ -202,9 +202,18 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Interpolation));
     let e = load("coupled_mms_3d.toml", &["coupling.transfer=\"nodal\""]).unwrap_err().to_string();
     assert!(e.contains("coupling.transfer") && e.contains("\"nodal\"") && e.contains("\"interpolation\""), "{e}");
+    // a meshfree.E within 100 times E (1000): the auxiliary space takes it;
+    // zones keep MUMPS
+    for set in ["meshfree.E=10.0", "meshfree.E=100000.0"] {
+        assert_eq!(load("coupled_mms_3d.toml", &[set]).unwrap().solver.preset, Preset::SchurAux, "{set}");
+    }
+    let zoned = load("crack_block_3d.toml", &["!solver", "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=100.0}]"]).unwrap();
+    assert_eq!(zoned.solver.preset, Preset::Schur);
+    assert!(zoned.solver.chosen.is_some_and(|w| w.contains("zones")), "{:?}", zoned.solver.chosen);
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
         ("meshfree.E=1.0", "material"),
+        ("meshfree.E=1000000.0", "material"),
         // 8³ cells of 1/8: particles 1/16 apart, half a cell
         ("meshfree.spacing=0.0625", "finer"),
     ] {

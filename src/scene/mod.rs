@@ -995,13 +995,28 @@ pub const AUX_SPACING: f64 = 0.9;
 /// 319 MiB).
 pub const PATCH_SPACING: f64 = 0.52;
 
+/// The largest ratio between `meshfree.E` and the material's E (either way)
+/// at which a factorisation-free route is chosen. The auxiliary space takes
+/// each side's E (α_I C_I + α_II C_II on a cell of Ξ). `coupled_mms_3d`, δ
+/// = h, 2 layers, 2 ranks, E = 1000, outer iterations of `"schur_aux"`
+/// (README "Large coupled runs, eighteenth part"):
+///
+/// | meshfree.E / E | 1e-6 | 1e-3 | 1e-2 | 0.1 | 0.5 | 10 | 100 | 1000 |
+/// |---|---|---|---|---|---|---|---|---|
+/// | 16³ cells | none in 1000 | 146 | 107 | 80 | 62 | 49 | 67 | 131 |
+/// | 24³ cells | | | 101 | | | | 72 | |
+///
+/// At 24³ it solves in 3.9 and 2.7 s against `"schur"`'s 8.8 and 7.6 s
+/// (1e-2 and 100), at 0.27 of its peak.
+pub const AUX_CONTRAST: f64 = 100.0;
+
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point (the Schur routes' outer counts
 /// grow with h there, and their MUMPS solves on a block cost more than
 /// one factorisation of all: README "Coupled solver, in 2D"). In 3D the
 /// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
 /// or jittered cloud whose supports span at most [`AMG_DILATATION`]
-/// spacings, one material, no crack, particles no finer than
+/// spacings, no zones, a `meshfree.E` within [`AUX_CONTRAST`] of E, no crack, particles no finer than
 /// [`PATCH_SPACING`] of the FE cells where they lie, on a box or a Gmsh
 /// mesh; below [`AUX_SPACING`] with the block smoother of
 /// `"schur_patch"`, which also takes wider supports, its patches then in
@@ -1029,10 +1044,14 @@ fn coupled_preset(
         // along the fine direction: 342 CG + AMG iterations at grading 4
         return Ok((Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG"));
     }
-    if mf.young.is_some_and(|e| e != material.young) || !zones.is_empty() {
-        // γ and the Schur preconditioner are scaled by material.E: at a
-        // contrast of 1e-6 AMG takes 167 iterations and misses MUMPS by 2e-6
-        return Ok((Preset::Schur, "more than one material"));
+    if !zones.is_empty() {
+        // a zone of E/10 across crack_block_3d takes "schur_patch" to 129
+        // outer iterations, of E/100 to 449 (README, seventeenth part)
+        return Ok((Preset::Schur, "zones of other materials"));
+    }
+    if mf.young.is_some_and(|e| (e / material.young).max(material.young / e) > AUX_CONTRAST) {
+        // γ and the Schur preconditioner are scaled by material.E
+        return Ok((Preset::Schur, "a meshfree.E more than 100 times apart from the material's E: two materials too far apart for AMG"));
     }
     let fine = finest_spacing(v, mesh, mf)?;
     if fine < PATCH_SPACING {
@@ -1060,7 +1079,7 @@ fn coupled_preset(
             "particles finer than 0.9 of an FE cell: the auxiliary space with a block smoother on Ξ's nodes and their particles",
         ));
     }
-    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, one material, no crack"))
+    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, no zones, no crack"))
 }
 
 /// The finest particle spacing among the patches, in FE cells where each

@@ -21,8 +21,8 @@
 //!   The penalty vanishes on the coarse space, which is the smooth part
 //!   of the error.
 //! - **A_aux** is the plain P1 stiffness of the full mesh (α_I + α_II = 1
-//!   on Ξ) in the scene's materials (a `meshfree.E` of its own is not
-//!   seen there: femfree does not choose this route then), with the
+//!   on Ξ) in the scene's materials (with a `meshfree.E` of its own, α_I
+//!   C_I + α_II C_II on each cell, α at its centroid), with the
 //!   scene's springs on the full mesh's facets (and, where the springs
 //!   alone hold the body in some rigid mode, the rigid-body modes as its
 //!   near-null space for BoomerAMG's interpolation), not the
@@ -115,8 +115,31 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     // removed (the row keeps its diagonal)
     let pattern = fe_pattern(&graph, &aux, &own);
     drop(graph);
-    let materials = PerCell::new(&scene.materials(), d, full.n_cells(), |e| (full.centroid(e), full.group_of(e)));
-    let mut k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
+    let cell = |e: usize| (full.centroid(e), full.group_of(e));
+    let fe_materials = PerCell::new(&scene.materials(), d, full.n_cells(), cell);
+    let mut k = if c.mf.material.young == scene.material.young {
+        stiffness_csr(full, &aux, &own, &pattern, &node_cells, &fe_materials, |_| 1.0)?
+    } else {
+        // Ω_II's own E (`meshfree.E`): each cell takes α_I C_I + α_II C_II,
+        // α at its centroid, as the two sides share Ξ's energy
+        let (lo, hi) = (&c.mf.spec.min, &c.mf.spec.max);
+        let alpha: Vec<(f64, f64)> = (0..full.n_cells())
+            .map(|e| {
+                let x = full.centroid(e);
+                match (0..d).all(|k| x[k] > lo[k] && x[k] < hi[k]) {
+                    true => (c.glue.alpha_i(&x), c.glue.alpha_ii(&x)),
+                    false => (1.0, 0.0),
+                }
+            })
+            .collect();
+        let mf_materials = PerCell::new(&c.mf.materials, d, full.n_cells(), cell);
+        let mut k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &fe_materials, |e| alpha[e].0)?;
+        let k_ii = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &mf_materials, |e| alpha[e].1)?;
+        for (a, b) in k.vals.iter_mut().zip(&k_ii.vals) {
+            *a += b;
+        }
+        k
+    };
     drop(pattern);
     // the scene's springs on the full mesh's facets (on both sides: they
     // hold A_aux where the Dirichlet conditions alone leave it floating)
