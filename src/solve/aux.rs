@@ -68,16 +68,9 @@ pub struct AuxSpace {
 /// owner, core nodes with the owner of their nearest particle.
 fn aux_partition(full: &Mesh, c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32]) -> Partition {
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
-    let cloud = &c.mf.cloud;
-    let mut near = Vec::new();
     let node_part = (0..full.n_nodes())
         .map(|v| match reduced[v] {
-            u32::MAX => {
-                let x = &full.coords[v];
-                cloud.near(x, &mut near);
-                let d2 = |i: u32| (0..3).map(|k| (cloud.pos[i as usize][k] - x[k]).powi(2)).sum::<f64>();
-                near.iter().copied().min_by(|&a, &b| d2(a).total_cmp(&d2(b))).map_or(0, |i| mf_part.node_part[i as usize])
-            }
+            u32::MAX => mf_part.node_part[c.mf.cloud.nearest(&full.coords[v]) as usize],
             r => fe_part.node_part[r as usize],
         })
         .collect();
