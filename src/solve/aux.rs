@@ -115,19 +115,22 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     } else {
         // Ω_II's own E (`meshfree.E`): each cell takes α_I C_I + α_II C_II,
         // α at its centroid, as the two sides share Ξ's energy
+        // (for the cells of this rank's nodes in the box only; α_I = 1 and
+        // α_II = 0 elsewhere)
         let (lo, hi) = (&c.mf.spec.min, &c.mf.spec.max);
-        let alpha: Vec<(f64, f64)> = (0..full.n_cells())
-            .map(|e| {
-                let x = full.centroid(e);
-                match (0..d).all(|k| x[k] > lo[k] && x[k] < hi[k]) {
-                    true => (c.glue.alpha_i(&x), c.glue.alpha_ii(&x)),
-                    false => (1.0, 0.0),
+        let mut alpha = std::collections::HashMap::new();
+        for v in own.nodes.clone().map(|n| aux.old_of_new[n] as usize) {
+            for &e in node_cells.row(v) {
+                let x = full.centroid(e as usize);
+                if (0..d).all(|k| x[k] > lo[k] && x[k] < hi[k]) {
+                    alpha.entry(e).or_insert_with(|| (c.glue.alpha_i(&x), c.glue.alpha_ii(&x)));
                 }
-            })
-            .collect();
+            }
+        }
+        let at = |e: usize| alpha.get(&(e as u32)).copied().unwrap_or((1.0, 0.0));
         let mf_materials = PerCell::new(&c.mf.materials, d, full.n_cells(), cell);
-        let mut k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &fe_materials, |e| alpha[e].0)?;
-        let k_ii = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &mf_materials, |e| alpha[e].1)?;
+        let mut k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &fe_materials, |e| at(e).0)?;
+        let k_ii = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &mf_materials, |e| at(e).1)?;
         for (a, b) in k.vals.iter_mut().zip(&k_ii.vals) {
             *a += b;
         }
