@@ -1058,7 +1058,9 @@ fn a_meshfree_region_of_its_own_stiffness_is_solved_without_a_factorisation() {
         solve(2, "coupled_mms_3d", &m, &[&sets[..], &["solver.preset=\"direct\""]].concat(), &[]);
         solve(1, "coupled_mms_3d", &one, &tight, &[]);
         println!("{e}: schur_aux {its} outer iterations; vs MUMPS {:e}, 1 vs 2 ranks {:e}", compare(&d, &m, 1e-8), compare(&d, &one, 1e-9));
-        assert!(its < bound, "{e}: {its} outer iterations: the auxiliary space without Ω_II's E?");
+        // (E/100: the same count with one E in the auxiliary space; 100 E:
+        // 164 then)
+        assert!(its < bound, "{e}: {its} outer iterations (149 and 81 measured)");
     }
 }
 

@@ -212,8 +212,8 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert!(zoned.solver.chosen.is_some_and(|w| w.contains("zones")), "{:?}", zoned.solver.chosen);
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
-        ("meshfree.E=1.0", "material"),
-        ("meshfree.E=1000000.0", "material"),
+        ("meshfree.E=1.0", "100 times apart"),
+        ("meshfree.E=1000000.0", "100 times apart"),
         // 8³ cells of 1/8: particles 1/16 apart, half a cell
         ("meshfree.spacing=0.0625", "finer"),
     ] {

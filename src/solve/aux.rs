@@ -116,13 +116,18 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
         // Ω_II's own E (`meshfree.E`): each cell takes α_I C_I + α_II C_II,
         // α at its centroid, as the two sides share Ξ's energy
         // (for the cells of this rank's nodes in the box only; α_I = 1 and
-        // α_II = 0 elsewhere)
+        // α_II = 0 elsewhere). The core's cells are Ω_II's alone, as in the
+        // system, which has no Ω_I cell there (α_I is 1 in the core
+        // without weights)
         let (lo, hi) = (&c.mf.spec.min, &c.mf.spec.max);
+        let removed = &c.glue.ov_full.removed;
         let mut alpha = std::collections::HashMap::new();
         for v in own.nodes.clone().map(|n| aux.old_of_new[n] as usize) {
             for &e in node_cells.row(v) {
                 let x = full.centroid(e as usize);
-                if (0..d).all(|k| x[k] > lo[k] && x[k] < hi[k]) {
+                if removed[e as usize] {
+                    alpha.insert(e, (0.0, 1.0));
+                } else if (0..d).all(|k| x[k] > lo[k] && x[k] < hi[k]) {
                     alpha.entry(e).or_insert_with(|| (c.glue.alpha_i(&x), c.glue.alpha_ii(&x)));
                 }
             }
