@@ -1016,8 +1016,9 @@ pub const AUX_CONTRAST: f64 = 100.0;
 /// one factorisation of all: README "Coupled solver, in 2D"). In 3D the
 /// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
 /// or jittered cloud whose supports span at most [`AMG_DILATATION`]
-/// spacings, no zones, a `meshfree.E` within [`AUX_CONTRAST`] of E, no crack, particles no finer than
-/// [`PATCH_SPACING`] of the FE cells where they lie, on a box or a Gmsh
+/// spacings, no zones, a `meshfree.E` within [`AUX_CONTRAST`] of E, no
+/// crack, particles no finer than [`PATCH_SPACING`] of the FE cells where
+/// they lie, on a box or a Gmsh
 /// mesh; below [`AUX_SPACING`] with the block smoother of
 /// `"schur_patch"`, which also takes wider supports, its patches then in
 /// the core too, and cracks: README "Large coupled runs, seventeenth

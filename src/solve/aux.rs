@@ -110,37 +110,40 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     drop(graph);
     let cell = |e: usize| (full.centroid(e), full.group_of(e));
     let fe_materials = PerCell::new(&scene.materials(), d, full.n_cells(), cell);
-    let mut k = if c.mf.material.young == scene.material.young {
-        stiffness_csr(full, &aux, &own, &pattern, &node_cells, &fe_materials, |_| 1.0)?
-    } else {
-        // Ω_II's own E (`meshfree.E`): each cell takes α_I C_I + α_II C_II,
-        // α at its centroid, as the two sides share Ξ's energy
-        // (for the cells of this rank's nodes in the box only; α_I = 1 and
-        // α_II = 0 elsewhere). The core's cells are Ω_II's alone, as in the
-        // system, which has no Ω_I cell there (α_I is 1 in the core
-        // without weights)
+    // Ω_II's own E (`meshfree.E`): each cell takes α_I C_I + α_II C_II, α at
+    // its centroid, as the two sides share Ξ's energy. ν is shared (and a
+    // zone's cell has its material on both sides), so that is C_I scaled
+    // by α_I + α_II E_II/E_I: one pass. α is kept for the cells of this
+    // rank's nodes in the box; the core's cells are Ω_II's alone, as in
+    // the system, which has no Ω_I cell there (α_I is 1 in the core
+    // without weights); α_I = 1 and α_II = 0 elsewhere
+    let two_e = (c.mf.material.young != scene.material.young).then(|| {
         let (lo, hi) = (&c.mf.spec.min, &c.mf.spec.max);
         let removed = &c.glue.ov_full.removed;
         let mut alpha = std::collections::HashMap::new();
         for v in own.nodes.clone().map(|n| aux.old_of_new[n] as usize) {
             for &e in node_cells.row(v) {
-                let x = full.centroid(e as usize);
                 if removed[e as usize] {
                     alpha.insert(e, (0.0, 1.0));
-                } else if (0..d).all(|k| x[k] > lo[k] && x[k] < hi[k]) {
+                    continue;
+                }
+                let x = full.centroid(e as usize);
+                if (0..d).all(|k| x[k] > lo[k] && x[k] < hi[k]) {
                     alpha.entry(e).or_insert_with(|| (c.glue.alpha_i(&x), c.glue.alpha_ii(&x)));
                 }
             }
         }
-        let at = |e: usize| alpha.get(&(e as u32)).copied().unwrap_or((1.0, 0.0));
-        let mf_materials = PerCell::new(&c.mf.materials, d, full.n_cells(), cell);
-        let mut k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &fe_materials, |e| at(e).0)?;
-        let k_ii = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &mf_materials, |e| at(e).1)?;
-        for (a, b) in k.vals.iter_mut().zip(&k_ii.vals) {
-            *a += b;
+        (alpha, PerCell::new(&c.mf.materials, d, full.n_cells(), cell))
+    });
+    let weight = |e: usize| match &two_e {
+        None => 1.0,
+        Some((alpha, mf_materials)) => {
+            let (a_i, a_ii) = alpha.get(&(e as u32)).copied().unwrap_or((1.0, 0.0));
+            a_i + a_ii * mf_materials.of(e).young / fe_materials.of(e).young
         }
-        k
     };
+    let mut k = stiffness_csr(full, &aux, &own, &pattern, &node_cells, &fe_materials, weight)?;
+    drop(two_e);
     drop(pattern);
     // the scene's springs on the full mesh's facets (on both sides: they
     // hold A_aux where the Dirichlet conditions alone leave it floating)
