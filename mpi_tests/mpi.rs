@@ -1101,6 +1101,52 @@ fn a_coupled_body_on_soft_springs_is_solved_without_a_factorisation() {
     }
 }
 
+// Requirement (issue 11, item 2): in 2D the factorisation-free route that
+// femfree chooses above 75 000 particles ("schur_patch") converges in an
+// outer count flat in h (32, 35, 36, 38, 38 from K = 2 to 32 measured: README
+// "Coupled solver, in 2D"), with no MUMPS in it, to MUMPS's answer, and 1 = 2
+// ranks. The series at two sizes a test can afford, and a cracked plate.
+#[test]
+fn a_2d_coupled_scene_is_solved_without_a_factorisation_in_a_count_flat_in_h() {
+    let mut counts = Vec::new();
+    for k in [4, 8] {
+        let sets = [
+            format!("mesh.cells=[{},{}]", 16 * k, 8 * k),
+            format!("meshfree.spacing={}", 0.0625 / k as f64),
+            "coupling.layers=2".into(),
+            "solver.rtol=1e-12".into(),
+            "solver.preset=\"schur_patch\"".into(),
+        ];
+        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+        let d = out_dir(&format!("patch-2d-{k}"));
+        let sc = scene("coupled_mms_2d");
+        let mut args = vec!["run", sc.as_str(), "--out", d.to_str().unwrap()];
+        args.extend(sets.iter().flat_map(|s| ["--set", s]));
+        args.push("-ksp_view");
+        let text = ok_run(2, &args);
+        assert!(text.contains("type: mg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "K = {k}:\n{text}");
+        let its = f(&summary(&d), "coupling.saddle.outer_iterations");
+        let (m, one) = (out_dir(&format!("patch-2d-{k}-direct")), out_dir(&format!("patch-2d-{k}-one")));
+        let direct: Vec<&str> = sets[..3].iter().copied().chain(["solver.preset=\"direct\""]).collect();
+        solve(2, "coupled_mms_2d", &m, &direct, &[]);
+        solve(1, "coupled_mms_2d", &one, &sets, &[]);
+        println!(
+            "coupled_mms_2d K = {k}: {its} outer iterations; vs MUMPS {:e}, 1 vs 2 ranks {:e}",
+            compare(&d, &m, 1e-8),
+            compare(&d, &one, 1e-9)
+        );
+        counts.push(its);
+    }
+    assert!(counts[0] < 50.0 && counts[1] <= 1.15 * counts[0], "outer counts {counts:?}: not flat in h");
+    // a crack: the same K_I as MUMPS's
+    let (a, b) = (out_dir("patch-2d-crack"), out_dir("patch-2d-crack-direct"));
+    let sa = solve(2, "crack_edge_tension_2d", &a, &["solver.preset=\"schur_patch\"", "solver.rtol=1e-12"], &[]);
+    let sb = solve(2, "crack_edge_tension_2d", &b, &[], &[]);
+    assert_eq!(sb["solver"], "direct");
+    let k = |s: &Value| f(&s["fracture"]["tips"][0], "K_I");
+    assert!((k(&sa) - k(&sb)).abs() < 1e-8 * k(&sb).abs(), "K_I {:e} against MUMPS's {:e}", k(&sa), k(&sb));
+}
+
 #[test]
 fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     // edge crack: the faces open behind the tip, not ahead of it; 1 vs 2 ranks

@@ -113,8 +113,14 @@ const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 /// sweep before, took 68, 88, 148 and 236 MiB). A Gmsh mesh's cell size is
 /// not known from the scene file: its patches are taken as at δ/h =
 /// [`crate::scene::PATCH_SPACING`], the finest the route is chosen for.
-const PATCH_PER_NODE: f64 = 8.0 * 1024.0;
-const PATCH_PER_PARTICLE: f64 = 10.0 * 1024.0;
+/// In 2D a particle's rows are narrower: the sweep's own bytes (its
+/// factors and restricted rows, counted in the sweep) on `coupled_mms_2d`,
+/// 2 layers, 2 ranks, were 20 KB per patch at δ = h/2 and dilatation 2.5
+/// (8 385 patches at 120 k dofs, and 33 153 at 470 k: 14 KB), 32 KB at δ =
+/// h/3 and 11 KB at dilatation 1.6 (the 3D constants gave 315 KB, and the
+/// model 3.6 times the measured peak at 470 k dofs).
+const PATCH_PER_NODE: [f64; 2] = [10.0 * 1024.0, 8.0 * 1024.0];
+const PATCH_PER_PARTICLE: [f64; 2] = [0.32 * 1024.0, 10.0 * 1024.0];
 
 /// The patches of `"schur_patch"` and the particles within h of each, for
 /// the scene's finest patch of particles: one per FE node of Ξ, and, where
@@ -220,7 +226,7 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         let support = scene.meshfree.as_ref().map_or(1.0, |m| (m.dilatation / 1.6).powi(dim as i32));
         let patches = if scene.solver.preset == crate::scene::Preset::SchurPatch {
             let (nodes, each) = patches(scene, dim, particles, band_nodes);
-            nodes * (PATCH_PER_NODE + PATCH_PER_PARTICLE * each * support)
+            nodes * (PATCH_PER_NODE[i] + PATCH_PER_PARTICLE[i] * each * support)
         } else {
             0.0
         };

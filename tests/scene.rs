@@ -234,11 +234,37 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert!(s.chosen.is_some_and(|w| w.contains("finer")), "{:?}", s.chosen);
     assert_eq!(shaft("meshfree.spacing=0.1").preset, Preset::SchurPatch);
     assert_eq!(shaft("meshfree.spacing=0.14").preset, Preset::SchurAux);
-    // in 2D one factorisation of the whole saddle point, cracks or not
-    for (name, set) in [("crack_edge_tension_2d.toml", &[][..]), ("coupled_mms_2d.toml", &["!solver"][..])] {
+    // in 2D one factorisation of the whole saddle point, cracks or not, up
+    // to 75 000 particles (K = 24 of the 2D series: 74 305)
+    let k24 = ["!solver", "mesh.cells=[384,192]", "meshfree.spacing=0.0026041666666666665"];
+    for (name, set) in [("crack_edge_tension_2d.toml", &[][..]), ("coupled_mms_2d.toml", &["!solver"][..]), ("coupled_mms_2d.toml", &k24)] {
         let s = load(name, set).unwrap();
         assert_eq!(s.solver.preset, Preset::Direct, "{name}");
         assert!(s.solver.chosen.is_some_and(|w| w.contains("2D")), "{name}: {:?}", s.solver.chosen);
+    }
+    // above, the block smoother on a lattice (or jittered) cloud, with the
+    // joint partition; a graded cloud, zones and a meshfree.E far apart
+    // keep the factorisation
+    let k32 = ["!solver", "mesh.cells=[512,256]", "meshfree.spacing=0.001953125"];
+    for extra in [&[][..], &["meshfree.particles=\"jittered\"", "meshfree.jitter=0.3"]] {
+        let set: Vec<&str> = k32.iter().chain(extra).copied().collect();
+        let s = load("coupled_mms_2d.toml", &set).unwrap();
+        assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurPatch, 10.0), "{extra:?}");
+        assert!(s.solver.chosen.is_some_and(|w| w.contains("2D") && w.contains("75 000")), "{:?}", s.solver.chosen);
+        assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
+    }
+    // (one material in an exact field: the plate hung from xmin instead)
+    let hung = ["!exact", "!neumann", "body_force=[0.0,-1.0]", "dirichlet=[{boundary=\"xmin\",value=[0.0,0.0]}]"];
+    let k32_hung: Vec<&str> = k32.iter().chain(&hung).copied().collect();
+    for (extra, why) in [
+        (&["meshfree.particles=\"clustered\""][..], "not a lattice"),
+        (&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=100.0}]"][..], "zones"),
+        (&["meshfree.E=1e6"][..], "100 times"),
+    ] {
+        let set: Vec<&str> = k32_hung.iter().chain(extra).copied().collect();
+        let s = load("coupled_mms_2d.toml", &set).unwrap();
+        assert_eq!(s.solver.preset, Preset::Direct, "{extra:?}");
+        assert!(s.solver.chosen.is_some_and(|w| w.contains("2D") && w.contains(why)), "{extra:?}: {:?}", s.solver.chosen);
     }
     let s = load("crack_plate_2d.toml", &["solver.preset=\"schur_amg\""]).unwrap();
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));
