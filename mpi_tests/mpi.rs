@@ -1103,9 +1103,11 @@ fn a_coupled_body_on_soft_springs_is_solved_without_a_factorisation() {
 
 // Requirement (issue 11, item 2): in 2D the factorisation-free route that
 // femfree chooses above 75 000 particles ("schur_patch") converges in an
-// outer count flat in h (32, 35, 36, 38, 38 from K = 2 to 32 measured: README
-// "Coupled solver, in 2D"), with no MUMPS in it, to MUMPS's answer, and 1 = 2
-// ranks. The series at two sizes a test can afford, and a cracked plate.
+// outer count flat in h (32, 35, 36, 38, 37, 38, 38 from K = 2 to 48
+// measured: README "Large coupled runs, nineteenth part"), with no MUMPS in
+// it, to MUMPS's answer, and 1 = 2 ranks. The series at two sizes a test
+// can afford (below the threshold, where femfree would not choose it), and
+// a cracked plate.
 #[test]
 fn a_2d_coupled_scene_is_solved_without_a_factorisation_in_a_count_flat_in_h() {
     let mut counts = Vec::new();

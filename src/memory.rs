@@ -66,7 +66,7 @@ const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
 /// mf_plate_2d at 1/80: 166 MiB).
 const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
 /// A coupled 2D problem that MUMPS factors (the saddle point, `"direct"`,
-/// the default in 2D, or the meshfree + Ξ block, `"schur"`): bytes per
+/// the default in 2D up to 75 000 particles, or the meshfree + Ξ block, `"schur"`): bytes per
 /// meshfree dof = this · (meshfree dofs)^⅓ · (dilatation / 1.6)², the
 /// factor's fill growing with the problem and with the support. Fitted to
 /// coupled_mms_2d on 2 ranks (`"direct"`, peak per rank measured against
@@ -112,13 +112,14 @@ const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 /// MiB: 48–224 KB per patch, about linear in its particles; PCASM's, the
 /// sweep before, took 68, 88, 148 and 236 MiB). A Gmsh mesh's cell size is
 /// not known from the scene file: its patches are taken as at δ/h =
-/// [`crate::scene::PATCH_SPACING`], the finest the route is chosen for.
-/// In 2D a particle's rows are narrower: the sweep's own bytes (its
+/// [`crate::scene::PATCH_SPACING`], the finest the route is chosen for in
+/// 3D (in 2D any δ/h takes it: a 2D Gmsh scene's finer cloud is
+/// under-counted there). In 2D a particle's rows are narrower: the sweep's own bytes (its
 /// factors and restricted rows, counted in the sweep) on `coupled_mms_2d`,
 /// 2 layers, 2 ranks, were 20 KB per patch at δ = h/2 and dilatation 2.5
 /// (8 385 patches at 120 k dofs, and 33 153 at 470 k: 14 KB), 32 KB at δ =
 /// h/3 and 11 KB at dilatation 1.6 (the 3D constants gave 315 KB, and the
-/// model 3.6 times the measured peak at 470 k dofs).
+/// model 3.8 times the measured peak at 470 k dofs).
 const PATCH_PER_NODE: [f64; 2] = [10.0 * 1024.0, 8.0 * 1024.0];
 const PATCH_PER_PARTICLE: [f64; 2] = [0.32 * 1024.0, 10.0 * 1024.0];
 

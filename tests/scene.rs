@@ -161,7 +161,8 @@ fn overrides_reach_any_key() {
 }
 
 // Requirement (issue 11): a coupled scene that names no preset gets MUMPS
-// in 2D, where it is measured fastest, and in 3D the factorisation-free
+// in 2D up to 75 000 particles, where it is measured fastest, and
+// "schur_patch" above on a lattice cloud; in 3D the factorisation-free
 // "schur_aux" only where AMG is measured to work, "schur_patch" where the
 // particles are finer than the FE cells, the supports are wide or a crack
 // cuts them (springs or not: the auxiliary space holds them); a named

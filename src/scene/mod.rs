@@ -1084,38 +1084,45 @@ fn coupled_preset(
 /// The most particles at which a 2D coupled scene that names no preset
 /// gets one MUMPS factorisation of the saddle point (`"direct"`); above it
 /// a lattice or jittered cloud gets `"schur_patch"`. `coupled_mms_2d` on 2
-/// ranks, 2 layers, δ = h/2 (README "Coupled solver, in 2D"): its outer
-/// count is flat (32, 35, 36, 38, 38 from 2.4 k to 470 k dofs at
-/// dilatation 2.5), and the two routes' runs take, at 266 k dofs (74 305
-/// particles), 23.2 against 24.2 s at dilatation 2.5 and 10.0 against 9.8
-/// s at 1.6, and at 470 k dofs (131 841 particles) 40.4 against 46.1 s and
-/// 17.9 against 19.3 s, at 0.43 and 0.53 of the factorisation's peak. The
-/// factorisation's cost is the meshfree block's fill: on an FE mesh of 205
-/// k dofs around 4 480 particles (`crack_edge_tension_2d` on 160 × 640
-/// cells) it takes 2.7 s against `"schur_patch"`'s 5.9 s.
+/// ranks, 2 layers, δ = h/2 (README "Large coupled runs, nineteenth
+/// part"): its outer count is flat (32, 35, 36, 38, 37, 38, 38 at K = 2,
+/// 4, 8, 16, 24, 32, 48: 2.4 k to 1.05 M dofs at dilatation 2.5), and the
+/// two routes' runs take, at 266 k dofs (74 305 particles), 23.2 against
+/// 24.2 s at dilatation 2.5 and 10.0 against 9.8 s at 1.6, and at 470 k
+/// dofs (131 841 particles) 40.4 against 46.1 s and 17.9 against 19.3 s,
+/// at 0.43 and 0.53 of the factorisation's peak. The factorisation's cost
+/// is the meshfree block's fill: on an FE mesh of 205 k dofs around 4 480
+/// particles (`crack_edge_tension_2d` on 160 × 640 cells) it takes 2.7 s
+/// against `"schur_patch"`'s 5.9 s.
 pub const DIRECT_2D_PARTICLES: usize = 75_000;
 
 /// The preset of a 2D coupled scene that names none, and why
-/// ([`DIRECT_2D_PARTICLES`]). In 2D particles finer than the FE cells do
-/// not defeat `"schur_patch"` (35 outer iterations at δ = h/3, 203 k
-/// dofs, 1.14 times the factorisation's time at 0.6 of its peak), but a
-/// graded cloud does (152 outer iterations, 2.3 times the factorisation's
-/// time, grading 4 at 120 k dofs);
-/// zones and two materials far apart are not measured in 2D at that size,
-/// and keep the factorisation.
+/// ([`DIRECT_2D_PARTICLES`]). The particles are counted on the lattice of
+/// each patch, before a placed region drops those that no FE cell holds
+/// (on a Gmsh mesh a few more than the built cloud). In 2D particles finer
+/// than the FE cells do not defeat `"schur_patch"` (35 outer iterations at
+/// δ = h/3, 203 k dofs, 1.14 times the factorisation's time at 0.6 of its
+/// peak), but a graded cloud does (152 outer iterations, 2.3 times the
+/// factorisation's time, grading 4 at 120 k dofs); zones and two materials
+/// far apart are not measured in 2D at that size, and keep the
+/// factorisation. Cracks do not choose: the 2D crack scenes of `configs/`
+/// converge by `"schur_patch"` in 22–47 outer iterations to the same K,
+/// though at their sizes (at most 4 480 particles) the factorisation is
+/// the faster, and none above 75 000 particles was measured.
 fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[crate::material::Zone]) -> (Preset, &'static str) {
     use crate::particles::{lattice_len, Placement};
     let direct = (Preset::Direct, "2D, at most 75 000 particles: one factorisation of the saddle point is faster than the Schur routes");
+    // (a coupled scene has a meshfree region)
     let Some(mf) = mf else { return direct };
-    let particles: usize = mf.patches.iter().map(|p| lattice_len(2, p.min, p.max, p.spacing)).sum();
-    if particles <= DIRECT_2D_PARTICLES {
-        return direct;
-    }
     if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
         return (
             Preset::Direct,
             "2D, a cloud that is not a lattice: one factorisation of the saddle point (a graded cloud takes the factorisation-free route to 152 outer iterations)",
         );
+    }
+    let particles: usize = mf.patches.iter().map(|p| lattice_len(2, p.min, p.max, p.spacing)).sum();
+    if particles <= DIRECT_2D_PARTICLES {
+        return direct;
     }
     if !zones.is_empty() {
         return (Preset::Direct, "2D, zones of other materials: one factorisation of the saddle point");
@@ -1125,7 +1132,7 @@ fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[cr
     }
     (
         Preset::SchurPatch,
-        "2D, more than 75 000 particles on a lattice: the auxiliary space with a block smoother on the nodes of Ξ (and of the core, at dilatation > 1.8) with their particles, faster than one factorisation there and at half its memory",
+        "2D, more than 75 000 particles on a lattice: the auxiliary space with a block smoother on the nodes of Ξ (and of the core, at dilatation > 1.8) with their particles, faster than one factorisation there at about half its memory",
     )
 }
 
