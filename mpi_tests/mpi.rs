@@ -1012,8 +1012,9 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
 // solved without a factorisation: femfree chooses "schur_patch", whose
 // patches then cover the meshfree core too (each core node with its
 // particles); MUMPS's answer, 1 = 2 ranks, and the core's patches take
-// crack_block_3d (dilatation 2.2) from 94 to 67 outer iterations (measured
-// on 2 ranks at rtol 1e-10; 81 at 1e-12)
+// crack_block_3d (dilatation 2.2) from 189 to 97 outer iterations (measured
+// on 2 ranks at rtol 1e-12 with the multiplicative smoother; 120 to 81 with
+// the symmetric one)
 #[test]
 fn a_cracked_block_with_wide_supports_is_solved_without_a_factorisation() {
     let d = out_dir("crack-block-patch");
@@ -1037,7 +1038,7 @@ fn a_cracked_block_with_wide_supports_is_solved_without_a_factorisation() {
         compare(&d, &m, 1e-8),
         compare(&d, &one, 1e-9)
     );
-    assert!(its < 90.0, "{its}: the core's patches missing? (94 at rtol 1e-10 without them)");
+    assert!(its < 130.0, "{its}: the core's patches missing? (189 at rtol 1e-12 without them, 97 with)");
 }
 
 // Requirement (issue 11, item 2): a meshfree region of its own E (within
@@ -1069,7 +1070,8 @@ fn a_meshfree_region_of_its_own_stiffness_is_solved_without_a_factorisation() {
 // and, as they alone hold its rigid modes, BoomerAMG interpolates those
 // modes; MUMPS's answer, 1 = 2 ranks. Measured at rtol 1e-12 on 2 ranks:
 // coupled_mms_3d 94 outer iterations (270 without the modes), the cracked
-// block 84 (167 without them; 125 by "schur", which femfree chose before)
+// block 99 (193 without them; 125 by "schur", which femfree chose before;
+// 84 and 167 with the symmetric smoother of "schur_patch")
 #[test]
 fn a_coupled_body_on_soft_springs_is_solved_without_a_factorisation() {
     let springs = "spring=[{boundary=\"zmin\", stiffness=50.0},{boundary=\"xmin\", stiffness=50.0}]";
@@ -1103,8 +1105,7 @@ fn a_coupled_body_on_soft_springs_is_solved_without_a_factorisation() {
 
 // Requirement (issue 11, item 2): in 2D the factorisation-free route that
 // femfree chooses above 75 000 particles ("schur_patch") converges in an
-// outer count flat in h (32, 35, 36, 38, 37, 38, 38 from K = 2 to 48
-// measured: README "Large coupled runs, nineteenth part"), with no MUMPS in
+// outer count flat in h (35 to 42 from K = 2 to 48 measured: README "Large coupled runs, nineteenth part"), with no MUMPS in
 // it, to MUMPS's answer, and 1 = 2 ranks. The series at two sizes a test
 // can afford (below the threshold, where femfree would not choose it), and
 // a cracked plate.
@@ -1139,7 +1140,8 @@ fn a_2d_coupled_scene_is_solved_without_a_factorisation_in_a_count_flat_in_h() {
         );
         counts.push(its);
     }
-    assert!(counts[0] < 50.0 && counts[1] <= 1.15 * counts[0], "outer counts {counts:?}: not flat in h");
+    // (47 and 51 measured at this rtol)
+    assert!(counts[0] < 60.0 && counts[1] <= 1.15 * counts[0], "outer counts {counts:?}: not flat in h");
     // a crack: the same K_I as MUMPS's
     let (a, b) = (out_dir("patch-2d-crack"), out_dir("patch-2d-crack-direct"));
     let sa = solve(2, "crack_edge_tension_2d", &a, &["solver.preset=\"schur_patch\"", "solver.rtol=1e-12"], &[]);

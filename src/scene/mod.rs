@@ -199,10 +199,11 @@ pub enum Preset {
     /// cost it little.
     #[serde(rename = "schur_aux")]
     SchurAux,
-    /// `"schur_aux"` with a block smoother around its SOR sweep: each FE
+    /// `"schur_aux"` with a block smoother after its SOR sweep: each FE
     /// node of Ξ solved with the particles near it (src/solve/aux.rs,
-    /// `patches`), for particles finer than the FE cells of Ξ. The blocks
-    /// are small dense LUs of a fixed size; nothing else is factorised.
+    /// `patches`), for particles finer than the FE cells of Ξ, wide
+    /// supports, cracks, and 2D clouds above 75 000 particles. The blocks
+    /// are small dense factors of a fixed size; nothing else is factorised.
     #[serde(rename = "schur_patch")]
     SchurPatch,
 }
@@ -1085,13 +1086,13 @@ fn coupled_preset(
 /// gets one MUMPS factorisation of the saddle point (`"direct"`); above it
 /// a lattice or jittered cloud gets `"schur_patch"`. `coupled_mms_2d` on 2
 /// ranks, 2 layers, δ = h/2 (README "Large coupled runs, nineteenth
-/// part"): its outer count is flat (32, 35, 36, 38, 37, 38, 38 at K = 2,
-/// 4, 8, 16, 24, 32, 48: 2.4 k to 1.05 M dofs at dilatation 2.5), and the
-/// two routes' runs take, at 266 k dofs (74 305 particles), 23.2 against
-/// 24.2 s at dilatation 2.5 and 10.0 against 9.8 s at 1.6, and at 470 k
-/// dofs (131 841 particles) 40.4 against 46.1 s and 17.9 against 19.3 s,
-/// at 0.43 and 0.53 of the factorisation's peak. The factorisation's cost
-/// is the meshfree block's fill: on an FE mesh of 205 k dofs around 4 480
+/// part"): its outer count is flat (35, 38, 40, 42, 42, 41, 42, 42 at K =
+/// 2, 4, 8, 16, 20, 24, 32, 48: 2.4 k to 1.05 M dofs at dilatation 2.5).
+/// The two routes' runs take, at 186 k dofs (51 681 particles), 16.9
+/// against 15.5 s at dilatation 2.5 and 6.8 against 6.2 s at 1.6; at 266 k
+/// dofs (74 305 particles) 20.5 against 24.2 s and 9.4 against 9.8 s, at
+/// 0.41 and 0.59 of the factorisation's peak. The factorisation's cost is
+/// the meshfree block's fill: on an FE mesh of 205 k dofs around 4 480
 /// particles (`crack_edge_tension_2d` on 160 × 640 cells) it takes 2.7 s
 /// against `"schur_patch"`'s 5.9 s.
 pub const DIRECT_2D_PARTICLES: usize = 75_000;
@@ -1100,9 +1101,9 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// ([`DIRECT_2D_PARTICLES`]). The particles are counted on the lattice of
 /// each patch, before a placed region drops those that no FE cell holds
 /// (on a Gmsh mesh a few more than the built cloud). In 2D particles finer
-/// than the FE cells do not defeat `"schur_patch"` (35 outer iterations at
-/// δ = h/3, 203 k dofs, 1.14 times the factorisation's time at 0.6 of its
-/// peak), but a graded cloud does (152 outer iterations, 2.3 times the
+/// than the FE cells do not defeat `"schur_patch"` (36 outer iterations at
+/// δ = h/3, 203 k dofs, 1.07 times the factorisation's time at 0.6 of its
+/// peak), but a graded cloud does (214 outer iterations, 2.6 times the
 /// factorisation's time, grading 4 at 120 k dofs); zones and two materials
 /// far apart are not measured in 2D at that size, and keep the
 /// factorisation. Cracks do not choose: the 2D crack scenes of `configs/`
@@ -1117,7 +1118,7 @@ fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[cr
     if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
         return (
             Preset::Direct,
-            "2D, a cloud that is not a lattice: one factorisation of the saddle point (a graded cloud takes the factorisation-free route to 152 outer iterations)",
+            "2D, a cloud that is not a lattice: one factorisation of the saddle point (a graded cloud takes the factorisation-free route to 214 outer iterations)",
         );
     }
     let particles: usize = mf.patches.iter().map(|p| lattice_len(2, p.min, p.max, p.spacing)).sum();

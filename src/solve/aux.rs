@@ -34,8 +34,8 @@
 //!   `fieldsplit_u_mg_levels_`): it takes what P cannot represent, the
 //!   particles' misfit against the interpolant, which the penalty makes
 //!   stiff. Where many particles share an FE cell of Ξ a point sweep does
-//!   not reach that misfit: `"schur_patch"` puts a block smoother between
-//!   two SOR sweeps, each FE node of Ξ solved together with the particles
+//!   not reach that misfit: `"schur_patch"` puts a block smoother after
+//!   the SOR sweep, each FE node of Ξ solved together with the particles
 //!   around it ([`patches`]; README "Large coupled runs, sixteenth part"),
 //!   and where the supports are wide each node of the core with its
 //!   particles (seventeenth part).

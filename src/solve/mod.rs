@@ -120,11 +120,16 @@ pub fn preset_options(p: Preset) -> &'static str {
         )),
         // the same, with the smoother SOR, then the patches (femfree's
         // sweep, patch.rs: one after the other within a rank, a dense
-        // factor each), then SOR again; the composite's two PCs are
-        // femfree's (Ksp::patch_smoother), so the options name none
+        // factor each), before and after the coarse level; the composite's
+        // two PCs are femfree's (Ksp::patch_smoother), so the options name
+        // none. Multiplicative, not symmetric multiplicative (SOR, patches,
+        // SOR): the outer GMRES needs no symmetric smoother, and one SOR
+        // sweep and two residuals fewer per smoothing cost 5–15 % more
+        // outer iterations but 5–25 % less solve time (README "Large
+        // coupled runs, nineteenth part")
         Preset::SchurPatch => schur!("upper", concat!(
             "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 ",
-            "-fieldsplit_u_mg_levels_pc_type composite -fieldsplit_u_mg_levels_pc_composite_type symmetric_multiplicative ",
+            "-fieldsplit_u_mg_levels_pc_type composite -fieldsplit_u_mg_levels_pc_composite_type multiplicative ",
             "-fieldsplit_u_mg_coarse_ksp_type preonly ",
             boomeramg!("fieldsplit_u_mg_coarse_"),
             aux_rigid_modes!()
