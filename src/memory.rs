@@ -66,15 +66,18 @@ const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
 /// mf_plate_2d at 1/80: 166 MiB).
 const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
 /// A coupled 2D problem that MUMPS factors (the saddle point, `"direct"`,
-/// the default in 2D up to 75 000 particles, or the meshfree + Ξ block, `"schur"`): bytes per
-/// meshfree dof = this · (meshfree dofs)^⅓ · (dilatation / 1.6)², the
-/// factor's fill growing with the problem and with the support. Fitted to
-/// coupled_mms_2d on 2 ranks (`"direct"`, peak per rank measured against
-/// the model): k = 8 at 1.6 223 against 230 MiB, k = 16 at 1.6 768 against
-/// 737 MiB, k = 8 at 2.5 383 against 363 MiB, k = 16 at 2.5 1 479 against
-/// 1 568 MiB (`"schur"` 1 660). The constant 25 kB per meshfree dof before
-/// it gave 338 and 952 MiB at any dilatation (−33 % at k = 16, 2.5).
-const MF_COUPLED_2D: f64 = 450.0;
+/// the default in 2D up to 75 000 particles, or the meshfree + Ξ block,
+/// `"schur"`): bytes per meshfree dof = this · (meshfree dofs)^⅓ ·
+/// (dilatation / 1.6)², the factor's fill growing with the problem and
+/// with the support. Fitted to coupled_mms_2d on 2 ranks, 2 layers
+/// (`"direct"`, the largest rank's peak; README "Large coupled runs,
+/// nineteenth part"), the model against the measured peak: at dilatation
+/// 2.5, K = 8, 16, 20, 24, 32: 1.12, 0.96, 1.08, 0.96, 1.13; at 1.6, K =
+/// 16, 20, 24, 32: 1.03, 1.24, 1.22, 1.18. The 450 before, fitted before
+/// the saddle point was built in place, gave 1.6 to 2.2 times the peak
+/// (8.9 GiB per rank at K = 32 against 4.14 GiB). `"schur"` in 2D was not
+/// measured again.
+const MF_COUPLED_2D: f64 = 230.0;
 /// In 3D that factor's fill grows faster than linearly (nested dissection:
 /// per dof ∝ √n) and with the support (∝ dilatation^1.2 here): bytes per
 /// meshfree dof = this · √(meshfree dofs) · (dilatation / 1.6)^1.2. Fitted
