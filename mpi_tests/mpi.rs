@@ -938,8 +938,9 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     // the particles near it, a dense factor each) around it; no MUMPS,
     // MUMPS's answer (at a tight rtol: at the default the particles differ
     // by 5e-8), 1 = 2 ranks, a tenth of "schur_aux"'s outer iterations (36
-    // against 448 measured), and PCASM's multiplicative sweep on the same
-    // patches (by options), which the shell is written to equal
+    // against 448 measured with the symmetric smoother), and PCASM's
+    // multiplicative sweep on the same patches (by options), which the
+    // shell is written to equal
     let fine = ["mesh.cells=[12,12,12]", "meshfree.spacing=0.05", "coupling.layers=2"];
     let d = out_dir("patch");
     let mut args = vec!["run".to_string(), scene("coupled_mms_3d"), "--out".into(), d.to_str().unwrap().into(), "-ksp_view".into()];

@@ -69,15 +69,23 @@ const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
 /// the default in 2D up to 75 000 particles, or the meshfree + Ξ block,
 /// `"schur"`): bytes per meshfree dof = this · (meshfree dofs)^⅓ ·
 /// (dilatation / 1.6)², the factor's fill growing with the problem and
-/// with the support. Fitted to coupled_mms_2d on 2 ranks, 2 layers
-/// (`"direct"`, the largest rank's peak; README "Large coupled runs,
-/// nineteenth part"), the model against the measured peak: at dilatation
-/// 2.5, K = 8, 16, 20, 24, 32: 1.12, 0.96, 1.08, 0.96, 1.13; at 1.6, K =
-/// 16, 20, 24, 32: 1.03, 1.24, 1.22, 1.18. The 450 before, fitted before
-/// the saddle point was built in place, gave 1.6 to 2.2 times the peak
-/// (8.9 GiB per rank at K = 32 against 4.14 GiB). `"schur"` in 2D was not
-/// measured again.
-const MF_COUPLED_2D: f64 = 230.0;
+/// with the support, and [`LM_COUPLED_2D`] per multiplier dof, the fill
+/// that a wide band adds. Fitted to coupled_mms_2d on 2 ranks (the largest
+/// rank's peak; README "Large coupled runs, nineteenth part"), the model
+/// against the measured peak:
+///
+/// | runs | model / peak |
+/// |---|---|
+/// | `"direct"`, 2 layers, dilatation 2.5, K = 8, 16, 20, 24, 32 | 1.23, 0.91, 0.98, 0.85, 0.96 |
+/// | the same at 1.6, K = 16, 20, 24, 32 | 1.12, 1.28, 1.20, 1.08 |
+/// | 2K layers at 2.5: `"direct"` K = 16, 24; `"schur"` K = 16 | 1.04, 0.95; 0.88 |
+///
+/// The 450 before, with no multiplier term, fitted before the saddle
+/// point was built in place, gave 1.6 to 2.2 times the 2-layer peaks (8.9
+/// GiB per rank at K = 32 against 4.14 GiB); 230 without the multiplier
+/// term gave 0.64 times the wide bands' peaks.
+const MF_COUPLED_2D: f64 = 185.0;
+const LM_COUPLED_2D: f64 = 90_000.0;
 /// In 3D that factor's fill grows faster than linearly (nested dissection:
 /// per dof ∝ √n) and with the support (∝ dilatation^1.2 here): bytes per
 /// meshfree dof = this · √(meshfree dofs) · (dilatation / 1.6)^1.2. Fitted
@@ -246,7 +254,8 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         (Some(mf), true, _) => MF_COUPLED_2D * (particles * d).cbrt() * (mf.dilatation / 1.6).powi(2),
         _ => MF_PER_DOF[i],
     };
-    let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof;
+    let lm = if scene.coupling.is_some() && dim == 2 { band_nodes * d * LM_COUPLED_2D } else { 0.0 };
+    let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof + lm;
     Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key }
 }
 

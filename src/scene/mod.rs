@@ -986,8 +986,11 @@ pub const AMG_DILATATION: f64 = 1.8;
 /// | route | 1 | 0.8 | 2/3 | 0.57 | 0.53 | 0.5 |
 /// |---|---|---|---|---|---|---|
 /// | `"schur_aux"` | 55, 0.73 s | 79, 1.54 s | 163, 4.18 s | 611, 22.1 s | none in 1000 | none |
-/// | `"schur_patch"` | 29, 0.95 s | 24, 1.03 s | 25, 1.93 s | 48, 5.01 s | 71, 9.48 s | 143, 23.8 s |
+/// | `"schur_patch"` (symmetric smoother) | 29, 0.95 s | 24, 1.03 s | 25, 1.93 s | 48, 5.01 s | 71, 9.48 s | 143, 23.8 s |
 /// | `"schur"` (MUMPS) | 26, 2.28 s | 26, 3.33 s | 26, 6.72 s | 26, 13.4 s | 27, 14.3 s | 27, 18.8 s |
+///
+/// (`"schur_patch"`'s smoother is multiplicative since the nineteenth
+/// part: 28 outer iterations in 1.69 s at 2/3, and 71 in 8.55 s at 0.55.)
 pub const AUX_SPACING: f64 = 0.9;
 
 /// The finest particle spacing, in FE cells, at which a factorisation-free
@@ -1062,8 +1065,8 @@ fn coupled_preset(
     }
     // (springs are in the auxiliary space too: a block on soft springs
     // takes 90 outer iterations against "schur_amg"'s 860, a cracked one
-    // 86 against "schur"'s 287; README "Large coupled runs, eighteenth
-    // part")
+    // 86 against "schur"'s 287, with "schur_patch"'s symmetric smoother;
+    // README "Large coupled runs, eighteenth part")
     if mf.dilatation > AMG_DILATATION {
         return Ok((
             Preset::SchurPatch,
@@ -1094,7 +1097,7 @@ fn coupled_preset(
 /// 0.41 and 0.59 of the factorisation's peak. The factorisation's cost is
 /// the meshfree block's fill: on an FE mesh of 205 k dofs around 4 480
 /// particles (`crack_edge_tension_2d` on 160 × 640 cells) it takes 2.7 s
-/// against `"schur_patch"`'s 5.9 s.
+/// against `"schur_patch"`'s 5.9 s (its symmetric smoother).
 pub const DIRECT_2D_PARTICLES: usize = 75_000;
 
 /// The preset of a 2D coupled scene that names none, and why
@@ -1107,7 +1110,8 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// factorisation's time, grading 4 at 120 k dofs); zones and two materials
 /// far apart are not measured in 2D at that size, and keep the
 /// factorisation. Cracks do not choose: the 2D crack scenes of `configs/`
-/// converge by `"schur_patch"` in 22–47 outer iterations to the same K,
+/// converge by `"schur_patch"` (its symmetric smoother) in 22–47 outer
+/// iterations to the same K,
 /// though at their sizes (at most 4 480 particles) the factorisation is
 /// the faster, and none above 75 000 particles was measured.
 fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[crate::material::Zone]) -> (Preset, &'static str) {

@@ -124,9 +124,10 @@ pub fn preset_options(p: Preset) -> &'static str {
         // two PCs are femfree's (Ksp::patch_smoother), so the options name
         // none. Multiplicative, not symmetric multiplicative (SOR, patches,
         // SOR): the outer GMRES needs no symmetric smoother, and one SOR
-        // sweep and two residuals fewer per smoothing cost 5–15 % more
-        // outer iterations but 5–25 % less solve time (README "Large
-        // coupled runs, nineteenth part")
+        // sweep and one residual fewer per smoothing cost 3–20 % more outer
+        // iterations but 5–25 % less solve time in the cases measured (a
+        // graded cloud, which femfree keeps on MUMPS, 41 % more and slower;
+        // README "Large coupled runs, nineteenth part")
         Preset::SchurPatch => schur!("upper", concat!(
             "-fieldsplit_u_pc_type mg -fieldsplit_u_pc_mg_levels 2 -fieldsplit_u_pc_mg_galerkin none -fieldsplit_u_mg_levels_ksp_type richardson -fieldsplit_u_mg_levels_ksp_max_it 1 ",
             "-fieldsplit_u_mg_levels_pc_type composite -fieldsplit_u_mg_levels_pc_composite_type multiplicative ",
