@@ -125,8 +125,9 @@ const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 /// not known from the scene file: its patches are taken as at δ/h =
 /// [`crate::scene::PATCH_SPACING`], the finest the route is chosen for in
 /// 3D (in 2D any δ/h takes it: a 2D Gmsh scene's finer cloud is
-/// under-counted there). In 2D a particle's rows are narrower: the sweep's own bytes (its
-/// factors and restricted rows, counted in the sweep) on `coupled_mms_2d`,
+/// under-counted there). In 2D a particle's rows are narrower: the sweep's
+/// own bytes (its factors and restricted rows, counted in the sweep) on
+/// `coupled_mms_2d`,
 /// 2 layers, 2 ranks, were 20 KB per patch at δ = h/2 and dilatation 2.5
 /// (8 385 patches at 120 k dofs, and 33 153 at 470 k: 14 KB), 32 KB at δ =
 /// h/3 and 11 KB at dilatation 1.6 (the 3D constants gave 315 KB, and the
@@ -182,7 +183,7 @@ pub fn size(scene: &Scene) -> Size {
         dim = mf.dim;
         particles = match &mf.placement {
             crate::particles::Placement::File(p) => std::fs::read_to_string(p).map_or(0.0, |t| t.lines().count() as f64),
-            _ => mf.patches.iter().map(|p| crate::particles::lattice_len(mf.dim, p.min, p.max, p.spacing) as f64).sum(),
+            _ => mf.lattice_particles() as f64,
         };
         band_nodes = match (&scene.coupling, &scene.mesh) {
             (None, _) => 0.0,
@@ -249,13 +250,13 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
             + patches;
         return Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key };
     }
-    let mf_per_dof = match (&scene.meshfree, scene.coupling.is_some(), dim) {
-        (Some(mf), true, 3) => MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2),
-        (Some(mf), true, _) => MF_COUPLED_2D * (particles * d).cbrt() * (mf.dilatation / 1.6).powi(2),
-        _ => MF_PER_DOF[i],
+    // (per meshfree dof, per multiplier dof)
+    let (mf_per_dof, lm_per_dof) = match (&scene.meshfree, scene.coupling.is_some(), dim) {
+        (Some(mf), true, 3) => (MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2), 0.0),
+        (Some(mf), true, _) => (MF_COUPLED_2D * (particles * d).cbrt() * (mf.dilatation / 1.6).powi(2), LM_COUPLED_2D),
+        _ => (MF_PER_DOF[i], 0.0),
     };
-    let lm = if scene.coupling.is_some() && dim == 2 { band_nodes * d * LM_COUPLED_2D } else { 0.0 };
-    let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof + lm;
+    let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof + band_nodes * d * lm_per_dof;
     Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key }
 }
 

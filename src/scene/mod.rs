@@ -140,6 +140,19 @@ pub struct MeshfreeSpec {
 }
 
 impl MeshfreeSpec {
+    /// The particles the patches' lattices place (before a placed region
+    /// drops those that no FE cell holds; a jittered or clustered cloud
+    /// moves them, and keeps their number).
+    pub fn lattice_particles(&self) -> usize {
+        self.patches.iter().map(|p| crate::particles::lattice_len(self.dim, p.min, p.max, p.spacing)).sum()
+    }
+
+    /// Whether `meshfree.E` is more than [`AUX_CONTRAST`] times apart from
+    /// `material`'s E, either way.
+    fn far_from(&self, material: &Material) -> bool {
+        self.young.is_some_and(|e| (e / material.young).max(material.young / e) > AUX_CONTRAST)
+    }
+
     /// The boxes of the patches.
     pub fn boxes(&self) -> Vec<([f64; 3], [f64; 3])> {
         self.patches.iter().map(|p| (p.min, p.max)).collect()
@@ -1052,7 +1065,7 @@ fn coupled_preset(
         // outer iterations, of E/100 to 449 (README, seventeenth part)
         return Ok((Preset::Schur, "zones of other materials"));
     }
-    if mf.young.is_some_and(|e| (e / material.young).max(material.young / e) > AUX_CONTRAST) {
+    if mf.far_from(material) {
         // γ and the Schur preconditioner are scaled by material.E
         return Ok((Preset::Schur, "a meshfree.E more than 100 times apart from the material's E: two materials too far apart for AMG"));
     }
@@ -1111,11 +1124,11 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// far apart are not measured in 2D at that size, and keep the
 /// factorisation. Cracks do not choose: the 2D crack scenes of `configs/`
 /// converge by `"schur_patch"` (its symmetric smoother) in 22–47 outer
-/// iterations to the same K,
-/// though at their sizes (at most 4 480 particles) the factorisation is
-/// the faster, and none above 75 000 particles was measured.
+/// iterations to the same K, though at their sizes (at most 4 480
+/// particles) the factorisation is the faster, and none above 75 000
+/// particles was measured.
 fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[crate::material::Zone]) -> (Preset, &'static str) {
-    use crate::particles::{lattice_len, Placement};
+    use crate::particles::Placement;
     let direct = (Preset::Direct, "2D, at most 75 000 particles: one factorisation of the saddle point is faster than the Schur routes");
     // (a coupled scene has a meshfree region)
     let Some(mf) = mf else { return direct };
@@ -1125,14 +1138,13 @@ fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[cr
             "2D, a cloud that is not a lattice: one factorisation of the saddle point (a graded cloud takes the factorisation-free route to 214 outer iterations)",
         );
     }
-    let particles: usize = mf.patches.iter().map(|p| lattice_len(2, p.min, p.max, p.spacing)).sum();
-    if particles <= DIRECT_2D_PARTICLES {
+    if mf.lattice_particles() <= DIRECT_2D_PARTICLES {
         return direct;
     }
     if !zones.is_empty() {
         return (Preset::Direct, "2D, zones of other materials: one factorisation of the saddle point");
     }
-    if mf.young.is_some_and(|e| (e / material.young).max(material.young / e) > AUX_CONTRAST) {
+    if mf.far_from(material) {
         return (Preset::Direct, "2D, a meshfree.E more than 100 times apart from the material's E: one factorisation of the saddle point");
     }
     (
