@@ -1152,6 +1152,46 @@ fn a_2d_coupled_scene_is_solved_without_a_factorisation_in_a_count_flat_in_h() {
     assert!((k(&sa) - k(&sb)).abs() < 1e-8 * k(&sb).abs(), "K_I {:e} against MUMPS's {:e}", k(&sa), k(&sb));
 }
 
+// requirement (issue 11, item 2): a 3D all-meshfree scene that names no
+// preset is solved without a factorisation ("aux": P1 on the background
+// cells by BoomerAMG around SOR), to MUMPS's answer, 1 = 2 ranks, in a
+// count flat in h at the default dilatation (242, 240, 250 at 1/12, 1/16,
+// 1/20 measured: README "Large coupled runs, twentieth part"); a crack
+// inside the cloud does not defeat it.
+#[test]
+fn a_3d_all_meshfree_scene_is_solved_without_a_factorisation_in_a_count_flat_in_h() {
+    let (a, one, m) = (out_dir("mf-aux-2"), out_dir("mf-aux-1"), out_dir("mf-aux-direct"));
+    let sets = ["!solver", "solver.rtol=1e-13"];
+    let sa = solve(2, "mf_cube_3d", &a, &sets, &["-ksp_view"]);
+    assert_eq!(sa["solver"], "aux", "chosen by femfree");
+    assert!(sa["solver_chosen"].as_str().unwrap().contains("3D all-meshfree"));
+    assert_eq!((sa["ksp_type"].as_str(), sa["pc_type"].as_str()), (Some("gmres"), Some("mg")));
+    solve(1, "mf_cube_3d", &one, &sets, &[]);
+    solve(2, "mf_cube_3d", &m, &[], &[]);
+    println!("mf_cube_3d by \"aux\": 1 vs 2 ranks {:e}, vs MUMPS {:e}", compare(&a, &one, 1e-10), compare(&a, &m, 1e-10));
+    let mut counts = Vec::new();
+    for n in [12, 16] {
+        let d = out_dir(&format!("mf-aux-{n}"));
+        let sc = scene("mf_cube_3d");
+        let spacing = format!("meshfree.spacing={}", 1.0 / n as f64);
+        let args = ["run", sc.as_str(), "--out", d.to_str().unwrap(), "--set", "!solver", "--set", &spacing, "--set", "meshfree.dilatation=2.5", "-ksp_view"];
+        let text = ok_run(2, &args);
+        assert!(text.contains("type: mg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "1/{n}:\n{text}");
+        counts.push(f(&summary(&d), "iterations"));
+    }
+    println!("mf_cube_3d at dilatation 2.5, 1/12 and 1/16: {counts:?} iterations");
+    assert!(counts[0] < 300.0 && counts[1] <= 1.15 * counts[0], "counts {counts:?}: not flat in h");
+    // a crack front inside the cloud: the same K as MUMPS's
+    let (c, cm) = (out_dir("mf-aux-crack"), out_dir("mf-aux-crack-direct"));
+    let sc = solve(2, "mf_crack_front_3d", &c, &["solver.preset=\"aux\"", "solver.rtol=1e-12"], &[]);
+    let sm = solve(2, "mf_crack_front_3d", &cm, &[], &[]);
+    assert_eq!(sm["solver"], "direct");
+    for key in ["K_I", "K_II", "K_III"] {
+        let k = |s: &Value| f(&s["fracture"]["tips"][0], key);
+        assert!((k(&sc) - k(&sm)).abs() < 1e-8 * k(&sm).abs(), "{key} {:e} against MUMPS's {:e}", k(&sc), k(&sm));
+    }
+}
+
 #[test]
 fn coupled_cracks_open_and_a_rank_may_own_no_overlap() {
     // edge crack: the faces open behind the tip, not ahead of it; 1 vs 2 ranks

@@ -160,6 +160,26 @@ fn overrides_reach_any_key() {
     assert_eq!(s.dirichlet[0].value, Data::Constant([0.0; 3]));
 }
 
+// Requirement (issue 11, item 2): a 3D all-meshfree scene that names no
+// preset gets "aux" (no factorisation), a 2D one CG + AMG as before; "aux"
+// names an all-meshfree scene's route, and a scene with a mesh is told so.
+#[test]
+fn a_3d_all_meshfree_scene_gets_the_auxiliary_space_on_its_background_cells() {
+    let load = |name: &str, o: &[&str]| scene::load(&configs().join(name), &o.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    let s = load("mf_cube_3d.toml", &["!solver"]).unwrap();
+    assert_eq!(s.solver.preset, Preset::Aux);
+    assert!(s.solver.chosen.is_some_and(|w| w.contains("3D all-meshfree") && w.contains("background cells")), "{:?}", s.solver.chosen);
+    // a named preset wins
+    assert_eq!(load("mf_cube_3d.toml", &[]).unwrap().solver.preset, Preset::Direct);
+    let s = load("mf_plate_2d.toml", &[]).unwrap();
+    assert_eq!((s.solver.preset, s.solver.chosen), (Preset::Amg, None));
+    assert_eq!(load("mf_plate_2d.toml", &["solver.preset=\"aux\""]).unwrap().solver.preset, Preset::Aux);
+    for name in ["fe_cube.toml", "coupled_mms_3d.toml"] {
+        let e = load(name, &["solver.preset=\"aux\""]).unwrap_err().to_string();
+        assert!(e.contains("solver.preset") && e.contains("all-meshfree") && e.contains("[mesh]"), "{name}: {e}");
+    }
+}
+
 // Requirement (issue 11): a coupled scene that names no preset gets MUMPS
 // in 2D up to 75 000 particles, where it is measured fastest, and
 // "schur_patch" above on a lattice cloud; in 3D the factorisation-free

@@ -123,18 +123,19 @@ impl<'m> Ksp<'m> {
         }
     }
 
-    /// After [`Ksp::set_up`], when split `which`'s preconditioner is a
-    /// two-level PCMG (from the options): its interpolation from the
-    /// coarse space and the coarse operator, which the coarse solver
-    /// takes as its matrix (no Galerkin product). PETSc references both:
-    /// they must outlive this solver.
-    pub fn two_level(&mut self, which: usize, interp: &'m Matrix, coarse: &'m Matrix) -> Result<()> {
+    /// When the preconditioner of split `which` (after [`Ksp::set_up`]), or
+    /// with `None` the solver's own (before it), is a two-level PCMG (from
+    /// the options): its interpolation from the coarse space and the
+    /// coarse operator, which the coarse solver takes as its matrix (no
+    /// Galerkin product). PETSc references both: they must outlive this
+    /// solver.
+    pub fn two_level(&mut self, which: Option<usize>, interp: &'m Matrix, coarse: &'m Matrix) -> Result<()> {
         // SAFETY: valid handles; the PC is not set up yet (as in
         // nest_splits), so its levels' operators may be set; PETSc takes
         // references to both matrices, which the borrow keeps alive, and
         // to the transpose made here, whose own handle is dropped at once.
         unsafe {
-            let Some(sub) = self.sub_ksp(which)? else { return Ok(()) };
+            let Some(sub) = self.level_ksp(which)? else { return Ok(()) };
             let mut pc: ffi::PC = std::ptr::null_mut();
             chk!(KSPGetPC(sub, &mut pc))?;
             let mut levels: Int = 0;
@@ -146,7 +147,7 @@ impl<'m> Ksp<'m> {
                     file: file!(),
                     line: line!(),
                     message: format!(
-                        "the split's multigrid has {levels} levels; the auxiliary space needs two (-fieldsplit_u_pc_mg_levels 2)"
+                        "the multigrid has {levels} levels; the auxiliary space needs two (-pc_mg_levels 2, in a coupled scene -fieldsplit_u_pc_mg_levels 2)"
                     ),
                 });
             }
@@ -268,6 +269,18 @@ impl<'m> Ksp<'m> {
                 super::shell::install(p, "patches", sweep(patches))?;
             }
             Ok(true)
+        }
+    }
+
+    /// The KSP of split `which` ([`Ksp::sub_ksp`]), or this solver's own.
+    ///
+    /// # Safety
+    /// As [`Ksp::sub_ksp`].
+    unsafe fn level_ksp(&self, which: Option<usize>) -> Result<Option<ffi::KSP>> {
+        match which {
+            // SAFETY: as the caller's
+            Some(w) => unsafe { self.sub_ksp(w) },
+            None => Ok(Some(self.raw)),
         }
     }
 

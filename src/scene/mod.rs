@@ -219,6 +219,11 @@ pub enum Preset {
     /// are small dense factors of a fixed size; nothing else is factorised.
     #[serde(rename = "schur_patch")]
     SchurPatch,
+    /// An all-meshfree scene's K_II by GMRES and two levels: a symmetric
+    /// SOR sweep on K_II before and after P1 on the background cells by one
+    /// BoomerAMG V-cycle (src/solve/aux.rs, `build_meshfree`): no
+    /// factorisation.
+    Aux,
 }
 
 impl Preset {
@@ -232,6 +237,7 @@ impl Preset {
             Preset::SchurAmg => "schur_amg",
             Preset::SchurAux => "schur_aux",
             Preset::SchurPatch => "schur_patch",
+            Preset::Aux => "aux",
         }
     }
 
@@ -528,7 +534,8 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
     // chosen only for a scene that names no preset (a Gmsh mesh may be read)
     let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones);
-    let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose))?;
+    let alone = meshfree.as_ref().filter(|_| mesh.is_none()).map(|m| m.dim);
+    let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose), alone)?;
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
     // particles: kept on one rank by the joint partition, 75 against 324
@@ -1027,6 +1034,15 @@ pub const PATCH_SPACING: f64 = 0.52;
 /// (1e-2 and 100), at 0.27 of its peak.
 pub const AUX_CONTRAST: f64 = 100.0;
 
+/// Why a 3D all-meshfree scene that names no preset gets `"aux"`.
+/// `mf_cube_3d` on 2 ranks (README "Large coupled runs, twentieth part"):
+/// at dilatation 2.5 its count is flat (242, 240, 250 at spacings 1/12,
+/// 1/16, 1/20), and at 1/20 it takes 28 s; at 2.2 it takes 19 s against
+/// CG + BoomerAMG's 41 s (422 iterations) and MUMPS's 60 s (3.5 GiB per
+/// rank, 5.8 times its peak); at 1.6 17 iterations against AMG's 28. Below
+/// about 10 000 dofs MUMPS is as fast (1/12, 2.5: 4.1 against 4.6 s).
+const MESHFREE_3D: &str = "3D all-meshfree: two levels, P1 on the background cells by BoomerAMG around SOR, no factorisation (CG + AMG alone takes 1.5 to 2 times as long where the supports are wide)";
+
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point up to [`DIRECT_2D_PARTICLES`]
 /// particles, and `"schur_patch"` above on a lattice cloud
@@ -1183,12 +1199,14 @@ pub fn finest_on_box(mf: &MeshfreeSpec, min: [f64; 3], max: [f64; 3], cells: &[u
 type Choose<'a> = dyn Fn() -> Result<(Preset, &'static str), SceneError> + 'a;
 
 /// `[solver]`. `coupled`: how femfree chooses the preset of a coupled
-/// scene, asked only when the scene names none.
-fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>) -> Result<Solver, SceneError> {
+/// scene, asked only when the scene names none; `alone`: the dimension of
+/// an all-meshfree scene (particles and no mesh).
+fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>, alone: Option<usize>) -> Result<Solver, SceneError> {
     let Some(name) = r.solver.preset.as_deref() else {
-        let (preset, chosen) = match coupled {
-            Some(choose) => choose().map(|(p, why)| (p, Some(why)))?,
-            None => (Preset::Amg, None),
+        let (preset, chosen) = match (coupled, alone) {
+            (Some(choose), _) => choose().map(|(p, why)| (p, Some(why)))?,
+            (None, Some(3)) => (Preset::Aux, Some(MESHFREE_3D)),
+            (None, _) => (Preset::Amg, None),
         };
         return solver_options(v, r, preset, chosen);
     };
@@ -1201,6 +1219,14 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>) -> Result<Sol
         "schur_amg" if coupled => Preset::SchurAmg,
         "schur_aux" if coupled => Preset::SchurAux,
         "schur_patch" if coupled => Preset::SchurPatch,
+        "aux" if alone.is_some() => Preset::Aux,
+        "aux" => {
+            return Err(v.err(
+                "solver.preset",
+                "\"aux\"",
+                "\"aux\" solves all-meshfree scenes (its coarse space is P1 on the background cells); this scene has a [mesh]: use \"amg\" or \"direct\", or for a coupled scene \"schur_aux\"",
+            ))
+        }
         o @ ("schur" | "schur_amg" | "schur_aux" | "schur_patch") => {
             return Err(v.err(
                 "solver.preset",
@@ -1212,7 +1238,7 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>) -> Result<Sol
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
-                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS) or, for coupled scenes, \"schur\", \"schur_aux\", \"schur_patch\" or \"schur_amg\"",
+                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS), for all-meshfree scenes \"aux\", or, for coupled scenes, \"schur\", \"schur_aux\", \"schur_patch\" or \"schur_amg\"",
             ))
         }
     };

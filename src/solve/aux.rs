@@ -54,7 +54,8 @@ use crate::material::PerCell;
 use crate::mesh::Mesh;
 use crate::partition::{self, Partition};
 use crate::petsc::{Int, Matrix, Subdomain};
-use crate::problem::{Coupled, Parts};
+use crate::problem::{Coupled, MfDomain, Parts};
+use crate::sparse::LocalCsr;
 use crate::scene::Scene;
 use crate::Error;
 
@@ -148,27 +149,8 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     // the scene's springs on the full mesh's facets (on both sides: they
     // hold A_aux where the Dirichlet conditions alone leave it floating)
     crate::springs::add_fe(full, &node_cells, &aux, rank, &scene.springs, aux_dofs.start, &|_| 1.0, &mut k)?;
-    let (mut rowptr, mut cols, mut vals) = (vec![0 as Int], Vec::with_capacity(k.cols.len()), Vec::with_capacity(k.cols.len()));
-    for r in 0..k.rows() {
-        let g = aux_dofs.start + r;
-        for (col, v) in k.row(r) {
-            let keep = if held[g] { col as usize == g } else { !held[col as usize] };
-            if keep {
-                cols.push(col);
-                vals.push(v);
-            }
-        }
-        rowptr.push(cols.len() as Int);
-    }
-    drop(k);
-    let mut op = Matrix::aij_in_place(aux_dofs.start, d, rowptr, cols, vals)?;
-    op.assemble()?;
-    // BoomerAMG's own matrix: no AIJ kept beside it
-    let mut op = op.into_hypre()?;
-    if on_springs {
-        let xs: Vec<[f64; 3]> = own.nodes.clone().map(|n| full.coords[aux.old_of_new[n] as usize]).collect();
-        op.set_rigid_body_near_null_space(&crate::assembly::system::coordinates(&xs, d)?)?;
-    }
+    let rigid = on_springs.then(|| own.nodes.clone().map(|n| full.coords[aux.old_of_new[n] as usize]).collect::<Vec<_>>());
+    let op = coarse_operator(k, &held, aux_dofs.start, d, rigid.as_deref())?;
     // P: the identity on this rank's FE nodes, P1 interpolation at its
     // particles (in the u space's numbering); nothing to or from a held dof
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
@@ -204,6 +186,106 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
         entries.clear();
         if let Some((cell, l)) = c.glue.locate_in_box(x).or_else(|| around.as_ref().and_then(|l| l.find(full, x))) {
             for (&v, &w) in full.cell(cell as usize).iter().zip(&l).filter(|(_, w)| w.abs() > 1e-14) {
+                entries.push((aux.new_of_old[v as usize] as Int * d as Int, w));
+            }
+            entries.sort_unstable_by_key(|e| e.0);
+        }
+        for k in 0..d as Int {
+            for &(col, w) in entries.iter().filter(|e| !held[(e.0 + k) as usize]) {
+                cols.push(col + k);
+                vals.push(w);
+            }
+            rowptr.push(cols.len() as Int);
+        }
+    }
+    let mut interp = Matrix::aij_rect_in_place(aux_dofs, d, rowptr, cols, vals)?;
+    interp.assemble()?;
+    Ok(AuxSpace { interp, op })
+}
+
+/// A_aux from its stiffness rows (this rank's, from global row `first`):
+/// the held rows and columns removed (a held row keeps its diagonal), as
+/// BoomerAMG's own matrix, with the rigid-body modes at this rank's nodes
+/// `rigid` as its near-null space where springs alone hold the body.
+fn coarse_operator(k: LocalCsr, held: &[bool], first: usize, d: usize, rigid: Option<&[[f64; 3]]>) -> Result<Matrix, Error> {
+    let (mut rowptr, mut cols, mut vals) = (vec![0 as Int], Vec::with_capacity(k.cols.len()), Vec::with_capacity(k.cols.len()));
+    for r in 0..k.rows() {
+        let g = first + r;
+        for (col, v) in k.row(r) {
+            let keep = if held[g] { col as usize == g } else { !held[col as usize] };
+            if keep {
+                cols.push(col);
+                vals.push(v);
+            }
+        }
+        rowptr.push(cols.len() as Int);
+    }
+    drop(k);
+    let mut op = Matrix::aij_in_place(first, d, rowptr, cols, vals)?;
+    op.assemble()?;
+    // BoomerAMG's own matrix: no AIJ kept beside it
+    let mut op = op.into_hypre()?;
+    if let Some(xs) = rigid {
+        op.set_rigid_body_near_null_space(&crate::assembly::system::coordinates(xs, d)?)?;
+    }
+    Ok(op)
+}
+
+/// The background cells of an all-meshfree scene as a P1 mesh: its one
+/// box, Kuhn simplices on its grid (by default a cell per lattice
+/// spacing, so that a lattice's particles are its nodes).
+fn background_mesh(mf: &MfDomain) -> Mesh {
+    let p = &mf.spec.patches[0];
+    crate::mesh::box_mesh(p.min, p.max, &p.cells)
+}
+
+/// The background nodes over the ranks: each with the owner of the
+/// particle nearest to it.
+fn background_partition(grid: &Mesh, mf: &MfDomain, part: &Partition, ranks: usize) -> Partition {
+    let node_part = grid.coords.iter().map(|x| part.node_part[mf.cloud.nearest(x) as usize]).collect();
+    partition::from_parts(ranks, node_part, 0)
+}
+
+/// The auxiliary space of an all-meshfree scene (`"aux"`; collective):
+/// V_aux is P1 on the background cells with the scene's Dirichlet
+/// conditions held, A_aux its stiffness in the scene's materials with its
+/// springs, and P interpolates V_aux at the particles (the identity on a
+/// lattice, whose particles are the grid's nodes). MLS reproduces linear
+/// fields, so P carries the smooth part of the error as in the coupled
+/// case; what it cannot carry is the SOR sweep's.
+pub fn build_meshfree(scene: &Scene, mf: &MfDomain, part: &Partition, layout: &BlockLayout) -> Result<AuxSpace, Error> {
+    let d = layout.dim;
+    let rank = layout.rank;
+    let grid = background_mesh(mf);
+    let aux = background_partition(&grid, mf, part, layout.ranks());
+    let own = Layout::of(d, &aux, rank);
+    let node_cells = grid.node_cells_where(|v| aux.node_part[v] as usize == rank);
+    let graph = grid.node_graph(&node_cells);
+    let aux_dofs = own.nodes.start * d..own.nodes.end * d;
+    let mut held = vec![false; grid.n_nodes() * d];
+    let dirichlet = constraints::dirichlet_constraints(scene, &grid)?;
+    for k in &dirichlet {
+        held[aux.new_of_old[k.node as usize] as usize * d + k.comp as usize] = true;
+    }
+    let on_springs = constraints::free_rigid_modes(&grid, &dirichlet) > 0;
+    drop(dirichlet);
+    let pattern = fe_pattern(&graph, &aux, &own);
+    drop(graph);
+    let materials = PerCell::new(&mf.materials, d, grid.n_cells(), |e| (grid.centroid(e), None));
+    let mut k = stiffness_csr(&grid, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
+    drop(pattern);
+    crate::springs::add_fe(&grid, &node_cells, &aux, rank, &scene.springs, aux_dofs.start, &|_| 1.0, &mut k)?;
+    let rigid = on_springs.then(|| own.nodes.clone().map(|n| grid.coords[aux.old_of_new[n] as usize]).collect::<Vec<_>>());
+    let op = coarse_operator(k, &held, aux_dofs.start, d, rigid.as_deref())?;
+    // P at this rank's particles, in their rows' order; nothing to a held dof
+    let at = Locator::new(&grid, (0..grid.n_cells() as u32).collect());
+    let (mut rowptr, mut cols, mut vals) = (vec![0 as Int], Vec::new(), Vec::new());
+    let mut entries: Vec<(Int, f64)> = Vec::with_capacity(4);
+    for a in part.owned_nodes(rank) {
+        let x = &mf.cloud.pos[part.old_of_new[a] as usize];
+        entries.clear();
+        if let Some((cell, l)) = at.find(&grid, x) {
+            for (&v, &w) in grid.cell(cell as usize).iter().zip(&l).filter(|(_, w)| w.abs() > 1e-14) {
                 entries.push((aux.new_of_old[v as usize] as Int * d as Int, w));
             }
             entries.sort_unstable_by_key(|e| e.0);

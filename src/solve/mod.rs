@@ -135,6 +135,18 @@ pub fn preset_options(p: Preset) -> &'static str {
             boomeramg!("fieldsplit_u_mg_coarse_"),
             aux_rigid_modes!()
         )),
+        // an all-meshfree K_II by the two levels of "schur_aux" (aux.rs,
+        // build_meshfree): one symmetric SOR sweep around P1 on the
+        // background cells by one V-cycle. (The patch smoother of
+        // "schur_patch", a patch per background node, takes 2.3–3 times
+        // fewer iterations but 1.45–1.9 times the time: README, twentieth
+        // part.)
+        Preset::Aux => concat!(
+            "-ksp_type gmres -ksp_pc_side right -ksp_gmres_restart 100 -pc_type mg -pc_mg_levels 2 -pc_mg_galerkin none -mg_levels_ksp_type richardson -mg_levels_ksp_max_it 1 ",
+            "-mg_levels_pc_type sor -mg_coarse_ksp_type preonly ",
+            boomeramg!("mg_coarse_"),
+            " -mg_coarse_pc_hypre_boomeramg_vec_interp_variant 1"
+        ),
     }
 }
 
@@ -305,6 +317,17 @@ pub fn solve_problem(
             };
             let (rep, times) = saddle::solve(ctx, &sys.a, &sys.b, &mut sys.x, spec)?;
             Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })
+        }
+        (Problem::Mf(mf), _) if scene.solver.preset == Preset::Aux => {
+            let part = parts.mf.as_ref().expect("MF");
+            let t0 = std::time::Instant::now();
+            // declared before the solver, which references its matrices
+            let aux = ctx.agree(aux::build_meshfree(scene, mf, part, layout))?;
+            let mut ksp = collective(ctx, Ksp::new(&sys.a))?;
+            collective(ctx, ksp.two_level(None, &aux.interp, &aux.op))?;
+            collective(ctx, ksp.set_up())?;
+            let (report, times) = run(&mut ksp, &sys.b, &mut sys.x, t0)?;
+            Ok(Solution { report, times, saddle: None })
         }
         _ => {
             let (report, times) = match &sys.kept {

@@ -106,7 +106,7 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
     super::collective(ctx, ksp.set_up())?;
     if super::collective(ctx, ksp.split_pc_type(0))?.as_deref() == Some("mg") {
         aux = ctx.agree((s.aux)())?;
-        super::collective(ctx, ksp.two_level(0, &aux.interp, &aux.op))?;
+        super::collective(ctx, ksp.two_level(Some(0), &aux.interp, &aux.op))?;
         // a block smoother's patches, when its options name one
         super::collective(ctx, ksp.patch_smoother(0, s.patches, |p| Box::new(super::patch::PatchSweep::new(p))))?;
     }
