@@ -1174,7 +1174,19 @@ fn a_3d_all_meshfree_scene_is_solved_without_a_factorisation_in_a_count_flat_in_
         let d = out_dir(&format!("mf-aux-{n}"));
         let sc = scene("mf_cube_3d");
         let spacing = format!("meshfree.spacing={}", 1.0 / n as f64);
-        let args = ["run", sc.as_str(), "--out", d.to_str().unwrap(), "--set", "!solver", "--set", &spacing, "--set", "meshfree.dilatation=2.5", "-ksp_view"];
+        let args = [
+            "run",
+            sc.as_str(),
+            "--out",
+            d.to_str().unwrap(),
+            "--set",
+            "!solver",
+            "--set",
+            &spacing,
+            "--set",
+            "meshfree.dilatation=2.5",
+            "-ksp_view",
+        ];
         let text = ok_run(2, &args);
         assert!(text.contains("type: mg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "1/{n}:\n{text}");
         counts.push(f(&summary(&d), "iterations"));

@@ -65,6 +65,13 @@ const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
 /// Per meshfree dof: EFG rows are wide (mf_cube_3d at 1/16: 1 303 MiB;
 /// mf_plate_2d at 1/80: 166 MiB).
 const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
+/// Per meshfree dof of a 3D all-meshfree scene by `"aux"` (K_II, SOR,
+/// GMRES's vectors; the auxiliary space is a P1 grid of about one node per
+/// particle), × (dilatation/2.2)², the rows' width: `mf_cube_3d` on 2
+/// ranks at 1/16 and 1/20, 362 and 637 MiB per rank at 2.2, 465 and 854
+/// MiB at 2.5 (48–66 KB per dof summed over the ranks, the base
+/// included).
+const MF_AUX_3D: f64 = 45_000.0;
 /// A coupled 2D problem that MUMPS factors (the saddle point, `"direct"`,
 /// the default in 2D up to 75 000 particles, or the meshfree + Ξ block,
 /// `"schur"`): bytes per meshfree dof = this · (meshfree dofs)^⅓ ·
@@ -254,6 +261,7 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
     let (mf_per_dof, lm_per_dof) = match (&scene.meshfree, scene.coupling.is_some(), dim) {
         (Some(mf), true, 3) => (MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2), 0.0),
         (Some(mf), true, _) => (MF_COUPLED_2D * (particles * d).cbrt() * (mf.dilatation / 1.6).powi(2), LM_COUPLED_2D),
+        (Some(mf), false, 3) if scene.solver.preset == crate::scene::Preset::Aux => (MF_AUX_3D * (mf.dilatation / 2.2).powi(2), 0.0),
         _ => (MF_PER_DOF[i], 0.0),
     };
     let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof + band_nodes * d * lm_per_dof;

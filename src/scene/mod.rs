@@ -1037,11 +1037,11 @@ pub const AUX_CONTRAST: f64 = 100.0;
 /// Why a 3D all-meshfree scene that names no preset gets `"aux"`.
 /// `mf_cube_3d` on 2 ranks (README "Large coupled runs, twentieth part"):
 /// at dilatation 2.5 its count is flat (242, 240, 250 at spacings 1/12,
-/// 1/16, 1/20), and at 1/20 it takes 28 s; at 2.2 it takes 19 s against
-/// CG + BoomerAMG's 41 s (422 iterations) and MUMPS's 60 s (3.5 GiB per
-/// rank, 5.8 times its peak); at 1.6 17 iterations against AMG's 28. Below
-/// about 10 000 dofs MUMPS is as fast (1/12, 2.5: 4.1 against 4.6 s).
-const MESHFREE_3D: &str = "3D all-meshfree: two levels, P1 on the background cells by BoomerAMG around SOR, no factorisation (CG + AMG alone takes 1.5 to 2 times as long where the supports are wide)";
+/// 1/16, 1/20), and at 1/20 it takes 28 s; at 2.2 it takes 20 s against
+/// CG + BoomerAMG's 42 s (422 iterations) and MUMPS's 60 s (3.5 GiB per
+/// rank, 5.6 times its peak); at 1.6 17 iterations against AMG's 28. Below
+/// about 10 000 dofs MUMPS is faster (1/12, 2.5: 4.5 against 5.0 s).
+const MESHFREE_3D: &str = "3D all-meshfree: two levels, P1 on the background cells by BoomerAMG around SOR, no factorisation (CG + AMG alone takes about twice as long where the supports are wide)";
 
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point up to [`DIRECT_2D_PARTICLES`]

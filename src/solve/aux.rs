@@ -55,8 +55,8 @@ use crate::mesh::Mesh;
 use crate::partition::{self, Partition};
 use crate::petsc::{Int, Matrix, Subdomain};
 use crate::problem::{Coupled, MfDomain, Parts};
-use crate::sparse::LocalCsr;
 use crate::scene::Scene;
+use crate::sparse::LocalCsr;
 use crate::Error;
 
 /// The coarse level of the u split: P (u rows, V_aux columns) and A_aux.

@@ -139,7 +139,7 @@ pub fn preset_options(p: Preset) -> &'static str {
         // build_meshfree): one symmetric SOR sweep around P1 on the
         // background cells by one V-cycle. (The patch smoother of
         // "schur_patch", a patch per background node, takes 2.3–3 times
-        // fewer iterations but 1.45–1.9 times the time: README, twentieth
+        // fewer iterations but 1.4–1.9 times the time: README, twentieth
         // part.)
         Preset::Aux => concat!(
             "-ksp_type gmres -ksp_pc_side right -ksp_gmres_restart 100 -pc_type mg -pc_mg_levels 2 -pc_mg_galerkin none -mg_levels_ksp_type richardson -mg_levels_ksp_max_it 1 ",
