@@ -183,24 +183,39 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     let mut entries: Vec<(Int, f64)> = Vec::with_capacity(4);
     for a in mine {
         let x = pos(a);
-        entries.clear();
-        if let Some((cell, l)) = c.glue.locate_in_box(x).or_else(|| around.as_ref().and_then(|l| l.find(full, x))) {
-            for (&v, &w) in full.cell(cell as usize).iter().zip(&l).filter(|(_, w)| w.abs() > 1e-14) {
-                entries.push((aux.new_of_old[v as usize] as Int * d as Int, w));
-            }
-            entries.sort_unstable_by_key(|e| e.0);
-        }
-        for k in 0..d as Int {
-            for &(col, w) in entries.iter().filter(|e| !held[(e.0 + k) as usize]) {
-                cols.push(col + k);
-                vals.push(w);
-            }
-            rowptr.push(cols.len() as Int);
-        }
+        let at = c.glue.locate_in_box(x).or_else(|| around.as_ref().and_then(|l| l.find(full, x)));
+        interpolated((full, &aux, &held), at, &mut entries, (&mut rowptr, &mut cols, &mut vals));
     }
     let mut interp = Matrix::aij_rect_in_place(aux_dofs, d, rowptr, cols, vals)?;
     interp.assemble()?;
     Ok(AuxSpace { interp, op })
+}
+
+/// The d rows of P at a point located in cell `at` of the auxiliary
+/// space's mesh (with its barycentric coordinates; no entry where it was
+/// not found): P1 interpolation, columns in the partition `aux`'s
+/// numbering, none to a held dof. `entries` is scratch.
+fn interpolated(
+    (mesh, aux, held): (&Mesh, &Partition, &[bool]),
+    at: Option<(u32, [f64; 4])>,
+    entries: &mut Vec<(Int, f64)>,
+    (rowptr, cols, vals): (&mut Vec<Int>, &mut Vec<Int>, &mut Vec<f64>),
+) {
+    let d = mesh.dim as Int;
+    entries.clear();
+    if let Some((cell, l)) = at {
+        for (&v, &w) in mesh.cell(cell as usize).iter().zip(&l).filter(|(_, w)| w.abs() > 1e-14) {
+            entries.push((aux.new_of_old[v as usize] as Int * d, w));
+        }
+        entries.sort_unstable_by_key(|e| e.0);
+    }
+    for k in 0..d {
+        for &(col, w) in entries.iter().filter(|e| !held[(e.0 + k) as usize]) {
+            cols.push(col + k);
+            vals.push(w);
+        }
+        rowptr.push(cols.len() as Int);
+    }
 }
 
 /// A_aux from its stiffness rows (this rank's, from global row `first`):
@@ -283,20 +298,7 @@ pub fn build_meshfree(scene: &Scene, mf: &MfDomain, part: &Partition, layout: &B
     let mut entries: Vec<(Int, f64)> = Vec::with_capacity(4);
     for a in part.owned_nodes(rank) {
         let x = &mf.cloud.pos[part.old_of_new[a] as usize];
-        entries.clear();
-        if let Some((cell, l)) = at.find(&grid, x) {
-            for (&v, &w) in grid.cell(cell as usize).iter().zip(&l).filter(|(_, w)| w.abs() > 1e-14) {
-                entries.push((aux.new_of_old[v as usize] as Int * d as Int, w));
-            }
-            entries.sort_unstable_by_key(|e| e.0);
-        }
-        for k in 0..d as Int {
-            for &(col, w) in entries.iter().filter(|e| !held[(e.0 + k) as usize]) {
-                cols.push(col + k);
-                vals.push(w);
-            }
-            rowptr.push(cols.len() as Int);
-        }
+        interpolated((&grid, &aux, &held), at.find(&grid, x), &mut entries, (&mut rowptr, &mut cols, &mut vals));
     }
     let mut interp = Matrix::aij_rect_in_place(aux_dofs, d, rowptr, cols, vals)?;
     interp.assemble()?;
