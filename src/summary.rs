@@ -135,7 +135,8 @@ pub struct Summary {
     pub edge_cut: usize,
     /// The solver preset (scene-file name).
     pub solver: String,
-    /// Why femfree chose that preset, when the scene named none (coupled).
+    /// Why femfree chose that preset, when the scene named none (coupled
+    /// and 3D all-meshfree scenes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver_chosen: Option<String>,
     pub ksp_type: String,

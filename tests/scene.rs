@@ -171,8 +171,12 @@ fn a_3d_all_meshfree_scene_gets_the_auxiliary_space_on_its_background_cells() {
     assert!(s.solver.chosen.is_some_and(|w| w.contains("3D all-meshfree") && w.contains("background cells")), "{:?}", s.solver.chosen);
     // a named preset wins
     assert_eq!(load("mf_cube_3d.toml", &[]).unwrap().solver.preset, Preset::Direct);
-    let s = load("mf_plate_2d.toml", &[]).unwrap();
+    let s = load("mf_plate_2d.toml", &["!solver"]).unwrap();
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::Amg, None));
+    // a graded cloud and coarser background cells are not measured: AMG
+    for set in ["meshfree.particles=\"clustered\"", "meshfree.cells=[4,4,4]"] {
+        assert_eq!(load("mf_cube_3d.toml", &["!solver", set]).unwrap().solver.preset, Preset::Amg, "{set}");
+    }
     assert_eq!(load("mf_plate_2d.toml", &["solver.preset=\"aux\""]).unwrap().solver.preset, Preset::Aux);
     for name in ["fe_cube.toml", "coupled_mms_3d.toml"] {
         let e = load(name, &["solver.preset=\"aux\""]).unwrap_err().to_string();

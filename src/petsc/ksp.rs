@@ -109,6 +109,16 @@ impl<'m> Ksp<'m> {
         }
     }
 
+    /// The type of this solver's preconditioner (as the options made it).
+    pub fn own_pc_type(&self) -> Result<String> {
+        // SAFETY: valid handle; the PC is owned by the KSP.
+        unsafe {
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            chk!(KSPGetPC(self.raw, &mut pc))?;
+            pc_type(pc)
+        }
+    }
+
     /// After [`Ksp::set_up`]: the type of split `which`'s preconditioner
     /// (None when the PC is not a set-up PCFIELDSPLIT).
     pub fn split_pc_type(&self, which: usize) -> Result<Option<String>> {

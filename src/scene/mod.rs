@@ -534,7 +534,7 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
     // chosen only for a scene that names no preset (a Gmsh mesh may be read)
     let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones);
-    let alone = meshfree.as_ref().filter(|_| mesh.is_none()).map(|m| m.dim);
+    let alone = meshfree.as_ref().filter(|_| mesh.is_none());
     let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose), alone)?;
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
@@ -1040,8 +1040,20 @@ pub const AUX_CONTRAST: f64 = 100.0;
 /// 1/16, 1/20), and at 1/20 it takes 28 s; at 2.2 it takes 20 s against
 /// CG + BoomerAMG's 42 s (422 iterations) and MUMPS's 60 s (3.5 GiB per
 /// rank, 5.6 times its peak); at 1.6 17 iterations against AMG's 28. Below
-/// about 10 000 dofs MUMPS is faster (1/12, 2.5: 4.5 against 5.0 s).
+/// about 10 000 dofs MUMPS is faster (1/12, 2.5: 4.5 against 5.0 s), and
+/// on a cracked cube of 12 288 dofs (4.3 against 3.8 s, at half its peak).
 const MESHFREE_3D: &str = "3D all-meshfree: two levels, P1 on the background cells by BoomerAMG around SOR, no factorisation (CG + AMG alone takes about twice as long where the supports are wide)";
+
+/// Where `"aux"` is measured ([`MESHFREE_3D`]): a 3D lattice or jittered
+/// cloud with its background cells one per spacing (the default), so that
+/// the auxiliary grid's nodes are its particles. A graded cloud, a particle
+/// file or other background cells keep CG + AMG, as before.
+fn aux_measured(mf: &MeshfreeSpec) -> bool {
+    use crate::particles::Placement;
+    let per_spacing =
+        mf.patches.iter().all(|p| (0..mf.dim).all(|k| p.cells[k] == ((p.max[k] - p.min[k]) / p.spacing).round().max(1.0) as usize));
+    mf.dim == 3 && matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) && per_spacing
+}
 
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point up to [`DIRECT_2D_PARTICLES`]
@@ -1199,13 +1211,13 @@ pub fn finest_on_box(mf: &MeshfreeSpec, min: [f64; 3], max: [f64; 3], cells: &[u
 type Choose<'a> = dyn Fn() -> Result<(Preset, &'static str), SceneError> + 'a;
 
 /// `[solver]`. `coupled`: how femfree chooses the preset of a coupled
-/// scene, asked only when the scene names none; `alone`: the dimension of
-/// an all-meshfree scene (particles and no mesh).
-fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>, alone: Option<usize>) -> Result<Solver, SceneError> {
+/// scene, asked only when the scene names none; `alone`: the particles
+/// of an all-meshfree scene (no mesh).
+fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>, alone: Option<&MeshfreeSpec>) -> Result<Solver, SceneError> {
     let Some(name) = r.solver.preset.as_deref() else {
         let (preset, chosen) = match (coupled, alone) {
             (Some(choose), _) => choose().map(|(p, why)| (p, Some(why)))?,
-            (None, Some(3)) => (Preset::Aux, Some(MESHFREE_3D)),
+            (None, Some(mf)) if aux_measured(mf) => (Preset::Aux, Some(MESHFREE_3D)),
             (None, _) => (Preset::Amg, None),
         };
         return solver_options(v, r, preset, chosen);
@@ -1224,14 +1236,14 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>, alone: Option
             return Err(v.err(
                 "solver.preset",
                 "\"aux\"",
-                "\"aux\" solves all-meshfree scenes (its coarse space is P1 on the background cells); this scene has a [mesh]: use \"amg\" or \"direct\", or for a coupled scene \"schur_aux\"",
+                "\"aux\" solves all-meshfree scenes (its coarse space is P1 on the background cells); this scene has a [mesh]: with FE alone use \"amg\", \"gamg\" or \"direct\"; a coupled scene takes \"schur_aux\" (the same two levels, P1 on the full mesh), \"schur_patch\", \"schur\" or \"direct\", or name none and femfree chooses",
             ))
         }
         o @ ("schur" | "schur_amg" | "schur_aux" | "schur_patch") => {
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
-                "the Schur fieldsplit solves coupled saddle points; this scene has no [coupling]: use \"amg\", \"gamg\" or \"direct\"",
+                "the Schur fieldsplit solves coupled saddle points; this scene has no [coupling]: use \"amg\", \"gamg\" or \"direct\" (an all-meshfree scene also \"aux\")",
             ))
         }
         o => {

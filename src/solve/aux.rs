@@ -250,6 +250,8 @@ fn coarse_operator(k: LocalCsr, held: &[bool], first: usize, d: usize, rigid: Op
 /// box, Kuhn simplices on its grid (by default a cell per lattice
 /// spacing, so that a lattice's particles are its nodes).
 fn background_mesh(mf: &MfDomain) -> Mesh {
+    // (an all-meshfree scene's region is one box: scene::meshfree_region)
+    debug_assert_eq!(mf.spec.patches.len(), 1);
     let p = &mf.spec.patches[0];
     crate::mesh::box_mesh(p.min, p.max, &p.cells)
 }

@@ -188,7 +188,9 @@ fn needs_flexible(options: &str) -> bool {
     let outer = words.windows(2).rev().find(|w| w[0] == "-ksp_type").map(|w| w[1]);
     // a smoother's fixed number of Richardson or Chebyshev steps is linear
     let fixed = ["preonly", "richardson", "chebyshev"];
-    let inner = words.windows(2).any(|w| w[0].starts_with("-fieldsplit_") && w[0].ends_with("_ksp_type") && !fixed.contains(&w[1]));
+    // (a split's, or a multigrid level's: "aux")
+    let nested = |o: &str| o.starts_with("-fieldsplit_") || o.starts_with("-mg_");
+    let inner = words.windows(2).any(|w| nested(w[0]) && w[0].ends_with("_ksp_type") && !fixed.contains(&w[1]));
     outer == Some("gmres") && inner
 }
 
@@ -321,10 +323,15 @@ pub fn solve_problem(
         (Problem::Mf(mf), _) if scene.solver.preset == Preset::Aux => {
             let part = parts.mf.as_ref().expect("MF");
             let t0 = std::time::Instant::now();
-            // declared before the solver, which references its matrices
-            let aux = ctx.agree(aux::build_meshfree(scene, mf, part, layout))?;
+            // declared before the solver, which references its matrices;
+            // built only when the options leave the PC a multigrid (one
+            // named on the command line wins)
+            let aux;
             let mut ksp = collective(ctx, Ksp::new(&sys.a))?;
-            collective(ctx, ksp.two_level(None, &aux.interp, &aux.op))?;
+            if collective(ctx, ksp.own_pc_type())? == "mg" {
+                aux = ctx.agree(aux::build_meshfree(scene, mf, part, layout))?;
+                collective(ctx, ksp.two_level(None, &aux.interp, &aux.op))?;
+            }
             collective(ctx, ksp.set_up())?;
             let (report, times) = run(&mut ksp, &sys.b, &mut sys.x, t0)?;
             Ok(Solution { report, times, saddle: None })
@@ -355,5 +362,9 @@ mod tests {
         // already flexible, or no split at all
         assert!(!needs_flexible(&format!("{schur} -fieldsplit_u_ksp_type gmres -ksp_type fgmres")));
         assert!(!needs_flexible("-ksp_type cg -pc_type hypre -fieldsplit_u_ksp_type gmres"));
+        // "aux": a multigrid's coarse solver by a Krylov method varies too
+        let aux = "-ksp_type gmres -pc_type mg -mg_levels_ksp_type richardson -mg_coarse_ksp_type preonly";
+        assert!(!needs_flexible(aux));
+        assert!(needs_flexible(&format!("{aux} -mg_coarse_ksp_type cg")));
     }
 }
