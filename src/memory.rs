@@ -62,16 +62,22 @@ const REPLICATED_PER_PARTICLE: f64 = 500.0;
 /// Per FE dof of the distributed solve: K_I (AIJ), BoomerAMG, CG vectors
 /// (fe_cube 48³: 604 MiB on 1 rank; fe_plate_2d 512 × 256: 229 MiB).
 const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
-/// Per meshfree dof: EFG rows are wide (mf_cube_3d at 1/16: 1 303 MiB;
-/// mf_plate_2d at 1/80: 166 MiB).
-const MF_PER_DOF: [f64; 2] = [1_500.0, 80_000.0];
-/// Per meshfree dof of a 3D all-meshfree scene by `"aux"` (K_II, SOR,
-/// GMRES's vectors; the auxiliary space is a P1 grid of about one node per
-/// particle), × (dilatation/2.2)², the rows' width: `mf_cube_3d` on 2
-/// ranks at 1/16 and 1/20, 362 and 637 MiB per rank at 2.2, 465 and 854
-/// MiB at 2.5 (48–66 KB per dof summed over the ranks, the base
-/// included).
-const MF_AUX_3D: f64 = 45_000.0;
+/// Per meshfree dof of an all-meshfree scene, fitted to peaks on 2 ranks
+/// (README "What femfree refuses"). One MUMPS factorisation (`"direct"`)
+/// fills faster than linearly, as the coupled meshfree block's does: in 3D
+/// × √n (n its dofs) × the dilatation/2.2 (`mf_cube_3d` at 2.2, 6 591 to
+/// 36 501 dofs: 458 MiB to 4.51 GiB per rank; predicted 0.97–1.43 times
+/// the peak, the widest miss at 1/16, where MUMPS's fill dips), in 2D ×
+/// ∛n × (dilatation/2.5)² (`mf_plate_2d` at 2.5, 40 602 to 328 328 dofs:
+/// 420 MiB to 4.52 GiB; 0.99–1.22). The iterative presets hold K_II, the
+/// preconditioner and the Krylov vectors: linear in n, × the dilatation²
+/// (3D `"aux"` and CG + AMG at 1/16 to 1/22, 362 to 854 MiB per rank at
+/// 2.2 and 2.5: 1.06–1.32; 2D CG + AMG, 26 k to 328 k dofs, 220 MiB to
+/// 1.91 GiB: 1.03–1.28). On 1 rank MUMPS takes less than twice its 2-rank peak per
+/// rank (1.27 GiB against 1 001 MiB at 1/16), so the model over-counts it
+/// there.
+const MF_DIRECT: [f64; 2] = [500.0, 1_567.0];
+const MF_ITERATIVE: [f64; 2] = [11_500.0, 45_000.0];
 /// A coupled 2D problem that MUMPS factors (the saddle point, `"direct"`,
 /// the default in 2D up to 75 000 particles, or the meshfree + Ξ block,
 /// `"schur"`): bytes per meshfree dof = this · (meshfree dofs)^⅓ ·
@@ -261,8 +267,16 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
     let (mf_per_dof, lm_per_dof) = match (&scene.meshfree, scene.coupling.is_some(), dim) {
         (Some(mf), true, 3) => (MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2), 0.0),
         (Some(mf), true, _) => (MF_COUPLED_2D * (particles * d).cbrt() * (mf.dilatation / 1.6).powi(2), LM_COUPLED_2D),
-        (Some(mf), false, 3) if scene.solver.preset == crate::scene::Preset::Aux => (MF_AUX_3D * (mf.dilatation / 2.2).powi(2), 0.0),
-        _ => (MF_PER_DOF[i], 0.0),
+        (Some(mf), false, 3) if scene.solver.preset == crate::scene::Preset::Direct => {
+            (MF_DIRECT[i] * (particles * d).sqrt() * mf.dilatation / 2.2, 0.0)
+        }
+        (Some(mf), false, 3) => (MF_ITERATIVE[i] * (mf.dilatation / 2.2).powi(2), 0.0),
+        (Some(mf), false, _) if scene.solver.preset == crate::scene::Preset::Direct => {
+            (MF_DIRECT[i] * (particles * d).cbrt() * (mf.dilatation / 2.5).powi(2), 0.0)
+        }
+        (Some(mf), false, _) => (MF_ITERATIVE[i] * (mf.dilatation / 2.5).powi(2), 0.0),
+        // (no particles)
+        (None, ..) => (0.0, 0.0),
     };
     let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof + band_nodes * d * lm_per_dof;
     Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key }
