@@ -1152,6 +1152,24 @@ fn a_2d_coupled_scene_is_solved_without_a_factorisation_in_a_count_flat_in_h() {
     assert!((k(&sa) - k(&sb)).abs() < 1e-8 * k(&sb).abs(), "K_I {:e} against MUMPS's {:e}", k(&sa), k(&sb));
 }
 
+// requirement (issue 11, item 2): a zone of another material across Ξ
+// no longer defeats the factorisation-free routes: γ and the Schur
+// preconditioner follow E at each band node (a zone of E/10 across
+// crack_block_3d: 157 → 79 outer iterations, of E/100 647 → 91; README
+// "Large coupled runs, twenty-first part"). femfree chooses the route of
+// the scene without the zone, and the answer is MUMPS's.
+#[test]
+fn a_zone_across_the_band_is_solved_without_a_factorisation() {
+    let zone = "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=100.0}]";
+    let (a, m) = (out_dir("zone-patch"), out_dir("zone-direct"));
+    let sa = solve(2, "crack_block_3d", &a, &["!solver", zone, "solver.rtol=1e-12"], &[]);
+    let sm = solve(2, "crack_block_3d", &m, &[zone, "solver.rtol=1e-12"], &[]);
+    assert_eq!((sa["solver"].as_str(), sm["solver"].as_str()), (Some("schur_patch"), Some("schur")));
+    let its = f(&sa, "coupling.saddle.outer_iterations");
+    println!("crack_block_3d with a zone of E/10 across Ξ: {its} outer iterations; vs MUMPS {:e}", compare(&a, &m, 1e-8));
+    assert!(its < 120.0, "{its} outer iterations");
+}
+
 // requirement (issue 11, item 2): a 3D all-meshfree scene that names no
 // preset is solved without a factorisation ("aux": P1 on the background
 // cells by BoomerAMG around SOR), to MUMPS's answer, 1 = 2 ranks, in a

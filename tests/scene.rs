@@ -228,13 +228,17 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let e = load("coupled_mms_3d.toml", &["coupling.transfer=\"nodal\""]).unwrap_err().to_string();
     assert!(e.contains("coupling.transfer") && e.contains("\"nodal\"") && e.contains("\"interpolation\""), "{e}");
     // a meshfree.E within 100 times E (1000): the auxiliary space takes it;
-    // zones keep MUMPS
     for set in ["meshfree.E=10.0", "meshfree.E=100000.0"] {
         assert_eq!(load("coupled_mms_3d.toml", &[set]).unwrap().solver.preset, Preset::SchurAux, "{set}");
     }
+    // a zone within 100 times E takes the route of the scene without it
+    // (γ and the Schur preconditioner follow E across Ξ); one farther apart
+    // keeps MUMPS
     let zoned = load("crack_block_3d.toml", &["!solver", "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=100.0}]"]).unwrap();
-    assert_eq!(zoned.solver.preset, Preset::Schur);
-    assert!(zoned.solver.chosen.is_some_and(|w| w.contains("zones")), "{:?}", zoned.solver.chosen);
+    assert_eq!(zoned.solver.preset, Preset::SchurPatch);
+    let far = load("crack_block_3d.toml", &["!solver", "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=1.0}]"]).unwrap();
+    assert_eq!(far.solver.preset, Preset::Schur);
+    assert!(far.solver.chosen.is_some_and(|w| w.contains("zone") && w.contains("100 times")), "{:?}", far.solver.chosen);
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
         ("meshfree.E=1.0", "100 times apart"),

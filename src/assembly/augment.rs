@@ -34,6 +34,9 @@ pub struct Augmented {
 /// space).
 pub struct Augment<'a> {
     pub lumped: &'a [f64],
+    /// E at each λ row's node over the material's: γ follows it (a zone
+    /// across Ξ), so the penalty is as stiff as the cells it ties.
+    pub stiffness: &'a [f64],
     pub gamma: f64,
     pub nest: bool,
     pub u_coords: &'a [[f64; 3]],
@@ -94,7 +97,8 @@ pub fn augment(
     vals.truncate(w);
     let mut u = LocalCsr { rowptr, cols, vals };
     // CᵀC with C = (γ/W)^{1/2} B, row by row into this rank's u rows
-    let scale: Vec<f64> = g.lumped.iter().map(|w| (g.gamma / w).sqrt()).collect();
+    let gamma = |r: usize| if g.stiffness[r] == 1.0 { g.gamma } else { g.gamma * g.stiffness[r] };
+    let scale: Vec<f64> = g.lumped.iter().enumerate().map(|(r, w)| (gamma(r) / w).sqrt()).collect();
     let c_vals: Vec<f64> =
         (0..n_lm).flat_map(|r| (b_ptr[r]..b_ptr[r + 1]).map(move |k| (r, k as usize))).map(|(r, k)| scale[r] * b_vals[k]).collect();
     {
@@ -114,7 +118,7 @@ pub fn augment(
     let bt = bb.transpose()?;
     // b_u += γ Bᵀ W⁻¹ g
     let mut t = Vector::mpi(n_lm, d)?;
-    t.with_local_mut(|s| s.iter_mut().zip(&rhs[n_u..]).zip(g.lumped).for_each(|((o, gl), w)| *o = g.gamma / w * gl))?;
+    t.with_local_mut(|s| s.iter_mut().zip(&rhs[n_u..]).zip(g.lumped).enumerate().for_each(|(r, ((o, gl), w))| *o = gamma(r) / w * gl))?;
     let mut y = Vector::mpi(n_u, d)?;
     bt.mult(&t, &mut y)?;
     y.with_local(|s| rhs[..n_u].iter_mut().zip(s).for_each(|(o, v)| *o += v))?;

@@ -35,6 +35,10 @@ pub struct GlueSystem {
     pub scale: f64,
     /// The lumped multiplier mass ∫_Ξ ψ_s (scaled) per local λ row.
     pub lumped: Vec<f64>,
+    /// E at each local λ row's node over the material's E (1 without
+    /// zones): the augmented Lagrangian's γ and the Schur preconditioner
+    /// follow the stiffness the band crosses.
+    pub stiffness: Vec<f64>,
     /// E·A_Ξ (the H¹(Ξ) Gram) on this rank's λ rows, λ-space columns: the
     /// Schur preconditioner's (presets "schur" and "schur_amg" only).
     pub a_xi: Option<LocalCsr>,
@@ -164,7 +168,13 @@ pub fn assemble(
     if let (Problem::Coupled(_), Some(g)) = (problem, glue.as_mut()) {
         if scene.solver.preset.is_schur() {
             let u_coords = g.u_coords.insert(owned_positions(problem, parts, layout));
-            let spec = super::augment::Augment { lumped: &g.lumped, gamma: scene.solver.augment, nest: scene.solver.nest, u_coords };
+            let spec = super::augment::Augment {
+                lumped: &g.lumped,
+                stiffness: &g.stiffness,
+                gamma: scene.solver.augment,
+                nest: scene.solver.nest,
+                u_coords,
+            };
             let aug = super::augment::augment(ctx, layout, csr, rhs, x0, spec)?;
             times.matrix += since(t);
             let quadrature_points = ctx.sum(qp as f64) as u64;
@@ -342,22 +352,36 @@ fn glue_block(
             }
         }
     }
+    // a zone across Ξ: E at each band node, over the material's (a zone's
+    // material is on both sides; zones and meshfree.E exclude each other)
+    let materials = scene.materials();
+    let of_node: Vec<f64> = ov.nodes.iter().map(|&v| materials.at(&mesh.coords[v as usize], d).young / c.fe.material.young).collect();
+    let mut stiffness = vec![1.0; lumped.len()];
+    for (k, &f) in of_node.iter().enumerate() {
+        for i in 0..d {
+            if let Some(r) = layout.local(layout.lm(k, i)) {
+                stiffness[r - lm0] = f;
+            }
+        }
+    }
     let a_xi = scene.solver.preset.is_schur().then(|| {
-        // the Schur preconditioner's stiffness: S ~ (1/E_I + 1/E_II) M A⁻¹ M / 2
+        // the Schur preconditioner's stiffness: S ~ (1/E_I + 1/E_II) M A⁻¹ M / 2,
+        // across a zone E at the two nodes (their geometric mean)
         let (e1, e2) = (c.fe.material.young, c.mf.material.young);
         let e_schur = 2.0 * e1 * e2 / (e1 + e2);
         let mut ax = Rows::new(lumped.len());
         coupling::for_each_h1(mesh, ov, coupling::band_diameter(mesh, ov), |s, p, v| {
             let (ks, kp) = (pos(s), pos(p));
+            let e = if of_node[ks] == 1.0 && of_node[kp] == 1.0 { e_schur } else { e_schur * (of_node[ks] * of_node[kp]).sqrt() };
             for i in 0..d {
                 if let Some(r) = layout.local(layout.lm(ks, i)) {
-                    ax.push(r - lm0, layout.lm_space(kp, i), e_schur * v);
+                    ax.push(r - lm0, layout.lm_space(kp, i), e * v);
                 }
             }
         });
         ax.into_csr()
     });
-    Ok(GlueSystem { scale, lumped, a_xi, m_xi, r_xi, u_coords: None })
+    Ok(GlueSystem { scale, lumped, stiffness, a_xi, m_xi, r_xi, u_coords: None })
 }
 
 /// The terms that the assembly of `problem` runs, in order: what `femfree

@@ -150,7 +150,7 @@ impl MeshfreeSpec {
     /// Whether `meshfree.E` is more than [`AUX_CONTRAST`] times apart from
     /// `material`'s E, either way.
     fn far_from(&self, material: &Material) -> bool {
-        self.young.is_some_and(|e| (e / material.young).max(material.young / e) > AUX_CONTRAST)
+        self.young.is_some_and(|e| apart(e, material.young))
     }
 
     /// The boxes of the patches.
@@ -1055,13 +1055,18 @@ fn aux_measured(mf: &MeshfreeSpec) -> bool {
     mf.dim == 3 && matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) && per_spacing
 }
 
+/// Two Young's moduli more than [`AUX_CONTRAST`] times apart (either way).
+fn apart(e: f64, other: f64) -> bool {
+    (e / other).max(other / e) > AUX_CONTRAST
+}
+
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point up to [`DIRECT_2D_PARTICLES`]
 /// particles, and `"schur_patch"` above on a lattice cloud
 /// ([`coupled_preset_2d`]; README "Coupled solver, in 2D"). In 3D the
 /// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
 /// or jittered cloud whose supports span at most [`AMG_DILATATION`]
-/// spacings, no zones, a `meshfree.E` within [`AUX_CONTRAST`] of E, no
+/// spacings, zones and a `meshfree.E` within [`AUX_CONTRAST`] of E, no
 /// crack, particles no finer than [`PATCH_SPACING`] of the FE cells where
 /// they lie, on a box or a Gmsh
 /// mesh; below [`AUX_SPACING`] with the block smoother of
@@ -1088,10 +1093,15 @@ fn coupled_preset(
         // along the fine direction: 342 CG + AMG iterations at grading 4
         return Ok((Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG"));
     }
-    if !zones.is_empty() {
-        // a zone of E/10 across crack_block_3d takes "schur_patch" to 129
-        // outer iterations, of E/100 to 449 (README, seventeenth part)
-        return Ok((Preset::Schur, "zones of other materials"));
+    if zones.iter().any(|z| apart(z.material.young, material.young)) {
+        // γ and the Schur preconditioner follow E across Ξ (the zone's
+        // material at each band node: system.rs); within 100 times E
+        // crack_block_3d takes "schur_patch" 79–111 outer iterations
+        // against 77 without a zone (README, twenty-first part)
+        return Ok((
+            Preset::Schur,
+            "a zone whose E is more than 100 times apart from the material's E: two materials too far apart for AMG",
+        ));
     }
     if mf.far_from(material) {
         // γ and the Schur preconditioner are scaled by material.E
@@ -1123,7 +1133,7 @@ fn coupled_preset(
             "particles finer than 0.9 of an FE cell: the auxiliary space with a block smoother on Ξ's nodes and their particles",
         ));
     }
-    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, no zones, no crack"))
+    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, no crack"))
 }
 
 /// The most particles at which a 2D coupled scene that names no preset

@@ -310,6 +310,7 @@ pub fn solve_problem(
                 band_fe_rows,
                 u_coords: g.u_coords.as_deref().expect("kept by the assembly for the schur presets"),
                 lumped: &g.lumped,
+                stiffness: &g.stiffness,
                 a_xi: g.a_xi.clone().expect("assembled for the schur preset"),
                 // γ = augment · E/h² in the unscaled system
                 gamma: scene.solver.augment,

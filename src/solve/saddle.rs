@@ -42,6 +42,8 @@ pub struct Saddle<'a> {
     pub u_coords: &'a [[f64; 3]],
     /// Lumped multiplier mass ∫_Ξ ψ_s per local λ row.
     pub lumped: &'a [f64],
+    /// E at each local λ row's node over the material's (γ follows it).
+    pub stiffness: &'a [f64],
     /// E·A_Ξ on this rank's λ rows, with λ-space global columns.
     pub a_xi: LocalCsr,
     /// γ of the augmented Lagrangian.
@@ -86,7 +88,8 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
     for r in 0..n_lm {
         for j in rowptr[r] as usize..rowptr[r + 1] as usize {
             if cols[j] as usize == lm_first + r {
-                vals[j] += s.gamma * s.lumped[r];
+                let gamma = if s.stiffness[r] == 1.0 { s.gamma } else { s.gamma * s.stiffness[r] };
+                vals[j] += gamma * s.lumped[r];
             }
             vals[j] = -vals[j];
         }
