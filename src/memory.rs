@@ -66,7 +66,7 @@ const FE_PER_DOF: [f64; 2] = [400.0, 1_500.0];
 /// (README "What femfree refuses"). One MUMPS factorisation (`"direct"`)
 /// fills faster than linearly, as the coupled meshfree block's does: in 3D
 /// × √n (n its dofs) × the dilatation/2.2 (`mf_cube_3d` at 2.2, 6 591 to
-/// 36 501 dofs: 458 MiB to 4.51 GiB per rank; predicted 0.97–1.43 times
+/// 36 501 dofs: 458 MiB to 4.51 GiB per rank; predicted 0.97–1.47 times
 /// the peak, the widest miss at 1/16, where MUMPS's fill dips), in 2D ×
 /// ∛n × (dilatation/2.5)² (`mf_plate_2d` at 2.5, 40 602 to 328 328 dofs:
 /// 420 MiB to 4.52 GiB; 0.99–1.22). The iterative presets hold K_II, the

@@ -239,6 +239,9 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let far = load("crack_block_3d.toml", &["!solver", "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=1.0}]"]).unwrap();
     assert_eq!(far.solver.preset, Preset::Schur);
     assert!(far.solver.chosen.is_some_and(|w| w.contains("zone") && w.contains("100 times")), "{:?}", far.solver.chosen);
+    // two zones each within 100 times E but 10⁴ apart from each other
+    let two = "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=10.0}, {min=[0.5,0.0,0.0], max=[1.0,1.0,1.0], E=100000.0}]";
+    assert_eq!(load("crack_block_3d.toml", &["!solver", two]).unwrap().solver.preset, Preset::Schur);
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
         ("meshfree.E=1.0", "100 times apart"),

@@ -9,7 +9,8 @@
 //! The assembled rows (one CSR, the block layout's global columns, the
 //! Dirichlet rows and columns already out: [`super::cut_held`], which
 //! makes g = −B x_held) are cut into the u block and B in place, and
-//! γ Bᵀ W⁻¹ B = CᵀC (C = (γ/W)^{1/2} B) is merged into the u block's rows
+//! γ Bᵀ W⁻¹ B = CᵀC (C = (γ/W)^{1/2} B; γ per multiplier row, scaled by E
+//! at its node where a zone crosses Ξ) is merged into the u block's rows
 //! from the back, row by row, in the same arrays. So the system is never
 //! held twice: neither a monolithic matrix beside its blocks nor A beside
 //! A_γ. The right-hand side gains γ Bᵀ W⁻¹ g, so the

@@ -40,7 +40,7 @@ pub struct GlueSystem {
     /// follow the stiffness the band crosses.
     pub stiffness: Vec<f64>,
     /// E·A_Ξ (the H¹(Ξ) Gram) on this rank's λ rows, λ-space columns: the
-    /// Schur preconditioner's (presets "schur" and "schur_amg" only).
+    /// Schur preconditioner's (the Schur presets only).
     pub a_xi: Option<LocalCsr>,
     /// The scalar M and R as integrated on this rank (rows: band nodes),
     /// for the π reproduction check.

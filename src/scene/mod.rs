@@ -1093,14 +1093,17 @@ fn coupled_preset(
         // along the fine direction: 342 CG + AMG iterations at grading 4
         return Ok((Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG"));
     }
-    if zones.iter().any(|z| apart(z.material.young, material.young)) {
+    // (every pair: a zone of E/100 beside one of 100 E is 10⁴ apart)
+    let moduli = || zones.iter().map(|z| z.material.young).chain([material.young]);
+    let (soft, stiff) = (moduli().fold(f64::INFINITY, f64::min), moduli().fold(0.0, f64::max));
+    if apart(soft, stiff) {
         // γ and the Schur preconditioner follow E across Ξ (the zone's
         // material at each band node: system.rs); within 100 times E
         // crack_block_3d takes "schur_patch" 79–111 outer iterations
         // against 77 without a zone (README, twenty-first part)
         return Ok((
             Preset::Schur,
-            "a zone whose E is more than 100 times apart from the material's E: two materials too far apart for AMG",
+            "zones whose E are more than 100 times apart (from each other or from the material's E): materials too far apart for AMG",
         ));
     }
     if mf.far_from(material) {
