@@ -98,7 +98,8 @@ pub fn augment(
     vals.truncate(w);
     let mut u = LocalCsr { rowptr, cols, vals };
     // CᵀC with C = (γ/W)^{1/2} B, row by row into this rank's u rows
-    let gamma = |r: usize| if g.stiffness[r] == 1.0 { g.gamma } else { g.gamma * g.stiffness[r] };
+    // (× 1.0 without zones: exact, the same bits)
+    let gamma = |r: usize| g.gamma * g.stiffness[r];
     let scale: Vec<f64> = g.lumped.iter().enumerate().map(|(r, w)| (gamma(r) / w).sqrt()).collect();
     let c_vals: Vec<f64> =
         (0..n_lm).flat_map(|r| (b_ptr[r]..b_ptr[r + 1]).map(move |k| (r, k as usize))).map(|(r, k)| scale[r] * b_vals[k]).collect();

@@ -372,7 +372,8 @@ fn glue_block(
         let mut ax = Rows::new(lumped.len());
         coupling::for_each_h1(mesh, ov, coupling::band_diameter(mesh, ov), |s, p, v| {
             let (ks, kp) = (pos(s), pos(p));
-            let e = if of_node[ks] == 1.0 && of_node[kp] == 1.0 { e_schur } else { e_schur * (of_node[ks] * of_node[kp]).sqrt() };
+            // (× 1.0 without zones: exact, the same bits)
+            let e = e_schur * (of_node[ks] * of_node[kp]).sqrt();
             for i in 0..d {
                 if let Some(r) = layout.local(layout.lm(ks, i)) {
                     ax.push(r - lm0, layout.lm_space(kp, i), e * v);

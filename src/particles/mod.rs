@@ -51,7 +51,7 @@ pub enum Placement {
 }
 
 /// Lattice intervals per direction for spacing δ: round(side / δ), at least 1.
-fn lattice_counts(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec<usize> {
+pub fn lattice_counts(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec<usize> {
     (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect()
 }
 

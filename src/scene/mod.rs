@@ -1050,8 +1050,7 @@ const MESHFREE_3D: &str = "3D all-meshfree: two levels, P1 on the background cel
 /// file or other background cells keep CG + AMG, as before.
 fn aux_measured(mf: &MeshfreeSpec) -> bool {
     use crate::particles::Placement;
-    let per_spacing =
-        mf.patches.iter().all(|p| (0..mf.dim).all(|k| p.cells[k] == ((p.max[k] - p.min[k]) / p.spacing).round().max(1.0) as usize));
+    let per_spacing = mf.patches.iter().all(|p| p.cells == crate::particles::lattice_counts(mf.dim, p.min, p.max, p.spacing));
     mf.dim == 3 && matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) && per_spacing
 }
 
@@ -1640,7 +1639,7 @@ fn meshfree_spec(
     let mut patches = Vec::new();
     for &(min, max, spacing) in boxes {
         let cells: Vec<usize> = match &r.cells {
-            None => (0..dim).map(|k| ((max[k] - min[k]) / spacing).round().max(1.0) as usize).collect(),
+            None => crate::particles::lattice_counts(dim, min, max, spacing),
             Some(c) if boxes.len() > 1 => {
                 return Err(v.err(
                     "meshfree.cells",

@@ -90,8 +90,7 @@ pub fn solve(ctx: &Ctx, a: &Matrix, b: &Vector, x: &mut Vector, s: Saddle) -> Re
     for r in 0..n_lm {
         for j in rowptr[r] as usize..rowptr[r + 1] as usize {
             if cols[j] as usize == lm_first + r {
-                let gamma = if s.stiffness[r] == 1.0 { s.gamma } else { s.gamma * s.stiffness[r] };
-                vals[j] += gamma * s.lumped[r];
+                vals[j] += s.gamma * s.stiffness[r] * s.lumped[r];
             }
             vals[j] = -vals[j];
         }
