@@ -275,8 +275,8 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert!(s.solver.chosen.is_some_and(|w| w.contains("2D")), "{name}: {:?}", s.solver.chosen);
     }
     // above, the block smoother on a lattice (or jittered) cloud, with the
-    // joint partition; a graded cloud, zones and a meshfree.E far apart
-    // keep the factorisation
+    // joint partition, zones within 100 times E too; a graded cloud, zones
+    // and a meshfree.E far apart keep the factorisation
     let k32 = ["!solver", "mesh.cells=[512,256]", "meshfree.spacing=0.001953125"];
     for extra in [&[][..], &["meshfree.particles=\"jittered\"", "meshfree.jitter=0.3"]] {
         let set: Vec<&str> = k32.iter().chain(extra).copied().collect();
@@ -290,7 +290,8 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let k32_hung: Vec<&str> = k32.iter().chain(&hung).copied().collect();
     for (extra, why) in [
         (&["meshfree.particles=\"clustered\""][..], "not a lattice"),
-        (&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=100.0}]"][..], "zones"),
+        (&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=1.0}]"][..], "zones"),
+        (&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=10.0}, {min=[1.3,0.0],max=[2.0,1.0],E=100000.0}]"][..], "zones"),
         (&["meshfree.E=1e6"][..], "100 times"),
     ] {
         let set: Vec<&str> = k32_hung.iter().chain(extra).copied().collect();
@@ -298,6 +299,8 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert_eq!(s.solver.preset, Preset::Direct, "{extra:?}");
         assert!(s.solver.chosen.is_some_and(|w| w.contains("2D") && w.contains(why)), "{extra:?}: {:?}", s.solver.chosen);
     }
+    let zoned: Vec<&str> = k32_hung.iter().chain(&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=100.0}]"]).copied().collect();
+    assert_eq!(load("coupled_mms_2d.toml", &zoned).unwrap().solver.preset, Preset::SchurPatch);
     let s = load("crack_plate_2d.toml", &["solver.preset=\"schur_amg\""]).unwrap();
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));
     let s = load("coupled_mms_3d.toml", &["solver.preset=\"schur\"", "solver.augment=5"]).unwrap();

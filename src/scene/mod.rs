@@ -1016,7 +1016,12 @@ pub const AUX_SPACING: f64 = 0.9;
 /// The finest particle spacing, in FE cells, at which a factorisation-free
 /// route is chosen (`"schur_patch"`; `"schur"` below, the faster at h/2 in
 /// the table of [`AUX_SPACING`], though 4.1 times heavier: 1 321 against
-/// 319 MiB).
+/// 319 MiB). With the multiplicative smoother (README "Large coupled runs,
+/// twenty-second part"): at h/2 on the FE nodes 135 outer iterations in
+/// 0.68 of MUMPS's time, falling with h (116 and 0.31 at 96 k dofs); off
+/// the nodes (jittered 0.3) 295 in 1.7 times its time, 298 at 0.47 h, and
+/// none in 1 000 at 0.4 h, so the cliff is between 0.4 and 0.5 of a cell
+/// at any size.
 pub const PATCH_SPACING: f64 = 0.52;
 
 /// The largest ratio between `meshfree.E` and the material's E (either way)
@@ -1059,6 +1064,15 @@ fn apart(e: f64, other: f64) -> bool {
     (e / other).max(other / e) > AUX_CONTRAST
 }
 
+/// Some two of the moduli {the material's E, each zone's E} more than
+/// [`AUX_CONTRAST`] times apart (every pair: a zone of E/100 beside one of
+/// 100 E is 10⁴ apart).
+fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
+    let moduli = || zones.iter().map(|z| z.material.young).chain([material.young]);
+    let (soft, stiff) = (moduli().fold(f64::INFINITY, f64::min), moduli().fold(0.0, f64::max));
+    apart(soft, stiff)
+}
+
 /// The preset of a coupled scene that names none, and why. In 2D one MUMPS
 /// factorisation of the whole saddle point up to [`DIRECT_2D_PARTICLES`]
 /// particles, and `"schur_patch"` above on a lattice cloud
@@ -1092,10 +1106,7 @@ fn coupled_preset(
         // along the fine direction: 342 CG + AMG iterations at grading 4
         return Ok((Preset::Schur, "the cloud is not a lattice, so its supports may be wide for AMG"));
     }
-    // (every pair: a zone of E/100 beside one of 100 E is 10⁴ apart)
-    let moduli = || zones.iter().map(|z| z.material.young).chain([material.young]);
-    let (soft, stiff) = (moduli().fold(f64::INFINITY, f64::min), moduli().fold(0.0, f64::max));
-    if apart(soft, stiff) {
+    if zones_apart(material, zones) {
         // γ and the Schur preconditioner follow E across Ξ (the zone's
         // material at each band node: system.rs); within 100 times E
         // crack_block_3d takes "schur_patch" 79–111 outer iterations
@@ -1160,10 +1171,15 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// than the FE cells do not defeat `"schur_patch"` (36 outer iterations at
 /// δ = h/3, 203 k dofs, 1.07 times the factorisation's time at 0.6 of its
 /// peak), but a graded cloud does (214 outer iterations, 2.6 times the
-/// factorisation's time, grading 4 at 120 k dofs); zones and two materials
-/// far apart are not measured in 2D at that size, and keep the
-/// factorisation. Cracks do not choose: the 2D crack scenes of `configs/`
-/// converge by `"schur_patch"` (its symmetric smoother) in 22–47 outer
+/// factorisation's time, grading 4 at 120 k dofs). Zones within
+/// [`AUX_CONTRAST`] take the route of the scene without them (γ and the
+/// Schur preconditioner follow E across Ξ): a plate on 448 × 224 cells
+/// around 101 025 particles, a zone across Ξ, 2 ranks, takes 66, 69, 73 and
+/// 138 outer iterations at a zone E of 1, 1/10, 1/100 and 100 times E, at
+/// 0.53 of the factorisation's peak and 1.3–1.5 times its time (README
+/// "Large coupled runs, twenty-second part"); a `meshfree.E` far apart is
+/// not measured in 2D at that size, and keeps the factorisation. Cracks do
+/// not choose: the 2D crack scenes of `configs/` converge by `"schur_patch"` (its symmetric smoother) in 22–47 outer
 /// iterations to the same K, though at their sizes (at most 4 480
 /// particles) the factorisation is the faster, and none above 75 000
 /// particles was measured.
@@ -1181,15 +1197,15 @@ fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[cr
     if mf.lattice_particles() <= DIRECT_2D_PARTICLES {
         return direct;
     }
-    if !zones.is_empty() {
-        return (Preset::Direct, "2D, zones of other materials: one factorisation of the saddle point");
+    if zones_apart(material, zones) {
+        return (Preset::Direct, "2D, zones whose E are more than 100 times apart (from each other or from the material's E): one factorisation of the saddle point");
     }
     if mf.far_from(material) {
         return (Preset::Direct, "2D, a meshfree.E more than 100 times apart from the material's E: one factorisation of the saddle point");
     }
     (
         Preset::SchurPatch,
-        "2D, more than 75 000 particles on a lattice: the auxiliary space with a block smoother on the nodes of Ξ (and of the core, at dilatation > 1.8) with their particles, faster than one factorisation there at about half its memory",
+        "2D, more than 75 000 particles on a lattice: the auxiliary space with a block smoother on the nodes of Ξ (and of the core, at dilatation > 1.8) with their particles, at about half the memory of one factorisation (and faster than it on coupled_mms_2d at that size)",
     )
 }
 
