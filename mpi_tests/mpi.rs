@@ -103,6 +103,61 @@ fn patch_tests_reproduce_affine_fields_to_round_off() {
     }
 }
 
+/// Probes are evaluated by the rank that owns the cell (or the particle)
+/// where they lie, each by one rank: on a node and on a face (where
+/// several cells, of one rank or of several, hold the point), inside a
+/// cell and outside the mesh (null), on 1, 2 and 3 ranks; the affine field of the patch tests is met to round-off in
+/// FE, and to the quadrature error of K_II and R (below 1e-7, 5e-6 of the
+/// field) in the coupled patch.
+#[test]
+fn probes_are_evaluated_by_their_owners_alike_on_any_rank_count() {
+    let exact = |x: &[f64; 3]| -> [f64; 3] {
+        let (o, g) = ([0.1, -0.2, 0.05], [[1e-3, 2e-4, -3e-4], [5e-4, -1e-3, 1e-4], [2e-4, 3e-4, 7e-4]]);
+        std::array::from_fn(|i| o[i] + (0..3).map(|k| g[i][k] * x[k]).sum::<f64>())
+    };
+    let points = [[-1.0 / 3.0, 1.0 / 6.0, 2.5], [0.0, 0.25, 2.25], [0.123, 0.321, 2.777], [5.0, 0.0, 0.0]];
+    let set = format!("probes={points:?}");
+    for ranks in [1, 2, 3] {
+        let out = out_dir(&format!("probes-fe-{ranks}"));
+        let s = solve(ranks, "fe_patch_3d", &out, &[&set], &[]);
+        let p = s["probes"].as_array().unwrap();
+        assert_eq!(p.len(), 4);
+        for (k, x) in points[..3].iter().enumerate() {
+            let want = exact(x);
+            for i in 0..3 {
+                let got = p[k]["displacement"][i].as_f64().unwrap();
+                assert!((got - want[i]).abs() < 1e-12 * 0.25, "{ranks} ranks, probe {x:?}: {got} against {}", want[i]);
+            }
+        }
+        assert!(p[3]["displacement"].as_array().unwrap().iter().all(|v| v.is_null()), "outside the mesh: {}", p[3]);
+    }
+    // coupled: in the meshfree region (by MLS), in Ξ and in the FE part
+    let exact2 = |x: &[f64; 2]| [0.01 + 1e-3 * x[0] - 4e-4 * x[1], -0.02 + 6e-4 * x[0] + 2e-3 * x[1]];
+    let points = [[1.6, 0.55], [1.1, 0.5], [0.5, 0.5], [3.0, 0.5]];
+    let set = format!("probes={points:?}");
+    let mut by_rank = Vec::new();
+    for ranks in [1, 2] {
+        let out = out_dir(&format!("probes-coupled-{ranks}"));
+        let s = solve(ranks, "coupled_patch_2d", &out, &[&set, "solver.rtol=1e-13"], &[]);
+        let p = s["probes"].as_array().unwrap().clone();
+        for (k, x) in points[..3].iter().enumerate() {
+            let want = exact2(x);
+            for i in 0..2 {
+                let got = p[k]["displacement"][i].as_f64().unwrap();
+                assert!((got - want[i]).abs() < 1e-7, "{ranks} ranks, probe {x:?}: {got} against {}", want[i]);
+            }
+        }
+        assert!(p[3]["displacement"].as_array().unwrap().iter().all(|v| v.is_null()), "outside the mesh: {}", p[3]);
+        by_rank.push(p);
+    }
+    for k in 0..3 {
+        for i in 0..2 {
+            let (a, b) = (by_rank[0][k]["displacement"][i].as_f64().unwrap(), by_rank[1][k]["displacement"][i].as_f64().unwrap());
+            assert!((a - b).abs() <= 1e-10 * a.abs().max(1e-3), "probe {k}: 1 rank {a}, 2 ranks {b}");
+        }
+    }
+}
+
 /// Error tables are regression tests: compared with the stored one to 1e-6
 /// relative (`FEMFREE_WRITE_REFERENCE=1` writes it anew instead).
 fn against_reference(path: &Path, table: serde_json::Map<String, Value>) {

@@ -127,7 +127,7 @@ impl Values<'_> {
 ///   Ξ's cell around each of them (u_h and the blended field there);
 /// - the particles whose supports hold its FE nodes of Ξ (the blended
 ///   field), and those reaching its background cells (the error sums);
-/// - on rank 0, what the probes reach;
+/// - what the probes it evaluates reach;
 /// - the particles whose supports reach its cells of the J domains' grids
 ///   ([`crate::fracture::Grids`]).
 fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Reach) -> (Vec<bool>, Vec<bool>) {
@@ -168,17 +168,14 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
             mesh.cell(cell as usize).iter().for_each(|&v| fe_need[v as usize] = true);
         }
     }
-    if ctx.rank == 0 {
-        for p in &scene.probes {
-            if let Some(mf) = problem.mf() {
-                mf.cloud.near(p, &mut near);
+    for (k, at) in &reach.probes {
+        match (at, problem.mf(), problem.fe()) {
+            (ProbeAt::Mls, Some(mf), _) => {
+                mf.cloud.near(&scene.probes[*k], &mut near);
                 near.iter().for_each(|&i| mf_need[i as usize] = true);
             }
-            if let (Some(f), Some(l)) = (problem.fe(), &reach.probe_cells) {
-                if let Some((c, _)) = l.find(&f.mesh, p) {
-                    f.mesh.cell(c as usize).iter().for_each(|&v| fe_need[v as usize] = true);
-                }
-            }
+            (ProbeAt::Cell((c, _)), _, Some(f)) => f.mesh.cell(*c as usize).iter().for_each(|&v| fe_need[v as usize] = true),
+            _ => unreachable!("a probe is evaluated where its domain is"),
         }
     }
     (fe_need, mf_need)
@@ -186,6 +183,12 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
 
 /// A cell holding a point, and the point's barycentric coordinates there.
 type Located = (u32, [f64; 4]);
+
+/// How a rank evaluates a probe point: by MLS, or in one of its FE cells.
+enum ProbeAt {
+    Mls,
+    Cell(Located),
+}
 
 /// Where this rank's post-process looks, built once for [`needed`] and for
 /// the fields that read the values.
@@ -196,8 +199,9 @@ struct Reach {
     /// rows): α_II, and where α_II < 1 the cell of Ξ holding it with the
     /// barycentric coordinates there (u_I for the blended field).
     in_band: Vec<(f64, Option<Located>)>,
-    /// The whole mesh, on rank 0 when the scene has probes.
-    probe_cells: Option<Locator>,
+    /// The probes (their index in the scene's list) this rank evaluates:
+    /// one rank each ([`probes_at`]).
+    probes: Vec<(usize, ProbeAt)>,
     /// The background cells whose error sums this rank adds: those whose
     /// centre's nearest particle it owns, so that their particles are
     /// mostly its own (round-robin cells would reach every particle).
@@ -223,12 +227,12 @@ impl Reach {
             }
             _ => Vec::new(),
         };
-        let probe_cells = problem
-            .fe()
-            .filter(|_| ctx.rank == 0 && !scene.probes.is_empty())
-            .map(|f| Locator::for_few_queries(&f.mesh, (0..f.mesh.n_cells() as u32).collect()));
         // the rank that owns the particle nearest a point
         let owner = |mf: &MfDomain, part: &crate::partition::Partition, x: &[f64; 3]| part.node_part[mf.cloud.nearest(x) as usize] as usize;
+        let probes = probes_at(ctx, scene, problem, &fe_cells, |x| {
+            let (mf, part) = (problem.mf().expect("MLS"), parts.mf.as_ref().expect("MF"));
+            owner(mf, part, x) == ctx.rank
+        });
         let error_cells = match (problem.mf(), parts.mf.as_ref()) {
             (Some(mf), Some(part)) if scene.exact.is_some() => {
                 (0..mf.bg.n_cells()).filter(|&c| owner(mf, part, &mf.bg.cell_ball(c).0) == ctx.rank).collect()
@@ -241,8 +245,52 @@ impl Reach {
             }
             _ => None,
         };
-        Reach { fe_cells, in_band, probe_cells, error_cells, j_grids }
+        Reach { fe_cells, in_band, probes, error_cells, j_grids }
     }
+}
+
+/// The probes this rank evaluates (collective): one inside the meshfree
+/// region ([`by_mls`]) by the owner of the particle nearest it (`mine`);
+/// one elsewhere by the rank whose own FE cells hold it, the rank whose
+/// cell holds it deepest (the least barycentric coordinate largest; the
+/// lowest rank where they tie, on a face between two ranks' cells); none
+/// outside both (NaN).
+fn probes_at(ctx: &Ctx, scene: &Scene, problem: &Problem, fe_cells: &[u32], mine: impl Fn(&[f64; 3]) -> bool) -> Vec<(usize, ProbeAt)> {
+    let mut out = Vec::new();
+    if scene.probes.is_empty() {
+        return out;
+    }
+    let fe = problem.fe();
+    let own = fe.filter(|_| scene.probes.iter().any(|p| !by_mls(problem, p))).map(|f| Locator::for_few_queries(&f.mesh, fe_cells.to_vec()));
+    for (k, p) in scene.probes.iter().enumerate() {
+        if by_mls(problem, p) {
+            if mine(p) {
+                out.push((k, ProbeAt::Mls));
+            }
+            continue;
+        }
+        let (Some(f), Some(own)) = (fe, &own) else { continue };
+        let found = own.find(&f.mesh, p);
+        let depth = found.map_or(f64::NEG_INFINITY, |(_, l)| l[..=f.mesh.dim].iter().copied().fold(f64::INFINITY, f64::min));
+        let all = ctx.all_gather(depth);
+        let best = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let first = all.iter().position(|&x| x == best).expect("a rank");
+        if let Some(at) = found.filter(|_| first == ctx.rank) {
+            out.push((k, ProbeAt::Cell(at)));
+        }
+    }
+    out
+}
+
+/// Whether a probe point is evaluated by MLS: anywhere in a meshfree
+/// problem; in a coupled one inside the box, in a cell of Ξ or of the core
+/// (a box placed on a Gmsh mesh cuts cells: those stay FE).
+fn by_mls(problem: &Problem, p: &[f64; 3]) -> bool {
+    problem.mf().is_some_and(|m| {
+        problem.fe().is_none()
+            || (m.spec.patches.iter().any(|b| (0..m.spec.dim).all(|k| p[k] > b.min[k] && p[k] < b.max[k]))
+                && problem.glue().is_none_or(|g| g.locate_in_box(p).is_some()))
+    })
 }
 
 /// This rank's rows of x, and the ghost rows [`needed`] names, from their
@@ -332,7 +380,7 @@ pub fn post_process(
         }),
         _ => None,
     };
-    let probes = ctx.agree(probes(ctx, scene, problem, &vals, &reach))?;
+    let probes = probes(ctx, scene, problem, &vals, &reach)?;
     // stress intensity factors only where a crack has a 2D tip or a 3D front
     let fracture = match (problem.mf(), &reach.j_grids) {
         (Some(mf), Some(grids)) => Some(ctx.agree(crate::fracture::tips(ctx, mf, grids, scene.thermal.as_ref(), |i| vals.mf(i)))?),
@@ -393,15 +441,14 @@ fn fe_fields(
         fields.push(Field::natural(ctx, "alpha_fe", "point/alpha", Center::Node, Kind::Scalar, nn, &nodes, &alpha));
         fields.push(Field::natural(ctx, "blended", "point/blended", Center::Node, Kind::Vector, nn, &nodes, blended.as_flattened()));
     }
-    let chunk = crate::output::chunk(nn, ctx);
-    let coords: Vec<f64> = mesh.coords[chunk.clone()].iter().flatten().copied().collect();
-    let k = d + 1;
-    let cch = crate::output::chunk(nc, ctx);
-    let topo: Vec<i32> = mesh.cells[cch.start * k..cch.end * k].iter().map(|&n| n as i32).collect();
+    // the geometry and the topology from this rank's own nodes and cells,
+    // as the fields
+    let coords: Vec<[f64; 3]> = nodes.iter().map(|&v| mesh.coords[v as usize]).collect();
+    let conn: Vec<u32> = cells.iter().flat_map(|&c| mesh.cell(c as usize).iter().copied()).collect();
     let grid = Grid {
         name: "fe",
-        topology: Topology::Cells { dim: d, cells: nc, start: cch.start, data: topo },
-        geometry: Field::slab("coordinates", "geometry/coordinates", Center::Node, Kind::Vector, nn, chunk.start, coords),
+        topology: Topology::natural(ctx, d, nc, cells, &conn),
+        geometry: Field::natural(ctx, "coordinates", "geometry/coordinates", Center::Node, Kind::Vector, nn, &nodes, coords.as_flattened()),
         fields,
     };
     Ok((grid, errors, u_max, vm_max))
@@ -481,12 +528,11 @@ fn mf_fields(
             fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank));
         }
     }
-    let chunk = crate::output::chunk(n, ctx);
-    let coords: Vec<f64> = mf.cloud.pos[chunk.clone()].iter().flatten().copied().collect();
+    let coords: Vec<[f64; 3]> = own.iter().map(|&i| mf.cloud.pos[i as usize]).collect();
     let grid = Grid {
         name: "particles",
         topology: Topology::Points(n),
-        geometry: Field::slab("coordinates", "particles/coordinates", Center::Node, Kind::Vector, n, chunk.start, coords),
+        geometry: Field::natural(ctx, "coordinates", "particles/coordinates", Center::Node, Kind::Vector, n, &own, coords.as_flattened()),
         fields,
     };
     Ok((grid, errors, u_max, vm_max))
@@ -527,36 +573,37 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
     Ok(err)
 }
 
-/// The displacement at the scene's probe points (rank 0): by MLS inside the
-/// meshfree box, else by the FE cell holding the point (NaN outside both).
+/// The displacement at the scene's probe points, on every rank
+/// (collective): each by the rank [`probes_at`] gives it, by MLS inside the
+/// meshfree region, else by the FE cell holding the point; NaN outside
+/// both. An error on one rank is agreed before the values are summed.
 fn probes(ctx: &Ctx, scene: &Scene, problem: &Problem, vals: &Values, reach: &Reach) -> Result<Vec<Probe>, Error> {
-    let mut out = Vec::new();
-    if ctx.rank != 0 || scene.probes.is_empty() {
-        return Ok(out);
+    if scene.probes.is_empty() {
+        return Ok(Vec::new());
     }
-    let mut ws = Workspace::default();
-    let loc = &reach.probe_cells;
-    for p in &scene.probes {
-        // a meshfree problem evaluates anywhere; a coupled one inside the
-        // box, in a cell of Ξ or of the core (a box placed on a Gmsh mesh
-        // cuts cells: those stay FE)
-        let in_box = problem.mf().filter(|m| {
-            problem.fe().is_none()
-                || (m.spec.patches.iter().any(|b| (0..m.spec.dim).all(|k| p[k] > b.min[k] && p[k] < b.max[k]))
-                    && problem.glue().is_none_or(|g| g.locate_in_box(p).is_some()))
-        });
-        let u = match (in_box, problem.fe(), loc) {
-            (Some(m), _, _) => m.efg().evaluate(p, |i| vals.mf(i), &mut ws)?.0,
-            (None, Some(f), Some(l)) => match l.find(&f.mesh, p) {
-                Some((c, bw)) => {
-                    let uc = vals.cell(&f.mesh, c as usize);
-                    std::array::from_fn(|q| (0..=f.mesh.dim).map(|k| bw[k] * uc[k][q]).sum())
+    // per probe u and 1 where this rank evaluated it, 0 elsewhere
+    let local = (|| -> Result<Vec<f64>, Error> {
+        let mut mine = vec![0.0; 4 * scene.probes.len()];
+        let mut ws = Workspace::default();
+        for (k, at) in &reach.probes {
+            let p = &scene.probes[*k];
+            let u: [f64; 3] = match (at, problem.mf(), problem.fe()) {
+                (ProbeAt::Mls, Some(m), _) => m.efg().evaluate(p, |i| vals.mf(i), &mut ws)?.0,
+                (ProbeAt::Cell((c, bw)), _, Some(f)) => {
+                    let uc = vals.cell(&f.mesh, *c as usize);
+                    std::array::from_fn(|q| (0..=f.mesh.dim).map(|a| bw[a] * uc[a][q]).sum())
                 }
-                None => [f64::NAN; 3],
-            },
-            _ => [f64::NAN; 3],
-        };
-        out.push(Probe { point: *p, displacement: u });
-    }
-    Ok(out)
+                _ => unreachable!("a probe is evaluated where its domain is"),
+            };
+            mine[4 * k..4 * k + 4].copy_from_slice(&[u[0], u[1], u[2], 1.0]);
+        }
+        Ok(mine)
+    })();
+    let all = ctx.sum_vec(&ctx.agree(local)?);
+    Ok(scene
+        .probes
+        .iter()
+        .zip(all.chunks_exact(4))
+        .map(|(p, v)| Probe { point: *p, displacement: if v[3] == 0.0 { [f64::NAN; 3] } else { [v[0], v[1], v[2]] } })
+        .collect())
 }

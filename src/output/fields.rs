@@ -72,6 +72,18 @@ pub enum Topology {
     Points(usize),
 }
 
+impl Topology {
+    /// Simplices `rows[k]` (natural ids) with nodes `conn[k·(dim+1)..]`
+    /// (natural node ids), brought into natural order and contiguous slabs
+    /// over the ranks, as [`Field::natural`] (collective). Node ids travel
+    /// as f64, exact below 2⁵³.
+    pub fn natural(ctx: &Ctx, dim: usize, global_cells: usize, rows: &[u32], conn: &[u32]) -> Topology {
+        let as_f64: Vec<f64> = conn.iter().map(|&n| n as f64).collect();
+        let (start, v) = redistribute(ctx, global_cells, dim + 1, rows, &as_f64);
+        Topology::Cells { dim, cells: global_cells, start, data: v.iter().map(|&n| n as i32).collect() }
+    }
+}
+
 /// One grid of the output: the FE mesh or the particles.
 #[derive(Clone, Debug)]
 pub struct Grid {
@@ -82,19 +94,6 @@ pub struct Grid {
 }
 
 impl Field {
-    /// Rows this rank already holds in natural order.
-    pub fn slab(
-        name: &'static str,
-        path: &'static str,
-        center: Center,
-        kind: Kind,
-        global_rows: usize,
-        start: usize,
-        data: Vec<f64>,
-    ) -> Field {
-        Field { name, path, center, kind, global_rows, start, values: Values::F64(data) }
-    }
-
     /// The rows `rows[k]` (natural ids) with values `data[k·w..(k+1)·w]`
     /// (w = the field's width, or fewer components padded with 0), brought
     /// into natural order and contiguous slabs over the ranks (collective).
