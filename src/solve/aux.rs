@@ -79,6 +79,41 @@ fn aux_partition(full: &Mesh, c: &Coupled, parts: &Parts, ranks: usize, reduced:
     partition::from_parts(ranks, node_part, 0)
 }
 
+/// What the build of A_aux on a P1 mesh of the auxiliary space needs, on
+/// this rank's rows of the partition `aux`.
+struct AuxRows {
+    own: Layout,
+    /// The cells of this rank's nodes only.
+    node_cells: crate::mesh::Csr,
+    aux_dofs: std::ops::Range<usize>,
+    /// The scene's Dirichlet conditions on the mesh, by dof of `aux`.
+    held: Vec<bool>,
+    /// The springs alone hold the body in some rigid mode: soft springs
+    /// leave those modes nearly free of energy, which BoomerAMG's coarse
+    /// spaces then need to hold (the presets' `vec_interp_variant`).
+    on_springs: bool,
+    /// A_aux's pattern on this rank's rows.
+    pattern: crate::sparse::BlockPattern,
+}
+
+impl AuxRows {
+    fn new(scene: &Scene, mesh: &Mesh, aux: &Partition, d: usize, rank: usize) -> Result<AuxRows, Error> {
+        let own = Layout::of(d, aux, rank);
+        let node_cells = mesh.node_cells_where(|v| aux.node_part[v] as usize == rank);
+        let graph = mesh.node_graph(&node_cells);
+        let aux_dofs = own.nodes.start * d..own.nodes.end * d;
+        let mut held = vec![false; mesh.n_nodes() * d];
+        let dirichlet = constraints::dirichlet_constraints(scene, mesh)?;
+        for k in &dirichlet {
+            held[aux.new_of_old[k.node as usize] as usize * d + k.comp as usize] = true;
+        }
+        let on_springs = constraints::free_rigid_modes(mesh, &dirichlet) > 0;
+        drop(dirichlet);
+        let pattern = fe_pattern(&graph, aux, &own);
+        Ok(AuxRows { own, node_cells, aux_dofs, held, on_springs, pattern })
+    }
+}
+
 /// P and A_aux on this rank's rows (collective: the matrices are made).
 pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Result<AuxSpace, Error> {
     let d = layout.dim;
@@ -89,26 +124,9 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     assert_eq!(full.n_cells(), c.glue.ov_full.removed.len(), "the full mesh made again is the one Ξ was found on");
     let reduced = coupling::kept_nodes(full, &c.glue.ov_full.removed);
     let aux = aux_partition(full, c, parts, layout.ranks(), &reduced);
-    let own = Layout::of(d, &aux, rank);
-    // the cells and the neighbours of this rank's nodes only
-    let node_cells = full.node_cells_where(|v| aux.node_part[v] as usize == rank);
-    let graph = full.node_graph(&node_cells);
-    let aux_dofs = own.nodes.start * d..own.nodes.end * d;
-    // held: the scene's Dirichlet conditions on the full mesh
-    let mut held = vec![false; full.n_nodes() * d];
-    let dirichlet = constraints::dirichlet_constraints(scene, full)?;
-    for k in &dirichlet {
-        held[aux.new_of_old[k.node as usize] as usize * d + k.comp as usize] = true;
-    }
-    // a body that the springs alone hold in some rigid mode: soft springs
-    // leave those modes nearly free of energy, which BoomerAMG's coarse
-    // spaces then need to hold (the presets' `vec_interp_variant`)
-    let on_springs = constraints::free_rigid_modes(full, &dirichlet) > 0;
-    drop(dirichlet);
     // A_aux: the P1 stiffness of the full mesh, held rows and columns
     // removed (the row keeps its diagonal)
-    let pattern = fe_pattern(&graph, &aux, &own);
-    drop(graph);
+    let AuxRows { own, node_cells, aux_dofs, held, on_springs, pattern } = AuxRows::new(scene, full, &aux, d, rank)?;
     let cell = |e: usize| (full.centroid(e), full.group_of(e));
     let fe_materials = PerCell::new(&scene.materials(), d, full.n_cells(), cell);
     // Ω_II's own E (`meshfree.E`): each cell takes α_I C_I + α_II C_II, α at
@@ -275,19 +293,7 @@ pub fn build_meshfree(scene: &Scene, mf: &MfDomain, part: &Partition, layout: &B
     let rank = layout.rank;
     let grid = background_mesh(mf);
     let aux = background_partition(&grid, mf, part, layout.ranks());
-    let own = Layout::of(d, &aux, rank);
-    let node_cells = grid.node_cells_where(|v| aux.node_part[v] as usize == rank);
-    let graph = grid.node_graph(&node_cells);
-    let aux_dofs = own.nodes.start * d..own.nodes.end * d;
-    let mut held = vec![false; grid.n_nodes() * d];
-    let dirichlet = constraints::dirichlet_constraints(scene, &grid)?;
-    for k in &dirichlet {
-        held[aux.new_of_old[k.node as usize] as usize * d + k.comp as usize] = true;
-    }
-    let on_springs = constraints::free_rigid_modes(&grid, &dirichlet) > 0;
-    drop(dirichlet);
-    let pattern = fe_pattern(&graph, &aux, &own);
-    drop(graph);
+    let AuxRows { own, node_cells, aux_dofs, held, on_springs, pattern } = AuxRows::new(scene, &grid, &aux, d, rank)?;
     let materials = PerCell::new(&mf.materials, d, grid.n_cells(), |e| (grid.centroid(e), None));
     let mut k = stiffness_csr(&grid, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
     drop(pattern);
