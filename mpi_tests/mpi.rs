@@ -103,58 +103,99 @@ fn patch_tests_reproduce_affine_fields_to_round_off() {
     }
 }
 
+/// The summary's probes: the first ones within `tol` of `want` in each
+/// component, the last one (outside the mesh) null.
+fn probes_meet(s: &Value, want: &[Vec<f64>], tol: f64, ranks: usize) -> Vec<Value> {
+    let p = s["probes"].as_array().unwrap().clone();
+    assert_eq!(p.len(), want.len() + 1);
+    for (k, w) in want.iter().enumerate() {
+        for (i, w) in w.iter().enumerate() {
+            let got = p[k]["displacement"][i].as_f64().unwrap();
+            assert!((got - w).abs() < tol, "{ranks} ranks, probe {}: {got} against {w}", p[k]["point"]);
+        }
+    }
+    let outside = &p[want.len()];
+    assert!(outside["displacement"].as_array().unwrap().iter().all(|v| v.is_null()), "outside the mesh: {outside}");
+    p
+}
+
 /// Probes are evaluated by the rank that owns the cell (or the particle)
-/// where they lie, each by one rank: on a node and on a face (where
-/// several cells, of one rank or of several, hold the point), inside a
-/// cell and outside the mesh (null), on 1, 2 and 3 ranks; the affine field of the patch tests is met to round-off in
-/// FE, and to the quadrature error of K_II and R (below 1e-7, 5e-6 of the
-/// field) in the coupled patch.
+/// where they lie, each by one rank: on a node and on a face where cells
+/// of both ranks meet (found from a first 2-rank run's partition), inside
+/// a cell and outside the mesh (null), on 1, 2 and 3 ranks. The affine
+/// field of the patch tests is met to round-off in FE, and to the
+/// quadrature error of K_II and R by MLS in the coupled patch. The
+/// geometry and the topology, which each rank now writes from its own
+/// nodes, cells and particles, are the same on every rank count, bit for
+/// bit.
 #[test]
 fn probes_are_evaluated_by_their_owners_alike_on_any_rank_count() {
+    let read = |out: &Path, name: &str| femfree::output::read_f64(&out.join("fields.h5"), name).unwrap();
+    // a node and a face where cells of both ranks meet, on 2 ranks
+    let first = out_dir("probes-fe-partition");
+    solve(2, "fe_patch_3d", &first, &[], &[]);
+    let (xyz, cells, cell_rank) = (read(&first, "geometry/coordinates"), read(&first, "topology/cells"), read(&first, "cell/rank"));
+    let mut ranks_at = vec![[false; 2]; xyz.len() / 3];
+    let mut faces = std::collections::HashMap::new();
+    for (c, nodes) in cells.chunks(4).enumerate() {
+        let r = cell_rank[c] as usize;
+        nodes.iter().for_each(|&v| ranks_at[v as usize][r] = true);
+        for skip in 0..4 {
+            let mut f: Vec<u64> = (0..4).filter(|&k| k != skip).map(|k| nodes[k] as u64).collect();
+            f.sort_unstable();
+            faces.entry(f).or_insert_with(Vec::new).push(r);
+        }
+    }
+    let at = |v: u64| [xyz[3 * v as usize], xyz[3 * v as usize + 1], xyz[3 * v as usize + 2]];
+    let node = ranks_at.iter().position(|r| r[0] && r[1]).expect("a node of both ranks") as u64;
+    let mut border: Vec<_> = faces.iter().filter(|(_, r)| r.len() == 2 && r[0] != r[1]).map(|(f, _)| f.clone()).collect();
+    border.sort_unstable();
+    let face = &border[0];
+    let centroid: [f64; 3] = std::array::from_fn(|k| face.iter().map(|&v| at(v)[k]).sum::<f64>() / 3.0);
+    let points = [at(node), centroid, [0.123, 0.321, 2.777], [5.0, 0.0, 0.0]];
     let exact = |x: &[f64; 3]| -> [f64; 3] {
         let (o, g) = ([0.1, -0.2, 0.05], [[1e-3, 2e-4, -3e-4], [5e-4, -1e-3, 1e-4], [2e-4, 3e-4, 7e-4]]);
         std::array::from_fn(|i| o[i] + (0..3).map(|k| g[i][k] * x[k]).sum::<f64>())
     };
-    let points = [[-1.0 / 3.0, 1.0 / 6.0, 2.5], [0.0, 0.25, 2.25], [0.123, 0.321, 2.777], [5.0, 0.0, 0.0]];
+    // round-off of the patch test (rtol 1e-13) on displacements of about 0.2
+    const FE_TOL: f64 = 2.5e-13;
     let set = format!("probes={points:?}");
+    let mut outs = Vec::new();
     for ranks in [1, 2, 3] {
         let out = out_dir(&format!("probes-fe-{ranks}"));
         let s = solve(ranks, "fe_patch_3d", &out, &[&set], &[]);
-        let p = s["probes"].as_array().unwrap();
-        assert_eq!(p.len(), 4);
-        for (k, x) in points[..3].iter().enumerate() {
-            let want = exact(x);
-            for i in 0..3 {
-                let got = p[k]["displacement"][i].as_f64().unwrap();
-                assert!((got - want[i]).abs() < 1e-12 * 0.25, "{ranks} ranks, probe {x:?}: {got} against {}", want[i]);
-            }
+        let want: Vec<Vec<f64>> = points[..3].iter().map(|x| exact(x).to_vec()).collect();
+        probes_meet(&s, &want, FE_TOL, ranks);
+        outs.push(out);
+    }
+    for name in ["geometry/coordinates", "topology/cells"] {
+        for out in &outs[1..] {
+            assert!(read(&outs[0], name) == read(out, name), "{name}: {} against 1 rank", out.display());
         }
-        assert!(p[3]["displacement"].as_array().unwrap().iter().all(|v| v.is_null()), "outside the mesh: {}", p[3]);
     }
     // coupled: in the meshfree region (by MLS), in Ξ and in the FE part
     let exact2 = |x: &[f64; 2]| [0.01 + 1e-3 * x[0] - 4e-4 * x[1], -0.02 + 6e-4 * x[0] + 2e-3 * x[1]];
+    // the coupled patch's quadrature error at a point (5e-6 of the field)
+    const MLS_TOL: f64 = 1e-7;
     let points = [[1.6, 0.55], [1.1, 0.5], [0.5, 0.5], [3.0, 0.5]];
     let set = format!("probes={points:?}");
     let mut by_rank = Vec::new();
+    let mut outs = Vec::new();
     for ranks in [1, 2] {
         let out = out_dir(&format!("probes-coupled-{ranks}"));
         let s = solve(ranks, "coupled_patch_2d", &out, &[&set, "solver.rtol=1e-13"], &[]);
-        let p = s["probes"].as_array().unwrap().clone();
-        for (k, x) in points[..3].iter().enumerate() {
-            let want = exact2(x);
-            for i in 0..2 {
-                let got = p[k]["displacement"][i].as_f64().unwrap();
-                assert!((got - want[i]).abs() < 1e-7, "{ranks} ranks, probe {x:?}: {got} against {}", want[i]);
-            }
-        }
-        assert!(p[3]["displacement"].as_array().unwrap().iter().all(|v| v.is_null()), "outside the mesh: {}", p[3]);
-        by_rank.push(p);
+        let want: Vec<Vec<f64>> = points[..3].iter().map(|x| exact2(x).to_vec()).collect();
+        by_rank.push(probes_meet(&s, &want, MLS_TOL, ranks));
+        outs.push(out);
     }
     for k in 0..3 {
         for i in 0..2 {
             let (a, b) = (by_rank[0][k]["displacement"][i].as_f64().unwrap(), by_rank[1][k]["displacement"][i].as_f64().unwrap());
             assert!((a - b).abs() <= 1e-10 * a.abs().max(1e-3), "probe {k}: 1 rank {a}, 2 ranks {b}");
         }
+    }
+    for name in ["geometry/coordinates", "topology/cells", "particles/coordinates"] {
+        assert!(read(&outs[0], name) == read(&outs[1], name), "{name}: 2 ranks against 1");
     }
 }
 

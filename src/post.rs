@@ -168,14 +168,12 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
             mesh.cell(cell as usize).iter().for_each(|&v| fe_need[v as usize] = true);
         }
     }
+    // (a probe in an FE cell lies in one of this rank's own cells, whose
+    // nodes are marked above)
     for (k, at) in &reach.probes {
-        match (at, problem.mf(), problem.fe()) {
-            (ProbeAt::Mls, Some(mf), _) => {
-                mf.cloud.near(&scene.probes[*k], &mut near);
-                near.iter().for_each(|&i| mf_need[i as usize] = true);
-            }
-            (ProbeAt::Cell((c, _)), _, Some(f)) => f.mesh.cell(*c as usize).iter().for_each(|&v| fe_need[v as usize] = true),
-            _ => unreachable!("a probe is evaluated where its domain is"),
+        if let (ProbeAt::Mls, Some(mf)) = (at, problem.mf()) {
+            mf.cloud.near(&scene.probes[*k], &mut near);
+            near.iter().for_each(|&i| mf_need[i as usize] = true);
         }
     }
     (fe_need, mf_need)
@@ -213,7 +211,8 @@ struct Reach {
 }
 
 impl Reach {
-    /// Collective: the J domains' scales are agreed by the ranks.
+    /// Collective: the J domains' scales are agreed by the ranks, and the
+    /// probes given each to one rank ([`probes_at`]).
     fn new(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> Reach {
         let fe_cells = parts.fe.as_ref().map_or_else(Vec::new, |p| crate::assembly::owned_cells(p, ctx.rank));
         let in_band = match (problem, parts.mf.as_ref()) {
@@ -249,19 +248,24 @@ impl Reach {
     }
 }
 
-/// The probes this rank evaluates (collective): one inside the meshfree
-/// region ([`by_mls`]) by the owner of the particle nearest it (`mine`);
-/// one elsewhere by the rank whose own FE cells hold it, the rank whose
-/// cell holds it deepest (the least barycentric coordinate largest; the
-/// lowest rank where they tie, on a face between two ranks' cells); none
-/// outside both (NaN).
+/// The probes this rank evaluates (collective, one reduction for all): one
+/// inside the meshfree region ([`by_mls`]) by the owner of the particle
+/// nearest it (`mine`); one elsewhere by the rank whose own FE cells hold
+/// it deepest (the least barycentric coordinate largest: on a face between
+/// two ranks' cells either side, as round-off gives it, and the lowest rank
+/// where they are equal bit for bit; P1 is continuous there); none outside
+/// both (NaN).
 fn probes_at(ctx: &Ctx, scene: &Scene, problem: &Problem, fe_cells: &[u32], mine: impl Fn(&[f64; 3]) -> bool) -> Vec<(usize, ProbeAt)> {
     let mut out = Vec::new();
     if scene.probes.is_empty() {
         return out;
     }
-    let fe = problem.fe();
+    let (fe, n) = (problem.fe(), scene.probes.len());
     let own = fe.filter(|_| scene.probes.iter().any(|p| !by_mls(problem, p))).map(|f| Locator::for_few_queries(&f.mesh, fe_cells.to_vec()));
+    // per rank and FE probe, the depth of the cell holding it (−∞: none;
+    // the other ranks' slots 0, summed)
+    let mut depth = vec![0.0; ctx.size * n];
+    let mut found = vec![None; n];
     for (k, p) in scene.probes.iter().enumerate() {
         if by_mls(problem, p) {
             if mine(p) {
@@ -270,15 +274,19 @@ fn probes_at(ctx: &Ctx, scene: &Scene, problem: &Problem, fe_cells: &[u32], mine
             continue;
         }
         let (Some(f), Some(own)) = (fe, &own) else { continue };
-        let found = own.find(&f.mesh, p);
-        let depth = found.map_or(f64::NEG_INFINITY, |(_, l)| l[..=f.mesh.dim].iter().copied().fold(f64::INFINITY, f64::min));
-        let all = ctx.all_gather(depth);
-        let best = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let first = all.iter().position(|&x| x == best).expect("a rank");
-        if let Some(at) = found.filter(|_| first == ctx.rank) {
+        found[k] = own.find(&f.mesh, p);
+        depth[ctx.rank * n + k] =
+            found[k].map_or(f64::NEG_INFINITY, |(_, l)| l[..=f.mesh.dim].iter().copied().fold(f64::INFINITY, f64::min));
+    }
+    let depth = ctx.sum_vec(&depth);
+    for (k, at) in found.into_iter().enumerate() {
+        let all = (0..ctx.size).map(|r| depth[r * n + k]);
+        let best = all.clone().fold(f64::NEG_INFINITY, f64::max);
+        if let Some(at) = at.filter(|_| all.clone().position(|x| x == best) == Some(ctx.rank)) {
             out.push((k, ProbeAt::Cell(at)));
         }
     }
+    out.sort_by_key(|(k, _)| *k);
     out
 }
 
@@ -442,15 +450,16 @@ fn fe_fields(
         fields.push(Field::natural(ctx, "blended", "point/blended", Center::Node, Kind::Vector, nn, &nodes, blended.as_flattened()));
     }
     // the geometry and the topology from this rank's own nodes and cells,
-    // as the fields
-    let coords: Vec<[f64; 3]> = nodes.iter().map(|&v| mesh.coords[v as usize]).collect();
-    let conn: Vec<u32> = cells.iter().flat_map(|&c| mesh.cell(c as usize).iter().copied()).collect();
-    let grid = Grid {
-        name: "fe",
-        topology: Topology::natural(ctx, d, nc, cells, &conn),
-        geometry: Field::natural(ctx, "coordinates", "geometry/coordinates", Center::Node, Kind::Vector, nn, &nodes, coords.as_flattened()),
-        fields,
+    // as the fields (each list freed once sent)
+    let topology = {
+        let conn: Vec<u32> = cells.iter().flat_map(|&c| mesh.cell(c as usize).iter().copied()).collect();
+        Topology::natural(ctx, d, nc, cells, &conn)
     };
+    let geometry = {
+        let coords: Vec<[f64; 3]> = nodes.iter().map(|&v| mesh.coords[v as usize]).collect();
+        Field::natural(ctx, "coordinates", "geometry/coordinates", Center::Node, Kind::Vector, nn, &nodes, coords.as_flattened())
+    };
+    let grid = Grid { name: "fe", topology, geometry, fields };
     Ok((grid, errors, u_max, vm_max))
 }
 
@@ -528,13 +537,11 @@ fn mf_fields(
             fields.push(Field::natural_i32(ctx, "particle_rank", "particles/rank", Center::Node, n, &own, &rank));
         }
     }
-    let coords: Vec<[f64; 3]> = own.iter().map(|&i| mf.cloud.pos[i as usize]).collect();
-    let grid = Grid {
-        name: "particles",
-        topology: Topology::Points(n),
-        geometry: Field::natural(ctx, "coordinates", "particles/coordinates", Center::Node, Kind::Vector, n, &own, coords.as_flattened()),
-        fields,
+    let geometry = {
+        let coords: Vec<[f64; 3]> = own.iter().map(|&i| mf.cloud.pos[i as usize]).collect();
+        Field::natural(ctx, "coordinates", "particles/coordinates", Center::Node, Kind::Vector, n, &own, coords.as_flattened())
     };
+    let grid = Grid { name: "particles", topology: Topology::Points(n), geometry, fields };
     Ok((grid, errors, u_max, vm_max))
 }
 

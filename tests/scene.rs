@@ -239,8 +239,9 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let far = load("crack_block_3d.toml", &["!solver", "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=1.0}]"]).unwrap();
     assert_eq!(far.solver.preset, Preset::Schur);
     assert!(far.solver.chosen.is_some_and(|w| w.contains("zone") && w.contains("100 times")), "{:?}", far.solver.chosen);
-    // two zones each within 100 times E but 10⁴ apart from each other
-    let two = "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=10.0}, {min=[0.5,0.0,0.0], max=[1.0,1.0,1.0], E=100000.0}]";
+    // two zones each within 100 times E (50 times) but 2 500 times apart
+    // from each other
+    let two = "material.zone=[{min=[0.0,0.0,0.0], max=[0.5,1.0,1.0], E=20.0}, {min=[0.5,0.0,0.0], max=[1.0,1.0,1.0], E=50000.0}]";
     assert_eq!(load("crack_block_3d.toml", &["!solver", two]).unwrap().solver.preset, Preset::Schur);
     for (set, why) in [
         ("meshfree.particles=\"clustered\"", "not a lattice"),
@@ -291,7 +292,8 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     for (extra, why) in [
         (&["meshfree.particles=\"clustered\""][..], "not a lattice"),
         (&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=1.0}]"][..], "zones"),
-        (&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=10.0}, {min=[1.3,0.0],max=[2.0,1.0],E=100000.0}]"][..], "zones"),
+        // (each within 100 times E = 1000, 2 500 times apart from each other)
+        (&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=20.0}, {min=[1.3,0.0],max=[2.0,1.0],E=50000.0}]"][..], "zones"),
         (&["meshfree.E=1e6"][..], "100 times"),
     ] {
         let set: Vec<&str> = k32_hung.iter().chain(extra).copied().collect();
@@ -300,7 +302,10 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert!(s.solver.chosen.is_some_and(|w| w.contains("2D") && w.contains(why)), "{extra:?}: {:?}", s.solver.chosen);
     }
     let zoned: Vec<&str> = k32_hung.iter().chain(&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=100.0}]"]).copied().collect();
-    assert_eq!(load("coupled_mms_2d.toml", &zoned).unwrap().solver.preset, Preset::SchurPatch);
+    let s = load("coupled_mms_2d.toml", &zoned).unwrap();
+    assert_eq!(s.solver.preset, Preset::SchurPatch);
+    assert!(s.solver.chosen.is_some_and(|w| w.contains("2D") && w.contains("75 000")), "{:?}", s.solver.chosen);
+    assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
     let s = load("crack_plate_2d.toml", &["solver.preset=\"schur_amg\""]).unwrap();
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));
     let s = load("coupled_mms_3d.toml", &["solver.preset=\"schur\"", "solver.augment=5"]).unwrap();

@@ -27,7 +27,7 @@ impl Locator {
     }
 
     /// A locator without the barycentric maps, each computed when a query
-    /// meets its cell (a whole mesh for a few probes).
+    /// meets its cell (a rank's own cells for a few probes).
     pub fn for_few_queries(mesh: &Mesh, cells: Vec<u32>) -> Locator {
         let mut radius: f64 = 0.0;
         let mut x = [[0.0; 3]; 4];

@@ -76,11 +76,13 @@ impl Topology {
     /// Simplices `rows[k]` (natural ids) with nodes `conn[k·(dim+1)..]`
     /// (natural node ids), brought into natural order and contiguous slabs
     /// over the ranks, as [`Field::natural`] (collective). Node ids travel
-    /// as f64, exact below 2⁵³.
+    /// as f64 (exact) and are written as int32, so below 2³¹.
     pub fn natural(ctx: &Ctx, dim: usize, global_cells: usize, rows: &[u32], conn: &[u32]) -> Topology {
+        debug_assert!(conn.iter().all(|&n| n <= i32::MAX as u32), "node ids fit the int32 topology");
         let as_f64: Vec<f64> = conn.iter().map(|&n| n as f64).collect();
         let (start, v) = redistribute(ctx, global_cells, dim + 1, rows, &as_f64);
-        Topology::Cells { dim, cells: global_cells, start, data: v.iter().map(|&n| n as i32).collect() }
+        drop(as_f64);
+        Topology::Cells { dim, cells: global_cells, start, data: v.into_iter().map(|n| n as i32).collect() }
     }
 }
 

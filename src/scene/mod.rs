@@ -1021,7 +1021,7 @@ pub const AUX_SPACING: f64 = 0.9;
 /// 0.68 of MUMPS's time, falling with h (116 and 0.31 at 96 k dofs); off
 /// the nodes (jittered 0.3) 295 in 1.7 times its time, 298 at 0.47 h, and
 /// none in 1 000 at 0.4 h, so the cliff is between 0.4 and 0.5 of a cell
-/// at any size.
+/// (off the nodes measured at 16³ only).
 pub const PATCH_SPACING: f64 = 0.52;
 
 /// The largest ratio between `meshfree.E` and the material's E (either way)
@@ -1042,9 +1042,10 @@ pub const AUX_CONTRAST: f64 = 100.0;
 /// Why a 3D all-meshfree scene that names no preset gets `"aux"`.
 /// `mf_cube_3d` on 2 ranks (README "Large coupled runs, twentieth part"):
 /// at dilatation 2.5 its count is flat (242, 240, 250 at spacings 1/12,
-/// 1/16, 1/20), and at 1/20 it takes 28 s; at 2.2 it takes 20 s against
-/// CG + BoomerAMG's 42 s (422 iterations) and MUMPS's 60 s (3.5 GiB per
-/// rank, 5.6 times its peak); at 1.6 17 iterations against AMG's 28. Below
+/// 1/16, 1/20), and at 1/20 it takes 26–28 s (26.0 s without the CI
+/// running beside it: README, twenty-second part); at 2.2 it takes 20 s
+/// against CG + BoomerAMG's 42 s (422 iterations) and MUMPS's 60 s (3.5
+/// GiB per rank, 5.6 times its peak); at 1.6 17 iterations against AMG's 28. Below
 /// about 10 000 dofs MUMPS is faster (1/12, 2.5: 4.5 against 5.0 s), and
 /// on a cracked cube of 12 288 dofs (4.3 against 3.8 s, at half its peak).
 const MESHFREE_3D: &str = "3D all-meshfree: two levels, P1 on the background cells by BoomerAMG around SOR, no factorisation (CG + AMG alone takes about twice as long where the supports are wide)";
