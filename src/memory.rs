@@ -267,14 +267,16 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
     let (mf_per_dof, lm_per_dof) = match (&scene.meshfree, scene.coupling.is_some(), dim) {
         (Some(mf), true, 3) => (MF_COUPLED_3D * (particles * d).sqrt() * (mf.dilatation / 1.6).powf(1.2), 0.0),
         (Some(mf), true, _) => (MF_COUPLED_2D * (particles * d).cbrt() * (mf.dilatation / 1.6).powi(2), LM_COUPLED_2D),
-        (Some(mf), false, 3) if scene.solver.preset == crate::scene::Preset::Direct => {
-            (MF_DIRECT[i] * (particles * d).sqrt() * mf.dilatation / 2.2, 0.0)
+        (Some(mf), false, _) => {
+            // the rows' width: the dilatation over the fits' (2.2 in 3D, 2.5 in 2D)
+            let w = mf.dilatation / if dim == 3 { 2.2 } else { 2.5 };
+            let per_dof = match (scene.solver.preset, dim) {
+                (crate::scene::Preset::Direct, 3) => MF_DIRECT[i] * (particles * d).sqrt() * w,
+                (crate::scene::Preset::Direct, _) => MF_DIRECT[i] * (particles * d).cbrt() * w.powi(2),
+                _ => MF_ITERATIVE[i] * w.powi(2),
+            };
+            (per_dof, 0.0)
         }
-        (Some(mf), false, 3) => (MF_ITERATIVE[i] * (mf.dilatation / 2.2).powi(2), 0.0),
-        (Some(mf), false, _) if scene.solver.preset == crate::scene::Preset::Direct => {
-            (MF_DIRECT[i] * (particles * d).cbrt() * (mf.dilatation / 2.5).powi(2), 0.0)
-        }
-        (Some(mf), false, _) => (MF_ITERATIVE[i] * (mf.dilatation / 2.5).powi(2), 0.0),
         // (no particles)
         (None, ..) => (0.0, 0.0),
     };

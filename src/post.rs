@@ -261,13 +261,14 @@ fn probes_at(ctx: &Ctx, scene: &Scene, problem: &Problem, fe_cells: &[u32], mine
         return out;
     }
     let (fe, n) = (problem.fe(), scene.probes.len());
-    let own = fe.filter(|_| scene.probes.iter().any(|p| !by_mls(problem, p))).map(|f| Locator::for_few_queries(&f.mesh, fe_cells.to_vec()));
+    let mls: Vec<bool> = scene.probes.iter().map(|p| by_mls(problem, p)).collect();
+    let own = fe.filter(|_| mls.contains(&false)).map(|f| Locator::for_few_queries(&f.mesh, fe_cells.to_vec()));
     // per rank and FE probe, the depth of the cell holding it (−∞: none;
     // the other ranks' slots 0, summed)
     let mut depth = vec![0.0; ctx.size * n];
     let mut found = vec![None; n];
     for (k, p) in scene.probes.iter().enumerate() {
-        if by_mls(problem, p) {
+        if mls[k] {
             if mine(p) {
                 out.push((k, ProbeAt::Mls));
             }
@@ -286,7 +287,6 @@ fn probes_at(ctx: &Ctx, scene: &Scene, problem: &Problem, fe_cells: &[u32], mine
             out.push((k, ProbeAt::Cell(at)));
         }
     }
-    out.sort_by_key(|(k, _)| *k);
     out
 }
 

@@ -10,9 +10,10 @@
 //!   at the solution, A_γ = A + γ Bᵀ W⁻¹ B (W the lumped multiplier mass)
 //!   gives the same solution and is SPD. Where a zone of another material
 //!   crosses Ξ, γ on each multiplier row is scaled by E at its node (γ W
-//!   then stands for diag(γ_s W_s) below, and E A_Ξ takes E at the nodes). With B's rows scaled by E/h_Ξ²
-//!   (assembly::system), γ = `augment` makes the added term as stiff as K at the
-//!   mesh scale; the formulas below hold in the scaled system unchanged.
+//!   then stands for diag(γ_s W_s) below, and E A_Ξ takes E at the nodes).
+//!   With B's rows scaled by E/h_Ξ² (assembly::system), γ = `augment` makes
+//!   the added term as stiff as K at the mesh scale; the formulas below hold
+//!   in the scaled system unchanged.
 //! - **Splits.** u (FE and particles, block size d, rigid-body near-null
 //!   space) and λ, index sets from the block layout.
 //! - **Schur preconditioner.** S_γ = −B A_γ⁻¹ Bᵀ. By Sherman–Morrison–
