@@ -49,6 +49,83 @@ fn a_clustered_cloud_is_graded_toward_its_point_and_keeps_the_box() {
 }
 
 #[test]
+fn a_jittered_cloud_made_in_parts_is_the_whole_one() {
+    // what a rank that makes only its own particles needs: particle i
+    // alone, in any order, is the whole cloud's particle i, bit for bit
+    for dim in [2usize, 3] {
+        let (min, max) = ([0.1, -0.2, 0.3], [1.0, 0.6, if dim == 3 { 0.9 } else { 0.0 }]);
+        let spacing = 0.05;
+        let n = femfree::particles::lattice_counts(dim, min, max, spacing);
+        for (placement, amount, seed) in [(Placement::Lattice, 0.0, 0), (Placement::Jittered { amount: 0.3, seed: 7 }, 0.3, 7)] {
+            let whole = Cloud::build(dim, min, max, spacing, 1.6, &placement).unwrap();
+            assert_eq!(whole.len(), femfree::particles::lattice_len(dim, min, max, spacing));
+            for i in (0..whole.len()).rev().step_by(7) {
+                let alone = match placement {
+                    Placement::Lattice => femfree::particles::lattice_point(dim, min, max, &n, i),
+                    _ => femfree::particles::jittered_point(dim, min, max, &n, i, amount, seed),
+                };
+                assert_eq!(alone, whole.pos[i], "{dim}D particle {i}");
+            }
+            if amount > 0.0 {
+                // moved within ±amount/2 of a spacing, in the box, faces kept,
+                // and the offsets spread over that range (not all alike)
+                let lattice = femfree::particles::lattice(dim, min, max, spacing);
+                let mut moved = Vec::new();
+                for (x, y) in whole.pos.iter().zip(&lattice) {
+                    for a in 0..dim {
+                        let h = (max[a] - min[a]) / n[a] as f64;
+                        let off = (x[a] - y[a]) / h;
+                        assert!(off.abs() <= amount / 2.0 + 1e-12, "{off}");
+                        if (y[a] - min[a]).abs() < 1e-9 * h || (y[a] - max[a]).abs() < 1e-9 * h {
+                            assert_eq!(off, 0.0, "a particle on a face stays on it");
+                        } else {
+                            moved.push(off);
+                        }
+                    }
+                }
+                let mean = moved.iter().sum::<f64>() / moved.len() as f64;
+                let var = moved.iter().map(|o| (o - mean).powi(2)).sum::<f64>() / moved.len() as f64;
+                // uniform on ±amount/2: mean 0 and variance amount²/12,
+                // within four standard errors of N draws (a uniform's
+                // variance estimate has relative variance 0.8/N)
+                let n = moved.len() as f64;
+                let sd = amount / 12f64.sqrt();
+                assert!(mean.abs() < 4.0 * sd / n.sqrt(), "{dim}D: mean {mean} of {n} offsets");
+                assert!((var / (sd * sd) - 1.0).abs() < 4.0 * (0.8 / n).sqrt(), "{dim}D: variance {var} of {n} offsets");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_nearest_particle_is_the_lowest_id_among_the_equally_near() {
+    // lattice cells' centres, faces' and edges' midpoints are equally near
+    // to several particles; the answer against every particle's distance
+    let (min, max) = ([0.0, 0.0, 0.0], [1.0, 0.75, 0.5]);
+    let cloud = Cloud::build(3, min, max, 0.125, 1.6, &Placement::Lattice).unwrap();
+    let d2 = |x: &[f64; 3], y: &[f64; 3]| (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>();
+    let oracle = |x: &[f64; 3]| {
+        (0..cloud.len() as u32)
+            .min_by(|&a, &b| d2(x, &cloud.pos[a as usize]).total_cmp(&d2(x, &cloud.pos[b as usize])).then(a.cmp(&b)))
+            .unwrap()
+    };
+    let mut ties = 0;
+    for i in 0..8 {
+        for j in 0..6 {
+            for k in 0..4 {
+                for off in [[0.5, 0.5, 0.5], [0.5, 0.5, 0.0], [0.0, 0.5, 0.0], [0.3, 0.5, 0.5], [0.5, 0.0, 0.0]] {
+                    let x = [(i as f64 + off[0]) * 0.125, (j as f64 + off[1]) * 0.125, (k as f64 + off[2]) * 0.125];
+                    let best = d2(&x, &cloud.pos[oracle(&x) as usize]);
+                    ties += usize::from(cloud.pos.iter().filter(|y| d2(&x, y) == best).count() > 1);
+                    assert_eq!(cloud.nearest(&x), oracle(&x), "{x:?}");
+                }
+            }
+        }
+    }
+    assert!(ties > 500, "the points chosen are ties: {ties}");
+}
+
+#[test]
 fn shape_functions_reproduce_their_basis_to_round_off() {
     let points = [[0.43, 0.31, 0.27], [0.0, 0.0, 0.0], [0.97, 0.79, 0.6], [0.55, 0.05, 0.33]];
     for (dim, cloud, kind) in clouds() {

@@ -2,14 +2,13 @@
 //! k-d tree (kiddo) that finds the particles whose support holds a point.
 //!
 //! Clouds fill a box region as a regular lattice of spacing δ, a jittered
-//! lattice (seeded: runs repeat), a lattice clustered toward a point, or
+//! lattice (seeded: runs repeat; each particle's draws its own), a lattice clustered toward a point, or
 //! come from a file (`x y [z]` per line). ρ_i = factor × δ (× the local
 //! spacing ratio for a clustered cloud). The cloud is replicated on every rank, so ghost
 //! particles (supports reaching across ranks) are at hand everywhere.
 use std::path::{Path, PathBuf};
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use rand::{Rng, SeedableRng};
 
 #[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum ParticleError {
@@ -64,21 +63,44 @@ pub fn lattice_len(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> us
 /// faces included), x fastest.
 pub fn lattice(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec<[f64; 3]> {
     let n = lattice_counts(dim, min, max, spacing);
-    let mut pos = Vec::new();
-    let nz = if dim == 3 { n[2] + 1 } else { 1 };
-    for k in 0..nz {
-        for j in 0..=n[1] {
-            for i in 0..=n[0] {
-                let idx = [i, j, k];
-                let mut x = [0.0; 3];
-                for a in 0..dim {
-                    x[a] = min[a] + (max[a] - min[a]) * idx[a] as f64 / n[a] as f64;
-                }
-                pos.push(x);
-            }
+    (0..lattice_len(dim, min, max, spacing)).map(|i| lattice_point(dim, min, max, &n, i)).collect()
+}
+
+/// Point `i` of the lattice with `n` intervals per direction on the box
+/// `min..max` (x fastest), on its own.
+pub fn lattice_point(dim: usize, min: [f64; 3], max: [f64; 3], n: &[usize], i: usize) -> [f64; 3] {
+    let idx = [i % (n[0] + 1), (i / (n[0] + 1)) % (n[1] + 1), i / ((n[0] + 1) * (n[1] + 1))];
+    let mut x = [0.0; 3];
+    for a in 0..dim {
+        x[a] = min[a] + (max[a] - min[a]) * idx[a] as f64 / n[a] as f64;
+    }
+    x
+}
+
+/// Point `i` of the jittered lattice (`n` intervals per direction) on its
+/// own: the lattice point moved by up to ±amount/2 of the spacing in each
+/// coordinate, but along the region's faces only on them. Its offsets are
+/// its own draws, a hash of (seed, i, coordinate) (SplitMix64), not a
+/// stream's, so any part of the cloud, made alone, is as in the whole.
+pub fn jittered_point(dim: usize, min: [f64; 3], max: [f64; 3], n: &[usize], i: usize, amount: f64, seed: u64) -> [f64; 3] {
+    let mut x = lattice_point(dim, min, max, n, i);
+    for a in 0..dim {
+        let h = (max[a] - min[a]) / n[a] as f64;
+        if x[a] > min[a] + 1e-12 * h && x[a] < max[a] - 1e-12 * h {
+            x[a] += amount * h * (unit_draw(seed, (i * 3 + a) as u64) - 0.5);
         }
     }
-    pos
+    x
+}
+
+/// A number in [0, 1) from (seed, counter): SplitMix64's finaliser on
+/// their combination, its top 53 bits.
+fn unit_draw(seed: u64, counter: u64) -> f64 {
+    let mut z = seed.wrapping_add(counter.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 pub struct Cloud {
@@ -102,21 +124,12 @@ impl Cloud {
         let pos = match placement {
             Placement::File(p) => read(p, dim, min, max)?,
             _ => {
-                let n = lattice_counts(dim, min, max, spacing);
-                let mut pos = lattice(dim, min, max, spacing);
                 if let Placement::Jittered { amount, seed } = placement {
-                    let mut rng = rand::rngs::StdRng::seed_from_u64(*seed);
-                    for x in &mut pos {
-                        for a in 0..dim {
-                            let h = (max[a] - min[a]) / n[a] as f64;
-                            // stay inside the region: boundary particles move along it only
-                            if x[a] > min[a] + 1e-12 * h && x[a] < max[a] - 1e-12 * h {
-                                x[a] += amount * h * (rng.gen::<f64>() - 0.5);
-                            }
-                        }
-                    }
+                    let n = lattice_counts(dim, min, max, spacing);
+                    (0..lattice_len(dim, min, max, spacing)).map(|i| jittered_point(dim, min, max, &n, i, *amount, *seed)).collect()
+                } else {
+                    lattice(dim, min, max, spacing)
                 }
-                pos
             }
         };
         if pos.is_empty() {
@@ -221,10 +234,23 @@ impl Cloud {
         self.within(center, r + self.rho_max, out);
     }
 
-    /// The particle nearest x (the same one on every rank: the tree is
-    /// built from the same positions).
+    /// The particle nearest x; of particles equally near (a lattice cell's
+    /// centre is as far from all its corners), the lowest id. The choice
+    /// owns things across ranks (error cells, the J grids' cells, probes,
+    /// the auxiliary spaces' nodes), so it must not depend on how a tree
+    /// visits its points: a cloud kept per rank, its ids global, gives the
+    /// same particle.
     pub fn nearest(&self, x: &[f64; 3]) -> u32 {
-        self.tree.nearest_one::<SquaredEuclidean>(x).item as u32
+        let best = self.tree.nearest_one::<SquaredEuclidean>(x);
+        // (the tree's `within` takes the points at the radius too)
+        self.tree
+            .within_unsorted::<SquaredEuclidean>(x, best.distance)
+            .iter()
+            .map(|nb| (nb.distance, nb.item as u32))
+            .chain([(best.distance, best.item as u32)])
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+            .expect("the nearest particle is among them")
+            .1
     }
 
     /// The largest support radius.
