@@ -109,7 +109,7 @@ fn the_nearest_particle_is_the_lowest_id_among_the_equally_near() {
             .min_by(|&a, &b| d2(x, &cloud.pos[a as usize]).total_cmp(&d2(x, &cloud.pos[b as usize])).then(a.cmp(&b)))
             .unwrap()
     };
-    let mut ties = 0;
+    let (mut ties, mut points) = (0, 0);
     for i in 0..8 {
         for j in 0..6 {
             for k in 0..4 {
@@ -117,12 +117,13 @@ fn the_nearest_particle_is_the_lowest_id_among_the_equally_near() {
                     let x = [(i as f64 + off[0]) * 0.125, (j as f64 + off[1]) * 0.125, (k as f64 + off[2]) * 0.125];
                     let best = d2(&x, &cloud.pos[oracle(&x) as usize]);
                     ties += usize::from(cloud.pos.iter().filter(|y| d2(&x, y) == best).count() > 1);
+                    points += 1;
                     assert_eq!(cloud.nearest(&x), oracle(&x), "{x:?}");
                 }
             }
         }
     }
-    assert!(ties > 500, "the points chosen are ties: {ties}");
+    assert_eq!(ties, points, "every point chosen is a tie");
 }
 
 #[test]
