@@ -1021,7 +1021,12 @@ pub const AUX_SPACING: f64 = 0.9;
 /// 0.68 of MUMPS's time, falling with h (116 and 0.31 at 96 k dofs); off
 /// the nodes (jittered 0.3) 295 in 1.7 times its time, 298 at 0.47 h, and
 /// none in 1 000 at 0.4 h, so the cliff is between 0.4 and 0.5 of a cell
-/// (off the nodes measured at 16³ only).
+/// (off the nodes measured at 16³ only). The wider patches of Ξ's outer
+/// nodes ([`crate::solve::aux::OUTER_RADIUS`]; twenty-third part, other
+/// draws of the jitter, 2 layers) take h/2 and 0.47 h off the nodes to
+/// 118 and 108 outer iterations, 0.82 and 0.62 of MUMPS's time at 0.26
+/// and 0.19 of its peak, but 0.45 h to 205, 1.5 times its time: one
+/// draw each at 16³, so the threshold stays.
 pub const PATCH_SPACING: f64 = 0.52;
 
 /// The largest ratio between `meshfree.E` and the material's E (either way)

@@ -328,6 +328,40 @@ fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
     Locator::new(full, cells)
 }
 
+/// The patch radius, in the node's nearest FE neighbour's distance h, of
+/// the nodes of Ξ on Ω_II's artificial boundary when the particles are
+/// finer than [`OUTER_SPACING`] of h. The ramp takes α_II to 0 there, so
+/// the particles near that boundary have little EFG energy of their own,
+/// and the penalty holds only their projection on the FE space: many
+/// nearly free particles per FE node, which a patch of radius h does not
+/// hold together. With constant weights (`coupling.weights = "half"`,
+/// which fails the patch test) the count is flat where the ramp's is not:
+/// at h/2 off the nodes 22 outer iterations against 609 (README "Large
+/// coupled runs, twenty-third part"). `coupled_mms_3d`, 16³ cells, 2
+/// layers, jittered 0.3, 2 ranks, outer iterations and whole run against
+/// the outer nodes' radius:
+///
+/// | δ/h | h | 1.3 h | 1.6 h |
+/// |---|---|---|---|
+/// | 0.8 | 28, 1.51 s | 26, 1.76 s | 26, 2.03 s |
+/// | 2/3 | 39, 3.58 s | 29, 2.81 s | 28, 4.38 s |
+/// | 0.62 | 56, 5.98 s | 31, 3.74 s | 29, 4.34 s |
+/// | 0.55 | 97, 13.7 s | 36, 7.53 s | 32, 10.4 s |
+/// | 0.5 | 609, 91.9 s | 118, 20.9 s | 48, 13.0 s |
+/// | 0.47 | 178, 31.7 s | 108, 24.4 s | 82, 29.4 s |
+///
+/// At 1 layer, 0.55 h and 0.62 h: 68 → 30 and 44 → 28 (7.93 → 5.30 s,
+/// 4.43 → 3.31 s). Not where the supports are wide (dilatation above
+/// [`crate::scene::AMG_DILATATION`]): at 2.2 the counts fall (0.55 h, 2
+/// layers 69 → 52; `crack_block_3d` 77 → 59; `crack_penny_3d` 79 → 73) but
+/// the time does not (16.7 → 17.1 s; 6.8 → 6.5 s; the penny 25 % slower).
+pub const OUTER_RADIUS: f64 = 1.3;
+
+/// The particle spacing, in FE cells, below which the outer nodes of Ξ
+/// take patches of [`OUTER_RADIUS`] (at 0.8 of a cell they cost 17 % and
+/// save nothing).
+pub const OUTER_SPACING: f64 = 0.75;
+
 /// The patches of `"schur_patch"`'s block smoother on A_γ (the sweep's of
 /// [`super::patch`], or a PCASM's subdomains; in the u space's rows): each
 /// of this rank's FE nodes on Ξ with the particles within its nearest FE
@@ -351,6 +385,11 @@ fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
 /// "Large coupled runs, seventeenth part"): `crack_penny_3d` 190 → 73,
 /// 30.5 → 14.7 s; `crack_block_3d` 94 → 67; at dilatation 1.6 and 1.8 the
 /// counts do not move (25 → 25, 45 → 44) and the patches cost 5–23 %.
+///
+/// Where the particles are finer than [`OUTER_SPACING`] of a cell and the
+/// supports are not wide, the nodes on Ω_II's artificial boundary (Ξ's
+/// outer layer, α_II = 0 under the ramp) take their particles within
+/// [`OUTER_RADIUS`] times that distance.
 pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomain> {
     let d = layout.dim;
     let rank = layout.rank;
@@ -379,6 +418,12 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
         rows.sort_unstable();
         Some(Subdomain { rows })
     };
+    // the particles' own spacing near x: the nearest one's support over the
+    // dilatation (a graded cloud's is local)
+    let particle_spacing = |x: &[f64; 3]| c.mf.cloud.rho[c.mf.cloud.nearest(x) as usize] / c.mf.spec.dilatation;
+    // (wide supports reach deeper into Ξ, where α_II is larger, and their
+    // core has patches too: OUTER_RADIUS does not pay there)
+    let outer = c.glue.weights == crate::scene::Weights::Ramp && c.mf.spec.dilatation <= crate::scene::AMG_DILATATION;
     let mut out = Vec::new();
     for &v in &c.glue.ov.nodes {
         let p = fe_part.new_of_old[v as usize] as usize;
@@ -388,7 +433,9 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
         let x = &coords[v as usize];
         // (an own node's row of the graph is kept)
         let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
-        out.extend(patch(x, h, (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect(), None));
+        let radius =
+            if outer && c.glue.ov.alpha_fe[v as usize] == 1.0 && particle_spacing(x) < OUTER_SPACING * h { OUTER_RADIUS * h } else { h };
+        out.extend(patch(x, radius, (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect(), None));
     }
     if c.mf.spec.dilatation > crate::scene::AMG_DILATATION {
         for (x, h) in c.glue.core_nodes() {
