@@ -1033,8 +1033,9 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     // block smoother (femfree's sweep, a shell PC: each FE node of Ξ with
     // the particles near it, a dense factor each) around it; no MUMPS,
     // MUMPS's answer (at a tight rtol: at the default the particles differ
-    // by 5e-8), 1 = 2 ranks, a tenth of "schur_aux"'s outer iterations (36
-    // against 448 measured with the symmetric smoother), and PCASM's
+    // by 5e-8), 1 = 2 ranks, a tenth of "schur_aux"'s outer iterations (27
+    // against 448 measured; 40 before Ξ's outer nodes took patches of
+    // aux::OUTER_RADIUS), and PCASM's
     // multiplicative sweep on the same patches (by options), which the
     // shell is written to equal
     let fine = ["mesh.cells=[12,12,12]", "meshfree.spacing=0.05", "coupling.layers=2"];

@@ -59,6 +59,21 @@ fn a_jittered_cloud_made_in_parts_is_the_whole_one() {
         for (placement, amount, seed) in [(Placement::Lattice, 0.0, 0), (Placement::Jittered { amount: 0.3, seed: 7 }, 0.3, 7)] {
             let whole = Cloud::build(dim, min, max, spacing, 1.6, &placement).unwrap();
             assert_eq!(whole.len(), femfree::particles::lattice_len(dim, min, max, spacing));
+            // the lattice as it was made before particles were made alone:
+            // three loops, x fastest
+            let mut looped = Vec::new();
+            for k in 0..if dim == 3 { n[2] + 1 } else { 1 } {
+                for j in 0..=n[1] {
+                    for i in 0..=n[0] {
+                        let mut x = [0.0; 3];
+                        for (a, idx) in [i, j, k].into_iter().enumerate().take(dim) {
+                            x[a] = min[a] + (max[a] - min[a]) * idx as f64 / n[a] as f64;
+                        }
+                        looped.push(x);
+                    }
+                }
+            }
+            assert_eq!(femfree::particles::lattice(dim, min, max, spacing), looped, "{dim}D");
             for i in (0..whole.len()).rev().step_by(7) {
                 let alone = match placement {
                     Placement::Lattice => femfree::particles::lattice_point(dim, min, max, &n, i),
@@ -71,7 +86,18 @@ fn a_jittered_cloud_made_in_parts_is_the_whole_one() {
                 // and the offsets spread over that range (not all alike)
                 let lattice = femfree::particles::lattice(dim, min, max, spacing);
                 let mut moved = Vec::new();
-                for (x, y) in whole.pos.iter().zip(&lattice) {
+                // (a particle's offsets along x and y, and along x of it and of the next)
+                let (mut xy, mut next) = (Vec::new(), Vec::new());
+                for (p, (x, y)) in whole.pos.iter().zip(&lattice).enumerate() {
+                    let off = |a: usize, x: &[f64; 3], y: &[f64; 3]| (x[a] - y[a]) * n[a] as f64 / (max[a] - min[a]);
+                    if off(0, x, y) != 0.0 && off(1, x, y) != 0.0 {
+                        xy.push((off(0, x, y), off(1, x, y)));
+                    }
+                    if let Some((x2, y2)) = whole.pos.get(p + 1).zip(lattice.get(p + 1)) {
+                        if off(0, x, y) != 0.0 && off(0, x2, y2) != 0.0 {
+                            next.push((off(0, x, y), off(0, x2, y2)));
+                        }
+                    }
                     for a in 0..dim {
                         let h = (max[a] - min[a]) / n[a] as f64;
                         let off = (x[a] - y[a]) / h;
@@ -92,6 +118,12 @@ fn a_jittered_cloud_made_in_parts_is_the_whole_one() {
                 let sd = amount / 12f64.sqrt();
                 assert!(mean.abs() < 4.0 * sd / n.sqrt(), "{dim}D: mean {mean} of {n} offsets");
                 assert!((var / (sd * sd) - 1.0).abs() < 4.0 * (0.8 / n).sqrt(), "{dim}D: variance {var} of {n} offsets");
+                // independent draws: no correlation beyond four standard errors
+                for (pairs, what) in [(&xy, "x and y of a particle"), (&next, "x of neighbours")] {
+                    let m = pairs.len() as f64;
+                    let r = pairs.iter().map(|(a, b)| a * b).sum::<f64>() / m / (sd * sd);
+                    assert!(r.abs() < 4.0 / m.sqrt(), "{dim}D: offsets of {what} correlate: {r} over {m}");
+                }
             }
         }
     }

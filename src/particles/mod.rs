@@ -69,6 +69,7 @@ pub fn lattice(dim: usize, min: [f64; 3], max: [f64; 3], spacing: f64) -> Vec<[f
 /// Point `i` of the lattice with `n` intervals per direction on the box
 /// `min..max` (x fastest), on its own.
 pub fn lattice_point(dim: usize, min: [f64; 3], max: [f64; 3], n: &[usize], i: usize) -> [f64; 3] {
+    debug_assert!(i < n.iter().map(|k| k + 1).product::<usize>(), "lattice point {i} of {n:?} intervals");
     let idx = [i % (n[0] + 1), (i / (n[0] + 1)) % (n[1] + 1), i / ((n[0] + 1) * (n[1] + 1))];
     let mut x = [0.0; 3];
     for a in 0..dim {
@@ -242,9 +243,11 @@ impl Cloud {
     /// same particle.
     pub fn nearest(&self, x: &[f64; 3]) -> u32 {
         let best = self.tree.nearest_one::<SquaredEuclidean>(x);
-        // (the tree's `within` takes the points at the radius too)
+        // (a little beyond: the tree prunes by distances summed in another
+        // order, which may exceed a tied point's own by an ulp; the minimum
+        // below keeps the exact ties only)
         self.tree
-            .within_unsorted::<SquaredEuclidean>(x, best.distance)
+            .within_unsorted::<SquaredEuclidean>(x, best.distance * (1.0 + 1e-12))
             .iter()
             .map(|nb| (nb.distance, nb.item as u32))
             .chain([(best.distance, best.item as u32)])

@@ -354,12 +354,14 @@ fn around_box(full: &Mesh, min: &[f64; 3], max: &[f64; 3]) -> Locator {
 /// 4.43 → 3.31 s). Not where the supports are wide (dilatation above
 /// [`crate::scene::AMG_DILATATION`]): at 2.2 the counts fall (0.55 h, 2
 /// layers 69 → 52; `crack_block_3d` 77 → 59; `crack_penny_3d` 79 → 73) but
-/// the time does not (16.7 → 17.1 s; 6.8 → 6.5 s; the penny 25 % slower).
+/// the time does not (16.7 → 17.1 s; 6.8 → 6.5 s; the penny 25 % slower);
+/// nor with a crack: `crack_block_3d` at dilatation 1.8 takes 58 → 53
+/// outer iterations but 3.8–4.0 → 4.5–4.7 s.
 pub const OUTER_RADIUS: f64 = 1.3;
 
 /// The particle spacing, in FE cells, below which the outer nodes of Ξ
-/// take patches of [`OUTER_RADIUS`] (at 0.8 of a cell they cost 17 % and
-/// save nothing).
+/// take patches of [`OUTER_RADIUS`] (at 0.8 of a cell they save 2 outer
+/// iterations of 28 and cost 17 % of the time).
 pub const OUTER_SPACING: f64 = 0.75;
 
 /// The patches of `"schur_patch"`'s block smoother on A_γ (the sweep's of
@@ -386,8 +388,9 @@ pub const OUTER_SPACING: f64 = 0.75;
 /// 30.5 → 14.7 s; `crack_block_3d` 94 → 67; at dilatation 1.6 and 1.8 the
 /// counts do not move (25 → 25, 45 → 44) and the patches cost 5–23 %.
 ///
-/// Where the particles are finer than [`OUTER_SPACING`] of a cell and the
-/// supports are not wide, the nodes on Ω_II's artificial boundary (Ξ's
+/// In 3D, where the particles are finer than [`OUTER_SPACING`] of a cell,
+/// the supports are not wide and no crack is in the cloud, the nodes on
+/// Ω_II's artificial boundary (Ξ's
 /// outer layer, α_II = 0 under the ramp) take their particles within
 /// [`OUTER_RADIUS`] times that distance.
 pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomain> {
@@ -423,7 +426,11 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     let particle_spacing = |x: &[f64; 3]| c.mf.cloud.rho[c.mf.cloud.nearest(x) as usize] / c.mf.spec.dilatation;
     // (wide supports reach deeper into Ξ, where α_II is larger, and their
     // core has patches too: OUTER_RADIUS does not pay there)
-    let outer = c.glue.weights == crate::scene::Weights::Ramp && c.mf.spec.dilatation <= crate::scene::AMG_DILATATION;
+    // (measured in 3D only; a crack's patches lose by them: OUTER_RADIUS)
+    let outer = d == 3
+        && c.glue.weights == crate::scene::Weights::Ramp
+        && c.mf.spec.dilatation <= crate::scene::AMG_DILATATION
+        && c.mf.cracks.is_empty();
     let mut out = Vec::new();
     for &v in &c.glue.ov.nodes {
         let p = fe_part.new_of_old[v as usize] as usize;
