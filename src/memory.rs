@@ -153,11 +153,11 @@ const PATCH_PER_PARTICLE: [f64; 2] = [0.32 * 1024.0, 10.0 * 1024.0];
 /// the supports are wide (dilatation above
 /// [`crate::scene::AMG_DILATATION`]), one per node of the core too (about
 /// the particles × (δ/h)^d nodes in the box, Ξ's included). In 3D, below
-/// [`crate::solve::aux::OUTER_SPACING`], not wide and without cracks, the outer layer of
-/// Ξ's nodes (one of layers + 1) has patches of
-/// [`crate::solve::aux::OUTER_RADIUS`] times h.
+/// [`crate::solve::aux::OUTER_SPACING`] and where
+/// [`crate::solve::aux::widens_outer`], the outer layer of Ξ's nodes (one
+/// of layers + 1) has patches of [`crate::solve::aux::OUTER_RADIUS`] times h.
 fn patches(scene: &Scene, dim: usize, particles: f64, band_nodes: f64) -> (f64, f64) {
-    let Some(mf) = &scene.meshfree else { return (0.0, 0.0) };
+    let (Some(mf), Some(cp)) = (&scene.meshfree, &scene.coupling) else { return (0.0, 0.0) };
     let ratio = match &scene.mesh {
         Some(MeshSpec::Box { min, max, cells }) => crate::scene::finest_on_box(mf, *min, *max, cells),
         _ => crate::scene::PATCH_SPACING,
@@ -166,8 +166,9 @@ fn patches(scene: &Scene, dim: usize, particles: f64, band_nodes: f64) -> (f64, 
     let per_node = 1.0 / ratio.powi(dim as i32);
     let wide = mf.dilatation > crate::scene::AMG_DILATATION;
     let nodes = if wide { band_nodes.max(particles / per_node) } else { band_nodes };
-    let outer = dim == 3 && !wide && scene.cracks.is_empty() && ratio < crate::solve::aux::OUTER_SPACING;
-    let layers = scene.coupling.as_ref().map_or(1, |c| c.layers) as f64;
+    let outer = crate::solve::aux::widens_outer(dim, cp.weights, mf.dilatation, !scene.cracks.is_empty())
+        && ratio < crate::solve::aux::OUTER_SPACING;
+    let layers = cp.layers as f64;
     let mean = if outer { 1.0 + (crate::solve::aux::OUTER_RADIUS.powi(3) - 1.0) / (layers + 1.0) } else { 1.0 };
     (nodes, ball * per_node * mean)
 }

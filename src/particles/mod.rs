@@ -125,12 +125,12 @@ impl Cloud {
         let pos = match placement {
             Placement::File(p) => read(p, dim, min, max)?,
             _ => {
-                if let Placement::Jittered { amount, seed } = placement {
-                    let n = lattice_counts(dim, min, max, spacing);
-                    (0..lattice_len(dim, min, max, spacing)).map(|i| jittered_point(dim, min, max, &n, i, *amount, *seed)).collect()
-                } else {
-                    lattice(dim, min, max, spacing)
-                }
+                let n = lattice_counts(dim, min, max, spacing);
+                let point = |i| match placement {
+                    Placement::Jittered { amount, seed } => jittered_point(dim, min, max, &n, i, *amount, *seed),
+                    _ => lattice_point(dim, min, max, &n, i),
+                };
+                (0..lattice_len(dim, min, max, spacing)).map(point).collect()
             }
         };
         if pos.is_empty() {

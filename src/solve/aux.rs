@@ -364,6 +364,16 @@ pub const OUTER_RADIUS: f64 = 1.3;
 /// iterations of 28 and cost 17 % of the time).
 pub const OUTER_SPACING: f64 = 0.75;
 
+/// Whether Ξ's outer nodes take patches of [`OUTER_RADIUS`] where the
+/// particles are finer than [`OUTER_SPACING`]: under the ramp, in 3D (where
+/// it is measured), supports not wide (they reach deeper into Ξ, where α_II
+/// is larger, and the core has patches of its own) and no crack (its
+/// patches lose by them). The build ([`patches`]) and the memory model ask
+/// the same.
+pub fn widens_outer(dim: usize, weights: crate::scene::Weights, dilatation: f64, cracked: bool) -> bool {
+    dim == 3 && weights == crate::scene::Weights::Ramp && dilatation <= crate::scene::AMG_DILATATION && !cracked
+}
+
 /// The patches of `"schur_patch"`'s block smoother on A_γ (the sweep's of
 /// [`super::patch`], or a PCASM's subdomains; in the u space's rows): each
 /// of this rank's FE nodes on Ξ with the particles within its nearest FE
@@ -424,13 +434,7 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     // the particles' own spacing near x: the nearest one's support over the
     // dilatation (a graded cloud's is local)
     let particle_spacing = |x: &[f64; 3]| c.mf.cloud.rho[c.mf.cloud.nearest(x) as usize] / c.mf.spec.dilatation;
-    // (wide supports reach deeper into Ξ, where α_II is larger, and their
-    // core has patches too: OUTER_RADIUS does not pay there)
-    // (measured in 3D only; a crack's patches lose by them: OUTER_RADIUS)
-    let outer = d == 3
-        && c.glue.weights == crate::scene::Weights::Ramp
-        && c.mf.spec.dilatation <= crate::scene::AMG_DILATATION
-        && c.mf.cracks.is_empty();
+    let outer = widens_outer(d, c.glue.weights, c.mf.spec.dilatation, !c.mf.cracks.is_empty());
     let mut out = Vec::new();
     for &v in &c.glue.ov.nodes {
         let p = fe_part.new_of_old[v as usize] as usize;
