@@ -69,8 +69,8 @@ fn main() {
             cloud.near(p, &mut ids);
             ids.iter()
                 .map(|&i| {
-                    let (dist, grad_dist) = euclidean(p, &cloud.pos[i as usize]);
-                    Neighbour { index: i, pos: cloud.pos[i as usize], rho: cloud.rho[i as usize], dist, grad_dist }
+                    let (dist, grad_dist) = euclidean(p, cloud.x(i));
+                    Neighbour { index: i, pos: *cloud.x(i), rho: cloud.rho(i), dist, grad_dist }
                 })
                 .collect()
         })

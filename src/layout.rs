@@ -19,7 +19,7 @@
 //! is the model): the u and λ row ranges of this rank for PCFIELDSPLIT, and
 //! the numbering of the λ space and of the u space alone.
 //!
-//! The mesh and the cloud are still replicated (issue 11), so there are no
+//! The partitions are whole on every rank (issue 11), so there are no
 //! ghost rows to hand out yet: every rank can number every dof.
 use std::ops::Range;
 

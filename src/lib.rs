@@ -268,8 +268,21 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
     let mut clock = Clock::start(ctx, !args.quiet)?;
     let mut fx = Effects::default();
     let mut problem = clock.phase(Phase::Mesh, "discretise", || problem::discretise(ctx, &scene), |p| p.describe())?;
-    let parts = clock.phase(Phase::Partition, "partition", || problem::partition(ctx, &problem), |p| p.describe(&problem))?;
-    problem.keep_own_rows(&parts, ctx.rank);
+    // the parts; where the post-process will look, planned on the whole
+    // cloud; then each rank keeps its own rows of Ω_I and the particles it
+    // reads
+    let (parts, reach, _) = clock.phase(
+        Phase::Partition,
+        "partition",
+        || {
+            let parts = problem::partition(ctx, &problem)?;
+            let said = parts.describe(&problem);
+            let reach = post::Reach::new(ctx, &scene, &problem, &parts);
+            let kept = problem.keep_own(ctx, &scene, &parts, &reach);
+            Ok((parts, reach, format!("{said}{}", kept.map_or(String::new(), |n| format!("; at most {n} particles kept on a rank")))))
+        },
+        |(_, _, said)| said.clone(),
+    )?;
     let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
     let mut system = clock.phase(
         Phase::Assemble,
@@ -290,7 +303,7 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
         Phase::Output,
         "output",
         || {
-            let post = post::post_process(ctx, &scene, &problem, &parts, &layout, &system, &system.x)?;
+            let post = post::post_process(ctx, &scene, &problem, &parts, &layout, &system, &system.x, &reach)?;
             let files = output::write(ctx, &scene.output_dir, &post.grids)?;
             Ok((post, files))
         },

@@ -146,7 +146,7 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
             near.iter().for_each(|&i| mf_need[i as usize] = true);
         }
         for n in part.owned_nodes(ctx.rank) {
-            mf.cloud.near(&mf.cloud.pos[part.old_of_new[n] as usize], &mut near);
+            mf.cloud.near(mf.cloud.x(part.old_of_new[n]), &mut near);
             near.iter().for_each(|&i| mf_need[i as usize] = true);
         }
         for &c in &reach.error_cells {
@@ -188,9 +188,12 @@ enum ProbeAt {
     Cell(Located),
 }
 
-/// Where this rank's post-process looks, built once for [`needed`] and for
-/// the fields that read the values.
-struct Reach {
+/// Where this rank's post-process looks, built once for the reads (`needed`) and for
+/// the fields that read the values. It is planned after the partition,
+/// before the cloud is cut ([`Reach::new`]): which rank evaluates what goes
+/// by the particle nearest a point, and what it reads decides what the
+/// rank keeps ([`Reach::reads`]).
+pub struct Reach {
     /// This rank's FE cells.
     fe_cells: Vec<u32>,
     /// At each of this rank's particles (coupled; in the order of its
@@ -211,9 +214,16 @@ struct Reach {
 }
 
 impl Reach {
+    /// Marks in `keep` (natural ids) the particles this rank's post-process
+    /// reads (`needed`: their values, and so their positions and supports).
+    pub fn reads(&self, ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, keep: &mut [bool]) {
+        let (_, mf_need) = needed(ctx, scene, problem, parts, self);
+        keep.iter_mut().zip(mf_need).for_each(|(k, n)| *k |= n);
+    }
+
     /// Collective: the J domains' scales are agreed by the ranks, and the
-    /// probes given each to one rank ([`probes_at`]).
-    fn new(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> Reach {
+    /// probes given each to one rank (`probes_at`). The cloud is whole.
+    pub fn new(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> Reach {
         let fe_cells = parts.fe.as_ref().map_or_else(Vec::new, |p| crate::assembly::owned_cells(p, ctx.rank));
         let in_band = match (problem, parts.mf.as_ref()) {
             (Problem::Coupled(c), Some(part)) => {
@@ -222,7 +232,7 @@ impl Reach {
                     let a2 = c.glue.alpha_ii(x);
                     (a2, if a2 < 1.0 { band.find(mesh, x) } else { None })
                 };
-                part.owned_nodes(ctx.rank).map(|n| at(&c.mf.cloud.pos[part.old_of_new[n] as usize])).collect()
+                part.owned_nodes(ctx.rank).map(|n| at(c.mf.cloud.x(part.old_of_new[n]))).collect()
             }
             _ => Vec::new(),
         };
@@ -348,19 +358,19 @@ pub fn post_process(
     layout: &BlockLayout,
     sys: &System,
     x: &Vector,
+    reach: &Reach,
 ) -> Result<Post, Error> {
-    let reach = Reach::new(ctx, scene, problem, parts);
-    let vals = read_rows(ctx, x, scene, problem, parts, layout, sys, &reach)?;
+    let vals = read_rows(ctx, x, scene, problem, parts, layout, sys, reach)?;
     let mut grids = Vec::new();
     let (mut e_fe, mut e_mf) = (None, None);
     let (mut u_max, mut vm_max) = (0.0f64, 0.0f64);
     if let Some(fe) = problem.fe() {
-        let (grid, e, um, vm) = fe_fields(ctx, scene, problem, fe, parts, &vals, &reach)?;
+        let (grid, e, um, vm) = fe_fields(ctx, scene, problem, fe, parts, &vals, reach)?;
         grids.push(grid);
         (e_fe, u_max, vm_max) = (e, um, vm);
     }
     if let Some(mf) = problem.mf() {
-        let (grid, e, um, vm) = ctx.agree(mf_fields(ctx, scene, problem, mf, parts, &vals, &reach))?;
+        let (grid, e, um, vm) = ctx.agree(mf_fields(ctx, scene, problem, mf, parts, &vals, reach))?;
         grids.push(grid);
         e_mf = e;
         (u_max, vm_max) = (u_max.max(um), vm_max.max(vm));
@@ -388,7 +398,7 @@ pub fn post_process(
         }),
         _ => None,
     };
-    let probes = probes(ctx, scene, problem, &vals, &reach)?;
+    let probes = probes(ctx, scene, problem, &vals, reach)?;
     // stress intensity factors only where a crack has a 2D tip or a 3D front
     let fracture = match (problem.mf(), &reach.j_grids) {
         (Some(mf), Some(grids)) => Some(ctx.agree(crate::fracture::tips(ctx, mf, grids, scene.thermal.as_ref(), |i| vals.mf(i)))?),
@@ -487,7 +497,7 @@ fn mf_fields(
         crate::parallel::injected_fault(ctx.rank, "post")?;
         let (mut u, mut stress, mut vm) = (Vec::with_capacity(own.len()), Vec::new(), Vec::new());
         for &i in &own {
-            let x = &mf.cloud.pos[i as usize];
+            let x = mf.cloud.x(i);
             let (ui, g) = efg.evaluate(x, coef, &mut ws)?;
             let s = mf.materials.at(x, d).stress_with_temperature(&g, d, crate::thermal::dt(scene.thermal.as_ref(), x));
             u.push(ui);
@@ -538,7 +548,7 @@ fn mf_fields(
         }
     }
     let geometry = {
-        let coords: Vec<[f64; 3]> = own.iter().map(|&i| mf.cloud.pos[i as usize]).collect();
+        let coords: Vec<[f64; 3]> = own.iter().map(|&i| *mf.cloud.x(i)).collect();
         Field::natural(ctx, "coordinates", "particles/coordinates", Center::Node, Kind::Vector, n, &own, coords.as_flattened())
     };
     let grid = Grid { name: "particles", topology: Topology::Points(n), geometry, fields };
@@ -557,10 +567,9 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
     // R g for every g, one after the other, in one sum over the ranks
     let mut mine = Vec::with_capacity((mesh.dim + 1) * ov.nodes.len());
     for field in 0..=mesh.dim {
-        let u: Vec<f64> = cloud.pos.iter().map(|x| gf(field, x)).collect();
         mine.extend(ov.nodes.iter().zip(&g.r_xi.rows).map(|(&s, row)| {
             if fe_part.node_part[s as usize] as usize == ctx.rank {
-                row.iter().map(|&(a, v)| v * u[a as usize]).sum()
+                row.iter().map(|&(a, v)| v * gf(field, cloud.x(a))).sum()
             } else {
                 0.0
             }

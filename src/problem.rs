@@ -11,8 +11,10 @@
 //!   meshfree core was cut out of it. M, R, A_Ξ and the lumped W are
 //!   integrated from it at assembly.
 //!
-//! Every rank builds the same problem (the mesh and the cloud are
-//! replicated; issue 11 distributes them).
+//! Every rank builds the same problem. Once partitioned, each rank keeps
+//! Ω_I's cell lists and graph of its own nodes only, and the cloud's
+//! particles it reads ([`Problem::keep_own`]); the mesh itself is still
+//! replicated (issue 11).
 use std::collections::HashSet;
 
 use crate::constraints::{self, Constraint};
@@ -243,16 +245,60 @@ impl Problem {
         }
     }
     /// Once partitioned over more than one rank: Ω_I keeps the rows of this
-    /// rank's nodes only (see [`FeDomain::keep_own_rows`]).
-    pub fn keep_own_rows(&mut self, parts: &Parts, rank: usize) {
-        let fe = match self {
-            Problem::Fe(f) => f,
-            Problem::Mf(_) => return,
-            Problem::Coupled(c) => &mut c.fe,
-        };
-        if let Some(part) = parts.fe.as_ref().filter(|p| p.parts > 1) {
-            fe.keep_own_rows(part, rank);
+    /// rank's nodes only (see [`FeDomain::keep_own_rows`]), and the cloud
+    /// the particles this rank reads (`particles_read`). `reach`
+    /// is where the post-process will look, planned on the whole cloud.
+    /// Collective; gives the most particles a rank keeps (None without a
+    /// meshfree region or on one rank).
+    pub fn keep_own(&mut self, ctx: &Ctx, scene: &Scene, parts: &Parts, reach: &crate::post::Reach) -> Option<usize> {
+        if ctx.size == 1 {
+            return None;
         }
+        let kept = parts.mf.as_ref().map(|_| {
+            let keep = self.particles_read(ctx, scene, parts, reach);
+            let mf = match self {
+                Problem::Fe(_) => unreachable!("a meshfree partition"),
+                Problem::Mf(m) => m,
+                Problem::Coupled(c) => &mut c.mf,
+            };
+            mf.cloud = mf.cloud.cut(&keep);
+            ctx.max(mf.cloud.kept_len() as f64) as usize
+        });
+        let fe = match self {
+            Problem::Fe(f) => Some(f),
+            Problem::Mf(_) => None,
+            Problem::Coupled(c) => Some(&mut c.fe),
+        };
+        if let (Some(fe), Some(part)) = (fe, parts.fe.as_ref()) {
+            fe.keep_own_rows(part, ctx.rank);
+        }
+        kept
+    }
+
+    /// The particles this rank reads (natural ids, marked; on the whole
+    /// cloud): its own, and those within 2ρ_max of them, so that which
+    /// particle is nearest a point is decided on this rank as on the whole
+    /// cloud ([`Cloud::nearest_within`]); and what each later stage reads:
+    /// the EFG rows' points ([`efg::reads`]), the glue's band cells and
+    /// rows ([`coupling::reads`]), the patches ([`crate::solve::aux::reads`])
+    /// and the post-process ([`crate::post::Reach::reads`]).
+    fn particles_read(&self, ctx: &Ctx, scene: &Scene, parts: &Parts, reach: &crate::post::Reach) -> Vec<bool> {
+        let (mf, part) = (self.mf().expect("meshfree"), parts.mf.as_ref().expect("MF"));
+        let cloud = &mf.cloud;
+        let mut keep = vec![false; cloud.len()];
+        let mut near = Vec::new();
+        for a in part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n]) {
+            cloud.within(cloud.x(a), 2.0 * cloud.rho_max() * (1.0 + 1e-9), &mut near);
+            near.iter().for_each(|&b| keep[b as usize] = true);
+        }
+        efg::reads(&mf.efg(), part, ctx.rank, &mut keep);
+        if let Problem::Coupled(c) = self {
+            let fe_part = parts.fe.as_ref().expect("FE");
+            coupling::reads(&c.fe.mesh, &c.fe.node_cells, &c.glue.ov, fe_part, ctx.rank, cloud, &mut keep);
+            crate::solve::aux::reads(c, parts, ctx.rank, &mut keep);
+        }
+        reach.reads(ctx, scene, self, parts, &mut keep);
+        keep
     }
     pub fn mf(&self) -> Option<&MfDomain> {
         match self {
@@ -422,7 +468,7 @@ fn mf_parts(scene: &Scene, body: Option<([f64; 3], [f64; 3])>) -> Result<(Cloud,
     }
     let cloud = if clouds.len() == 1 { clouds.remove(0) } else { Cloud::join(clouds, mf.dilatation)? };
     let cracks = Cracks::new(scene.cracks.clone());
-    cracks.check_particles(&cloud.pos, mf.spacing)?;
+    cracks.check_particles(cloud.positions(), mf.spacing)?;
     let faces = |p: &crate::scene::Patch| match body {
         None => [true; 6],
         Some(body) => std::array::from_fn(|f| f < 2 * mf.dim && on_body_face(body, (p.min, p.max), f)),
@@ -448,7 +494,7 @@ fn held_particles(
         // the face f of the region's box: a patch's particles there are held
         let (axis, at) = (f / 2, if f % 2 == 0 { spec.min[f / 2] } else { spec.max[f / 2] });
         let tol = 1e-9 * (spec.max[axis] - spec.min[axis]);
-        for (i, x) in cloud.pos.iter().enumerate() {
+        for (i, x) in cloud.positions().iter().enumerate() {
             if (x[axis] - at).abs() <= tol {
                 held.extend(comps.iter().map(|&comp| Constraint { node: i as u32, comp: comp as u8, value: 0.0 }));
             }
@@ -473,7 +519,7 @@ fn meshfree_alone(scene: &Scene) -> Result<MfDomain, Error> {
         let f = face_id(&s.boundary, d, &format!("spring[{k}].boundary"))?;
         springs.push((f, s.on_axis(f / 2)));
     }
-    constraints::held(d, &cloud.pos, &held_particles(&spec, &cloud, &dirichlet, &springs), &[])?;
+    constraints::held(d, cloud.positions(), &held_particles(&spec, &cloud, &dirichlet, &springs), &[])?;
     let mut neumann = Vec::new();
     for (k, n) in scene.neumann.iter().enumerate() {
         neumann.push((face_id(&n.boundary, d, &format!("neumann[{k}].boundary"))?, n.traction.clone()));
@@ -569,7 +615,7 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let mut coords = fe.mesh.coords.clone();
     let (mut held, along) = fe.held();
     let n = coords.len() as u32;
-    coords.extend_from_slice(&cloud.pos);
+    coords.extend_from_slice(cloud.positions());
     held.extend(held_particles(&spec, &cloud, &dirichlet, &springs).into_iter().map(|c| Constraint { node: c.node + n, ..c }));
     constraints::held(d, &coords, &held, &along)?;
     // Ω_II may be stiffer or softer (meshfree.E): its own material
@@ -672,8 +718,9 @@ fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &
             }
         }
     }
-    match (0..cloud.len()).find(|&i| !held[i] && inner_at.find(full, &cloud.pos[i]).is_none()) {
-        Some(i) => Err(coupling::CouplingError::ParticleOutsideOverlap { particle: i, at: cloud.pos[i] }.into()),
+    let pos = cloud.positions();
+    match (0..cloud.len()).find(|&i| !held[i] && inner_at.find(full, &pos[i]).is_none()) {
+        Some(i) => Err(coupling::CouplingError::ParticleOutsideOverlap { particle: i, at: pos[i] }.into()),
         None => Ok(()),
     }
 }

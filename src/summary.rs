@@ -155,6 +155,10 @@ pub struct Summary {
     pub effects: Vec<String>,
     /// Particles of the meshfree region (0 without one).
     pub particles: usize,
+    /// The most particles one rank keeps: its own and those it reads (all
+    /// of them on one rank; `Cloud::cut`).
+    #[serde(default)]
+    pub particles_kept_max: usize,
     /// Crack visibility tests, summed over ranks (0 for a scene without a crack).
     pub visibility_tests: u64,
     /// Quadrature points integrated, summed over ranks (meshfree).
@@ -298,6 +302,7 @@ impl Summary {
             error: r.post.errors,
             effects: r.effects.names(),
             particles: mfd.map_or(0, |m| m.cloud.len()),
+            particles_kept_max: ctx.max(mfd.map_or(0, |m| m.cloud.kept_len()) as f64) as usize,
             visibility_tests: visibility,
             quadrature_points: r.system.quadrature_points,
             ghost_rows_read: r.post.ghost_rows,

@@ -55,7 +55,7 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
             let r = coupling(&m, &ov, &efg, &r_rule(dim, 3)).unwrap();
             for field in 0..=dim {
                 let g = |x: &[f64; 3]| if field == 0 { 1.0 } else { 0.3 + 2.0 * x[field - 1] };
-                let u: Vec<f64> = cloud.pos.iter().map(g).collect();
+                let u: Vec<f64> = cloud.positions().iter().map(g).collect();
                 let pu = transfer(&mm, &r, &u).unwrap();
                 let err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - g(&m.coords[s as usize])).abs()).fold(0.0, f64::max);
                 println!("{dim}D {placement:?} field {field}: max π error {err:e}");
@@ -237,7 +237,7 @@ fn the_meshfree_stiffness_is_symmetric_with_the_rigid_modes_in_its_kernel() {
             }
         };
         for q in 0..if dim == 2 { 3 } else { 6 } {
-            let u: Vec<f64> = cloud.pos.iter().flat_map(|x| mode(q, x)[..dim].to_vec()).collect();
+            let u: Vec<f64> = cloud.positions().iter().flat_map(|x| mode(q, x)[..dim].to_vec()).collect();
             let ku = (0..k.rows()).map(|r| k.row(r).map(|(c, v)| v * u[c as usize]).sum::<f64>().abs()).fold(0.0, f64::max);
             println!("{dim}D mode {q}: max |K_II r| = {ku:e} (max |K| {scale:e})");
             assert!(ku <= 1e-11 * scale, "{dim}D: rigid mode {q} in the kernel of K_II ({ku:e})");

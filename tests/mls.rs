@@ -8,22 +8,27 @@ fn nbrs(cloud: &Cloud, x: &[f64; 3]) -> Vec<Neighbour> {
     cloud.near(x, &mut ids);
     ids.iter()
         .map(|&i| {
-            let (dist, grad_dist) = euclidean(x, &cloud.pos[i as usize]);
-            Neighbour { index: i, pos: cloud.pos[i as usize], rho: cloud.rho[i as usize], dist, grad_dist }
+            let (dist, grad_dist) = euclidean(x, cloud.x(i));
+            Neighbour { index: i, pos: *cloud.x(i), rho: cloud.rho(i), dist, grad_dist }
         })
         .collect()
 }
 
 fn clouds() -> Vec<(usize, Cloud, &'static str)> {
+    clouds_at(0.1)
+}
+
+fn clouds_at(spacing: f64) -> Vec<(usize, Cloud, &'static str)> {
     let mut v = Vec::new();
     for dim in [2usize, 3] {
         let max = [1.0, 0.8, if dim == 3 { 0.6 } else { 0.0 }];
         let min = [0.0, 0.0, 0.0];
         let f = if dim == 2 { 2.6 } else { 2.4 };
-        v.push((dim, Cloud::build(dim, min, max, 0.1, f, &Placement::Lattice).unwrap(), "lattice"));
-        v.push((dim, Cloud::build(dim, min, max, 0.1, f + 0.4, &Placement::Jittered { amount: 0.4, seed: 3 }).unwrap(), "jittered"));
+        v.push((dim, Cloud::build(dim, min, max, spacing, f, &Placement::Lattice).unwrap(), "lattice"));
+        let jittered = Placement::Jittered { amount: 0.4, seed: 3 };
+        v.push((dim, Cloud::build(dim, min, max, spacing, f + 0.4, &jittered).unwrap(), "jittered"));
         let clustered = Placement::Clustered { center: [0.3, 0.2, 0.1], grading: 6.0 };
-        v.push((dim, Cloud::build(dim, min, max, 0.1, f, &clustered).unwrap(), "clustered"));
+        v.push((dim, Cloud::build(dim, min, max, spacing, f, &clustered).unwrap(), "clustered"));
     }
     v
 }
@@ -35,16 +40,16 @@ fn a_clustered_cloud_is_graded_toward_its_point_and_keeps_the_box() {
     let lattice = Cloud::build(2, min, max, 0.05, 2.5, &Placement::Lattice).unwrap();
     assert_eq!(c.len(), lattice.len());
     // every particle inside the box, the box's corners kept
-    assert!(c.pos.iter().all(|x| (0..2).all(|k| x[k] >= min[k] - 1e-12 && x[k] <= max[k] + 1e-12)));
+    assert!(c.positions().iter().all(|x| (0..2).all(|k| x[k] >= min[k] - 1e-12 && x[k] <= max[k] + 1e-12)));
     for corner in [[0.0, 0.0], [1.0, 0.8]] {
-        assert!(c.pos.iter().any(|x| (x[0] - corner[0]).abs() < 1e-12 && (x[1] - corner[1]).abs() < 1e-12), "{corner:?}");
+        assert!(c.positions().iter().any(|x| (x[0] - corner[0]).abs() < 1e-12 && (x[1] - corner[1]).abs() < 1e-12), "{corner:?}");
     }
     // ρ follows the local spacing: the ratio of the largest to the smallest
     // is the grading (up to the lattice's sampling of the ramp)
-    let (lo, hi) = c.rho.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+    let (lo, hi) = (0..c.len() as u32).map(|i| c.rho(i)).fold((f64::INFINITY, 0.0f64), |(a, b), r| (a.min(r), b.max(r)));
     assert!(hi / lo > 4.5 && hi / lo <= 6.0 + 1e-12, "{lo} {hi}");
     // denser near the point than far from it
-    let near = |p: [f64; 2], r: f64| c.pos.iter().filter(|x| (x[0] - p[0]).hypot(x[1] - p[1]) < r).count();
+    let near = |p: [f64; 2], r: f64| c.positions().iter().filter(|x| (x[0] - p[0]).hypot(x[1] - p[1]) < r).count();
     assert!(near([0.3, 0.4], 0.1) > 3 * near([0.9, 0.1], 0.1), "{} {}", near([0.3, 0.4], 0.1), near([0.9, 0.1], 0.1));
 }
 
@@ -79,7 +84,7 @@ fn a_jittered_cloud_made_in_parts_is_the_whole_one() {
                     Placement::Lattice => femfree::particles::lattice_point(dim, min, max, &n, i),
                     _ => femfree::particles::jittered_point(dim, min, max, &n, i, amount, seed),
                 };
-                assert_eq!(alone, whole.pos[i], "{dim}D particle {i}");
+                assert_eq!(alone, *whole.x(i as u32), "{dim}D particle {i}");
             }
             if amount > 0.0 {
                 // moved within ±amount/2 of a spacing, in the box, faces kept,
@@ -88,12 +93,12 @@ fn a_jittered_cloud_made_in_parts_is_the_whole_one() {
                 let mut moved = Vec::new();
                 // (a particle's offsets along x and y, and along x of it and of the next)
                 let (mut xy, mut next) = (Vec::new(), Vec::new());
-                for (p, (x, y)) in whole.pos.iter().zip(&lattice).enumerate() {
+                for (p, (x, y)) in whole.positions().iter().zip(&lattice).enumerate() {
                     let off = |a: usize, x: &[f64; 3], y: &[f64; 3]| (x[a] - y[a]) * n[a] as f64 / (max[a] - min[a]);
                     if off(0, x, y) != 0.0 && off(1, x, y) != 0.0 {
                         xy.push((off(0, x, y), off(1, x, y)));
                     }
-                    if let Some((x2, y2)) = whole.pos.get(p + 1).zip(lattice.get(p + 1)) {
+                    if let Some((x2, y2)) = whole.positions().get(p + 1).zip(lattice.get(p + 1)) {
                         if off(0, x, y) != 0.0 && off(0, x2, y2) != 0.0 {
                             next.push((off(0, x, y), off(0, x2, y2)));
                         }
@@ -136,19 +141,16 @@ fn the_nearest_particle_is_the_lowest_id_among_the_equally_near() {
     let (min, max) = ([0.0, 0.0, 0.0], [1.0, 0.75, 0.5]);
     let cloud = Cloud::build(3, min, max, 0.125, 1.6, &Placement::Lattice).unwrap();
     let d2 = |x: &[f64; 3], y: &[f64; 3]| (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>();
-    let oracle = |x: &[f64; 3]| {
-        (0..cloud.len() as u32)
-            .min_by(|&a, &b| d2(x, &cloud.pos[a as usize]).total_cmp(&d2(x, &cloud.pos[b as usize])).then(a.cmp(&b)))
-            .unwrap()
-    };
+    let oracle =
+        |x: &[f64; 3]| (0..cloud.len() as u32).min_by(|&a, &b| d2(x, cloud.x(a)).total_cmp(&d2(x, cloud.x(b))).then(a.cmp(&b))).unwrap();
     let (mut ties, mut points) = (0, 0);
     for i in 0..8 {
         for j in 0..6 {
             for k in 0..4 {
                 for off in [[0.5, 0.5, 0.5], [0.5, 0.5, 0.0], [0.0, 0.5, 0.0], [0.3, 0.5, 0.5], [0.5, 0.0, 0.0]] {
                     let x = [(i as f64 + off[0]) * 0.125, (j as f64 + off[1]) * 0.125, (k as f64 + off[2]) * 0.125];
-                    let best = d2(&x, &cloud.pos[oracle(&x) as usize]);
-                    ties += usize::from(cloud.pos.iter().filter(|y| d2(&x, y) == best).count() > 1);
+                    let best = d2(&x, cloud.x(oracle(&x)));
+                    ties += usize::from(cloud.positions().iter().filter(|y| d2(&x, y) == best).count() > 1);
                     points += 1;
                     assert_eq!(cloud.nearest(&x), oracle(&x), "{x:?}");
                 }
@@ -156,6 +158,78 @@ fn the_nearest_particle_is_the_lowest_id_among_the_equally_near() {
         }
     }
     assert_eq!(ties, points, "every point chosen is a tie");
+}
+
+/// A point of the box from a hash of (k, axis): the points the cut
+/// cloud is asked about.
+fn sample(dim: usize, max: &[f64; 3], k: u64) -> [f64; 3] {
+    let mut x = [0.0; 3];
+    for (a, xa) in x.iter_mut().enumerate().take(dim) {
+        let h = (k * 3 + a as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let h = (h ^ (h >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        *xa = max[a] * ((h >> 11) as f64 / (1u64 << 53) as f64);
+    }
+    x
+}
+
+#[test]
+fn a_cut_cloud_answers_as_the_whole_one_where_it_keeps_the_particles() {
+    // a rank's own particles: those left of a plane; it keeps them and
+    // those within 2 ρ_max of them (what femfree keeps for the nearest one)
+    for (dim, whole, kind) in clouds_at(0.04) {
+        let max = [1.0, 0.8, if dim == 3 { 0.6 } else { 0.0 }];
+        let own = |i: u32| whole.x(i)[0] + 0.3 * whole.x(i)[1] < 0.35;
+        let r2 = 2.0 * whole.rho_max();
+        let mut keep = vec![false; whole.len()];
+        let mut near = Vec::new();
+        for i in (0..whole.len() as u32).filter(|&i| own(i)) {
+            whole.within(whole.x(i), r2 * (1.0 + 1e-9), &mut near);
+            near.iter().for_each(|&j| keep[j as usize] = true);
+        }
+        let cut = whole.cut(&keep);
+        // (a clustered cloud's ρ_max is its coarsest support: 2 ρ_max then
+        // reaches across this box)
+        assert!(cut.len() == whole.len() && !cut.is_whole(), "{dim}D {kind}");
+        assert!(kind == "clustered" || cut.kept_len() < whole.len() * 3 / 4, "{dim}D {kind}: {} of {} kept", cut.kept_len(), whole.len());
+        assert_eq!(cut.kept().collect::<Vec<_>>(), (0..whole.len() as u32).filter(|&i| keep[i as usize]).collect::<Vec<_>>());
+        for i in cut.kept() {
+            assert_eq!((cut.x(i), cut.rho(i)), (whole.x(i), whole.rho(i)), "{dim}D {kind} particle {i}");
+        }
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let (mut asked, mut mine) = (0, 0);
+        for k in 0..4000 {
+            let x = sample(dim, &max, k);
+            // which particle is nearest: decided alike for every point a
+            // particle lies within ρ_max of
+            let nearest = whole.nearest(&x);
+            let claims = cut.nearest_within(&x, whole.rho_max()).filter(|&i| own(i));
+            assert_eq!(claims, Some(nearest).filter(|&i| own(i)), "{dim}D {kind} at {x:?}");
+            mine += usize::from(claims.is_some());
+            // the points whose supports' particles are all kept: the same
+            // lists, sorted, bit for bit
+            whole.near(&x, &mut a);
+            if a.iter().all(|&i| keep[i as usize]) {
+                cut.near(&x, &mut b);
+                assert_eq!(a, b, "{dim}D {kind} near {x:?}");
+                assert!(a.windows(2).all(|w| w[0] < w[1]));
+                asked += 1;
+            }
+            whole.within(&x, 0.1, &mut a);
+            if a.iter().all(|&i| keep[i as usize]) {
+                cut.within(&x, 0.1, &mut b);
+                assert_eq!(a, b, "{dim}D {kind} within {x:?}");
+            }
+        }
+        assert!(asked > 1000 && mine > 500 && mine < 3500, "{dim}D {kind}: {asked} points asked, {mine} claimed");
+    }
+}
+
+#[test]
+#[should_panic(expected = "does not keep it")]
+fn a_cut_cloud_refuses_a_particle_it_does_not_keep() {
+    let whole = Cloud::build(2, [0.0; 3], [1.0, 1.0, 0.0], 0.1, 2.0, &Placement::Lattice).unwrap();
+    let keep: Vec<bool> = (0..whole.len()).map(|i| i < 10).collect();
+    let _ = whole.cut(&keep).x(50);
 }
 
 #[test]

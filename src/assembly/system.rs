@@ -227,7 +227,7 @@ pub fn owned_positions(problem: &Problem, parts: &Parts, layout: &BlockLayout) -
         p.extend(part.owned_nodes(layout.rank).map(|n| fe.mesh.coords[part.old_of_new[n] as usize]));
     }
     if let (Some(mf), Some(part)) = (problem.mf(), parts.mf.as_ref()) {
-        p.extend(part.owned_nodes(layout.rank).map(|n| mf.cloud.pos[part.old_of_new[n] as usize]));
+        p.extend(part.owned_nodes(layout.rank).map(|n| *mf.cloud.x(part.old_of_new[n])));
     }
     p
 }

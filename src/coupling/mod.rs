@@ -44,7 +44,7 @@ pub enum CouplingError {
 /// from the box's boundary; cells deeper than `layers` are removed from Ω_I.
 #[derive(Clone, Debug)]
 pub struct Overlap {
-    /// FE cells of Ξ.
+    /// FE cells of Ξ, in increasing order.
     pub cells: Vec<u32>,
     /// Per FE cell: true when it lies in the meshfree core (not in Ω_I).
     pub removed: Vec<bool>,
@@ -227,7 +227,7 @@ pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
         let reach = mine.iter().map(|&i| d2(&balls[i as usize].0, xs).sqrt() + balls[i as usize].1 + rho).fold(0.0, f64::max);
         cloud.within(xs, reach * (1.0 + 1e-12), &mut near);
         near.retain(|&a| {
-            let xa = &cloud.pos[a as usize];
+            let xa = cloud.x(a);
             mine.iter().any(|&i| {
                 let (m, r) = &balls[i as usize];
                 d2(xa, m) < (r + rho) * (r + rho)
@@ -237,6 +237,36 @@ pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
         pairs.extend(near.iter().map(|&a| (s, a)));
     }
     pairs
+}
+
+/// Marks in `keep` (natural ids) the particles that the glue reads on rank
+/// `me`: those that may reach the band cells it integrates, and those that
+/// may reach a band cell around one of its multiplier nodes (their R rows,
+/// whole once [`share_r`] has run, and φ at the node for the interpolating
+/// transfer). `node_cells` holds the rows of this rank's nodes at least.
+pub fn reads(mesh: &Mesh, node_cells: &Csr, ov: &Overlap, fe: &Partition, me: usize, cloud: &Cloud, keep: &mut [bool]) {
+    let (mut x, mut near) = ([[0.0; 3]; 4], Vec::new());
+    for c in band_cells_of_rank(ov, fe, me) {
+        let (center, radius) = cell_ball(mesh, c, &mut x);
+        cloud.reaching(&center, radius, &mut near);
+        near.iter().for_each(|&a| keep[a as usize] = true);
+    }
+    let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f64>();
+    for &s in ov.nodes.iter().filter(|&&s| fe.node_part[s as usize] as usize == me) {
+        let xs = &mesh.coords[s as usize];
+        // (as r_pairs: the farthest reach of the node's band cells' balls)
+        let reach = node_cells
+            .row(s as usize)
+            .iter()
+            .filter(|c| ov.cells.binary_search(c).is_ok())
+            .map(|&c| {
+                let (m, r) = cell_ball(mesh, c, &mut x);
+                d2(&m, xs).sqrt() + r + cloud.rho_max()
+            })
+            .fold(cloud.rho_max(), f64::max);
+        cloud.within(xs, reach * (1.0 + 1e-9), &mut near);
+        near.iter().for_each(|&a| keep[a as usize] = true);
+    }
 }
 
 /// The band cells rank `me` integrates R on: those it owns in the FE

@@ -284,7 +284,7 @@ impl Efg<'_> {
     pub fn neighbours_among(&self, x: &[f64; 3], candidates: &[u32], out: &mut Vec<Neighbour>) {
         out.clear();
         for &i in candidates {
-            let (xi, rho) = (&self.cloud.pos[i as usize], self.cloud.rho[i as usize]);
+            let (xi, rho) = (self.cloud.x(i), self.cloud.rho(i));
             let r2 = (0..3).map(|k| (x[k] - xi[k]) * (x[k] - xi[k])).sum::<f64>();
             if r2 < rho * rho {
                 self.seen_from(x, i, out);
@@ -296,8 +296,8 @@ impl Efg<'_> {
     /// cracks let it see x within its support.
     #[inline]
     fn seen_from(&self, x: &[f64; 3], i: u32, out: &mut Vec<Neighbour>) {
-        let xi = self.cloud.pos[i as usize];
-        let rho = self.cloud.rho[i as usize];
+        let xi = *self.cloud.x(i);
+        let rho = self.cloud.rho(i);
         let seen = if self.cracks.is_empty() { Some(crate::mls::euclidean(x, &xi)) } else { self.cracks.distance(x, &xi) };
         if let Some((dist, grad_dist)) = seen {
             if dist < rho {
@@ -453,13 +453,8 @@ fn outward(f: usize) -> [f64; 3] {
 /// rank's particles: volume points, and face points of the held faces
 /// (Nitsche) and of the loaded faces (tractions).
 fn quadrature_points(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> Vec<Qp> {
-    let (bg, cloud) = (efg.bg, efg.cloud);
-    let mut mark = vec![false; bg.n_cells()];
-    for new in layout.nodes.clone() {
-        let i = part.old_of_new[new] as usize;
-        let (x, r) = (cloud.pos[i], cloud.rho[i]);
-        bg.mark_box([x[0] - r, x[1] - r, x[2] - r], [x[0] + r, x[1] + r, x[2] + r], &mut mark);
-    }
+    let bg = efg.bg;
+    let mark = cells_seeing(efg, part, layout.nodes.clone());
     let mut qps: Vec<Qp> = Vec::new();
     let mut buf = Vec::new();
     for c in (0..bg.n_cells()).filter(|&c| mark[c]) {
@@ -491,6 +486,31 @@ fn quadrature_points(efg: &Efg, bc: &Bc, part: &Partition, layout: &Layout) -> V
         });
     }
     qps
+}
+
+/// The background cells that meet the support box of one of the particles
+/// `nodes` (partition numbering), marked: where their rows' points lie.
+fn cells_seeing(efg: &Efg, part: &Partition, nodes: std::ops::Range<usize>) -> Vec<bool> {
+    let (bg, cloud) = (efg.bg, efg.cloud);
+    let mut mark = vec![false; bg.n_cells()];
+    for new in nodes {
+        let i = part.old_of_new[new];
+        let (x, r) = (*cloud.x(i), cloud.rho(i));
+        bg.mark_box([x[0] - r, x[1] - r, x[2] - r], [x[0] + r, x[1] + r, x[2] + r], &mut mark);
+    }
+    mark
+}
+
+/// Marks in `keep` (natural ids) the particles that [`assemble`] reads on
+/// `rank`: those that may reach the background cells its particles see.
+pub fn reads(efg: &Efg, part: &Partition, rank: usize, keep: &mut [bool]) {
+    let mut candidates = Vec::new();
+    let mark = cells_seeing(efg, part, part.owned_nodes(rank));
+    for c in (0..efg.bg.n_cells()).filter(|&c| mark[c]) {
+        let (center, radius) = efg.bg.cell_ball(c);
+        efg.cloud.reaching(&center, radius, &mut candidates);
+        candidates.iter().for_each(|&i| keep[i as usize] = true);
+    }
 }
 
 /// Pass 1: every point's neighbours with their shape functions and
@@ -777,7 +797,7 @@ pub fn particle_graph(cloud: &Cloud) -> (crate::mesh::Csr, Vec<i32>) {
     let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
     let mut ids = Vec::new();
     for i in 0..n {
-        cloud.near(&cloud.pos[i], &mut ids);
+        cloud.near(&cloud.positions()[i], &mut ids);
         for &j in &ids {
             if j as usize != i {
                 adj[i].push(j);

@@ -4,8 +4,8 @@
 //! Clouds fill a box region as a regular lattice of spacing δ, a jittered
 //! lattice (seeded: runs repeat; each particle's draws its own), a lattice clustered toward a point, or
 //! come from a file (`x y [z]` per line). ρ_i = factor × δ (× the local
-//! spacing ratio for a clustered cloud). The cloud is replicated on every rank, so ghost
-//! particles (supports reaching across ranks) are at hand everywhere.
+//! spacing ratio for a clustered cloud). Every rank makes the whole cloud;
+//! once partitioned, each keeps the particles it reads ([`Cloud::cut`]).
 use std::path::{Path, PathBuf};
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -104,11 +104,27 @@ fn unit_draw(seed: u64, counter: u64) -> f64 {
     (z >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
+/// The particles, by natural id (their place in the whole cloud). A cloud
+/// is whole until [`Cloud::cut`] keeps, on one rank, the particles that rank
+/// reads (`Problem::particles_read` says which).
+/// Every query answers in natural ids, sorted, so the answers do not depend
+/// on the tree, and a cut cloud gives the same ones wherever it holds the
+/// particles asked for.
 pub struct Cloud {
     pub dim: usize,
-    pub pos: Vec<[f64; 3]>,
-    pub rho: Vec<f64>,
     pub spacing: f64,
+    /// The kept particles' positions and support radii, in natural order.
+    pos: Vec<[f64; 3]>,
+    rho: Vec<f64>,
+    /// The natural id of each kept particle, and each natural id's place
+    /// among them (`u32::MAX`: not kept); both empty while the cloud is
+    /// whole (a cut of a non-empty cloud has a place for every id, even
+    /// when it keeps none).
+    ids: Vec<u32>,
+    local_of: Vec<u32>,
+    /// The particles of the whole cloud.
+    total: usize,
+    /// The largest support radius of the whole cloud.
     rho_max: f64,
     tree: ImmutableKdTree<f64, 3>,
 }
@@ -160,21 +176,26 @@ impl Cloud {
                 (pos, vec![factor * spacing; n])
             }
         };
-        let rho_max = rho.iter().copied().fold(0.0, f64::max);
-        let tree = ImmutableKdTree::new_from_slice(&pos);
-        let cloud = Cloud { dim, rho_max, pos, rho, spacing, tree };
+        let cloud = Cloud::whole(dim, spacing, pos, rho);
         cloud.check_gaps(factor)?;
         Ok(cloud)
+    }
+
+    /// A whole cloud of these particles.
+    fn whole(dim: usize, spacing: f64, pos: Vec<[f64; 3]>, rho: Vec<f64>) -> Cloud {
+        let rho_max = rho.iter().copied().fold(0.0, f64::max);
+        let tree = ImmutableKdTree::new_from_slice(&pos);
+        Cloud { dim, spacing, total: pos.len(), pos, rho, ids: Vec::new(), local_of: Vec::new(), rho_max, tree }
     }
 
     /// Refuses two particles closer than [`MIN_GAP`] of their local spacing
     /// (ρ / factor).
     fn check_gaps(&self, factor: f64) -> Result<(), ParticleError> {
         let mut near = Vec::new();
-        for (a, x) in self.pos.iter().enumerate() {
+        for (a, x) in self.positions().iter().enumerate() {
             let min = MIN_GAP * self.rho[a] / factor;
             self.within(x, min, &mut near);
-            if let Some(&b) = near.iter().filter(|&&b| b as usize != a).min() {
+            if let Some(&b) = near.iter().find(|&&b| b as usize != a) {
                 let (b, y) = (b as usize, self.pos[b as usize]);
                 let dist = (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>().sqrt();
                 let (a, b) = (a.min(b), a.max(b));
@@ -184,8 +205,80 @@ impl Cloud {
         Ok(())
     }
 
+    /// The particles of the whole cloud (natural ids run over 0..len).
     pub fn len(&self) -> usize {
+        self.total
+    }
+
+    /// The particles kept here (all of them on a whole cloud).
+    pub fn kept_len(&self) -> usize {
         self.pos.len()
+    }
+
+    /// Whether every particle is kept here (no [`Cloud::cut`]).
+    pub fn is_whole(&self) -> bool {
+        self.local_of.is_empty()
+    }
+
+    /// The place of particle `i` (natural id) among the kept ones.
+    #[inline]
+    fn local(&self, i: u32) -> usize {
+        if self.is_whole() {
+            return i as usize;
+        }
+        let l = self.local_of[i as usize];
+        assert!(l != u32::MAX, "particle {i} is read on a rank that does not keep it: the cut missed a reader");
+        l as usize
+    }
+
+    /// The natural id of the kept particle at place `l`.
+    #[inline]
+    fn natural(&self, l: usize) -> u32 {
+        if self.is_whole() {
+            l as u32
+        } else {
+            self.ids[l]
+        }
+    }
+
+    /// Particle i's position (natural id; a cut cloud must keep it).
+    #[inline]
+    pub fn x(&self, i: u32) -> &[f64; 3] {
+        &self.pos[self.local(i)]
+    }
+
+    /// Particle i's support radius ρ_i (natural id; a cut cloud must keep it).
+    #[inline]
+    pub fn rho(&self, i: u32) -> f64 {
+        self.rho[self.local(i)]
+    }
+
+    /// Every particle's position, by natural id: the whole cloud's only.
+    pub fn positions(&self) -> &[[f64; 3]] {
+        assert!(self.is_whole(), "all positions are read before the cloud is cut");
+        &self.pos
+    }
+
+    /// The kept particles' natural ids, in order.
+    pub fn kept(&self) -> impl Iterator<Item = u32> + '_ {
+        (0..self.pos.len()).map(|l| self.natural(l))
+    }
+
+    /// The particles `keep` marks (natural ids), with the same ids: what
+    /// one rank reads of a whole cloud. The largest support stays the whole
+    /// cloud's.
+    pub fn cut(&self, keep: &[bool]) -> Cloud {
+        assert!(self.is_whole() && keep.len() == self.total, "a whole cloud is cut, by a mark per particle");
+
+        let ids: Vec<u32> = (0..self.total as u32).filter(|&i| keep[i as usize]).collect();
+        let mut local_of = vec![u32::MAX; self.total];
+        for (l, &i) in ids.iter().enumerate() {
+            local_of[i as usize] = l as u32;
+        }
+        let pos: Vec<[f64; 3]> = ids.iter().map(|&i| self.pos[i as usize]).collect();
+        let rho = ids.iter().map(|&i| self.rho[i as usize]).collect();
+        let tree = ImmutableKdTree::new_from_slice(&pos);
+        Cloud { dim: self.dim, spacing: self.spacing, pos, rho, ids, local_of, total: self.total, rho_max: self.rho_max, tree }
     }
 
     /// The particles of several clouds (of boxes apart: a placed region's
@@ -196,41 +289,45 @@ impl Cloud {
         let spacing = parts.iter().map(|c| c.spacing).fold(0.0, f64::max);
         let (mut pos, mut rho) = (Vec::new(), Vec::new());
         for c in parts {
+            assert!(c.is_whole(), "whole clouds are joined");
             pos.extend(c.pos);
             rho.extend(c.rho);
         }
-        let rho_max = rho.iter().copied().fold(0.0, f64::max);
-        let tree = ImmutableKdTree::new_from_slice(&pos);
-        let cloud = Cloud { dim, pos, rho, spacing, rho_max, tree };
+        let cloud = Cloud::whole(dim, spacing, pos, rho);
         cloud.check_gaps(factor)?;
         Ok(cloud)
     }
 
     /// The particles `keep` marks, in order, with their supports (a region
     /// placed on a Gmsh mesh drops those no FE cell of Ω_II holds).
+    /// The particles are numbered anew, 0.. in order: a new whole cloud.
     pub fn subset(&self, keep: &[bool]) -> Cloud {
-        let ids = (0..self.len()).filter(|&i| keep[i]);
+        let ids = (0..self.positions().len()).filter(|&i| keep[i]);
         let pos: Vec<[f64; 3]> = ids.clone().map(|i| self.pos[i]).collect();
         let rho: Vec<f64> = ids.map(|i| self.rho[i]).collect();
-        let rho_max = rho.iter().copied().fold(0.0, f64::max);
-        let tree = ImmutableKdTree::new_from_slice(&pos);
-        Cloud { dim: self.dim, pos, rho, spacing: self.spacing, rho_max, tree }
+        Cloud::whole(self.dim, self.spacing, pos, rho)
     }
 
+    /// Whether the whole cloud has no particle.
     pub fn is_empty(&self) -> bool {
-        self.pos.is_empty()
+        self.total == 0
     }
 
-    /// Particles within distance r of x (|x − x_i| < r), unsorted, into `out`.
+    /// Particles within distance r of x (|x − x_i| < r), sorted, into `out`.
     pub fn within(&self, x: &[f64; 3], r: f64, out: &mut Vec<u32>) {
         out.clear();
         out.extend(
-            self.tree.within_unsorted::<SquaredEuclidean>(x, r * r).iter().filter(|nb| nb.distance < r * r).map(|nb| nb.item as u32),
+            self.tree
+                .within_unsorted::<SquaredEuclidean>(x, r * r)
+                .iter()
+                .filter(|nb| nb.distance < r * r)
+                .map(|nb| self.natural(nb.item as usize)),
         );
+        out.sort_unstable();
     }
 
     /// Particles whose support may meet the ball (`center`, `r`): those
-    /// within r + ρ_max of its center (a superset), unsorted, into `out`.
+    /// within r + ρ_max of its center (a superset), sorted, into `out`.
     pub fn reaching(&self, center: &[f64; 3], r: f64, out: &mut Vec<u32>) {
         self.within(center, r + self.rho_max, out);
     }
@@ -239,9 +336,16 @@ impl Cloud {
     /// centre is as far from all its corners), the lowest id. The choice
     /// owns things across ranks (error cells, the J grids' cells, probes,
     /// the auxiliary spaces' nodes), so it must not depend on how a tree
-    /// visits its points: a cloud kept per rank, its ids global, gives the
-    /// same particle.
+    /// visits its points. A whole cloud's only: a cut cloud answers
+    /// [`Cloud::nearest_within`].
     pub fn nearest(&self, x: &[f64; 3]) -> u32 {
+        assert!(self.is_whole(), "a cut cloud answers Cloud::nearest_within");
+        self.nearest_kept(x).0
+    }
+
+    /// The kept particle nearest x and its squared distance (ties: the
+    /// lowest id).
+    fn nearest_kept(&self, x: &[f64; 3]) -> (u32, f64) {
         let best = self.tree.nearest_one::<SquaredEuclidean>(x);
         // (a little beyond: the tree prunes by distances summed in another
         // order, which may exceed a tied point's own by an ulp; the minimum
@@ -249,11 +353,24 @@ impl Cloud {
         self.tree
             .within_unsorted::<SquaredEuclidean>(x, best.distance * (1.0 + 1e-12))
             .iter()
-            .map(|nb| (nb.distance, nb.item as u32))
-            .chain([(best.distance, best.item as u32)])
+            .map(|nb| (nb.distance, self.natural(nb.item as usize)))
+            .chain([(best.distance, self.natural(best.item as usize))])
             .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+            .map(|(d2, i)| (i, d2))
             .expect("the nearest particle is among them")
-            .1
+    }
+
+    /// The particle nearest x if it is no farther than `d` from x, on a
+    /// whole or a cut cloud. On a cut cloud that keeps every particle within
+    /// 2d of a rank's own particles, "the nearest particle is this rank's
+    /// own" is answered exactly for every x with a particle within d: if
+    /// the nearest p is own it is kept and nothing nearer is missing; if a
+    /// kept own p lies within d while a missing q is nearer, q lies within
+    /// 2d of p, so it is kept. (A point that some particle's support holds
+    /// has one within ρ_max.)
+    pub fn nearest_within(&self, x: &[f64; 3], d: f64) -> Option<u32> {
+        let (i, d2) = self.nearest_kept(x);
+        (d2 <= d * d).then_some(i)
     }
 
     /// The largest support radius.
@@ -261,15 +378,16 @@ impl Cloud {
         self.rho_max
     }
 
-    /// Particles whose support holds x (|x − x_i| < ρ_i), unsorted, into `out`.
+    /// Particles whose support holds x (|x − x_i| < ρ_i), sorted, into `out`.
     pub fn near(&self, x: &[f64; 3], out: &mut Vec<u32>) {
         out.clear();
         for nb in self.tree.within_unsorted::<SquaredEuclidean>(x, self.rho_max * self.rho_max) {
-            let i = nb.item as usize;
-            if nb.distance < self.rho[i] * self.rho[i] {
-                out.push(i as u32);
+            let l = nb.item as usize;
+            if nb.distance < self.rho[l] * self.rho[l] {
+                out.push(self.natural(l));
             }
         }
+        out.sort_unstable();
     }
 }
 

@@ -41,8 +41,9 @@
 //!   particles (seventeenth part).
 //!
 //! Ownership: an FE node stays with its FE owner, a node of the core alone
-//! goes to the owner of the particle nearest to it. The mesh and the cloud
-//! are replicated, so every rank computes the same partition. The full mesh
+//! goes to the owner of the particle nearest to it: each rank claims those
+//! whose nearest particle is its own, on the particles it keeps, and the
+//! claims are summed, so every rank holds the same partition. The full mesh
 //! is made again from the scene for the build and freed after it (the
 //! coupled problem keeps Ω_I's mesh and the box's cells of the full one);
 //! a rank lists the cells and the neighbours of its own nodes only.
@@ -52,6 +53,8 @@ use crate::coupling::{self, Locator};
 use crate::layout::{BlockLayout, Layout};
 use crate::material::PerCell;
 use crate::mesh::Mesh;
+use crate::parallel::Ctx;
+use crate::particles::Cloud;
 use crate::partition::{self, Partition};
 use crate::petsc::{Int, Matrix, Subdomain};
 use crate::problem::{Coupled, MfDomain, Parts};
@@ -65,18 +68,31 @@ pub struct AuxSpace {
     pub op: Matrix,
 }
 
-/// The nodes of the full mesh over the ranks: FE nodes with their FE
-/// owner, core nodes with the owner of their nearest particle.
-fn aux_partition(full: &Mesh, c: &Coupled, parts: &Parts, ranks: usize, reduced: &[u32]) -> Partition {
-    let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
-    let node_part = (0..full.n_nodes())
-        .map(|v| match reduced[v] {
-            u32::MAX => mf_part.node_part[c.mf.cloud.nearest(&full.coords[v]) as usize],
-            r => fe_part.node_part[r as usize],
+/// The rank that owns the particle nearest each point (collective): each
+/// rank claims the points whose nearest particle is one of its own
+/// ([`Cloud::nearest_within`] ρ_max, exact on a cut cloud, which keeps the
+/// particles within 2ρ_max of its own), and the claims are summed. A point
+/// that no particle lies within ρ_max of goes to rank 0.
+fn nearest_owners<'a>(ctx: &Ctx, cloud: &Cloud, part: &Partition, points: impl Iterator<Item = &'a [f64; 3]>) -> Vec<u32> {
+    let claims: Vec<f64> = points
+        .map(|x| match cloud.nearest_within(x, cloud.rho_max()) {
+            Some(a) if part.node_part[a as usize] as usize == ctx.rank => (ctx.rank + 1) as f64,
+            _ => 0.0,
         })
         .collect();
+    ctx.sum_vec(&claims).into_iter().map(|r| (r as u32).saturating_sub(1)).collect()
+}
+
+/// The nodes of the full mesh over the ranks (collective): FE nodes with
+/// their FE owner, core nodes with the owner of their nearest particle.
+fn aux_partition(ctx: &Ctx, full: &Mesh, c: &Coupled, parts: &Parts, reduced: &[u32]) -> Partition {
+    let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
+    let core: Vec<usize> = (0..full.n_nodes()).filter(|&v| reduced[v] == u32::MAX).collect();
+    let core_part = nearest_owners(ctx, &c.mf.cloud, mf_part, core.iter().map(|&v| &full.coords[v]));
+    let mut node_part: Vec<u32> = reduced.iter().map(|&r| if r == u32::MAX { 0 } else { fe_part.node_part[r as usize] }).collect();
+    core.iter().zip(core_part).for_each(|(&v, p)| node_part[v] = p);
     // (its edge cut is not counted: nothing reads it)
-    partition::from_parts(ranks, node_part, 0)
+    partition::from_parts(ctx.size, node_part, 0)
 }
 
 /// What the build of A_aux on a P1 mesh of the auxiliary space needs, on
@@ -115,15 +131,16 @@ impl AuxRows {
 }
 
 /// P and A_aux on this rank's rows (collective: the matrices are made).
-pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Result<AuxSpace, Error> {
+pub fn build(ctx: &Ctx, scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Result<AuxSpace, Error> {
     let d = layout.dim;
     let rank = layout.rank;
     // the full mesh again (the problem keeps Ω_I's mesh and the box's
     // cells only), for as long as the build takes
-    let full = &crate::problem::build_mesh(scene)?;
+    // (agreed before the collective partition below: no rank waits there)
+    let full = &ctx.agree(crate::problem::build_mesh(scene))?;
     assert_eq!(full.n_cells(), c.glue.ov_full.removed.len(), "the full mesh made again is the one Ξ was found on");
     let reduced = coupling::kept_nodes(full, &c.glue.ov_full.removed);
-    let aux = aux_partition(full, c, parts, layout.ranks(), &reduced);
+    let aux = aux_partition(ctx, full, c, parts, &reduced);
     // A_aux: the P1 stiffness of the full mesh, held rows and columns
     // removed (the row keeps its diagonal)
     let AuxRows { own, node_cells, aux_dofs, held, on_springs, pattern } = AuxRows::new(scene, full, &aux, d, rank)?;
@@ -195,7 +212,7 @@ pub fn build(scene: &Scene, c: &Coupled, parts: &Parts, layout: &BlockLayout) ->
     // particles in cells that the box's faces cut (Ω_I's, α_I = 1) are
     // found among the cells whose ball meets the box
     let mine = mf_part.owned_nodes(rank);
-    let pos = |a: usize| &c.mf.cloud.pos[mf_part.old_of_new[a] as usize];
+    let pos = |a: usize| c.mf.cloud.x(mf_part.old_of_new[a]);
     let outside = mine.clone().any(|a| c.glue.locate_in_box(pos(a)).is_none());
     let around = outside.then(|| around_box(full, &c.mf.spec.min, &c.mf.spec.max));
     let mut entries: Vec<(Int, f64)> = Vec::with_capacity(4);
@@ -274,11 +291,10 @@ fn background_mesh(mf: &MfDomain) -> Mesh {
     crate::mesh::box_mesh(p.min, p.max, &p.cells)
 }
 
-/// The background nodes over the ranks: each with the owner of the
-/// particle nearest to it.
-fn background_partition(grid: &Mesh, mf: &MfDomain, part: &Partition, ranks: usize) -> Partition {
-    let node_part = grid.coords.iter().map(|x| part.node_part[mf.cloud.nearest(x) as usize]).collect();
-    partition::from_parts(ranks, node_part, 0)
+/// The background nodes over the ranks (collective): each with the owner
+/// of the particle nearest to it.
+fn background_partition(ctx: &Ctx, grid: &Mesh, mf: &MfDomain, part: &Partition) -> Partition {
+    partition::from_parts(ctx.size, nearest_owners(ctx, &mf.cloud, part, grid.coords.iter()), 0)
 }
 
 /// The auxiliary space of an all-meshfree scene (`"aux"`; collective):
@@ -288,11 +304,11 @@ fn background_partition(grid: &Mesh, mf: &MfDomain, part: &Partition, ranks: usi
 /// lattice, whose particles are the grid's nodes). MLS reproduces linear
 /// fields, so P carries the smooth part of the error as in the coupled
 /// case; what it cannot carry is the SOR sweep's.
-pub fn build_meshfree(scene: &Scene, mf: &MfDomain, part: &Partition, layout: &BlockLayout) -> Result<AuxSpace, Error> {
+pub fn build_meshfree(ctx: &Ctx, scene: &Scene, mf: &MfDomain, part: &Partition, layout: &BlockLayout) -> Result<AuxSpace, Error> {
     let d = layout.dim;
     let rank = layout.rank;
     let grid = background_mesh(mf);
-    let aux = background_partition(&grid, mf, part, layout.ranks());
+    let aux = background_partition(ctx, &grid, mf, part);
     let AuxRows { own, node_cells, aux_dofs, held, on_springs, pattern } = AuxRows::new(scene, &grid, &aux, d, rank)?;
     let materials = PerCell::new(&mf.materials, d, grid.n_cells(), |e| (grid.centroid(e), None));
     let mut k = stiffness_csr(&grid, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
@@ -305,7 +321,7 @@ pub fn build_meshfree(scene: &Scene, mf: &MfDomain, part: &Partition, layout: &B
     let (mut rowptr, mut cols, mut vals) = (vec![0 as Int], Vec::new(), Vec::new());
     let mut entries: Vec<(Int, f64)> = Vec::with_capacity(4);
     for a in part.owned_nodes(rank) {
-        let x = &mf.cloud.pos[part.old_of_new[a] as usize];
+        let x = mf.cloud.x(part.old_of_new[a]);
         interpolated((&grid, &aux, &held), at.find(&grid, x), &mut entries, (&mut rowptr, &mut cols, &mut vals));
     }
     let mut interp = Matrix::aij_rect_in_place(aux_dofs, d, rowptr, cols, vals)?;
@@ -374,6 +390,33 @@ pub fn widens_outer(dim: usize, weights: crate::scene::Weights, dilatation: f64,
     dim == 3 && weights == crate::scene::Weights::Ramp && dilatation <= crate::scene::AMG_DILATATION && !cracked
 }
 
+/// Marks in `keep` (natural ids) the particles that [`patches`] reads on
+/// `rank` (on a whole cloud): those within the widest patch radius, or
+/// ρ_max for the nearest one, of its nodes of Ξ, and within h of the core
+/// nodes whose nearest particle it owns.
+pub fn reads(c: &Coupled, parts: &Parts, rank: usize, keep: &mut [bool]) {
+    let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
+    let (coords, cloud) = (&c.fe.mesh.coords, &c.mf.cloud);
+    let dist = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let mut near = Vec::new();
+    let mut mark = |x: &[f64; 3], r: f64| {
+        cloud.within(x, r * (1.0 + 1e-6), &mut near);
+        near.iter().for_each(|&a| keep[a as usize] = true);
+    };
+    for &v in c.glue.ov.nodes.iter().filter(|&&v| fe_part.node_part[v as usize] as usize == rank) {
+        let x = &coords[v as usize];
+        let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
+        mark(x, (OUTER_RADIUS * h).max(cloud.rho_max()));
+    }
+    if c.mf.spec.dilatation > crate::scene::AMG_DILATATION {
+        for (x, h) in c.glue.core_nodes() {
+            if mf_part.node_part[cloud.nearest(&x) as usize] as usize == rank {
+                mark(&x, h);
+            }
+        }
+    }
+}
+
 /// The patches of `"schur_patch"`'s block smoother on A_γ (the sweep's of
 /// [`super::patch`], or a PCASM's subdomains; in the u space's rows): each
 /// of this rank's FE nodes on Ξ with the particles within its nearest FE
@@ -433,7 +476,11 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     };
     // the particles' own spacing near x: the nearest one's support over the
     // dilatation (a graded cloud's is local)
-    let particle_spacing = |x: &[f64; 3]| c.mf.cloud.rho[c.mf.cloud.nearest(x) as usize] / c.mf.spec.dilatation;
+    // (on a cut cloud exact within ρ_max: Cloud::nearest_within; a node no
+    // particle is as near has no particles to widen a patch for)
+    let cloud = &c.mf.cloud;
+    let particle_spacing =
+        |x: &[f64; 3]| cloud.nearest_within(x, cloud.rho_max()).map_or(f64::INFINITY, |a| cloud.rho(a) / c.mf.spec.dilatation);
     let outer = widens_outer(d, c.glue.weights, c.mf.spec.dilatation, !c.mf.cracks.is_empty());
     let mut out = Vec::new();
     for &v in &c.glue.ov.nodes {
@@ -450,7 +497,7 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     }
     if c.mf.spec.dilatation > crate::scene::AMG_DILATATION {
         for (x, h) in c.glue.core_nodes() {
-            let a = c.mf.cloud.nearest(&x);
+            let Some(a) = cloud.nearest_within(&x, cloud.rho_max()) else { continue };
             if mf_own.contains(&(mf_part.new_of_old[a as usize] as usize)) {
                 // (none where the nearest particle is farther than h: a
                 // cloud coarser than the cells, where patches do not pay)

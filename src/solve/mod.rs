@@ -315,7 +315,7 @@ pub fn solve_problem(
                 // γ = augment · E/h² in the unscaled system
                 gamma: scene.solver.augment,
                 nest: scene.solver.nest,
-                aux: Box::new(|| aux::build(scene, c, parts, layout)),
+                aux: Box::new(|| aux::build(ctx, scene, c, parts, layout)),
                 patches: Box::new(|| aux::patches(c, parts, layout)),
             };
             let (rep, times) = saddle::solve(ctx, &sys.a, &sys.b, &mut sys.x, spec)?;
@@ -330,7 +330,7 @@ pub fn solve_problem(
             let aux;
             let mut ksp = collective(ctx, Ksp::new(&sys.a))?;
             if collective(ctx, ksp.own_pc_type())? == "mg" {
-                aux = ctx.agree(aux::build_meshfree(scene, mf, part, layout))?;
+                aux = ctx.agree(aux::build_meshfree(ctx, scene, mf, part, layout))?;
                 collective(ctx, ksp.two_level(None, &aux.interp, &aux.op))?;
             }
             collective(ctx, ksp.set_up())?;

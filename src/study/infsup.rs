@@ -483,7 +483,7 @@ fn meshfree_side(
         }
     }
     // a particle's volume: its local spacing ρ_a / dilatation, to the d
-    let vol = |a: usize| (cloud.rho[a] / mf.dilatation).powi(d as i32);
+    let vol = |a: usize| (cloud.rho(a as u32) / mf.dilatation).powi(d as i32);
     let lm_mf: Vec<u32> = (0..n_p as u32).filter(|&a| mass_in[a as usize] >= 0.5 * vol(a as usize)).collect();
     let n_lm_mf = lm_mf.len();
     let mut slot = vec![u32::MAX; n_p];
