@@ -188,11 +188,11 @@ enum ProbeAt {
     Cell(Located),
 }
 
-/// Where this rank's post-process looks, built once for the reads (`needed`) and for
-/// the fields that read the values. It is planned after the partition,
-/// before the cloud is cut ([`Reach::new`]): which rank evaluates what goes
-/// by the particle nearest a point, and what it reads decides what the
-/// rank keeps ([`Reach::reads`]).
+/// Where this rank's post-process looks, built once for its reads
+/// (`needed`) and for the fields that read the values. It is planned after
+/// the partition, before the cloud is cut ([`Reach::new`]): which rank
+/// evaluates what goes by the particle nearest a point, and what it reads
+/// decides what the rank keeps ([`Reach::reads`]).
 pub struct Reach {
     /// This rank's FE cells.
     fe_cells: Vec<u32>,

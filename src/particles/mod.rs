@@ -107,6 +107,7 @@ fn unit_draw(seed: u64, counter: u64) -> f64 {
 /// The particles, by natural id (their place in the whole cloud). A cloud
 /// is whole until [`Cloud::cut`] keeps, on one rank, the particles that rank
 /// reads (`Problem::particles_read` says which).
+///
 /// Every query answers in natural ids, sorted, so the answers do not depend
 /// on the tree, and a cut cloud gives the same ones wherever it holds the
 /// particles asked for.
@@ -269,7 +270,6 @@ impl Cloud {
     /// cloud's.
     pub fn cut(&self, keep: &[bool]) -> Cloud {
         assert!(self.is_whole() && keep.len() == self.total, "a whole cloud is cut, by a mark per particle");
-
         let ids: Vec<u32> = (0..self.total as u32).filter(|&i| keep[i as usize]).collect();
         let mut local_of = vec![u32::MAX; self.total];
         for (l, &i) in ids.iter().enumerate() {
