@@ -278,7 +278,7 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
             let parts = problem::partition(ctx, &problem)?;
             let said = parts.describe(&problem);
             let reach = post::Reach::new(ctx, &scene, &problem, &parts);
-            let kept = problem.keep_own(ctx, &scene, &parts, &reach);
+            let kept = problem.keep_own(ctx, &parts, &reach);
             Ok((parts, reach, format!("{said}{}", kept.map_or(String::new(), |n| format!("; at most {n} particles kept on a rank")))))
         },
         |(_, _, said)| said.clone(),

@@ -211,14 +211,16 @@ pub struct Reach {
     /// cells go by the owner of the particle nearest their centre too, in
     /// runs of equal work ([`crate::fracture::Grids`]).
     j_grids: Option<crate::fracture::Grids>,
+    /// The FE nodes and the particles all this reads ([`needed`]), marked.
+    fe_need: Vec<bool>,
+    mf_need: Vec<bool>,
 }
 
 impl Reach {
     /// Marks in `keep` (natural ids) the particles this rank's post-process
     /// reads (`needed`: their values, and so their positions and supports).
-    pub fn reads(&self, ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, keep: &mut [bool]) {
-        let (_, mf_need) = needed(ctx, scene, problem, parts, self);
-        keep.iter_mut().zip(mf_need).for_each(|(k, n)| *k |= n);
+    pub fn reads(&self, keep: &mut [bool]) {
+        keep.iter_mut().zip(&self.mf_need).for_each(|(k, &n)| *k |= n);
     }
 
     /// Collective: the J domains' scales are agreed by the ranks, and the
@@ -254,7 +256,9 @@ impl Reach {
             }
             _ => None,
         };
-        Reach { fe_cells, in_band, probes, error_cells, j_grids }
+        let mut reach = Reach { fe_cells, in_band, probes, error_cells, j_grids, fe_need: Vec::new(), mf_need: Vec::new() };
+        (reach.fe_need, reach.mf_need) = needed(ctx, scene, problem, parts, &reach);
+        reach
     }
 }
 
@@ -313,18 +317,9 @@ fn by_mls(problem: &Problem, p: &[f64; 3]) -> bool {
 
 /// This rank's rows of x, and the ghost rows [`needed`] names, from their
 /// owners (collective): x is never gathered whole.
-fn read_rows<'a>(
-    ctx: &Ctx,
-    x: &Vector,
-    scene: &Scene,
-    problem: &Problem,
-    parts: &'a Parts,
-    layout: &'a BlockLayout,
-    sys: &System,
-    reach: &Reach,
-) -> Result<Values<'a>, Error> {
+fn read_rows<'a>(x: &Vector, parts: &'a Parts, layout: &'a BlockLayout, sys: &System, reach: &Reach) -> Result<Values<'a>, Error> {
     let d = layout.dim;
-    let (fe_need, mf_need) = needed(ctx, scene, problem, parts, reach);
+    let (fe_need, mf_need) = (&reach.fe_need, &reach.mf_need);
     let mut idx: Vec<Int> = Vec::new();
     let mut rows = |need: &[bool], row: &dyn Fn(usize, usize) -> usize| {
         for n in need.iter().enumerate().filter(|&(_, &k)| k).map(|(n, _)| n) {
@@ -332,10 +327,10 @@ fn read_rows<'a>(
         }
     };
     if let Some(p) = parts.fe.as_ref() {
-        rows(&fe_need, &|n, c| layout.fe(p.new_of_old[n] as usize, c));
+        rows(fe_need, &|n, c| layout.fe(p.new_of_old[n] as usize, c));
     }
     if let Some(p) = parts.mf.as_ref() {
-        rows(&mf_need, &|n, c| layout.mf(p.new_of_old[n] as usize, c));
+        rows(mf_need, &|n, c| layout.mf(p.new_of_old[n] as usize, c));
     }
     idx.sort_unstable();
     let ghost_vals = x.gather(&idx)?;
@@ -360,7 +355,7 @@ pub fn post_process(
     x: &Vector,
     reach: &Reach,
 ) -> Result<Post, Error> {
-    let vals = read_rows(ctx, x, scene, problem, parts, layout, sys, reach)?;
+    let vals = read_rows(x, parts, layout, sys, reach)?;
     let mut grids = Vec::new();
     let (mut e_fe, mut e_mf) = (None, None);
     let (mut u_max, mut vm_max) = (0.0f64, 0.0f64);

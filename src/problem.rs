@@ -250,12 +250,12 @@ impl Problem {
     /// is where the post-process will look, planned on the whole cloud.
     /// Collective; gives the most particles a rank keeps (None without a
     /// meshfree region or on one rank).
-    pub fn keep_own(&mut self, ctx: &Ctx, scene: &Scene, parts: &Parts, reach: &crate::post::Reach) -> Option<usize> {
+    pub fn keep_own(&mut self, ctx: &Ctx, parts: &Parts, reach: &crate::post::Reach) -> Option<usize> {
         if ctx.size == 1 {
             return None;
         }
         let kept = parts.mf.as_ref().map(|_| {
-            let keep = self.particles_read(ctx, scene, parts, reach);
+            let keep = self.particles_read(ctx, parts, reach);
             let mf = match self {
                 Problem::Fe(_) => unreachable!("a meshfree partition"),
                 Problem::Mf(m) => m,
@@ -282,7 +282,7 @@ impl Problem {
     /// the EFG rows' points ([`efg::reads`]), the glue's band cells and
     /// rows ([`coupling::reads`]), the patches ([`crate::solve::aux::reads`])
     /// and the post-process ([`crate::post::Reach::reads`]).
-    fn particles_read(&self, ctx: &Ctx, scene: &Scene, parts: &Parts, reach: &crate::post::Reach) -> Vec<bool> {
+    fn particles_read(&self, ctx: &Ctx, parts: &Parts, reach: &crate::post::Reach) -> Vec<bool> {
         let (mf, part) = (self.mf().expect("meshfree"), parts.mf.as_ref().expect("MF"));
         let cloud = &mf.cloud;
         let mut keep = vec![false; cloud.len()];
@@ -297,7 +297,7 @@ impl Problem {
             coupling::reads(&c.fe.mesh, &c.fe.node_cells, &c.glue.ov, fe_part, ctx.rank, cloud, &mut keep);
             crate::solve::aux::reads(c, parts, ctx.rank, &mut keep);
         }
-        reach.reads(ctx, scene, self, parts, &mut keep);
+        reach.reads(&mut keep);
         keep
     }
     pub fn mf(&self) -> Option<&MfDomain> {

@@ -224,7 +224,7 @@ pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
     for (k, &s) in ov.nodes.iter().enumerate() {
         let mine = &cells_of[ptr[k]..ptr[k + 1]];
         let xs = &mesh.coords[s as usize];
-        let reach = mine.iter().map(|&i| d2(&balls[i as usize].0, xs).sqrt() + balls[i as usize].1 + rho).fold(0.0, f64::max);
+        let reach = node_reach(xs, mine.iter().map(|&i| balls[i as usize]), rho);
         cloud.within(xs, reach * (1.0 + 1e-12), &mut near);
         near.retain(|&a| {
             let xa = cloud.x(a);
@@ -251,22 +251,21 @@ pub fn reads(mesh: &Mesh, node_cells: &Csr, ov: &Overlap, fe: &Partition, me: us
         cloud.reaching(&center, radius, &mut near);
         near.iter().for_each(|&a| keep[a as usize] = true);
     }
-    let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f64>();
     for &s in ov.nodes.iter().filter(|&&s| fe.node_part[s as usize] as usize == me) {
         let xs = &mesh.coords[s as usize];
-        // (as r_pairs: the farthest reach of the node's band cells' balls)
-        let reach = node_cells
-            .row(s as usize)
-            .iter()
-            .filter(|c| ov.cells.binary_search(c).is_ok())
-            .map(|&c| {
-                let (m, r) = cell_ball(mesh, c, &mut x);
-                d2(&m, xs).sqrt() + r + cloud.rho_max()
-            })
-            .fold(cloud.rho_max(), f64::max);
+        let balls = node_cells.row(s as usize).iter().filter(|c| ov.cells.binary_search(c).is_ok()).map(|&c| cell_ball(mesh, c, &mut x));
+        let reach = node_reach(xs, balls, cloud.rho_max());
         cloud.within(xs, reach * (1.0 + 1e-9), &mut near);
         near.iter().for_each(|&a| keep[a as usize] = true);
     }
+}
+
+/// How far from node x_s a particle of R's row s may lie: the farthest
+/// reach of the balls of the node's band cells, each's distance + radius +
+/// ρ_max (at least ρ_max: φ at the node).
+fn node_reach(xs: &[f64; 3], balls: impl Iterator<Item = ([f64; 3], f64)>, rho_max: f64) -> f64 {
+    let dist = |m: &[f64; 3]| (0..3).map(|k| (m[k] - xs[k]).powi(2)).sum::<f64>().sqrt();
+    balls.map(|(m, r)| dist(&m) + r + rho_max).fold(rho_max, f64::max)
 }
 
 /// The band cells rank `me` integrates R on: those it owns in the FE

@@ -269,14 +269,11 @@ impl Cloud {
     /// one rank reads of a whole cloud. The largest support stays the whole
     /// cloud's.
     pub fn cut(&self, keep: &[bool]) -> Cloud {
-        assert!(self.is_whole() && keep.len() == self.total, "a whole cloud is cut, by a mark per particle");
-        let ids: Vec<u32> = (0..self.total as u32).filter(|&i| keep[i as usize]).collect();
+        let (ids, pos, rho) = self.marked(keep);
         let mut local_of = vec![u32::MAX; self.total];
         for (l, &i) in ids.iter().enumerate() {
             local_of[i as usize] = l as u32;
         }
-        let pos: Vec<[f64; 3]> = ids.iter().map(|&i| self.pos[i as usize]).collect();
-        let rho = ids.iter().map(|&i| self.rho[i as usize]).collect();
         let tree = ImmutableKdTree::new_from_slice(&pos);
         Cloud { dim: self.dim, spacing: self.spacing, pos, rho, ids, local_of, total: self.total, rho_max: self.rho_max, tree }
     }
@@ -302,10 +299,18 @@ impl Cloud {
     /// placed on a Gmsh mesh drops those no FE cell of Ω_II holds).
     /// The particles are numbered anew, 0.. in order: a new whole cloud.
     pub fn subset(&self, keep: &[bool]) -> Cloud {
-        let ids = (0..self.positions().len()).filter(|&i| keep[i]);
-        let pos: Vec<[f64; 3]> = ids.clone().map(|i| self.pos[i]).collect();
-        let rho: Vec<f64> = ids.map(|i| self.rho[i]).collect();
+        let (_, pos, rho) = self.marked(keep);
         Cloud::whole(self.dim, self.spacing, pos, rho)
+    }
+
+    /// The particles `keep` marks, of a whole cloud: their ids, positions
+    /// and support radii, in order.
+    fn marked(&self, keep: &[bool]) -> (Vec<u32>, Vec<[f64; 3]>, Vec<f64>) {
+        assert!(self.is_whole() && keep.len() == self.total, "a mark per particle of a whole cloud");
+        let ids: Vec<u32> = (0..self.total as u32).filter(|&i| keep[i as usize]).collect();
+        let pos = ids.iter().map(|&i| self.pos[i as usize]).collect();
+        let rho = ids.iter().map(|&i| self.rho[i as usize]).collect();
+        (ids, pos, rho)
     }
 
     /// Whether the whole cloud has no particle.

@@ -396,25 +396,38 @@ pub fn widens_outer(dim: usize, weights: crate::scene::Weights, dilatation: f64,
 /// nodes whose nearest particle it owns.
 pub fn reads(c: &Coupled, parts: &Parts, rank: usize, keep: &mut [bool]) {
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
-    let (coords, cloud) = (&c.fe.mesh.coords, &c.mf.cloud);
-    let dist = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let cloud = &c.mf.cloud;
     let mut near = Vec::new();
     let mut mark = |x: &[f64; 3], r: f64| {
         cloud.within(x, r * (1.0 + 1e-6), &mut near);
         near.iter().for_each(|&a| keep[a as usize] = true);
     };
     for &v in c.glue.ov.nodes.iter().filter(|&&v| fe_part.node_part[v as usize] as usize == rank) {
-        let x = &coords[v as usize];
-        let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
-        mark(x, (OUTER_RADIUS * h).max(cloud.rho_max()));
+        mark(&c.fe.mesh.coords[v as usize], (OUTER_RADIUS * patch_h(c, v)).max(cloud.rho_max()));
     }
-    if c.mf.spec.dilatation > crate::scene::AMG_DILATATION {
-        for (x, h) in c.glue.core_nodes() {
-            if mf_part.node_part[cloud.nearest(&x) as usize] as usize == rank {
-                mark(&x, h);
-            }
-        }
+    for (x, h, _) in core_patch_nodes(c).filter(|&(_, _, a)| mf_part.node_part[a as usize] as usize == rank) {
+        mark(&x, h);
     }
+}
+
+/// The distance from FE node v of Ξ to its nearest FE neighbour: the h its
+/// patch's radius is measured in (an own node's row of the graph is kept).
+fn patch_h(c: &Coupled, v: u32) -> f64 {
+    let coords = &c.fe.mesh.coords;
+    let x = &coords[v as usize];
+    let dist = |y: &[f64; 3]| (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>().sqrt();
+    c.fe.graph.row(v as usize).iter().map(|&w| dist(&coords[w as usize])).fold(f64::INFINITY, f64::min)
+}
+
+/// The nodes of the meshfree core that take patches (wide supports only):
+/// each with its h and the particle nearest it, where one lies within ρ_max
+/// (exact on a cut cloud: [`Cloud::nearest_within`]), whose owner builds the
+/// patch.
+fn core_patch_nodes(c: &Coupled) -> impl Iterator<Item = ([f64; 3], f64, u32)> + '_ {
+    let cloud = &c.mf.cloud;
+    let wide = c.mf.spec.dilatation > crate::scene::AMG_DILATATION;
+    let nodes = if wide { c.glue.core_nodes() } else { Vec::new() };
+    nodes.into_iter().filter_map(move |(x, h)| cloud.nearest_within(&x, cloud.rho_max()).map(|a| (x, h, a)))
 }
 
 /// The patches of `"schur_patch"`'s block smoother on A_γ (the sweep's of
@@ -453,7 +466,6 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     let (fe_own, mf_own) = (fe_part.owned_nodes(rank), mf_part.owned_nodes(rank));
     let u_first = layout.u_space_first();
     let coords = &c.fe.mesh.coords;
-    let dist = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
     let mut near = Vec::new();
     // a patch: `rows` and those of the particles within `radius` of x,
     // this rank's and other ranks'; none unless particle `holding` (if
@@ -488,22 +500,15 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
         if !fe_own.contains(&p) {
             continue;
         }
-        let x = &coords[v as usize];
-        // (an own node's row of the graph is kept)
-        let h = c.fe.graph.row(v as usize).iter().map(|&w| dist(x, &coords[w as usize])).fold(f64::INFINITY, f64::min);
+        let (x, h) = (&coords[v as usize], patch_h(c, v));
         let radius =
             if outer && c.glue.ov.alpha_fe[v as usize] == 1.0 && particle_spacing(x) < OUTER_SPACING * h { OUTER_RADIUS * h } else { h };
         out.extend(patch(x, radius, (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect(), None));
     }
-    if c.mf.spec.dilatation > crate::scene::AMG_DILATATION {
-        for (x, h) in c.glue.core_nodes() {
-            let Some(a) = cloud.nearest_within(&x, cloud.rho_max()) else { continue };
-            if mf_own.contains(&(mf_part.new_of_old[a as usize] as usize)) {
-                // (none where the nearest particle is farther than h: a
-                // cloud coarser than the cells, where patches do not pay)
-                out.extend(patch(&x, h, Vec::new(), Some(a)));
-            }
-        }
+    for (x, h, a) in core_patch_nodes(c).filter(|&(_, _, a)| mf_own.contains(&(mf_part.new_of_old[a as usize] as usize))) {
+        // (none where the nearest particle is farther than h: a cloud
+        // coarser than the cells, where patches do not pay)
+        out.extend(patch(&x, h, Vec::new(), Some(a)));
     }
     out
 }
