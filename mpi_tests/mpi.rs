@@ -288,15 +288,17 @@ fn one_and_two_ranks_give_the_same_solution() {
 }
 
 // Requirement (issue 11, item 1): once partitioned, no rank keeps the
-// whole cloud, only the particles it reads, and the answer does not change:
-// 1 = 2 ranks on a coupled scene whose auxiliary space and patches ask
-// which particle is nearest a point. At dilatation 1.6 the 2 ranks keep
-// 1 751 of 2 197 particles each, at most (1 vs 2 ranks 1.6e-11); at 2.2,
-// where the core's nodes take patches too, 2 019 (1.6e-10). The counts
-// are METIS's partition's, which is the same from run to run.
+// whole cloud or the whole mesh, only the particles and cells it reads, and
+// the answer does not change: 1 = 2 ranks on a coupled scene whose
+// auxiliary space and patches ask which particle is nearest a point. At
+// dilatation 1.6 the 2 ranks keep 1 751 of 2 197 particles and 14 373 of
+// 24 192 FE cells each, at most (1 vs 2 ranks 1.6e-11); at 2.2, where the
+// core's nodes take patches too, 2 019 particles and 14 332 cells
+// (1.6e-10). The counts are METIS's partition's, which is the same from
+// run to run.
 #[test]
-fn no_rank_keeps_the_whole_cloud_and_one_and_two_ranks_agree() {
-    for (dilatation, want) in [("1.6", 1751.0), ("2.2", 2019.0)] {
+fn no_rank_keeps_the_whole_cloud_or_mesh_and_one_and_two_ranks_agree() {
+    for (dilatation, particles, cells) in [("1.6", 1751.0, 14373.0), ("2.2", 2019.0, 14332.0)] {
         let dil = format!("meshfree.dilatation={dilatation}");
         let sets = [
             "mesh.cells=[16,16,16]",
@@ -311,9 +313,12 @@ fn no_rank_keeps_the_whole_cloud_and_one_and_two_ranks_agree() {
         let sb = solve(2, "coupled_mms_3d", &b, &sets, &[]);
         assert_eq!((f(&sa, "particles"), f(&sb, "particles")), (2197.0, 2197.0));
         assert_eq!(f(&sa, "particles_kept_max"), 2197.0, "one rank keeps every particle");
-        assert_eq!(f(&sb, "particles_kept_max"), want, "the particles a rank of 2 keeps, at most, at dilatation {dilatation}");
+        assert_eq!(f(&sb, "particles_kept_max"), particles, "the particles a rank of 2 keeps, at most, at dilatation {dilatation}");
+        assert_eq!((f(&sa, "cells"), f(&sb, "cells")), (24192.0, 24192.0));
+        assert_eq!(f(&sa, "cells_kept_max"), 24192.0, "one rank keeps every cell");
+        assert_eq!(f(&sb, "cells_kept_max"), cells, "the FE cells a rank of 2 keeps, at most, at dilatation {dilatation}");
         let d = compare(&a, &b, 1e-9);
-        println!("coupled_mms_3d, dilatation {dilatation}: {want} of 2 197 particles kept on a rank of 2; 1 vs 2 ranks {d:e}");
+        println!("coupled_mms_3d, dilatation {dilatation}: {particles} of 2 197 particles and {cells} of 24 192 cells kept on a rank of 2; 1 vs 2 ranks {d:e}");
     }
 }
 

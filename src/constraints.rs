@@ -56,7 +56,7 @@ pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constrain
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
             any = true;
             for &n in mesh.facet(f) {
-                let x = mesh.coords[n as usize];
+                let x = *mesh.x(n as usize);
                 let u = dc.value.at(scene.exact.as_ref(), &x, |e, p| e.displacement(p, d));
                 for &c in &components {
                     value[n as usize * d + c] = Some(u[c]);
@@ -88,7 +88,7 @@ pub fn held(d: usize, coords: &[[f64; 3]], constrained: &[Constraint], along: &[
 /// Number of rigid-body modes that the constrained dofs leave free: the
 /// rank deficiency of the Gram matrix of the modes on those dofs.
 pub fn free_rigid_modes(mesh: &Mesh, constrained: &[Constraint]) -> usize {
-    free_rigid_modes_at(mesh.dim, &mesh.coords, constrained)
+    free_rigid_modes_at(mesh.dim, mesh.coords(), constrained)
 }
 
 /// [`free_rigid_modes`] for any point set (`Constraint::node` indexes `coords`).

@@ -279,6 +279,8 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
             let said = parts.describe(&problem);
             let reach = post::Reach::new(ctx, &scene, &problem, &parts);
             let kept = problem.keep_own(ctx, &parts, &reach);
+            let cells = problem.fe().filter(|_| ctx.size > 1).map(|f| ctx.max(f.mesh.kept_cells() as f64) as usize);
+            let said = format!("{said}{}", cells.map_or(String::new(), |n| format!("; at most {n} cells kept on a rank")));
             Ok((parts, reach, format!("{said}{}", kept.map_or(String::new(), |n| format!("; at most {n} particles kept on a rank")))))
         },
         |(_, _, said)| said.clone(),

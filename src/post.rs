@@ -160,7 +160,7 @@ fn needed(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts, reach: &Re
         for n in fe_part.owned_nodes(ctx.rank) {
             let v = fe_part.old_of_new[n];
             if ov.alpha_fe[v as usize] < 1.0 && ov.nodes.binary_search(&v).is_ok() {
-                cloud.near(&mesh.coords[v as usize], &mut near);
+                cloud.near(mesh.x(v as usize), &mut near);
                 near.iter().for_each(|&i| mf_need[i as usize] = true);
             }
         }
@@ -442,7 +442,7 @@ fn fe_fields(
         let mut blended = Vec::with_capacity(nodes.len());
         let r: Result<(), Error> = nodes.iter().zip(&u).zip(&alpha).try_for_each(|((&v, ui), &a)| {
             let uii = if a < 1.0 && ov.nodes.binary_search(&v).is_ok() {
-                efg.evaluate(&mesh.coords[v as usize], |i| vals.mf(i), &mut ws)?.0
+                efg.evaluate(mesh.x(v as usize), |i| vals.mf(i), &mut ws)?.0
             } else {
                 *ui
             };
@@ -461,7 +461,7 @@ fn fe_fields(
         Topology::natural(ctx, d, nc, cells, &conn)
     };
     let geometry = {
-        let coords: Vec<[f64; 3]> = nodes.iter().map(|&v| mesh.coords[v as usize]).collect();
+        let coords: Vec<[f64; 3]> = nodes.iter().map(|&v| *mesh.x(v as usize)).collect();
         Field::natural(ctx, "coordinates", "geometry/coordinates", Center::Node, Kind::Vector, nn, &nodes, coords.as_flattened())
     };
     let grid = Grid { name: "fe", topology, geometry, fields };
@@ -579,7 +579,7 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
     let mut err = 0.0f64;
     for (field, b) in ru.chunks(ov.nodes.len().max(1)).enumerate() {
         let pu = llt.solve(b.to_vec());
-        err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(field, &mesh.coords[s as usize])).abs()).fold(err, f64::max);
+        err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(field, mesh.x(s as usize))).abs()).fold(err, f64::max);
     }
     Ok(err)
 }

@@ -12,9 +12,10 @@
 //!   integrated from it at assembly.
 //!
 //! Every rank builds the same problem. Once partitioned, each rank keeps
-//! Ω_I's cell lists and graph of its own nodes only, and the cloud's
-//! particles it reads ([`Problem::keep_own`]); the mesh itself is still
-//! replicated (issue 11).
+//! the cells of Ω_I's mesh it reads (those of its own nodes, and Ξ's), the
+//! cell lists and graph of its own nodes, and the cloud's particles it
+//! reads ([`Problem::keep_own`]), all by natural ids (issue 11: the
+//! discretise stage still makes them whole).
 use std::collections::HashSet;
 
 use crate::constraints::{self, Constraint};
@@ -34,13 +35,14 @@ use crate::Error;
 
 /// The P1 subdomain Ω_I.
 pub struct FeDomain {
+    /// The mesh, cut to the cells this rank reads once partitioned
+    /// ([`FeDomain::keep_own`]).
     pub mesh: Mesh,
+    /// The cells around each node, and the nodes sharing a cell (the
+    /// pattern of K_I and METIS's graph): once partitioned, the rows of
+    /// this rank's nodes only.
     pub node_cells: Csr,
-    /// Nodes sharing a cell (the pattern of K_I and METIS's graph).
     pub graph: Csr,
-    /// `Some(rank)` once `node_cells` and `graph` keep the rows of this
-    /// rank's nodes only ([`FeDomain::keep_own_rows`]).
-    pub own_rows: Option<usize>,
     /// Dirichlet constraints (natural node ids).
     pub constraints: Vec<Constraint>,
     /// The body's default material, and each cell's.
@@ -54,20 +56,36 @@ impl FeDomain {
     /// What holds the body: the Dirichlet constraints and the springs'
     /// components, and the nodes that normal springs hold along a direction.
     pub fn held(&self) -> (Vec<Constraint>, Vec<(u32, [f64; 3])>) {
-        assert!(self.own_rows.is_none(), "the springs' facets are all read, before the rows are cut to a rank's own");
+        assert!(self.mesh.is_whole(), "the springs' facets are all read, before the mesh is cut to a rank's own");
         let (mut h, along) = crate::springs::held_fe(&self.mesh, &self.node_cells, &self.springs);
         h.extend_from_slice(&self.constraints);
         (h, along)
     }
 
-    /// Once partitioned, keeps the node → cell lists and the graph of this
-    /// rank's nodes only. Assembly reads no others: K_I's rows are its own
-    /// nodes', and a boundary facet it integrates has a node of its own.
-    pub fn keep_own_rows(&mut self, part: &Partition, rank: usize) {
+    /// Once partitioned, keeps the cells this rank reads and their nodes
+    /// ([`Mesh::cut`]), and the node → cell lists and the graph of its own
+    /// nodes only. Assembly reads the cells of its own nodes (K_I's rows
+    /// are theirs) and the boundary facets with a node of its own; the
+    /// glue reads every cell of Ξ (`band`: M, the band's h and diameter
+    /// are integrated on every rank) and the post-process the cells it
+    /// owns, all among them.
+    pub fn keep_own(&mut self, part: &Partition, rank: usize, band: &[u32]) {
         let own = |v: usize| part.node_part[v] as usize == rank;
+        let mesh = &self.mesh;
+        let mut cells = vec![false; mesh.n_cells()];
+        for v in (0..mesh.n_nodes()).filter(|&v| own(v)) {
+            self.node_cells.row(v).iter().for_each(|&c| cells[c as usize] = true);
+        }
+        band.iter().for_each(|&c| cells[c as usize] = true);
+        // (a facet may outlive its cell where the core was cut out:
+        // coupling::reduce keeps the facets whose nodes stay)
+        let mut nodes = vec![false; mesh.n_nodes()];
+        for f in (0..mesh.n_facets()).filter(|&f| mesh.facet(f).iter().any(|&v| own(v as usize))) {
+            mesh.facet(f).iter().for_each(|&v| nodes[v as usize] = true);
+        }
+        self.mesh = mesh.cut(&cells, &nodes);
         self.node_cells = self.node_cells.keep_rows(own);
         self.graph = self.graph.keep_rows(own);
-        self.own_rows = Some(rank);
     }
 }
 
@@ -184,14 +202,14 @@ impl Glue {
             for (i, &a) in cell.iter().enumerate() {
                 in_omega_i[a as usize] |= kept;
                 for &b in &cell[i + 1..] {
-                    let (xa, xb) = (&self.boxed.coords[a as usize], &self.boxed.coords[b as usize]);
+                    let (xa, xb) = (self.boxed.x(a as usize), self.boxed.x(b as usize));
                     let d = (0..3).map(|j| (xa[j] - xb[j]).powi(2)).sum::<f64>().sqrt();
                     h[a as usize] = h[a as usize].min(d);
                     h[b as usize] = h[b as usize].min(d);
                 }
             }
         }
-        (0..n).filter(|&v| !in_omega_i[v]).map(|v| (self.boxed.coords[v], h[v])).collect()
+        (0..n).filter(|&v| !in_omega_i[v]).map(|v| (*self.boxed.x(v), h[v])).collect()
     }
 
     /// α_II = 1 − α_I (1 without weighting).
@@ -244,8 +262,9 @@ impl Problem {
             Problem::Coupled(c) => Some(&c.fe),
         }
     }
-    /// Once partitioned over more than one rank: Ω_I keeps the rows of this
-    /// rank's nodes only (see [`FeDomain::keep_own_rows`]), and the cloud
+    /// Once partitioned over more than one rank: Ω_I keeps the cells this
+    /// rank reads and the rows of its own nodes ([`FeDomain::keep_own`]),
+    /// and the cloud
     /// the particles this rank reads (`particles_read`). `reach`
     /// is where the post-process will look, planned on the whole cloud.
     /// Collective; gives the most particles a rank keeps (None without a
@@ -264,13 +283,13 @@ impl Problem {
             mf.cloud = mf.cloud.cut(&keep);
             ctx.max(mf.cloud.kept_len() as f64) as usize
         });
-        let fe = match self {
-            Problem::Fe(f) => Some(f),
-            Problem::Mf(_) => None,
-            Problem::Coupled(c) => Some(&mut c.fe),
+        let (fe, band) = match self {
+            Problem::Fe(f) => (Some(f), &[][..]),
+            Problem::Mf(_) => (None, &[][..]),
+            Problem::Coupled(c) => (Some(&mut c.fe), &c.glue.ov.cells[..]),
         };
         if let (Some(fe), Some(part)) = (fe, parts.fe.as_ref()) {
-            fe.keep_own_rows(part, ctx.rank);
+            fe.keep_own(part, ctx.rank, band);
         }
         kept
     }
@@ -357,7 +376,7 @@ pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
             _ => {
                 let fe = fe_domain(scene, build_mesh(scene)?, scene)?;
                 let (held, along) = fe.held();
-                constraints::held(fe.mesh.dim, &fe.mesh.coords, &held, &along)?;
+                constraints::held(fe.mesh.dim, fe.mesh.coords(), &held, &along)?;
                 Problem::Fe(fe)
             }
         })
@@ -371,7 +390,7 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
         MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
         MeshSpec::Gmsh { file } => {
             let m = mesh::read_gmsh(file)?;
-            scene.check_expressions_at(m.dim, &m.coords)?;
+            scene.check_expressions_at(m.dim, m.coords())?;
             m
         }
     };
@@ -436,7 +455,7 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     // a boundary the mesh no longer has (inside a meshfree box) has its springs on the MLS side
     let springs =
         bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();
-    Ok(FeDomain { mesh, node_cells, graph, own_rows: None, constraints, material: scene.material, materials, springs })
+    Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs })
 }
 
 /// Whether face f (as `FACES`) of the box `min..max` lies on the same face
@@ -612,7 +631,7 @@ fn coupled(scene: &Scene) -> Result<Coupled, Error> {
     let neumann = scene.neumann.iter().filter_map(|c| face_of(&c.boundary).map(|f| (f, c.traction.clone()))).collect();
     let springs: Vec<_> = scene.springs.iter().filter_map(|s| face_of(&s.boundary).map(|f| (f, s.on_axis(f / 2)))).collect();
     // the FE and the meshfree side's held dofs together hold the body (Ξ glues them)
-    let mut coords = fe.mesh.coords.clone();
+    let mut coords = fe.mesh.coords().to_vec();
     let (mut held, along) = fe.held();
     let n = coords.len() as u32;
     coords.extend_from_slice(cloud.positions());
@@ -687,10 +706,10 @@ fn check_conditions_kept(
             }
             let on_face = face.is_some_and(|face| {
                 let (k, at) = (face / 2, if face % 2 == 0 { min[face / 2] } else { max[face / 2] });
-                nodes.iter().all(|&v| (full.coords[v as usize][k] - at).abs() <= tol)
+                nodes.iter().all(|&v| (full.x(v as usize)[k] - at).abs() <= tol)
             });
             if !on_face {
-                let at = full.coords[nodes[0] as usize];
+                let at = *full.x(nodes[0] as usize);
                 return Err(coupling::CouplingError::ConditionInCore { key, boundary: name.clone(), at }.into());
             }
         }
@@ -711,7 +730,7 @@ fn check_particles_held(full: &Mesh, inner: &[u32], inner_at: &Locator, cloud: &
     for &c in inner {
         for &v in full.cell(c as usize) {
             if !std::mem::replace(&mut seen[v as usize], true) {
-                cloud.near(&full.coords[v as usize], &mut ids);
+                cloud.near(full.x(v as usize), &mut ids);
                 for &i in &ids {
                     held[i as usize] = true;
                 }
@@ -863,7 +882,7 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
             g.ov.nodes
                 .iter()
                 .map(|&s| {
-                    m.cloud.reaching(&f.mesh.coords[s as usize], h, &mut near);
+                    m.cloud.reaching(f.mesh.x(s as usize), h, &mut near);
                     near.len()
                 })
                 .sum();

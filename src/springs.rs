@@ -45,12 +45,12 @@ impl Spring {
 /// The measure of facet f (a length in 2D, an area in 3D).
 pub fn facet_measure(mesh: &Mesh, f: usize) -> f64 {
     let n = mesh.facet(f);
-    let x0 = mesh.coords[n[0] as usize];
-    let t = crate::mesh::sub(mesh.coords[n[1] as usize], x0);
+    let x0 = *mesh.x(n[0] as usize);
+    let t = crate::mesh::sub(*mesh.x(n[1] as usize), x0);
     if mesh.dim == 2 {
         crate::mesh::dot(t, t).sqrt()
     } else {
-        let c = crate::mesh::cross(t, crate::mesh::sub(mesh.coords[n[2] as usize], x0));
+        let c = crate::mesh::cross(t, crate::mesh::sub(*mesh.x(n[2] as usize), x0));
         0.5 * crate::mesh::dot(c, c).sqrt()
     }
 }
@@ -85,7 +85,7 @@ pub fn add_fe(
                 let mut x = [0.0; 3];
                 for (a, &n) in nodes.iter().enumerate() {
                     for k in 0..3 {
-                        x[k] += l[a] * mesh.coords[n as usize][k];
+                        x[k] += l[a] * mesh.x(n as usize)[k];
                     }
                 }
                 let w = wq * area * weight(&x);

@@ -28,13 +28,13 @@ fn the_band_is_element_aligned_and_alpha_ramps_across_it() {
     let h = 0.125;
     assert!((area(&mut ov.cells.iter().map(|&c| c as usize)) - 20.0 * h * h).abs() < 1e-12, "band: 8h×4h less the 6h×2h core");
     assert!((area(&mut (0..m.n_cells()).filter(|&c| ov.removed[c])) - 12.0 * h * h).abs() < 1e-12, "core removed");
-    for (v, x) in m.coords.iter().enumerate() {
+    for (v, x) in m.coords().iter().enumerate() {
         let strictly_in = x[0] > 0.5 + 1e-9 && x[0] < 1.5 - 1e-9 && x[1] > 0.25 + 1e-9 && x[1] < 0.75 - 1e-9;
         let want = if strictly_in { 0.0 } else { 1.0 };
         assert!((ov.alpha_fe[v] - want).abs() < 1e-15, "α_I at {x:?}: {}", ov.alpha_fe[v]);
     }
     let ov2 = overlap(&m, &nc, min, max, 2).unwrap();
-    let mid = m.coords.iter().position(|x| (x[0] - 1.0).abs() < 1e-12 && (x[1] - 0.375).abs() < 1e-12).unwrap();
+    let mid = m.coords().iter().position(|x| (x[0] - 1.0).abs() < 1e-12 && (x[1] - 0.375).abs() < 1e-12).unwrap();
     assert!((ov2.alpha_fe[mid] - 0.5).abs() < 1e-15, "halfway across a two-layer band");
     let e = overlap(&m, &nc, [0.51, 0.26, 0.0], [0.6, 0.3, 0.0], 1).unwrap_err().to_string();
     assert!(e.contains("empty"), "{e}");
@@ -57,7 +57,7 @@ fn the_transfer_operator_reproduces_constants_and_linear_fields() {
                 let g = |x: &[f64; 3]| if field == 0 { 1.0 } else { 0.3 + 2.0 * x[field - 1] };
                 let u: Vec<f64> = cloud.positions().iter().map(g).collect();
                 let pu = transfer(&mm, &r, &u).unwrap();
-                let err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - g(&m.coords[s as usize])).abs()).fold(0.0, f64::max);
+                let err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - g(m.x(s as usize))).abs()).fold(0.0, f64::max);
                 println!("{dim}D {placement:?} field {field}: max π error {err:e}");
                 assert!(err < 1e-12, "{dim}D {placement:?} field {field}: π error {err:e}");
             }

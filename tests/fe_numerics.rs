@@ -203,7 +203,7 @@ fn rigid_modes_left_free_by_the_constraints() {
     assert_eq!(free_rigid_modes_along(2, &sq, &[], &along[..1]), 2);
     // the directions reproduce the components: e_x at every node = comp 0
     let ex: Vec<(u32, [f64; 3])> = left.iter().map(|&n| (n, [1.0, 0.0, 0.0])).collect();
-    assert_eq!(free_rigid_modes_along(2, &m2.coords, &[], &ex), 1);
+    assert_eq!(free_rigid_modes_along(2, m2.coords(), &[], &ex), 1);
 }
 
 #[test]

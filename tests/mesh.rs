@@ -12,7 +12,7 @@ fn measure(m: &Mesh) -> (f64, Vec<f64>) {
     }
     let mut area = vec![0.0; m.boundary_names.len()];
     for f in 0..m.n_facets() {
-        let p: Vec<[f64; 3]> = m.facet(f).iter().map(|&n| m.coords[n as usize]).collect();
+        let p: Vec<[f64; 3]> = m.facet(f).iter().map(|&n| *m.x(n as usize)).collect();
         let a = if m.dim == 2 {
             let t = [p[1][0] - p[0][0], p[1][1] - p[0][1], 0.0];
             (t[0] * t[0] + t[1] * t[1]).sqrt()
@@ -77,7 +77,7 @@ fn a_ranks_own_rows_are_the_whole_lists_rows_and_orient_its_facets() {
     // with one own node (its first or not) still finds its cell
     let m = box_mesh([0.0; 3], [1.0; 3], &[3, 2, 2]);
     let (nc, ng) = (m.node_cells(), m.node_graph(&m.node_cells()));
-    let own = |v: usize| m.coords[v][0] > 0.5;
+    let own = |v: usize| m.x(v)[0] > 0.5;
     let (nc_own, ng_own) = (m.node_cells_where(own), m.node_graph(&m.node_cells_where(own)));
     assert_eq!(ng.keep_rows(own).idx, ng_own.idx);
     assert_eq!(nc.keep_rows(own).ptr, nc_own.ptr);
@@ -99,6 +99,49 @@ fn a_ranks_own_rows_are_the_whole_lists_rows_and_orient_its_facets() {
         assert_eq!(m.facet_normal(f, &nc_own), m.facet_normal(f, &nc), "facet {f}");
     }
     assert!(not_first > 0, "some facet's first node is another rank's");
+}
+
+#[test]
+fn a_cut_mesh_keeps_natural_ids_the_cells_it_was_given_and_their_facets() {
+    // a rank's cut: the cells of its own nodes and one more, by natural
+    // ids; their nodes and cells read as in the whole mesh, the lists of its
+    // own nodes made on the cut are the whole mesh's rows, and the facets it
+    // keeps are the whole mesh's with all their nodes kept
+    let m = box_mesh([0.0; 3], [1.0; 3], &[3, 2, 2]);
+    let nc = m.node_cells();
+    let own = |v: usize| m.x(v)[0] > 0.5;
+    let mut cells = vec![false; m.n_cells()];
+    (0..m.n_nodes()).filter(|&v| own(v)).for_each(|v| nc.row(v).iter().for_each(|&c| cells[c as usize] = true));
+    let extra = (0..m.n_cells()).find(|&c| !cells[c]).expect("a cell away from the own nodes");
+    cells[extra] = true;
+    let cut = m.cut(&cells, &vec![false; m.n_nodes()]);
+    assert!(!cut.is_whole() && m.is_whole());
+    assert_eq!((cut.n_nodes(), cut.n_cells()), (m.n_nodes(), m.n_cells()), "the whole mesh's counts");
+    let ids: Vec<usize> = cut.cell_ids().collect();
+    assert_eq!(ids, (0..m.n_cells()).filter(|&c| cells[c]).collect::<Vec<_>>());
+    for &c in &ids {
+        assert_eq!(cut.cell(c), m.cell(c), "cell {c}");
+        cut.cell(c).iter().for_each(|&v| assert_eq!(cut.x(v as usize), m.x(v as usize), "node {v}"));
+    }
+    let nodes: Vec<usize> = cut.node_ids().collect();
+    assert!(nodes.len() < m.n_nodes() && nodes.iter().all(|&v| ids.iter().any(|&c| m.cell(c).contains(&(v as u32)))));
+    let nc_cut = cut.node_cells_where(own);
+    for v in (0..m.n_nodes()).filter(|&v| own(v)) {
+        assert_eq!(nc_cut.row(v), nc.row(v), "node {v}");
+    }
+    let kept = |f: usize| m.facet(f).iter().all(|v| nodes.contains(&(*v as usize)));
+    let facets: Vec<&[u32]> = (0..m.n_facets()).filter(|&f| kept(f)).map(|f| m.facet(f)).collect();
+    assert_eq!((0..cut.n_facets()).map(|f| cut.facet(f)).collect::<Vec<_>>(), facets);
+    assert!(cut.n_facets() < m.n_facets() && cut.n_facets() > 0);
+}
+
+#[test]
+#[should_panic(expected = "is not kept on this rank")]
+fn a_cut_mesh_refuses_a_cell_it_does_not_keep() {
+    let m = box_mesh([0.0; 3], [1.0; 3], &[2, 2, 2]);
+    let mut cells = vec![false; m.n_cells()];
+    cells[0] = true;
+    let _ = m.cut(&cells, &vec![false; m.n_nodes()]).cell(1);
 }
 
 #[test]

@@ -216,7 +216,7 @@ pub fn assemble_loads(
             let nodes = mesh.facet(f);
             let mut x = [[0.0; 3]; 4];
             for (a, &n) in nodes.iter().enumerate() {
-                x[a] = mesh.coords[n as usize];
+                x[a] = *mesh.x(n as usize);
             }
             let area = crate::springs::facet_measure(mesh, f);
             let normal = if nm.traction == Data::Exact { mesh.facet_normal(f, node_cells) } else { [0.0; 3] };

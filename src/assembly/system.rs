@@ -224,7 +224,7 @@ fn held_dofs<'a>(fe: &'a FeDomain, part: &'a Partition, layout: &'a BlockLayout)
 pub fn owned_positions(problem: &Problem, parts: &Parts, layout: &BlockLayout) -> Vec<[f64; 3]> {
     let mut p = Vec::with_capacity(layout.local_rows() / layout.dim);
     if let (Some(fe), Some(part)) = (problem.fe(), parts.fe.as_ref()) {
-        p.extend(part.owned_nodes(layout.rank).map(|n| fe.mesh.coords[part.old_of_new[n] as usize]));
+        p.extend(part.owned_nodes(layout.rank).map(|n| *fe.mesh.x(part.old_of_new[n] as usize)));
     }
     if let (Some(mf), Some(part)) = (problem.mf(), parts.mf.as_ref()) {
         p.extend(part.owned_nodes(layout.rank).map(|n| *mf.cloud.x(part.old_of_new[n])));
@@ -355,7 +355,7 @@ fn glue_block(
     // a zone across Ξ: E at each band node, over the material's (a zone's
     // material is on both sides; zones and meshfree.E exclude each other)
     let materials = scene.materials();
-    let of_node: Vec<f64> = ov.nodes.iter().map(|&v| materials.at(&mesh.coords[v as usize], d).young / c.fe.material.young).collect();
+    let of_node: Vec<f64> = ov.nodes.iter().map(|&v| materials.at(mesh.x(v as usize), d).young / c.fe.material.young).collect();
     let mut stiffness = vec![1.0; lumped.len()];
     for (k, &f) in of_node.iter().enumerate() {
         for i in 0..d {

@@ -75,7 +75,7 @@ pub fn overlap_of_boxes(mesh: &Mesh, node_cells: &Csr, boxes: &[([f64; 3], [f64;
     let d = mesh.dim;
     let n = mesh.n_nodes();
     let inner: Vec<bool> = (0..mesh.n_cells())
-        .map(|c| boxes.iter().any(|(min, max)| mesh.cell(c).iter().all(|&v| inside(&mesh.coords[v as usize], min, max, d))))
+        .map(|c| boxes.iter().any(|(min, max)| mesh.cell(c).iter().all(|&v| inside(mesh.x(v as usize), min, max, d))))
         .collect();
     // node layer: 0 on nodes touched by an outside cell, then one more per cell layer
     let mut layer = vec![usize::MAX; n];
@@ -161,7 +161,7 @@ pub fn reduce(mesh: &Mesh, removed: &[bool]) -> Mesh {
     let map = kept_nodes(mesh, removed);
     let mut coords = vec![[0.0; 3]; map.iter().filter(|&&m| m != u32::MAX).count()];
     for (v, &m) in map.iter().enumerate().filter(|(_, &m)| m != u32::MAX) {
-        coords[m as usize] = mesh.coords[v];
+        coords[m as usize] = *mesh.x(v);
     }
     let mut cells = Vec::new();
     let mut cell_groups = Vec::new();
@@ -178,7 +178,10 @@ pub fn reduce(mesh: &Mesh, removed: &[bool]) -> Mesh {
         }
     }
     let (boundary_names, group_names) = (mesh.boundary_names.clone(), mesh.group_names.clone());
-    Mesh { dim: mesh.dim, coords, cells, facets, facet_tags, boundary_names, cell_groups, group_names }
+    let mut m = Mesh::new(mesh.dim, coords, cells);
+    (m.facets, m.facet_tags, m.boundary_names, m.cell_groups, m.group_names) =
+        (facets, facet_tags, boundary_names, cell_groups, group_names);
+    m
 }
 
 /// The center of a cell's nodes and the largest distance from it to a node
@@ -223,7 +226,7 @@ pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
     let (mut pairs, mut near) = (Vec::new(), Vec::new());
     for (k, &s) in ov.nodes.iter().enumerate() {
         let mine = &cells_of[ptr[k]..ptr[k + 1]];
-        let xs = &mesh.coords[s as usize];
+        let xs = mesh.x(s as usize);
         let reach = node_reach(xs, mine.iter().map(|&i| balls[i as usize]), rho);
         cloud.within(xs, reach * (1.0 + 1e-12), &mut near);
         near.retain(|&a| {
@@ -252,7 +255,7 @@ pub fn reads(mesh: &Mesh, node_cells: &Csr, ov: &Overlap, fe: &Partition, me: us
         near.iter().for_each(|&a| keep[a as usize] = true);
     }
     for &s in ov.nodes.iter().filter(|&&s| fe.node_part[s as usize] as usize == me) {
-        let xs = &mesh.coords[s as usize];
+        let xs = mesh.x(s as usize);
         let balls = node_cells.row(s as usize).iter().filter(|c| ov.cells.binary_search(c).is_ok()).map(|&c| cell_ball(mesh, c, &mut x));
         let reach = node_reach(xs, balls, cloud.rho_max());
         cloud.within(xs, reach * (1.0 + 1e-9), &mut near);
@@ -381,8 +384,8 @@ pub fn band_diameter(mesh: &Mesh, ov: &Overlap) -> f64 {
     let mut hi = [f64::NEG_INFINITY; 3];
     for &s in &ov.nodes {
         for k in 0..mesh.dim {
-            lo[k] = lo[k].min(mesh.coords[s as usize][k]);
-            hi[k] = hi[k].max(mesh.coords[s as usize][k]);
+            lo[k] = lo[k].min(mesh.x(s as usize)[k]);
+            hi[k] = hi[k].max(mesh.x(s as usize)[k]);
         }
     }
     (0..mesh.dim).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
@@ -493,7 +496,7 @@ pub fn for_each_r_nodal<'a>(
     let mut ws = Workspace::default();
     let mut phi = Vec::new();
     for (k, &s) in nodes {
-        efg.shape_values(&mesh.coords[s as usize], &mut ws, &mut phi)?;
+        efg.shape_values(mesh.x(s as usize), &mut ws, &mut phi)?;
         for &(a, v) in &phi {
             f(k, a, w[k] * v);
         }

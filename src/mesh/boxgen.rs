@@ -81,5 +81,5 @@ pub fn box_mesh(min: [f64; 3], max: [f64; 3], cells: &[usize]) -> Mesh {
             }
         }
     }
-    Mesh { dim, coords, cells: cellv, facets, facet_tags: tags, boundary_names: names, cell_groups: Vec::new(), group_names: Vec::new() }
+    Mesh { facets, facet_tags: tags, boundary_names: names, ..Mesh::new(dim, coords, cellv) }
 }

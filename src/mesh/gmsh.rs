@@ -226,7 +226,7 @@ impl Raw {
         if group_names.is_empty() {
             cell_groups.clear();
         }
-        Ok(Mesh { dim: dim.max(2), coords, cells, facets, facet_tags, boundary_names, cell_groups, group_names })
+        Ok(Mesh { facets, facet_tags, boundary_names, cell_groups, group_names, ..Mesh::new(dim.max(2), coords, cells) })
     }
 }
 

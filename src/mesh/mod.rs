@@ -1,9 +1,10 @@
 //! The FE mesh T_h: conforming P1 simplices (triangles in 2D, tetrahedra in
 //! 3D) with named boundary facets.
 //!
-//! Meshes are replicated on every rank (each rank assembles only the cells it
-//! owns; see `partition`). Coordinates always carry three components, z = 0
-//! in 2D, so output and XDMF treat both dimensions alike.
+//! Every rank makes the whole mesh; once partitioned, each keeps the cells
+//! it reads and their nodes ([`Mesh::cut`]), by natural ids. Coordinates
+//! always carry three components, z = 0 in 2D, so output and XDMF treat
+//! both dimensions alike.
 mod boxgen;
 mod gmsh;
 
@@ -29,22 +30,42 @@ pub enum MeshError {
     Degenerate { cell: usize, volume: f64 },
 }
 
-/// A simplicial mesh with named boundary parts.
+/// A simplicial mesh with named boundary parts, its nodes and cells by
+/// natural id (their place in the whole mesh). A mesh is whole until
+/// [`Mesh::cut`] keeps, on one rank, the cells that rank reads
+/// (`Problem::cells_read` says which) and their nodes; [`Mesh::x`] and
+/// [`Mesh::cell`] then panic on a node or cell not kept, and
+/// [`Mesh::cell_ids`] lists the kept cells.
 #[derive(Clone, Debug)]
 pub struct Mesh {
     pub dim: usize,
-    pub coords: Vec<[f64; 3]>,
-    /// `dim + 1` node ids per cell.
-    pub cells: Vec<u32>,
-    /// `dim` node ids per boundary facet.
+    /// The kept nodes' coordinates, in natural order.
+    coords: Vec<[f64; 3]>,
+    /// `dim + 1` natural node ids per kept cell, in natural order.
+    cells: Vec<u32>,
+    /// What a cut keeps (`None` while whole).
+    kept: Option<Box<Kept>>,
+    /// `dim` node ids per boundary facet (of a cut mesh: those whose nodes
+    /// it keeps).
     pub facets: Vec<u32>,
     /// Index into `boundary_names` of each facet.
     pub facet_tags: Vec<u32>,
     pub boundary_names: Vec<String>,
     /// Index into `group_names` of each cell's physical group (Gmsh), or
-    /// `u32::MAX`; empty for a mesh without groups (a box).
+    /// `u32::MAX`, by natural cell id (not cut); empty for a mesh without
+    /// groups (a box).
     pub cell_groups: Vec<u32>,
     pub group_names: Vec<String>,
+}
+
+/// The nodes and cells a cut mesh keeps: the natural id of each kept one,
+/// and each natural id's place among them (`u32::MAX`: not kept).
+#[derive(Clone, Debug)]
+struct Kept {
+    node_ids: Vec<u32>,
+    local_node: Vec<u32>,
+    cell_ids: Vec<u32>,
+    local_cell: Vec<u32>,
 }
 
 /// Compressed rows: the entries of row i are `idx[ptr[i]..ptr[i+1]]`.
@@ -77,18 +98,126 @@ impl Csr {
 }
 
 impl Mesh {
+    /// A whole mesh of `coords` and `cells` (`dim + 1` node ids each),
+    /// without facets or groups.
+    pub fn new(dim: usize, coords: Vec<[f64; 3]>, cells: Vec<u32>) -> Mesh {
+        Mesh {
+            dim,
+            coords,
+            cells,
+            kept: None,
+            facets: Vec::new(),
+            facet_tags: Vec::new(),
+            boundary_names: Vec::new(),
+            cell_groups: Vec::new(),
+            group_names: Vec::new(),
+        }
+    }
+
+    /// The nodes of the whole mesh.
     pub fn n_nodes(&self) -> usize {
-        self.coords.len()
+        self.kept.as_ref().map_or(self.coords.len(), |k| k.local_node.len())
     }
     pub fn nodes_per_cell(&self) -> usize {
         self.dim + 1
     }
+    /// The cells of the whole mesh.
     pub fn n_cells(&self) -> usize {
-        self.cells.len() / self.nodes_per_cell()
+        self.kept.as_ref().map_or(self.cells.len() / self.nodes_per_cell(), |k| k.local_cell.len())
     }
+    /// Whether the mesh is whole (not [`Mesh::cut`]).
+    pub fn is_whole(&self) -> bool {
+        self.kept.is_none()
+    }
+
+    /// The natural node ids of cell c (natural id; it must be kept).
+    #[inline]
     pub fn cell(&self, c: usize) -> &[u32] {
         let k = self.nodes_per_cell();
-        &self.cells[c * k..(c + 1) * k]
+        let l = match &self.kept {
+            None => c,
+            Some(kept) => match kept.local_cell[c] {
+                u32::MAX => panic!("cell {c} is not kept on this rank (Problem::cells_read)"),
+                l => l as usize,
+            },
+        };
+        &self.cells[l * k..(l + 1) * k]
+    }
+
+    /// The position of node n (natural id; it must be kept).
+    #[inline]
+    pub fn x(&self, n: usize) -> &[f64; 3] {
+        match &self.kept {
+            None => &self.coords[n],
+            Some(kept) => match kept.local_node[n] {
+                u32::MAX => panic!("node {n} is not kept on this rank (Problem::cells_read)"),
+                l => &self.coords[l as usize],
+            },
+        }
+    }
+
+    /// Every node's position, in natural order: a whole mesh only.
+    pub fn coords(&self) -> &[[f64; 3]] {
+        assert!(self.is_whole(), "all the nodes of a mesh cut to a rank's own");
+        &self.coords
+    }
+
+    /// The cells kept (all of a whole mesh).
+    pub fn kept_cells(&self) -> usize {
+        self.cells.len() / self.nodes_per_cell()
+    }
+
+    /// The kept cells' natural ids, in order (all of a whole mesh).
+    pub fn cell_ids(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.kept_cells()).map(move |l| self.kept.as_ref().map_or(l, |k| k.cell_ids[l] as usize))
+    }
+
+    /// The kept nodes' natural ids, in order (all of a whole mesh).
+    pub fn node_ids(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.coords.len()).map(move |l| self.kept.as_ref().map_or(l, |k| k.node_ids[l] as usize))
+    }
+
+    /// The cells marked in `cells` (natural ids, a flag per cell of the
+    /// whole mesh), their nodes and the nodes marked in `nodes` (a flag per
+    /// node), by natural ids; the facets whose nodes it keeps. The mesh
+    /// must be whole.
+    pub fn cut(&self, cells: &[bool], nodes: &[bool]) -> Mesh {
+        assert!(
+            self.is_whole() && cells.len() == self.n_cells() && nodes.len() == self.n_nodes(),
+            "a whole mesh, a flag per cell and node"
+        );
+        let mut node_kept = nodes.to_vec();
+        let (mut kept_cells, mut cell_ids) = (Vec::new(), Vec::new());
+        let mut local_cell = vec![u32::MAX; self.n_cells()];
+        for c in (0..self.n_cells()).filter(|&c| cells[c]) {
+            local_cell[c] = cell_ids.len() as u32;
+            cell_ids.push(c as u32);
+            kept_cells.extend_from_slice(self.cell(c));
+            self.cell(c).iter().for_each(|&v| node_kept[v as usize] = true);
+        }
+        let (mut coords, mut node_ids) = (Vec::new(), Vec::new());
+        let mut local_node = vec![u32::MAX; self.n_nodes()];
+        for v in (0..self.n_nodes()).filter(|&v| node_kept[v]) {
+            local_node[v] = node_ids.len() as u32;
+            node_ids.push(v as u32);
+            coords.push(self.coords[v]);
+        }
+        let (mut facets, mut facet_tags) = (Vec::new(), Vec::new());
+        for f in (0..self.n_facets()).filter(|&f| self.facet(f).iter().all(|&v| node_kept[v as usize])) {
+            facets.extend_from_slice(self.facet(f));
+            facet_tags.push(self.facet_tags[f]);
+        }
+        Mesh {
+            dim: self.dim,
+            coords,
+            cells: kept_cells,
+            kept: Some(Box::new(Kept { node_ids, local_node, cell_ids, local_cell })),
+            facets,
+            facet_tags,
+            boundary_names: self.boundary_names.clone(),
+            cell_groups: self.cell_groups.clone(),
+            group_names: self.group_names.clone(),
+        }
     }
     pub fn n_facets(&self) -> usize {
         self.facet_tags.len()
@@ -113,7 +242,7 @@ impl Mesh {
     /// Node coordinates of cell c, as `dim + 1` points.
     pub fn cell_coords(&self, c: usize, out: &mut [[f64; 3]; 4]) {
         for (k, &n) in self.cell(c).iter().enumerate() {
-            out[k] = self.coords[n as usize];
+            out[k] = *self.x(n as usize);
         }
     }
 
@@ -136,7 +265,7 @@ impl Mesh {
         }
         let mut fill = ptr.clone();
         let mut idx = vec![0u32; ptr[self.n_nodes()]];
-        for (c, nodes) in self.cells.chunks_exact(k).enumerate() {
+        for (c, nodes) in self.cell_ids().zip(self.cells.chunks_exact(k)) {
             for &n in nodes.iter().filter(|&&n| kept[n as usize]) {
                 idx[fill[n as usize]] = c as u32;
                 fill[n as usize] += 1;
@@ -176,7 +305,7 @@ impl Mesh {
     /// that holds it.
     pub fn facet_normal(&self, f: usize, node_cells: &Csr) -> [f64; 3] {
         let nodes = self.facet(f);
-        let p: Vec<[f64; 3]> = nodes.iter().map(|&n| self.coords[n as usize]).collect();
+        let p: Vec<[f64; 3]> = nodes.iter().map(|&n| *self.x(n as usize)).collect();
         let mut nrm = if self.dim == 2 {
             let t = sub(p[1], p[0]);
             [t[1], -t[0], 0.0]
@@ -189,7 +318,7 @@ impl Mesh {
         let cell = nodes.iter().find_map(|&n| node_cells.row(n as usize).iter().copied().find(|&c| holds(c)));
         if let Some(c) = cell {
             let inner = self.cell(c as usize).iter().find(|n| !nodes.contains(n)).copied().expect("a cell has one node off each facet");
-            if dot(nrm, sub(self.coords[inner as usize], p[0])) > 0.0 {
+            if dot(nrm, sub(*self.x(inner as usize), p[0])) > 0.0 {
                 nrm = [-nrm[0], -nrm[1], -nrm[2]];
             }
         }
@@ -197,7 +326,6 @@ impl Mesh {
         [nrm[0] / l, nrm[1] / l, nrm[2] / l]
     }
 
-    /// Bounding box (min, max).
     /// The name of cell c's physical group, if it has one.
     pub fn group_of(&self, c: usize) -> Option<&str> {
         self.cell_groups.get(c).and_then(|&g| self.group_names.get(g as usize)).map(|s| s.as_str())
@@ -209,13 +337,13 @@ impl Mesh {
         let mut x = [0.0; 3];
         for &n in nodes {
             for k in 0..3 {
-                x[k] += self.coords[n as usize][k] / nodes.len() as f64;
+                x[k] += self.x(n as usize)[k] / nodes.len() as f64;
             }
         }
         x
     }
 
-    /// The box that holds every node.
+    /// The box that holds every kept node.
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];

@@ -333,7 +333,7 @@ mod tests {
             on_boundary(&m, &nc, c, &l)
         };
         // a node of the hole's arc, a point on an edge x = 0, a point inside
-        let arc = m.coords.iter().copied().find(|x| (x[0].hypot(x[1]) - 1.0).abs() < 1e-9 && x[0] > 0.3 && x[1] > 0.3).unwrap();
+        let arc = m.coords().iter().copied().find(|x| (x[0].hypot(x[1]) - 1.0).abs() < 1e-9 && x[0] > 0.3 && x[1] > 0.3).unwrap();
         assert!(boundary(arc), "{arc:?} on the hole");
         assert!(boundary([0.0, 5.0, 0.0]), "on x = 0");
         assert!(!boundary([5.0, 5.0, 0.0]), "inside");

@@ -88,7 +88,7 @@ fn nearest_owners<'a>(ctx: &Ctx, cloud: &Cloud, part: &Partition, points: impl I
 fn aux_partition(ctx: &Ctx, full: &Mesh, c: &Coupled, parts: &Parts, reduced: &[u32]) -> Partition {
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
     let core: Vec<usize> = (0..full.n_nodes()).filter(|&v| reduced[v] == u32::MAX).collect();
-    let core_part = nearest_owners(ctx, &c.mf.cloud, mf_part, core.iter().map(|&v| &full.coords[v]));
+    let core_part = nearest_owners(ctx, &c.mf.cloud, mf_part, core.iter().map(|&v| full.x(v)));
     let mut node_part: Vec<u32> = reduced.iter().map(|&r| if r == u32::MAX { 0 } else { fe_part.node_part[r as usize] }).collect();
     core.iter().zip(core_part).for_each(|(&v, p)| node_part[v] = p);
     // (its edge cut is not counted: nothing reads it)
@@ -184,7 +184,7 @@ pub fn build(ctx: &Ctx, scene: &Scene, c: &Coupled, parts: &Parts, layout: &Bloc
     // the scene's springs on the full mesh's facets (on both sides: they
     // hold A_aux where the Dirichlet conditions alone leave it floating)
     crate::springs::add_fe(full, &node_cells, &aux, rank, &scene.springs, aux_dofs.start, &|_| 1.0, &mut k)?;
-    let rigid = on_springs.then(|| own.nodes.clone().map(|n| full.coords[aux.old_of_new[n] as usize]).collect::<Vec<_>>());
+    let rigid = on_springs.then(|| own.nodes.clone().map(|n| *full.x(aux.old_of_new[n] as usize)).collect::<Vec<_>>());
     let op = coarse_operator(k, &held, aux_dofs.start, d, rigid.as_deref())?;
     // P: the identity on this rank's FE nodes, P1 interpolation at its
     // particles (in the u space's numbering); nothing to or from a held dof
@@ -294,7 +294,7 @@ fn background_mesh(mf: &MfDomain) -> Mesh {
 /// The background nodes over the ranks (collective): each with the owner
 /// of the particle nearest to it.
 fn background_partition(ctx: &Ctx, grid: &Mesh, mf: &MfDomain, part: &Partition) -> Partition {
-    partition::from_parts(ctx.size, nearest_owners(ctx, &mf.cloud, part, grid.coords.iter()), 0)
+    partition::from_parts(ctx.size, nearest_owners(ctx, &mf.cloud, part, grid.coords().iter()), 0)
 }
 
 /// The auxiliary space of an all-meshfree scene (`"aux"`; collective):
@@ -314,7 +314,7 @@ pub fn build_meshfree(ctx: &Ctx, scene: &Scene, mf: &MfDomain, part: &Partition,
     let mut k = stiffness_csr(&grid, &aux, &own, &pattern, &node_cells, &materials, |_| 1.0)?;
     drop(pattern);
     crate::springs::add_fe(&grid, &node_cells, &aux, rank, &scene.springs, aux_dofs.start, &|_| 1.0, &mut k)?;
-    let rigid = on_springs.then(|| own.nodes.clone().map(|n| grid.coords[aux.old_of_new[n] as usize]).collect::<Vec<_>>());
+    let rigid = on_springs.then(|| own.nodes.clone().map(|n| *grid.x(aux.old_of_new[n] as usize)).collect::<Vec<_>>());
     let op = coarse_operator(k, &held, aux_dofs.start, d, rigid.as_deref())?;
     // P at this rank's particles, in their rows' order; nothing to a held dof
     let at = Locator::new(&grid, (0..grid.n_cells() as u32).collect());
@@ -403,7 +403,7 @@ pub fn reads(c: &Coupled, parts: &Parts, rank: usize, keep: &mut [bool]) {
         near.iter().for_each(|&a| keep[a as usize] = true);
     };
     for &v in c.glue.ov.nodes.iter().filter(|&&v| fe_part.node_part[v as usize] as usize == rank) {
-        mark(&c.fe.mesh.coords[v as usize], (OUTER_RADIUS * patch_h(c, v)).max(cloud.rho_max()));
+        mark(c.fe.mesh.x(v as usize), (OUTER_RADIUS * patch_h(c, v)).max(cloud.rho_max()));
     }
     for (x, h, _) in core_patch_nodes(c).filter(|&(_, _, a)| mf_part.node_part[a as usize] as usize == rank) {
         mark(&x, h);
@@ -413,10 +413,10 @@ pub fn reads(c: &Coupled, parts: &Parts, rank: usize, keep: &mut [bool]) {
 /// The distance from FE node v of Ξ to its nearest FE neighbour: the h its
 /// patch's radius is measured in (an own node's row of the graph is kept).
 fn patch_h(c: &Coupled, v: u32) -> f64 {
-    let coords = &c.fe.mesh.coords;
-    let x = &coords[v as usize];
+    let mesh = &c.fe.mesh;
+    let x = mesh.x(v as usize);
     let dist = |y: &[f64; 3]| (0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>().sqrt();
-    c.fe.graph.row(v as usize).iter().map(|&w| dist(&coords[w as usize])).fold(f64::INFINITY, f64::min)
+    c.fe.graph.row(v as usize).iter().map(|&w| dist(mesh.x(w as usize))).fold(f64::INFINITY, f64::min)
 }
 
 /// The nodes of the meshfree core that take patches (wide supports only):
@@ -465,7 +465,6 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
     let (fe_part, mf_part) = (parts.fe.as_ref().expect("FE"), parts.mf.as_ref().expect("MF"));
     let (fe_own, mf_own) = (fe_part.owned_nodes(rank), mf_part.owned_nodes(rank));
     let u_first = layout.u_space_first();
-    let coords = &c.fe.mesh.coords;
     let mut near = Vec::new();
     // a patch: `rows` and those of the particles within `radius` of x,
     // this rank's and other ranks'; none unless particle `holding` (if
@@ -500,7 +499,7 @@ pub fn patches(c: &Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<Subdomai
         if !fe_own.contains(&p) {
             continue;
         }
-        let (x, h) = (&coords[v as usize], patch_h(c, v));
+        let (x, h) = (c.fe.mesh.x(v as usize), patch_h(c, v));
         let radius =
             if outer && c.glue.ov.alpha_fe[v as usize] == 1.0 && particle_spacing(x) < OUTER_SPACING * h { OUTER_RADIUS * h } else { h };
         out.extend(patch(x, radius, (0..d).map(|k| (u_first + (p - fe_own.start) * d + k) as Int).collect(), None));
