@@ -259,7 +259,6 @@ mod tests {
         Partition {
             parts: counts.len(),
             node_part,
-            cell_part: Vec::new(),
             new_of_old: (0..n as u32).collect(),
             old_of_new: (0..n as u32).collect(),
             node_start,

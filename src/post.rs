@@ -226,7 +226,10 @@ impl Reach {
     /// Collective: the J domains' scales are agreed by the ranks, and the
     /// probes given each to one rank (`probes_at`). The cloud is whole.
     pub fn new(ctx: &Ctx, scene: &Scene, problem: &Problem, parts: &Parts) -> Reach {
-        let fe_cells = parts.fe.as_ref().map_or_else(Vec::new, |p| crate::assembly::owned_cells(p, ctx.rank));
+        let fe_cells = match (problem.fe(), parts.fe.as_ref()) {
+            (Some(f), Some(p)) => crate::assembly::owned_cells(&f.mesh, p, ctx.rank),
+            _ => Vec::new(),
+        };
         let in_band = match (problem, parts.mf.as_ref()) {
             (Problem::Coupled(c), Some(part)) => {
                 let (mesh, band) = (&c.fe.mesh, Locator::new(&c.fe.mesh, c.glue.ov.cells.clone()));

@@ -175,7 +175,6 @@ fn one_part(n: usize) -> femfree::partition::Partition {
         new_of_old: (0..n as u32).collect(),
         old_of_new: (0..n as u32).collect(),
         node_start: vec![0, n],
-        cell_part: Vec::new(),
         edge_cut: 0,
     }
 }

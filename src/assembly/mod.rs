@@ -32,9 +32,10 @@ pub enum AssemblyError {
     Petsc(#[from] petsc::PetscError),
 }
 
-/// Cells owned by `rank`, in natural order.
-pub fn owned_cells(part: &Partition, rank: usize) -> Vec<u32> {
-    (0..part.cell_part.len() as u32).filter(|&c| part.cell_part[c as usize] == rank as u32).collect()
+/// Cells owned by `rank` (those whose first node it owns: [`Partition::owns_cell`]),
+/// in natural order; a mesh cut to `rank`'s reads keeps them all.
+pub fn owned_cells(mesh: &Mesh, part: &Partition, rank: usize) -> Vec<u32> {
+    mesh.cell_ids().filter(|&c| part.owns_cell(mesh, c, rank)).map(|c| c as u32).collect()
 }
 
 /// The block pattern of K_I on this rank's rows: block row r (new node
@@ -516,7 +517,6 @@ mod tests {
             new_of_old: new_of_old.clone(),
             old_of_new,
             node_start: vec![0, 3, 6],
-            cell_part: Vec::new(),
             edge_cut: 0,
         };
         // K in the new numbering: springs along the chain (natural order)

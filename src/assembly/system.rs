@@ -262,7 +262,7 @@ fn fe_block(
     fe_terms(scene, fe, fx);
     let mut b = Vector::mpi(own.local_dofs(), d)?;
     b.set_all(0.0)?;
-    let cells = super::owned_cells(part, ctx.rank);
+    let cells = super::owned_cells(&fe.mesh, part, ctx.rank);
     super::assemble_loads(scene, &fe.mesh, &fe.node_cells, &fe.materials, part, ctx.rank, &cells, alpha, &mut b)?;
     let f = b.with_local(|s| s.to_vec())?;
     Ok((k, f))
@@ -333,7 +333,7 @@ fn glue_block(
         // −R and −Rᵀ: each band cell integrated by its owner, the entries
         // then handed to the ranks whose rows hold them; φ is rational and
         // δ may be below h: the rule follows meshfree.gauss
-        let mine = coupling::band_cells_of_rank(ov, fe_part, me);
+        let mine = coupling::band_cells_of_rank(mesh, ov, fe_part, me);
         coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), &coupling::r_rule(mesh.dim, c.mf.spec.gauss), |s, a, v| r_xi.add(pos(s), a, v))
     };
     ctx.agree(r_res.map_err(Error::from))?;

@@ -249,7 +249,7 @@ pub fn r_pairs(mesh: &Mesh, ov: &Overlap, cloud: &Cloud) -> Vec<(u32, u32)> {
 /// transfer). `node_cells` holds the rows of this rank's nodes at least.
 pub fn reads(mesh: &Mesh, node_cells: &Csr, ov: &Overlap, fe: &Partition, me: usize, cloud: &Cloud, keep: &mut [bool]) {
     let (mut x, mut near) = ([[0.0; 3]; 4], Vec::new());
-    for c in band_cells_of_rank(ov, fe, me) {
+    for c in band_cells_of_rank(mesh, ov, fe, me) {
         let (center, radius) = cell_ball(mesh, c, &mut x);
         cloud.reaching(&center, radius, &mut near);
         near.iter().for_each(|&a| keep[a as usize] = true);
@@ -274,8 +274,8 @@ fn node_reach(xs: &[f64; 3], balls: impl Iterator<Item = ([f64; 3], f64)>, rho_m
 /// The band cells rank `me` integrates R on: those it owns in the FE
 /// partition, so that each cell is integrated once ([`share_r`] then hands
 /// each entry to the ranks whose rows hold it).
-pub fn band_cells_of_rank(ov: &Overlap, fe: &Partition, me: usize) -> Vec<u32> {
-    ov.cells.iter().copied().filter(|&c| fe.cell_part[c as usize] as usize == me).collect()
+pub fn band_cells_of_rank(mesh: &Mesh, ov: &Overlap, fe: &Partition, me: usize) -> Vec<u32> {
+    ov.cells.iter().copied().filter(|&c| fe.owns_cell(mesh, c as usize, me)).collect()
 }
 
 /// Completes this rank's R (rows: positions in `ov.nodes`, columns:

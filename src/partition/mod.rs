@@ -31,13 +31,16 @@ pub struct Partition {
     pub old_of_new: Vec<u32>,
     /// Rank r owns the new node ids `node_start[r]..node_start[r+1]`.
     pub node_start: Vec<usize>,
-    /// Part of each cell (natural numbering; FE meshes only).
-    pub cell_part: Vec<u32>,
     /// Edges of the nodal graph cut by the partition.
     pub edge_cut: usize,
 }
 
 impl Partition {
+    /// Whether `rank` owns FE cell c of `mesh`: the owner of its first node
+    /// (so each cell has one owner, found from the node partition).
+    pub fn owns_cell(&self, mesh: &Mesh, c: usize, rank: usize) -> bool {
+        self.node_part[mesh.cell(c)[0] as usize] as usize == rank
+    }
     pub fn owned_nodes(&self, rank: usize) -> std::ops::Range<usize> {
         self.node_start[rank]..self.node_start[rank + 1]
     }
@@ -47,9 +50,7 @@ impl Partition {
 /// graph is read on rank 0 alone.
 pub fn partition(mesh: &Mesh, graph: &Csr, comm: &SimpleCommunicator) -> Result<Partition, PartitionError> {
     let parts = comm.size() as usize;
-    let mut p = one_graph(mesh.n_nodes(), comm, || cut_graph(graph, &[], parts))?;
-    p.cell_part = (0..mesh.n_cells()).map(|c| p.node_part[mesh.cell(c)[0] as usize]).collect();
-    Ok(p)
+    one_graph(mesh.n_nodes(), comm, || cut_graph(graph, &[], parts))
 }
 
 /// Partitions a graph of `n` vertices into one part per rank, with METIS on
@@ -123,8 +124,7 @@ pub fn joint(
         let cut = [edge_cut(fe_graph, &all[..n_fe]), edge_cut(&p_graph, &all[n_fe..])];
         Ok((all, cut))
     })?;
-    let mut fe = from_parts(parts, all[..n_fe].to_vec(), cut[0] as usize);
-    fe.cell_part = (0..mesh.n_cells()).map(|c| fe.node_part[mesh.cell(c)[0] as usize]).collect();
+    let fe = from_parts(parts, all[..n_fe].to_vec(), cut[0] as usize);
     Ok((fe, from_parts(parts, all[n_fe..].to_vec(), cut[1] as usize)))
 }
 
@@ -242,5 +242,5 @@ pub fn from_parts(parts: usize, node_part: Vec<u32>, edge_cut: usize) -> Partiti
         new_of_old[old] = new as u32;
         old_of_new[new] = old as u32;
     }
-    Partition { parts, node_part, new_of_old, old_of_new, node_start, cell_part: Vec::new(), edge_cut }
+    Partition { parts, node_part, new_of_old, old_of_new, node_start, edge_cut }
 }
