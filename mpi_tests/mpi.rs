@@ -291,14 +291,14 @@ fn one_and_two_ranks_give_the_same_solution() {
 // whole cloud or the whole mesh, only the particles and cells it reads, and
 // the answer does not change: 1 = 2 ranks on a coupled scene whose
 // auxiliary space and patches ask which particle is nearest a point. At
-// dilatation 1.6 the 2 ranks keep 1 751 of 2 197 particles and 14 373 of
+// dilatation 1.6 the 2 ranks keep 1 751 of 2 197 particles and 13 168 of
 // 24 192 FE cells each, at most (1 vs 2 ranks 1.6e-11); at 2.2, where the
-// core's nodes take patches too, 2 019 particles and 14 332 cells
+// core's nodes take patches too, 2 019 particles and 13 180 cells
 // (1.6e-10). The counts are METIS's partition's, which is the same from
 // run to run.
 #[test]
 fn no_rank_keeps_the_whole_cloud_or_mesh_and_one_and_two_ranks_agree() {
-    for (dilatation, particles, cells) in [("1.6", 1751.0, 14373.0), ("2.2", 2019.0, 14332.0)] {
+    for (dilatation, particles, cells) in [("1.6", 1751.0, 13168.0), ("2.2", 2019.0, 13180.0)] {
         let dil = format!("meshfree.dilatation={dilatation}");
         let sets = [
             "mesh.cells=[16,16,16]",

@@ -217,6 +217,13 @@ pub struct Reach {
 }
 
 impl Reach {
+    /// Marks in `keep` (natural ids) the FE cells this rank's post-process
+    /// reads: its own, and the cells of Ξ holding its particles.
+    pub fn cells_read(&self, keep: &mut [bool]) {
+        self.fe_cells.iter().for_each(|&c| keep[c as usize] = true);
+        self.in_band.iter().filter_map(|&(_, at)| at).for_each(|(c, _)| keep[c as usize] = true);
+    }
+
     /// Marks in `keep` (natural ids) the particles this rank's post-process
     /// reads (`needed`: their values, and so their positions and supports).
     pub fn reads(&self, keep: &mut [bool]) {
@@ -554,19 +561,21 @@ fn mf_fields(
 }
 
 /// max |π g − g| at the multiplier nodes for g = 1 and g = x_k: the L²
-/// projection of the MLS interpolant of each. Each rank holds the complete
-/// rows of R of its own multipliers: R u is summed over the ranks, M⁻¹
-/// applied on rank 0 (0 elsewhere).
+/// projection of the MLS interpolant of each (collective). Each rank holds
+/// the complete rows of R and M of its own multipliers: R g is summed over
+/// the ranks, M's rows sent to rank 0, which applies M⁻¹; π g is summed
+/// back, and each rank measures it at its own multipliers.
 fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &System) -> Result<f64, Error> {
     let g = sys.glue.as_ref().expect("coupled");
     let (mesh, ov, cloud) = (&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
     let fe_part = parts.fe.as_ref().expect("FE");
     let gf = |field: usize, x: &[f64; 3]| if field == 0 { 1.0 } else { x[field - 1] };
+    let own = |s: u32| fe_part.node_part[s as usize] as usize == ctx.rank;
     // R g for every g, one after the other, in one sum over the ranks
     let mut mine = Vec::with_capacity((mesh.dim + 1) * ov.nodes.len());
     for field in 0..=mesh.dim {
         mine.extend(ov.nodes.iter().zip(&g.r_xi.rows).map(|(&s, row)| {
-            if fe_part.node_part[s as usize] as usize == ctx.rank {
+            if own(s) {
                 row.iter().map(|&(a, v)| v * gf(field, cloud.x(a))).sum()
             } else {
                 0.0
@@ -574,17 +583,28 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
         }));
     }
     let ru = ctx.sum_vec(&mine);
-    if ctx.rank != 0 {
-        return Ok(0.0);
+    // M's own rows to rank 0, as (row, column, value), to be factored
+    // once for the d + 1 projections
+    let mut to = vec![Vec::new(); ctx.size];
+    for (k, row) in g.m_xi.rows.iter().enumerate().filter(|&(k, _)| own(ov.nodes[k])) {
+        to[0].extend(row.iter().flat_map(|&(p, v)| [k as f64, p as f64, v]));
     }
-    // M factored once for the d + 1 projections
-    let llt = g.m_xi.cholesky().ok_or(coupling::CouplingError::MassNotSpd { nodes: g.m_xi.rows.len() })?;
+    let from = ctx.exchange(&to);
+    let solved = if ctx.rank == 0 {
+        let mut m = crate::sparse::Rows::new(ov.nodes.len());
+        from.chunks_exact(3).for_each(|e| m.push(e[0] as usize, e[1] as usize, e[2]));
+        let llt = m.cholesky().ok_or(coupling::CouplingError::MassNotSpd { nodes: ov.nodes.len() });
+        llt.map(|llt| ru.chunks(ov.nodes.len().max(1)).flat_map(|b| llt.solve(b.to_vec())).collect::<Vec<f64>>())
+    } else {
+        Ok(vec![0.0; ru.len()])
+    };
+    let pu = ctx.sum_vec(&ctx.agree(solved.map_err(Error::from))?);
     let mut err = 0.0f64;
-    for (field, b) in ru.chunks(ov.nodes.len().max(1)).enumerate() {
-        let pu = llt.solve(b.to_vec());
-        err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - gf(field, mesh.x(s as usize))).abs()).fold(err, f64::max);
+    for (field, pu) in pu.chunks(ov.nodes.len().max(1)).enumerate() {
+        let at_own = ov.nodes.iter().zip(pu).filter(|&(&s, _)| own(s));
+        err = at_own.map(|(&s, v)| (v - gf(field, mesh.x(s as usize))).abs()).fold(err, f64::max);
     }
-    Ok(err)
+    Ok(ctx.max(err))
 }
 
 /// The displacement at the scene's probe points, on every rank

@@ -62,28 +62,33 @@ impl FeDomain {
         (h, along)
     }
 
-    /// Once partitioned, keeps the cells this rank reads and their nodes
-    /// ([`Mesh::cut`]), and the node → cell lists and the graph of its own
-    /// nodes only. Assembly reads the cells of its own nodes (K_I's rows
-    /// are theirs) and the boundary facets with a node of its own; the
-    /// glue reads every cell of Ξ (`band`: M, the band's h and diameter
-    /// are integrated on every rank) and the post-process the cells it
-    /// owns, all among them.
-    pub fn keep_own(&mut self, part: &Partition, rank: usize, band: &[u32]) {
+    /// The cells (natural ids, marked) that this rank reads of Ω_I's mesh
+    /// and its nodes, on the whole mesh: the cells of its own nodes (K_I's
+    /// rows are theirs, and so are the rows of M, Mᵀ and Ξ's H¹ Gram that
+    /// it assembles; R's band cells are among them), and the nodes of the
+    /// boundary facets with a node of its own (a facet may outlive its cell
+    /// where the core was cut out: `coupling::reduce` keeps the facets whose
+    /// nodes stay). The caller adds what the post-process reads.
+    pub fn cells_read(&self, part: &Partition, rank: usize) -> (Vec<bool>, Vec<bool>) {
         let own = |v: usize| part.node_part[v] as usize == rank;
         let mesh = &self.mesh;
         let mut cells = vec![false; mesh.n_cells()];
         for v in (0..mesh.n_nodes()).filter(|&v| own(v)) {
             self.node_cells.row(v).iter().for_each(|&c| cells[c as usize] = true);
         }
-        band.iter().for_each(|&c| cells[c as usize] = true);
-        // (a facet may outlive its cell where the core was cut out:
-        // coupling::reduce keeps the facets whose nodes stay)
         let mut nodes = vec![false; mesh.n_nodes()];
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet(f).iter().any(|&v| own(v as usize))) {
             mesh.facet(f).iter().for_each(|&v| nodes[v as usize] = true);
         }
-        self.mesh = mesh.cut(&cells, &nodes);
+        (cells, nodes)
+    }
+
+    /// Once partitioned, keeps the `cells` and `nodes` this rank reads
+    /// ([`Mesh::cut`]; [`FeDomain::cells_read`] and the post-process's), and
+    /// the node → cell lists and the graph of its own nodes only.
+    pub fn keep_own(&mut self, part: &Partition, rank: usize, (cells, nodes): (Vec<bool>, Vec<bool>)) {
+        let own = |v: usize| part.node_part[v] as usize == rank;
+        self.mesh = self.mesh.cut(&cells, &nodes);
         self.node_cells = self.node_cells.keep_rows(own);
         self.graph = self.graph.keep_rows(own);
     }
@@ -283,13 +288,15 @@ impl Problem {
             mf.cloud = mf.cloud.cut(&keep);
             ctx.max(mf.cloud.kept_len() as f64) as usize
         });
-        let (fe, band) = match self {
-            Problem::Fe(f) => (Some(f), &[][..]),
-            Problem::Mf(_) => (None, &[][..]),
-            Problem::Coupled(c) => (Some(&mut c.fe), &c.glue.ov.cells[..]),
+        let fe = match self {
+            Problem::Fe(f) => Some(f),
+            Problem::Mf(_) => None,
+            Problem::Coupled(c) => Some(&mut c.fe),
         };
         if let (Some(fe), Some(part)) = (fe, parts.fe.as_ref()) {
-            fe.keep_own(part, ctx.rank, band);
+            let (mut cells, nodes) = fe.cells_read(part, ctx.rank);
+            reach.cells_read(&mut cells);
+            fe.keep_own(part, ctx.rank, (cells, nodes));
         }
         kept
     }
@@ -876,7 +883,7 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
         // R_sa reaches the particles whose support meets ψ_s's (radius h),
         // or, by nodal quadrature, holds x_s; M is then diagonal
         let nodal = g.transfer == crate::scene::Transfer::Interpolation;
-        let h = if nodal { 0.0 } else { coupling::band_h(&f.mesh, &g.ov) };
+        let h = if nodal { 0.0 } else { g.ov.h };
         let mut near = Vec::new();
         let r: usize =
             g.ov.nodes

@@ -301,7 +301,7 @@ fn glue_block(
     let (mesh, ov, d, me) = (&c.fe.mesh, &c.glue.ov, layout.dim, ctx.rank);
     glue_terms(&c.glue, fx);
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("band node");
-    let h = coupling::band_h(mesh, ov);
+    let h = ov.h;
     let scale = c.fe.material.young / (h * h);
     let lm0 = layout.lm_rows().start - layout.first();
     let mut lumped = vec![0.0; layout.lm_rows().len()];
@@ -355,7 +355,13 @@ fn glue_block(
     // a zone across Ξ: E at each band node, over the material's (a zone's
     // material is on both sides; zones and meshfree.E exclude each other)
     let materials = scene.materials();
-    let of_node: Vec<f64> = ov.nodes.iter().map(|&v| materials.at(mesh.x(v as usize), d).young / c.fe.material.young).collect();
+    // (at the nodes this rank keeps: its own multipliers' and their
+    // neighbours', all that the rows below read)
+    let of_node: Vec<f64> = ov
+        .nodes
+        .iter()
+        .map(|&v| if mesh.keeps_node(v as usize) { materials.at(mesh.x(v as usize), d).young / c.fe.material.young } else { f64::NAN })
+        .collect();
     let mut stiffness = vec![1.0; lumped.len()];
     for (k, &f) in of_node.iter().enumerate() {
         for i in 0..d {
@@ -370,7 +376,7 @@ fn glue_block(
         let (e1, e2) = (c.fe.material.young, c.mf.material.young);
         let e_schur = 2.0 * e1 * e2 / (e1 + e2);
         let mut ax = Rows::new(lumped.len());
-        coupling::for_each_h1(mesh, ov, coupling::band_diameter(mesh, ov), |s, p, v| {
+        coupling::for_each_h1(mesh, ov, ov.diameter, |s, p, v| {
             let (ks, kp) = (pos(s), pos(p));
             // (× 1.0 without zones: exact, the same bits)
             let e = e_schur * (of_node[ks] * of_node[kp]).sqrt();

@@ -53,6 +53,11 @@ pub struct Overlap {
     /// Per FE node: α_I, the FE energy weight (1 outside the meshfree box,
     /// ramping linearly to 0 at the inner boundary of the band).
     pub alpha_fe: Vec<f64>,
+    /// The band's mesh size ([`band_h`]) and the diameter of its bounding
+    /// box ([`band_diameter`]), found on the whole mesh, so that every rank
+    /// has them once the mesh is cut to its own.
+    pub h: f64,
+    pub diameter: f64,
 }
 
 fn inside(x: &[f64; 3], min: &[f64; 3], max: &[f64; 3], dim: usize) -> bool {
@@ -124,7 +129,9 @@ pub fn overlap_of_boxes(mesh: &Mesh, node_cells: &Csr, boxes: &[([f64; 3], [f64;
             k => 1.0 - (k.min(layers) as f64) / layers as f64,
         })
         .collect();
-    Ok(Overlap { cells, removed, nodes, alpha_fe })
+    let mut ov = Overlap { cells, removed, nodes, alpha_fe, h: 0.0, diameter: 0.0 };
+    (ov.h, ov.diameter) = (band_h(mesh, &ov), band_diameter(mesh, &ov));
+    Ok(ov)
 }
 
 /// The bounding box of `boxes`.
@@ -275,7 +282,7 @@ fn node_reach(xs: &[f64; 3], balls: impl Iterator<Item = ([f64; 3], f64)>, rho_m
 /// partition, so that each cell is integrated once ([`share_r`] then hands
 /// each entry to the ranks whose rows hold it).
 pub fn band_cells_of_rank(mesh: &Mesh, ov: &Overlap, fe: &Partition, me: usize) -> Vec<u32> {
-    ov.cells.iter().copied().filter(|&c| fe.owns_cell(mesh, c as usize, me)).collect()
+    kept_band_cells(mesh, ov).filter(|&c| fe.owns_cell(mesh, c as usize, me)).collect()
 }
 
 /// Completes this rank's R (rows: positions in `ov.nodes`, columns:
@@ -348,21 +355,30 @@ pub fn for_each_p1(mesh: &Mesh, cells: impl IntoIterator<Item = u32>, a: f64, b:
     }
 }
 
-/// Visits every entry of M: `f(s, p, ∫_T ψ_s ψ_p)` per band cell T, with s and
-/// p FE node ids.
-pub fn for_each_m(mesh: &Mesh, ov: &Overlap, f: impl FnMut(u32, u32, f64)) {
-    for_each_p1(mesh, ov.cells.iter().copied(), 0.0, 1.0, f);
+/// The band cells `mesh` keeps (all of Ξ on a whole mesh; on a mesh cut to
+/// a rank's reads, at least every cell around its own nodes, so that the
+/// rows of its own nodes are whole).
+fn kept_band_cells<'a>(mesh: &'a Mesh, ov: &'a Overlap) -> impl Iterator<Item = u32> + 'a {
+    ov.cells.iter().copied().filter(|&c| mesh.keeps_cell(c as usize))
 }
 
-/// Visits every entry of the H¹(Ξ) Gram of the FE basis on Ξ (method.md §5):
-/// `f(s, p, ∫_T ∇ψ_s·∇ψ_p + L⁻² ψ_s ψ_p)` per band cell T.
+/// Visits the entries of M: `f(s, p, ∫_T ψ_s ψ_p)` per band cell T that
+/// `mesh` keeps ([`kept_band_cells`]), with s and p FE node ids.
+pub fn for_each_m(mesh: &Mesh, ov: &Overlap, f: impl FnMut(u32, u32, f64)) {
+    for_each_p1(mesh, kept_band_cells(mesh, ov), 0.0, 1.0, f);
+}
+
+/// Visits the entries of the H¹(Ξ) Gram of the FE basis on Ξ (method.md
+/// §5): `f(s, p, ∫_T ∇ψ_s·∇ψ_p + L⁻² ψ_s ψ_p)` per band cell T that `mesh`
+/// keeps.
 pub fn for_each_h1(mesh: &Mesh, ov: &Overlap, l: f64, f: impl FnMut(u32, u32, f64)) {
-    for_each_p1(mesh, ov.cells.iter().copied(), 1.0, 1.0 / (l * l), f);
+    for_each_p1(mesh, kept_band_cells(mesh, ov), 1.0, 1.0 / (l * l), f);
 }
 
 /// The band's mesh size: h with |T| = h^d / d! (the Kuhn cells of a cube of
-/// side h), from the mean cell volume.
-pub fn band_h(mesh: &Mesh, ov: &Overlap) -> f64 {
+/// side h), from the mean cell volume (on a whole mesh; kept as
+/// [`Overlap::h`]).
+fn band_h(mesh: &Mesh, ov: &Overlap) -> f64 {
     let d = mesh.dim;
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
@@ -378,8 +394,9 @@ pub fn band_h(mesh: &Mesh, ov: &Overlap) -> f64 {
     (fact * vol / ov.cells.len().max(1) as f64).powf(1.0 / d as f64)
 }
 
-/// The diameter of Ξ's bounding box (the length L of the H¹(Ξ) norm).
-pub fn band_diameter(mesh: &Mesh, ov: &Overlap) -> f64 {
+/// The diameter of Ξ's bounding box (the length L of the H¹(Ξ) norm; on a
+/// whole mesh, kept as [`Overlap::diameter`]).
+fn band_diameter(mesh: &Mesh, ov: &Overlap) -> f64 {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for &s in &ov.nodes {

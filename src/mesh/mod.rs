@@ -33,7 +33,7 @@ pub enum MeshError {
 /// A simplicial mesh with named boundary parts, its nodes and cells by
 /// natural id (their place in the whole mesh). A mesh is whole until
 /// [`Mesh::cut`] keeps, on one rank, the cells that rank reads
-/// (`Problem::cells_read` says which) and their nodes; [`Mesh::x`] and
+/// (`FeDomain::cells_read` and the post-process say which) and their nodes; [`Mesh::x`] and
 /// [`Mesh::cell`] then panic on a node or cell not kept, and
 /// [`Mesh::cell_ids`] lists the kept cells.
 #[derive(Clone, Debug)]
@@ -137,7 +137,7 @@ impl Mesh {
         let l = match &self.kept {
             None => c,
             Some(kept) => match kept.local_cell[c] {
-                u32::MAX => panic!("cell {c} is not kept on this rank (Problem::cells_read)"),
+                u32::MAX => panic!("cell {c} is not kept on this rank (FeDomain::cells_read)"),
                 l => l as usize,
             },
         };
@@ -150,7 +150,7 @@ impl Mesh {
         match &self.kept {
             None => &self.coords[n],
             Some(kept) => match kept.local_node[n] {
-                u32::MAX => panic!("node {n} is not kept on this rank (Problem::cells_read)"),
+                u32::MAX => panic!("node {n} is not kept on this rank (FeDomain::cells_read)"),
                 l => &self.coords[l as usize],
             },
         }
@@ -165,6 +165,16 @@ impl Mesh {
     /// The cells kept (all of a whole mesh).
     pub fn kept_cells(&self) -> usize {
         self.cells.len() / self.nodes_per_cell()
+    }
+
+    /// Whether cell c (natural id) is kept (every cell of a whole mesh).
+    pub fn keeps_cell(&self, c: usize) -> bool {
+        self.kept.as_ref().is_none_or(|k| k.local_cell[c] != u32::MAX)
+    }
+
+    /// Whether node n (natural id) is kept (every node of a whole mesh).
+    pub fn keeps_node(&self, n: usize) -> bool {
+        self.kept.as_ref().is_none_or(|k| k.local_node[n] != u32::MAX)
     }
 
     /// The kept cells' natural ids, in order (all of a whole mesh).

@@ -362,7 +362,7 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
     let d = mesh.dim;
     let efg =
         Efg { mls: Mls { dim: d, weight: mf.weight, basis: mf.basis, min_rcond: mf.min_rcond }, cloud: &cloud, cracks: &cracks, bg: &bg };
-    let l = coupling::band_diameter(&mesh, &ov);
+    let l = ov.diameter;
     let il2 = 1.0 / (l * l);
     let (n_i, n_p, n_l) = (mesh.n_nodes(), cloud.len(), ov.nodes.len());
     // G_I: P1 H¹ Gram on Ω_I
@@ -395,7 +395,7 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
     // β = √σ_min (NaN when a variant has no multipliers)
     let beta = |e: &Extremes| if e.min.is_nan() { f64::NAN } else { e.min.max(0.0).sqrt() };
     Ok(InfSup {
-        h: coupling::band_h(&mesh, &ov),
+        h: ov.h,
         delta: mf.spacing,
         n_fe: n_i,
         n_mf: n_p,
