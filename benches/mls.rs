@@ -151,7 +151,8 @@ fn main() {
     let efg = Efg { mls, cloud: &cloud, cracks: &cracks, bg: &bg };
     let n_points = ov.cells.len() * 27;
     let t = Instant::now();
-    let r = femfree::coupling::coupling(&m3, &ov, &efg, &femfree::coupling::r_rule(3, 3)).unwrap();
+    let r =
+        femfree::coupling::coupling(&m3, &ov, &efg, &femfree::coupling::r_rule(3, 3), femfree::coupling::Multipliers::Standard).unwrap();
     let t_r = t.elapsed().as_secs_f64();
     let entries: usize = r.rows.iter().map(|row| row.len()).sum();
     // the same points searched one by one, with the full shape functions

@@ -980,6 +980,48 @@ fn the_interpolating_transfer_keeps_the_rates_with_half_the_nonzeros_and_gives_u
     assert!(e > 1e-4 && e < 1e-2, "{e:e}");
 }
 
+// Requirement (issue 11, item 2, the dual-multiplier route; method.md §4):
+// the dual multipliers μ_s = (d + 2) ψ_s − 1 (coupling.transfer = "dual")
+// make M diagonal and keep the projection's accuracy, rates and coupled
+// patch test, with fewer nonzeros; 1 = 2 ranks, and MUMPS as the oracle.
+#[test]
+fn the_dual_multipliers_keep_the_projections_error_and_patch_test_with_m_diagonal() {
+    let (mut l2, mut nnz) = ([Vec::new(), Vec::new()], [0.0; 2]);
+    for k in [2usize, 3] {
+        let sets =
+            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
+        for (i, t) in ["projection", "dual"].iter().enumerate() {
+            let tr = format!("coupling.transfer=\"{t}\"");
+            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str()]).collect();
+            let s = solve(2, "coupled_mms_3d", &out_dir(&format!("dual-{t}-{k}")), &all, &[]);
+            l2[i].push(f(&s, "error.l2"));
+            nnz[i] = f(&s, "nnz");
+            // π reproduces linear fields either way
+            assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{t}, k = {k}");
+        }
+    }
+    let hs = [1.0 / 16.0, 1.0 / 24.0];
+    let (rp, rd) = (rate(&l2[0], &hs)[0], rate(&l2[1], &hs)[0]);
+    println!("L² errors {l2:?}, rates {rp:.2} / {rd:.2}; nonzeros at k = 3 {nnz:?}");
+    assert!((rp - rd).abs() < 0.05, "{rp} {rd}");
+    assert!(l2[1].iter().zip(&l2[0]).all(|(d, p)| (d / p - 1.0).abs() < 0.02), "{l2:?}");
+    assert!(nnz[1] < 0.9 * nnz[0], "{nnz:?}");
+    // 1 = 2 ranks, and the direct solve as the oracle
+    let sets = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2", "coupling.transfer=\"dual\"", "solver.rtol=1e-12"];
+    let (one, two, direct) = (out_dir("dual-one-rank"), out_dir("dual-two-ranks"), out_dir("dual-direct"));
+    solve(1, "coupled_mms_3d", &one, &sets, &[]);
+    solve(2, "coupled_mms_3d", &two, &sets, &[]);
+    let oracle: Vec<&str> = sets.iter().copied().chain(["solver.preset=\"direct\""]).collect();
+    solve(1, "coupled_mms_3d", &direct, &oracle, &[]);
+    println!("dual: 1 vs 2 ranks {:e}, against MUMPS {:e}", compare(&two, &one, 1e-10), compare(&two, &direct, 1e-9));
+    assert_eq!(summary(&two)["coupling"]["transfer"], "dual");
+    // the coupled patch test holds (the projection's 2.7e-7 at the
+    // solver's tolerance; interpolation's 2.3e-3)
+    let s = solve(2, "coupled_patch_2d", &out_dir("dual-patch"), &["coupling.transfer=\"dual\""], &[]);
+    let e = f(&s, "error.l2_relative");
+    assert!(e < 1e-6, "{e:e}");
+}
+
 #[test]
 fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     // coupled_mms_3d (a lattice at dilatation 1.6) gets "schur_aux": u by a

@@ -172,6 +172,14 @@ pub struct Glue {
 }
 
 impl Glue {
+    /// The multipliers' basis that `coupling.transfer` asks for.
+    pub fn multipliers(&self) -> coupling::Multipliers {
+        match self.transfer {
+            crate::scene::Transfer::Dual => coupling::Multipliers::Dual,
+            _ => coupling::Multipliers::Standard,
+        }
+    }
+
     /// α_I at a point of the meshfree box (1 outside it).
     pub fn alpha_i(&self, x: &[f64; 3]) -> f64 {
         match self.weights {
@@ -881,8 +889,10 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
         let f = problem.fe().expect("coupled");
         let m = problem.mf().expect("coupled");
         // R_sa reaches the particles whose support meets ψ_s's (radius h),
-        // or, by nodal quadrature, holds x_s; M is then diagonal
+        // or, by nodal quadrature, holds x_s; M is diagonal then and with
+        // dual multipliers
         let nodal = g.transfer == crate::scene::Transfer::Interpolation;
+        let diagonal = g.transfer != crate::scene::Transfer::Projection;
         let h = if nodal { 0.0 } else { g.ov.h };
         let mut near = Vec::new();
         let r: usize =
@@ -893,7 +903,7 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
                     near.len()
                 })
                 .sum();
-        let band_graph: usize = g.ov.nodes.iter().map(|&s| if nodal { 1 } else { f.graph.row(s as usize).len() + 1 }).sum();
+        let band_graph: usize = g.ov.nodes.iter().map(|&s| if diagonal { 1 } else { f.graph.row(s as usize).len() + 1 }).sum();
         // M and Mᵀ, R and Rᵀ, d per node pair
         nnz += 2 * (band_graph + r) * d;
     }

@@ -1,6 +1,6 @@
 //! The coupling core (serial): overlap band, energy weights, M, R and the
 //! transfer operator π = M⁻¹R reproducing constants and linear fields.
-use femfree::coupling::{coupling, for_each_band_point, mass, overlap, r_rule, transfer};
+use femfree::coupling::{coupling, for_each_band_point, mass, overlap, r_rule, transfer, Multipliers};
 use femfree::crack::Cracks;
 use femfree::efg::{Background, Efg};
 use femfree::fe::quadrature;
@@ -40,26 +40,28 @@ fn the_band_is_element_aligned_and_alpha_ramps_across_it() {
     assert!(e.contains("empty"), "{e}");
 }
 
+// (with the paper's multipliers and with the dual ones: M diagonal, π a
+// quasi-interpolant that reproduces the FE space)
 #[test]
 fn the_transfer_operator_reproduces_constants_and_linear_fields() {
-    for (dim, cells, min, max, spacing) in BANDS {
+    for ((dim, cells, min, max, spacing), mult) in BANDS.into_iter().flat_map(|b| [(b, Multipliers::Standard), (b, Multipliers::Dual)]) {
         let m = band_mesh(dim, cells);
         let nc = m.node_cells();
         let ov = overlap(&m, &nc, min, max, 1).unwrap();
-        let mm = mass(&m, &ov);
+        let mm = mass(&m, &ov, mult);
         for placement in [Placement::Lattice, Placement::Jittered { amount: 0.4, seed: 5 }] {
             let cloud = Cloud::build(dim, min, max, spacing, 2.6, &placement).unwrap();
             let bg = background(dim, min, max, spacing);
             let cracks = Cracks::new(Vec::new());
             let efg = quartic_linear(dim, &cloud, &cracks, &bg);
-            let r = coupling(&m, &ov, &efg, &r_rule(dim, 3)).unwrap();
+            let r = coupling(&m, &ov, &efg, &r_rule(dim, 3), mult).unwrap();
             for field in 0..=dim {
                 let g = |x: &[f64; 3]| if field == 0 { 1.0 } else { 0.3 + 2.0 * x[field - 1] };
                 let u: Vec<f64> = cloud.positions().iter().map(g).collect();
                 let pu = transfer(&mm, &r, &u).unwrap();
                 let err = ov.nodes.iter().zip(&pu).map(|(&s, v)| (v - g(m.x(s as usize))).abs()).fold(0.0, f64::max);
-                println!("{dim}D {placement:?} field {field}: max π error {err:e}");
-                assert!(err < 1e-12, "{dim}D {placement:?} field {field}: π error {err:e}");
+                println!("{dim}D {placement:?} {mult:?} field {field}: max π error {err:e}");
+                assert!(err < 1e-12, "{dim}D {placement:?} {mult:?} field {field}: π error {err:e}");
             }
         }
     }
@@ -85,7 +87,7 @@ fn r_by_the_degree5_rule_is_as_close_to_the_exact_integral_as_by_the_denser_duff
         let efg = quartic_linear(dim, &cloud, &cracks, &bg);
         let dense = |rule: &femfree::fe::quadrature::Rule| {
             let mut r = vec![0.0; ov.nodes.len() * cloud.len()];
-            femfree::coupling::for_each_r(&m, &ov, &efg, rule, |s, a, v| {
+            femfree::coupling::for_each_r(&m, &ov, &efg, rule, Multipliers::Standard, |s, a, v| {
                 r[ov.nodes.binary_search(&s).unwrap() * cloud.len() + a as usize] += v
             })
             .unwrap();
@@ -113,7 +115,7 @@ fn r_with_one_search_per_cell_equals_r_searched_point_by_point() {
             let bg = background(dim, min, max, spacing);
             let cracks = Cracks::new(Vec::new());
             let efg = quartic_linear(dim, &cloud, &cracks, &bg);
-            let r = coupling(&m, &ov, &efg, &r_rule(dim, 3)).unwrap();
+            let r = coupling(&m, &ov, &efg, &r_rule(dim, 3), Multipliers::Standard).unwrap();
             let mut want = vec![std::collections::BTreeMap::<u32, f64>::new(); ov.nodes.len()];
             let (mut ws, mut phi) = (femfree::efg::Workspace::default(), Vec::new());
             for_each_band_point(&m, &ov.cells, &r_rule(dim, 3), |nodes, psi, x, w| {
@@ -185,7 +187,7 @@ fn the_multiplier_mass_is_symmetric_positive_definite() {
     for (dim, cells, min, max, _) in BANDS {
         let m = band_mesh(dim, cells);
         let ov = overlap(&m, &m.node_cells(), min, max, 1).unwrap();
-        let mm = mass(&m, &ov);
+        let mm = mass(&m, &ov, Multipliers::Standard);
         let n = ov.nodes.len();
         let dense = faer::Mat::from_fn(n, n, |i, j| mm.rows[i].iter().find(|e| e.0 as usize == j).map_or(0.0, |e| e.1));
         let asym = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| (dense[(i, j)] - dense[(j, i)]).abs()).fold(0.0, f64::max);
@@ -193,6 +195,66 @@ fn the_multiplier_mass_is_symmetric_positive_definite() {
         let ev = dense.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
         println!("{dim}D: M on {n} nodes, eigenvalues {:.3e} … {:.3e}", ev[0], ev[n - 1]);
         assert!(ev[0] > 1e-3 * ev[n - 1], "{dim}D: M is positive definite and well conditioned: {:e} {:e}", ev[0], ev[n - 1]);
+    }
+}
+
+// Requirement (method.md §4): the dual multipliers μ_s = (d + 2) ψ_s − 1
+// are biorthogonal to the FE basis on each cell, ∫_T μ_s ψ_p = δ_sp |T| /
+// (d + 1), so M is W exactly; R by them is (d + 2) R − the column sums of
+// each cell's ∫ ψ_s φ_a, here against μ_s integrated point by point.
+#[test]
+fn the_dual_multipliers_are_biorthogonal_to_the_fe_basis_and_r_integrates_them() {
+    for (dim, cells, min, max, spacing) in BANDS {
+        let m = band_mesh(dim, cells);
+        let ov = overlap(&m, &m.node_cells(), min, max, 1).unwrap();
+        let mut gram = std::collections::BTreeMap::<(u32, u32), f64>::new();
+        let mut volume = std::collections::BTreeMap::<u32, f64>::new();
+        // the degree-5 rule integrates μ_s ψ_p (quadratic) exactly
+        for_each_band_point(&m, &ov.cells, &r_rule(dim, 3), |nodes, psi, _, w| {
+            for (i, &s) in nodes.iter().enumerate() {
+                *volume.entry(s).or_default() += w * psi[i];
+                for (j, &p) in nodes.iter().enumerate() {
+                    *gram.entry((s, p)).or_default() += w * ((dim + 2) as f64 * psi[i] - 1.0) * psi[j];
+                }
+            }
+            Ok::<(), ()>(())
+        })
+        .unwrap();
+        let worst = gram.iter().map(|(&(s, p), &v)| (v - if s == p { volume[&s] } else { 0.0 }).abs()).fold(0.0, f64::max);
+        println!("{dim}D: ∫ μ_s ψ_p − δ_sp W_s at most {worst:e}");
+        assert!(worst < 1e-15, "{dim}D: {worst:e}");
+        let dual = mass(&m, &ov, Multipliers::Dual);
+        for (k, row) in dual.rows.iter().enumerate() {
+            assert_eq!(row.len(), 1, "{dim}D: M is diagonal");
+            assert!((row[0].1 - volume[&ov.nodes[k]]).abs() < 1e-15 * volume[&ov.nodes[k]].max(1.0));
+        }
+        let cloud = Cloud::build(dim, min, max, spacing, 1.6, &Placement::Jittered { amount: 0.4, seed: 5 }).unwrap();
+        let (bg, cracks) = (background(dim, min, max, spacing), Cracks::new(Vec::new()));
+        let efg = quartic_linear(dim, &cloud, &cracks, &bg);
+        let r = coupling(&m, &ov, &efg, &r_rule(dim, 3), Multipliers::Dual).unwrap();
+        let mut want = vec![std::collections::BTreeMap::<u32, f64>::new(); ov.nodes.len()];
+        let (mut ws, mut phi) = (femfree::efg::Workspace::default(), Vec::new());
+        for_each_band_point(&m, &ov.cells, &r_rule(dim, 3), |nodes, psi, x, w| {
+            efg.shape_values(x, &mut ws, &mut phi)?;
+            for (&s, &l) in nodes.iter().zip(psi) {
+                let row = &mut want[ov.nodes.binary_search(&s).unwrap()];
+                for &(a, v) in &phi {
+                    *row.entry(a).or_default() += w * ((dim + 2) as f64 * l - 1.0) * v;
+                }
+            }
+            Ok::<(), femfree::mls::MlsError>(())
+        })
+        .unwrap();
+        let scale = want.iter().flat_map(|row| row.values()).fold(0.0f64, |m, v| m.max(v.abs()));
+        let diff = r
+            .rows
+            .iter()
+            .zip(&want)
+            .flat_map(|(row, w)| row.iter().map(move |&(a, v)| (v - w.get(&a).copied().unwrap_or(0.0)).abs()))
+            .fold(0.0, f64::max);
+        println!("{dim}D: R by the dual multipliers against μ_s point by point: {:e}", diff / scale);
+        assert!(diff < 1e-13 * scale, "{dim}D: {:e}", diff / scale);
+        assert_eq!(r.rows.iter().map(Vec::len).sum::<usize>(), want.iter().map(|w| w.len()).sum::<usize>());
     }
 }
 
@@ -267,7 +329,7 @@ fn the_joint_partitions_pairs_are_the_band_cells_balls_and_hold_rs_pattern() {
         let got = r_pairs(&m, &ov, &cloud);
         assert_eq!(got, want, "{dim}D");
         let (bg, cracks) = (background(dim, min, max, spacing), Cracks::new(Vec::new()));
-        let r = coupling(&m, &ov, &quartic_linear(dim, &cloud, &cracks, &bg), &r_rule(dim, 3)).unwrap();
+        let r = coupling(&m, &ov, &quartic_linear(dim, &cloud, &cracks, &bg), &r_rule(dim, 3), Multipliers::Standard).unwrap();
         for (k, row) in r.rows.iter().enumerate() {
             for &(a, _) in row {
                 assert!(got.binary_search(&(ov.nodes[k], a)).is_ok(), "{dim}D: R's entry (node {}, particle {a})", ov.nodes[k]);

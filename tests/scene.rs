@@ -225,6 +225,8 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Projection));
     let s = load("coupled_mms_3d.toml", &["coupling.transfer=\"interpolation\""]).unwrap();
     assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Interpolation));
+    let s = load("coupled_mms_3d.toml", &["coupling.transfer=\"dual\""]).unwrap();
+    assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Dual));
     let e = load("coupled_mms_3d.toml", &["coupling.transfer=\"nodal\""]).unwrap_err().to_string();
     assert!(e.contains("coupling.transfer") && e.contains("\"nodal\"") && e.contains("\"interpolation\""), "{e}");
     // a meshfree.E within 100 times E (1000): the auxiliary space takes it;

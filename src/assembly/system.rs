@@ -308,7 +308,8 @@ fn glue_block(
     let (mut m_xi, mut r_xi) = (Rows::new(ov.nodes.len()), Rows::new(ov.nodes.len()));
     // M (exact P1 mass on Ξ): rows of owned multipliers (M) and owned FE
     // nodes (Mᵀ); by nodal quadrature, its row sums on the diagonal
-    let nodal = c.glue.transfer == crate::scene::Transfer::Interpolation;
+    // (dual multipliers: M is W exactly, ∫ μ_s ψ_p = δ_sp W_s)
+    let nodal = c.glue.transfer != crate::scene::Transfer::Projection;
     coupling::for_each_m(mesh, ov, |s, p, v| {
         let p = if nodal { s } else { p };
         m_xi.add(pos(s), pos(p) as u32, v);
@@ -324,7 +325,7 @@ fn glue_block(
             }
         }
     });
-    let r_res = if nodal {
+    let r_res = if c.glue.transfer == crate::scene::Transfer::Interpolation {
         // R_sa = W_s φ_a(x_s) at this rank's nodes of Ξ, W = M's row sums
         let w = m_xi.mul(&vec![1.0; ov.nodes.len()]);
         let mine = ov.nodes.iter().enumerate().filter(|(_, &s)| fe_part.node_part[s as usize] as usize == me);
@@ -334,7 +335,8 @@ fn glue_block(
         // then handed to the ranks whose rows hold them; φ is rational and
         // δ may be below h: the rule follows meshfree.gauss
         let mine = coupling::band_cells_of_rank(mesh, ov, fe_part, me);
-        coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), &coupling::r_rule(mesh.dim, c.mf.spec.gauss), |s, a, v| r_xi.add(pos(s), a, v))
+        let (rule, basis) = (coupling::r_rule(mesh.dim, c.mf.spec.gauss), c.glue.multipliers());
+        coupling::for_each_r_on(mesh, &mine, &c.mf.efg(), &rule, basis, |s, a, v| r_xi.add(pos(s), a, v))
     };
     ctx.agree(r_res.map_err(Error::from))?;
     coupling::share_r(ctx, &mut r_xi, ov, fe_part, mf_part);

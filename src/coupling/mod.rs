@@ -450,16 +450,40 @@ pub fn for_each_band_point<E>(
     Ok(())
 }
 
-/// Visits every contribution to R: `f(s, a, w ψ_s φ_a)` per point of
+/// The multipliers' basis on Ξ: the FE space's own ψ_s (the paper's), or
+/// the dual basis μ_s = (d + 2) ψ_s − 1 on each cell, biorthogonal to it:
+/// ∫_T μ_s ψ_p = δ_sp |T| / (d + 1) (method.md §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Multipliers {
+    Standard,
+    Dual,
+}
+
+/// Visits every contribution to R: `f(s, a, w μ_s φ_a)` per point of
 /// `rule` on each band cell ([`r_rule`]: φ_a is rational, the rule sets the
-/// error), s an FE node id, a a particle.
-pub fn for_each_r(mesh: &Mesh, ov: &Overlap, efg: &Efg, rule: &Rule, f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
-    for_each_r_on(mesh, &ov.cells, efg, rule, f)
+/// error), s an FE node id, a a particle, μ_s the multipliers' `basis`.
+pub fn for_each_r(
+    mesh: &Mesh,
+    ov: &Overlap,
+    efg: &Efg,
+    rule: &Rule,
+    basis: Multipliers,
+    f: impl FnMut(u32, u32, f64),
+) -> Result<(), MlsError> {
+    for_each_r_on(mesh, &ov.cells, efg, rule, basis, f)
 }
 
 /// [`for_each_r`] on some of the band cells: one call per (cell, node,
 /// particle), summed over the cell's points first.
-pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, rule: &Rule, mut f: impl FnMut(u32, u32, f64)) -> Result<(), MlsError> {
+pub fn for_each_r_on(
+    mesh: &Mesh,
+    cells: &[u32],
+    efg: &Efg,
+    rule: &Rule,
+    basis: Multipliers,
+    mut f: impl FnMut(u32, u32, f64),
+) -> Result<(), MlsError> {
+    let k_dual = (mesh.dim + 2) as f64;
     let mut ws = Workspace::default();
     let mut phi = Vec::new();
     // the cell's entries: (particle, ∫_T ψ_s φ_a for the cell's nodes s)
@@ -488,6 +512,13 @@ pub fn for_each_r_on(mesh: &Mesh, cells: &[u32], efg: &Efg, rule: &Rule, mut f: 
             Ok(())
         })?;
         acc.sort_unstable_by_key(|e| e.0);
+        if basis == Multipliers::Dual {
+            // ∫ μ_s φ_a = (d + 2) ∫ ψ_s φ_a − ∫ φ_a, and Σ_s ψ_s = 1
+            for (_, v) in acc.iter_mut() {
+                let all: f64 = v[..=mesh.dim].iter().sum();
+                v[..=mesh.dim].iter_mut().for_each(|e| *e = k_dual * *e - all);
+            }
+        }
         for (k, &s) in mesh.cell(c as usize).iter().enumerate() {
             for (a, v) in &acc {
                 f(s, *a, v[k]);
@@ -521,18 +552,21 @@ pub fn for_each_r_nodal<'a>(
     Ok(())
 }
 
-/// M (Ξ nodes × Ξ nodes, indexed by position in `ov.nodes`).
-pub fn mass(mesh: &Mesh, ov: &Overlap) -> Rows {
+/// M_sp = ∫_Ξ μ_s ψ_p (Ξ nodes × Ξ nodes, indexed by position in
+/// `ov.nodes`) for the multipliers' `basis`: the P1 mass, or for the dual
+/// basis its row sums on the diagonal (W, exactly).
+pub fn mass(mesh: &Mesh, ov: &Overlap, basis: Multipliers) -> Rows {
     let mut m = Rows::new(ov.nodes.len());
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
-    for_each_m(mesh, ov, |s, p, v| m.add(pos(s), pos(p) as u32, v));
+    for_each_m(mesh, ov, |s, p, v| m.add(pos(s), pos(if basis == Multipliers::Dual { s } else { p }) as u32, v));
     m
 }
 
-/// R (Ξ nodes × particles): ∫_Ξ ψ_s φ_a, see [`for_each_r`].
-pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, rule: &Rule) -> Result<Rows, CouplingError> {
+/// R (Ξ nodes × particles): ∫_Ξ μ_s φ_a for the multipliers' `basis`, see
+/// [`for_each_r`].
+pub fn coupling(mesh: &Mesh, ov: &Overlap, efg: &Efg, rule: &Rule, basis: Multipliers) -> Result<Rows, CouplingError> {
     let mut r = Rows::new(ov.nodes.len());
-    for_each_r(mesh, ov, efg, rule, |s, a, v| r.add(ov.nodes.binary_search(&s).expect("a band node"), a, v))?;
+    for_each_r(mesh, ov, efg, rule, basis, |s, a, v| r.add(ov.nodes.binary_search(&s).expect("a band node"), a, v))?;
     Ok(r)
 }
 

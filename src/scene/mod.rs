@@ -89,6 +89,12 @@ pub enum Transfer {
     /// particles no farther apart than the EFG stiffness does, A_γ is about
     /// as sparse as A, and R costs one MLS evaluation per node of Ξ.
     Interpolation,
+    /// Dual multipliers (method.md §4): the biorthogonal basis μ_s =
+    /// (d + 2) ψ_s − 1 on each band cell, ∫ μ_s ψ_p = δ_sp ∫ ψ_p, so M is
+    /// exactly W = diag(∫_Ξ ψ_s) and R_sa = ∫_Ξ μ_s φ_a by the same rule as
+    /// the projection's; π = W⁻¹R reproduces the FE space, so the coupled
+    /// patch test holds, and A_γ is about as sparse as with interpolation.
+    Dual,
 }
 
 /// `coupling.partition`.
@@ -716,11 +722,12 @@ fn coupling_spec(v: &V, r: &raw::RawScene, both: bool) -> Result<Option<Coupling
             let transfer = match c.as_ref().and_then(|c| c.transfer.as_deref()).unwrap_or("projection") {
                 "projection" => Transfer::Projection,
                 "interpolation" => Transfer::Interpolation,
+                "dual" => Transfer::Dual,
                 o => {
                     return Err(v.err(
                         "coupling.transfer",
                         format!("\"{o}\""),
-                        "expected \"projection\" (the paper's L² projection, the default) or \"interpolation\" (M and R by nodal quadrature: π interpolates the meshfree field at the FE nodes)",
+                        "expected \"projection\" (the paper's L² projection, the default), \"interpolation\" (M and R by nodal quadrature: π interpolates the meshfree field at the FE nodes) or \"dual\" (biorthogonal multipliers: M diagonal, R integrated)",
                     ))
                 }
             };

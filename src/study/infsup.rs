@@ -84,7 +84,11 @@ pub struct InfSup {
     /// outnumber the FE nodes of Ξ (the coarse side cannot carry them).
     #[serde(deserialize_with = "nan_for_null")]
     pub beta_meshfree_fe_half: f64,
-    /// Lanczos steps, the most over the four variants (0 when dense).
+    /// The dual multipliers (`coupling.transfer = "dual"`: M = W, R by
+    /// μ_s), (H¹(Ξ))' norm.
+    #[serde(default = "nan", deserialize_with = "nan_for_null")]
+    pub beta_dual: f64,
+    /// Lanczos steps, the most over the variants (0 when dense).
     pub iterations: usize,
 }
 
@@ -103,6 +107,7 @@ impl InfSup {
             beta_meshfree: nan,
             beta_fe_half: nan,
             beta_meshfree_fe_half: nan,
+            beta_dual: nan,
             ..Default::default()
         }
     }
@@ -110,6 +115,10 @@ impl InfSup {
 
 /// JSON has no NaN (serde_json writes null): read null back as NaN, so a
 /// record with a variant that had no multipliers still resumes.
+fn nan() -> f64 {
+    f64::NAN
+}
+
 fn nan_for_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     <Option<f64> as serde::Deserialize>::deserialize(d).map(|v| v.unwrap_or(f64::NAN))
 }
@@ -371,8 +380,8 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
     // G_II: MLS H¹ Gram on the meshfree box, background-cell quadrature
     let g_ii = mls_gram(&efg, &bg, d, il2)?;
     // the paper's multipliers: M (Ξ nodes × FE nodes), M_Ξ, R, A_Ξ, lumped W
-    let m_xi = coupling::mass(&mesh, &ov);
-    let r = coupling::coupling(&mesh, &ov, &efg, &coupling::r_rule(mesh.dim, mf.gauss))?;
+    let m_xi = coupling::mass(&mesh, &ov, coupling::Multipliers::Standard);
+    let r = coupling::coupling(&mesh, &ov, &efg, &coupling::r_rule(mesh.dim, mf.gauss), coupling::Multipliers::Standard)?;
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
     let b_i = Rows { rows: m_xi.rows.iter().map(|row| row.iter().map(|&(c, v)| (ov.nodes[c as usize], v)).collect()).collect() };
     let b_ii = Rows { rows: r.rows.iter().map(|row| row.iter().map(|&(a, v)| (a, -v)).collect()).collect() };
@@ -382,6 +391,12 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
     // collocation: W_s (u_I(x_s) − u_II(x_s))
     let (c_i, c_ii) = collocation(&mesh, &ov, &efg, &w)?;
     let side = meshfree_side(&mesh, &ov, &efg, &r, mf, il2)?;
+    // dual multipliers: B_I = W (diagonal), B_II = −R by μ_s; the (H¹(Ξ))'
+    // norm of Σ λ_s μ_s is λᵀ W A_Ξ⁻¹ W λ, as ∫ μ_s ψ_p = δ_sp W_s
+    let m_dual = coupling::mass(&mesh, &ov, coupling::Multipliers::Dual);
+    let r_dual = coupling::coupling(&mesh, &ov, &efg, &coupling::r_rule(mesh.dim, mf.gauss), coupling::Multipliers::Dual)?;
+    let d_i = Rows { rows: m_dual.rows.iter().map(|row| row.iter().map(|&(c, v)| (ov.nodes[c as usize], v)).collect()).collect() };
+    let d_ii = Rows { rows: r_dual.rows.iter().map(|row| row.iter().map(|&(a, v)| (a, -v)).collect()).collect() };
     let (f_i, f_ii, m_phi, a_phi, n_lm_mf) = (&side.b_i, &side.b_ii, &side.m, &side.a, side.n);
     let variants = [
         Variant { name: "paper", b_i: &b_i, b_ii: &b_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: false },
@@ -390,6 +405,7 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
         Variant { name: "meshfree side", b_i: f_i, b_ii: f_ii, norm: Norm::Dual { m: m_phi, a: a_phi }, fe_only: false },
         Variant { name: "paper, FE half", b_i: &b_i, b_ii: &b_ii, norm: Norm::Dual { m: &m_xi, a: &a_xi }, fe_only: true },
         Variant { name: "meshfree side, FE half", b_i: f_i, b_ii: f_ii, norm: Norm::Dual { m: m_phi, a: a_phi }, fe_only: true },
+        Variant { name: "dual", b_i: &d_i, b_ii: &d_ii, norm: Norm::Dual { m: &m_dual, a: &a_xi }, fe_only: false },
     ];
     let (use_dense, ext) = extremes(&variants, method, &g_i, &g_ii)?;
     // β = √σ_min (NaN when a variant has no multipliers)
@@ -409,6 +425,7 @@ pub fn compute(scene: &Scene, method: Method) -> Result<InfSup, Error> {
         beta_meshfree: beta(&ext[3]),
         beta_fe_half: beta(&ext[4]),
         beta_meshfree_fe_half: beta(&ext[5]),
+        beta_dual: beta(&ext[6]),
         iterations: ext.iter().map(|e| e.steps).max().unwrap_or(0),
     })
 }

@@ -421,8 +421,8 @@ pub fn infsup(ctx: &Ctx, file: &Path, out: &Path, quiet: bool) -> Result<Vec<Inf
             let left: Vec<(String, f64)> = plan[i + 1..].iter().map(|p| (p.0.clone(), p.1)).collect();
             let eta = eta(&timed, &left);
             let what = format!(
-                "{label} k={k}: {} multipliers, β {:.4}, β_L² {:.4}, β_coll {:.4}, β_mf {:.4}, {seconds:.2} s ({status})",
-                r.n_lm, r.beta, r.beta_l2, r.beta_collocation, r.beta_meshfree
+                "{label} k={k}: {} multipliers, β {:.4}, β_dual {:.4}, β_L² {:.4}, β_coll {:.4}, β_mf {:.4}, {seconds:.2} s ({status})",
+                r.n_lm, r.beta, r.beta_dual, r.beta_l2, r.beta_collocation, r.beta_meshfree
             );
             bar.step(i, &what, eta);
         }
@@ -464,6 +464,7 @@ struct InfSupRecord<'a> {
     beta_meshfree: f64,
     beta_fe_half: f64,
     beta_meshfree_fe_half: f64,
+    beta_dual: f64,
     iterations: usize,
     seconds: f64,
     status: &'a str,
@@ -491,6 +492,7 @@ fn infsup_csv(rows: &[InfSupRow]) -> String {
             beta_meshfree: x.beta_meshfree,
             beta_fe_half: x.beta_fe_half,
             beta_meshfree_fe_half: x.beta_meshfree_fe_half,
+            beta_dual: x.beta_dual,
             iterations: x.iterations,
             seconds: r.seconds,
             status: &r.status,
@@ -511,29 +513,30 @@ pub fn loglog_slope(p: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
-/// The four couplings of the inf-sup study: label and field.
+/// The couplings of the inf-sup study: label and field.
 type Field = fn(&infsup::InfSup) -> f64;
-const INFSUP_VARIANTS: [(&str, Field); 6] = [
+const INFSUP_VARIANTS: [(&str, Field); 7] = [
     ("paper", |x| x.beta),
     ("L²", |x| x.beta_l2),
     ("collocation", |x| x.beta_collocation),
     ("meshfree side", |x| x.beta_meshfree),
     ("paper, FE half", |x| x.beta_fe_half),
     ("meshfree side, FE half", |x| x.beta_meshfree_fe_half),
+    ("dual", |x| x.beta_dual),
 ];
 
 fn infsup_report(title: &str, file: &Path, rows: &[InfSupRow]) -> String {
     let mut s = format!(
-        "# {title}\n\nStudy file `{}`; {} tests. β_h = √σ_min of B X_V⁻¹ Bᵀ m = σ X_M m (method.md §5), one displacement component, dense or by Lanczos (column \"how\"; steps in brackets). \"paper\": the multipliers of the FE basis on Ξ in the (H¹(Ξ))' norm; κ = σ_max/σ_min, the condition number of the Schur complement preconditioned by X_M; \"L²\": the same in the L² norm; \"collocation\": u_I = u_II pointwise at the multiplier nodes; \"meshfree side\": multipliers from the MLS shape functions of the particles in Ξ (λ_mf of them); \"FE half\": the sup over the FE space alone, the constraint the coarse side must carry.\n\n",
+        "# {title}\n\nStudy file `{}`; {} tests. β_h = √σ_min of B X_V⁻¹ Bᵀ m = σ X_M m (method.md §5), one displacement component, dense or by Lanczos (column \"how\"; steps in brackets). \"paper\": the multipliers of the FE basis on Ξ in the (H¹(Ξ))' norm; κ = σ_max/σ_min, the condition number of the Schur complement preconditioned by X_M; \"L²\": the same in the L² norm; \"collocation\": u_I = u_II pointwise at the multiplier nodes; \"meshfree side\": multipliers from the MLS shape functions of the particles in Ξ (λ_mf of them); \"FE half\": the sup over the FE space alone, the constraint the coarse side must carry; \"dual\": the dual multipliers μ_s = (d + 2) ψ_s − 1 (`coupling.transfer = \"dual\"`, M diagonal), (H¹(Ξ))' norm.\n\n",
         file.display(),
         rows.len()
     );
-    s += "| series | k | h | δ/h | FE / MLS / λ / λ_mf | β paper | κ | β L² | β collocation | β meshfree side | β paper, FE half | β meshfree side, FE half | how | s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "| series | k | h | δ/h | FE / MLS / λ / λ_mf | β paper | κ | β L² | β collocation | β meshfree side | β paper, FE half | β meshfree side, FE half | β dual | how | s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for r in rows {
         let x = &r.r;
         let how = if x.iterations > 0 { format!("{} ({})", x.method, x.iterations) } else { x.method.clone() };
         s += &format!(
-            "| {} | {} | {:.4} | {:.3} | {} / {} / {} / {} | {:.4} | {:.2} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2e} | {how} | {:.2} |\n",
+            "| {} | {} | {:.4} | {:.3} | {} / {} / {} / {} | {:.4} | {:.2} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2e} | {:.4} | {how} | {:.2} |\n",
             r.series,
             r.level,
             x.h,
@@ -549,10 +552,11 @@ fn infsup_report(title: &str, file: &Path, rows: &[InfSupRow]) -> String {
             x.beta_meshfree,
             x.beta_fe_half,
             x.beta_meshfree_fe_half,
+            x.beta_dual,
             r.seconds
         );
     }
-    s += "\n## Slopes of log β against log h (0: flat, 1: β ∝ h)\n\n| series | paper | L² | collocation | meshfree side | paper, FE half | meshfree side, FE half | paper β min / max |\n|---|---|---|---|---|---|---|---|\n";
+    s += "\n## Slopes of log β against log h (0: flat, 1: β ∝ h)\n\n| series | paper | L² | collocation | meshfree side | paper, FE half | meshfree side, FE half | dual | paper β min / max |\n|---|---|---|---|---|---|---|---|---|\n";
     for n in series_names(rows.iter().map(|r| &r.series)) {
         let sel: Vec<&InfSupRow> = rows.iter().filter(|r| r.series == n).collect();
         let sl = |f: fn(&infsup::InfSup) -> f64| loglog_slope(&sel.iter().map(|r| (r.r.h, f(&r.r))).collect::<Vec<_>>());

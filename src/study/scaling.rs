@@ -225,7 +225,14 @@ fn coupled_partition_quality(scene: &crate::scene::Scene, parts: &[usize]) -> Re
         bg: &geo.bg,
     };
     let mut pairs: Vec<(u32, u32)> = Vec::new();
-    crate::coupling::for_each_r(&geo.mesh, &geo.ov, &efg, &crate::coupling::r_rule(geo.mesh.dim, mf.gauss), |s, a, _| pairs.push((s, a)))?;
+    crate::coupling::for_each_r(
+        &geo.mesh,
+        &geo.ov,
+        &efg,
+        &crate::coupling::r_rule(geo.mesh.dim, mf.gauss),
+        crate::coupling::Multipliers::Standard,
+        |s, a, _| pairs.push((s, a)),
+    )?;
     pairs.sort_unstable();
     pairs.dedup();
     let (n_fe, n_mf) = (g_fe.ptr.len() - 1, g_mf.ptr.len() - 1);
