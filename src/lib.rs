@@ -269,8 +269,8 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
     let mut fx = Effects::default();
     let mut problem = clock.phase(Phase::Mesh, "discretise", || problem::discretise(ctx, &scene), |p| p.describe())?;
     // the parts; where the post-process will look, planned on the whole
-    // cloud; then each rank keeps its own rows of Ω_I and the particles it
-    // reads
+    // mesh and cloud; then each rank keeps the FE cells and the particles
+    // it reads
     let (parts, reach, _) = clock.phase(
         Phase::Partition,
         "partition",
@@ -278,10 +278,9 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result
             let parts = problem::partition(ctx, &problem)?;
             let said = parts.describe(&problem);
             let reach = post::Reach::new(ctx, &scene, &problem, &parts);
-            let kept = problem.keep_own(ctx, &parts, &reach);
-            let cells = problem.fe().filter(|_| ctx.size > 1).map(|f| ctx.max(f.mesh.kept_cells() as f64) as usize);
-            let said = format!("{said}{}", cells.map_or(String::new(), |n| format!("; at most {n} cells kept on a rank")));
-            Ok((parts, reach, format!("{said}{}", kept.map_or(String::new(), |n| format!("; at most {n} particles kept on a rank")))))
+            let (cells, particles) = problem.keep_own(ctx, &parts, &reach);
+            let kept = |n: Option<usize>, what: &str| n.map_or(String::new(), |n| format!("; at most {n} {what} kept on a rank"));
+            Ok((parts, reach, format!("{said}{}{}", kept(cells, "cells"), kept(particles, "particles"))))
         },
         |(_, _, said)| said.clone(),
     )?;

@@ -4,9 +4,9 @@
 //! fit is one error line with the estimate, the limit and the key to change;
 //! no allocation failure, OOM kill or backtrace.
 //!
-//! The model, per rank: the replicated geometry (every rank holds the whole
-//! mesh, and makes the whole cloud, cut after the partition: issue 11
-//! distributes them) plus this rank's share of
+//! The model, per rank: the replicated geometry (every rank makes the whole
+//! mesh and cloud, cut after the partition: issue 11 distributes them)
+//! plus this rank's share of
 //! the matrices, the preconditioner and the vectors. Its constants are
 //! measured peak RSS on this machine (README "What femfree refuses").
 use std::path::Path;
@@ -57,7 +57,7 @@ pub struct Size {
 /// femfree refuses"), per dof of each subdomain, by dimension.
 /// A process's own footprint (PETSc, MPI, HDF5 and their buffers).
 const BASE: f64 = 130.0 * 1024.0 * 1024.0;
-/// Every rank holds the mesh, and the whole cloud until the partition
+/// Every rank makes the whole mesh and cloud, cut after the partition
 /// (issue 11 distributes them).
 const REPLICATED_PER_NODE: f64 = 100.0;
 const REPLICATED_PER_PARTICLE: f64 = 500.0;

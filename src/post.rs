@@ -562,9 +562,11 @@ fn mf_fields(
 
 /// max |π g − g| at the multiplier nodes for g = 1 and g = x_k: the L²
 /// projection of the MLS interpolant of each (collective). Each rank holds
-/// the complete rows of R and M of its own multipliers: R g is summed over
-/// the ranks, M's rows sent to rank 0, which applies M⁻¹; π g is summed
-/// back, and each rank measures it at its own multipliers.
+/// the complete rows of R and M of its own multipliers. With M diagonal
+/// (W: the dual multipliers, the interpolation) each rank applies W⁻¹ to
+/// its own rows; otherwise R g is summed over the ranks, M's rows sent to
+/// rank 0, which applies M⁻¹ (Ξ whole on one rank, for this check alone),
+/// and π g is summed back. Each rank measures it at its own multipliers.
 fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &System) -> Result<f64, Error> {
     let g = sys.glue.as_ref().expect("coupled");
     let (mesh, ov, cloud) = (&c.fe.mesh, &c.glue.ov, &c.mf.cloud);
@@ -581,6 +583,14 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
                 0.0
             }
         }));
+    }
+    if c.glue.transfer.m_diagonal() {
+        let mut err = 0.0f64;
+        for (field, rg) in mine.chunks(ov.nodes.len().max(1)).enumerate() {
+            let at_own = ov.nodes.iter().zip(rg).zip(&g.m_xi.rows).filter(|((&s, _), _)| own(s));
+            err = at_own.map(|((&s, v), w)| (v / w[0].1 - gf(field, mesh.x(s as usize))).abs()).fold(err, f64::max);
+        }
+        return Ok(ctx.max(err));
     }
     let ru = ctx.sum_vec(&mine);
     // M's own rows to rank 0, as (row, column, value), to be factored

@@ -12,7 +12,8 @@
 //!   integrated from it at assembly.
 //!
 //! Every rank builds the same problem. Once partitioned, each rank keeps
-//! the cells of Ω_I's mesh it reads (those of its own nodes, and Ξ's), the
+//! the cells of Ω_I's mesh it reads (those of its own nodes, and the cells
+//! of Ξ holding its particles), the
 //! cell lists and graph of its own nodes, and the cloud's particles it
 //! reads ([`Problem::keep_own`]), all by natural ids (issue 11: the
 //! discretise stage still makes them whole).
@@ -76,7 +77,8 @@ impl FeDomain {
         for v in (0..mesh.n_nodes()).filter(|&v| own(v)) {
             self.node_cells.row(v).iter().for_each(|&c| cells[c as usize] = true);
         }
-        let mut nodes = vec![false; mesh.n_nodes()];
+        // (its own nodes too: a Gmsh file may list a node no cell holds)
+        let mut nodes: Vec<bool> = (0..mesh.n_nodes()).map(own).collect();
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet(f).iter().any(|&v| own(v as usize))) {
             mesh.facet(f).iter().for_each(|&v| nodes[v as usize] = true);
         }
@@ -277,14 +279,14 @@ impl Problem {
     }
     /// Once partitioned over more than one rank: Ω_I keeps the cells this
     /// rank reads and the rows of its own nodes ([`FeDomain::keep_own`]),
-    /// and the cloud
-    /// the particles this rank reads (`particles_read`). `reach`
-    /// is where the post-process will look, planned on the whole cloud.
-    /// Collective; gives the most particles a rank keeps (None without a
-    /// meshfree region or on one rank).
-    pub fn keep_own(&mut self, ctx: &Ctx, parts: &Parts, reach: &crate::post::Reach) -> Option<usize> {
+    /// and the cloud the particles this rank reads (`particles_read`).
+    /// `reach` is where the post-process will look, planned on the whole
+    /// mesh and cloud. Collective; gives the most FE cells and the most
+    /// particles a rank keeps (None without a mesh, without a meshfree
+    /// region, or on one rank).
+    pub fn keep_own(&mut self, ctx: &Ctx, parts: &Parts, reach: &crate::post::Reach) -> (Option<usize>, Option<usize>) {
         if ctx.size == 1 {
-            return None;
+            return (None, None);
         }
         let kept = parts.mf.as_ref().map(|_| {
             let keep = self.particles_read(ctx, parts, reach);
@@ -301,12 +303,13 @@ impl Problem {
             Problem::Mf(_) => None,
             Problem::Coupled(c) => Some(&mut c.fe),
         };
-        if let (Some(fe), Some(part)) = (fe, parts.fe.as_ref()) {
+        let cells = fe.zip(parts.fe.as_ref()).map(|(fe, part)| {
             let (mut cells, nodes) = fe.cells_read(part, ctx.rank);
             reach.cells_read(&mut cells);
             fe.keep_own(part, ctx.rank, (cells, nodes));
-        }
-        kept
+            ctx.max(fe.mesh.n_kept_cells() as f64) as usize
+        });
+        (cells, kept)
     }
 
     /// The particles this rank reads (natural ids, marked; on the whole
@@ -892,7 +895,7 @@ pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize
         // or, by nodal quadrature, holds x_s; M is diagonal then and with
         // dual multipliers
         let nodal = g.transfer == crate::scene::Transfer::Interpolation;
-        let diagonal = g.transfer != crate::scene::Transfer::Projection;
+        let diagonal = g.transfer.m_diagonal();
         let h = if nodal { 0.0 } else { g.ov.h };
         let mut near = Vec::new();
         let r: usize =

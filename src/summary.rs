@@ -159,8 +159,9 @@ pub struct Summary {
     /// of them on one rank; `Cloud::cut`).
     #[serde(default)]
     pub particles_kept_max: usize,
-    /// The most FE cells one rank keeps: those of its own nodes and of Ξ
-    /// (all of them on one rank; `Mesh::cut`; 0 without a mesh).
+    /// The most FE cells one rank keeps: those around its own nodes and
+    /// the cells of Ξ holding its particles (all of them on one rank;
+    /// `Mesh::cut`; 0 without a mesh).
     #[serde(default)]
     pub cells_kept_max: usize,
     /// Crack visibility tests, summed over ranks (0 for a scene without a crack).
@@ -307,7 +308,7 @@ impl Summary {
             effects: r.effects.names(),
             particles: mfd.map_or(0, |m| m.cloud.len()),
             particles_kept_max: ctx.max(mfd.map_or(0, |m| m.cloud.kept_len()) as f64) as usize,
-            cells_kept_max: ctx.max(mesh.map_or(0, |m| m.kept_cells()) as f64) as usize,
+            cells_kept_max: ctx.max(mesh.map_or(0, |m| m.n_kept_cells()) as f64) as usize,
             visibility_tests: visibility,
             quadrature_points: r.system.quadrature_points,
             ghost_rows_read: r.post.ghost_rows,

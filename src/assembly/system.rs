@@ -309,9 +309,9 @@ fn glue_block(
     // M (exact P1 mass on Ξ): rows of owned multipliers (M) and owned FE
     // nodes (Mᵀ); by nodal quadrature, its row sums on the diagonal
     // (dual multipliers: M is W exactly, ∫ μ_s ψ_p = δ_sp W_s)
-    let nodal = c.glue.transfer != crate::scene::Transfer::Projection;
+    let diagonal = c.glue.transfer.m_diagonal();
     coupling::for_each_m(mesh, ov, |s, p, v| {
-        let p = if nodal { s } else { p };
+        let p = if diagonal { s } else { p };
         m_xi.add(pos(s), pos(p) as u32, v);
         let pn = fe_part.new_of_old[p as usize] as usize;
         for i in 0..d {

@@ -556,6 +556,7 @@ pub fn for_each_r_nodal<'a>(
 /// `ov.nodes`) for the multipliers' `basis`: the P1 mass, or for the dual
 /// basis its row sums on the diagonal (W, exactly).
 pub fn mass(mesh: &Mesh, ov: &Overlap, basis: Multipliers) -> Rows {
+    assert!(mesh.is_whole(), "the whole M: a whole mesh");
     let mut m = Rows::new(ov.nodes.len());
     let pos = |v: u32| ov.nodes.binary_search(&v).expect("a band node");
     for_each_m(mesh, ov, |s, p, v| m.add(pos(s), pos(if basis == Multipliers::Dual { s } else { p }) as u32, v));

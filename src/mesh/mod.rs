@@ -163,7 +163,7 @@ impl Mesh {
     }
 
     /// The cells kept (all of a whole mesh).
-    pub fn kept_cells(&self) -> usize {
+    pub fn n_kept_cells(&self) -> usize {
         self.cells.len() / self.nodes_per_cell()
     }
 
@@ -179,7 +179,7 @@ impl Mesh {
 
     /// The kept cells' natural ids, in order (all of a whole mesh).
     pub fn cell_ids(&self) -> impl Iterator<Item = usize> + '_ {
-        (0..self.kept_cells()).map(move |l| self.kept.as_ref().map_or(l, |k| k.cell_ids[l] as usize))
+        (0..self.n_kept_cells()).map(move |l| self.kept.as_ref().map_or(l, |k| k.cell_ids[l] as usize))
     }
 
     /// The kept nodes' natural ids, in order (all of a whole mesh).
@@ -353,8 +353,9 @@ impl Mesh {
         x
     }
 
-    /// The box that holds every kept node.
+    /// The box that holds every node: a whole mesh only.
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        assert!(self.is_whole(), "the bounds of a whole mesh");
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for x in &self.coords {

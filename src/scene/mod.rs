@@ -92,9 +92,18 @@ pub enum Transfer {
     /// Dual multipliers (method.md §4): the biorthogonal basis μ_s =
     /// (d + 2) ψ_s − 1 on each band cell, ∫ μ_s ψ_p = δ_sp ∫ ψ_p, so M is
     /// exactly W = diag(∫_Ξ ψ_s) and R_sa = ∫_Ξ μ_s φ_a by the same rule as
-    /// the projection's; π = W⁻¹R reproduces the FE space, so the coupled
-    /// patch test holds, and A_γ is about as sparse as with interpolation.
+    /// the projection's (R's pattern is the projection's); π = W⁻¹R
+    /// reproduces the FE space, so the coupled patch test holds, and A_γ
+    /// has about 0.8–0.9 of the projection's nonzeros (no MᵀW⁻¹M).
     Dual,
+}
+
+impl Transfer {
+    /// Whether M is diagonal (W): by nodal quadrature, or exactly for the
+    /// dual multipliers.
+    pub fn m_diagonal(self) -> bool {
+        self != Transfer::Projection
+    }
 }
 
 /// `coupling.partition`.

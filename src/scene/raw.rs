@@ -191,8 +191,9 @@ pub struct RawCoupling {
     pub layers: Option<i64>,
     pub weights: Option<String>,
     pub partition: Option<String>,
-    /// "projection" (the paper's L² projection, the default) or
-    /// "interpolation" (M and R by nodal quadrature).
+    /// "projection" (the paper's L² projection, the default),
+    /// "interpolation" (M and R by nodal quadrature) or "dual" (biorthogonal
+    /// multipliers: M diagonal).
     pub transfer: Option<String>,
 }
 

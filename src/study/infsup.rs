@@ -17,7 +17,9 @@
 //!   particle volume, (local spacing)^d, there), B = [∫_Ξ φ ψ  −∫_Ξ φ φ], in the (H¹(Ξ))'
 //!   norm of that space, X = M_φ A_φ⁻¹ M_φ;
 //! - the paper's and the meshfree-side multipliers against the FE half
-//!   alone (S = B_I G_I⁻¹ B_Iᵀ): the constraint the coarse side must meet.
+//!   alone (S = B_I G_I⁻¹ B_Iᵀ): the constraint the coarse side must meet;
+//! - the dual multipliers μ_s = (d + 2) ψ_s − 1 (`coupling.transfer =
+//!   "dual"`): B = [W  −R_μ], in the (H¹(Ξ))' norm, X = W A_Ξ⁻¹ W.
 //!
 //! Two eigensolvers: dense (all eigenvalues; small problems) and Lanczos on
 //! X⁻¹S in the X inner product with full reorthogonalisation, every operator
@@ -113,12 +115,13 @@ impl InfSup {
     }
 }
 
-/// JSON has no NaN (serde_json writes null): read null back as NaN, so a
-/// record with a variant that had no multipliers still resumes.
+/// NaN: a field an older record lacks (serde's default).
 fn nan() -> f64 {
     f64::NAN
 }
 
+/// JSON has no NaN (serde_json writes null): read null back as NaN, so a
+/// record with a variant that had no multipliers still resumes.
 fn nan_for_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     <Option<f64> as serde::Deserialize>::deserialize(d).map(|v| v.unwrap_or(f64::NAN))
 }
