@@ -13,10 +13,9 @@
 //!
 //! Every rank builds the same problem. Once partitioned, each rank keeps
 //! the cells of Ω_I's mesh it reads (those of its own nodes, and the cells
-//! of Ξ holding its particles), the
-//! cell lists and graph of its own nodes, and the cloud's particles it
-//! reads ([`Problem::keep_own`]), all by natural ids (issue 11: the
-//! discretise stage still makes them whole).
+//! of Ξ holding its particles), the cell lists and graph of its own nodes,
+//! and the cloud's particles it reads ([`Problem::keep_own`]), all by
+//! natural ids (issue 11: the discretise stage still makes them whole).
 use std::collections::HashSet;
 
 use crate::constraints::{self, Constraint};

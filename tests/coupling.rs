@@ -102,6 +102,31 @@ fn r_by_the_degree5_rule_is_as_close_to_the_exact_integral_as_by_the_denser_duff
     }
 }
 
+/// R's rows by the degree-5 rule, each point's particles searched and its
+/// full shape functions computed: Σ w μ(ψ_s) φ_a, with the multiplier `mu`
+/// a function of ψ_s (the identity for the paper's).
+fn r_point_by_point(
+    m: &femfree::mesh::Mesh,
+    ov: &femfree::coupling::Overlap,
+    efg: &Efg,
+    mu: impl Fn(f64) -> f64,
+) -> Vec<std::collections::BTreeMap<u32, f64>> {
+    let mut want = vec![std::collections::BTreeMap::<u32, f64>::new(); ov.nodes.len()];
+    let (mut ws, mut phi) = (femfree::efg::Workspace::default(), Vec::new());
+    for_each_band_point(m, &ov.cells, &r_rule(m.dim, 3), |nodes, psi, x, w| {
+        efg.shape_values(x, &mut ws, &mut phi)?;
+        for (&s, &l) in nodes.iter().zip(psi) {
+            let row = &mut want[ov.nodes.binary_search(&s).unwrap()];
+            for &(a, v) in &phi {
+                *row.entry(a).or_default() += w * mu(l) * v;
+            }
+        }
+        Ok::<(), femfree::mls::MlsError>(())
+    })
+    .unwrap();
+    want
+}
+
 // R is integrated with each band cell's particles searched once and φ
 // alone computed: the same entries as a point-by-point search with the
 // full shape functions.
@@ -116,19 +141,7 @@ fn r_with_one_search_per_cell_equals_r_searched_point_by_point() {
             let cracks = Cracks::new(Vec::new());
             let efg = quartic_linear(dim, &cloud, &cracks, &bg);
             let r = coupling(&m, &ov, &efg, &r_rule(dim, 3), Multipliers::Standard).unwrap();
-            let mut want = vec![std::collections::BTreeMap::<u32, f64>::new(); ov.nodes.len()];
-            let (mut ws, mut phi) = (femfree::efg::Workspace::default(), Vec::new());
-            for_each_band_point(&m, &ov.cells, &r_rule(dim, 3), |nodes, psi, x, w| {
-                efg.shape_values(x, &mut ws, &mut phi)?;
-                for (&s, &l) in nodes.iter().zip(psi) {
-                    let row = &mut want[ov.nodes.binary_search(&s).unwrap()];
-                    for &(a, v) in &phi {
-                        *row.entry(a).or_default() += w * l * v;
-                    }
-                }
-                Ok::<(), femfree::mls::MlsError>(())
-            })
-            .unwrap();
+            let want = r_point_by_point(&m, &ov, &efg, |l| l);
             let scale = want.iter().flat_map(|row| row.values()).fold(0.0f64, |m, v| m.max(v.abs()));
             for (k, row) in want.iter().enumerate() {
                 let got: std::collections::BTreeMap<u32, f64> = r.rows[k].iter().copied().collect();
@@ -232,19 +245,7 @@ fn the_dual_multipliers_are_biorthogonal_to_the_fe_basis_and_r_integrates_them()
         let (bg, cracks) = (background(dim, min, max, spacing), Cracks::new(Vec::new()));
         let efg = quartic_linear(dim, &cloud, &cracks, &bg);
         let r = coupling(&m, &ov, &efg, &r_rule(dim, 3), Multipliers::Dual).unwrap();
-        let mut want = vec![std::collections::BTreeMap::<u32, f64>::new(); ov.nodes.len()];
-        let (mut ws, mut phi) = (femfree::efg::Workspace::default(), Vec::new());
-        for_each_band_point(&m, &ov.cells, &r_rule(dim, 3), |nodes, psi, x, w| {
-            efg.shape_values(x, &mut ws, &mut phi)?;
-            for (&s, &l) in nodes.iter().zip(psi) {
-                let row = &mut want[ov.nodes.binary_search(&s).unwrap()];
-                for &(a, v) in &phi {
-                    *row.entry(a).or_default() += w * ((dim + 2) as f64 * l - 1.0) * v;
-                }
-            }
-            Ok::<(), femfree::mls::MlsError>(())
-        })
-        .unwrap();
+        let want = r_point_by_point(&m, &ov, &efg, |l| (dim + 2) as f64 * l - 1.0);
         let scale = want.iter().flat_map(|row| row.values()).fold(0.0f64, |m, v| m.max(v.abs()));
         let diff = r
             .rows

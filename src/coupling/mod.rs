@@ -53,8 +53,8 @@ pub struct Overlap {
     /// Per FE node: α_I, the FE energy weight (1 outside the meshfree box,
     /// ramping linearly to 0 at the inner boundary of the band).
     pub alpha_fe: Vec<f64>,
-    /// The band's mesh size ([`band_h`]) and the diameter of its bounding
-    /// box ([`band_diameter`]), found on the whole mesh, so that every rank
+    /// The band's mesh size (`band_h`) and the diameter of its bounding
+    /// box (`band_diameter`), found on the whole mesh, so that every rank
     /// has them once the mesh is cut to its own.
     pub h: f64,
     pub diameter: f64,
@@ -363,7 +363,7 @@ fn kept_band_cells<'a>(mesh: &'a Mesh, ov: &'a Overlap) -> impl Iterator<Item = 
 }
 
 /// Visits the entries of M: `f(s, p, ∫_T ψ_s ψ_p)` per band cell T that
-/// `mesh` keeps ([`kept_band_cells`]), with s and p FE node ids.
+/// `mesh` keeps (`kept_band_cells`), with s and p FE node ids.
 pub fn for_each_m(mesh: &Mesh, ov: &Overlap, f: impl FnMut(u32, u32, f64)) {
     for_each_p1(mesh, kept_band_cells(mesh, ov), 0.0, 1.0, f);
 }

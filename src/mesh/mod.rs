@@ -33,9 +33,9 @@ pub enum MeshError {
 /// A simplicial mesh with named boundary parts, its nodes and cells by
 /// natural id (their place in the whole mesh). A mesh is whole until
 /// [`Mesh::cut`] keeps, on one rank, the cells that rank reads
-/// (`FeDomain::cells_read` and the post-process say which) and their nodes; [`Mesh::x`] and
-/// [`Mesh::cell`] then panic on a node or cell not kept, and
-/// [`Mesh::cell_ids`] lists the kept cells.
+/// (`FeDomain::cells_read` and the post-process say which) and their
+/// nodes; [`Mesh::x`] and [`Mesh::cell`] then panic on a node or cell not
+/// kept, and [`Mesh::cell_ids`] lists the kept cells.
 #[derive(Clone, Debug)]
 pub struct Mesh {
     pub dim: usize,
