@@ -17,6 +17,7 @@ pub mod petsc;
 // in the order data flows: the scene, the subdomains' pieces, the
 // discretisation, partition and layout, assembly, solve, output, studies
 pub mod parallel;
+pub mod kept;
 pub mod expr;
 pub mod scene;
 pub mod material;

@@ -584,33 +584,32 @@ fn pi_reproduction(ctx: &Ctx, c: &crate::problem::Coupled, parts: &Parts, sys: &
             }
         }));
     }
-    if c.glue.transfer.m_diagonal() {
-        let mut err = 0.0f64;
-        for (field, rg) in mine.chunks(ov.nodes.len().max(1)).enumerate() {
-            let at_own = ov.nodes.iter().zip(rg).zip(&g.m_xi.rows).filter(|((&s, _), _)| own(s));
-            err = at_own.map(|((&s, v), w)| (v / w[0].1 - gf(field, mesh.x(s as usize))).abs()).fold(err, f64::max);
-        }
-        return Ok(ctx.max(err));
-    }
-    let ru = ctx.sum_vec(&mine);
-    // M's own rows to rank 0, as (row, column, value), to be factored
-    // once for the d + 1 projections
-    let mut to = vec![Vec::new(); ctx.size];
-    for (k, row) in g.m_xi.rows.iter().enumerate().filter(|&(k, _)| own(ov.nodes[k])) {
-        to[0].extend(row.iter().flat_map(|&(p, v)| [k as f64, p as f64, v]));
-    }
-    let from = ctx.exchange(&to);
-    let solved = if ctx.rank == 0 {
-        let mut m = crate::sparse::Rows::new(ov.nodes.len());
-        from.chunks_exact(3).for_each(|e| m.push(e[0] as usize, e[1] as usize, e[2]));
-        let llt = m.cholesky().ok_or(coupling::CouplingError::MassNotSpd { nodes: ov.nodes.len() });
-        llt.map(|llt| ru.chunks(ov.nodes.len().max(1)).flat_map(|b| llt.solve(b.to_vec())).collect::<Vec<f64>>())
+    let n = ov.nodes.len().max(1);
+    let pu = if c.glue.transfer.m_diagonal() {
+        // W⁻¹ on this rank's own rows (the others' are left at 0)
+        let own_rows = ov.nodes.iter().zip(&g.m_xi.rows).cycle();
+        mine.iter().zip(own_rows).map(|(v, (&s, w))| if own(s) { v / w[0].1 } else { 0.0 }).collect::<Vec<f64>>()
     } else {
-        Ok(vec![0.0; ru.len()])
+        let ru = ctx.sum_vec(&mine);
+        // M's own rows to rank 0, as (row, column, value), to be factored
+        // once for the d + 1 projections
+        let mut to = vec![Vec::new(); ctx.size];
+        for (k, row) in g.m_xi.rows.iter().enumerate().filter(|&(k, _)| own(ov.nodes[k])) {
+            to[0].extend(row.iter().flat_map(|&(p, v)| [k as f64, p as f64, v]));
+        }
+        let from = ctx.exchange(&to);
+        let solved = if ctx.rank == 0 {
+            let mut m = crate::sparse::Rows::new(ov.nodes.len());
+            from.chunks_exact(3).for_each(|e| m.push(e[0] as usize, e[1] as usize, e[2]));
+            let llt = m.cholesky().ok_or(coupling::CouplingError::MassNotSpd { nodes: ov.nodes.len() });
+            llt.map(|llt| ru.chunks(n).flat_map(|b| llt.solve(b.to_vec())).collect::<Vec<f64>>())
+        } else {
+            Ok(vec![0.0; ru.len()])
+        };
+        ctx.sum_vec(&ctx.agree(solved.map_err(Error::from))?)
     };
-    let pu = ctx.sum_vec(&ctx.agree(solved.map_err(Error::from))?);
     let mut err = 0.0f64;
-    for (field, pu) in pu.chunks(ov.nodes.len().max(1)).enumerate() {
+    for (field, pu) in pu.chunks(n).enumerate() {
         let at_own = ov.nodes.iter().zip(pu).filter(|&(&s, _)| own(s));
         err = at_own.map(|(&s, v)| (v - gf(field, mesh.x(s as usize))).abs()).fold(err, f64::max);
     }

@@ -13,6 +13,8 @@ pub use gmsh::read_gmsh;
 
 use std::path::PathBuf;
 
+use crate::kept::Kept;
+
 /// Errors of the mesh stage.
 #[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum MeshError {
@@ -44,7 +46,7 @@ pub struct Mesh {
     /// `dim + 1` natural node ids per kept cell, in natural order.
     cells: Vec<u32>,
     /// What a cut keeps (`None` while whole).
-    kept: Option<Box<Kept>>,
+    kept: Option<Box<Cut>>,
     /// `dim` node ids per boundary facet (of a cut mesh: those whose nodes
     /// it keeps).
     pub facets: Vec<u32>,
@@ -58,14 +60,11 @@ pub struct Mesh {
     pub group_names: Vec<String>,
 }
 
-/// The nodes and cells a cut mesh keeps: the natural id of each kept one,
-/// and each natural id's place among them (`u32::MAX`: not kept).
+/// The nodes and cells a cut mesh keeps.
 #[derive(Clone, Debug)]
-struct Kept {
-    node_ids: Vec<u32>,
-    local_node: Vec<u32>,
-    cell_ids: Vec<u32>,
-    local_cell: Vec<u32>,
+struct Cut {
+    nodes: Kept,
+    cells: Kept,
 }
 
 /// Compressed rows: the entries of row i are `idx[ptr[i]..ptr[i+1]]`.
@@ -116,14 +115,14 @@ impl Mesh {
 
     /// The nodes of the whole mesh.
     pub fn n_nodes(&self) -> usize {
-        self.kept.as_ref().map_or(self.coords.len(), |k| k.local_node.len())
+        self.kept.as_ref().map_or(self.coords.len(), |k| k.nodes.total())
     }
     pub fn nodes_per_cell(&self) -> usize {
         self.dim + 1
     }
     /// The cells of the whole mesh.
     pub fn n_cells(&self) -> usize {
-        self.kept.as_ref().map_or(self.cells.len() / self.nodes_per_cell(), |k| k.local_cell.len())
+        self.kept.as_ref().map_or(self.cells.len() / self.nodes_per_cell(), |k| k.cells.total())
     }
     /// Whether the mesh is whole (not [`Mesh::cut`]).
     pub fn is_whole(&self) -> bool {
@@ -136,10 +135,7 @@ impl Mesh {
         let k = self.nodes_per_cell();
         let l = match &self.kept {
             None => c,
-            Some(kept) => match kept.local_cell[c] {
-                u32::MAX => panic!("cell {c} is not kept on this rank (FeDomain::cells_read)"),
-                l => l as usize,
-            },
+            Some(kept) => kept.cells.local(c).unwrap_or_else(|| panic!("cell {c} is not kept on this rank (FeDomain::cells_read)")),
         };
         &self.cells[l * k..(l + 1) * k]
     }
@@ -149,10 +145,9 @@ impl Mesh {
     pub fn x(&self, n: usize) -> &[f64; 3] {
         match &self.kept {
             None => &self.coords[n],
-            Some(kept) => match kept.local_node[n] {
-                u32::MAX => panic!("node {n} is not kept on this rank (FeDomain::cells_read)"),
-                l => &self.coords[l as usize],
-            },
+            Some(kept) => {
+                &self.coords[kept.nodes.local(n).unwrap_or_else(|| panic!("node {n} is not kept on this rank (FeDomain::cells_read)"))]
+            }
         }
     }
 
@@ -169,22 +164,22 @@ impl Mesh {
 
     /// Whether cell c (natural id) is kept (every cell of a whole mesh).
     pub fn keeps_cell(&self, c: usize) -> bool {
-        self.kept.as_ref().is_none_or(|k| k.local_cell[c] != u32::MAX)
+        self.kept.as_ref().is_none_or(|k| k.cells.local(c).is_some())
     }
 
     /// Whether node n (natural id) is kept (every node of a whole mesh).
     pub fn keeps_node(&self, n: usize) -> bool {
-        self.kept.as_ref().is_none_or(|k| k.local_node[n] != u32::MAX)
+        self.kept.as_ref().is_none_or(|k| k.nodes.local(n).is_some())
     }
 
     /// The kept cells' natural ids, in order (all of a whole mesh).
     pub fn cell_ids(&self) -> impl Iterator<Item = usize> + '_ {
-        (0..self.n_kept_cells()).map(move |l| self.kept.as_ref().map_or(l, |k| k.cell_ids[l] as usize))
+        (0..self.n_kept_cells()).map(move |l| self.kept.as_ref().map_or(l, |k| k.cells.natural(l)))
     }
 
     /// The kept nodes' natural ids, in order (all of a whole mesh).
     pub fn node_ids(&self) -> impl Iterator<Item = usize> + '_ {
-        (0..self.coords.len()).map(move |l| self.kept.as_ref().map_or(l, |k| k.node_ids[l] as usize))
+        (0..self.coords.len()).map(move |l| self.kept.as_ref().map_or(l, |k| k.nodes.natural(l)))
     }
 
     /// The cells marked in `cells` (natural ids, a flag per cell of the
@@ -196,22 +191,15 @@ impl Mesh {
             self.is_whole() && cells.len() == self.n_cells() && nodes.len() == self.n_nodes(),
             "a whole mesh, a flag per cell and node"
         );
+        let cells = Kept::of_marks(cells);
         let mut node_kept = nodes.to_vec();
-        let (mut kept_cells, mut cell_ids) = (Vec::new(), Vec::new());
-        let mut local_cell = vec![u32::MAX; self.n_cells()];
-        for c in (0..self.n_cells()).filter(|&c| cells[c]) {
-            local_cell[c] = cell_ids.len() as u32;
-            cell_ids.push(c as u32);
-            kept_cells.extend_from_slice(self.cell(c));
-            self.cell(c).iter().for_each(|&v| node_kept[v as usize] = true);
+        let mut kept_cells = Vec::with_capacity(cells.ids().len() * self.nodes_per_cell());
+        for &c in cells.ids() {
+            kept_cells.extend_from_slice(self.cell(c as usize));
+            self.cell(c as usize).iter().for_each(|&v| node_kept[v as usize] = true);
         }
-        let (mut coords, mut node_ids) = (Vec::new(), Vec::new());
-        let mut local_node = vec![u32::MAX; self.n_nodes()];
-        for v in (0..self.n_nodes()).filter(|&v| node_kept[v]) {
-            local_node[v] = node_ids.len() as u32;
-            node_ids.push(v as u32);
-            coords.push(self.coords[v]);
-        }
+        let nodes = Kept::of_marks(&node_kept);
+        let coords = nodes.ids().iter().map(|&v| self.coords[v as usize]).collect();
         let (mut facets, mut facet_tags) = (Vec::new(), Vec::new());
         for f in (0..self.n_facets()).filter(|&f| self.facet(f).iter().all(|&v| node_kept[v as usize])) {
             facets.extend_from_slice(self.facet(f));
@@ -221,7 +209,7 @@ impl Mesh {
             dim: self.dim,
             coords,
             cells: kept_cells,
-            kept: Some(Box::new(Kept { node_ids, local_node, cell_ids, local_cell })),
+            kept: Some(Box::new(Cut { nodes, cells })),
             facets,
             facet_tags,
             boundary_names: self.boundary_names.clone(),

@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
+use crate::kept::Kept;
+
 #[derive(Debug, thiserror::Error, strum::IntoStaticStr)]
 pub enum ParticleError {
     #[error("particle file {path}: cannot read it ({source}); check `meshfree.file`")]
@@ -117,12 +119,8 @@ pub struct Cloud {
     /// The kept particles' positions and support radii, in natural order.
     pos: Vec<[f64; 3]>,
     rho: Vec<f64>,
-    /// The natural id of each kept particle, and each natural id's place
-    /// among them (`u32::MAX`: not kept); both empty while the cloud is
-    /// whole (a cut of a non-empty cloud has a place for every id, even
-    /// when it keeps none).
-    ids: Vec<u32>,
-    local_of: Vec<u32>,
+    /// What a cut keeps (`None` while whole).
+    kept: Option<Kept>,
     /// The particles of the whole cloud.
     total: usize,
     /// The largest support radius of the whole cloud.
@@ -186,7 +184,7 @@ impl Cloud {
     fn whole(dim: usize, spacing: f64, pos: Vec<[f64; 3]>, rho: Vec<f64>) -> Cloud {
         let rho_max = rho.iter().copied().fold(0.0, f64::max);
         let tree = ImmutableKdTree::new_from_slice(&pos);
-        Cloud { dim, spacing, total: pos.len(), pos, rho, ids: Vec::new(), local_of: Vec::new(), rho_max, tree }
+        Cloud { dim, spacing, total: pos.len(), pos, rho, kept: None, rho_max, tree }
     }
 
     /// Refuses two particles closer than [`MIN_GAP`] of their local spacing
@@ -218,28 +216,24 @@ impl Cloud {
 
     /// Whether every particle is kept here (no [`Cloud::cut`]).
     pub fn is_whole(&self) -> bool {
-        self.local_of.is_empty()
+        self.kept.is_none()
     }
 
     /// The place of particle `i` (natural id) among the kept ones.
     #[inline]
     fn local(&self, i: u32) -> usize {
-        if self.is_whole() {
-            return i as usize;
+        match &self.kept {
+            None => i as usize,
+            Some(k) => k
+                .local(i as usize)
+                .unwrap_or_else(|| panic!("particle {i} is read on a rank that does not keep it: the cut missed a reader")),
         }
-        let l = self.local_of[i as usize];
-        assert!(l != u32::MAX, "particle {i} is read on a rank that does not keep it: the cut missed a reader");
-        l as usize
     }
 
     /// The natural id of the kept particle at place `l`.
     #[inline]
     fn natural(&self, l: usize) -> u32 {
-        if self.is_whole() {
-            l as u32
-        } else {
-            self.ids[l]
-        }
+        self.kept.as_ref().map_or(l, |k| k.natural(l)) as u32
     }
 
     /// Particle i's position (natural id; a cut cloud must keep it).
@@ -269,13 +263,10 @@ impl Cloud {
     /// one rank reads of a whole cloud. The largest support stays the whole
     /// cloud's.
     pub fn cut(&self, keep: &[bool]) -> Cloud {
-        let (ids, pos, rho) = self.marked(keep);
-        let mut local_of = vec![u32::MAX; self.total];
-        for (l, &i) in ids.iter().enumerate() {
-            local_of[i as usize] = l as u32;
-        }
+        let kept = self.marked(keep);
+        let (pos, rho) = self.gather(&kept);
         let tree = ImmutableKdTree::new_from_slice(&pos);
-        Cloud { dim: self.dim, spacing: self.spacing, pos, rho, ids, local_of, total: self.total, rho_max: self.rho_max, tree }
+        Cloud { dim: self.dim, spacing: self.spacing, pos, rho, kept: Some(kept), total: self.total, rho_max: self.rho_max, tree }
     }
 
     /// The particles of several clouds (of boxes apart: a placed region's
@@ -299,18 +290,20 @@ impl Cloud {
     /// placed on a Gmsh mesh drops those no FE cell of Ω_II holds).
     /// The particles are numbered anew, 0.. in order: a new whole cloud.
     pub fn subset(&self, keep: &[bool]) -> Cloud {
-        let (_, pos, rho) = self.marked(keep);
+        let (pos, rho) = self.gather(&self.marked(keep));
         Cloud::whole(self.dim, self.spacing, pos, rho)
     }
 
-    /// The particles `keep` marks, of a whole cloud: their ids, positions
-    /// and support radii, in order.
-    fn marked(&self, keep: &[bool]) -> (Vec<u32>, Vec<[f64; 3]>, Vec<f64>) {
+    /// The particles `keep` marks, of a whole cloud.
+    fn marked(&self, keep: &[bool]) -> Kept {
         assert!(self.is_whole() && keep.len() == self.total, "a mark per particle of a whole cloud");
-        let ids: Vec<u32> = (0..self.total as u32).filter(|&i| keep[i as usize]).collect();
-        let pos = ids.iter().map(|&i| self.pos[i as usize]).collect();
-        let rho = ids.iter().map(|&i| self.rho[i as usize]).collect();
-        (ids, pos, rho)
+        Kept::of_marks(keep)
+    }
+
+    /// The positions and support radii of the `kept` particles of a whole
+    /// cloud, in order.
+    fn gather(&self, kept: &Kept) -> (Vec<[f64; 3]>, Vec<f64>) {
+        (kept.ids().iter().map(|&i| self.pos[i as usize]).collect(), kept.ids().iter().map(|&i| self.rho[i as usize]).collect())
     }
 
     /// Whether the whole cloud has no particle.
