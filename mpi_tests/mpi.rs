@@ -423,8 +423,10 @@ fn every_scene_runs_on_one_and_two_ranks_and_paraview_reads_it() {
                 assert_eq!(s["effects"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("crack")), cracked);
                 if ["schur", "schur_amg", "schur_aux", "schur_patch"].iter().any(|p| s["solver"] == *p) {
                     assert!(f(&s, "coupling.saddle.outer_iterations") > 0.0, "{name}: the Schur preset solves by fieldsplit");
+                } else if s["solver"] == "eliminate" {
+                    assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "{name}: the eliminated constraint holds");
                 } else {
-                    assert_eq!(s["solver"], "direct", "{name}: a coupled scene solves by fieldsplit/Schur or MUMPS");
+                    assert_eq!(s["solver"], "direct", "{name}: a coupled scene solves by fieldsplit/Schur, the elimination or MUMPS");
                 }
             } else if name.starts_with("mf_") {
                 assert_eq!(pv["points"].as_f64(), s["particles"].as_f64(), "{name}");
@@ -941,7 +943,9 @@ fn the_interpolating_transfer_keeps_the_rates_with_half_the_nonzeros_and_gives_u
             [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
         for (i, t) in ["projection", "interpolation"].iter().enumerate() {
             let tr = format!("coupling.transfer=\"{t}\"");
-            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str()]).collect();
+            // (the Schur route's figures; femfree would eliminate the
+            // interpolation's constraint)
+            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str(), "solver.preset=\"schur_aux\""]).collect();
             let s = solve(2, "coupled_mms_3d", &out_dir(&format!("transfer-{t}-{k}")), &all, &[]);
             l2[i].push(f(&s, "error.l2"));
             if k == 3 {
@@ -965,6 +969,7 @@ fn the_interpolating_transfer_keeps_the_rates_with_half_the_nonzeros_and_gives_u
         "meshfree.spacing=0.0625",
         "coupling.layers=2",
         "coupling.transfer=\"interpolation\"",
+        "solver.preset=\"schur_aux\"",
         "solver.rtol=1e-12",
     ];
     let (one, two) = (out_dir("transfer-one-rank"), out_dir("transfer-two-ranks"));
@@ -992,7 +997,7 @@ fn the_dual_multipliers_keep_the_projections_error_and_patch_test_with_m_diagona
             [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
         for (i, t) in ["projection", "dual"].iter().enumerate() {
             let tr = format!("coupling.transfer=\"{t}\"");
-            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str()]).collect();
+            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str(), "solver.preset=\"schur_aux\""]).collect();
             let s = solve(2, "coupled_mms_3d", &out_dir(&format!("dual-{t}-{k}")), &all, &[]);
             l2[i].push(f(&s, "error.l2"));
             nnz[i] = f(&s, "nnz");
@@ -1007,7 +1012,14 @@ fn the_dual_multipliers_keep_the_projections_error_and_patch_test_with_m_diagona
     assert!(l2[1].iter().zip(&l2[0]).all(|(d, p)| (d / p - 1.0).abs() < 0.02), "{l2:?}");
     assert!(nnz[1] < 0.9 * nnz[0], "{nnz:?}");
     // 1 = 2 ranks, and the direct solve as the oracle
-    let sets = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2", "coupling.transfer=\"dual\"", "solver.rtol=1e-12"];
+    let sets = [
+        "mesh.cells=[16,16,16]",
+        "meshfree.spacing=0.0625",
+        "coupling.layers=2",
+        "coupling.transfer=\"dual\"",
+        "solver.preset=\"schur_aux\"",
+        "solver.rtol=1e-12",
+    ];
     let (one, two, direct) = (out_dir("dual-one-rank"), out_dir("dual-two-ranks"), out_dir("dual-direct"));
     solve(1, "coupled_mms_3d", &one, &sets, &[]);
     solve(2, "coupled_mms_3d", &two, &sets, &[]);
@@ -1022,14 +1034,85 @@ fn the_dual_multipliers_keep_the_projections_error_and_patch_test_with_m_diagona
     assert!(e < 1e-6, "{e:e}");
 }
 
+/// The relative difference of two runs' multipliers, as `femfree compare`
+/// prints it (not judged there: README).
+fn lambda_difference(a: &Path, b: &Path) -> f64 {
+    let text = ok_run(1, &["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--tol", "1"]);
+    let line = text.lines().find(|l| l.starts_with("point/lambda: relative difference")).expect("compare prints λ's difference");
+    line.split_whitespace().nth(3).unwrap().parse().unwrap()
+}
+
+// Requirement (issue 11, item 2, the dual-multiplier route; method.md §4):
+// with M diagonal the constraint is eliminated, u_I = π u_II at Ξ's FE
+// nodes, and the SPD system left, Tᵀ A T, is solved by CG + BoomerAMG (its
+// preconditioner's matrix with π's small entries dropped): femfree's
+// choice for coupled_mms_3d (the dual multipliers), no factorisation, a
+// CG count flat in h, MUMPS's u and λ, 1 = 2 ranks. Dirichlet conditions
+// on Ξ's nodes send femfree's choice to "schur_aux", and a scene that names
+// "eliminate" there is refused. Measured on 2 ranks: 27, 30, 33 CG
+// iterations at K = 1, 2, 3 (34 and 37 at K = 4 and 5).
+#[test]
+fn the_eliminated_constraint_gives_mumps_answer_in_a_cg_count_flat_in_h() {
+    let mut its = Vec::new();
+    for k in [1usize, 2, 3] {
+        let sets =
+            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
+        let d = out_dir(&format!("eliminate-{k}"));
+        let sc = scene("coupled_mms_3d");
+        let mut args = vec!["run", sc.as_str(), "--out", d.to_str().unwrap()];
+        args.extend(sets.iter().flat_map(|s| ["--set", s.as_str()]));
+        args.push("-ksp_view");
+        let text = ok_run(2, &args);
+        assert!(text.contains("type: cg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "k = {k}:\n{text}");
+        let s = summary(&d);
+        assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("eliminate"), Some("dual")), "k = {k}");
+        assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "k = {k}: {}", s["coupling"]["eliminated"]);
+        its.push(f(&s, "iterations"));
+    }
+    println!("eliminate: CG iterations {its:?}");
+    assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < 40.0, "{its:?}");
+    // MUMPS's u and λ, 1 = 2 ranks, at a tight rtol
+    let base = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2"];
+    let tight: Vec<&str> = base.iter().copied().chain(["solver.rtol=1e-12"]).collect();
+    let (one, two, m) = (out_dir("eliminate-one"), out_dir("eliminate-two"), out_dir("eliminate-direct"));
+    solve(1, "coupled_mms_3d", &one, &tight, &[]);
+    solve(2, "coupled_mms_3d", &two, &tight, &[]);
+    let oracle: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"dual\"", "solver.preset=\"direct\""]).collect();
+    solve(2, "coupled_mms_3d", &m, &oracle, &[]);
+    let lambda = lambda_difference(&two, &m);
+    println!("eliminate: vs MUMPS {:e} (λ {lambda:e}), 1 vs 2 ranks {:e}", compare(&two, &m, 1e-9), compare(&two, &one, 1e-10));
+    assert!(lambda < 1e-8, "λ recovered from Ξ's FE rows: {lambda:e} from MUMPS's");
+    // the interpolating transfer is eliminated too
+    let interp: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"interpolation\""]).collect();
+    let s = solve(2, "coupled_mms_3d", &out_dir("eliminate-interpolation"), &interp, &[]);
+    assert_eq!(s["solver"], "eliminate");
+    // the meshfree box on the Dirichlet face xmin: femfree's choice falls
+    // back to "schur_aux"; named, "eliminate" is refused before assembly
+    let face: Vec<&str> = base.iter().copied().chain(["meshfree.min=[0.0,0.25,0.25]"]).collect();
+    let s = solve(2, "coupled_mms_3d", &out_dir("eliminate-face"), &face, &[]);
+    assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("schur_aux"), Some("dual")));
+    assert!(s["solver_chosen"].as_str().is_some_and(|w| w.contains("Dirichlet")), "{}", s["solver_chosen"]);
+    let bad = out_dir("eliminate-face-named");
+    let sc = scene("coupled_mms_3d");
+    let mut args = vec!["run", sc.as_str(), "--out", bad.to_str().unwrap()];
+    args.extend(face.iter().flat_map(|s| ["--set", *s]));
+    args.extend(["--set", "solver.preset=\"eliminate\"", "--set", "coupling.transfer=\"dual\""]);
+    fails_cleanly(2, &args, &bad, &["solver.preset", "eliminate", "Dirichlet"]);
+}
+
 #[test]
 fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
-    // coupled_mms_3d (a lattice at dilatation 1.6) gets "schur_aux": u by a
-    // symmetric SOR sweep on A_γ around P1 on the full mesh by one
-    // BoomerAMG V-cycle, no MUMPS anywhere in the solver
+    // coupled_mms_3d (a lattice at dilatation 1.6) with the projection
+    // gets "schur_aux": u by a symmetric SOR sweep on A_γ around P1 on the
+    // full mesh by one BoomerAMG V-cycle, no MUMPS anywhere in the solver
     let (mut its, mut dirs) = (Vec::new(), Vec::new());
     let sets_of = |k: usize, spacing: f64| {
-        [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", spacing / k as f64), format!("coupling.layers={k}")]
+        [
+            format!("mesh.cells=[{0},{0},{0}]", 8 * k),
+            format!("meshfree.spacing={}", spacing / k as f64),
+            format!("coupling.layers={k}"),
+            "coupling.transfer=\"projection\"".into(),
+        ]
     };
     for k in [1usize, 2, 3] {
         let sets = sets_of(k, 0.125);
@@ -1098,7 +1181,7 @@ fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     // band of 2 layers): P is square, and PCMG, which restricts by P or Pᵀ
     // as the sizes say, is given Pᵀ (without it: no convergence in 1000 on
     // 1 rank, a PETSc size error on 2)
-    let square = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.25", "coupling.layers=2"];
+    let square = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.25", "coupling.layers=2", "coupling.transfer=\"projection\""];
     let (m, one, two) = (out_dir("square-p-direct"), out_dir("square-p-one"), out_dir("square-p-two"));
     solve(1, "coupled_mms_3d", &m, &[&square[..], &["solver.preset=\"direct\""]].concat(), &[]);
     let s = solve(1, "coupled_mms_3d", &one, &[&square[..], &["solver.rtol=1e-12"]].concat(), &[]);
@@ -1223,7 +1306,7 @@ fn a_cracked_block_with_wide_supports_is_solved_without_a_factorisation() {
 // and 81 outer iterations (148 and 164 when the auxiliary space sees one E)
 #[test]
 fn a_meshfree_region_of_its_own_stiffness_is_solved_without_a_factorisation() {
-    let base = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2"];
+    let base = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2", "coupling.transfer=\"projection\""];
     for (e, bound) in [("meshfree.E=10.0", 200.0), ("meshfree.E=100000.0", 120.0)] {
         let sets: Vec<&str> = base.iter().copied().chain([e]).collect();
         let tight: Vec<&str> = sets.iter().copied().chain(["solver.rtol=1e-12"]).collect();
@@ -1250,7 +1333,14 @@ fn a_meshfree_region_of_its_own_stiffness_is_solved_without_a_factorisation() {
 #[test]
 fn a_coupled_body_on_soft_springs_is_solved_without_a_factorisation() {
     let springs = "spring=[{boundary=\"zmin\", stiffness=50.0},{boundary=\"xmin\", stiffness=50.0}]";
-    let mms = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2", "!dirichlet", springs];
+    let mms = [
+        "mesh.cells=[16,16,16]",
+        "meshfree.spacing=0.0625",
+        "coupling.layers=2",
+        "coupling.transfer=\"projection\"",
+        "!dirichlet",
+        springs,
+    ];
     let crack = ["!solver", "!dirichlet", springs];
     for (name, sets, preset, bound) in
         [("coupled_mms_3d", &mms[..], "schur_aux", 150.0), ("crack_block_3d", &crack[..], "schur_patch", 130.0)]

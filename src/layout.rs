@@ -211,6 +211,30 @@ impl BlockLayout {
     pub fn lm_space_first(&self) -> usize {
         self.lm_start[self.rank] * self.dim
     }
+
+    /// Each rank's first row in the reduced space of the dual elimination
+    /// (solve/eliminate.rs), its size last (len ranks + 1): a rank's u rows
+    /// but the FE rows of its multiplier nodes (u_I = π u_II there), its FE
+    /// rows first, then its particles.
+    pub fn reduced_starts(&self) -> Vec<usize> {
+        let mut s = vec![0; self.ranks() + 1];
+        for r in 0..self.ranks() {
+            let [nf, nm, nl] = self.nodes_of(r);
+            s[r + 1] = s[r] + (nf + nm - nl) * self.dim;
+        }
+        s
+    }
+
+    /// The reduced index of global row `g` when it is a particle's (its
+    /// rank's particles follow its FE rows that the elimination keeps);
+    /// None for an FE or λ row. `starts`: [`BlockLayout::reduced_starts`].
+    #[inline]
+    pub fn reduced_mf(&self, starts: &[usize], g: usize) -> Option<usize> {
+        let r = owner(&self.base, g);
+        let [nf, nm, nl] = self.nodes_of(r);
+        let off = g - self.base[r];
+        (off >= nf * self.dim && off < (nf + nm) * self.dim).then(|| starts[r] + off - nl * self.dim)
+    }
 }
 
 /// Where a global row of the block system lies: in the u space (FE nodes
@@ -319,6 +343,15 @@ mod tests {
         for k in 0..4 {
             assert_eq!(l1.space(l1.lm(k, 1)), Space::Lm(l1.lm_space(k, 1)));
         }
+        // the reduced space: each rank's u rows less its multiplier nodes'
+        // FE rows; a particle's row after its rank's kept FE rows
+        let starts = l1.reduced_starts();
+        assert_eq!(starts, vec![0, 4, 12]);
+        assert_eq!(l1.reduced_mf(&starts, l0.mf(0, 1)), Some(3));
+        assert_eq!(l1.reduced_mf(&starts, l1.mf(1, 0)), Some(4));
+        assert_eq!(l1.reduced_mf(&starts, l1.mf(4, 1)), Some(11));
+        assert_eq!(l1.reduced_mf(&starts, l1.fe(3, 0)), None);
+        assert_eq!(l1.reduced_mf(&starts, l1.lm(2, 0)), None);
     }
 
     // Requirement: a plain FE problem numbers dof = new·d + component.

@@ -265,10 +265,11 @@ pub fn run(ctx: &Ctx, args: &RunArgs) -> Result<Summary, Error> {
 }
 
 /// One pass of the pipeline over `scene` (loaded from `args` by [`load_scene`]).
-pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, scene: scene::Scene) -> Result<Summary, Error> {
+pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, mut scene: scene::Scene) -> Result<Summary, Error> {
     let mut clock = Clock::start(ctx, !args.quiet)?;
     let mut fx = Effects::default();
     let mut problem = clock.phase(Phase::Mesh, "discretise", || problem::discretise(ctx, &scene), |p| p.describe())?;
+    ctx.agree(problem::settle_solver(&mut scene, &problem).map_err(Error::from))?;
     // the parts; where the post-process will look, planned on the whole
     // mesh and cloud; then each rank keeps the FE cells and the particles
     // it reads
@@ -380,8 +381,9 @@ fn describe_system(layout: &BlockLayout, s: &assembly::system::System) -> String
 /// layout stages without solving (no PETSc): the scene, its sizes as
 /// `femfree run` will report them, its nonzeros and its memory per rank.
 pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
-    let scene = load_scene(ctx, args)?;
+    let mut scene = load_scene(ctx, args)?;
     let problem = problem::discretise(ctx, &scene)?;
+    ctx.agree(problem::settle_solver(&mut scene, &problem).map_err(Error::from))?;
     if let Some(mf) = problem.mf() {
         // every quadrature point's moment matrix, the cells split over the ranks
         ctx.agree(problem::check_moments(ctx, mf, problem.glue()).map_err(Error::from))?;

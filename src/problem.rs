@@ -828,6 +828,32 @@ impl Parts {
     }
 }
 
+/// The elimination (`"eliminate"`) cannot hold where Ξ's FE nodes carry
+/// a Dirichlet condition (u_I is given there, not π u_II): a scene whose
+/// solver femfree chose gets `"schur_aux"` after all, which takes the same
+/// transfer; a scene that names `"eliminate"` is refused, before anything
+/// is assembled. The constraints are whole on every rank here, so every
+/// rank settles alike.
+pub fn settle_solver(scene: &mut Scene, problem: &Problem) -> Result<(), crate::solve::SolveError> {
+    let Problem::Coupled(c) = problem else { return Ok(()) };
+    if scene.solver.preset != crate::scene::Preset::Eliminate {
+        return Ok(());
+    }
+    let Some(k) = c.fe.constraints.iter().find(|k| c.glue.ov.nodes.binary_search(&k.node).is_ok()) else { return Ok(()) };
+    if scene.solver.chosen.is_none() {
+        return Err(crate::solve::SolveError::Eliminate(format!(
+            "the FE node of Ξ at {:?} holds a Dirichlet condition (component {}), so u_I = π u_II cannot hold there; take solver.preset = \"schur_aux\", \"schur_patch\" or \"direct\", or keep the meshfree region and its band off the Dirichlet boundary",
+            c.fe.mesh.x(k.node as usize),
+            k.comp
+        )));
+    }
+    scene.solver.preset = crate::scene::Preset::SchurAux;
+    scene.solver.chosen = Some(
+        "a lattice cloud, meshfree.dilatation <= 1.8, no crack; Dirichlet conditions on Ξ's FE nodes, where the elimination cannot hold (u_I is given there)",
+    );
+    Ok(())
+}
+
 /// The partition stage (collective): METIS on the FE graph, on the particle
 /// graph weighted by support size, or on both jointly.
 pub fn partition(ctx: &Ctx, problem: &Problem) -> Result<Parts, Error> {

@@ -225,6 +225,11 @@ pub struct CouplingFigures {
     pub error_mf: Option<ErrorNorms>,
     /// The iterative saddle-point solve (preset "schur"); absent for MUMPS.
     pub saddle: Option<SaddleFigures>,
+    /// The reduced system of the elimination (preset "eliminate"): its rows,
+    /// the preconditioner's nonzeros, and the saddle point's residual at
+    /// the recovered (u, λ).
+    #[serde(default)]
+    pub eliminated: Option<crate::solve::eliminate::Reduced>,
 }
 
 /// Iterations of the fieldsplit/Schur solve.
@@ -353,6 +358,7 @@ impl Summary {
                         gamma: s.gamma * r.system.glue.as_ref().map_or(1.0, |g| g.scale),
                         matrix: s.matrix.to_string(),
                     }),
+                    eliminated: r.solution.reduced,
                 }
             }),
         }

@@ -194,9 +194,24 @@ fn a_3d_all_meshfree_scene_gets_the_auxiliary_space_on_its_background_cells() {
 #[test]
 fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     let load = |name: &str, o: &[&str]| scene::load(&configs().join(name), &o.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    // the constraint eliminated, with the dual multipliers where the scene
+    // names no transfer; "schur_aux" where it names the projection
     let s = load("coupled_mms_3d.toml", &[]).unwrap();
-    assert_eq!((s.solver.preset, s.solver.augment), (Preset::SchurAux, 10.0));
-    assert!(s.solver.chosen.is_some_and(|w| w.contains("lattice")));
+    assert_eq!((s.solver.preset, s.solver.augment), (Preset::Eliminate, 10.0));
+    assert!(s.solver.chosen.is_some_and(|w| w.contains("lattice") && w.contains("eliminated")));
+    assert_eq!(s.coupling.map(|c| (c.transfer, c.partition)), Some((Transfer::Dual, PartitionStrategy::Joint)));
+    let p = load("coupled_mms_3d.toml", &["coupling.transfer=\"projection\""]).unwrap();
+    assert_eq!((p.solver.preset, p.coupling.map(|c| c.transfer)), (Preset::SchurAux, Some(Transfer::Projection)));
+    assert!(p.solver.chosen.is_some_and(|w| w.contains("projection")), "{:?}", p.solver.chosen);
+    let i = load("coupled_mms_3d.toml", &["coupling.transfer=\"interpolation\""]).unwrap();
+    assert_eq!((i.solver.preset, i.coupling.map(|c| c.transfer)), (Preset::Eliminate, Some(Transfer::Interpolation)));
+    // a preset named keeps the default transfer; "eliminate" needs M diagonal
+    let n = load("coupled_mms_3d.toml", &["solver.preset=\"schur_aux\""]).unwrap();
+    assert_eq!(n.coupling.map(|c| c.transfer), Some(Transfer::Projection));
+    let e = load("coupled_mms_3d.toml", &["solver.preset=\"eliminate\""]).unwrap_err().to_string();
+    assert!(e.contains("solver.preset") && e.contains("M diagonal") && e.contains("coupling.transfer = \"dual\""), "{e}");
+    let e = load("fe_cube.toml", &["solver.preset=\"eliminate\""]).unwrap_err().to_string();
+    assert!(e.contains("no [coupling]"), "{e}");
     // particles finer than 0.9 of a cell (2/3, and 0.55) get the block smoother
     for spacing in ["meshfree.spacing=0.08333333333333333", "meshfree.spacing=0.06875"] {
         let s = load("coupled_mms_3d.toml", &[spacing]).unwrap();
@@ -204,7 +219,7 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
         assert!(s.solver.chosen.is_some_and(|w| w.contains("block smoother")), "{spacing}: {:?}", s.solver.chosen);
     }
     let sprung = load("coupled_mms_3d.toml", &["!dirichlet", "spring=[{boundary=\"xmin\", stiffness=50.0}]"]).unwrap();
-    assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::SchurAux, 10.0));
+    assert_eq!((sprung.solver.preset, sprung.solver.augment), (Preset::Eliminate, 10.0));
     // wide supports and cracks: the block smoother (with wide supports its
     // patches cover the core too, aux.rs), springs or not
     let wide = load("coupled_mms_3d.toml", &["meshfree.dilatation=2.2"]).unwrap();
@@ -221,8 +236,9 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
     let s = load("coupled_mms_3d.toml", &["coupling.partition=\"separate\""]).unwrap();
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Separate));
-    // the paper's L² projection unless the scene names the interpolation
-    assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Projection));
+    // the dual multipliers with the elimination femfree chose, and the
+    // transfer the scene names
+    assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Dual));
     let s = load("coupled_mms_3d.toml", &["coupling.transfer=\"interpolation\""]).unwrap();
     assert_eq!(s.coupling.map(|c| c.transfer), Some(Transfer::Interpolation));
     let s = load("coupled_mms_3d.toml", &["coupling.transfer=\"dual\""]).unwrap();
@@ -231,7 +247,7 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert!(e.contains("coupling.transfer") && e.contains("\"nodal\"") && e.contains("\"interpolation\""), "{e}");
     // a meshfree.E within 100 times E (1000): the auxiliary space takes it;
     for set in ["meshfree.E=10.0", "meshfree.E=100000.0"] {
-        assert_eq!(load("coupled_mms_3d.toml", &[set]).unwrap().solver.preset, Preset::SchurAux, "{set}");
+        assert_eq!(load("coupled_mms_3d.toml", &[set]).unwrap().solver.preset, Preset::Eliminate, "{set}");
     }
     // a zone within 100 times E takes the route of the scene without it
     // (γ and the Schur preconditioner follow E across Ξ); one farther apart
@@ -268,7 +284,7 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!((s.preset, s.augment), (Preset::Schur, 100.0));
     assert!(s.chosen.is_some_and(|w| w.contains("finer")), "{:?}", s.chosen);
     assert_eq!(shaft("meshfree.spacing=0.1").preset, Preset::SchurPatch);
-    assert_eq!(shaft("meshfree.spacing=0.14").preset, Preset::SchurAux);
+    assert_eq!(shaft("meshfree.spacing=0.14").preset, Preset::Eliminate);
     // in 2D one factorisation of the whole saddle point, cracks or not, up
     // to 75 000 particles (K = 24 of the 2D series: 74 305)
     let k24 = ["!solver", "mesh.cells=[384,192]", "meshfree.spacing=0.0026041666666666665"];

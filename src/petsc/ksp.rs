@@ -67,6 +67,20 @@ impl<'m> Ksp<'m> {
         }
     }
 
+    /// A solver of `a` whose preconditioner is built from `p` (collective).
+    pub fn with_pre(a: &'m Matrix, p: &'m Matrix) -> Result<Ksp<'m>> {
+        let mut raw: ffi::KSP = std::ptr::null_mut();
+        // SAFETY: creates a KSP; KSPSetOperators takes a reference to both.
+        unsafe {
+            chk!(KSPCreate(comm_world(), &mut raw))?;
+            let k = Ksp { raw, _op: PhantomData };
+            chk!(KSPSetOperators(k.raw, a.raw, p.raw))?;
+            chk!(KSPSetFromOptions(k.raw))?;
+            chk!(KSPSetComputeSingularValues(k.raw, ffi::PETSC_TRUE))?;
+            Ok(k)
+        }
+    }
+
     /// A solver for a 2×2 saddle point `a`: if the options make the PC a
     /// PCFIELDSPLIT, its splits are the two named index sets, and
     /// `schur_pre` is the matrix the Schur complement's preconditioner is

@@ -143,6 +143,62 @@ impl Matrix {
         unsafe { chk!(MatMult(self.raw, x.raw, y.raw)) }
     }
 
+    /// y = Aᵀ x.
+    pub fn mult_transpose(&self, x: &Vector, y: &mut Vector) -> Result<()> {
+        // SAFETY: handles valid, layouts checked by PETSc.
+        unsafe { chk!(MatMultTranspose(self.raw, x.raw, y.raw)) }
+    }
+
+    /// The product mats[n−1] ⋯ mats[1] mats[0], applied without being
+    /// formed (MATCOMPOSITE, multiplicative; collective): each product by
+    /// one matrix after the other. PETSc references the matrices, which
+    /// must outlive the product (their in-place arrays are Rust's): the
+    /// borrow says so.
+    pub fn product<'a>(mats: &[&'a Matrix]) -> Result<Product<'a>> {
+        let raws: Vec<ffi::Mat> = mats.iter().map(|m| m.raw).collect();
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: valid handles whose layouts chain (PETSc checks); the
+        // composite takes a reference to each, and the borrow keeps their
+        // storage alive for as long as it lives.
+        unsafe {
+            chk!(MatCreateComposite(comm_world(), raws.len() as Int, raws.as_ptr(), &mut raw))?;
+            let m = Matrix::owned(raw);
+            chk!(MatCompositeSetType(m.raw, ffi::MAT_COMPOSITE_MULTIPLICATIVE))?;
+            chk!(MatAssemblyBegin(m.raw, ffi::MAT_FINAL_ASSEMBLY))?;
+            chk!(MatAssemblyEnd(m.raw, ffi::MAT_FINAL_ASSEMBLY))?;
+            Ok(Product { m, _of: std::marker::PhantomData })
+        }
+    }
+
+    /// Hands global row `g` (one of this rank's) to `f` as sorted global
+    /// columns and values (MatGetRow).
+    pub fn with_row<R>(&self, g: usize, f: impl FnOnce(&[Int], &[f64]) -> R) -> Result<R> {
+        let (mut n, mut cols, mut vals): (Int, *const Int, *const f64) = (0, std::ptr::null(), std::ptr::null());
+        // SAFETY: a local row of an assembled AIJ matrix; PETSc's arrays
+        // hold n entries until MatRestoreRow, after `f` has read them.
+        unsafe {
+            chk!(MatGetRow(self.raw, g as Int, &mut n, &mut cols, &mut vals))?;
+            let r = if n == 0 {
+                f(&[], &[])
+            } else {
+                f(std::slice::from_raw_parts(cols, n as usize), std::slice::from_raw_parts(vals, n as usize))
+            };
+            chk!(MatRestoreRow(self.raw, g as Int, &mut n, &mut cols, &mut vals))?;
+            Ok(r)
+        }
+    }
+
+    /// Pᵀ A P, a new AIJ matrix (MatPtAP; collective): A square, P's rows
+    /// laid out as A's columns. `fill` is PETSc's guess of the product's
+    /// nonzeros over A's and P's.
+    pub fn ptap(&self, p: &Matrix, fill: f64) -> Result<Matrix> {
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        // SAFETY: both handles valid and assembled; the product is a new
+        // matrix that PETSc owns the storage of.
+        unsafe { chk!(MatPtAP(self.raw, p.raw, ffi::MAT_INITIAL_MATRIX, fill, &mut raw))? };
+        Ok(Matrix::owned(raw))
+    }
+
     /// Attaches the rigid-body modes of the nodes in `coords` (block size =
     /// dimension, same layout as the rows) as near-null space for AMG.
     pub fn set_rigid_body_near_null_space(&mut self, coords: &Vector) -> Result<()> {
@@ -252,6 +308,12 @@ impl Matrix {
         };
         Ok(MatStats { nnz: info.nz_used, nnz_allocated: info.nz_allocated, mallocs: info.mallocs, memory_bytes: info.memory })
     }
+}
+
+/// A product of matrices it borrows ([`Matrix::product`]).
+pub struct Product<'a> {
+    pub m: Matrix,
+    _of: std::marker::PhantomData<&'a Matrix>,
 }
 
 impl Drop for Matrix {

@@ -21,7 +21,7 @@ pub use error::PetscError;
 pub use is::IndexSet;
 pub use ksp::{Ksp, SolveReport, Subdomain};
 pub use log::{Stage, StageGuard};
-pub use mat::{MatStats, Matrix};
+pub use mat::{MatStats, Matrix, Product};
 pub use options::Options;
 pub use shell::{Operator, Smoother};
 pub use vec::Vector;

@@ -104,6 +104,15 @@ impl Transfer {
     pub fn m_diagonal(self) -> bool {
         self != Transfer::Projection
     }
+
+    /// The key's value that names it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Transfer::Projection => "projection",
+            Transfer::Interpolation => "interpolation",
+            Transfer::Dual => "dual",
+        }
+    }
 }
 
 /// `coupling.partition`.
@@ -239,6 +248,12 @@ pub enum Preset {
     /// BoomerAMG V-cycle (src/solve/aux.rs, `build_meshfree`): no
     /// factorisation.
     Aux,
+    /// A coupled scene with M diagonal (`coupling.transfer = "dual"` or
+    /// `"interpolation"`): the constraint eliminated, u_I = π u_II at Ξ's
+    /// FE nodes, and the SPD system left by CG + BoomerAMG
+    /// (src/solve/eliminate.rs): no multipliers in the solve, no
+    /// factorisation.
+    Eliminate,
 }
 
 impl Preset {
@@ -253,6 +268,7 @@ impl Preset {
             Preset::SchurAux => "schur_aux",
             Preset::SchurPatch => "schur_patch",
             Preset::Aux => "aux",
+            Preset::Eliminate => "eliminate",
         }
     }
 
@@ -261,10 +277,11 @@ impl Preset {
         matches!(self, Preset::Schur | Preset::SchurAmg | Preset::SchurAux | Preset::SchurPatch)
     }
 
-    /// A Schur fieldsplit whose u split has no factorisation that grows
-    /// with the problem.
+    /// A coupled route with no factorisation that grows with the problem:
+    /// a Schur fieldsplit whose u split is AMG or the auxiliary space, or
+    /// the elimination.
     pub fn is_factorisation_free(self) -> bool {
-        matches!(self, Preset::SchurAmg | Preset::SchurAux | Preset::SchurPatch)
+        matches!(self, Preset::SchurAmg | Preset::SchurAux | Preset::SchurPatch | Preset::Eliminate)
     }
 }
 
@@ -548,14 +565,31 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
     // chosen only for a scene that names no preset (a Gmsh mesh may be read)
-    let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones);
+    let named = coupling.as_ref().filter(|_| r.coupling.as_ref().is_some_and(|c| c.transfer.is_some())).map(|c| c.transfer);
+    let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, named);
     let alone = meshfree.as_ref().filter(|_| mesh.is_none());
     let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose), alone)?;
+    // the elimination chosen for a scene that names no transfer takes the
+    // dual multipliers (M diagonal, the projection's accuracy)
+    let mut coupling = coupling;
+    if let Some(c) = coupling.as_mut().filter(|_| solver.chosen.is_some() && solver.preset == Preset::Eliminate && named.is_none()) {
+        c.transfer = Transfer::Dual;
+    }
+    if let Some(c) = coupling.as_ref().filter(|c| solver.preset == Preset::Eliminate && !c.transfer.m_diagonal()) {
+        return Err(v.err(
+            "solver.preset",
+            "\"eliminate\"",
+            format!(
+                "\"eliminate\" solves u_I = W⁻¹R u_II at Ξ's FE nodes, which needs M diagonal; coupling.transfer is \"{}\": set coupling.transfer = \"dual\" (the projection's accuracy) or \"interpolation\", or take another preset",
+                c.transfer.name()
+            ),
+        ));
+    }
     // "schur_amg"'s V-cycle (and "schur_aux"'s smoother) sees the whole u
     // block, and the augmented glue couples each band node to its
     // particles: kept on one rank by the joint partition, 75 against 324
-    // outer iterations on 4 ranks (K = 4, "schur_amg")
-    let mut coupling = coupling;
+    // outer iterations on 4 ranks (K = 4, "schur_amg"); "eliminate"'s π
+    // rows couple them too
     if let Some(c) = coupling.as_mut().filter(|_| solver.preset.is_factorisation_free()) {
         if r.coupling.as_ref().and_then(|c| c.partition.as_deref()).is_none() {
             c.partition = PartitionStrategy::Joint;
@@ -1108,7 +1142,12 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
 /// `"schur_patch"`, which also takes wider supports, its patches then in
 /// the core too, and cracks: README "Large coupled runs, seventeenth
 /// part"), else with MUMPS on the meshfree + Ξ block. Springs choose
-/// nothing: the auxiliary space holds them (eighteenth part).
+/// nothing: the auxiliary space holds them (eighteenth part). Where
+/// `"schur_aux"` would be chosen, the elimination (`"eliminate"`) is, but
+/// for a scene that names the projection (`transfer`: the transfer the
+/// scene names); and where Ξ's nodes then hold a Dirichlet condition,
+/// `"schur_aux"` after all ([`crate::problem::settle_solver`]).
+#[allow(clippy::too_many_arguments)]
 fn coupled_preset(
     v: &V,
     dim: Option<usize>,
@@ -1117,6 +1156,7 @@ fn coupled_preset(
     cracks: &[Crack],
     material: &Material,
     zones: &[crate::material::Zone],
+    transfer: Option<Transfer>,
 ) -> Result<(Preset, &'static str), SceneError> {
     use crate::particles::Placement;
     if dim == Some(2) {
@@ -1168,7 +1208,13 @@ fn coupled_preset(
             "particles finer than 0.9 of an FE cell: the auxiliary space with a block smoother on Ξ's nodes and their particles",
         ));
     }
-    Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, no crack"))
+    // the elimination where M is diagonal: 0.45–0.7 of "schur_aux"'s solve
+    // at K = 1 to 5, flat counts (27–37 CG iterations), the large benchmark
+    // in 0.6 of the time (README "Large coupled runs, twenty-seventh part")
+    if transfer == Some(Transfer::Projection) {
+        return Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, no crack; coupling.transfer = \"projection\" (M not diagonal, so not the elimination)"));
+    }
+    Ok((Preset::Eliminate, "a lattice cloud, meshfree.dilatation <= 1.8, no crack: the constraint eliminated (M diagonal: the dual multipliers, unless the scene names the interpolation)"))
 }
 
 /// The most particles at which a 2D coupled scene that names no preset
@@ -1281,12 +1327,20 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>, alone: Option
         "schur_amg" if coupled => Preset::SchurAmg,
         "schur_aux" if coupled => Preset::SchurAux,
         "schur_patch" if coupled => Preset::SchurPatch,
+        "eliminate" if coupled => Preset::Eliminate,
         "aux" if alone.is_some() => Preset::Aux,
         "aux" => {
             return Err(v.err(
                 "solver.preset",
                 "\"aux\"",
                 "\"aux\" solves all-meshfree scenes (its coarse space is P1 on the background cells); this scene has a [mesh]: with FE alone use \"amg\", \"gamg\" or \"direct\"; a coupled scene takes \"schur_aux\" (the same two levels, P1 on the full mesh), \"schur_patch\", \"schur\" or \"direct\", or name none and femfree chooses",
+            ))
+        }
+        "eliminate" => {
+            return Err(v.err(
+                "solver.preset",
+                "\"eliminate\"",
+                "\"eliminate\" eliminates the coupling constraint of a coupled scene; this scene has no [coupling]: use \"amg\", \"gamg\" or \"direct\" (an all-meshfree scene also \"aux\")",
             ))
         }
         o @ ("schur" | "schur_amg" | "schur_aux" | "schur_patch") => {
@@ -1300,7 +1354,7 @@ fn solver_spec(v: &V, r: &raw::RawScene, coupled: Option<&Choose>, alone: Option
             return Err(v.err(
                 "solver.preset",
                 format!("\"{o}\""),
-                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS), for all-meshfree scenes \"aux\", or, for coupled scenes, \"schur\", \"schur_aux\", \"schur_patch\" or \"schur_amg\"",
+                "expected \"amg\" (CG + BoomerAMG), \"gamg\", \"direct\" (MUMPS), for all-meshfree scenes \"aux\", or, for coupled scenes, \"schur\", \"schur_aux\", \"schur_patch\", \"schur_amg\" or \"eliminate\"",
             ))
         }
     };

@@ -5,6 +5,7 @@
 //! inserted last). The preconditioner sees block size d and the rigid-body
 //! near-null space (BoomerAMG nodal coarsening, GAMG's smoothed aggregation).
 pub mod aux;
+pub mod eliminate;
 pub mod patch;
 pub mod saddle;
 
@@ -20,6 +21,9 @@ use crate::Error;
 pub enum SolveError {
     #[error("the linear solve did not converge: {reason} after {iterations} iterations (residual {residual:e}, {ksp}/{pc}); try solver.preset = \"direct\", a larger solver.max_it, or check the boundary conditions")]
     Diverged { reason: String, iterations: usize, residual: f64, ksp: String, pc: String },
+    /// The dual elimination cannot take this scene (solver.preset = "eliminate").
+    #[error("solver.preset = \"eliminate\": {0}")]
+    Eliminate(String),
     #[error(transparent)]
     Petsc(#[from] petsc::PetscError),
 }
@@ -147,6 +151,11 @@ pub fn preset_options(p: Preset) -> &'static str {
             boomeramg!("mg_coarse_"),
             " -mg_coarse_pc_hypre_boomeramg_vec_interp_variant 1"
         ),
+        // the reduced SPD system of the dual elimination (eliminate.rs):
+        // FE nodes and particles, one BoomerAMG hierarchy, as "amg"; its
+        // matrix Tᵀ A T by hypre's product (K = 4: 0.86 s and 363 MiB
+        // against PETSc's 3.28 s and 522 MiB)
+        Preset::Eliminate => concat!("-ksp_type cg -matptap_via hypre ", boomeramg!("")),
     }
 }
 
@@ -259,18 +268,27 @@ pub struct Solution {
     pub times: SolveTimes,
     /// The fieldsplit/Schur solve of a coupled problem (preset "schur").
     pub saddle: Option<saddle::SaddleReport>,
+    /// The reduced system of the dual elimination (preset "eliminate").
+    pub reduced: Option<eliminate::Reduced>,
 }
 
 impl Solution {
     /// One line for the progress output.
     pub fn describe(&self) -> String {
         let r = &self.report;
-        match &self.saddle {
+        let line = match &self.saddle {
             Some(s) => format!(
                 "{} iterations of {}/{} ({} inner: {:?}), {} (residual {:.2e})",
                 r.iterations, r.ksp_type, r.pc_type, s.matrix, s.split_iterations, r.reason, r.residual
             ),
             None => format!("{} iterations of {}/{}, {} (residual {:.2e})", r.iterations, r.ksp_type, r.pc_type, r.reason, r.residual),
+        };
+        match &self.reduced {
+            Some(e) => format!(
+                "{line}; the constraint eliminated: {} rows, {:.0} nonzeros in the preconditioner's matrix, saddle point's residual {:.2e}",
+                e.rows, e.nnz, e.saddle_residual
+            ),
+            None => line,
         }
     }
 }
@@ -290,21 +308,7 @@ pub fn solve_problem(
     collective(ctx, configure(&scene.solver, layout.dim, command_line))?;
     match (problem, &sys.glue) {
         (Problem::Coupled(c), Some(g)) if scene.solver.preset.is_schur() => {
-            let d = layout.dim;
-            let part = parts.fe.as_ref().expect("FE");
-            let own = part.owned_nodes(layout.rank);
-            let mut band_fe_rows: Vec<usize> = c
-                .glue
-                .ov
-                .nodes
-                .iter()
-                .filter_map(|&v| {
-                    let p = part.new_of_old[v as usize] as usize;
-                    own.contains(&p).then(|| (p - own.start) * d)
-                })
-                .flat_map(|r0| r0..r0 + d)
-                .collect();
-            band_fe_rows.sort_unstable();
+            let band_fe_rows = band_fe_rows(c, parts, layout);
             let spec = saddle::Saddle {
                 layout,
                 band_fe_rows,
@@ -319,7 +323,13 @@ pub fn solve_problem(
                 patches: Box::new(|| aux::patches(c, parts, layout)),
             };
             let (rep, times) = saddle::solve(ctx, &sys.a, &sys.b, &mut sys.x, spec)?;
-            Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep) })
+            Ok(Solution { report: rep.outer.clone(), times, saddle: Some(rep), reduced: None })
+        }
+        (Problem::Coupled(c), Some(_)) if scene.solver.preset == Preset::Eliminate => {
+            let rows = band_fe_rows(c, parts, layout);
+            let positions = crate::assembly::system::owned_positions(problem, parts, layout);
+            let (report, times, reduced) = eliminate::solve(ctx, sys, layout, &rows, &positions)?;
+            Ok(Solution { report, times, saddle: None, reduced: Some(reduced) })
         }
         (Problem::Mf(mf), _) if scene.solver.preset == Preset::Aux => {
             let part = parts.mf.as_ref().expect("MF");
@@ -335,16 +345,37 @@ pub fn solve_problem(
             }
             collective(ctx, ksp.set_up())?;
             let (report, times) = run(&mut ksp, &sys.b, &mut sys.x, t0)?;
-            Ok(Solution { report, times, saddle: None })
+            Ok(Solution { report, times, saddle: None, reduced: None })
         }
         _ => {
             let (report, times) = match &sys.kept {
                 None => solve(ctx, &sys.a, &sys.b, &mut sys.x)?,
                 Some(kept) => solve_kept(ctx, &sys.a, &sys.b, &mut sys.x, kept, layout.dim)?,
             };
-            Ok(Solution { report, times, saddle: None })
+            Ok(Solution { report, times, saddle: None, reduced: None })
         }
     }
+}
+
+/// This rank's local rows of the FE dofs of Ξ's nodes, sorted (the order
+/// of its λ rows, which follow their FE node's new id).
+fn band_fe_rows(c: &crate::problem::Coupled, parts: &Parts, layout: &BlockLayout) -> Vec<usize> {
+    let d = layout.dim;
+    let part = parts.fe.as_ref().expect("FE");
+    let own = part.owned_nodes(layout.rank);
+    let mut rows: Vec<usize> = c
+        .glue
+        .ov
+        .nodes
+        .iter()
+        .filter_map(|&v| {
+            let p = part.new_of_old[v as usize] as usize;
+            own.contains(&p).then(|| (p - own.start) * d)
+        })
+        .flat_map(|r0| r0..r0 + d)
+        .collect();
+    rows.sort_unstable();
+    rows
 }
 
 #[cfg(test)]
