@@ -205,10 +205,16 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert!(p.solver.chosen.is_some_and(|w| w.contains("projection")), "{:?}", p.solver.chosen);
     let i = load("coupled_mms_3d.toml", &["coupling.transfer=\"interpolation\""]).unwrap();
     assert_eq!((i.solver.preset, i.coupling.map(|c| c.transfer)), (Preset::Eliminate, Some(Transfer::Interpolation)));
-    // a preset named keeps the default transfer; "eliminate" needs M diagonal
-    let n = load("coupled_mms_3d.toml", &["solver.preset=\"schur_aux\""]).unwrap();
-    assert_eq!(n.coupling.map(|c| c.transfer), Some(Transfer::Projection));
-    let e = load("coupled_mms_3d.toml", &["solver.preset=\"eliminate\""]).unwrap_err().to_string();
+    // the transfer does not follow a named solver (a "direct" oracle solves
+    // the same problem); "eliminate" needs M diagonal
+    for preset in ["schur_aux", "direct"] {
+        let n = load("coupled_mms_3d.toml", &[&format!("solver.preset=\"{preset}\"")]).unwrap();
+        assert_eq!(n.coupling.map(|c| c.transfer), Some(Transfer::Dual), "{preset}");
+    }
+    // where femfree's route is not the elimination, the projection
+    let w = load("coupled_mms_3d.toml", &["meshfree.dilatation=2.2"]).unwrap();
+    assert_eq!(w.coupling.map(|c| c.transfer), Some(Transfer::Projection));
+    let e = load("coupled_mms_3d.toml", &["solver.preset=\"eliminate\"", "coupling.transfer=\"projection\""]).unwrap_err().to_string();
     assert!(e.contains("solver.preset") && e.contains("M diagonal") && e.contains("coupling.transfer = \"dual\""), "{e}");
     let e = load("fe_cube.toml", &["solver.preset=\"eliminate\""]).unwrap_err().to_string();
     assert!(e.contains("no [coupling]"), "{e}");

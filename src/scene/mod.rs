@@ -566,15 +566,21 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
     // chosen only for a scene that names no preset (a Gmsh mesh may be read)
     let named = coupling.as_ref().filter(|_| r.coupling.as_ref().is_some_and(|c| c.transfer.is_some())).map(|c| c.transfer);
-    let choose = || coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, named);
-    let alone = meshfree.as_ref().filter(|_| mesh.is_none());
-    let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose), alone)?;
-    // the elimination chosen for a scene that names no transfer takes the
-    // dual multipliers (M diagonal, the projection's accuracy)
+    let choose = |transfer| coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, transfer);
+    // a scene that names no transfer takes the dual multipliers where
+    // femfree's route is the elimination (M diagonal, the projection's
+    // accuracy), whatever solver it names: the discretisation does not
+    // follow the solver (a "direct" oracle solves the same problem)
     let mut coupling = coupling;
-    if let Some(c) = coupling.as_mut().filter(|_| solver.chosen.is_some() && solver.preset == Preset::Eliminate && named.is_none()) {
-        c.transfer = Transfer::Dual;
+    if let Some(c) = coupling.as_mut().filter(|_| named.is_none()) {
+        if choose(None)?.0 == Preset::Eliminate {
+            c.transfer = Transfer::Dual;
+        }
     }
+    let transfer = coupling.as_ref().map(|c| c.transfer);
+    let choose_named = || choose(transfer);
+    let alone = meshfree.as_ref().filter(|_| mesh.is_none());
+    let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose_named as &Choose), alone)?;
     if let Some(c) = coupling.as_ref().filter(|c| solver.preset == Preset::Eliminate && !c.transfer.m_diagonal()) {
         return Err(v.err(
             "solver.preset",
@@ -1144,9 +1150,10 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
 /// part"), else with MUMPS on the meshfree + Ξ block. Springs choose
 /// nothing: the auxiliary space holds them (eighteenth part). Where
 /// `"schur_aux"` would be chosen, the elimination (`"eliminate"`) is, but
-/// for a scene that names the projection (`transfer`: the transfer the
-/// scene names); and where Ξ's nodes then hold a Dirichlet condition,
-/// `"schur_aux"` after all ([`crate::problem::settle_solver`]).
+/// with the projection (`transfer`; None where the scene names none,
+/// which then takes the dual multipliers); and where Ξ's nodes then hold
+/// a Dirichlet condition, `"schur_aux"` after all
+/// ([`crate::problem::settle_solver`]).
 #[allow(clippy::too_many_arguments)]
 fn coupled_preset(
     v: &V,
@@ -1210,7 +1217,8 @@ fn coupled_preset(
     }
     // the elimination where M is diagonal: 0.45–0.7 of "schur_aux"'s solve
     // at K = 1 to 5, flat counts (27–37 CG iterations), the large benchmark
-    // in 0.6 of the time (README "Large coupled runs, twenty-seventh part")
+    // in 0.6 of the time (README "Large coupled runs, twenty-seventh part");
+    // `transfer` None: the scene names none, and gets the dual multipliers
     if transfer == Some(Transfer::Projection) {
         return Ok((Preset::SchurAux, "a lattice cloud, meshfree.dilatation <= 1.8, no crack; coupling.transfer = \"projection\" (M not diagonal, so not the elimination)"));
     }
