@@ -6,7 +6,8 @@
 //! scene (TOML) → discretise ([`problem`]: plain FE, plain meshfree, or both
 //! glued on the overlap Ξ) → partition (METIS) → block layout ([`layout`])
 //! → assemble ([`assembly::system`]: K_I, K_II, M, R into PETSc, pattern
-//! first) → solve ([`solve`]: KSP, or fieldsplit/Schur for the saddle point)
+//! first) → solve ([`solve`]: KSP; for the saddle point fieldsplit/Schur, or the
+//! constraint eliminated and CG on the SPD system left)
 //! → post-process ([`post`]) → write ([`output`]: HDF5 + XDMF) → summary.
 //!
 //! `study` sweeps whole runs. All `unsafe` code lives in [`petsc`].
