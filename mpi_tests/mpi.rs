@@ -1070,6 +1070,8 @@ fn the_eliminated_constraint_gives_mumps_answer_in_a_cg_count_flat_in_h() {
         its.push(f(&s, "iterations"));
     }
     println!("eliminate: CG iterations {its:?}");
+    // the requirement: at most 30 % growth over the refinements (27, 30,
+    // 33 measured)
     assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < 40.0, "{its:?}");
     // MUMPS's u and λ, 1 = 2 ranks, at a tight rtol
     let base = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2"];
@@ -1086,6 +1088,15 @@ fn the_eliminated_constraint_gives_mumps_answer_in_a_cg_count_flat_in_h() {
     let interp: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"interpolation\""]).collect();
     let s = solve(2, "coupled_mms_3d", &out_dir("eliminate-interpolation"), &interp, &[]);
     assert_eq!(s["solver"], "eliminate");
+    assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "{}", s["coupling"]["eliminated"]);
+    // 4 ranks (oversubscribed), each with its part of Ξ
+    let four = out_dir("eliminate-four");
+    let s = solve(4, "coupled_mms_3d", &four, &tight, &[]);
+    println!(
+        "eliminate: 1 vs 4 ranks {:e}, multipliers per rank {}",
+        compare(&four, &one, 1e-10),
+        s["coupling"]["multiplier_nodes_per_rank"]
+    );
     // the meshfree box on the Dirichlet face xmin: femfree's choice falls
     // back to "schur_aux"; named, "eliminate" is refused before assembly
     let face: Vec<&str> = base.iter().copied().chain(["meshfree.min=[0.0,0.25,0.25]"]).collect();

@@ -352,6 +352,15 @@ mod tests {
         assert_eq!(l1.reduced_mf(&starts, l1.mf(4, 1)), Some(11));
         assert_eq!(l1.reduced_mf(&starts, l1.fe(3, 0)), None);
         assert_eq!(l1.reduced_mf(&starts, l1.lm(2, 0)), None);
+        // a rank with no multipliers and one with no particles
+        let (fe3, mf3) = (part(&[2, 2, 1]), part(&[0, 3, 1]));
+        let l = BlockLayout::new(1, 0, 3, Some(&fe3), Some(&mf3), &[2, 3]);
+        assert_eq!(l.multipliers_per_rank(), vec![0, 2, 0]);
+        let starts = l.reduced_starts();
+        assert_eq!(starts, vec![0, 2, 5, 7]);
+        assert_eq!((0..3).map(|a| l.reduced_mf(&starts, l.mf(a, 0))).collect::<Vec<_>>(), vec![Some(2), Some(3), Some(4)]);
+        assert_eq!(l.reduced_mf(&starts, l.mf(3, 0)), Some(6));
+        assert_eq!(l.reduced_mf(&starts, l.fe(4, 0)), None);
     }
 
     // Requirement: a plain FE problem numbers dof = new·d + component.

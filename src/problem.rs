@@ -841,16 +841,10 @@ pub fn settle_solver(scene: &mut Scene, problem: &Problem) -> Result<(), crate::
     }
     let Some(k) = c.fe.constraints.iter().find(|k| c.glue.ov.nodes.binary_search(&k.node).is_ok()) else { return Ok(()) };
     if scene.solver.chosen.is_none() {
-        return Err(crate::solve::SolveError::Eliminate(format!(
-            "the FE node of Ξ at {:?} holds a Dirichlet condition (component {}), so u_I = π u_II cannot hold there; take solver.preset = \"schur_aux\", \"schur_patch\" or \"direct\", or keep the meshfree region and its band off the Dirichlet boundary",
-            c.fe.mesh.x(k.node as usize),
-            k.comp
-        )));
+        return Err(crate::solve::SolveError::HeldOnOverlap { at: *c.fe.mesh.x(k.node as usize), comp: k.comp });
     }
     scene.solver.preset = crate::scene::Preset::SchurAux;
-    scene.solver.chosen = Some(
-        "a lattice cloud, meshfree.dilatation <= 1.8, no crack; Dirichlet conditions on Ξ's FE nodes, where the elimination cannot hold (u_I is given there)",
-    );
+    scene.solver.chosen = Some(crate::scene::HELD_OVERLAP);
     Ok(())
 }
 

@@ -53,29 +53,21 @@ impl<'m> Ksp<'m> {
     /// A solver for `a` (also the preconditioning matrix), configured from
     /// the options database.
     pub fn new(a: &'m Matrix) -> Result<Ksp<'m>> {
-        let mut raw: ffi::KSP = std::ptr::null_mut();
-        // SAFETY: creates a KSP; KSPSetOperators takes a reference to the Mat.
-        unsafe {
-            chk!(KSPCreate(comm_world(), &mut raw))?;
-            let k = Ksp { raw, _op: PhantomData };
-            chk!(KSPSetOperators(k.raw, a.raw, a.raw))?;
-            chk!(KSPSetFromOptions(k.raw))?;
-            // before KSPSetUp: GMRES keeps its Hessenberg matrix, CG its
-            // Lanczos coefficients, for the condition estimate of the report
-            chk!(KSPSetComputeSingularValues(k.raw, ffi::PETSC_TRUE))?;
-            Ok(k)
-        }
+        Ksp::with_pre(a, a)
     }
 
-    /// A solver of `a` whose preconditioner is built from `p` (collective).
+    /// A solver of `a` whose preconditioner is built from `p`, configured
+    /// from the options database (collective).
     pub fn with_pre(a: &'m Matrix, p: &'m Matrix) -> Result<Ksp<'m>> {
         let mut raw: ffi::KSP = std::ptr::null_mut();
-        // SAFETY: creates a KSP; KSPSetOperators takes a reference to both.
+        // SAFETY: creates a KSP; KSPSetOperators takes a reference to both Mats.
         unsafe {
             chk!(KSPCreate(comm_world(), &mut raw))?;
             let k = Ksp { raw, _op: PhantomData };
             chk!(KSPSetOperators(k.raw, a.raw, p.raw))?;
             chk!(KSPSetFromOptions(k.raw))?;
+            // before KSPSetUp: GMRES keeps its Hessenberg matrix, CG its
+            // Lanczos coefficients, for the condition estimate of the report
             chk!(KSPSetComputeSingularValues(k.raw, ffi::PETSC_TRUE))?;
             Ok(k)
         }

@@ -149,7 +149,7 @@ impl Matrix {
         unsafe { chk!(MatMultTranspose(self.raw, x.raw, y.raw)) }
     }
 
-    /// The product mats[n−1] ⋯ mats[1] mats[0], applied without being
+    /// The product `mats[n−1] ⋯ mats[1] mats[0]`, applied without being
     /// formed (MATCOMPOSITE, multiplicative; collective): each product by
     /// one matrix after the other. PETSc references the matrices, which
     /// must outlive the product (their in-place arrays are Rust's): the
@@ -310,10 +310,18 @@ impl Matrix {
     }
 }
 
-/// A product of matrices it borrows ([`Matrix::product`]).
+/// A product of matrices it borrows ([`Matrix::product`]): the matrix is
+/// lent, never given, so that it cannot outlive them.
 pub struct Product<'a> {
-    pub m: Matrix,
+    m: Matrix,
     _of: std::marker::PhantomData<&'a Matrix>,
+}
+
+impl Product<'_> {
+    /// The product, as an operator.
+    pub fn matrix(&self) -> &Matrix {
+        &self.m
+    }
 }
 
 impl Drop for Matrix {

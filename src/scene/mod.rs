@@ -564,23 +564,24 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     let expressions =
         Expressions { dirichlet: &dirichlet, neumann: &neumann, body_force: body_force.as_ref(), temperature: temperature.as_ref() };
     check_expressions(&v, mesh.as_ref(), meshfree.as_ref(), dim.unwrap_or(3), &expressions)?;
-    // chosen only for a scene that names no preset (a Gmsh mesh may be read)
+    // femfree's route for a coupled scene (a Gmsh mesh may be read): the
+    // preset of a scene that names none, and the transfer of one that names
+    // none, the dual multipliers where the route is the elimination (M
+    // diagonal, the projection's accuracy), whatever solver the scene
+    // names: the discretisation does not follow the solver (a "direct"
+    // oracle solves the same problem)
     let named = coupling.as_ref().filter(|_| r.coupling.as_ref().is_some_and(|c| c.transfer.is_some())).map(|c| c.transfer);
-    let choose = |transfer| coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, transfer);
-    // a scene that names no transfer takes the dual multipliers where
-    // femfree's route is the elimination (M diagonal, the projection's
-    // accuracy), whatever solver it names: the discretisation does not
-    // follow the solver (a "direct" oracle solves the same problem)
+    let route = match &coupling {
+        Some(_) => Some(coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, named)?),
+        None => None,
+    };
     let mut coupling = coupling;
-    if let Some(c) = coupling.as_mut().filter(|_| named.is_none()) {
-        if choose(None)?.0 == Preset::Eliminate {
-            c.transfer = Transfer::Dual;
-        }
+    if let (Some(c), None, Some((Preset::Eliminate, _))) = (coupling.as_mut(), named, route) {
+        c.transfer = Transfer::Dual;
     }
-    let transfer = coupling.as_ref().map(|c| c.transfer);
-    let choose_named = || choose(transfer);
+    let choose = || Ok(route.expect("asked for a coupled scene"));
     let alone = meshfree.as_ref().filter(|_| mesh.is_none());
-    let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose_named as &Choose), alone)?;
+    let solver = solver_spec(&v, &r, coupling.is_some().then_some(&choose as &Choose), alone)?;
     if let Some(c) = coupling.as_ref().filter(|c| solver.preset == Preset::Eliminate && !c.transfer.m_diagonal()) {
         return Err(v.err(
             "solver.preset",
@@ -1149,11 +1150,11 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
 /// the core too, and cracks: README "Large coupled runs, seventeenth
 /// part"), else with MUMPS on the meshfree + Ξ block. Springs choose
 /// nothing: the auxiliary space holds them (eighteenth part). Where
-/// `"schur_aux"` would be chosen, the elimination (`"eliminate"`) is, but
-/// with the projection (`transfer`; None where the scene names none,
-/// which then takes the dual multipliers); and where Ξ's nodes then hold
-/// a Dirichlet condition, `"schur_aux"` after all
-/// ([`crate::problem::settle_solver`]).
+/// `"schur_aux"` would be chosen, the elimination (`"eliminate"`) is,
+/// except for a scene that names the projection (`transfer`, the transfer
+/// the scene names: None for none, which then takes the dual multipliers),
+/// which keeps `"schur_aux"`; and where Ξ's nodes hold a Dirichlet
+/// condition, `"schur_aux"` after all ([`HELD_OVERLAP`]).
 #[allow(clippy::too_many_arguments)]
 fn coupled_preset(
     v: &V,
@@ -1215,7 +1216,7 @@ fn coupled_preset(
             "particles finer than 0.9 of an FE cell: the auxiliary space with a block smoother on Ξ's nodes and their particles",
         ));
     }
-    // the elimination where M is diagonal: 0.45–0.7 of "schur_aux"'s solve
+    // the elimination where M is diagonal: 0.51–0.68 of "schur_aux"'s solve
     // at K = 1 to 5, flat counts (27–37 CG iterations), the large benchmark
     // in 0.6 of the time (README "Large coupled runs, twenty-seventh part");
     // `transfer` None: the scene names none, and gets the dual multipliers
@@ -1310,6 +1311,12 @@ pub fn finest_on_box(mf: &MeshfreeSpec, min: [f64; 3], max: [f64; 3], cells: &[u
     let h = place::cell_size(cells.len(), min, max, cells);
     mf.patches.iter().map(|p| p.spacing / h).fold(f64::INFINITY, f64::min)
 }
+
+/// Why femfree chose `"schur_aux"` where the elimination cannot hold
+/// ([`crate::problem::settle_solver`]: it falls back, with the dual
+/// multipliers the scene took for the elimination).
+pub const HELD_OVERLAP: &str =
+    "a lattice cloud, meshfree.dilatation <= 1.8, no crack; Dirichlet conditions on Ξ's FE nodes, where the elimination cannot hold (u_I is given there)";
 
 /// How femfree chooses the preset of a coupled scene, and why.
 type Choose<'a> = dyn Fn() -> Result<(Preset, &'static str), SceneError> + 'a;

@@ -25,7 +25,7 @@
 use std::time::Instant;
 
 use super::{collective, run, SolveTimes};
-use crate::assembly::system::{coordinates, System};
+use crate::assembly::system::System;
 use crate::layout::BlockLayout;
 use crate::parallel::Ctx;
 use crate::petsc::{Int, Ksp, Matrix, SolveReport, Vector};
@@ -36,12 +36,16 @@ use crate::Error;
 #[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Reduced {
     pub rows: usize,
-    /// The preconditioner's matrix (the operator is never formed).
-    pub nnz: f64,
+    /// The preconditioner's matrix's nonzeros (the operator Tᵀ A T is
+    /// never formed).
+    pub pre_nnz: f64,
     /// ‖b − A x‖ / ‖b‖ for the recovered x = (T y, λ) and the saddle
     /// point A x = b as assembled.
     pub saddle_residual: f64,
 }
+
+/// A row of π: the particles' reduced columns (sorted) and the values.
+type SparseRow = (Vec<Int>, Vec<f64>);
 
 /// Solves the saddle point `sys` by the elimination (collective); the
 /// solution (u and λ) is left in `sys.x`. `band_fe_rows`: this rank's
@@ -55,65 +59,14 @@ pub fn solve(
     positions: &[[f64; 3]],
 ) -> Result<(SolveReport, SolveTimes, Reduced), Error> {
     let t0 = Instant::now();
-    let (d, first) = (layout.dim, layout.first());
-    let lm = layout.lm_rows();
-    assert_eq!(band_fe_rows.len(), lm.len(), "one λ row per FE dof of Ξ's nodes");
+    let d = layout.dim;
+    assert_eq!(band_fe_rows.len(), layout.lm_rows().len(), "one λ row per FE dof of Ξ's nodes");
     let starts = layout.reduced_starts();
     let own = starts[layout.rank]..starts[layout.rank + 1];
-    // π's rows from the λ rows: (M's entry, particle columns in y, −entry/M)
-    let b_lm = collective(ctx, sys.b.with_local(|s| s[lm.start - first..].to_vec()))?;
-    // (one row at a time, no collective inside: the ranks' counts differ)
-    let rows: Result<Vec<_>, _> =
-        lm.clone()
-            .enumerate()
-            .map(|(k, g)| {
-                let fe_col = (first + band_fe_rows[k]) as Int;
-                sys.a.with_row(g, |cols, vals| {
-                    let m = cols.iter().zip(vals).find(|(&c, _)| c == fe_col).map(|(_, &v)| v);
-                    let (mut y, mut v) = (Vec::with_capacity(cols.len()), Vec::with_capacity(cols.len()));
-                    for (&c, &a) in cols.iter().zip(vals).filter(|(&c, _)| c != fe_col) {
-                        let at = positions[band_fe_rows[k] / d];
-                        let col = layout.reduced_mf(&starts, c as usize);
-                        y.push(col.unwrap_or_else(|| {
-                            panic!("the λ row at {at:?} couples to an FE column other than its node's: M is not diagonal")
-                        }) as Int);
-                        v.push(a);
-                    }
-                    (m, y, v)
-                })
-            })
-            .collect();
-    let rows = collective(ctx, rows)?;
-    let (mut pi, mut m_of) = (Vec::with_capacity(lm.len()), Vec::with_capacity(lm.len()));
-    for (k, (m, y, v)) in rows.into_iter().enumerate() {
-        // a Dirichlet condition would have taken the FE column out
-        // (cut_held): `problem::settle_solver` refuses such a scene
-        let m = m.unwrap_or_else(|| {
-            panic!("the FE node of Ξ at {:?} is held: settle_solver lets no such scene through", positions[band_fe_rows[k] / d])
-        });
-        debug_assert_eq!(b_lm[k], 0.0, "a constraint row without a Dirichlet value has no right-hand side");
-        m_of.push(m);
-        pi.push((y, v.iter().map(|a| -a / m).collect::<Vec<f64>>()));
-    }
+    let (pi, m_of) = pi_rows(ctx, &sys.a, layout, &starts, band_fe_rows, positions)?;
     let (t, kept) = map(ctx, layout, band_fe_rows, &own, &pi)?;
-    // the preconditioner's matrix: Tᵀ A T with π's small entries dropped
-    // ([`truncated`]); the operator is the product of T, A and Tᵀ, never
-    // formed
-    let p_mat = {
-        let pi_pre: Vec<(Vec<Int>, Vec<f64>)> = pi.iter().map(|(c, v)| truncated(c, v, DROP)).collect();
-        drop(pi);
-        let (t_pre, _) = map(ctx, layout, band_fe_rows, &own, &pi_pre)?;
-        drop(pi_pre);
-        let points: Vec<[f64; 3]> = kept.iter().step_by(d).map(|&r| positions[r / d]).collect();
-        let formed = || -> Result<Matrix, crate::petsc::PetscError> {
-            let mut m = sys.a.ptap(&t_pre, 2.0)?;
-            m.set_block_size(d)?;
-            m.set_rigid_body_near_null_space(&coordinates(&points, d)?)?;
-            Ok(m)
-        };
-        collective(ctx, formed())?
-    };
-    let nnz = collective(ctx, p_mat.stats())?.nnz;
+    let p_mat = preconditioner(ctx, &sys.a, layout, band_fe_rows, &own, pi)?;
+    let pre_nnz = collective(ctx, p_mat.stats())?.nnz;
     // as hypre's own matrix, which PCHYPRE takes as it is (one copy, not
     // two: the large benchmark's peak 1.89 → 1.69 GiB per rank)
     let p_mat = collective(ctx, p_mat.into_hypre())?;
@@ -125,38 +78,108 @@ pub fn solve(
     let mut y = collective(ctx, b_r.duplicate())?;
     collective(ctx, y.with_local_mut(|s| s.copy_from_slice(&x0)))?;
     let op = collective(ctx, Matrix::product(&[&t, &sys.a, &t_t]))?;
-    let mut ksp = collective(ctx, Ksp::with_pre(&op.m, &p_mat))?;
+    let mut ksp = collective(ctx, Ksp::with_pre(op.matrix(), &p_mat))?;
     collective(ctx, ksp.set_up())?;
     let (report, times) = run(&mut ksp, &b_r, &mut y, t0)?;
     drop(ksp);
     drop(op);
-    // u = T y (λ rows 0), then λ from Ξ's FE rows of b − A u
     let t1 = Instant::now();
-    collective(ctx, t.mult(&y, &mut sys.x))?;
+    let saddle_residual = recover(ctx, sys, layout, &t, &y, band_fe_rows, &m_of)?;
+    let times = SolveTimes { setup: times.setup, solve: times.solve + t1.elapsed().as_secs_f64() };
+    Ok((report, times, Reduced { rows: starts[layout.ranks()], pre_nnz, saddle_residual }))
+}
+
+/// π's rows on this rank's FE dofs of Ξ, read from its λ rows (−scale·R
+/// over the FE entry scale·W_s, on the particles' reduced columns), and
+/// those FE entries. One row at a time, no collective inside: the ranks'
+/// counts differ.
+fn pi_rows(
+    ctx: &Ctx,
+    a: &Matrix,
+    layout: &BlockLayout,
+    starts: &[usize],
+    band_fe_rows: &[usize],
+    positions: &[[f64; 3]],
+) -> Result<(Vec<SparseRow>, Vec<f64>), Error> {
+    let (d, first) = (layout.dim, layout.first());
+    let rows: Result<Vec<_>, _> =
+        layout
+            .lm_rows()
+            .enumerate()
+            .map(|(k, g)| {
+                let (fe_col, at) = ((first + band_fe_rows[k]) as Int, positions[band_fe_rows[k] / d]);
+                a.with_row(g, |cols, vals| {
+                    let m = cols.iter().zip(vals).find(|(&c, _)| c == fe_col).map(|(_, &v)| v);
+                    // a Dirichlet condition would have taken the FE column out
+                    // (cut_held): `problem::settle_solver` refuses such a scene
+                    let m = m.unwrap_or_else(|| panic!("the FE node of Ξ at {at:?} is held: settle_solver lets no such scene through"));
+                    let (mut y, mut v) = (Vec::with_capacity(cols.len()), Vec::with_capacity(cols.len()));
+                    for (&c, &e) in cols.iter().zip(vals).filter(|(&c, _)| c != fe_col) {
+                        let col = layout.reduced_mf(starts, c as usize);
+                        y.push(col.unwrap_or_else(|| {
+                            panic!("the λ row at {at:?} couples to an FE column other than its node's: M is not diagonal")
+                        }) as Int);
+                        v.push(-e / m);
+                    }
+                    ((y, v), m)
+                })
+            })
+            .collect();
+    Ok(collective(ctx, rows)?.into_iter().unzip())
+}
+
+/// The preconditioner's matrix: Tᵀ A T with π's entries below [`DROP`]
+/// dropped ([`truncated`]), by hypre's product (the preset's
+/// `-matptap_via hypre`), block size d.
+fn preconditioner(
+    ctx: &Ctx,
+    a: &Matrix,
+    layout: &BlockLayout,
+    band_fe_rows: &[usize],
+    own: &std::ops::Range<usize>,
+    pi: Vec<SparseRow>,
+) -> Result<Matrix, Error> {
+    let pi_pre: Vec<SparseRow> = pi.iter().map(|(c, v)| truncated(c, v, DROP)).collect();
+    drop(pi);
+    let (t_pre, _) = map(ctx, layout, band_fe_rows, own, &pi_pre)?;
+    drop(pi_pre);
+    let mut m = collective(ctx, a.ptap(&t_pre, 2.0))?;
+    collective(ctx, m.set_block_size(layout.dim))?;
+    Ok(m)
+}
+
+/// u = T y (λ's rows 0), then λ from Ξ's FE rows of b − A u: (K u)_s +
+/// scale·W_s λ_s = b_s, `m_of` the scale·W_s; the whole saddle point's
+/// residual ‖b − A x‖/‖b‖ at the recovered x.
+fn recover(
+    ctx: &Ctx,
+    sys: &mut System,
+    layout: &BlockLayout,
+    t: &Matrix,
+    y: &Vector,
+    band_fe_rows: &[usize],
+    m_of: &[f64],
+) -> Result<f64, Error> {
+    let lm0 = layout.lm_rows().start - layout.first();
+    collective(ctx, t.mult(y, &mut sys.x))?;
     let mut au = collective(ctx, sys.x.duplicate())?;
+    let residual = |au: &Vector, b: &Vector| {
+        au.with_local(|a| b.with_local(|b| b.iter().zip(a).map(|(b, a)| b - a).collect::<Vec<f64>>())).and_then(|r| r)
+    };
     collective(ctx, sys.a.mult(&sys.x, &mut au))?;
-    let res = collective(
-        ctx,
-        au.with_local(|a| sys.b.with_local(|b| b.iter().zip(a).map(|(b, a)| b - a).collect::<Vec<f64>>())).and_then(|r| r),
-    )?;
+    let res = collective(ctx, residual(&au, &sys.b))?;
     collective(
         ctx,
         sys.x.with_local_mut(|x| {
             for (k, &r) in band_fe_rows.iter().enumerate() {
-                x[lm.start - first + k] = res[r] / m_of[k];
+                x[lm0 + k] = res[r] / m_of[k];
             }
         }),
     )?;
-    // the whole saddle point's residual at the recovered (u, λ)
     collective(ctx, sys.a.mult(&sys.x, &mut au))?;
-    let local = collective(
-        ctx,
-        au.with_local(|a| sys.b.with_local(|b| b.iter().zip(a).map(|(b, a)| (b - a).powi(2)).sum::<f64>())).and_then(|r| r),
-    )?;
+    let local: f64 = collective(ctx, residual(&au, &sys.b))?.iter().map(|r| r * r).sum();
     let b_norm = collective(ctx, sys.b.norm2())?;
-    let saddle_residual = ctx.sum(local).sqrt() / b_norm.max(f64::MIN_POSITIVE);
-    let times = SolveTimes { setup: times.setup, solve: times.solve + t1.elapsed().as_secs_f64() };
-    Ok((report, times, Reduced { rows: starts[layout.ranks()], nnz, saddle_residual }))
+    Ok(ctx.sum(local).sqrt() / b_norm.max(f64::MIN_POSITIVE))
 }
 
 /// π's entries below this fraction of the largest in their row are left
@@ -164,15 +187,16 @@ pub fn solve(
 /// (R_sa for a particle whose support just touches a cell around s), and
 /// they make Tᵀ A T dense: at K = 4 (dual) 28.7 M nonzeros formed whole,
 /// 10.1 M at 0.05, for 31 and 34 CG iterations; 0.1 takes 34 there but 49
-/// against 38 on the large benchmark, 0.2 takes 115 (README "Large
-/// coupled runs, twenty-seventh part").
+/// against 38 on the large benchmark, 0.2 takes 115; 0.02 takes 36 on the
+/// large benchmark in the same time, at 78.4 M nonzeros against 68.4 M
+/// and 7 % more peak (README "Large coupled runs, twenty-seventh part").
 pub const DROP: f64 = 0.05;
 
 /// Row (`cols`, `vals`) of π with its entries below `drop` times its
 /// largest left out and the rest scaled to the row's sum (1 where the
 /// MLS shape functions sum to 1: rigid translations stay in T's range).
 /// A row whose kept entries sum far from the whole is kept whole.
-pub fn truncated(cols: &[Int], vals: &[f64], drop: f64) -> (Vec<Int>, Vec<f64>) {
+pub fn truncated(cols: &[Int], vals: &[f64], drop: f64) -> SparseRow {
     let big = vals.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let keep: Vec<usize> = (0..vals.len()).filter(|&j| vals[j].abs() >= drop * big).collect();
     let (whole, kept): (f64, f64) = (vals.iter().sum(), keep.iter().map(|&j| vals[j]).sum());
@@ -191,7 +215,7 @@ fn map(
     layout: &BlockLayout,
     band_fe_rows: &[usize],
     own: &std::ops::Range<usize>,
-    pi: &[(Vec<Int>, Vec<f64>)],
+    pi: &[SparseRow],
 ) -> Result<(Matrix, Vec<usize>), Error> {
     let (mut ptr, mut cols, mut vals) = (vec![0 as Int], Vec::new(), Vec::new());
     let mut kept = Vec::with_capacity(own.len());
@@ -213,7 +237,8 @@ fn map(
     }
     assert_eq!(kept.len(), own.len(), "the reduced rows are this rank's u rows less Ξ's FE rows");
     ptr.resize(layout.local_rows() + 1, cols.len() as Int);
-    let t = collective(ctx, Matrix::aij_rect_in_place(own.clone(), layout.dim, ptr, cols, vals).and_then(|mut t| t.assemble().map(|_| t)))?;
+    let mut t = collective(ctx, Matrix::aij_rect_in_place(own.clone(), layout.dim, ptr, cols, vals))?;
+    collective(ctx, t.assemble())?;
     Ok((t, kept))
 }
 

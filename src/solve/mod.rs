@@ -21,9 +21,10 @@ use crate::Error;
 pub enum SolveError {
     #[error("the linear solve did not converge: {reason} after {iterations} iterations (residual {residual:e}, {ksp}/{pc}); try solver.preset = \"direct\", a larger solver.max_it, or check the boundary conditions")]
     Diverged { reason: String, iterations: usize, residual: f64, ksp: String, pc: String },
-    /// The dual elimination cannot take this scene (solver.preset = "eliminate").
-    #[error("solver.preset = \"eliminate\": {0}")]
-    Eliminate(String),
+    /// The elimination (solver.preset = "eliminate") cannot hold where Ξ's
+    /// FE nodes hold a Dirichlet condition.
+    #[error("solver.preset = \"eliminate\": the FE node of Ξ at {at:?} holds a Dirichlet condition (component {comp}), so u_I = π u_II cannot hold there; take solver.preset = \"schur_aux\", \"schur_patch\" or \"direct\", or keep the meshfree region and its band off the Dirichlet boundary")]
+    HeldOnOverlap { at: [f64; 3], comp: u8 },
     #[error(transparent)]
     Petsc(#[from] petsc::PetscError),
 }
@@ -153,8 +154,9 @@ pub fn preset_options(p: Preset) -> &'static str {
         ),
         // the reduced SPD system of the dual elimination (eliminate.rs):
         // FE nodes and particles, one BoomerAMG hierarchy, as "amg"; its
-        // matrix Tᵀ A T by hypre's product (K = 4: 0.86 s and 363 MiB
-        // against PETSc's 3.28 s and 522 MiB)
+        // preconditioner's matrix by hypre's product (K = 4: set-up 0.65 s
+        // and a peak of 293 MiB per rank, against 2.95 s and 431 MiB by
+        // PETSc's scalable PtAP)
         Preset::Eliminate => concat!("-ksp_type cg -matptap_via hypre ", boomeramg!("")),
     }
 }
@@ -286,7 +288,7 @@ impl Solution {
         match &self.reduced {
             Some(e) => format!(
                 "{line}; the constraint eliminated: {} rows, {:.0} nonzeros in the preconditioner's matrix, saddle point's residual {:.2e}",
-                e.rows, e.nnz, e.saddle_residual
+                e.rows, e.pre_nnz, e.saddle_residual
             ),
             None => line,
         }
