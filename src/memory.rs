@@ -110,7 +110,8 @@ const LM_COUPLED_2D: f64 = 90_000.0;
 const MF_COUPLED_3D: f64 = 2_400.0;
 /// A coupled problem solved without a factorisation (`"schur_amg"`,
 /// `"schur_aux"`; `"eliminate"` takes the same model, not fitted to it:
-/// the large benchmark 1.72 GiB per rank against the model's 1.7), per FE dof, per meshfree dof at dilatation 1.6 and per
+/// the large benchmark 1.72 GiB per rank against the model's 1.7), per FE
+/// dof, per meshfree dof at dilatation 1.6 and per
 /// multiplier dof: the saddle point with A_γ in place of A, its blocks as a
 /// MatNest (B stored once, Bᵀ its transpose), the auxiliary space's matrix
 /// (hypre's own) and hierarchy, and the EFG shape functions. A meshfree

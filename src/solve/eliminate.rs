@@ -21,7 +21,10 @@
 //!
 //! T's rows are read from the assembled λ rows (−scale·R over the FE
 //! entry scale·W_s), so π is exactly the constraint the saddle point
-//! holds, and PETSc forms Tᵀ A T (MatPtAP).
+//! holds. CG applies Tᵀ A T as the product of T, A and Tᵀ, never formed
+//! (dense across Ξ: π couples a node to every particle whose support
+//! touches a cell around it); BoomerAMG is built on Tᵀ A T formed with
+//! π's small entries dropped ([`truncated`], [`DROP`]).
 use std::time::Instant;
 
 use super::{collective, run, SolveTimes};
