@@ -931,6 +931,24 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
     assert!(selfp[0] > 3.0 * its[2], "selfp {selfp:?} vs {its:?}");
 }
 
+/// coupled_mms_3d at level k: 8k cells a side, particles 1/(8k) apart, a
+/// band of k layers.
+fn mms_3d_level(k: usize) -> [String; 3] {
+    [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")]
+}
+
+/// coupled_mms_3d at level k with transfer `t` by "schur_aux" (the Schur
+/// route's figures; femfree would eliminate an M-diagonal constraint), on
+/// 2 ranks; π reproduces linear fields whatever the transfer.
+fn schur_aux_with_transfer(t: &str, k: usize, tag: &str) -> Value {
+    let tr = format!("coupling.transfer=\"{t}\"");
+    let sets = mms_3d_level(k);
+    let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str(), "solver.preset=\"schur_aux\""]).collect();
+    let s = solve(2, "coupled_mms_3d", &out_dir(&format!("{tag}-{t}-{k}")), &all, &[]);
+    assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{t}, k = {k}");
+    s
+}
+
 // Requirement (issue 11, a solver route measured): M and R by nodal
 // quadrature (coupling.transfer = "interpolation") keep the convergence
 // rates and 1 = 2 ranks with about half the nonzeros and fewer outer
@@ -939,20 +957,12 @@ fn coupled_schur_solver_matches_mumps_with_bounded_iterations() {
 fn the_interpolating_transfer_keeps_the_rates_with_half_the_nonzeros_and_gives_up_the_patch_test() {
     let (mut l2, mut nnz, mut its) = ([Vec::new(), Vec::new()], [0.0; 2], [0.0; 2]);
     for k in [2usize, 3] {
-        let sets =
-            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
         for (i, t) in ["projection", "interpolation"].iter().enumerate() {
-            let tr = format!("coupling.transfer=\"{t}\"");
-            // (the Schur route's figures; femfree would eliminate the
-            // interpolation's constraint)
-            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str(), "solver.preset=\"schur_aux\""]).collect();
-            let s = solve(2, "coupled_mms_3d", &out_dir(&format!("transfer-{t}-{k}")), &all, &[]);
+            let s = schur_aux_with_transfer(t, k, "transfer");
             l2[i].push(f(&s, "error.l2"));
             if k == 3 {
                 (nnz[i], its[i]) = (f(&s, "nnz"), f(&s, "coupling.saddle.outer_iterations"));
             }
-            // π reproduces linear fields either way
-            assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{t}, k = {k}");
         }
     }
     let hs = [1.0 / 16.0, 1.0 / 24.0];
@@ -993,16 +1003,10 @@ fn the_interpolating_transfer_keeps_the_rates_with_half_the_nonzeros_and_gives_u
 fn the_dual_multipliers_keep_the_projections_error_and_patch_test_with_m_diagonal() {
     let (mut l2, mut nnz) = ([Vec::new(), Vec::new()], [0.0; 2]);
     for k in [2usize, 3] {
-        let sets =
-            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
         for (i, t) in ["projection", "dual"].iter().enumerate() {
-            let tr = format!("coupling.transfer=\"{t}\"");
-            let all: Vec<&str> = sets.iter().map(|s| s.as_str()).chain([tr.as_str(), "solver.preset=\"schur_aux\""]).collect();
-            let s = solve(2, "coupled_mms_3d", &out_dir(&format!("dual-{t}-{k}")), &all, &[]);
+            let s = schur_aux_with_transfer(t, k, "dual");
             l2[i].push(f(&s, "error.l2"));
             nnz[i] = f(&s, "nnz");
-            // π reproduces linear fields either way
-            assert!(f(&s, "coupling.pi_reproduction_error") < 1e-12, "{t}, k = {k}");
         }
     }
     let hs = [1.0 / 16.0, 1.0 / 24.0];
@@ -1055,8 +1059,7 @@ fn lambda_difference(a: &Path, b: &Path) -> f64 {
 fn the_eliminated_constraint_gives_mumps_answer_in_a_cg_count_flat_in_h() {
     let mut its = Vec::new();
     for k in [1usize, 2, 3] {
-        let sets =
-            [format!("mesh.cells=[{0},{0},{0}]", 8 * k), format!("meshfree.spacing={}", 0.125 / k as f64), format!("coupling.layers={k}")];
+        let sets = mms_3d_level(k);
         let d = out_dir(&format!("eliminate-{k}"));
         let sc = scene("coupled_mms_3d");
         let mut args = vec!["run", sc.as_str(), "--out", d.to_str().unwrap()];

@@ -53,20 +53,19 @@ type SparseRow = (Vec<Int>, Vec<f64>);
 /// Solves the saddle point `sys` by the elimination (collective); the
 /// solution (u and λ) is left in `sys.x`. `band_fe_rows`: this rank's
 /// local rows of the FE dofs of Ξ's nodes, sorted (the λ rows follow the
-/// same order); `positions`: this rank's u rows' nodes (one per d rows).
+/// same order).
 pub fn solve(
     ctx: &Ctx,
     sys: &mut System,
     layout: &BlockLayout,
     band_fe_rows: &[usize],
-    positions: &[[f64; 3]],
 ) -> Result<(SolveReport, SolveTimes, Reduced), Error> {
     let t0 = Instant::now();
     let d = layout.dim;
     assert_eq!(band_fe_rows.len(), layout.lm_rows().len(), "one λ row per FE dof of Ξ's nodes");
     let starts = layout.reduced_starts();
     let own = starts[layout.rank]..starts[layout.rank + 1];
-    let (pi, m_of) = pi_rows(ctx, &sys.a, layout, &starts, band_fe_rows, positions)?;
+    let (pi, m_of) = pi_rows(ctx, &sys.a, layout, &starts, band_fe_rows)?;
     let (t, kept) = map(ctx, layout, band_fe_rows, &own, &pi)?;
     let p_mat = preconditioner(ctx, &sys.a, layout, band_fe_rows, &own, pi)?;
     let pre_nnz = collective(ctx, p_mat.stats())?.nnz;
@@ -102,32 +101,29 @@ fn pi_rows(
     layout: &BlockLayout,
     starts: &[usize],
     band_fe_rows: &[usize],
-    positions: &[[f64; 3]],
 ) -> Result<(Vec<SparseRow>, Vec<f64>), Error> {
-    let (d, first) = (layout.dim, layout.first());
-    let rows: Result<Vec<_>, _> =
-        layout
-            .lm_rows()
-            .enumerate()
-            .map(|(k, g)| {
-                let (fe_col, at) = ((first + band_fe_rows[k]) as Int, positions[band_fe_rows[k] / d]);
-                a.with_row(g, |cols, vals| {
-                    let m = cols.iter().zip(vals).find(|(&c, _)| c == fe_col).map(|(_, &v)| v);
-                    // a Dirichlet condition would have taken the FE column out
-                    // (cut_held): `problem::settle_solver` refuses such a scene
-                    let m = m.unwrap_or_else(|| panic!("the FE node of Ξ at {at:?} is held: settle_solver lets no such scene through"));
-                    let (mut y, mut v) = (Vec::with_capacity(cols.len()), Vec::with_capacity(cols.len()));
-                    for (&c, &e) in cols.iter().zip(vals).filter(|(&c, _)| c != fe_col) {
-                        let col = layout.reduced_mf(starts, c as usize);
-                        y.push(col.unwrap_or_else(|| {
-                            panic!("the λ row at {at:?} couples to an FE column other than its node's: M is not diagonal")
-                        }) as Int);
-                        v.push(-e / m);
-                    }
-                    ((y, v), m)
-                })
+    let first = layout.first();
+    let rows: Result<Vec<_>, _> = layout
+        .lm_rows()
+        .enumerate()
+        .map(|(k, g)| {
+            let fe_col = (first + band_fe_rows[k]) as Int;
+            a.with_row(g, |cols, vals| {
+                let m = cols.iter().zip(vals).find(|(&c, _)| c == fe_col).map(|(_, &v)| v);
+                // a Dirichlet condition would have taken the FE column out
+                // (cut_held): `problem::settle_solver` refuses such a scene
+                let m = m.unwrap_or_else(|| panic!("the FE row {fe_col} of Ξ is held: settle_solver lets no such scene through"));
+                let (mut y, mut v) = (Vec::with_capacity(cols.len()), Vec::with_capacity(cols.len()));
+                for (&c, &e) in cols.iter().zip(vals).filter(|(&c, _)| c != fe_col) {
+                    let col = layout.reduced_mf(starts, c as usize);
+                    y.push(col.unwrap_or_else(|| panic!("the λ row {g} couples to an FE column other than {fe_col}: M is not diagonal"))
+                        as Int);
+                    v.push(-e / m);
+                }
+                ((y, v), m)
             })
-            .collect();
+        })
+        .collect();
     Ok(collective(ctx, rows)?.into_iter().unzip())
 }
 

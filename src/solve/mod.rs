@@ -329,8 +329,7 @@ pub fn solve_problem(
         }
         (Problem::Coupled(c), Some(_)) if scene.solver.preset == Preset::Eliminate => {
             let rows = band_fe_rows(c, parts, layout);
-            let positions = crate::assembly::system::owned_positions(problem, parts, layout);
-            let (report, times, reduced) = eliminate::solve(ctx, sys, layout, &rows, &positions)?;
+            let (report, times, reduced) = eliminate::solve(ctx, sys, layout, &rows)?;
             Ok(Solution { report, times, saddle: None, reduced: Some(reduced) })
         }
         (Problem::Mf(mf), _) if scene.solver.preset == Preset::Aux => {
