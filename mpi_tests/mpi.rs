@@ -1114,6 +1114,50 @@ fn the_eliminated_constraint_gives_mumps_answer_in_a_cg_count_flat_in_h() {
     fails_cleanly(2, &args, &bad, &["solver.preset", "eliminate", "Dirichlet"]);
 }
 
+// Requirement (issue 11, item 2): in 2D too the outer count grows at most
+// 30 % over three refinements, without a factorisation: the elimination,
+// femfree's choice for a lattice no finer than the FE cells at dilatation
+// 1.6, against MUMPS and 1 = 2 ranks; where Ξ is held, the factorisation.
+#[test]
+fn in_2d_the_eliminated_constraint_keeps_a_flat_cg_count_and_mumps_answer() {
+    let level = |k: usize| {
+        [
+            format!("mesh.cells=[{},{}]", 16 * k, 8 * k),
+            format!("meshfree.spacing={}", 0.125 / k as f64),
+            "meshfree.dilatation=1.6".to_string(),
+            "!solver".to_string(),
+        ]
+    };
+    let mut its = Vec::new();
+    for k in [2usize, 4, 8, 16] {
+        let sets = level(k);
+        let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+        let s = solve(2, "coupled_mms_2d", &out_dir(&format!("eliminate-2d-{k}")), &sets, &[]);
+        assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("eliminate"), Some("dual")), "k = {k}");
+        assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "k = {k}: {}", s["coupling"]["eliminated"]);
+        its.push(f(&s, "iterations"));
+    }
+    println!("eliminate in 2D: CG iterations {its:?}");
+    // 28, 30, 33, 34 measured
+    assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < 40.0, "{its:?}");
+    let sets = level(4);
+    let base: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+    let tight: Vec<&str> = base.iter().copied().chain(["solver.rtol=1e-12"]).collect();
+    let (one, two, m) = (out_dir("eliminate-2d-one"), out_dir("eliminate-2d-two"), out_dir("eliminate-2d-direct"));
+    solve(1, "coupled_mms_2d", &one, &tight, &[]);
+    solve(2, "coupled_mms_2d", &two, &tight, &[]);
+    let oracle: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"dual\"", "solver.preset=\"direct\""]).collect();
+    solve(2, "coupled_mms_2d", &m, &oracle, &[]);
+    let lambda = lambda_difference(&two, &m);
+    println!("eliminate in 2D: vs MUMPS {:e} (λ {lambda:e}), 1 vs 2 ranks {:e}", compare(&two, &m, 1e-9), compare(&two, &one, 1e-10));
+    assert!(lambda < 1e-8, "λ recovered from Ξ's FE rows: {lambda:e} from MUMPS's");
+    // the box on the Dirichlet face xmin: the factorisation after all
+    let face: Vec<&str> = base.iter().copied().chain(["meshfree.min=[0.0,0.25]"]).collect();
+    let s = solve(2, "coupled_mms_2d", &out_dir("eliminate-2d-face"), &face, &[]);
+    assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("direct"), Some("dual")));
+    assert!(s["solver_chosen"].as_str().is_some_and(|w| w.contains("Dirichlet") && w.contains("2D")), "{}", s["solver_chosen"]);
+}
+
 #[test]
 fn the_factorisation_free_schur_routes_match_mumps_and_stay_bounded_in_h() {
     // coupled_mms_3d (a lattice at dilatation 1.6) with the projection

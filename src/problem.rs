@@ -830,8 +830,10 @@ impl Parts {
 
 /// The elimination (`"eliminate"`) cannot hold where Ξ's FE nodes carry
 /// a Dirichlet condition (u_I is given there, not π u_II): a scene whose
-/// solver femfree chose gets `"schur_aux"` after all, which takes the same
-/// transfer; a scene that names `"eliminate"` is refused, before anything
+/// solver femfree chose gets the route without it after all
+/// ([`crate::scene::held_overlap_route`]: `"schur_aux"` in 3D, one
+/// factorisation or `"schur_patch"` in 2D), which takes the same transfer;
+/// a scene that names `"eliminate"` is refused, before anything
 /// is assembled. The constraints are whole on every rank here, so every
 /// rank settles alike.
 pub fn settle_solver(scene: &mut Scene, problem: &Problem) -> Result<(), crate::solve::SolveError> {
@@ -843,8 +845,9 @@ pub fn settle_solver(scene: &mut Scene, problem: &Problem) -> Result<(), crate::
     if scene.solver.chosen.is_none() {
         return Err(crate::solve::SolveError::HeldOnOverlap { at: *c.fe.mesh.x(k.node as usize), comp: k.comp });
     }
-    scene.solver.preset = crate::scene::Preset::SchurAux;
-    scene.solver.chosen = Some(crate::scene::HELD_OVERLAP);
+    let (preset, why) = crate::scene::held_overlap_route(problem.dim(), &c.mf.spec);
+    scene.solver.preset = preset;
+    scene.solver.chosen = Some(why);
     Ok(())
 }
 

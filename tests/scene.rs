@@ -184,9 +184,11 @@ fn a_3d_all_meshfree_scene_gets_the_auxiliary_space_on_its_background_cells() {
     }
 }
 
-// Requirement (issue 11): a coupled scene that names no preset gets MUMPS
-// in 2D up to 75 000 particles, where it is measured fastest, and
-// "schur_patch" above on a lattice cloud; in 3D the factorisation-free
+// Requirement (issue 11): a coupled scene that names no preset gets the
+// elimination in 2D and 3D where AMG sees the supports (a lattice no finer
+// than 0.9 of a cell, dilatation ≤ 1.8, no crack); else MUMPS in 2D up to
+// 75 000 particles, where it is measured fastest, and "schur_patch" above
+// on a lattice cloud; in 3D the factorisation-free
 // "schur_aux" only where AMG is measured to work, "schur_patch" where the
 // particles are finer than the FE cells, the supports are wide or a crack
 // cuts them (springs or not: the auxiliary space holds them); a named
@@ -330,6 +332,42 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!(s.solver.preset, Preset::SchurPatch);
     assert!(s.solver.chosen.is_some_and(|w| w.contains("2D") && w.contains("75 000")), "{:?}", s.solver.chosen);
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
+    // in 2D too, the constraint eliminated where AMG sees the supports
+    // (particles no finer than 0.9 of a cell, dilatation at most 1.8), at
+    // any size, with the dual multipliers unless a transfer is named; zones
+    // and a meshfree.E within 100 times E take it too
+    let coarse = ["!solver", "meshfree.spacing=0.125", "meshfree.dilatation=1.6"];
+    let with = |extra: &[&str]| -> Vec<String> { coarse.iter().chain(extra).map(|s| s.to_string()).collect() };
+    for extra in [
+        &[][..],
+        &["mesh.cells=[512,256]", "meshfree.spacing=0.00390625"],
+        &["meshfree.particles=\"jittered\"", "meshfree.jitter=0.3"],
+        &["meshfree.dilatation=1.8"],
+        // 0.9 of a cell of 1/8
+        &["meshfree.spacing=0.1125"],
+        &["meshfree.E=50000.0"],
+    ] {
+        let set = with(extra);
+        let s = scene::load(&configs().join("coupled_mms_2d.toml"), &set).unwrap();
+        assert_eq!((s.solver.preset, s.solver.augment), (Preset::Eliminate, 10.0), "{extra:?}");
+        assert!(s.solver.chosen.is_some_and(|w| w.contains("2D") && w.contains("eliminated")), "{extra:?}: {:?}", s.solver.chosen);
+        assert_eq!(s.coupling.map(|c| (c.transfer, c.partition)), Some((Transfer::Dual, PartitionStrategy::Joint)), "{extra:?}");
+    }
+    let zoned: Vec<&str> = coarse.iter().chain(&hung).chain(&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=100.0}]"]).copied().collect();
+    assert_eq!(load("coupled_mms_2d.toml", &zoned).unwrap().solver.preset, Preset::Eliminate);
+    let i = scene::load(&configs().join("coupled_mms_2d.toml"), &with(&["coupling.transfer=\"interpolation\""])).unwrap();
+    assert_eq!((i.solver.preset, i.coupling.map(|c| c.transfer)), (Preset::Eliminate, Some(Transfer::Interpolation)));
+    // outside the class, the routes as before: the projection named, wider
+    // supports, finer particles, a crack, zones far apart
+    for extra in [&["coupling.transfer=\"projection\""][..], &["meshfree.dilatation=1.9"], &["meshfree.spacing=0.1"], &["meshfree.E=1e6"]] {
+        let s = scene::load(&configs().join("coupled_mms_2d.toml"), &with(extra)).unwrap();
+        assert_eq!(s.solver.preset, Preset::Direct, "{extra:?}");
+        assert_ne!(s.coupling.map(|c| c.transfer), Some(Transfer::Dual), "{extra:?}");
+    }
+    let far: Vec<&str> = coarse.iter().chain(&hung).chain(&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=1.0}]"]).copied().collect();
+    assert_eq!(load("coupled_mms_2d.toml", &far).unwrap().solver.preset, Preset::Direct);
+    let cracked = load("crack_plate_2d.toml", &["!solver", "meshfree.dilatation=1.6", "meshfree.spacing=0.1"]).unwrap();
+    assert_eq!(cracked.solver.preset, Preset::Direct);
     let s = load("crack_plate_2d.toml", &["solver.preset=\"schur_amg\""]).unwrap();
     assert_eq!((s.solver.preset, s.solver.chosen), (Preset::SchurAmg, None));
     let s = load("coupled_mms_3d.toml", &["solver.preset=\"schur\"", "solver.augment=5"]).unwrap();

@@ -1136,10 +1136,12 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
     apart(soft, stiff)
 }
 
-/// The preset of a coupled scene that names none, and why. In 2D one MUMPS
-/// factorisation of the whole saddle point up to [`DIRECT_2D_PARTICLES`]
-/// particles, and `"schur_patch"` above on a lattice cloud
-/// ([`coupled_preset_2d`]; README "Coupled solver, in 2D"). In 3D the
+/// The preset of a coupled scene that names none, and why. In 2D the
+/// elimination in the class below (but for the particles' fineness, which
+/// must reach [`AUX_SPACING`]); outside it one MUMPS factorisation of the
+/// whole saddle point up to [`DIRECT_2D_PARTICLES`] particles, and
+/// `"schur_patch"` above on a lattice cloud ([`coupled_preset_2d`]; README
+/// "Coupled solver, in 2D"). In 3D the
 /// Schur fieldsplit with u by AMG where AMG is measured to work (a lattice
 /// or jittered cloud whose supports span at most [`AMG_DILATATION`]
 /// spacings, zones and a `meshfree.E` within [`AUX_CONTRAST`] of E, no
@@ -1154,7 +1156,7 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
 /// except for a scene that names the projection (`transfer`, the transfer
 /// the scene names: None for none, which then takes the dual multipliers),
 /// which keeps `"schur_aux"`; and where Ξ's nodes hold a Dirichlet
-/// condition, `"schur_aux"` after all ([`HELD_OVERLAP`]).
+/// condition, `"schur_aux"` after all ([`held_overlap_route`]).
 #[allow(clippy::too_many_arguments)]
 fn coupled_preset(
     v: &V,
@@ -1168,7 +1170,7 @@ fn coupled_preset(
 ) -> Result<(Preset, &'static str), SceneError> {
     use crate::particles::Placement;
     if dim == Some(2) {
-        return Ok(coupled_preset_2d(mf, material, zones));
+        return coupled_preset_2d(v, mesh, mf, cracks, material, zones, transfer);
     }
     let Some(mf) = mf else { return Ok((Preset::Schur, "no meshfree region")) };
     if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
@@ -1226,9 +1228,10 @@ fn coupled_preset(
     Ok((Preset::Eliminate, "a lattice cloud, meshfree.dilatation <= 1.8, no crack: the constraint eliminated (M diagonal: the dual multipliers, unless the scene names the interpolation)"))
 }
 
-/// The most particles at which a 2D coupled scene that names no preset
-/// gets one MUMPS factorisation of the saddle point (`"direct"`); above it
-/// a lattice or jittered cloud gets `"schur_patch"`. `coupled_mms_2d` on 2
+/// The most particles at which a 2D coupled scene that names no preset,
+/// outside the elimination's class ([`coupled_preset_2d`]), gets one MUMPS
+/// factorisation of the saddle point (`"direct"`); above it a lattice or
+/// jittered cloud gets `"schur_patch"`. `coupled_mms_2d` on 2
 /// ranks, 2 layers, δ = h/2 (README "Large coupled runs, nineteenth
 /// part"): its outer count is flat (35, 38, 40, 42, 42, 41, 42, 42 at K =
 /// 2, 4, 8, 16, 20, 24, 32, 48: 2.4 k to 1.05 M dofs at dilatation 2.5).
@@ -1241,8 +1244,12 @@ fn coupled_preset(
 /// against `"schur_patch"`'s 5.9 s (its symmetric smoother).
 pub const DIRECT_2D_PARTICLES: usize = 75_000;
 
-/// The preset of a 2D coupled scene that names none, and why
-/// ([`DIRECT_2D_PARTICLES`]). The particles are counted on the lattice of
+/// The preset of a 2D coupled scene that names none, and why: the
+/// elimination (`"eliminate"`, with the dual multipliers unless the scene
+/// names a transfer) for a lattice or jittered cloud at most
+/// [`AMG_DILATATION`] spacings wide, no finer than [`AUX_SPACING`] of the
+/// FE cells, with no crack, no zones or `meshfree.E` far apart, and not the
+/// projection named; else [`DIRECT_2D_PARTICLES`]. The particles are counted on the lattice of
 /// each patch, before a placed region drops those that no FE cell holds
 /// (on a Gmsh mesh a few more than the built cloud). In 2D particles finer
 /// than the FE cells do not defeat `"schur_patch"` (36 outer iterations at
@@ -1260,30 +1267,74 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// iterations to the same K, though at their sizes (at most 4 480
 /// particles) the factorisation is the faster, and none above 75 000
 /// particles was measured.
-fn coupled_preset_2d(mf: Option<&MeshfreeSpec>, material: &Material, zones: &[crate::material::Zone]) -> (Preset, &'static str) {
+fn coupled_preset_2d(
+    v: &V,
+    mesh: Option<&MeshSpec>,
+    mf: Option<&MeshfreeSpec>,
+    cracks: &[Crack],
+    material: &Material,
+    zones: &[crate::material::Zone],
+    transfer: Option<Transfer>,
+) -> Result<(Preset, &'static str), SceneError> {
     use crate::particles::Placement;
-    let direct = (Preset::Direct, "2D, at most 75 000 particles: one factorisation of the saddle point is faster than the Schur routes");
+    let direct =
+        Ok((Preset::Direct, "2D, at most 75 000 particles: one factorisation of the saddle point is faster than the Schur routes"));
     // (a coupled scene has a meshfree region)
     let Some(mf) = mf else { return direct };
     if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
-        return (
+        return Ok((
             Preset::Direct,
             "2D, a cloud that is not a lattice: one factorisation of the saddle point (a graded cloud takes the factorisation-free route to 214 outer iterations)",
-        );
+        ));
+    }
+    // the elimination where AMG sees the supports, as in 3D: 28–37 CG
+    // iterations at k = 2 to 48 of coupled_mms_2d (δ = h, dilatation 1.6),
+    // 0.55 of MUMPS's solve and 0.38 of its peak at 606 k dofs (README
+    // "Large coupled runs, twenty-eighth part"); the particles' spacing
+    // last, as it may read a Gmsh mesh
+    if cracks.is_empty()
+        && mf.dilatation <= AMG_DILATATION
+        && transfer != Some(Transfer::Projection)
+        && !zones_apart(material, zones)
+        && !mf.far_from(material)
+        && finest_spacing(v, mesh, mf)? >= AUX_SPACING
+    {
+        return Ok((Preset::Eliminate, ELIMINATE_2D));
     }
     if mf.lattice_particles() <= DIRECT_2D_PARTICLES {
         return direct;
     }
     if zones_apart(material, zones) {
-        return (Preset::Direct, "2D, zones whose E are more than 100 times apart (from each other or from the material's E): one factorisation of the saddle point");
+        return Ok((Preset::Direct, "2D, zones whose E are more than 100 times apart (from each other or from the material's E): one factorisation of the saddle point"));
     }
     if mf.far_from(material) {
-        return (Preset::Direct, "2D, a meshfree.E more than 100 times apart from the material's E: one factorisation of the saddle point");
+        return Ok((
+            Preset::Direct,
+            "2D, a meshfree.E more than 100 times apart from the material's E: one factorisation of the saddle point",
+        ));
     }
-    (
-        Preset::SchurPatch,
-        "2D, more than 75 000 particles on a lattice: the auxiliary space with a block smoother on the nodes of Ξ (and of the core, at dilatation > 1.8) with their particles, at about half the memory of one factorisation (and faster than it on coupled_mms_2d at that size)",
-    )
+    Ok((Preset::SchurPatch, PATCH_2D))
+}
+
+/// Why femfree chose the elimination in 2D.
+const ELIMINATE_2D: &str = "2D, a lattice cloud no finer than 0.9 of an FE cell, meshfree.dilatation <= 1.8, no crack: the constraint eliminated (M diagonal: the dual multipliers, unless the scene names the interpolation)";
+
+/// Why femfree chose `"schur_patch"` in 2D.
+const PATCH_2D: &str = "2D, more than 75 000 particles on a lattice: the auxiliary space with a block smoother on the nodes of Ξ (and of the core, at dilatation > 1.8) with their particles, at about half the memory of one factorisation (and faster than it on coupled_mms_2d at that size)";
+
+/// What femfree takes where it chose the elimination and Ξ's FE nodes hold
+/// a Dirichlet condition, where the elimination cannot hold (u_I is given
+/// there; [`crate::problem::settle_solver`]), with the dual multipliers the
+/// scene took for it: in 3D `"schur_aux"`, in 2D the route of the scene
+/// without the elimination (one factorisation up to
+/// [`DIRECT_2D_PARTICLES`] particles, else `"schur_patch"`; the class of
+/// the elimination has no zones apart and no `meshfree.E` far apart).
+pub fn held_overlap_route(dim: usize, mf: &MeshfreeSpec) -> (Preset, &'static str) {
+    match dim {
+        2 if mf.lattice_particles() <= DIRECT_2D_PARTICLES => (Preset::Direct, HELD_OVERLAP_2D),
+        2 => (Preset::SchurPatch, HELD_OVERLAP_2D),
+        _ => (Preset::SchurAux, HELD_OVERLAP),
+    }
 }
 
 /// The finest particle spacing among the patches, in FE cells where each
@@ -1313,10 +1364,13 @@ pub fn finest_on_box(mf: &MeshfreeSpec, min: [f64; 3], max: [f64; 3], cells: &[u
 }
 
 /// Why femfree chose `"schur_aux"` where the elimination cannot hold
-/// ([`crate::problem::settle_solver`]: it falls back, with the dual
-/// multipliers the scene took for the elimination).
+/// ([`held_overlap_route`]).
 pub const HELD_OVERLAP: &str =
     "a lattice cloud, meshfree.dilatation <= 1.8, no crack; Dirichlet conditions on Ξ's FE nodes, where the elimination cannot hold (u_I is given there)";
+
+/// Why femfree chose the 2D route without the elimination where it cannot
+/// hold ([`held_overlap_route`]).
+pub const HELD_OVERLAP_2D: &str = "2D, a lattice cloud no finer than 0.9 of an FE cell, meshfree.dilatation <= 1.8, no crack; Dirichlet conditions on Ξ's FE nodes, where the elimination cannot hold (u_I is given there): the route without it (one factorisation up to 75 000 particles, else \"schur_patch\")";
 
 /// How femfree chooses the preset of a coupled scene, and why.
 type Choose<'a> = dyn Fn() -> Result<(Preset, &'static str), SceneError> + 'a;
