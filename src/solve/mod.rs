@@ -173,11 +173,12 @@ pub const RESTART_3D: usize = 30;
 
 /// Puts the scene's solver options into an emptied PETSc database, then the
 /// command line's again so that they win. `dim` picks the outer restart of
-/// the factorisation-free Schur presets ([`RESTART_3D`]).
+/// the factorisation-free Schur presets ([`RESTART_3D`]; the elimination's
+/// CG has none).
 pub fn configure(s: &Solver, dim: usize, command_line: &[String]) -> Result<(), petsc::PetscError> {
     Options::clear()?;
     Options::insert(preset_options(s.preset))?;
-    if s.preset.is_factorisation_free() && dim == 3 {
+    if s.preset.is_schur() && s.preset.is_factorisation_free() && dim == 3 {
         Options::insert(&format!("-ksp_gmres_restart {RESTART_3D}"))?;
     }
     Options::insert(&format!("-ksp_rtol {:e} -ksp_max_it {}", s.rtol, s.max_it))?;
