@@ -1131,15 +1131,22 @@ fn in_2d_the_eliminated_constraint_keeps_a_flat_cg_count_and_mumps_answer() {
     let mut its = Vec::new();
     for k in [2usize, 4, 8, 16] {
         let sets = level(k);
-        let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-        let s = solve(2, "coupled_mms_2d", &out_dir(&format!("eliminate-2d-{k}")), &sets, &[]);
+        let d = out_dir(&format!("eliminate-2d-{k}"));
+        let sc = scene("coupled_mms_2d");
+        let mut args = vec!["run", sc.as_str(), "--out", d.to_str().unwrap(), "-ksp_view"];
+        args.extend(sets.iter().flat_map(|s| ["--set", s.as_str()]));
+        let text = ok_run(2, &args);
+        assert!(text.contains("type: cg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "k = {k}:\n{text}");
+        let s = summary(&d);
         assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("eliminate"), Some("dual")), "k = {k}");
         assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "k = {k}: {}", s["coupling"]["eliminated"]);
         its.push(f(&s, "iterations"));
     }
     println!("eliminate in 2D: CG iterations {its:?}");
-    // 28, 30, 33, 34 measured
-    assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < 40.0, "{its:?}");
+    // the requirement: at most 30 % growth over the three refinements (28,
+    // 30, 33, 34 measured), from a count as low as 3D's (27 at K = 1)
+    const FIRST_AT_MOST: f64 = 40.0;
+    assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < FIRST_AT_MOST, "{its:?}");
     let sets = level(4);
     let base: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
     let tight: Vec<&str> = base.iter().copied().chain(["solver.rtol=1e-12"]).collect();

@@ -270,7 +270,14 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, mut scene: scene::Scene) -> Re
     let mut clock = Clock::start(ctx, !args.quiet)?;
     let mut fx = Effects::default();
     let mut problem = clock.phase(Phase::Mesh, "discretise", || problem::discretise(ctx, &scene), |p| p.describe())?;
+    let chosen = scene.solver.preset;
     ctx.agree(problem::settle_solver(&mut scene, &problem).map_err(Error::from))?;
+    if scene.solver.preset != chosen {
+        // the route without the elimination may take more (in 2D one
+        // factorisation): the guard again, on the built counts
+        let size = memory::built(&scene, &problem);
+        ctx.agree(memory::guard(&size, ctx.size, ctx.ranks_on_node(), args.max_memory).map_err(Error::from))?;
+    }
     // the parts; where the post-process will look, planned on the whole
     // mesh and cloud; then each rank keeps the FE cells and the particles
     // it reads

@@ -182,10 +182,10 @@ fn patches(scene: &Scene, dim: usize, particles: f64, band_nodes: f64) -> (f64, 
 /// count is not flat in h: about 1.5 n^{1/3} for "schur_amg" (66, 73 and
 /// 162 at 59 k, 135 k and 1.28 M dofs in 3D, upper factorisation, joint
 /// partition). The elimination's CG keeps a few vectors only, so it has
-/// no such term: the model then gives 0.93 of the large benchmark's peak
-/// (1.6 against 1.72 GiB per rank) and, in 2D, 1.35–2.0 of
+/// no such term: the model then gives 0.95 of the large benchmark's peak
+/// (1.63 against 1.72 GiB per rank) and, in 2D, 1.38–2.05 of
 /// coupled_mms_2d's at δ = h, dilatation 1.6, k = 48 down to 16 (792
-/// against 587 MiB, 205 against 103 MiB: the safe side; README "Large
+/// against 573 MiB, 205 against 100 MiB: the safe side; README "Large
 /// coupled runs, twenty-eighth part").
 fn krylov(dofs: f64, dim: usize) -> f64 {
     let restart = if dim == 3 { crate::solve::RESTART_3D as f64 } else { 300.0 };

@@ -334,13 +334,15 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     assert_eq!(s.coupling.map(|c| c.partition), Some(PartitionStrategy::Joint));
     // in 2D too, the constraint eliminated where AMG sees the supports
     // (particles no finer than 0.9 of a cell, dilatation at most 1.8), at
-    // any size, with the dual multipliers unless a transfer is named; zones
+    // any size (above 75 000 particles too), with the dual multipliers unless a transfer is named; zones
     // and a meshfree.E within 100 times E take it too
     let coarse = ["!solver", "meshfree.spacing=0.125", "meshfree.dilatation=1.6"];
     let with = |extra: &[&str]| -> Vec<String> { coarse.iter().chain(extra).map(|s| s.to_string()).collect() };
     for extra in [
         &[][..],
         &["mesh.cells=[512,256]", "meshfree.spacing=0.00390625"],
+        // 131 841 particles, above DIRECT_2D_PARTICLES
+        &["mesh.cells=[1024,512]", "meshfree.spacing=0.001953125"],
         &["meshfree.particles=\"jittered\"", "meshfree.jitter=0.3"],
         &["meshfree.dilatation=1.8"],
         // 0.9 of a cell of 1/8
@@ -355,6 +357,16 @@ fn a_coupled_scene_gets_the_amg_schur_route_only_where_amg_works() {
     }
     let zoned: Vec<&str> = coarse.iter().chain(&hung).chain(&["material.zone=[{min=[0.0,0.0],max=[0.7,1.0],E=100.0}]"]).copied().collect();
     assert_eq!(load("coupled_mms_2d.toml", &zoned).unwrap().solver.preset, Preset::Eliminate);
+    // where Ξ's FE nodes are held: the route without the elimination, by
+    // the particles' count, and "schur_aux" in 3D
+    let fallback = |extra: &[&str]| {
+        let s = scene::load(&configs().join("coupled_mms_2d.toml"), &with(extra)).unwrap();
+        scene::held_overlap_route(2, s.meshfree.as_ref().unwrap())
+    };
+    assert_eq!(fallback(&[]), (Preset::Direct, scene::HELD_OVERLAP_2D));
+    assert_eq!(fallback(&["mesh.cells=[1024,512]", "meshfree.spacing=0.001953125"]), (Preset::SchurPatch, scene::HELD_OVERLAP_2D));
+    let s = load("coupled_mms_3d.toml", &[]).unwrap();
+    assert_eq!(scene::held_overlap_route(3, s.meshfree.as_ref().unwrap()), (Preset::SchurAux, scene::HELD_OVERLAP));
     let i = scene::load(&configs().join("coupled_mms_2d.toml"), &with(&["coupling.transfer=\"interpolation\""])).unwrap();
     assert_eq!((i.solver.preset, i.coupling.map(|c| c.transfer)), (Preset::Eliminate, Some(Transfer::Interpolation)));
     // outside the class, the routes as before: the projection named, wider
@@ -472,8 +484,8 @@ fn a_disc_crack_and_k3_check_their_keys() {
 // coupled run counts the band's multipliers (exactly, for a box on the node
 // planes: coupled_mms_3d at K = 4 has 4 570) and a meshfree dof's cost
 // grows with its support; before the build the large scene is predicted
-// at 1.77 GiB per rank on 2 ranks, where 1.73 GiB was measured (README
-// "Large coupled runs", thirteenth part).
+// at 1.63 GiB per rank on 2 ranks, where 1.72 GiB was measured (README
+// "Large coupled runs", thirteenth and twenty-eighth parts).
 #[test]
 fn the_memory_model_sees_the_band_and_the_support() {
     let load = |name: &str, o: &[&str]| scene::load(&configs().join(name), &o.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();

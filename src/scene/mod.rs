@@ -1137,8 +1137,7 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
 }
 
 /// The preset of a coupled scene that names none, and why. In 2D the
-/// elimination in the class below (but for the particles' fineness, which
-/// must reach [`AUX_SPACING`]); outside it one MUMPS factorisation of the
+/// elimination in the class below; outside it one MUMPS factorisation of the
 /// whole saddle point up to [`DIRECT_2D_PARTICLES`] particles, and
 /// `"schur_patch"` above on a lattice cloud ([`coupled_preset_2d`]; README
 /// "Coupled solver, in 2D"). In 3D the
@@ -1249,8 +1248,8 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// names a transfer) for a lattice or jittered cloud at most
 /// [`AMG_DILATATION`] spacings wide, no finer than [`AUX_SPACING`] of the
 /// FE cells, with no crack, no zones or `meshfree.E` far apart, and not the
-/// projection named; else [`DIRECT_2D_PARTICLES`]. The particles are counted on the lattice of
-/// each patch, before a placed region drops those that no FE cell holds
+/// projection named; else [`DIRECT_2D_PARTICLES`]. The particles are
+/// counted on the lattice of each patch, before a placed region drops those that no FE cell holds
 /// (on a Gmsh mesh a few more than the built cloud). In 2D particles finer
 /// than the FE cells do not defeat `"schur_patch"` (36 outer iterations at
 /// δ = h/3, 203 k dofs, 1.07 times the factorisation's time at 0.6 of its
@@ -1328,7 +1327,10 @@ const PATCH_2D: &str = "2D, more than 75 000 particles on a lattice: the auxilia
 /// scene took for it: in 3D `"schur_aux"`, in 2D the route of the scene
 /// without the elimination (one factorisation up to
 /// [`DIRECT_2D_PARTICLES`] particles, else `"schur_patch"`; the class of
-/// the elimination has no zones apart and no `meshfree.E` far apart).
+/// the elimination has no zones apart and no `meshfree.E` far apart). The
+/// joint partition the elimination took stays (the factorisation does not
+/// need it, and solves the same problem on it), and `femfree run` checks
+/// the memory again for the route taken.
 pub fn held_overlap_route(dim: usize, mf: &MeshfreeSpec) -> (Preset, &'static str) {
     match dim {
         2 if mf.lattice_particles() <= DIRECT_2D_PARTICLES => (Preset::Direct, HELD_OVERLAP_2D),
@@ -1339,9 +1341,10 @@ pub fn held_overlap_route(dim: usize, mf: &MeshfreeSpec) -> (Preset, &'static st
 
 /// The finest particle spacing among the patches, in FE cells where each
 /// lies: a box mesh's cell side, or a Gmsh mesh's cell size in the patch
-/// ([`place::cell_size_in`]; the mesh is read here, as only a scene that
-/// names no preset and passes every other test asks). Infinite without a
-/// mesh or a cell size.
+/// ([`place::cell_size_in`]; the mesh is read here, for a coupled scene
+/// that passes the chooser's every other test: its route picks the
+/// transfer even where it names a preset). Infinite without a mesh or a
+/// cell size.
 fn finest_spacing(v: &V, mesh: Option<&MeshSpec>, mf: &MeshfreeSpec) -> Result<f64, SceneError> {
     let finest = |h: &dyn Fn(&crate::scene::Patch) -> Option<f64>| {
         mf.patches.iter().filter_map(|p| h(p).map(|h| p.spacing / h)).fold(f64::INFINITY, f64::min)
