@@ -1228,7 +1228,7 @@ fn coupled_preset(
 }
 
 /// The most particles at which a 2D coupled scene that names no preset,
-/// outside the elimination's class ([`coupled_preset_2d`]), gets one MUMPS
+/// outside the elimination's class (`coupled_preset_2d`), gets one MUMPS
 /// factorisation of the saddle point (`"direct"`); above it a lattice or
 /// jittered cloud gets `"schur_patch"`. `coupled_mms_2d` on 2
 /// ranks, 2 layers, δ = h/2 (README "Large coupled runs, nineteenth
