@@ -1055,38 +1055,60 @@ fn lambda_difference(a: &Path, b: &Path) -> f64 {
 // on Ξ's nodes send femfree's choice to "schur_aux", and a scene that names
 // "eliminate" there is refused. Measured on 2 ranks: 27, 30, 33 CG
 // iterations at K = 1, 2, 3 (34 and 37 at K = 4 and 5).
-#[test]
-fn the_eliminated_constraint_gives_mumps_answer_in_a_cg_count_flat_in_h() {
+/// The most CG iterations of the elimination on its coarsest level (27
+/// measured in 3D, 28 in 2D): the count starts low, not only grows slowly.
+const ELIMINATED_FIRST_AT_MOST: f64 = 40.0;
+
+/// femfree's choice on each of the `levels` (overrides) of scene `name`:
+/// the elimination with the dual multipliers, CG + BoomerAMG and no MUMPS
+/// in `-ksp_view`, the saddle point's residual small; and the requirement
+/// on the CG counts (issue 11, item 2: at most 30 % growth over the
+/// refinements, from a low start). Gives the counts.
+fn eliminated_counts(name: &str, tag: &str, levels: &[Vec<String>]) -> Vec<f64> {
     let mut its = Vec::new();
-    for k in [1usize, 2, 3] {
-        let sets = mms_3d_level(k);
-        let d = out_dir(&format!("eliminate-{k}"));
-        let sc = scene("coupled_mms_3d");
-        let mut args = vec!["run", sc.as_str(), "--out", d.to_str().unwrap()];
+    for (k, sets) in levels.iter().enumerate() {
+        let d = out_dir(&format!("{tag}-{k}"));
+        let sc = scene(name);
+        let mut args = vec!["run", sc.as_str(), "--out", d.to_str().unwrap(), "-ksp_view"];
         args.extend(sets.iter().flat_map(|s| ["--set", s.as_str()]));
-        args.push("-ksp_view");
         let text = ok_run(2, &args);
-        assert!(text.contains("type: cg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "k = {k}:\n{text}");
+        assert!(text.contains("type: cg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "{sets:?}:\n{text}");
         let s = summary(&d);
-        assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("eliminate"), Some("dual")), "k = {k}");
-        assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "k = {k}: {}", s["coupling"]["eliminated"]);
+        assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("eliminate"), Some("dual")), "{sets:?}");
+        assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "{sets:?}: {}", s["coupling"]["eliminated"]);
         its.push(f(&s, "iterations"));
     }
-    println!("eliminate: CG iterations {its:?}");
-    // the requirement: at most 30 % growth over the refinements (27, 30,
-    // 33 measured)
-    assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < 40.0, "{its:?}");
+    println!("{tag}: CG iterations {its:?}");
+    assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < ELIMINATED_FIRST_AT_MOST, "{its:?}");
+    its
+}
+
+/// The elimination of scene `name` with the overrides `base`, at a tight
+/// rtol on 1 and 2 ranks, against one MUMPS factorisation of the same
+/// problem (the dual multipliers): u, λ recovered from Ξ's FE rows, and 1
+/// = 2 ranks. Gives the 1-rank run's folder.
+fn eliminated_matches_mumps(name: &str, tag: &str, base: &[&str]) -> PathBuf {
+    let tight: Vec<&str> = base.iter().copied().chain(["solver.rtol=1e-12"]).collect();
+    let (one, two, m) = (out_dir(&format!("{tag}-one")), out_dir(&format!("{tag}-two")), out_dir(&format!("{tag}-direct")));
+    solve(1, name, &one, &tight, &[]);
+    solve(2, name, &two, &tight, &[]);
+    let oracle: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"dual\"", "solver.preset=\"direct\""]).collect();
+    solve(2, name, &m, &oracle, &[]);
+    let lambda = lambda_difference(&two, &m);
+    println!("{tag}: vs MUMPS {:e} (λ {lambda:e}), 1 vs 2 ranks {:e}", compare(&two, &m, 1e-9), compare(&two, &one, 1e-10));
+    assert!(lambda < 1e-8, "λ recovered from Ξ's FE rows: {lambda:e} from MUMPS's");
+    one
+}
+
+#[test]
+fn the_eliminated_constraint_gives_mumps_answer_in_a_cg_count_flat_in_h() {
+    // 27, 30, 33 measured
+    let levels: Vec<Vec<String>> = [1usize, 2, 3].map(|k| mms_3d_level(k).to_vec()).to_vec();
+    eliminated_counts("coupled_mms_3d", "eliminate", &levels);
     // MUMPS's u and λ, 1 = 2 ranks, at a tight rtol
     let base = ["mesh.cells=[16,16,16]", "meshfree.spacing=0.0625", "coupling.layers=2"];
+    let one = eliminated_matches_mumps("coupled_mms_3d", "eliminate", &base);
     let tight: Vec<&str> = base.iter().copied().chain(["solver.rtol=1e-12"]).collect();
-    let (one, two, m) = (out_dir("eliminate-one"), out_dir("eliminate-two"), out_dir("eliminate-direct"));
-    solve(1, "coupled_mms_3d", &one, &tight, &[]);
-    solve(2, "coupled_mms_3d", &two, &tight, &[]);
-    let oracle: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"dual\"", "solver.preset=\"direct\""]).collect();
-    solve(2, "coupled_mms_3d", &m, &oracle, &[]);
-    let lambda = lambda_difference(&two, &m);
-    println!("eliminate: vs MUMPS {:e} (λ {lambda:e}), 1 vs 2 ranks {:e}", compare(&two, &m, 1e-9), compare(&two, &one, 1e-10));
-    assert!(lambda < 1e-8, "λ recovered from Ξ's FE rows: {lambda:e} from MUMPS's");
     // the interpolating transfer is eliminated too
     let interp: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"interpolation\""]).collect();
     let s = solve(2, "coupled_mms_3d", &out_dir("eliminate-interpolation"), &interp, &[]);
@@ -1128,36 +1150,12 @@ fn in_2d_the_eliminated_constraint_keeps_a_flat_cg_count_and_mumps_answer() {
             "!solver".to_string(),
         ]
     };
-    let mut its = Vec::new();
-    for k in [2usize, 4, 8, 16] {
-        let sets = level(k);
-        let d = out_dir(&format!("eliminate-2d-{k}"));
-        let sc = scene("coupled_mms_2d");
-        let mut args = vec!["run", sc.as_str(), "--out", d.to_str().unwrap(), "-ksp_view"];
-        args.extend(sets.iter().flat_map(|s| ["--set", s.as_str()]));
-        let text = ok_run(2, &args);
-        assert!(text.contains("type: cg") && text.contains("type: hypre") && !text.to_lowercase().contains("mumps"), "k = {k}:\n{text}");
-        let s = summary(&d);
-        assert_eq!((s["solver"].as_str(), s["coupling"]["transfer"].as_str()), (Some("eliminate"), Some("dual")), "k = {k}");
-        assert!(f(&s, "coupling.eliminated.saddle_residual") < 1e-8, "k = {k}: {}", s["coupling"]["eliminated"]);
-        its.push(f(&s, "iterations"));
-    }
-    println!("eliminate in 2D: CG iterations {its:?}");
-    // the requirement: at most 30 % growth over the three refinements (28,
-    // 30, 33, 34 measured), from a count as low as 3D's (27 at K = 1)
-    const FIRST_AT_MOST: f64 = 40.0;
-    assert!(its.iter().all(|&i| i <= 1.3 * its[0]) && its[0] < FIRST_AT_MOST, "{its:?}");
+    // 28, 30, 33, 34 measured
+    let levels: Vec<Vec<String>> = [2usize, 4, 8, 16].map(|k| level(k).to_vec()).to_vec();
+    eliminated_counts("coupled_mms_2d", "eliminate-2d", &levels);
     let sets = level(4);
     let base: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
-    let tight: Vec<&str> = base.iter().copied().chain(["solver.rtol=1e-12"]).collect();
-    let (one, two, m) = (out_dir("eliminate-2d-one"), out_dir("eliminate-2d-two"), out_dir("eliminate-2d-direct"));
-    solve(1, "coupled_mms_2d", &one, &tight, &[]);
-    solve(2, "coupled_mms_2d", &two, &tight, &[]);
-    let oracle: Vec<&str> = base.iter().copied().chain(["coupling.transfer=\"dual\"", "solver.preset=\"direct\""]).collect();
-    solve(2, "coupled_mms_2d", &m, &oracle, &[]);
-    let lambda = lambda_difference(&two, &m);
-    println!("eliminate in 2D: vs MUMPS {:e} (λ {lambda:e}), 1 vs 2 ranks {:e}", compare(&two, &m, 1e-9), compare(&two, &one, 1e-10));
-    assert!(lambda < 1e-8, "λ recovered from Ξ's FE rows: {lambda:e} from MUMPS's");
+    eliminated_matches_mumps("coupled_mms_2d", "eliminate-2d", &base);
     // the box on the Dirichlet face xmin: the factorisation after all
     let face: Vec<&str> = base.iter().copied().chain(["meshfree.min=[0.0,0.25]"]).collect();
     let s = solve(2, "coupled_mms_2d", &out_dir("eliminate-2d-face"), &face, &[]);
