@@ -1249,8 +1249,9 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// [`AMG_DILATATION`] spacings wide, no finer than [`AUX_SPACING`] of the
 /// FE cells, with no crack, no zones or `meshfree.E` far apart, and not the
 /// projection named; else [`DIRECT_2D_PARTICLES`]. The particles are
-/// counted on the lattice of each patch, before a placed region drops those that no FE cell holds
-/// (on a Gmsh mesh a few more than the built cloud). In 2D particles finer
+/// counted on the lattice of each patch, before a placed region drops
+/// those that no FE cell holds (on a Gmsh mesh a few more than the built
+/// cloud). In 2D particles finer
 /// than the FE cells do not defeat `"schur_patch"` (36 outer iterations at
 /// δ = h/3, 203 k dofs, 1.07 times the factorisation's time at 0.6 of its
 /// peak), but a graded cloud does (214 outer iterations, 2.6 times the
