@@ -338,3 +338,53 @@ fn the_joint_partitions_pairs_are_the_band_cells_balls_and_hold_rs_pattern() {
         }
     }
 }
+
+// The locator's buckets (Locator::new) give the cell and barycentric
+// coordinates that the k-d tree's search gives (Locator::for_few_queries),
+// bit for bit: at random points, at the nodes and on faces (where several
+// cells hold the point and the search decides), and outside every cell;
+// on a whole mesh and on a band of cells (most of the grid's buckets
+// empty), in 2D and 3D.
+#[test]
+fn the_locators_buckets_find_the_cells_the_search_finds() {
+    let mut seed = 12345u64;
+    let mut rand = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for (dim, cells) in [(2usize, vec![12usize, 7]), (3, vec![5, 4, 6])] {
+        let hi = [1.0, 1.0, if dim == 3 { 1.0 } else { 0.0 }];
+        let m = box_mesh([0.0; 3], hi, &cells);
+        let nc = m.node_cells();
+        let (min, max) = ([0.25, 0.25, if dim == 3 { 0.25 } else { 0.0 }], [0.75, 0.75, if dim == 3 { 0.75 } else { 0.0 }]);
+        let band = overlap(&m, &nc, min, max, 1).unwrap().cells;
+        for subset in [(0..m.n_cells() as u32).collect::<Vec<_>>(), band] {
+            let (fast, slow) =
+                (femfree::coupling::Locator::new(&m, subset.clone()), femfree::coupling::Locator::for_few_queries(&m, subset));
+            let mut points: Vec<[f64; 3]> =
+                (0..3000).map(|_| std::array::from_fn(|k| if k < dim { 1.2 * rand() - 0.1 } else { 0.0 })).collect();
+            points.extend((0..m.n_nodes()).map(|v| *m.x(v)));
+            // on the faces: the midpoints of the cells' edges
+            for c in 0..m.n_cells() {
+                let cell = m.cell(c);
+                for (i, &a) in cell.iter().enumerate() {
+                    for &b in &cell[i + 1..] {
+                        points.push(std::array::from_fn(|k| 0.5 * (m.x(a as usize)[k] + m.x(b as usize)[k])));
+                    }
+                }
+            }
+            let (mut found, mut on_faces) = (0, 0);
+            for x in &points {
+                let (a, b) = (fast.find(&m, x), slow.find(&m, x));
+                assert_eq!(a, b, "{dim}D at {x:?}");
+                found += usize::from(a.is_some());
+                on_faces += usize::from(a.is_some_and(|(_, l)| l[..=dim].iter().any(|&t| t.abs() < 1e-12)));
+            }
+            assert!(
+                found > 300 && on_faces > 100 && found < points.len(),
+                "{dim}D: {found} of {} found, {on_faces} on faces",
+                points.len()
+            );
+        }
+    }
+}
