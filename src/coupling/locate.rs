@@ -21,7 +21,16 @@ pub struct Locator {
     buckets: Option<Buckets>,
 }
 
-/// A uniform grid over the cells' bounding box, about one bucket per cell:
+/// A bucket's side over that of a cube of one cell's volume. Kuhn
+/// tetrahedra (a sixth of a cube of side h) then meet about 7 buckets of
+/// side 1.1 h each, and a bucket holds about 50 of them; triangles (half a
+/// square) about 3 buckets of 1.4 h, a bucket about 12. Half the side
+/// would take 3.3 times the entries (the memory) for 0.4 times the cells
+/// tried.
+const BUCKET_SIDE: f64 = 2.0;
+
+/// A uniform grid over the cells' bounding box, a bucket per
+/// [`BUCKET_SIDE`]^d cells' volume:
 /// bucket b holds the cells (indices into `Locator::cells`)
 /// `index[start[b]..start[b + 1]]`, those whose bounding boxes meet it.
 struct Buckets {
@@ -48,10 +57,10 @@ impl Buckets {
         for (l, h) in cells.iter().map(|&c| bounds(c)) {
             (0..3).for_each(|j| (lo[j], hi[j]) = (lo[j].min(l[j]), hi[j].max(h[j])));
         }
-        // a bucket's side: the side of a cube holding one cell's share of
-        // the box, so that a cell meets a few buckets
+        // a bucket's side: BUCKET_SIDE times the side of a cube holding one
+        // cell's share of the box
         let volume: f64 = (0..d).map(|j| (hi[j] - lo[j]).max(f64::MIN_POSITIVE)).product();
-        let side = (volume / cells.len() as f64).powf(1.0 / d as f64);
+        let side = BUCKET_SIDE * (volume / cells.len() as f64).powf(1.0 / d as f64);
         let n: [usize; 3] = std::array::from_fn(|j| if j < d { (((hi[j] - lo[j]) / side).ceil() as usize).clamp(1, 1 << 20) } else { 1 });
         let per: [f64; 3] = std::array::from_fn(|j| if j < d && hi[j] > lo[j] { n[j] as f64 / (hi[j] - lo[j]) } else { 0.0 });
         let mut b = Buckets { lo, per, n, start: vec![0; n[0] * n[1] * n[2] + 1], index: Vec::new() };
@@ -114,8 +123,8 @@ impl Buckets {
 
 impl Locator {
     /// A locator for many queries (a quadrature point or a particle each):
-    /// the cells' barycentric maps (96 bytes a cell) and the buckets (a few
-    /// entries a cell) are made once.
+    /// the cells' barycentric maps (96 bytes a cell) and the buckets (3 to 7
+    /// entries of 4 bytes a cell) are made once.
     pub fn new(mesh: &Mesh, cells: Vec<u32>) -> Locator {
         let mut l = Locator::for_few_queries(mesh, cells);
         l.maps = l.cells.iter().map(|&c| barycentric_map(mesh, c)).collect();
