@@ -156,20 +156,30 @@ impl Locator {
     /// A cell that holds x strictly inside is the only one that holds it,
     /// and the search of all the cells within reach picks it: so the cells
     /// of x's bucket are tried first (most points: it is the cost of α at
-    /// every quadrature point of Ω_II), then, without buckets, the cell
-    /// whose center is nearest x. Only a point on a face, or outside every
-    /// cell, takes the search.
+    /// every quadrature point of Ω_II), or, without buckets, the cell whose
+    /// center is nearest x. Only a point on a face, or outside every cell,
+    /// takes the search.
     pub fn find(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
         if self.cells.is_empty() {
             return None;
         }
         if let Some(b) = &self.buckets {
-            // (a degenerate cell among them: the way without buckets)
-            let inside = b.at(x).iter().map(|&i| (i as usize, self.barycentric(mesh, i as usize, x))).take_while(|(_, m)| m.is_some());
-            for (i, m) in inside {
-                if let Some((_, l)) = m.filter(|(worst, _)| *worst > 0.0) {
-                    return Some((self.cells[i], l));
+            let mut degenerate = false;
+            for &i in b.at(x) {
+                match self.barycentric(mesh, i as usize, x) {
+                    Some((worst, l)) if worst > 0.0 => return Some((self.cells[i as usize], l)),
+                    Some(_) => {}
+                    None => {
+                        degenerate = true;
+                        break;
+                    }
                 }
+            }
+            // no cell holds x strictly inside (every cell that holds x is
+            // in its bucket); a degenerate cell among them: the way
+            // without buckets
+            if !degenerate {
+                return self.search(mesh, x);
             }
         }
         let first = self.tree.nearest_one::<SquaredEuclidean>(x).item as usize;
