@@ -21,13 +21,25 @@ pub struct Locator {
     buckets: Option<Buckets>,
 }
 
-/// A bucket's side over that of a cube of one cell's volume. Kuhn
-/// tetrahedra (a sixth of a cube of side h) then meet about 7 buckets of
-/// side 1.1 h each, and a bucket holds about 50 of them; triangles (half a
-/// square) about 3 buckets of 1.4 h, a bucket about 12. Half the side
-/// would take 3.3 times the entries (the memory) for 0.4 times the cells
-/// tried.
+/// A bucket's side over that of a cube of one cell's volume. On a box
+/// mesh, Kuhn tetrahedra (a sixth of a cube of side h) then meet about 7
+/// buckets of side 1.1 h each, and a bucket holds about 56 of them;
+/// triangles (half a square) about 3 buckets of 1.4 h, a bucket about 12.
+/// Half the side would take 3.2 times the entries (the memory) for 0.4
+/// times the cells tried in 3D, 2.0 and 0.5 times in 2D.
 const BUCKET_SIDE: f64 = 2.0;
+
+/// The most bucket entries a cell may take on average (Kuhn tetrahedra
+/// take about 7), and the most cells a bucket may hold (about 56), for the
+/// buckets to be kept ([`Buckets::new`]).
+const MAX_ENTRIES: usize = 32;
+const MAX_PER_BUCKET: usize = 512;
+
+/// The least barycentric coordinate of x in a bucket's cell above which
+/// that cell is the answer: no other cell then holds x, not even by
+/// round-off (at a point on a face two cells may both give +1e-16, where
+/// the k-d tree's search decides).
+const INSIDE: f64 = 1e-9;
 
 /// A uniform grid over the cells' bounding box, a bucket per
 /// [`BUCKET_SIDE`]^d cells' volume:
@@ -43,7 +55,11 @@ struct Buckets {
 }
 
 impl Buckets {
-    fn new(mesh: &Mesh, cells: &[u32]) -> Buckets {
+    /// The buckets of `cells`, or None where they would not pay: more than
+    /// [`MAX_ENTRIES`] entries a cell (cells far from cube-shaped) or more
+    /// than [`MAX_PER_BUCKET`] cells in a bucket (cells of very different
+    /// sizes); the k-d tree answers then.
+    fn new(mesh: &Mesh, cells: &[u32]) -> Option<Buckets> {
         let (d, k) = (mesh.dim, mesh.nodes_per_cell());
         // cell c's bounding box (computed again in each pass, not kept)
         let bounds = |c: u32| -> ([f64; 3], [f64; 3]) {
@@ -57,38 +73,55 @@ impl Buckets {
         for (l, h) in cells.iter().map(|&c| bounds(c)) {
             (0..3).for_each(|j| (lo[j], hi[j]) = (lo[j].min(l[j]), hi[j].max(h[j])));
         }
+        // the axes the cells extend along (not a flat set's normal)
+        let widest = (0..d).map(|j| hi[j] - lo[j]).fold(0.0, f64::max);
+        let spans: Vec<usize> = (0..d).filter(|&j| hi[j] - lo[j] > 1e-12 * widest).collect();
+        if spans.is_empty() {
+            return None;
+        }
         // a bucket's side: BUCKET_SIDE times the side of a cube holding one
-        // cell's share of the box
-        let volume: f64 = (0..d).map(|j| (hi[j] - lo[j]).max(f64::MIN_POSITIVE)).product();
-        let side = BUCKET_SIDE * (volume / cells.len() as f64).powf(1.0 / d as f64);
-        let n: [usize; 3] = std::array::from_fn(|j| if j < d { (((hi[j] - lo[j]) / side).ceil() as usize).clamp(1, 1 << 20) } else { 1 });
-        let per: [f64; 3] = std::array::from_fn(|j| if j < d && hi[j] > lo[j] { n[j] as f64 / (hi[j] - lo[j]) } else { 0.0 });
-        let mut b = Buckets { lo, per, n, start: vec![0; n[0] * n[1] * n[2] + 1], index: Vec::new() };
-        let range = |b: &Buckets, c: u32| -> [(usize, usize); 3] {
+        // cell's share of the box, at most about a bucket per cell
+        let volume: f64 = spans.iter().map(|&j| hi[j] - lo[j]).product();
+        let mut side = BUCKET_SIDE * (volume / cells.len() as f64).powf(1.0 / spans.len() as f64);
+        let along = |side: f64| -> [usize; 3] {
+            std::array::from_fn(|j| if spans.contains(&j) { ((hi[j] - lo[j]) / side).ceil().clamp(1.0, 1e6) as usize } else { 1 })
+        };
+        let mut n = along(side);
+        while n.iter().product::<usize>() > cells.len() + 1 {
+            side *= 1.25;
+            n = along(side);
+        }
+        let per: [f64; 3] = std::array::from_fn(|j| if spans.contains(&j) { n[j] as f64 / (hi[j] - lo[j]) } else { 0.0 });
+        let b = Buckets { lo, per, n, start: Vec::new(), index: Vec::new() };
+        let range = |c: u32| -> [(usize, usize); 3] {
             let (l, h) = bounds(c);
             std::array::from_fn(|j| (b.axis(j, l[j]), b.axis(j, h[j])))
         };
-        // counts, then each bucket's end, then the cells filled in backwards
-        // (so that each bucket lists its cells in order and `start` ends as
-        // each one's start)
-        let mut start = std::mem::take(&mut b.start);
+        // counts; each bucket's end; the cells filled in backwards, so that
+        // each bucket lists its cells in order and `ends` ends as the starts
+        let mut ends = vec![0usize; n[0] * n[1] * n[2]];
         for &c in cells {
-            b.each(&range(&b, c), |i| start[i + 1] += 1);
+            b.each(&range(c), |i| ends[i] += 1);
         }
-        for i in 1..start.len() {
-            start[i] += start[i - 1];
+        if ends.iter().any(|&e| e > MAX_PER_BUCKET) {
+            return None;
         }
-        let mut index = vec![0u32; start[start.len() - 1] as usize];
+        for i in 1..ends.len() {
+            ends[i] += ends[i - 1];
+        }
+        let entries = ends.last().copied().unwrap_or(0);
+        if entries > MAX_ENTRIES * cells.len() || entries > u32::MAX as usize {
+            return None;
+        }
+        let mut index = vec![0u32; entries];
         for (at, &c) in cells.iter().enumerate().rev() {
-            b.each(&range(&b, c), |i| {
-                start[i + 1] -= 1;
-                index[start[i + 1] as usize] = at as u32;
+            b.each(&range(c), |i| {
+                ends[i] -= 1;
+                index[ends[i]] = at as u32;
             });
         }
-        // (start[i + 1] is now bucket i's start: shift back by one)
-        start.remove(0);
-        start.push(index.len() as u32);
-        Buckets { start, index, ..b }
+        let start = ends.into_iter().chain([entries]).map(|e| e as u32).collect();
+        Some(Buckets { start, index, ..b })
     }
 
     /// The bucket along axis j holding coordinate t (clamped to the grid).
@@ -128,8 +161,9 @@ impl Locator {
     pub fn new(mesh: &Mesh, cells: Vec<u32>) -> Locator {
         let mut l = Locator::for_few_queries(mesh, cells);
         l.maps = l.cells.iter().map(|&c| barycentric_map(mesh, c)).collect();
-        if !l.cells.is_empty() {
-            l.buckets = Some(Buckets::new(mesh, &l.cells));
+        // (a degenerate cell: the k-d tree, which refuses it as before)
+        if !l.cells.is_empty() && l.maps.iter().all(|m| !m[0].is_nan()) {
+            l.buckets = Buckets::new(mesh, &l.cells);
         }
         l
     }
@@ -153,33 +187,22 @@ impl Locator {
     /// The cell of `mesh` (the one given to [`Locator::new`]) holding x, and
     /// x's barycentric coordinates in it.
     ///
-    /// A cell that holds x strictly inside is the only one that holds it,
-    /// and the search of all the cells within reach picks it: so the cells
-    /// of x's bucket are tried first (most points: it is the cost of α at
-    /// every quadrature point of Ω_II), or, without buckets, the cell whose
-    /// center is nearest x. Only a point on a face, or outside every cell,
-    /// takes the search.
+    /// A cell in which x's least barycentric coordinate exceeds [`INSIDE`]
+    /// is the only one that holds x, even by round-off, and the search of
+    /// all the cells within reach picks it: so the cells of x's bucket are
+    /// tried first (every cell that holds x is in it; most points: it is
+    /// the cost of α at every quadrature point of Ω_II). Otherwise the cell
+    /// whose center is nearest x is tried, then the search (a point on a
+    /// face or outside every cell).
     pub fn find(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
         if self.cells.is_empty() {
             return None;
         }
-        if let Some(b) = &self.buckets {
-            let mut degenerate = false;
+        if let Some(b) = self.buckets.as_ref().filter(|_| x.iter().all(|t| t.is_finite())) {
             for &i in b.at(x) {
-                match self.barycentric(mesh, i as usize, x) {
-                    Some((worst, l)) if worst > 0.0 => return Some((self.cells[i as usize], l)),
-                    Some(_) => {}
-                    None => {
-                        degenerate = true;
-                        break;
-                    }
+                if let Some((_, l)) = self.barycentric(mesh, i as usize, x).filter(|(worst, _)| *worst > INSIDE) {
+                    return Some((self.cells[i as usize], l));
                 }
-            }
-            // no cell holds x strictly inside (every cell that holds x is
-            // in its bucket); a degenerate cell among them: the way
-            // without buckets
-            if !degenerate {
-                return self.search(mesh, x);
             }
         }
         let first = self.tree.nearest_one::<SquaredEuclidean>(x).item as usize;
@@ -231,5 +254,93 @@ fn barycentric_map(mesh: &Mesh, c: u32) -> [f64; 12] {
     match fe::p1_gradients(mesh.dim, &xs, &mut g) {
         Some(_) => std::array::from_fn(|i| if i < 3 { xs[0][i] } else { g[1 + (i - 3) / 3][(i - 3) % 3] }),
         None => [f64::NAN; 12],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A box mesh of `cells` over the unit square or cube with its interior
+    /// nodes moved by up to 15 % of a cell (deterministic), so that points
+    /// on the faces round differently in the cells that share them.
+    fn moved(cells: &[usize]) -> Mesh {
+        let d = cells.len();
+        let m = crate::mesh::box_mesh([0.0; 3], std::array::from_fn(|j| if j < d { 1.0 } else { 0.0 }), cells);
+        let mut seed = 7u64;
+        let mut rand = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let coords = m
+            .coords()
+            .iter()
+            .map(|x| {
+                let inner = (0..d).all(|j| x[j] > 1e-12 && x[j] < 1.0 - 1e-12);
+                std::array::from_fn(|j| if j < d && inner { x[j] + 0.3 * rand() / cells[j] as f64 } else { x[j] })
+            })
+            .collect();
+        let flat = (0..m.n_cells()).flat_map(|c| m.cell(c).to_vec()).collect();
+        Mesh::new(d, coords, flat)
+    }
+
+    // Every cell that holds a point (to round-off) is in the point's bucket,
+    // and the buckets give the k-d tree's answer: at random points, at the
+    // nodes, the edges' midpoints and the faces' centroids (where two cells
+    // may both round inside), and outside; on moved meshes in 2D and 3D.
+    #[test]
+    fn the_buckets_hold_every_cell_that_holds_a_point_and_find_the_searchs_cell() {
+        for cells in [vec![12usize, 7], vec![5, 4, 6]] {
+            let m = moved(&cells);
+            let d = m.dim;
+            let all: Vec<u32> = (0..m.n_cells() as u32).collect();
+            let (fast, slow) = (Locator::new(&m, all.clone()), Locator::for_few_queries(&m, all.clone()));
+            let b = fast.buckets.as_ref().expect("buckets on a box mesh");
+            let mut points: Vec<[f64; 3]> = (0..2000)
+                .map(|i| std::array::from_fn(|j| if j < d { ((i * 7919 + j * 104729) % 1201) as f64 / 1000.0 - 0.1 } else { 0.0 }))
+                .collect();
+            points.extend(m.coords().iter().copied());
+            for c in 0..m.n_cells() {
+                let cell = m.cell(c);
+                let x = |a: u32| *m.x(a as usize);
+                for (i, &a) in cell.iter().enumerate() {
+                    for &p in &cell[i + 1..] {
+                        points.push(std::array::from_fn(|k| 0.5 * (x(a)[k] + x(p)[k])));
+                    }
+                    // the centroid of the face opposite a
+                    let face: Vec<u32> = cell.iter().copied().filter(|&v| v != a).collect();
+                    points.push(std::array::from_fn(|k| face.iter().map(|&v| x(v)[k]).sum::<f64>() / face.len() as f64));
+                }
+            }
+            let (mut holders, mut twice) = (0, 0);
+            for x in &points {
+                let held: Vec<usize> = (0..all.len()).filter(|&i| fast.barycentric(&m, i, x).is_some_and(|(w, _)| w >= -1e-12)).collect();
+                assert!(held.iter().all(|i| b.at(x).contains(&(*i as u32))), "{d}D at {x:?}: {held:?} not all in the bucket");
+                holders += held.len();
+                twice += usize::from(held.iter().filter(|&&i| fast.barycentric(&m, i, x).is_some_and(|(w, _)| w > 0.0)).count() > 1);
+                assert_eq!(fast.find(&m, x), slow.find(&m, x), "{d}D at {x:?}");
+            }
+            // points held by more than one cell, some inside two by round-off
+            assert!(holders > points.len() && twice > 0, "{d}D: {holders} holders of {} points, {twice} inside two", points.len());
+        }
+    }
+
+    // Without buckets where they would not pay: a degenerate cell (the
+    // k-d tree refuses it as before) and cells of very different sizes.
+    #[test]
+    fn no_buckets_for_a_degenerate_cell_or_cells_of_very_different_sizes() {
+        let m = Mesh::new(2, vec![[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 1.0, 0.0]], vec![0, 1, 3, 0, 1, 2]);
+        assert!(Locator::new(&m, vec![0, 1]).buckets.is_none());
+        assert!(Locator::new(&m, vec![0]).buckets.is_some());
+        // a fine grid beside one large triangle: the large one's bucket
+        // share holds the fine cells
+        let fine = crate::mesh::box_mesh([0.0; 3], [0.01, 0.01, 0.0], &[40, 40]);
+        let mut coords = fine.coords().to_vec();
+        let n = coords.len() as u32;
+        coords.extend([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [0.0, 100.0, 0.0]]);
+        let mut flat: Vec<u32> = (0..fine.n_cells()).flat_map(|c| fine.cell(c).to_vec()).collect();
+        flat.extend([n, n + 1, n + 2]);
+        let both = Mesh::new(2, coords, flat);
+        assert!(Locator::new(&both, (0..both.n_cells() as u32).collect()).buckets.is_none());
     }
 }
