@@ -187,7 +187,7 @@ impl Locator {
     /// The cell of `mesh` (the one given to [`Locator::new`]) holding x, and
     /// x's barycentric coordinates in it.
     ///
-    /// A cell in which x's least barycentric coordinate exceeds [`INSIDE`]
+    /// A cell in which x's least barycentric coordinate exceeds `INSIDE`
     /// is the only one that holds x, even by round-off, and the search of
     /// all the cells within reach picks it: so the cells of x's bucket are
     /// tried first (every cell that holds x is in it; most points: it is
