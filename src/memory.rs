@@ -109,8 +109,9 @@ const LM_COUPLED_2D: f64 = 90_000.0;
 /// K = 4 at 2.2 3.10 against 3.05 GiB (README "What femfree refuses").
 const MF_COUPLED_3D: f64 = 2_400.0;
 /// A coupled problem solved without a factorisation (`"schur_amg"`,
-/// `"schur_aux"`; `"eliminate"` takes the same model, not fitted to it:
-/// the large benchmark 1.72 GiB per rank against the model's 1.7), per FE
+/// `"schur_aux"`; `"eliminate"` takes the same model without [`krylov`]'s
+/// basis, not fitted to it: the large benchmark 1.72 GiB per rank against
+/// the model's 1.63), per FE
 /// dof, per meshfree dof at dilatation 1.6 and per
 /// multiplier dof: the saddle point with A_γ in place of A, its blocks as a
 /// MatNest (B stored once, Bᵀ its transpose), the auxiliary space's matrix
@@ -276,7 +277,7 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         let distributed = fe * FE_COUPLED_AMG_PER_DOF[i]
             + mf * MF_COUPLED_AMG_PER_DOF[i] * support
             + lm * LM_COUPLED_AMG_PER_DOF[i]
-            + if scene.solver.preset == crate::scene::Preset::Eliminate { 0.0 } else { krylov(fe + mf + lm, dim) }
+            + if scene.solver.preset.is_schur() { krylov(fe + mf + lm, dim) } else { 0.0 }
             + patches;
         return Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key };
     }

@@ -46,12 +46,17 @@ const INSIDE: f64 = 1e-9;
 /// bucket b holds the cells (indices into `Locator::cells`)
 /// `index[start[b]..start[b + 1]]`, those whose bounding boxes meet it.
 struct Buckets {
-    lo: [f64; 3],
-    /// Buckets per unit length, along each axis.
-    per: [f64; 3],
-    n: [usize; 3],
+    grid: Grid,
     start: Vec<u32>,
     index: Vec<u32>,
+}
+
+/// The buckets' grid: `n` along each axis from `lo`, `per` a unit length
+/// (0 along an axis the cells do not extend along).
+struct Grid {
+    lo: [f64; 3],
+    per: [f64; 3],
+    n: [usize; 3],
 }
 
 impl Buckets {
@@ -92,16 +97,16 @@ impl Buckets {
             n = along(side);
         }
         let per: [f64; 3] = std::array::from_fn(|j| if spans.contains(&j) { n[j] as f64 / (hi[j] - lo[j]) } else { 0.0 });
-        let b = Buckets { lo, per, n, start: Vec::new(), index: Vec::new() };
+        let grid = Grid { lo, per, n };
         let range = |c: u32| -> [(usize, usize); 3] {
             let (l, h) = bounds(c);
-            std::array::from_fn(|j| (b.axis(j, l[j]), b.axis(j, h[j])))
+            std::array::from_fn(|j| (grid.axis(j, l[j]), grid.axis(j, h[j])))
         };
         // counts; each bucket's end; the cells filled in backwards, so that
         // each bucket lists its cells in order and `ends` ends as the starts
         let mut ends = vec![0usize; n[0] * n[1] * n[2]];
         for &c in cells {
-            b.each(&range(c), |i| ends[i] += 1);
+            grid.each(&range(c), |i| ends[i] += 1);
         }
         if ends.iter().any(|&e| e > MAX_PER_BUCKET) {
             return None;
@@ -115,15 +120,30 @@ impl Buckets {
         }
         let mut index = vec![0u32; entries];
         for (at, &c) in cells.iter().enumerate().rev() {
-            b.each(&range(c), |i| {
+            grid.each(&range(c), |i| {
                 ends[i] -= 1;
                 index[ends[i]] = at as u32;
             });
         }
         let start = ends.into_iter().chain([entries]).map(|e| e as u32).collect();
-        Some(Buckets { start, index, ..b })
+        Some(Buckets { grid, start, index })
     }
 
+    /// The cells (indices into `Locator::cells`) whose bounding boxes may
+    /// hold x: none outside the grid.
+    #[inline]
+    fn at(&self, x: &[f64; 3]) -> &[u32] {
+        let g = &self.grid;
+        let outside = (0..3).any(|j| g.per[j] > 0.0 && (x[j] < g.lo[j] || (x[j] - g.lo[j]) * g.per[j] > g.n[j] as f64));
+        if outside {
+            return &[];
+        }
+        let b = (g.axis(2, x[2]) * g.n[1] + g.axis(1, x[1])) * g.n[0] + g.axis(0, x[0]);
+        &self.index[self.start[b] as usize..self.start[b + 1] as usize]
+    }
+}
+
+impl Grid {
     /// The bucket along axis j holding coordinate t (clamped to the grid).
     #[inline]
     fn axis(&self, j: usize, t: f64) -> usize {
@@ -139,18 +159,6 @@ impl Buckets {
                 }
             }
         }
-    }
-
-    /// The cells (indices into `Locator::cells`) whose bounding boxes may
-    /// hold x: none outside the grid.
-    #[inline]
-    fn at(&self, x: &[f64; 3]) -> &[u32] {
-        let outside = (0..3).any(|j| self.per[j] > 0.0 && (x[j] < self.lo[j] || (x[j] - self.lo[j]) * self.per[j] > self.n[j] as f64));
-        if outside {
-            return &[];
-        }
-        let b = (self.axis(2, x[2]) * self.n[1] + self.axis(1, x[1])) * self.n[0] + self.axis(0, x[0]);
-        &self.index[self.start[b] as usize..self.start[b + 1] as usize]
     }
 }
 

@@ -572,7 +572,19 @@ fn validate(path: &Path, r: raw::RawScene) -> Result<Scene, SceneError> {
     // oracle solves the same problem)
     let named = coupling.as_ref().filter(|_| r.coupling.as_ref().is_some_and(|c| c.transfer.is_some())).map(|c| c.transfer);
     let route = match &coupling {
-        Some(_) => Some(coupled_preset(&v, dim, mesh.as_ref(), meshfree.as_ref(), &cracks, &material, &zones, named)?),
+        Some(_) => {
+            let asked = Asked {
+                v: &v,
+                dim,
+                mesh: mesh.as_ref(),
+                mf: meshfree.as_ref(),
+                cracks: &cracks,
+                material: &material,
+                zones: &zones,
+                transfer: named,
+            };
+            Some(coupled_preset(&asked)?)
+        }
         None => None,
     };
     let mut coupling = coupling;
@@ -1136,6 +1148,21 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
     apart(soft, stiff)
 }
 
+/// What femfree's choice of a coupled scene's route reads: the scene's
+/// dimension, mesh, meshfree region, cracks, materials and the transfer it
+/// names (None for none).
+#[derive(Clone, Copy)]
+struct Asked<'a> {
+    v: &'a V<'a>,
+    dim: Option<usize>,
+    mesh: Option<&'a MeshSpec>,
+    mf: Option<&'a MeshfreeSpec>,
+    cracks: &'a [Crack],
+    material: &'a Material,
+    zones: &'a [crate::material::Zone],
+    transfer: Option<Transfer>,
+}
+
 /// The preset of a coupled scene that names none, and why. In 2D the
 /// elimination in the class below; outside it one MUMPS factorisation of the
 /// whole saddle point up to [`DIRECT_2D_PARTICLES`] particles, and
@@ -1156,20 +1183,11 @@ fn zones_apart(material: &Material, zones: &[crate::material::Zone]) -> bool {
 /// the scene names: None for none, which then takes the dual multipliers),
 /// which keeps `"schur_aux"`; and where Ξ's nodes hold a Dirichlet
 /// condition, `"schur_aux"` after all ([`held_overlap_route`]).
-#[allow(clippy::too_many_arguments)]
-fn coupled_preset(
-    v: &V,
-    dim: Option<usize>,
-    mesh: Option<&MeshSpec>,
-    mf: Option<&MeshfreeSpec>,
-    cracks: &[Crack],
-    material: &Material,
-    zones: &[crate::material::Zone],
-    transfer: Option<Transfer>,
-) -> Result<(Preset, &'static str), SceneError> {
+fn coupled_preset(asked: &Asked) -> Result<(Preset, &'static str), SceneError> {
     use crate::particles::Placement;
+    let Asked { v, dim, mesh, mf, cracks, material, zones, transfer } = *asked;
     if dim == Some(2) {
-        return coupled_preset_2d(v, mesh, mf, cracks, material, zones, transfer);
+        return coupled_preset_2d(asked);
     }
     let Some(mf) = mf else { return Ok((Preset::Schur, "no meshfree region")) };
     if !matches!(mf.placement, Placement::Lattice | Placement::Jittered { .. }) {
@@ -1267,16 +1285,9 @@ pub const DIRECT_2D_PARTICLES: usize = 75_000;
 /// iterations to the same K, though at their sizes (at most 4 480
 /// particles) the factorisation is the faster, and none above 75 000
 /// particles was measured.
-fn coupled_preset_2d(
-    v: &V,
-    mesh: Option<&MeshSpec>,
-    mf: Option<&MeshfreeSpec>,
-    cracks: &[Crack],
-    material: &Material,
-    zones: &[crate::material::Zone],
-    transfer: Option<Transfer>,
-) -> Result<(Preset, &'static str), SceneError> {
+fn coupled_preset_2d(asked: &Asked) -> Result<(Preset, &'static str), SceneError> {
     use crate::particles::Placement;
+    let Asked { v, mesh, mf, cracks, material, zones, transfer, .. } = *asked;
     let direct =
         Ok((Preset::Direct, "2D, at most 75 000 particles: one factorisation of the saddle point is faster than the Schur routes"));
     // (a coupled scene has a meshfree region)
