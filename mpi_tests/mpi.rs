@@ -34,9 +34,27 @@ fn mpirun_env(ranks: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
         cmd.args(["-x", k]);
     }
     cmd.envs(env.iter().copied());
-    cmd.arg(FEMFREE)
-        .args(args)
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    cmd.arg(FEMFREE).args(args);
+    finish(cmd, &format!("femfree {args:?} on {ranks} ranks"))
+}
+
+/// Runs `mpirun -n 1 femfree apps[0] : -n 1 femfree apps[1] : …` (MPMD: each
+/// rank its own arguments), failing the test on a hang.
+fn mpirun_each(apps: &[Vec<&str>]) -> Output {
+    let mut cmd = Command::new("mpirun");
+    cmd.args(["--oversubscribe", "--quiet"]);
+    for (r, args) in apps.iter().enumerate() {
+        if r > 0 {
+            cmd.arg(":");
+        }
+        cmd.args(["-n", "1", FEMFREE]).args(args);
+    }
+    finish(cmd, &format!("femfree {apps:?}, one rank each"))
+}
+
+/// Waits for an mpirun command, its output piped; panics on a hang.
+fn finish(mut cmd: Command, what: &str) -> Output {
+    cmd.env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
         .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
         .stdout(Stdio::piped())
@@ -49,7 +67,7 @@ fn mpirun_env(ranks: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
         }
         if t.elapsed() > HANG {
             let _ = child.kill();
-            panic!("femfree {args:?} on {ranks} ranks hung for {HANG:?}");
+            panic!("{what} hung for {HANG:?}");
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -319,6 +337,36 @@ fn no_rank_keeps_the_whole_cloud_or_mesh_and_one_and_two_ranks_agree() {
         assert_eq!(f(&sb, "cells_kept_max"), cells, "the FE cells a rank of 2 keeps, at most, at dilatation {dilatation}");
         let d = compare(&a, &b, 1e-9);
         println!("coupled_mms_3d, dilatation {dilatation}: {particles} of 2 197 particles and {cells} of 24 192 cells kept on a rank of 2; 1 vs 2 ranks {d:e}");
+    }
+}
+
+// Requirement (issue 11, item 1): a Gmsh mesh is read and checked on rank
+// 0 alone and sent to the others. Rank 1 is given the same scene with a
+// mesh file that does not exist (mpirun's MPMD form): it never opens it,
+// and the 2 ranks give the 1-rank answer (named boundaries in 3D, springs
+// on a 2D mesh's facets).
+#[test]
+fn a_gmsh_mesh_is_read_on_rank_0_alone_and_sent_to_the_others() {
+    for name in ["fe_plate_hole_3d", "fe_ring_foundation_2d"] {
+        let (dir, _) = bad_input_dir(&format!("gmsh-on-rank-0-{name}"));
+        let text = std::fs::read_to_string(scene(name)).unwrap();
+        let line = text.lines().find(|l| l.trim_start().starts_with("file =")).expect("a Gmsh scene");
+        let file = line.split('"').nth(1).unwrap();
+        let here = input_file(&dir, "here.toml", &text.replace(line, &format!("file = \"{ROOT}/configs/{file}\"")));
+        let gone = input_file(&dir, "gone.toml", &text.replace(line, "file = \"/nonexistent/mesh.msh\""));
+        let (one, two) = (dir.join("one"), dir.join("two"));
+        let (one_s, two_s) = (one.to_str().unwrap(), two.to_str().unwrap());
+        ok_run(1, &["run", &here, "--quiet", "--out", one_s]);
+        let o = mpirun_each(&[vec!["run", &here, "--quiet", "--out", two_s], vec!["run", &gone, "--quiet", "--out", two_s]]);
+        let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(o.status.success(), "{name}: rank 1 without the mesh file:\n{all}");
+        assert_eq!(f(&summary(&two), "ranks"), 2.0);
+        let d = compare(&one, &two, 1e-10);
+        println!("{name}: the mesh read on rank 0 alone; 1 vs 2 ranks {d:e}");
+        // and a file rank 0 cannot read ends both ranks with its message
+        let o = mpirun_each(&[vec!["run", &gone, "--quiet", "--out", two_s], vec!["run", &here, "--quiet", "--out", two_s]]);
+        let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(!o.status.success() && all.contains("/nonexistent/mesh.msh") && all.contains("cannot read"), "{name}: {all}");
     }
 }
 

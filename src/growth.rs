@@ -102,7 +102,17 @@ pub fn grow(ctx: &Ctx, args: &RunArgs, scene: &Scene) -> Result<Summary, Error> 
     // a hole of a Gmsh mesh is refused by the next step's validation)
     let (lo, hi) = match &scene.mesh {
         Some(MeshSpec::Box { min, max, .. }) => (*min, *max),
-        Some(MeshSpec::Gmsh { file }) => ctx.agree(crate::mesh::read_gmsh(file).map(|m| m.bounds()).map_err(Error::from))?,
+        Some(MeshSpec::Gmsh { file }) => {
+            // read on rank 0 alone, its bounds sent
+            let read = if ctx.rank == 0 {
+                crate::mesh::read_gmsh(file).map(|m| m.bounds().into()).map_err(Error::from)
+            } else {
+                Ok([[0.0; 3]; 2])
+            };
+            let mut b: [[f64; 3]; 2] = ctx.agree(read)?;
+            ctx.broadcast_slice(b.as_flattened_mut());
+            (b[0], b[1])
+        }
         None => unreachable!("validated: growth places its region on a mesh"),
     };
     let (lo, hi) = (&lo, &hi);

@@ -311,14 +311,19 @@ impl Size {
 
 /// Nodes and elements from a Gmsh 4.1 file's section headers (0 if unread).
 fn gmsh_counts(path: &Path) -> (f64, f64, Option<usize>) {
-    let Ok(text) = std::fs::read_to_string(path) else { return (0.0, 0.0, None) };
-    let mut lines = text.lines();
+    use std::io::BufRead;
+    let Ok(file) = std::fs::File::open(path) else { return (0.0, 0.0, None) };
+    // line by line, up to the $Elements header (the last section it reads)
+    let mut lines = std::io::BufReader::new(file).lines().map_while(Result::ok);
     let (mut nodes, mut elems, mut dim) = (0.0, 0.0, None);
     while let Some(l) = lines.next() {
-        let nth = |l: Option<&str>, n: usize| l.and_then(|h| h.split_whitespace().nth(n)).and_then(|t| t.parse::<f64>().ok());
+        let nth = |l: Option<String>, n: usize| l.and_then(|h| h.split_whitespace().nth(n).and_then(|t| t.parse::<f64>().ok()));
         match l.trim() {
             "$Nodes" => nodes = nth(lines.next(), 1).unwrap_or(0.0),
-            "$Elements" => elems = nth(lines.next(), 1).unwrap_or(0.0),
+            "$Elements" => {
+                elems = nth(lines.next(), 1).unwrap_or(0.0);
+                break;
+            }
             // the entity counts: points, curves, surfaces, volumes
             "$Entities" => dim = nth(lines.next(), 3).map(|volumes| if volumes > 0.0 { 3 } else { 2 }),
             _ => {}

@@ -92,6 +92,38 @@ impl Ctx {
         recv
     }
 
+    /// Rank 0's `v` on every rank (collective): the others' `v` is
+    /// replaced, its length and contents.
+    pub fn broadcast_vec<T: Equivalence + Clone + Default>(&self, v: &mut Vec<T>) {
+        let mut len = v.len() as u64;
+        self.world.process_at_rank(0).broadcast_into(&mut len);
+        if self.rank != 0 {
+            v.clear();
+            v.resize(len as usize, T::default());
+        }
+        self.broadcast_slice(v);
+    }
+
+    /// Rank 0's `v` on every rank, whose `v` has its length (collective).
+    pub fn broadcast_slice<T: Equivalence>(&self, v: &mut [T]) {
+        // (MPI counts are i32: 2^30 values or more go in pieces)
+        for piece in v.chunks_mut(1 << 30) {
+            self.world.process_at_rank(0).broadcast_into(piece);
+        }
+    }
+
+    /// Rank 0's strings on every rank (collective).
+    pub fn broadcast_strings(&self, v: &mut Vec<String>) {
+        let mut bytes = if self.rank == 0 { v.join("\0").into_bytes() } else { Vec::new() };
+        let mut n = v.len() as u64;
+        self.world.process_at_rank(0).broadcast_into(&mut n);
+        self.broadcast_vec(&mut bytes);
+        if self.rank != 0 {
+            let text = String::from_utf8(bytes).expect("rank 0 sent UTF-8");
+            *v = if n == 0 { Vec::new() } else { text.split('\0').map(str::to_string).collect() };
+        }
+    }
+
     /// The ranks that share this rank's node (and its memory).
     pub fn ranks_on_node(&self) -> usize {
         self.world.split_shared(self.rank as i32).size() as usize

@@ -152,7 +152,7 @@ impl MfDomain {
 /// the energy weights.
 pub struct Glue {
     /// Ξ on the mesh before the meshfree core was removed (the full mesh:
-    /// not kept, [`build_mesh`] makes it again for the auxiliary space).
+    /// not kept, [`read_mesh`] reads it again for the auxiliary space).
     pub ov_full: Overlap,
     /// Ξ on Ω_I's mesh: its cells, its (multiplier) nodes and α_I at nodes.
     pub ov: Overlap,
@@ -386,12 +386,13 @@ impl Problem {
 /// The discretise stage: the scene's subdomains and glue, checked (collective
 /// in effect: every rank builds and checks the same problem).
 pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
+    let mesh = scene.mesh.as_ref().map(|_| read_mesh(ctx, scene)).transpose()?;
     let built = (|| {
-        Ok(match (&scene.mesh, &scene.meshfree, &scene.coupling) {
-            (Some(_), Some(_), Some(_)) => Problem::Coupled(Box::new(coupled(scene)?)),
+        Ok(match (mesh, &scene.meshfree, &scene.coupling) {
+            (Some(full), Some(_), Some(_)) => Problem::Coupled(Box::new(coupled(scene, full)?)),
             (None, Some(_), _) => Problem::Mf(meshfree_alone(scene)?),
-            _ => {
-                let fe = fe_domain(scene, build_mesh(scene)?, scene)?;
+            (mesh, _, _) => {
+                let fe = fe_domain(scene, mesh.expect("an FE scene"), scene)?;
                 let (held, along) = fe.held();
                 constraints::held(fe.mesh.dim, fe.mesh.coords(), &held, &along)?;
                 Problem::Fe(fe)
@@ -401,7 +402,21 @@ pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
     ctx.agree(built)
 }
 
-/// The scene's mesh, checked: no degenerate cell, every Neumann boundary known.
+/// The scene's mesh, checked, on every rank (collective): a Gmsh file is
+/// read and checked on rank 0 alone and sent to the others (one read of
+/// the file, and no rank but 0 parses it); a box is made on every rank.
+pub fn read_mesh(ctx: &Ctx, scene: &Scene) -> Result<Mesh, Error> {
+    match scene.mesh.as_ref().expect("an FE scene") {
+        MeshSpec::Box { .. } => ctx.agree(build_mesh(scene)),
+        MeshSpec::Gmsh { .. } => {
+            let root = ctx.agree(if ctx.rank == 0 { build_mesh(scene).map(Some) } else { Ok(None) })?;
+            Ok(Mesh::broadcast(ctx, root))
+        }
+    }
+}
+
+/// The scene's mesh, checked: no degenerate cell, every Neumann boundary
+/// known (serial: [`read_mesh`] is the collective read).
 pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
     let m = match scene.mesh.as_ref().expect("an FE scene") {
         MeshSpec::Box { min, max, cells } => mesh::box_mesh(*min, *max, cells),
@@ -581,13 +596,17 @@ pub struct Geometry {
     pub inner_at: Locator,
 }
 
-/// Builds and checks a coupled scene's [`Geometry`] (the inf-sup and
-/// scaling studies use it without the rest of the problem).
+/// Builds and checks a coupled scene's [`Geometry`] (serial: the inf-sup
+/// and scaling studies use it without the rest of the problem).
 pub fn geometry(scene: &Scene) -> Result<Geometry, Error> {
+    geometry_on(scene, build_mesh(scene)?)
+}
+
+/// A coupled scene's [`Geometry`] on its mesh `full`, as read.
+fn geometry_on(scene: &Scene, full: Mesh) -> Result<Geometry, Error> {
     let spec = scene.meshfree.as_ref().expect("coupled");
     let cp = scene.coupling.expect("coupled");
     let d = spec.dim;
-    let full = build_mesh(scene)?;
     let (lo, hi) = full.bounds();
     if (0..d).any(|k| spec.min[k] < lo[k] - 1e-12 || spec.max[k] > hi[k] + 1e-12) {
         return Err(Error::Coupling(coupling::CouplingError::OutsideMesh { min: spec.min, max: spec.max }));
@@ -617,11 +636,11 @@ pub fn geometry(scene: &Scene) -> Result<Geometry, Error> {
 
 /// A coupled scene: its geometry, Ω_I's Dirichlet conditions, the box
 /// faces on the domain boundary and the glue.
-fn coupled(scene: &Scene) -> Result<Coupled, Error> {
+fn coupled(scene: &Scene, full: Mesh) -> Result<Coupled, Error> {
     let spec = scene.meshfree.clone().expect("coupled");
     let cp = scene.coupling.expect("coupled");
     let d = spec.dim;
-    let Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls, inner, inner_at } = geometry(scene)?;
+    let Geometry { full, ov_full, mesh, ov, cloud, cracks, bg, mls, inner, inner_at } = geometry_on(scene, full)?;
     let (lo, hi) = full.bounds();
     // FE Dirichlet data on the boundaries the FE mesh still has (a boundary
     // wholly inside the meshfree box is held by Nitsche on the MLS side)

@@ -193,6 +193,38 @@ $Elements\n2 3 1 3\n1 3 1 1\n1 40 10\n2 1 2 2\n2 10 20 30\n3 10 30 40\n$EndEleme
 }
 
 #[test]
+fn gmsh_node_tags_far_apart_or_outside_the_header_range_are_found() {
+    let dir = std::env::temp_dir().join(format!("femfree-gmsh-tags-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mesh = |header: &str, tags: [u64; 4]| {
+        let [a, b, c, d] = tags;
+        format!(
+            "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n{header}\n2 1 0 4\n{a}\n{b}\n{c}\n{d}\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n$EndNodes\n\
+$Elements\n1 2 1 2\n2 1 2 2\n1 {a} {b} {c}\n2 {a} {c} {d}\n$EndElements\n"
+        )
+    };
+    // a table over the tag range (dense), a map (far apart), and a tag
+    // beyond the range the header gives (the table gives way to the map)
+    for (name, text) in [
+        ("dense.msh", mesh("1 4 1 4", [1, 2, 3, 4])),
+        ("sparse.msh", mesh("1 4 7 9000000000", [7, 9000000000, 12, 500000])),
+        ("beyond.msh", mesh("1 4 1 4", [1, 2, 3, 40])),
+    ] {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        let m = read_gmsh(&p).unwrap();
+        assert_eq!((m.n_nodes(), m.n_cells()), (4, 2), "{name}");
+        assert_eq!((m.cell(0), m.cell(1)), (&[0, 1, 2][..], &[0, 2, 3][..]), "{name}");
+    }
+    // the elements name nodes: $Nodes comes first
+    let p = dir.join("order.msh");
+    std::fs::write(&p, "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Elements\n1 1 1 1\n2 1 2 1\n1 1 2 3\n$EndElements\n").unwrap();
+    let e = read_gmsh(&p).unwrap_err().to_string();
+    assert!(e.contains("$Elements before $Nodes") && e.contains("order.msh"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn gmsh_3d_plate_with_hole_is_read_with_its_physical_names() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/meshes/plate_hole_3d.msh");
     let m = read_gmsh(&path).unwrap();

@@ -56,11 +56,60 @@ struct Raw {
     names: HashMap<(usize, i64), String>,
     /// (entity dim, entity tag) -> physical tags
     entity_phys: HashMap<(usize, i64), Vec<i64>>,
-    node_index: HashMap<u64, u32>,
+    /// Node tag -> index into `coords` (read before the elements).
+    node_index: Option<NodeIndex>,
     coords: Vec<[f64; 3]>,
-    /// (element dim, entity tag, node tags, line)
-    elems: Vec<(usize, i64, Vec<u64>, usize)>,
+    /// The element blocks, each with its elements' node indices (flat).
+    blocks: Vec<Block>,
     seen_format: bool,
+}
+
+/// The node tags of `$Nodes`: a table over the tag range where the tags are
+/// nearly dense (as Gmsh writes them), a map where they are sparse.
+enum NodeIndex {
+    Dense { min: u64, at: Vec<u32> },
+    Sparse(HashMap<u64, u32>),
+}
+
+impl NodeIndex {
+    fn new(count: u64, min: u64, max: u64) -> NodeIndex {
+        let span = max.saturating_sub(min).saturating_add(1);
+        if max >= min && span <= 4 * count + 16 {
+            NodeIndex::Dense { min, at: vec![u32::MAX; span as usize] }
+        } else {
+            NodeIndex::Sparse(HashMap::with_capacity(count as usize))
+        }
+    }
+    fn insert(&mut self, tag: u64, i: u32) {
+        match self {
+            NodeIndex::Dense { min, at } => match tag.checked_sub(*min).and_then(|k| at.get_mut(k as usize)) {
+                Some(slot) => *slot = i,
+                // a tag outside the header's range: the map after all
+                None => {
+                    let mut m: HashMap<u64, u32> =
+                        at.iter().enumerate().filter(|(_, &v)| v != u32::MAX).map(|(k, &v)| (*min + k as u64, v)).collect();
+                    m.insert(tag, i);
+                    *self = NodeIndex::Sparse(m);
+                }
+            },
+            NodeIndex::Sparse(m) => {
+                m.insert(tag, i);
+            }
+        }
+    }
+    fn get(&self, tag: u64) -> Option<u32> {
+        match self {
+            NodeIndex::Dense { min, at } => tag.checked_sub(*min).and_then(|k| at.get(k as usize)).copied().filter(|&v| v != u32::MAX),
+            NodeIndex::Sparse(m) => m.get(&tag).copied(),
+        }
+    }
+}
+
+/// One block of `$Elements`: its entity, and `k` node indices per element.
+struct Block {
+    dim: usize,
+    entity: i64,
+    nodes: Vec<u32>,
 }
 
 fn parse(text: &str) -> PResult<Mesh> {
@@ -125,34 +174,38 @@ impl Raw {
     }
 
     fn nodes(&mut self, l: &mut Lines) -> PResult<()> {
-        let h: Vec<u64> = take(l, 4)?;
-        let blocks = h[0] as usize;
-        self.coords.reserve(h[1] as usize);
+        let [blocks, count, min, max] = fixed::<u64, 4>(l)?;
+        let mut index = NodeIndex::new(count, min, max);
+        self.coords.reserve(count as usize);
+        let mut tags = Vec::new();
         for _ in 0..blocks {
-            let b: Vec<i64> = take(l, 4)?;
-            if b[2] != 0 {
+            let [_, _, parametric, n] = fixed::<u64, 4>(l)?;
+            if parametric != 0 {
                 return Err((l.line, "parametric nodes are not supported".into()));
             }
-            let n = b[3] as usize;
-            let mut tags = Vec::with_capacity(n);
+            tags.clear();
             for _ in 0..n {
-                tags.push(take::<u64>(l, 1)?[0]);
+                tags.push(fixed::<u64, 1>(l)?[0]);
             }
-            for t in tags {
-                let x: Vec<f64> = take(l, 3)?;
+            for &t in &tags {
+                let x = fixed::<f64, 3>(l)?;
                 if let Some(bad) = x.iter().find(|v| !v.is_finite()) {
                     return Err((l.line, format!("node {t}: coordinate {bad} is not a finite number")));
                 }
-                self.node_index.insert(t, self.coords.len() as u32);
-                self.coords.push([x[0], x[1], x[2]]);
+                index.insert(t, self.coords.len() as u32);
+                self.coords.push(x);
             }
         }
+        self.node_index = Some(index);
         Ok(())
     }
 
     fn elements(&mut self, l: &mut Lines) -> PResult<()> {
-        let h: Vec<u64> = take(l, 4)?;
-        for _ in 0..h[0] {
+        let Some(index) = &self.node_index else {
+            return Err((l.line, "$Elements before $Nodes: save the mesh with Gmsh (ASCII 4.1), which writes $Nodes first".into()));
+        };
+        let [blocks, ..] = fixed::<u64, 4>(l)?;
+        for _ in 0..blocks {
             let b: Vec<i64> = take(l, 4)?;
             let (d, ent, ty, n) = (b[0] as usize, b[1], b[2], b[3] as usize);
             let k = match ty {
@@ -162,10 +215,15 @@ impl Raw {
                 4 => 4,
                 _ => return Err((l.line, format!("element type {ty} is not supported (only P1: points, lines, triangles, tetrahedra)"))),
             };
+            let mut nodes = Vec::with_capacity(n * k);
             for _ in 0..n {
-                let v: Vec<u64> = take(l, k + 1)?;
-                self.elems.push((d, ent, v[1..=k].to_vec(), l.line));
+                // the element's tag, then its k node tags
+                let v = numbers::<u64, 5>(l, k + 1)?;
+                for &t in &v[1..=k] {
+                    nodes.push(index.get(t).ok_or((l.line, format!("element refers to node {t}, which is not in $Nodes")))?);
+                }
             }
+            self.blocks.push(Block { dim: d, entity: ent, nodes });
         }
         Ok(())
     }
@@ -173,29 +231,24 @@ impl Raw {
     /// The cells of the top dimension, and the facets one lower that carry a
     /// physical group (a named boundary).
     fn into_mesh(self) -> PResult<Mesh> {
-        let Raw { names, entity_phys, node_index, coords, elems, seen_format } = self;
+        let Raw { names, entity_phys, coords, blocks, seen_format, .. } = self;
         if !seen_format {
             return Err((1, "no $MeshFormat section: not a Gmsh .msh file".into()));
         }
-        let dim = elems.iter().filter(|e| e.0 >= 2).map(|e| e.0).max().unwrap_or(0);
-        let mut cells = Vec::new();
+        let dim = blocks.iter().filter(|b| b.dim >= 2 && !b.nodes.is_empty()).map(|b| b.dim).max().unwrap_or(0);
+        let mut cells = Vec::with_capacity(blocks.iter().filter(|b| b.dim == dim).map(|b| b.nodes.len()).sum());
         let mut facets = Vec::new();
         let mut facet_tags = Vec::new();
         let mut boundary_names: Vec<String> = Vec::new();
         let (mut cell_groups, mut group_names) = (Vec::new(), Vec::<String>::new());
-        for (d, ent, nodes, line) in &elems {
-            let ids: Result<Vec<u32>, _> = nodes
-                .iter()
-                .map(|t| node_index.get(t).copied().ok_or((*line, format!("element refers to node {t}, which is not in $Nodes"))))
-                .collect();
-            let ids = ids?;
+        for Block { dim: d, entity: ent, nodes } in &blocks {
             if *d == dim {
-                cells.extend_from_slice(&ids);
+                cells.extend_from_slice(nodes);
                 let group = entity_phys
                     .get(&(*d, *ent))
                     .and_then(|v| v.first())
                     .map(|p| names.get(&(*d, *p)).cloned().unwrap_or_else(|| format!("{p}")));
-                cell_groups.push(match group {
+                let g = match group {
                     None => u32::MAX,
                     Some(name) => match group_names.iter().position(|g| *g == name) {
                         Some(i) => i as u32,
@@ -204,19 +257,26 @@ impl Raw {
                             group_names.len() as u32 - 1
                         }
                     },
-                });
+                };
+                cell_groups.resize(cells.len() / (dim + 1), g);
             } else if *d + 1 == dim {
+                let mut tags = Vec::new();
                 for p in entity_phys.get(&(*d, *ent)).map(|v| v.as_slice()).unwrap_or(&[]) {
                     let name = names.get(&(*d, *p)).cloned().unwrap_or_else(|| format!("{p}"));
-                    let tag = match boundary_names.iter().position(|b| *b == name) {
-                        Some(i) => i,
+                    tags.push(match boundary_names.iter().position(|b| *b == name) {
+                        Some(i) => i as u32,
                         None => {
                             boundary_names.push(name);
-                            boundary_names.len() - 1
+                            boundary_names.len() as u32 - 1
                         }
-                    };
-                    facets.extend_from_slice(&ids);
-                    facet_tags.push(tag as u32);
+                    });
+                }
+                // each facet once per group of its entity, in the file's order
+                for f in nodes.chunks_exact(dim) {
+                    for &t in &tags {
+                        facets.extend_from_slice(f);
+                        facet_tags.push(t);
+                    }
                 }
             }
         }
@@ -233,6 +293,31 @@ impl Raw {
 fn take<T: std::str::FromStr>(l: &mut Lines, want: usize) -> PResult<Vec<T>> {
     let s = l_next(l)?;
     nums(l, s, want)
+}
+
+/// The next line's first N numbers (it has exactly N or more).
+fn fixed<T: std::str::FromStr + Default + Copy, const N: usize>(l: &mut Lines) -> PResult<[T; N]> {
+    numbers(l, N)
+}
+
+/// The next line's numbers, at least `want` of them, the first N kept (the
+/// rest of the array default): no allocation, for the per-node and
+/// per-element lines.
+fn numbers<T: std::str::FromStr + Default + Copy, const N: usize>(l: &mut Lines, want: usize) -> PResult<[T; N]> {
+    let s = l_next(l)?;
+    let mut out = [T::default(); N];
+    let mut count = 0;
+    for t in s.split_whitespace() {
+        let v = t.parse::<T>().map_err(|_| (l.line, format!("expected numbers, found `{s}`")))?;
+        if let Some(o) = out.get_mut(count) {
+            *o = v;
+        }
+        count += 1;
+    }
+    if count < want {
+        return Err((l.line, format!("expected at least {want} numbers, found {count}")));
+    }
+    Ok(out)
 }
 
 fn l_next<'a>(l: &mut Lines<'a>) -> PResult<&'a str> {

@@ -113,6 +113,26 @@ impl Mesh {
         }
     }
 
+    /// Rank 0's whole mesh `root` on every rank (collective): rank 0 sends
+    /// it, the others receive it (their `root` is `None`).
+    pub fn broadcast(ctx: &crate::parallel::Ctx, root: Option<Mesh>) -> Mesh {
+        assert_eq!(root.is_some(), ctx.rank == 0, "rank 0 alone holds the mesh it sends");
+        let mut m = root.unwrap_or_else(|| Mesh::new(0, Vec::new(), Vec::new()));
+        assert!(m.is_whole(), "a whole mesh is sent");
+        let mut sizes = vec![m.dim as u64, m.coords.len() as u64];
+        ctx.broadcast_vec(&mut sizes);
+        m.dim = sizes[0] as usize;
+        m.coords.resize(sizes[1] as usize, [0.0; 3]);
+        ctx.broadcast_slice(m.coords.as_flattened_mut());
+        ctx.broadcast_vec(&mut m.cells);
+        ctx.broadcast_vec(&mut m.facets);
+        ctx.broadcast_vec(&mut m.facet_tags);
+        ctx.broadcast_strings(&mut m.boundary_names);
+        ctx.broadcast_vec(&mut m.cell_groups);
+        ctx.broadcast_strings(&mut m.group_names);
+        m
+    }
+
     /// The nodes of the whole mesh.
     pub fn n_nodes(&self) -> usize {
         self.kept.as_ref().map_or(self.coords.len(), |k| k.nodes.total())

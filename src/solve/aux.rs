@@ -137,7 +137,7 @@ pub fn build(ctx: &Ctx, scene: &Scene, c: &Coupled, parts: &Parts, layout: &Bloc
     // the full mesh again (the problem keeps Ω_I's mesh and the box's
     // cells only), for as long as the build takes
     // (agreed before the collective partition below: no rank waits there)
-    let full = &ctx.agree(crate::problem::build_mesh(scene))?;
+    let full = &crate::problem::read_mesh(ctx, scene)?;
     assert_eq!(full.n_cells(), c.glue.ov_full.removed.len(), "the full mesh made again is the one Ξ was found on");
     let reduced = coupling::kept_nodes(full, &c.glue.ov_full.removed);
     let aux = aux_partition(ctx, full, c, parts, &reduced);
