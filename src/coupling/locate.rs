@@ -49,7 +49,17 @@ struct Buckets {
     grid: Grid,
     start: Vec<u32>,
     index: Vec<u32>,
+    /// The cells' bounding box widened by [`REACH`] times the widest cell's
+    /// extent: no cell holds a point outside it, even to the search's
+    /// round-off ([`Locator::find`]).
+    reach: ([f64; 3], [f64; 3]),
 }
+
+/// The widening of [`Buckets::reach`], over the widest cell's extent. A
+/// point whose least barycentric coordinate in a cell is −ε or more lies in
+/// the cell's bounding box widened by (d + 1) ε times its extent; the
+/// search takes −1e-9, so 4e-9 would do.
+const REACH: f64 = 1e-6;
 
 /// The buckets' grid: `n` along each axis from `lo`, `per` a unit length
 /// (0 along an axis the cells do not extend along).
@@ -74,10 +84,11 @@ impl Buckets {
             let hi = std::array::from_fn(|j| x[..k].iter().map(|p| p[j]).fold(f64::NEG_INFINITY, f64::max));
             (lo, hi)
         };
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        let (mut lo, mut hi, mut extent) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3], 0.0f64);
         for (l, h) in cells.iter().map(|&c| bounds(c)) {
-            (0..3).for_each(|j| (lo[j], hi[j]) = (lo[j].min(l[j]), hi[j].max(h[j])));
+            (0..3).for_each(|j| (lo[j], hi[j], extent) = (lo[j].min(l[j]), hi[j].max(h[j]), extent.max(h[j] - l[j])));
         }
+        let reach = (lo.map(|t| t - REACH * extent), hi.map(|t| t + REACH * extent));
         // the axes the cells extend along (not a flat set's normal)
         let widest = (0..d).map(|j| hi[j] - lo[j]).fold(0.0, f64::max);
         let spans: Vec<usize> = (0..d).filter(|&j| hi[j] - lo[j] > 1e-12 * widest).collect();
@@ -126,7 +137,7 @@ impl Buckets {
             });
         }
         let start = ends.into_iter().chain([entries]).map(|e| e as u32).collect();
-        Some(Buckets { grid, start, index })
+        Some(Buckets { grid, start, index, reach })
     }
 
     /// The cells (indices into `Locator::cells`) whose bounding boxes may
@@ -199,14 +210,20 @@ impl Locator {
     /// is the only one that holds x, even by round-off, and the search of
     /// all the cells within reach picks it: so the cells of x's bucket are
     /// tried first (every cell that holds x is in it; most points: it is
-    /// the cost of α at every quadrature point of Ω_II). Otherwise the cell
-    /// whose center is nearest x is tried, then the search (a point on a
-    /// face or outside every cell).
+    /// the cost of α at every quadrature point of Ω_II). A point outside
+    /// the cells' bounding box, widened by `REACH`, is in none of them (the
+    /// quadrature points of Ω_I's boundary, for α_I there). Otherwise the
+    /// cell whose center is nearest x is tried, then the search (a point on
+    /// a face or outside every cell).
     pub fn find(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
         if self.cells.is_empty() {
             return None;
         }
         if let Some(b) = self.buckets.as_ref().filter(|_| x.iter().all(|t| t.is_finite())) {
+            // (the FE quadrature points of the boundary, away from the box)
+            if (0..3).any(|j| x[j] < b.reach.0[j] || x[j] > b.reach.1[j]) {
+                return None;
+            }
             for &i in b.at(x) {
                 if let Some((_, l)) = self.barycentric(mesh, i as usize, x).filter(|(worst, _)| *worst > INSIDE) {
                     return Some((self.cells[i as usize], l));
@@ -308,6 +325,21 @@ mod tests {
                 .map(|i| std::array::from_fn(|j| if j < d { ((i * 7919 + j * 104729) % 1201) as f64 / 1000.0 - 0.1 } else { 0.0 }))
                 .collect();
             points.extend(m.coords().iter().copied());
+            // the nodes moved by round-off and more, along each axis: about
+            // the cells' bounding box, just inside, on and outside REACH
+            for x in m.coords() {
+                for t in [1e-11, 1e-9, 1e-7, 1e-6, 1e-5] {
+                    for j in 0..d {
+                        for s in [-t, t] {
+                            let mut y = *x;
+                            y[j] += s;
+                            points.push(y);
+                        }
+                    }
+                }
+            }
+            let beyond = points.iter().filter(|x| (0..3).any(|j| x[j] < b.reach.0[j] || x[j] > b.reach.1[j])).count();
+            assert!(beyond > 0, "{d}D: points beyond the reach are tried");
             for c in 0..m.n_cells() {
                 let cell = m.cell(c);
                 let x = |a: u32| *m.x(a as usize);
