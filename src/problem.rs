@@ -190,7 +190,8 @@ impl Glue {
                 Some(_) => 0.0,
                 None => 1.0,
             },
-            Weights::Ramp => match self.inner.find(&self.boxed, x) {
+            // (α_I is P1 on the box's cells: continuous across them)
+            Weights::Ramp => match self.inner.find_continuous(&self.boxed, x) {
                 Some((c, l)) => ramp_alpha_i(&self.boxed, &self.boxed_alpha, c, &l),
                 None => 1.0,
             },

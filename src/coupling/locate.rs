@@ -88,7 +88,10 @@ impl Buckets {
         for (l, h) in cells.iter().map(|&c| bounds(c)) {
             (0..3).for_each(|j| (lo[j], hi[j], extent) = (lo[j].min(l[j]), hi[j].max(h[j]), extent.max(h[j] - l[j])));
         }
-        let reach = (lo.map(|t| t - REACH * extent), hi.map(|t| t + REACH * extent));
+        // each cell's box widened as the reach, so that a bucket holds every
+        // cell the search would take for its points
+        let widen = REACH * extent;
+        let reach = (lo.map(|t| t - widen), hi.map(|t| t + widen));
         // the axes the cells extend along (not a flat set's normal)
         let widest = (0..d).map(|j| hi[j] - lo[j]).fold(0.0, f64::max);
         let spans: Vec<usize> = (0..d).filter(|&j| hi[j] - lo[j] > 1e-12 * widest).collect();
@@ -111,7 +114,7 @@ impl Buckets {
         let grid = Grid { lo, per, n };
         let range = |c: u32| -> [(usize, usize); 3] {
             let (l, h) = bounds(c);
-            std::array::from_fn(|j| (grid.axis(j, l[j]), grid.axis(j, h[j])))
+            std::array::from_fn(|j| (grid.axis(j, l[j] - widen), grid.axis(j, h[j] + widen)))
         };
         // counts; each bucket's end; the cells filled in backwards, so that
         // each bucket lists its cells in order and `ends` ends as the starts
@@ -140,13 +143,12 @@ impl Buckets {
         Some(Buckets { grid, start, index, reach })
     }
 
-    /// The cells (indices into `Locator::cells`) whose bounding boxes may
-    /// hold x: none outside the grid.
+    /// The cells (indices into `Locator::cells`) whose bounding boxes,
+    /// widened as the reach, may hold x: none beyond the reach.
     #[inline]
     fn at(&self, x: &[f64; 3]) -> &[u32] {
         let g = &self.grid;
-        let outside = (0..3).any(|j| g.per[j] > 0.0 && (x[j] < g.lo[j] || (x[j] - g.lo[j]) * g.per[j] > g.n[j] as f64));
-        if outside {
+        if (0..3).any(|j| x[j] < self.reach.0[j] || x[j] > self.reach.1[j]) {
             return &[];
         }
         let b = (g.axis(2, x[2]) * g.n[1] + g.axis(1, x[1])) * g.n[0] + g.axis(0, x[0]);
@@ -237,6 +239,33 @@ impl Locator {
             _ => {}
         }
         self.search(mesh, x)
+    }
+
+    /// A cell of `mesh` holding x, and x's barycentric coordinates in it,
+    /// for a field continuous across the cells (P1 on a conforming mesh):
+    /// at a point on a face, the cell [`Locator::find`] takes or another
+    /// that holds x, whose value is the same to round-off. It is the cell
+    /// of x's bucket in which x's least barycentric coordinate is largest
+    /// (the first in the bucket's order), if that exceeds the search's
+    /// −1e-9: the k-d tree is not asked for the points on a face (on Kuhn
+    /// triangles, the Gauss points of the squares along the diagonals).
+    /// It is `find` where there are no buckets.
+    pub fn find_continuous(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
+        let Some(b) = self.buckets.as_ref().filter(|_| !self.cells.is_empty() && x.iter().all(|t| t.is_finite())) else {
+            return self.find(mesh, x);
+        };
+        let mut best: Option<(f64, u32, [f64; 4])> = None;
+        for &i in b.at(x) {
+            if let Some((worst, l)) = self.barycentric(mesh, i as usize, x) {
+                if worst > INSIDE {
+                    return Some((self.cells[i as usize], l));
+                }
+                if best.is_none_or(|b| worst > b.0) {
+                    best = Some((worst, self.cells[i as usize], l));
+                }
+            }
+        }
+        best.filter(|b| b.0 > -1e-9).map(|b| (b.1, b.2))
     }
 
     /// The cell within reach of x in which x's least barycentric coordinate
@@ -352,16 +381,30 @@ mod tests {
                     points.push(std::array::from_fn(|k| face.iter().map(|&v| x(v)[k]).sum::<f64>() / face.len() as f64));
                 }
             }
-            let (mut holders, mut twice) = (0, 0);
+            let (mut holders, mut twice, mut other) = (0, 0, 0);
             for x in &points {
                 let held: Vec<usize> = (0..all.len()).filter(|&i| fast.barycentric(&m, i, x).is_some_and(|(w, _)| w >= -1e-12)).collect();
                 assert!(held.iter().all(|i| b.at(x).contains(&(*i as u32))), "{d}D at {x:?}: {held:?} not all in the bucket");
                 holders += held.len();
                 twice += usize::from(held.iter().filter(|&&i| fast.barycentric(&m, i, x).is_some_and(|(w, _)| w > 0.0)).count() > 1);
-                assert_eq!(fast.find(&m, x), slow.find(&m, x), "{d}D at {x:?}");
+                let found = fast.find(&m, x);
+                assert_eq!(found, slow.find(&m, x), "{d}D at {x:?}");
+                // a cell for a continuous field: found where `find` finds
+                // one, holding x, and the same P1 field's value to round-off
+                let any = fast.find_continuous(&m, x);
+                assert_eq!(any.is_some(), found.is_some(), "{d}D at {x:?}: {any:?} against {found:?}");
+                if let (Some((a, la)), Some((c, lc))) = (any, found) {
+                    let field = |c: u32, l: &[f64; 4]| {
+                        m.cell(c as usize).iter().zip(l).map(|(&v, l)| l * (1.0 + m.x(v as usize).iter().sum::<f64>())).sum::<f64>()
+                    };
+                    assert!((field(a, &la) - field(c, &lc)).abs() < 1e-14, "{d}D at {x:?}: cells {a} and {c}");
+                    other += usize::from(a != c);
+                }
             }
             // points held by more than one cell, some inside two by round-off
             assert!(holders > points.len() && twice > 0, "{d}D: {holders} holders of {} points, {twice} inside two", points.len());
+            // (on faces the two may take different cells)
+            assert!(other > 0, "{d}D: find_continuous took find's cell at every point");
         }
     }
 
