@@ -109,9 +109,9 @@ const LM_COUPLED_2D: f64 = 90_000.0;
 /// K = 4 at 2.2 3.10 against 3.05 GiB (README "What femfree refuses").
 const MF_COUPLED_3D: f64 = 2_400.0;
 /// A coupled problem solved without a factorisation (`"schur_amg"`,
-/// `"schur_aux"`; `"eliminate"` takes the same model without [`krylov`]'s
-/// basis, not fitted to it: the large benchmark 1.72 GiB per rank against
-/// the model's 1.63), per FE
+/// `"schur_aux"`; in 3D `"eliminate"` takes the same model without
+/// [`krylov`]'s basis, not fitted to it: the large benchmark 1.72 GiB per
+/// rank against the model's 1.63), per FE
 /// dof, per meshfree dof at dilatation 1.6 and per
 /// multiplier dof: the saddle point with A_γ in place of A, its blocks as a
 /// MatNest (B stored once, Bᵀ its transpose), the auxiliary space's matrix
@@ -127,10 +127,24 @@ const MF_COUPLED_3D: f64 = 2_400.0;
 /// against 149 MiB (the safe side, as before). In 2D fitted to
 /// coupled_mms_2d at dilatation 1.6 and k = 8 before A_γ was built in place
 /// (0.21 GB; 186 against 112 MiB now; no multiplier term): the guard errs
-/// on the safe side there.
+/// on the safe side there (2D `"eliminate"` has a model of its own:
+/// [`ELIMINATE_2D`]).
 const FE_COUPLED_AMG_PER_DOF: [f64; 2] = [1_500.0, 1_385.0];
 const MF_COUPLED_AMG_PER_DOF: [f64; 2] = [4_000.0, 13_940.0];
 const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
+
+/// The elimination in 2D (`"eliminate"`: the SPD system left, CG +
+/// BoomerAMG), as (the process's own bytes, per FE dof, per meshfree dof
+/// at dilatation 1.6), with [`REPLICATED_PER_NODE`] and
+/// [`REPLICATED_PER_PARTICLE`]: fitted to 14 peaks per rank of
+/// `coupled_mms_2d` (δ = h, dilatation 1.6), on 2 ranks at k = 16 to 64
+/// with the meshfree box a sixteenth, a quarter and 9/16 of the plate, and
+/// on 1 rank at four of them (103 MiB to 1.10 GiB per rank). The model
+/// gives 0.90–1.17 of them (README "Large coupled runs, twenty-ninth
+/// part"); the factorisation-free constants above, fitted in 3D, gave
+/// 1.38–2.05 (792 against 578 MiB at k = 48). Its own process share is a
+/// third of [`BASE`]'s, which the fits of the other routes keep.
+const ELIMINATE_2D: (f64, f64, f64) = (36.0 * 1024.0 * 1024.0, 560.0, 5_620.0);
 
 /// `"schur_patch"`'s block smoother, per patch and per particle in a
 /// patch, at dilatation 1.6: the patch's dense factor, and this rank's and
@@ -184,10 +198,8 @@ fn patches(scene: &Scene, dim: usize, particles: f64, band_nodes: f64) -> (f64, 
 /// 162 at 59 k, 135 k and 1.28 M dofs in 3D, upper factorisation, joint
 /// partition). The elimination's CG keeps a few vectors only, so it has
 /// no such term: the model then gives 0.95 of the large benchmark's peak
-/// (1.63 against 1.72 GiB per rank) and, in 2D, 1.38–2.05 of
-/// coupled_mms_2d's at δ = h, dilatation 1.6, k = 48 down to 16 (792
-/// against 573 MiB, 205 against 100 MiB: the safe side; README "Large
-/// coupled runs, twenty-eighth part").
+/// (1.63 against 1.72 GiB per rank); 2D has a model of its own
+/// ([`ELIMINATE_2D`]).
 fn krylov(dofs: f64, dim: usize) -> f64 {
     let restart = if dim == 3 { crate::solve::RESTART_3D as f64 } else { 300.0 };
     8.0 * dofs * (1.5 * dofs.cbrt()).min(restart)
@@ -264,10 +276,16 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         "mesh.cells"
     };
     let (d, i) = (dim as f64, usize::from(dim == 3));
-    let replicated = BASE + fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
+    let held = fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
+    let replicated = BASE + held;
     if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {
         let (fe, mf, lm) = (fe_nodes * d, particles * d, band_nodes * d);
         let support = scene.meshfree.as_ref().map_or(1.0, |m| (m.dilatation / 1.6).powi(dim as i32));
+        if scene.solver.preset == crate::scene::Preset::Eliminate && dim == 2 {
+            let (base, per_fe, per_mf) = ELIMINATE_2D;
+            let distributed = fe * per_fe + mf * per_mf * support;
+            return Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated: base + held, distributed, key };
+        }
         let patches = if scene.solver.preset == crate::scene::Preset::SchurPatch {
             let (nodes, each) = patches(scene, dim, particles, band_nodes);
             nodes * (PATCH_PER_NODE[i] + PATCH_PER_PARTICLE[i] * each * support)

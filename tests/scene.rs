@@ -500,3 +500,30 @@ fn the_memory_model_sees_the_band_and_the_support() {
     println!("coupled_large_3d before the build: {large:.3} GiB per rank on 2 ranks");
     assert!((1.6..1.9).contains(&large), "{large} GiB");
 }
+
+// Requirement (issue 11, item 4): the guard's model of the 2D elimination
+// is within 30 % of the peaks measured on 2 ranks, before the build too
+// (where the meshfree core's FE nodes are still counted): coupled_mms_2d
+// at δ = h, dilatation 1.6, k = 48 (578 MiB per rank) and, with the box a
+// sixteenth of the plate, k = 64 (556 MiB); the factorisation-free model
+// fitted in 3D gave 1.37 and 1.84 of them on the built counts (README
+// "Large coupled runs, twenty-ninth part").
+#[test]
+fn the_memory_model_of_the_2d_elimination_is_within_30_percent() {
+    let mib = 1024f64.powi(2);
+    for (k, lo, hi, peak) in [(48usize, [0.5, 0.25], [1.5, 0.75], 578.0), (64, [0.75, 0.375], [1.25, 0.625], 556.0)] {
+        let o = [
+            format!("mesh.cells=[{},{}]", 16 * k, 8 * k),
+            format!("meshfree.spacing={}", 0.125 / k as f64),
+            "meshfree.dilatation=1.6".into(),
+            "!solver".into(),
+            format!("meshfree.min=[{},{}]", lo[0], lo[1]),
+            format!("meshfree.max=[{},{}]", hi[0], hi[1]),
+        ];
+        let s = scene::load(&configs().join("coupled_mms_2d.toml"), &o).unwrap();
+        assert_eq!(s.solver.preset, scene::Preset::Eliminate, "k = {k}");
+        let model = femfree::memory::size(&s).per_rank(2) / mib;
+        println!("k = {k}: {model:.0} MiB per rank modelled, {peak} measured");
+        assert!((0.9..1.3).contains(&(model / peak)), "k = {k}: {model:.0} MiB against {peak} MiB measured");
+    }
+}
