@@ -139,12 +139,12 @@ const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 /// [`REPLICATED_PER_PARTICLE`]: fitted to 14 peaks per rank of
 /// `coupled_mms_2d` (δ = h, dilatation 1.6), on 2 ranks at k = 16 to 64
 /// with the meshfree box a sixteenth, a quarter and 9/16 of the plate, and
-/// on 1 rank at four of them (103 MiB to 1.10 GiB per rank). The model
-/// gives 0.90–1.17 of them (README "Large coupled runs, twenty-ninth
-/// part"); the factorisation-free constants above, fitted in 3D, gave
-/// 1.38–2.05 (792 against 578 MiB at k = 48). Its own process share is a
-/// third of [`BASE`]'s, which the fits of the other routes keep.
-const ELIMINATE_2D: (f64, f64, f64) = (36.0 * 1024.0 * 1024.0, 560.0, 5_620.0);
+/// on 1 rank at four of them (95 to 917 MiB per rank). The model gives
+/// 0.92–1.09 of them, and 1.03 and 1.04 at dilatation 1.3 and 1.8 (README
+/// "Large coupled runs, twenty-ninth part"); the factorisation-free
+/// constants above, fitted in 3D, gave 1.16–2.16. Its own process share is
+/// a third of [`BASE`]'s, which the fits of the other routes keep.
+const ELIMINATE_2D: (f64, f64, f64) = (45.0 * 1024.0 * 1024.0, 610.0, 3_870.0);
 
 /// `"schur_patch"`'s block smoother, per patch and per particle in a
 /// patch, at dilatation 1.6: the patch's dense factor, and this rank's and

@@ -504,14 +504,14 @@ fn the_memory_model_sees_the_band_and_the_support() {
 // Requirement (issue 11, item 4): the guard's model of the 2D elimination
 // is within 30 % of the peaks measured on 2 ranks, before the build too
 // (where the meshfree core's FE nodes are still counted): coupled_mms_2d
-// at δ = h, dilatation 1.6, k = 48 (578 MiB per rank) and, with the box a
-// sixteenth of the plate, k = 64 (556 MiB); the factorisation-free model
-// fitted in 3D gave 1.37 and 1.84 of them on the built counts (README
+// at δ = h, dilatation 1.6, k = 48 (477 MiB per rank) and, with the box a
+// sixteenth of the plate, k = 64 (544 MiB); the factorisation-free model
+// fitted in 3D gave 1.66 and 1.89 of them on the built counts (README
 // "Large coupled runs, twenty-ninth part").
 #[test]
 fn the_memory_model_of_the_2d_elimination_is_within_30_percent() {
     let mib = 1024f64.powi(2);
-    for (k, lo, hi, peak) in [(48usize, [0.5, 0.25], [1.5, 0.75], 578.0), (64, [0.75, 0.375], [1.25, 0.625], 556.0)] {
+    for (k, lo, hi, peak) in [(48usize, [0.5, 0.25], [1.5, 0.75], 477.0), (64, [0.75, 0.375], [1.25, 0.625], 544.0)] {
         let o = [
             format!("mesh.cells=[{},{}]", 16 * k, 8 * k),
             format!("meshfree.spacing={}", 0.125 / k as f64),
