@@ -140,7 +140,7 @@ const LM_COUPLED_AMG_PER_DOF: [f64; 2] = [0.0, 9_820.0];
 /// `coupled_mms_2d` (δ = h, dilatation 1.6), on 2 ranks at k = 16 to 64
 /// with the meshfree box a sixteenth, a quarter and 9/16 of the plate, and
 /// on 1 rank at four of them (95 to 917 MiB per rank). The model gives
-/// 0.92–1.09 of them, and 1.03 and 1.04 at dilatation 1.3 and 1.8 (README
+/// 0.92–1.09 of them, and 0.99 and 0.98 at dilatation 1.3 and 1.8 (README
 /// "Large coupled runs, twenty-ninth part"); the factorisation-free
 /// constants above, fitted in 3D, gave 1.16–2.16. Its own process share is
 /// a third of [`BASE`]'s, which the fits of the other routes keep.
