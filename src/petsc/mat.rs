@@ -188,9 +188,11 @@ impl Matrix {
         }
     }
 
-    /// Pᵀ A P, a new AIJ matrix (MatPtAP; collective): A square, P's rows
+    /// Pᵀ A P, a new matrix (MatPtAP; collective): A square, P's rows
     /// laid out as A's columns. `fill` is PETSc's guess of the product's
-    /// nonzeros over A's and P's.
+    /// nonzeros over A's and P's. AIJ for an AIJ P; for a MATHYPRE P,
+    /// hypre's product, kept as hypre's own matrix (no copy) under the
+    /// option `-matptap_hypre_outtype hypre`, as AIJ otherwise.
     pub fn ptap(&self, p: &Matrix, fill: f64) -> Result<Matrix> {
         let mut raw: ffi::Mat = std::ptr::null_mut();
         // SAFETY: both handles valid and assembled; the product is a new
@@ -270,8 +272,12 @@ impl Matrix {
     /// The same operator as hypre's ParCSR matrix (MATHYPRE; collective),
     /// this one dropped: PCHYPRE then uses it as it is, where it would
     /// otherwise keep a converted copy beside the AIJ matrix. The block
-    /// size (BoomerAMG's nodal coarsening) is kept.
+    /// size (BoomerAMG's nodal coarsening) is kept. One that is already
+    /// hypre's is returned as it is.
     pub fn into_hypre(self) -> Result<Matrix> {
+        if self.is_hypre()? {
+            return Ok(self);
+        }
         let (mut raw, mut bs): (ffi::Mat, Int) = (std::ptr::null_mut(), 0);
         // SAFETY: handle valid; MATHYPRE is a NUL-terminated static string;
         // the new matrix holds copies, so `self` may be dropped after.
@@ -282,6 +288,25 @@ impl Matrix {
         let mut m = Matrix::owned(raw);
         m.set_block_size(bs as usize)?;
         Ok(m)
+    }
+
+    /// Whether this is hypre's own matrix (MATHYPRE).
+    pub fn is_hypre(&self) -> Result<bool> {
+        let mut same = ffi::PETSC_FALSE;
+        // SAFETY: handle valid (a Mat is a PetscObject); MATHYPRE is a
+        // NUL-terminated static string; writes one PetscBool.
+        unsafe { chk!(PetscObjectTypeCompare(self.raw as ffi::PetscObject, ffi::MATHYPRE.as_ptr().cast(), &mut same))? };
+        Ok(same == ffi::PETSC_TRUE)
+    }
+
+    /// The nonzeros of this rank's rows, counted row by row (MatGetRow:
+    /// for a matrix without MatGetInfo, such as MATHYPRE).
+    pub fn local_nnz_by_rows(&self) -> Result<usize> {
+        let mut n = 0;
+        for r in self.row_range()? {
+            n += self.with_row(r, |cols, _| cols.len())?;
+        }
+        Ok(n)
     }
 
     /// This rank's rows, as global row indices.
