@@ -110,8 +110,9 @@ const LM_COUPLED_2D: f64 = 90_000.0;
 const MF_COUPLED_3D: f64 = 2_400.0;
 /// A coupled problem solved without a factorisation (`"schur_amg"`,
 /// `"schur_aux"`; in 3D `"eliminate"` takes the same model without
-/// [`krylov`]'s basis, not fitted to it: the large benchmark 1.72 GiB per
-/// rank against the model's 1.63), per FE
+/// [`krylov`]'s basis, not fitted to it: the large benchmark 1.46 GiB per
+/// rank against the model's 1.63, since the twenty-ninth part holds its
+/// preconditioner's matrix once), per FE
 /// dof, per meshfree dof at dilatation 1.6 and per
 /// multiplier dof: the saddle point with A_γ in place of A, its blocks as a
 /// MatNest (B stored once, Bᵀ its transpose), the auxiliary space's matrix
@@ -197,8 +198,8 @@ fn patches(scene: &Scene, dim: usize, particles: f64, band_nodes: f64) -> (f64, 
 /// count is not flat in h: about 1.5 n^{1/3} for "schur_amg" (66, 73 and
 /// 162 at 59 k, 135 k and 1.28 M dofs in 3D, upper factorisation, joint
 /// partition). The elimination's CG keeps a few vectors only, so it has
-/// no such term: the model then gives 0.95 of the large benchmark's peak
-/// (1.63 against 1.72 GiB per rank); 2D has a model of its own
+/// no such term: the model then gives 1.12 of the large benchmark's peak
+/// (1.63 against 1.46 GiB per rank); 2D has a model of its own
 /// ([`ELIMINATE_2D`]).
 fn krylov(dofs: f64, dim: usize) -> f64 {
     let restart = if dim == 3 { crate::solve::RESTART_3D as f64 } else { 300.0 };

@@ -484,8 +484,8 @@ fn a_disc_crack_and_k3_check_their_keys() {
 // coupled run counts the band's multipliers (exactly, for a box on the node
 // planes: coupled_mms_3d at K = 4 has 4 570) and a meshfree dof's cost
 // grows with its support; before the build the large scene is predicted
-// at 1.63 GiB per rank on 2 ranks, where 1.72 GiB was measured (README
-// "Large coupled runs", thirteenth and twenty-eighth parts).
+// at 1.63 GiB per rank on 2 ranks, where 1.46 GiB was measured (README
+// "Large coupled runs", thirteenth and twenty-ninth parts).
 #[test]
 fn the_memory_model_sees_the_band_and_the_support() {
     let load = |name: &str, o: &[&str]| scene::load(&configs().join(name), &o.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();
