@@ -342,8 +342,9 @@ fn no_rank_keeps_the_whole_cloud_or_mesh_and_one_and_two_ranks_agree() {
 
 // Requirement (issue 11, item 1): a Gmsh mesh is read and checked on rank
 // 0 alone and sent to the others. Rank 1 is given the same scene with a
-// mesh file that does not exist (mpirun's MPMD form): it never opens it,
-// and the 2 ranks give the 1-rank answer (named boundaries in 3D, springs
+// mesh file that does not exist (mpirun's MPMD form): it never reads the
+// mesh (its memory guard finds no file and counts no FE nodes), and the 2
+// ranks give the 1-rank answer (named boundaries in 3D, springs
 // on a 2D mesh's facets).
 #[test]
 fn a_gmsh_mesh_is_read_on_rank_0_alone_and_sent_to_the_others() {

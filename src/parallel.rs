@@ -121,6 +121,7 @@ impl Ctx {
         if self.rank != 0 {
             let text = String::from_utf8(bytes).expect("rank 0 sent UTF-8");
             *v = if n == 0 { Vec::new() } else { text.split('\0').map(str::to_string).collect() };
+            assert_eq!(v.len() as u64, n, "rank 0's strings hold no NUL");
         }
     }
 

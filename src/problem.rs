@@ -404,8 +404,10 @@ pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
 }
 
 /// The scene's mesh, checked, on every rank (collective): a Gmsh file is
-/// read and checked on rank 0 alone and sent to the others (one read of
-/// the file, and no rank but 0 parses it); a box is made on every rank.
+/// read and checked on rank 0 alone and sent to the others; a box is made
+/// on every rank. (Before it, every rank still reads a Gmsh file's header
+/// counts for the memory guard, and the whole file where the scene's
+/// validation needs its cell size or places a region.)
 pub fn read_mesh(ctx: &Ctx, scene: &Scene) -> Result<Mesh, Error> {
     match scene.mesh.as_ref().expect("an FE scene") {
         MeshSpec::Box { .. } => ctx.agree(build_mesh(scene)),
@@ -427,7 +429,8 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
             m
         }
     };
-    // Degenerate cells are found here, on every rank alike, not mid-assembly.
+    // Degenerate cells are found here (for a Gmsh mesh on rank 0, whose
+    // verdict the ranks agree on), not mid-assembly.
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
     for c in 0..m.n_cells() {

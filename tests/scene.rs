@@ -509,7 +509,7 @@ fn the_memory_model_sees_the_band_and_the_support() {
 // fitted in 3D gave 1.66 and 1.89 of them on the built counts (README
 // "Large coupled runs, twenty-ninth part").
 #[test]
-fn the_memory_model_of_the_2d_elimination_is_within_30_percent() {
+fn the_memory_model_of_the_2d_elimination_is_within_30_percent_above_or_10_below() {
     let mib = 1024f64.powi(2);
     for (k, lo, hi, peak) in [(48usize, [0.5, 0.25], [1.5, 0.75], 477.0), (64, [0.75, 0.375], [1.25, 0.625], 544.0)] {
         let o = [

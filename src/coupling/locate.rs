@@ -44,7 +44,8 @@ const INSIDE: f64 = 1e-9;
 /// A uniform grid over the cells' bounding box, a bucket per
 /// [`BUCKET_SIDE`]^d cells' volume:
 /// bucket b holds the cells (indices into `Locator::cells`)
-/// `index[start[b]..start[b + 1]]`, those whose bounding boxes meet it.
+/// `index[start[b]..start[b + 1]]`, those whose bounding boxes, widened by
+/// the reach, meet it.
 struct Buckets {
     grid: Grid,
     start: Vec<u32>,
@@ -216,12 +217,12 @@ impl Locator {
     /// the cells' bounding box, widened by `REACH`, is in none of them (the
     /// quadrature points of Ω_I's boundary, for α_I there). Otherwise the
     /// cell whose center is nearest x is tried, then the search (a point on
-    /// a face or outside every cell).
+    /// a face or outside every cell). A non-finite x is in none.
     pub fn find(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
-        if self.cells.is_empty() {
+        if self.cells.is_empty() || !x.iter().all(|t| t.is_finite()) {
             return None;
         }
-        if let Some(b) = self.buckets.as_ref().filter(|_| x.iter().all(|t| t.is_finite())) {
+        if let Some(b) = self.buckets.as_ref() {
             // (the FE quadrature points of the boundary, away from the box)
             if (0..3).any(|j| x[j] < b.reach.0[j] || x[j] > b.reach.1[j]) {
                 return None;

@@ -1,7 +1,8 @@
 //! The FE mesh T_h: conforming P1 simplices (triangles in 2D, tetrahedra in
 //! 3D) with named boundary facets.
 //!
-//! Every rank makes the whole mesh; once partitioned, each keeps the cells
+//! Every rank holds the whole mesh (a box made on each, a Gmsh file read on
+//! rank 0 and sent: [`Mesh::broadcast`]); once partitioned, each keeps the cells
 //! it reads and their nodes ([`Mesh::cut`]), by natural ids. Coordinates
 //! always carry three components, z = 0 in 2D, so output and XDMF treat
 //! both dimensions alike.

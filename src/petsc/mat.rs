@@ -170,11 +170,13 @@ impl Matrix {
         }
     }
 
-    /// Hands global row `g` (one of this rank's) to `f` as sorted global
-    /// columns and values (MatGetRow).
+    /// Hands global row `g` (one of this rank's) to `f` as global columns
+    /// and values (MatGetRow): sorted for AIJ, hypre's order (the diagonal
+    /// first) for MATHYPRE.
     pub fn with_row<R>(&self, g: usize, f: impl FnOnce(&[Int], &[f64]) -> R) -> Result<R> {
         let (mut n, mut cols, mut vals): (Int, *const Int, *const f64) = (0, std::ptr::null(), std::ptr::null());
-        // SAFETY: a local row of an assembled AIJ matrix; PETSc's arrays
+        // SAFETY: a local row of an assembled matrix with MatGetRow (AIJ or
+        // MATHYPRE); PETSc's arrays
         // hold n entries until MatRestoreRow, after `f` has read them.
         unsafe {
             chk!(MatGetRow(self.raw, g as Int, &mut n, &mut cols, &mut vals))?;

@@ -157,7 +157,7 @@ pub fn preset_options(p: Preset) -> &'static str {
         // preconditioner's matrix by hypre's product (K = 4: set-up 0.65 s
         // and a peak of 293 MiB per rank, against 2.95 s and 431 MiB by
         // PETSc's scalable PtAP)
-        Preset::Eliminate => concat!("-ksp_type cg -matptap_via hypre -matptap_hypre_outtype hypre ", boomeramg!("")),
+        Preset::Eliminate => concat!("-ksp_type cg -matptap_hypre_outtype hypre ", boomeramg!("")),
     }
 }
 
