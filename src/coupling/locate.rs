@@ -144,12 +144,18 @@ impl Buckets {
         Some(Buckets { grid, start, index, reach })
     }
 
+    /// Whether x lies beyond the reach: in none of the cells.
+    #[inline]
+    fn beyond(&self, x: &[f64; 3]) -> bool {
+        (0..3).any(|j| x[j] < self.reach.0[j] || x[j] > self.reach.1[j])
+    }
+
     /// The cells (indices into `Locator::cells`) whose bounding boxes,
     /// widened as the reach, may hold x: none beyond the reach.
     #[inline]
     fn at(&self, x: &[f64; 3]) -> &[u32] {
         let g = &self.grid;
-        if (0..3).any(|j| x[j] < self.reach.0[j] || x[j] > self.reach.1[j]) {
+        if self.beyond(x) {
             return &[];
         }
         let b = (g.axis(2, x[2]) * g.n[1] + g.axis(1, x[1])) * g.n[0] + g.axis(0, x[0]);
@@ -224,7 +230,7 @@ impl Locator {
         }
         if let Some(b) = self.buckets.as_ref() {
             // (the FE quadrature points of the boundary, away from the box)
-            if (0..3).any(|j| x[j] < b.reach.0[j] || x[j] > b.reach.1[j]) {
+            if b.beyond(x) {
                 return None;
             }
             for &i in b.at(x) {
@@ -252,7 +258,7 @@ impl Locator {
     /// triangles, the Gauss points of the squares along the diagonals).
     /// It is `find` where there are no buckets.
     pub fn find_continuous(&self, mesh: &Mesh, x: &[f64; 3]) -> Option<(u32, [f64; 4])> {
-        let Some(b) = self.buckets.as_ref().filter(|_| !self.cells.is_empty() && x.iter().all(|t| t.is_finite())) else {
+        let Some(b) = self.buckets.as_ref().filter(|_| x.iter().all(|t| t.is_finite())) else {
             return self.find(mesh, x);
         };
         let mut best: Option<(f64, u32, [f64; 4])> = None;
@@ -368,7 +374,7 @@ mod tests {
                     }
                 }
             }
-            let beyond = points.iter().filter(|x| (0..3).any(|j| x[j] < b.reach.0[j] || x[j] > b.reach.1[j])).count();
+            let beyond = points.iter().filter(|x| b.beyond(x)).count();
             assert!(beyond > 0, "{d}D: points beyond the reach are tried");
             for c in 0..m.n_cells() {
                 let cell = m.cell(c);

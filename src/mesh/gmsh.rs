@@ -74,7 +74,7 @@ enum NodeIndex {
 impl NodeIndex {
     fn new(count: u64, min: u64, max: u64) -> NodeIndex {
         let span = max.saturating_sub(min).saturating_add(1);
-        if max >= min && span <= 4 * count + 16 {
+        if max >= min && span <= count.saturating_mul(4).saturating_add(16) {
             NodeIndex::Dense { min, at: vec![u32::MAX; span as usize] }
         } else {
             NodeIndex::Sparse(HashMap::with_capacity(count as usize))
