@@ -371,6 +371,35 @@ fn a_gmsh_mesh_is_read_on_rank_0_alone_and_sent_to_the_others() {
     }
 }
 
+// Requirement (issue 11, item 1): a plain FE scene's box is made by parts
+// on more than one rank. METIS cuts the box's node graph, made from the grid
+// on rank 0 alone, and each rank makes the cells around its own nodes only
+// (`cells_made_max`, the cells it keeps), with the 1-rank answer on 2 and 3
+// ranks (MUMPS): zones of another material, springs, tractions and a
+// thermal strain, in 2D and 3D.
+#[test]
+fn a_box_is_made_by_parts_and_one_two_and_three_ranks_agree() {
+    for name in ["fe_bar_two_materials_3d", "fe_bar_springs_2d", "fe_cantilever_3d", "fe_thermal_plate_2d"] {
+        let runs: Vec<(PathBuf, Value)> = [1, 2, 3]
+            .iter()
+            .map(|&n| {
+                let o = out_dir(&format!("by-parts-{name}-{n}"));
+                let s = solve(n, name, &o, &["solver.preset=\"direct\""], &[]);
+                (o, s)
+            })
+            .collect();
+        let cells = f(&runs[0].1, "cells");
+        assert_eq!(f(&runs[0].1, "cells_made_max"), cells, "{name}: one rank makes every cell");
+        for (o, s) in &runs[1..] {
+            let (ranks, made) = (f(s, "ranks"), f(s, "cells_made_max"));
+            assert_eq!(f(s, "cells"), cells);
+            assert!(made < cells && made == f(s, "cells_kept_max"), "{name} on {ranks} ranks: a rank made {made} of {cells} cells");
+            let d = compare(&runs[0].0, o, 1e-12);
+            println!("{name}: {made} of {cells} cells made on a rank of {ranks}; 1 vs {ranks} ranks {d:e}");
+        }
+    }
+}
+
 fn paraview(xdmf: &Path) -> Value {
     let py = Path::new(ROOT).join("target/pyenv/bin/python");
     assert!(py.exists(), "VTK's Python is needed to check what ParaView reads: run `bash .ci/test` once (it makes target/pyenv)");

@@ -42,37 +42,57 @@ pub fn components(dc: &crate::scene::Dirichlet, k: usize, d: usize) -> Result<Ve
     }
 }
 
-/// All Dirichlet constraints (every rank computes the same list). Whether
-/// they hold the body is [`held`]'s question: in a coupled scene the
-/// meshfree side's faces may hold it instead.
+/// All Dirichlet constraints of a whole mesh (every rank computes the same
+/// list), by node and component. Whether they hold the body is [`held`]'s
+/// question: in a coupled scene the meshfree side's faces may hold it
+/// instead.
 pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constraint>, ConstraintError> {
+    let (list, found) = dirichlet_at(scene, mesh, |_| true)?;
+    match found.iter().position(|&f| !f) {
+        Some(k) => Err(empty_boundary(scene, k)),
+        None => Ok(list),
+    }
+}
+
+/// The Dirichlet constraints of the nodes `keep` keeps, from the facets
+/// `mesh` holds (of a cut mesh: those whose nodes it keeps), by node and
+/// component; and per `dirichlet[k]` whether `mesh` holds a facet of its
+/// boundary (a rank's part may hold none: the ranks agree on it).
+pub fn dirichlet_at(scene: &Scene, mesh: &Mesh, keep: impl Fn(u32) -> bool) -> Result<(Vec<Constraint>, Vec<bool>), ConstraintError> {
     let d = mesh.dim;
-    let mut value: Vec<Option<f64>> = vec![None; mesh.n_nodes() * d];
+    // (dof, value), a later condition's value winning at a node two share
+    let mut values: Vec<(usize, f64)> = Vec::new();
+    let mut found = Vec::with_capacity(scene.dirichlet.len());
     for (k, dc) in scene.dirichlet.iter().enumerate() {
-        let key = format!("dirichlet[{k}].boundary");
-        let tag = mesh.boundary_id(&dc.boundary, &key)?;
+        let tag = mesh.boundary_id(&dc.boundary, &format!("dirichlet[{k}].boundary"))?;
         let components = components(dc, k, d)?;
         let mut any = false;
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
             any = true;
-            for &n in mesh.facet(f) {
+            for &n in mesh.facet(f).iter().filter(|&&n| keep(n)) {
                 let x = *mesh.x(n as usize);
                 let u = dc.value.at(scene.exact.as_ref(), &x, |e, p| e.displacement(p, d));
-                for &c in &components {
-                    value[n as usize * d + c] = Some(u[c]);
-                }
+                values.extend(components.iter().map(|&c| (n as usize * d + c, u[c])));
             }
         }
-        if !any {
-            return Err(ConstraintError::EmptyBoundary { key, name: dc.boundary.clone() });
+        found.push(any);
+    }
+    // stable: each dof's entries stay in the conditions' order, the last wins
+    values.sort_by_key(|&(dof, _)| dof);
+    let mut list: Vec<Constraint> = Vec::new();
+    for (dof, value) in values {
+        let c = Constraint { node: (dof / d) as u32, comp: (dof % d) as u8, value };
+        match list.last_mut() {
+            Some(l) if (l.node, l.comp) == (c.node, c.comp) => *l = c,
+            _ => list.push(c),
         }
     }
-    let list: Vec<Constraint> = value
-        .iter()
-        .enumerate()
-        .filter_map(|(i, v)| v.map(|value| Constraint { node: (i / d) as u32, comp: (i % d) as u8, value }))
-        .collect();
-    Ok(list)
+    Ok((list, found))
+}
+
+/// `dirichlet[k]`'s boundary holds no facet.
+pub fn empty_boundary(scene: &Scene, k: usize) -> ConstraintError {
+    ConstraintError::EmptyBoundary { key: format!("dirichlet[{k}].boundary"), name: scene.dirichlet[k].boundary.clone() }
 }
 
 /// The constrained dofs (`Constraint::node` indexing `coords`), and the
@@ -99,7 +119,6 @@ pub fn free_rigid_modes_at(d: usize, coords: &[[f64; 3]], constrained: &[Constra
 /// [`free_rigid_modes_at`] with nodes also held along directions: the
 /// mode's displacement there projected on the direction.
 pub fn free_rigid_modes_along(d: usize, coords: &[[f64; 3]], constrained: &[Constraint], along: &[(u32, [f64; 3])]) -> usize {
-    let nm = if d == 2 { 3 } else { 6 };
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for x in coords {
@@ -108,13 +127,29 @@ pub fn free_rigid_modes_along(d: usize, coords: &[[f64; 3]], constrained: &[Cons
             hi[k] = hi[k].max(x[k]);
         }
     }
+    free_of_gram(d, &rigid_gram(d, (lo, hi), |n| coords[n as usize], constrained, along))
+}
+
+/// The Gram matrix (row-major, 3 or 6 modes) of the rigid-body modes on
+/// the constrained dofs and along the directions given, about the centre of
+/// the body's box `lo..hi` and scaled by its size; `x` gives a node's
+/// position. A sum over disjoint sets of rows is the Gram of their union,
+/// so the ranks may sum theirs.
+pub fn rigid_gram(
+    d: usize,
+    (lo, hi): ([f64; 3], [f64; 3]),
+    x: impl Fn(u32) -> [f64; 3],
+    constrained: &[Constraint],
+    along: &[(u32, [f64; 3])],
+) -> Vec<f64> {
+    let nm = if d == 2 { 3 } else { 6 };
     let c: Vec<f64> = (0..3).map(|k| 0.5 * (lo[k] + hi[k])).collect();
     let l = (0..d).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max).max(f64::MIN_POSITIVE);
-    let mut g = vec![vec![0.0; nm]; nm];
+    let mut g = vec![0.0; nm * nm];
     let unit = |i: usize| std::array::from_fn::<f64, 3, _>(|k| if k == i { 1.0 } else { 0.0 });
     let rows = constrained.iter().map(|k| (k.node, unit(k.comp as usize))).chain(along.iter().copied());
     for (node, dir) in rows {
-        let x = coords[node as usize];
+        let x = x(node);
         let r: Vec<f64> = (0..3).map(|i| (x[i] - c[i]) / l).collect();
         let mut m = vec![0.0; nm];
         // each mode's displacement at x, along dir: translations, then rotations ω × r
@@ -129,12 +164,18 @@ pub fn free_rigid_modes_along(d: usize, coords: &[[f64; 3]], constrained: &[Cons
         }
         for a in 0..nm {
             for b in 0..nm {
-                g[a][b] += m[a] * m[b];
+                g[a * nm + b] += m[a] * m[b];
             }
         }
     }
-    // the rank: singular values above 1e-10 of the largest
-    let gm = faer::Mat::from_fn(nm, nm, |a, b| g[a][b]);
+    g
+}
+
+/// The rigid-body modes a [`rigid_gram`] leaves free: its rank deficiency
+/// (singular values above 1e-10 of the largest count).
+pub fn free_of_gram(d: usize, g: &[f64]) -> usize {
+    let nm = if d == 2 { 3 } else { 6 };
+    let gm = faer::Mat::from_fn(nm, nm, |a, b| g[a * nm + b]);
     let sv = gm.singular_values().expect("the SVD of a small symmetric matrix converges");
     let tol = 1e-10 * sv.first().copied().unwrap_or(0.0).max(f64::MIN_POSITIVE);
     nm - sv.iter().filter(|&&s| s > tol).count()

@@ -14,8 +14,12 @@ pub struct Kept {
 impl Kept {
     /// The items `marks` marks, of a whole of `marks.len()`.
     pub fn of_marks(marks: &[bool]) -> Kept {
-        let ids: Vec<u32> = (0..marks.len() as u32).filter(|&i| marks[i as usize]).collect();
-        let mut local_of = vec![u32::MAX; marks.len()];
+        Kept::of_ids((0..marks.len() as u32).filter(|&i| marks[i as usize]).collect(), marks.len())
+    }
+
+    /// The items `ids` (increasing) of a whole of `total`.
+    pub fn of_ids(ids: Vec<u32>, total: usize) -> Kept {
+        let mut local_of = vec![u32::MAX; total];
         ids.iter().enumerate().for_each(|(l, &i)| local_of[i as usize] = l as u32);
         Kept { ids, local_of }
     }

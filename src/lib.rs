@@ -285,7 +285,7 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, mut scene: scene::Scene) -> Re
         Phase::Partition,
         "partition",
         || {
-            let parts = problem::partition(ctx, &problem)?;
+            let parts = problem::partition(ctx, &mut problem)?;
             let said = parts.describe(&problem);
             let reach = post::Reach::new(ctx, &scene, &problem, &parts);
             let (cells, particles) = problem.keep_own(ctx, &parts, &reach);
@@ -390,15 +390,15 @@ fn describe_system(layout: &BlockLayout, s: &assembly::system::System) -> String
 /// `femfree run` will report them, its nonzeros and its memory per rank.
 pub fn check(ctx: &Ctx, args: &RunArgs) -> Result<(), Error> {
     let mut scene = load_scene(ctx, args)?;
-    let problem = problem::discretise(ctx, &scene)?;
+    let mut problem = problem::discretise(ctx, &scene)?;
     ctx.agree(problem::settle_solver(&mut scene, &problem).map_err(Error::from))?;
     if let Some(mf) = problem.mf() {
         // every quadrature point's moment matrix, the cells split over the ranks
         ctx.agree(problem::check_moments(ctx, mf, problem.glue()).map_err(Error::from))?;
     }
-    let parts = problem::partition(ctx, &problem)?;
+    let parts = problem::partition(ctx, &mut problem)?;
     let layout = BlockLayout::new(problem.dim(), ctx.rank, ctx.size, parts.fe.as_ref(), parts.mf.as_ref(), problem.band_nodes());
-    let nnz = problem::nonzeros(&problem, &layout);
+    let nnz = problem::nonzeros(ctx, &problem, &layout);
     let (size, (limit, src)) = (memory::built(&scene, &problem), memory::limit(args.max_memory, ctx.ranks_on_node()));
     if ctx.rank == 0 {
         let [fe, mf, lm] = layout.total_dofs();

@@ -125,6 +125,17 @@ impl Ctx {
         }
     }
 
+    /// Sends `v` to rank `to`, whose [`Ctx::receive_vec`] takes it.
+    pub fn send_vec<T: Equivalence>(&self, to: usize, v: &[T]) {
+        assert!(v.len() < i32::MAX as usize, "a message of under 2^31 values");
+        self.world.process_at_rank(to as i32).send(v);
+    }
+
+    /// The next vector rank `from` sends this rank ([`Ctx::send_vec`]).
+    pub fn receive_vec<T: Equivalence>(&self, from: usize) -> Vec<T> {
+        self.world.process_at_rank(from as i32).receive_vec().0
+    }
+
     /// The ranks that share this rank's node (and its memory).
     pub fn ranks_on_node(&self) -> usize {
         self.world.split_shared(self.rank as i32).size() as usize

@@ -50,6 +50,13 @@ pub struct FeDomain {
     pub materials: PerCell,
     /// The springs on boundaries this mesh has.
     pub springs: Vec<Spring>,
+    /// The FE cells this rank made in the discretise stage: the whole
+    /// mesh's (a coupled scene's with its core), or its part's.
+    pub cells_made: usize,
+    /// The partition this rank's part of the mesh was made from, until the
+    /// partition stage takes it: a mesh made by parts ([`fe_by_parts`])
+    /// comes after its partition.
+    pub partition: Option<Partition>,
 }
 
 impl FeDomain {
@@ -62,26 +69,10 @@ impl FeDomain {
         (h, along)
     }
 
-    /// The cells (natural ids, marked) that this rank reads of Ω_I's mesh
-    /// and its nodes, on the whole mesh: the cells of its own nodes (K_I's
-    /// rows are theirs, and so are the rows of M, Mᵀ and Ξ's H¹ Gram that
-    /// it assembles; R's band cells are among them), and the nodes of the
-    /// boundary facets with a node of its own (a facet may outlive its cell
-    /// where the core was cut out: `coupling::reduce` keeps the facets whose
-    /// nodes stay). The caller adds what the post-process reads.
+    /// The cells and nodes (natural ids, marked) this rank reads of Ω_I's
+    /// mesh: [`cells_read`]. The caller adds what the post-process reads.
     pub fn cells_read(&self, part: &Partition, rank: usize) -> (Vec<bool>, Vec<bool>) {
-        let own = |v: usize| part.node_part[v] as usize == rank;
-        let mesh = &self.mesh;
-        let mut cells = vec![false; mesh.n_cells()];
-        for v in (0..mesh.n_nodes()).filter(|&v| own(v)) {
-            self.node_cells.row(v).iter().for_each(|&c| cells[c as usize] = true);
-        }
-        // (its own nodes too: a Gmsh file may list a node no cell holds)
-        let mut nodes: Vec<bool> = (0..mesh.n_nodes()).map(own).collect();
-        for f in (0..mesh.n_facets()).filter(|&f| mesh.facet(f).iter().any(|&v| own(v as usize))) {
-            mesh.facet(f).iter().for_each(|&v| nodes[v as usize] = true);
-        }
-        (cells, nodes)
+        cells_read(&self.mesh, &self.node_cells, part, rank)
     }
 
     /// Once partitioned, keeps the `cells` and `nodes` this rank reads
@@ -93,6 +84,26 @@ impl FeDomain {
         self.node_cells = self.node_cells.keep_rows(own);
         self.graph = self.graph.keep_rows(own);
     }
+}
+
+/// The cells (natural ids, marked) that `rank` reads of a whole `mesh` and
+/// its nodes: the cells of its own nodes (K_I's rows are theirs, and so are
+/// the rows of M, Mᵀ and Ξ's H¹ Gram that it assembles; R's band cells are
+/// among them), and the nodes of the boundary facets with a node of its own
+/// (a facet may outlive its cell where the core was cut out:
+/// `coupling::reduce` keeps the facets whose nodes stay).
+pub fn cells_read(mesh: &Mesh, node_cells: &Csr, part: &Partition, rank: usize) -> (Vec<bool>, Vec<bool>) {
+    let own = |v: usize| part.node_part[v] as usize == rank;
+    let mut cells = vec![false; mesh.n_cells()];
+    for v in (0..mesh.n_nodes()).filter(|&v| own(v)) {
+        node_cells.row(v).iter().for_each(|&c| cells[c as usize] = true);
+    }
+    // (its own nodes too: a Gmsh file may list a node no cell holds)
+    let mut nodes: Vec<bool> = (0..mesh.n_nodes()).map(own).collect();
+    for f in (0..mesh.n_facets()).filter(|&f| mesh.facet(f).iter().any(|&v| own(v as usize))) {
+        mesh.facet(f).iter().for_each(|&v| nodes[v as usize] = true);
+    }
+    (cells, nodes)
 }
 
 /// The EFG subdomain Ω_II.
@@ -279,7 +290,8 @@ impl Problem {
     }
     /// Once partitioned over more than one rank: Ω_I keeps the cells this
     /// rank reads and the rows of its own nodes ([`FeDomain::keep_own`]),
-    /// and the cloud the particles this rank reads (`particles_read`).
+    /// and the cloud the particles this rank reads (`particles_read`); a
+    /// mesh made by parts ([`fe_by_parts`]) is this rank's part already.
     /// `reach` is where the post-process will look, planned on the whole
     /// mesh and cloud. Collective; gives the most FE cells and the most
     /// particles a rank keeps (None without a mesh, without a meshfree
@@ -304,9 +316,12 @@ impl Problem {
             Problem::Coupled(c) => Some(&mut c.fe),
         };
         let cells = fe.zip(parts.fe.as_ref()).map(|(fe, part)| {
-            let (mut cells, nodes) = fe.cells_read(part, ctx.rank);
-            reach.cells_read(&mut cells);
-            fe.keep_own(part, ctx.rank, (cells, nodes));
+            // (a mesh made by parts is this rank's part already)
+            if fe.mesh.is_whole() {
+                let (mut cells, nodes) = fe.cells_read(part, ctx.rank);
+                reach.cells_read(&mut cells);
+                fe.keep_own(part, ctx.rank, (cells, nodes));
+            }
             ctx.max(fe.mesh.n_kept_cells() as f64) as usize
         });
         (cells, kept)
@@ -387,20 +402,24 @@ impl Problem {
 /// The discretise stage: the scene's subdomains and glue, checked (collective
 /// in effect: every rank builds and checks the same problem).
 pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
-    let mesh = scene.mesh.as_ref().map(|_| read_mesh(ctx, scene)).transpose()?;
-    let built = (|| {
-        Ok(match (mesh, &scene.meshfree, &scene.coupling) {
-            (Some(full), Some(_), Some(_)) => Problem::Coupled(Box::new(coupled(scene, full)?)),
-            (None, Some(_), _) => Problem::Mf(meshfree_alone(scene)?),
-            (mesh, _, _) => {
-                let fe = fe_domain(scene, mesh.expect("an FE scene"), scene)?;
+    match (&scene.mesh, &scene.meshfree, &scene.coupling) {
+        (Some(_), Some(_), Some(_)) => {
+            let full = read_mesh(ctx, scene)?;
+            ctx.agree(coupled(scene, full).map(|c| Problem::Coupled(Box::new(c))))
+        }
+        (None, Some(_), _) => ctx.agree(meshfree_alone(scene).map(Problem::Mf)),
+        // plain FE on more than one rank: no rank makes the whole mesh
+        (Some(_), ..) if ctx.size > 1 => Ok(Problem::Fe(fe_by_parts(ctx, scene)?)),
+        _ => {
+            let mesh = read_mesh(ctx, scene)?;
+            ctx.agree((|| {
+                let fe = fe_domain(scene, mesh, scene)?;
                 let (held, along) = fe.held();
                 constraints::held(fe.mesh.dim, fe.mesh.coords(), &held, &along)?;
-                Problem::Fe(fe)
-            }
-        })
-    })();
-    ctx.agree(built)
+                Ok(Problem::Fe(fe))
+            })())
+        }
+    }
 }
 
 /// The scene's mesh, checked, on every rank (collective): a Gmsh file is
@@ -429,11 +448,18 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
             m
         }
     };
+    check_mesh(scene, &m)?;
+    Ok(m)
+}
+
+/// The checks of [`build_mesh`] on the cells `m` keeps (a rank's part:
+/// the ranks' parts hold every cell).
+fn check_mesh(scene: &Scene, m: &Mesh) -> Result<(), Error> {
     // Degenerate cells are found here (for a Gmsh mesh on rank 0, whose
     // verdict the ranks agree on), not mid-assembly.
     let mut x = [[0.0; 3]; 4];
     let mut g = [[0.0; 3]; 4];
-    for c in 0..m.n_cells() {
+    for c in m.cell_ids() {
         m.cell_coords(c, &mut x);
         if fe::p1_gradients(m.dim, &x, &mut g).is_none() {
             return Err(mesh::MeshError::Degenerate { cell: c, volume: 0.0 }.into());
@@ -449,7 +475,112 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
             return Err(scene_error(scene, &format!("spring[{k}].stiffness"), format!("{:?}", &s.stiffness[..s.given]), why));
         }
     }
-    Ok(m)
+    Ok(())
+}
+
+/// Ω_I of a plain FE scene on more than one rank, made by parts
+/// (collective): each rank gets the cells around its own nodes and their
+/// nodes, which is what [`Problem::keep_own`] would keep of the whole mesh
+/// (a plain FE scene's post-process reads its own cells only), from a box
+/// ([`box_part`]) or a Gmsh file ([`gmsh_part`]). The Dirichlet conditions
+/// of each rank's own nodes are gathered on every rank, and whether they
+/// hold the body is decided on the ranks' Gram matrices of the rigid
+/// modes, summed. Only rank 0 ever holds a whole mesh: a Gmsh file's.
+fn fe_by_parts(ctx: &Ctx, scene: &Scene) -> Result<FeDomain, Error> {
+    let (mesh, part, materials, cells_made) = match scene.mesh.as_ref().expect("an FE scene") {
+        MeshSpec::Box { min, max, cells } => box_part(ctx, scene, &mesh::BoxGrid::new(*min, *max, cells))?,
+        MeshSpec::Gmsh { .. } => gmsh_part(ctx, scene)?,
+    };
+    let own = |v: usize| part.node_part[v] as usize == ctx.rank;
+    let (mine, found) = ctx.agree(constraints::dirichlet_at(scene, &mesh, |v| own(v as usize)).map_err(Error::from))?;
+    let found = ctx.sum_vec(&found.iter().map(|&f| f as u8 as f64).collect::<Vec<_>>());
+    if let Some(k) = found.iter().position(|&f| f == 0.0) {
+        return Err(Error::from(constraints::empty_boundary(scene, k)).agreed(ctx));
+    }
+    let packed: Vec<f64> = mine.iter().flat_map(|c| [c.node as f64, c.comp as f64, c.value]).collect();
+    let mut all: Vec<Constraint> = ctx
+        .exchange(&vec![packed; ctx.size])
+        .chunks_exact(3)
+        .map(|c| Constraint { node: c[0] as u32, comp: c[1] as u8, value: c[2] })
+        .collect();
+    all.sort_by_key(|c| (c.node, c.comp));
+    let node_cells = mesh.node_cells_where(own);
+    let graph = mesh.node_graph(&node_cells);
+    // the springs on boundaries with facets on some rank's part
+    let here: Vec<f64> =
+        scene.springs.iter().map(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t)) as u8 as f64).collect();
+    let springs: Vec<Spring> = scene.springs.iter().zip(ctx.sum_vec(&here)).filter(|&(_, n)| n > 0.0).map(|(s, _)| s.clone()).collect();
+    // what holds the body: the rows of each rank's own nodes, about the
+    // centre of every node's box
+    let (mut held, mut along) = crate::springs::held_fe(&mesh, &node_cells, &springs);
+    held.retain(|k| own(k.node as usize));
+    along.retain(|&(v, _)| own(v as usize));
+    held.extend(mine);
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for x in part.owned_nodes(ctx.rank).map(|n| mesh.x(part.old_of_new[n] as usize)) {
+        (0..3).for_each(|k| (lo[k], hi[k]) = (lo[k].min(x[k]), hi[k].max(x[k])));
+    }
+    let bounds = (std::array::from_fn(|k| -ctx.max(-lo[k])), std::array::from_fn(|k| ctx.max(hi[k])));
+    let gram = ctx.sum_vec(&constraints::rigid_gram(mesh.dim, bounds, |v| *mesh.x(v as usize), &held, &along));
+    ctx.agree(match constraints::free_of_gram(mesh.dim, &gram) {
+        0 => Ok(()),
+        free => Err(constraints::ConstraintError::Floating { free }.into()),
+    })?;
+    Ok(FeDomain {
+        mesh,
+        node_cells,
+        graph,
+        constraints: all,
+        material: scene.material,
+        materials,
+        springs,
+        cells_made,
+        partition: Some(part),
+    })
+}
+
+/// A box's part (collective): METIS cuts the box's node graph, made from
+/// the grid on rank 0 alone ([`mesh::BoxGrid::graph`]); each rank then
+/// makes the cells around its own nodes and their nodes
+/// ([`mesh::BoxGrid::part`]), checks them and finds their materials. No
+/// rank makes the whole mesh. With the cells this rank made.
+fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<(Mesh, Partition, PerCell, usize), Error> {
+    let part = ctx.agree(partition::partition_graph(grid.n_nodes(), || (grid.graph(), Vec::new()), &ctx.world).map_err(Error::from))?;
+    let mut cells = vec![false; grid.n_cells()];
+    let mut around = Vec::new();
+    for v in part.owned_nodes(ctx.rank).map(|n| part.old_of_new[n] as usize) {
+        grid.cells_around(v, &mut around);
+        around.iter().for_each(|&c| cells[c as usize] = true);
+    }
+    let mesh = grid.part(&cells, &(0..grid.n_nodes()).map(|v| part.node_part[v] as usize == ctx.rank).collect::<Vec<_>>());
+    drop(cells);
+    let materials = ctx.agree(check_mesh(scene, &mesh).and_then(|()| cell_materials(scene, &mesh, |c| (grid.centroid(c), None))))?;
+    let made = mesh.n_kept_cells();
+    Ok((mesh, part, materials, made))
+}
+
+/// A Gmsh mesh's part (collective): rank 0 alone reads and checks the
+/// whole mesh, finds its cells' materials and has METIS cut its node
+/// graph, then cuts each rank's part ([`cells_read`]) and sends it
+/// ([`Mesh::scatter`]). With the cells this rank made (read, on rank 0).
+fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<(Mesh, Partition, PerCell, usize), Error> {
+    let read = || {
+        let m = build_mesh(scene)?;
+        let materials = cell_materials(scene, &m, |c| (m.centroid(c), m.group_of(c)))?;
+        let node_cells = m.node_cells();
+        Ok(Some((m, node_cells, materials)))
+    };
+    let root = ctx.agree(if ctx.rank == 0 { read() } else { Ok(None) })?;
+    let mut n = vec![root.as_ref().map_or(0, |(m, _, _)| m.n_nodes() as u64)];
+    ctx.broadcast_vec(&mut n);
+    let graph = || root.as_ref().map(|(m, nc, _)| (m.node_graph(nc), Vec::new())).expect("rank 0 holds the mesh");
+    let part = ctx.agree(partition::partition_graph(n[0] as usize, graph, &ctx.world).map_err(Error::from))?;
+    let mut materials = root.as_ref().map_or_else(|| PerCell::new(&scene.materials(), 0, 0, |_| ([0.0; 3], None)), |(_, _, p)| p.clone());
+    ctx.broadcast_vec(&mut materials.of_cell);
+    let marks = |r: usize| root.as_ref().map(|(m, nc, _)| cells_read(m, nc, &part, r)).expect("rank 0 holds the mesh");
+    let mesh = Mesh::scatter(ctx, root.as_ref().map(|(m, _, _)| (m, &marks as &dyn Fn(usize) -> (Vec<bool>, Vec<bool>))));
+    let made = root.as_ref().map_or(mesh.n_kept_cells(), |(m, _, _)| m.n_cells());
+    Ok((mesh, part, materials, made))
 }
 
 fn scene_error(scene: &Scene, key: &str, value: String, why: String) -> Error {
@@ -462,6 +593,18 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     let constraints = constraints::dirichlet_constraints(bcs, &mesh)?;
     let node_cells = mesh.node_cells();
     let graph = mesh.node_graph(&node_cells);
+    let materials = cell_materials(scene, &mesh, |c| (mesh.centroid(c), mesh.group_of(c)))?;
+    // a boundary the mesh no longer has (inside a meshfree box) has its springs on the MLS side
+    let springs =
+        bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();
+    let cells_made = mesh.n_kept_cells();
+    Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs, cells_made, partition: None })
+}
+
+/// Each of the mesh's cells' material, by its centroid and group (`cell`,
+/// for every cell of the whole mesh), checked: a zone's group must exist,
+/// and a zone must hold a cell or lie (partly) in the meshfree region.
+fn cell_materials<'g>(scene: &Scene, mesh: &'g Mesh, cell: impl Fn(usize) -> ([f64; 3], Option<&'g str>)) -> Result<PerCell, Error> {
     for (k, z) in scene.zones.iter().enumerate() {
         if let crate::material::Place::Group(g) = &z.place {
             if !mesh.group_names.contains(g) {
@@ -470,7 +613,7 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
             }
         }
     }
-    let materials = PerCell::new(&scene.materials(), mesh.dim, mesh.n_cells(), |c| (mesh.centroid(c), mesh.group_of(c)));
+    let materials = PerCell::new(&scene.materials(), mesh.dim, mesh.n_cells(), cell);
     // a zone must hold a cell, or lie (partly) in the meshfree region, whose points it then holds
     let mut held = vec![false; scene.zones.len()];
     for &z in materials.of_cell.iter().filter(|&&z| z > 0) {
@@ -488,10 +631,7 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
             return Err(scene_error(scene, &format!("material.zone[{k}]"), format!("{:?}", z.place), why));
         }
     }
-    // a boundary the mesh no longer has (inside a meshfree box) has its springs on the MLS side
-    let springs =
-        bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();
-    Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs })
+    Ok(materials)
 }
 
 /// Whether face f (as `FACES`) of the box `min..max` lies on the same face
@@ -657,7 +797,7 @@ fn coupled(scene: &Scene, full: Mesh) -> Result<Coupled, Error> {
             .collect(),
         ..scene.clone()
     };
-    let fe = fe_domain(scene, mesh, &fe_bcs)?;
+    let fe = FeDomain { cells_made: full.n_cells(), ..fe_domain(scene, mesh, &fe_bcs)? };
     // the box's faces on the domain boundary take the scene's conditions
     // there (a patch's faces, where they lie on the body's: mf_parts)
     let face_of = |name: &str| FACES[..2 * d].iter().position(|f| *f == name).filter(|&f| on_body_face((lo, hi), (spec.min, spec.max), f));
@@ -875,12 +1015,16 @@ pub fn settle_solver(scene: &mut Scene, problem: &Problem) -> Result<(), crate::
 }
 
 /// The partition stage (collective): METIS on the FE graph, on the particle
-/// graph weighted by support size, or on both jointly.
-pub fn partition(ctx: &Ctx, problem: &Problem) -> Result<Parts, Error> {
+/// graph weighted by support size, or on both jointly; for a mesh made by
+/// parts, the partition it was made from.
+pub fn partition(ctx: &Ctx, problem: &mut Problem) -> Result<Parts, Error> {
     let fe_alone = |f: &FeDomain| ctx.agree(partition::partition(&f.mesh, &f.graph, &ctx.world).map_err(Error::from));
     let mf_alone = |m: &MfDomain| {
         ctx.agree(partition::partition_graph(m.cloud.len(), || efg::particle_graph(&m.cloud), &ctx.world).map_err(Error::from))
     };
+    if let Problem::Fe(FeDomain { partition: made @ Some(_), .. }) = problem {
+        return Ok(Parts { fe: made.take(), mf: None });
+    }
     Ok(match problem {
         Problem::Fe(f) => Parts { fe: Some(fe_alone(f)?), mf: None },
         Problem::Mf(m) => Parts { fe: None, mf: Some(mf_alone(m)?) },
@@ -923,11 +1067,13 @@ pub fn check_moments(ctx: &Ctx, mf: &MfDomain, glue: Option<&Glue>) -> Result<us
 /// K_I from the mesh graph, K_II from the particle graph (EFG couples
 /// particles up to 2ρ apart: about 2^d × the support), M from Ξ's graph and
 /// R from the particles within reach of each multiplier node.
-pub fn nonzeros(problem: &Problem, layout: &crate::layout::BlockLayout) -> usize {
+pub fn nonzeros(ctx: &Ctx, problem: &Problem, layout: &crate::layout::BlockLayout) -> usize {
     let d = layout.dim;
     let mut nnz = 0;
     if let Some(f) = problem.fe() {
-        nnz += (f.graph.idx.len() + f.mesh.n_nodes()) * d * d;
+        // (a mesh made by parts has its own nodes' rows of the graph, collective)
+        let graph = if f.mesh.is_whole() { f.graph.idx.len() } else { ctx.sum(f.graph.idx.len() as f64) as usize };
+        nnz += (graph + f.mesh.n_nodes()) * d * d;
     }
     if let Some(m) = problem.mf() {
         let (graph, _) = efg::particle_graph(&m.cloud);

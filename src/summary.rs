@@ -164,6 +164,12 @@ pub struct Summary {
     /// `Mesh::cut`; 0 without a mesh).
     #[serde(default)]
     pub cells_kept_max: usize,
+    /// The most FE cells one rank made in the discretise stage: all of
+    /// them, but for a plain FE scene's box on more than one rank, which
+    /// each rank makes its part of (a Gmsh file is read whole on rank 0;
+    /// 0 without a mesh).
+    #[serde(default)]
+    pub cells_made_max: usize,
     /// Crack visibility tests, summed over ranks (0 for a scene without a crack).
     pub visibility_tests: u64,
     /// Quadrature points integrated, summed over ranks (meshfree).
@@ -314,6 +320,7 @@ impl Summary {
             particles: mfd.map_or(0, |m| m.cloud.len()),
             particles_kept_max: ctx.max(mfd.map_or(0, |m| m.cloud.kept_len()) as f64) as usize,
             cells_kept_max: ctx.max(mesh.map_or(0, |m| m.n_kept_cells()) as f64) as usize,
+            cells_made_max: ctx.max(r.problem.fe().map_or(0, |f| f.cells_made) as f64) as usize,
             visibility_tests: visibility,
             quadrature_points: r.system.quadrature_points,
             ghost_rows_read: r.post.ghost_rows,

@@ -261,3 +261,48 @@ fn gmsh_physical_volumes_name_their_cells() {
     let b = box_mesh([0.0; 3], [1.0; 3], &[2, 2, 2]);
     assert!(b.cell_groups.is_empty() && b.group_of(0).is_none(), "a box mesh has no groups");
 }
+
+/// A rank's part of a box, made from the grid alone, is the whole mesh's
+/// cut to the same marks: the same cells, nodes, positions and facets in
+/// the same order; and the grid's node graph, cells around a node and
+/// centroids are the whole mesh's.
+#[test]
+fn a_box_made_by_parts_is_the_whole_box_cut() {
+    use femfree::mesh::BoxGrid;
+    for (max, cells) in [([2.0, 1.0, 0.0], vec![5, 3]), ([1.0, 0.7, 1.3], vec![3, 4, 2])] {
+        let grid = BoxGrid::new([0.1, -0.2, 0.0], max, &cells);
+        let whole = box_mesh([0.1, -0.2, 0.0], max, &cells);
+        assert_eq!((grid.n_nodes(), grid.n_cells()), (whole.n_nodes(), whole.n_cells()));
+        let nc = whole.node_cells();
+        let graph = whole.node_graph(&nc);
+        let g = grid.graph();
+        assert_eq!((&g.ptr, &g.idx), (&graph.ptr, &graph.idx));
+        let mut around = Vec::new();
+        for v in 0..whole.n_nodes() {
+            grid.cells_around(v, &mut around);
+            assert_eq!(around, nc.row(v), "node {v}");
+            assert_eq!(grid.x(v), *whole.x(v));
+        }
+        for c in 0..whole.n_cells() {
+            assert_eq!(grid.centroid(c), whole.centroid(c));
+        }
+        // a part: the cells of the nodes with a low x, and a few more nodes
+        let nodes: Vec<bool> = (0..whole.n_nodes()).map(|v| whole.x(v)[0] < 0.5 || v % 7 == 0).collect();
+        let mut marks = vec![false; whole.n_cells()];
+        for v in (0..whole.n_nodes()).filter(|&v| whole.x(v)[0] < 0.5) {
+            nc.row(v).iter().for_each(|&c| marks[c as usize] = true);
+        }
+        let (a, b) = (grid.part(&marks, &nodes), whole.cut(&marks, &nodes));
+        assert!(a.n_kept_cells() > 0 && a.n_kept_cells() < whole.n_cells());
+        assert_eq!(a.cell_ids().collect::<Vec<_>>(), b.cell_ids().collect::<Vec<_>>());
+        assert_eq!(a.node_ids().collect::<Vec<_>>(), b.node_ids().collect::<Vec<_>>());
+        for c in b.cell_ids() {
+            assert_eq!(a.cell(c), b.cell(c));
+        }
+        for v in b.node_ids() {
+            assert_eq!(a.x(v), b.x(v));
+        }
+        assert_eq!((&a.facets, &a.facet_tags, &a.boundary_names), (&b.facets, &b.facet_tags, &b.boundary_names));
+        assert_eq!((a.n_nodes(), a.n_cells()), (whole.n_nodes(), whole.n_cells()));
+    }
+}

@@ -1,15 +1,18 @@
 //! The FE mesh T_h: conforming P1 simplices (triangles in 2D, tetrahedra in
 //! 3D) with named boundary facets.
 //!
-//! Every rank holds the whole mesh (a box made on each, a Gmsh file read on
-//! rank 0 and sent: [`Mesh::broadcast`]); once partitioned, each keeps the cells
-//! it reads and their nodes ([`Mesh::cut`]), by natural ids. Coordinates
+//! A plain FE scene on more than one rank has its mesh made by parts: a
+//! box's part made by each rank ([`BoxGrid::part`]), a Gmsh file's read
+//! on rank 0 and cut there ([`Mesh::scatter`]). Otherwise every rank holds
+//! the whole mesh (a box made on each, a Gmsh file read on rank 0 and
+//! sent: [`Mesh::broadcast`]) and, once partitioned, keeps the cells it
+//! reads and their nodes ([`Mesh::cut`]), by natural ids. Coordinates
 //! always carry three components, z = 0 in 2D, so output and XDMF treat
 //! both dimensions alike.
 mod boxgen;
 mod gmsh;
 
-pub use boxgen::box_mesh;
+pub use boxgen::{box_mesh, BoxGrid};
 pub use gmsh::read_gmsh;
 
 use std::path::PathBuf;
@@ -132,6 +135,47 @@ impl Mesh {
         ctx.broadcast_vec(&mut m.cell_groups);
         ctx.broadcast_strings(&mut m.group_names);
         m
+    }
+
+    /// Each rank's part of rank 0's whole mesh (collective): rank 0 cuts the
+    /// cells and nodes that `marks(r)` marks for each rank r ([`Mesh::cut`])
+    /// and sends them to r; every rank gets its own part. The parts carry
+    /// no cell groups (by natural id of the whole mesh, they stay on rank
+    /// 0, which decides what they decide: the cells' materials).
+    pub fn scatter(ctx: &crate::parallel::Ctx, root: Option<(&Mesh, &dyn Fn(usize) -> (Vec<bool>, Vec<bool>))>) -> Mesh {
+        assert_eq!(root.is_some(), ctx.rank == 0, "rank 0 alone holds the mesh it cuts");
+        let (mut boundary_names, mut group_names) =
+            root.map_or((Vec::new(), Vec::new()), |(m, _)| (m.boundary_names.clone(), m.group_names.clone()));
+        ctx.broadcast_strings(&mut boundary_names);
+        ctx.broadcast_strings(&mut group_names);
+        let mut mine = match root {
+            Some((whole, marks)) => {
+                for r in 1..ctx.size {
+                    let (cells, nodes) = marks(r);
+                    let part = whole.cut(&cells, &nodes);
+                    let kept = part.kept.as_ref().expect("cut");
+                    ctx.send_vec(r, &[part.dim as u64, kept.nodes.total() as u64, kept.cells.total() as u64]);
+                    ctx.send_vec(r, part.coords.as_flattened());
+                    for v in [&part.cells, kept.nodes.ids(), kept.cells.ids(), &part.facets, &part.facet_tags] {
+                        ctx.send_vec(r, v);
+                    }
+                }
+                let (cells, nodes) = marks(0);
+                whole.cut(&cells, &nodes)
+            }
+            None => {
+                let sizes: Vec<u64> = ctx.receive_vec(0);
+                let coords: Vec<f64> = ctx.receive_vec(0);
+                let mut ids = (0..5).map(|_| ctx.receive_vec::<u32>(0));
+                let (cells, node_ids, cell_ids) = (ids.next().unwrap(), ids.next().unwrap(), ids.next().unwrap());
+                let (facets, facet_tags) = (ids.next().unwrap(), ids.next().unwrap());
+                let cut = Cut { nodes: Kept::of_ids(node_ids, sizes[1] as usize), cells: Kept::of_ids(cell_ids, sizes[2] as usize) };
+                let coords = coords.chunks_exact(3).map(|x| [x[0], x[1], x[2]]).collect();
+                Mesh { kept: Some(Box::new(cut)), facets, facet_tags, ..Mesh::new(sizes[0] as usize, coords, cells) }
+            }
+        };
+        (mine.boundary_names, mine.group_names, mine.cell_groups) = (boundary_names, group_names, Vec::new());
+        mine
     }
 
     /// The nodes of the whole mesh.
