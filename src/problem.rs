@@ -578,7 +578,7 @@ fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<(Mesh, Partition, PerCell, usiz
     let mut materials = root.as_ref().map_or_else(|| PerCell::new(&scene.materials(), 0, 0, |_| ([0.0; 3], None)), |(_, _, p)| p.clone());
     ctx.broadcast_vec(&mut materials.of_cell);
     let marks = |r: usize| root.as_ref().map(|(m, nc, _)| cells_read(m, nc, &part, r)).expect("rank 0 holds the mesh");
-    let mesh = Mesh::scatter(ctx, root.as_ref().map(|(m, _, _)| (m, &marks as &dyn Fn(usize) -> (Vec<bool>, Vec<bool>))));
+    let mesh = Mesh::scatter(ctx, root.as_ref().map(|(m, _, _)| (m, &marks as mesh::Marks)));
     let made = root.as_ref().map_or(mesh.n_kept_cells(), |(m, _, _)| m.n_cells());
     Ok((mesh, part, materials, made))
 }

@@ -64,6 +64,10 @@ pub struct Mesh {
     pub group_names: Vec<String>,
 }
 
+/// The cells and nodes (flags by natural id) that a rank keeps of a whole
+/// mesh, per rank ([`Mesh::scatter`]).
+pub type Marks<'a> = &'a dyn Fn(usize) -> (Vec<bool>, Vec<bool>);
+
 /// The nodes and cells a cut mesh keeps.
 #[derive(Clone, Debug)]
 struct Cut {
@@ -142,7 +146,7 @@ impl Mesh {
     /// and sends them to r; every rank gets its own part. The parts carry
     /// no cell groups (by natural id of the whole mesh, they stay on rank
     /// 0, which decides what they decide: the cells' materials).
-    pub fn scatter(ctx: &crate::parallel::Ctx, root: Option<(&Mesh, &dyn Fn(usize) -> (Vec<bool>, Vec<bool>))>) -> Mesh {
+    pub fn scatter(ctx: &crate::parallel::Ctx, root: Option<(&Mesh, Marks)>) -> Mesh {
         assert_eq!(root.is_some(), ctx.rank == 0, "rank 0 alone holds the mesh it cuts");
         let (mut boundary_names, mut group_names) =
             root.map_or((Vec::new(), Vec::new()), |(m, _)| (m.boundary_names.clone(), m.group_names.clone()));
