@@ -47,24 +47,28 @@ pub fn components(dc: &crate::scene::Dirichlet, k: usize, d: usize) -> Result<Ve
 /// question: in a coupled scene the meshfree side's faces may hold it
 /// instead.
 pub fn dirichlet_constraints(scene: &Scene, mesh: &Mesh) -> Result<Vec<Constraint>, ConstraintError> {
-    let (list, found) = dirichlet_at(scene, mesh, |_| true)?;
-    match found.iter().position(|&f| !f) {
-        Some(k) => Err(empty_boundary(scene, k)),
-        None => Ok(list),
-    }
+    dirichlet_at(scene, mesh, |_| true, |any| any)
 }
 
 /// The Dirichlet constraints of the nodes `keep` keeps, from the facets
 /// `mesh` holds (of a cut mesh: those whose nodes it keeps), by node and
-/// component; and per `dirichlet[k]` whether `mesh` holds a facet of its
-/// boundary (a rank's part may hold none: the ranks agree on it).
-pub fn dirichlet_at(scene: &Scene, mesh: &Mesh, keep: impl Fn(u32) -> bool) -> Result<(Vec<Constraint>, Vec<bool>), ConstraintError> {
+/// component. `anywhere` says whether any part holds a facet of a
+/// condition's boundary, given whether `mesh` does (on a rank's part: a
+/// reduction over the ranks, which all reach it, the names and components
+/// being checked alike on every rank); the errors come in the conditions'
+/// order.
+pub fn dirichlet_at(
+    scene: &Scene,
+    mesh: &Mesh,
+    keep: impl Fn(u32) -> bool,
+    anywhere: impl Fn(bool) -> bool,
+) -> Result<Vec<Constraint>, ConstraintError> {
     let d = mesh.dim;
     // (dof, value), a later condition's value winning at a node two share
     let mut values: Vec<(usize, f64)> = Vec::new();
-    let mut found = Vec::with_capacity(scene.dirichlet.len());
     for (k, dc) in scene.dirichlet.iter().enumerate() {
-        let tag = mesh.boundary_id(&dc.boundary, &format!("dirichlet[{k}].boundary"))?;
+        let key = format!("dirichlet[{k}].boundary");
+        let tag = mesh.boundary_id(&dc.boundary, &key)?;
         let components = components(dc, k, d)?;
         let mut any = false;
         for f in (0..mesh.n_facets()).filter(|&f| mesh.facet_tags[f] == tag) {
@@ -75,7 +79,9 @@ pub fn dirichlet_at(scene: &Scene, mesh: &Mesh, keep: impl Fn(u32) -> bool) -> R
                 values.extend(components.iter().map(|&c| (n as usize * d + c, u[c])));
             }
         }
-        found.push(any);
+        if !anywhere(any) {
+            return Err(ConstraintError::EmptyBoundary { key, name: dc.boundary.clone() });
+        }
     }
     // stable: each dof's entries stay in the conditions' order, the last wins
     values.sort_by_key(|&(dof, _)| dof);
@@ -87,12 +93,7 @@ pub fn dirichlet_at(scene: &Scene, mesh: &Mesh, keep: impl Fn(u32) -> bool) -> R
             _ => list.push(c),
         }
     }
-    Ok((list, found))
-}
-
-/// `dirichlet[k]`'s boundary holds no facet.
-pub fn empty_boundary(scene: &Scene, k: usize) -> ConstraintError {
-    ConstraintError::EmptyBoundary { key: format!("dirichlet[{k}].boundary"), name: scene.dirichlet[k].boundary.clone() }
+    Ok(list)
 }
 
 /// The constrained dofs (`Constraint::node` indexing `coords`), and the
@@ -119,15 +120,7 @@ pub fn free_rigid_modes_at(d: usize, coords: &[[f64; 3]], constrained: &[Constra
 /// [`free_rigid_modes_at`] with nodes also held along directions: the
 /// mode's displacement there projected on the direction.
 pub fn free_rigid_modes_along(d: usize, coords: &[[f64; 3]], constrained: &[Constraint], along: &[(u32, [f64; 3])]) -> usize {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for x in coords {
-        for k in 0..3 {
-            lo[k] = lo[k].min(x[k]);
-            hi[k] = hi[k].max(x[k]);
-        }
-    }
-    free_of_gram(d, &rigid_gram(d, (lo, hi), |n| coords[n as usize], constrained, along))
+    free_of_gram(d, &rigid_gram(d, crate::mesh::bounds_of(coords), |n| coords[n as usize], constrained, along))
 }
 
 /// The Gram matrix (row-major, 3 or 6 modes) of the rigid-body modes on

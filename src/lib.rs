@@ -278,9 +278,10 @@ pub(crate) fn run_once(ctx: &Ctx, args: &RunArgs, mut scene: scene::Scene) -> Re
         let size = memory::built(&scene, &problem);
         ctx.agree(memory::guard(&size, ctx.size, ctx.ranks_on_node(), args.max_memory).map_err(Error::from))?;
     }
-    // the parts; where the post-process will look, planned on the whole
-    // mesh and cloud; then each rank keeps the FE cells and the particles
-    // it reads
+    // the parts (a mesh made by parts brings its own); where the
+    // post-process will look, planned on the whole mesh and cloud (on a
+    // mesh made by parts, within the part); then each rank keeps the FE
+    // cells and the particles it reads
     let (parts, reach, _) = clock.phase(
         Phase::Partition,
         "partition",

@@ -5,8 +5,8 @@
 //! no allocation failure, OOM kill or backtrace.
 //!
 //! The model, per rank: the replicated geometry (every rank makes the whole
-//! mesh and cloud, cut after the partition: issue 11 distributes them)
-//! plus this rank's share of
+//! mesh and cloud, cut after the partition, but for a plain FE scene, made
+//! by parts: issue 11 distributes them) plus this rank's share of
 //! the matrices, the preconditioner and the vectors. Its constants are
 //! measured peak RSS on this machine (README "What femfree refuses").
 use std::path::Path;
@@ -58,7 +58,8 @@ pub struct Size {
 /// A process's own footprint (PETSc, MPI, HDF5 and their buffers).
 const BASE: f64 = 130.0 * 1024.0 * 1024.0;
 /// Every rank makes the whole mesh and cloud, cut after the partition
-/// (issue 11 distributes them).
+/// (issue 11 distributes them), but for a plain FE scene on more than one
+/// rank, whose mesh is made by parts: its share is then distributed.
 const REPLICATED_PER_NODE: f64 = 100.0;
 const REPLICATED_PER_PARTICLE: f64 = 500.0;
 /// Per FE dof of the distributed solve: K_I (AIJ), BoomerAMG, CG vectors
@@ -277,7 +278,9 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         "mesh.cells"
     };
     let (d, i) = (dim as f64, usize::from(dim == 3));
-    let held = fe_nodes * REPLICATED_PER_NODE + particles * REPLICATED_PER_PARTICLE;
+    // (a plain FE scene's mesh, made by parts, is shared out: below)
+    let by_parts = scene.meshfree.is_none();
+    let held = if by_parts { 0.0 } else { fe_nodes * REPLICATED_PER_NODE } + particles * REPLICATED_PER_PARTICLE;
     let replicated = BASE + held;
     if scene.coupling.is_some() && scene.solver.preset.is_factorisation_free() {
         let (fe, mf, lm) = (fe_nodes * d, particles * d, band_nodes * d);
@@ -317,7 +320,8 @@ fn model(scene: &Scene, fe_nodes: f64, fe_cells: f64, particles: f64, band_nodes
         // (no particles)
         (None, ..) => (0.0, 0.0),
     };
-    let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof + band_nodes * d * lm_per_dof;
+    let parts = if by_parts { fe_nodes * REPLICATED_PER_NODE } else { 0.0 };
+    let distributed = fe_nodes * d * FE_PER_DOF[i] + particles * d * mf_per_dof + band_nodes * d * lm_per_dof + parts;
     Size { fe_nodes, fe_cells, particles, band_nodes, dim, replicated, distributed, key }
 }
 

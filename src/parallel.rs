@@ -125,15 +125,43 @@ impl Ctx {
         }
     }
 
-    /// Sends `v` to rank `to`, whose [`Ctx::receive_vec`] takes it.
+    /// Sends `v` to rank `to`, whose [`Ctx::receive_vec`] takes it: its
+    /// length, then the values in pieces of at most 2³⁰ (MPI counts are i32).
     pub fn send_vec<T: Equivalence>(&self, to: usize, v: &[T]) {
-        assert!(v.len() < i32::MAX as usize, "a message of under 2^31 values");
-        self.world.process_at_rank(to as i32).send(v);
+        let to = self.world.process_at_rank(to as i32);
+        to.send(&(v.len() as u64));
+        v.chunks(1 << 30).for_each(|piece| to.send(piece));
     }
 
     /// The next vector rank `from` sends this rank ([`Ctx::send_vec`]).
-    pub fn receive_vec<T: Equivalence>(&self, from: usize) -> Vec<T> {
-        self.world.process_at_rank(from as i32).receive_vec().0
+    pub fn receive_vec<T: Equivalence + Clone + Default>(&self, from: usize) -> Vec<T> {
+        let from = self.world.process_at_rank(from as i32);
+        let (len, _) = from.receive::<u64>();
+        let mut v = vec![T::default(); len as usize];
+        v.chunks_mut(1 << 30).for_each(|piece| {
+            from.receive_into(piece);
+        });
+        v
+    }
+
+    /// Every rank's `x`, joined in rank order, on every rank (collective,
+    /// MPI_Allgatherv).
+    pub fn all_gather_vec(&self, x: &[f64]) -> Vec<f64> {
+        let count = i32::try_from(x.len()).expect("a gather of under 2^31 values per rank");
+        let mut counts = vec![0i32; self.size];
+        self.world.all_gather_into(&count, &mut counts[..]);
+        let displs: Vec<i32> = counts.iter().scan(0, |acc, &n| Some(std::mem::replace(acc, *acc + n))).collect();
+        let mut all = vec![0.0; counts.iter().map(|&n| n as usize).sum()];
+        let mut into = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+        self.world.all_gather_varcount_into(x, &mut into);
+        all
+    }
+
+    /// The element-wise max over the ranks, on every rank.
+    pub fn max_vec(&self, x: &[f64]) -> Vec<f64> {
+        let mut y = vec![0.0; x.len()];
+        self.world.all_reduce_into(x, &mut y[..], SystemOperation::max());
+        y
     }
 
     /// The ranks that share this rank's node (and its memory).

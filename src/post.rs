@@ -224,6 +224,13 @@ impl Reach {
         self.in_band.iter().filter_map(|&(_, at)| at).for_each(|(c, _)| keep[c as usize] = true);
     }
 
+    /// Whether `mesh` keeps every FE cell this rank's post-process reads (a
+    /// mesh made by parts must: it is not cut again).
+    pub fn cells_kept_by(&self, mesh: &crate::mesh::Mesh) -> bool {
+        let band = self.in_band.iter().filter_map(|&(_, at)| at).map(|(c, _)| c);
+        self.fe_cells.iter().copied().chain(band).all(|c| mesh.keeps_cell(c as usize))
+    }
+
     /// Marks in `keep` (natural ids) the particles this rank's post-process
     /// reads (`needed`: their values, and so their positions and supports).
     pub fn reads(&self, keep: &mut [bool]) {

@@ -11,7 +11,9 @@
 //!   meshfree core was cut out of it. M, R, A_Ξ and the lumped W are
 //!   integrated from it at assembly.
 //!
-//! Every rank builds the same problem. Once partitioned, each rank keeps
+//! A plain FE scene on more than one rank is made by parts: the partition
+//! first, then each rank's part of the mesh ([`fe_by_parts`]). Every other
+//! scene is built alike on every rank; once partitioned, each rank keeps
 //! the cells of Ω_I's mesh it reads (those of its own nodes, and the cells
 //! of Ξ holding its particles), the cell lists and graph of its own nodes,
 //! and the cloud's particles it reads ([`Problem::keep_own`]), all by
@@ -36,11 +38,12 @@ use crate::Error;
 /// The P1 subdomain Ω_I.
 pub struct FeDomain {
     /// The mesh, cut to the cells this rank reads once partitioned
-    /// ([`FeDomain::keep_own`]).
+    /// ([`FeDomain::keep_own`]), or made as this rank's part
+    /// ([`fe_by_parts`]).
     pub mesh: Mesh,
     /// The cells around each node, and the nodes sharing a cell (the
-    /// pattern of K_I and METIS's graph): once partitioned, the rows of
-    /// this rank's nodes only.
+    /// pattern of K_I and METIS's graph): once partitioned (or made by
+    /// parts), the rows of this rank's nodes only.
     pub node_cells: Csr,
     pub graph: Csr,
     /// Dirichlet constraints (natural node ids).
@@ -69,14 +72,8 @@ impl FeDomain {
         (h, along)
     }
 
-    /// The cells and nodes (natural ids, marked) this rank reads of Ω_I's
-    /// mesh: [`cells_read`]. The caller adds what the post-process reads.
-    pub fn cells_read(&self, part: &Partition, rank: usize) -> (Vec<bool>, Vec<bool>) {
-        cells_read(&self.mesh, &self.node_cells, part, rank)
-    }
-
     /// Once partitioned, keeps the `cells` and `nodes` this rank reads
-    /// ([`Mesh::cut`]; [`FeDomain::cells_read`] and the post-process's), and
+    /// ([`Mesh::cut`]; [`cells_read`] and the post-process's), and
     /// the node → cell lists and the graph of its own nodes only.
     pub fn keep_own(&mut self, part: &Partition, rank: usize, (cells, nodes): (Vec<bool>, Vec<bool>)) {
         let own = |v: usize| part.node_part[v] as usize == rank;
@@ -95,11 +92,12 @@ impl FeDomain {
 pub fn cells_read(mesh: &Mesh, node_cells: &Csr, part: &Partition, rank: usize) -> (Vec<bool>, Vec<bool>) {
     let own = |v: usize| part.node_part[v] as usize == rank;
     let mut cells = vec![false; mesh.n_cells()];
-    for v in (0..mesh.n_nodes()).filter(|&v| own(v)) {
-        node_cells.row(v).iter().for_each(|&c| cells[c as usize] = true);
-    }
     // (its own nodes too: a Gmsh file may list a node no cell holds)
-    let mut nodes: Vec<bool> = (0..mesh.n_nodes()).map(own).collect();
+    let mut nodes = vec![false; mesh.n_nodes()];
+    for v in part.owned_nodes(rank).map(|n| part.old_of_new[n] as usize) {
+        node_cells.row(v).iter().for_each(|&c| cells[c as usize] = true);
+        nodes[v] = true;
+    }
     for f in (0..mesh.n_facets()).filter(|&f| mesh.facet(f).iter().any(|&v| own(v as usize))) {
         mesh.facet(f).iter().for_each(|&v| nodes[v as usize] = true);
     }
@@ -293,7 +291,7 @@ impl Problem {
     /// and the cloud the particles this rank reads (`particles_read`); a
     /// mesh made by parts ([`fe_by_parts`]) is this rank's part already.
     /// `reach` is where the post-process will look, planned on the whole
-    /// mesh and cloud. Collective; gives the most FE cells and the most
+    /// mesh and cloud (on a mesh made by parts, within it). Collective; gives the most FE cells and the most
     /// particles a rank keeps (None without a mesh, without a meshfree
     /// region, or on one rank).
     pub fn keep_own(&mut self, ctx: &Ctx, parts: &Parts, reach: &crate::post::Reach) -> (Option<usize>, Option<usize>) {
@@ -316,11 +314,13 @@ impl Problem {
             Problem::Coupled(c) => Some(&mut c.fe),
         };
         let cells = fe.zip(parts.fe.as_ref()).map(|(fe, part)| {
-            // (a mesh made by parts is this rank's part already)
             if fe.mesh.is_whole() {
-                let (mut cells, nodes) = fe.cells_read(part, ctx.rank);
+                let (mut cells, nodes) = cells_read(&fe.mesh, &fe.node_cells, part, ctx.rank);
                 reach.cells_read(&mut cells);
                 fe.keep_own(part, ctx.rank, (cells, nodes));
+            } else {
+                // a part is not cut again: it holds what the post-process reads
+                assert!(reach.cells_kept_by(&fe.mesh), "the post-process reads only cells of a part made by parts");
             }
             ctx.max(fe.mesh.n_kept_cells() as f64) as usize
         });
@@ -399,8 +399,9 @@ impl Problem {
     }
 }
 
-/// The discretise stage: the scene's subdomains and glue, checked (collective
-/// in effect: every rank builds and checks the same problem).
+/// The discretise stage: the scene's subdomains and glue, checked
+/// (collective: every rank builds and checks the same problem, but a plain
+/// FE scene on more than one rank, made by parts).
 pub fn discretise(ctx: &Ctx, scene: &Scene) -> Result<Problem, Error> {
     match (&scene.mesh, &scene.meshfree, &scene.coupling) {
         (Some(_), Some(_), Some(_)) => {
@@ -457,13 +458,8 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
 fn check_mesh(scene: &Scene, m: &Mesh) -> Result<(), Error> {
     // Degenerate cells are found here (for a Gmsh mesh on rank 0, whose
     // verdict the ranks agree on), not mid-assembly.
-    let mut x = [[0.0; 3]; 4];
-    let mut g = [[0.0; 3]; 4];
-    for c in m.cell_ids() {
-        m.cell_coords(c, &mut x);
-        if fe::p1_gradients(m.dim, &x, &mut g).is_none() {
-            return Err(mesh::MeshError::Degenerate { cell: c, volume: 0.0 }.into());
-        }
+    if let Some(cell) = first_degenerate(m) {
+        return Err(mesh::MeshError::Degenerate { cell, volume: 0.0 }.into());
     }
     for (k, n) in scene.neumann.iter().enumerate() {
         m.boundary_id(&n.boundary, &format!("neumann[{k}].boundary"))?;
@@ -478,6 +474,16 @@ fn check_mesh(scene: &Scene, m: &Mesh) -> Result<(), Error> {
     Ok(())
 }
 
+/// The lowest id of a degenerate cell among those `m` keeps.
+fn first_degenerate(m: &Mesh) -> Option<usize> {
+    let mut x = [[0.0; 3]; 4];
+    let mut g = [[0.0; 3]; 4];
+    m.cell_ids().find(|&c| {
+        m.cell_coords(c, &mut x);
+        fe::p1_gradients(m.dim, &x, &mut g).is_none()
+    })
+}
+
 /// Ω_I of a plain FE scene on more than one rank, made by parts
 /// (collective): each rank gets the cells around its own nodes and their
 /// nodes, which is what [`Problem::keep_own`] would keep of the whole mesh
@@ -487,40 +493,41 @@ fn check_mesh(scene: &Scene, m: &Mesh) -> Result<(), Error> {
 /// hold the body is decided on the ranks' Gram matrices of the rigid
 /// modes, summed. Only rank 0 ever holds a whole mesh: a Gmsh file's.
 fn fe_by_parts(ctx: &Ctx, scene: &Scene) -> Result<FeDomain, Error> {
-    let (mesh, part, materials, cells_made) = match scene.mesh.as_ref().expect("an FE scene") {
-        MeshSpec::Box { min, max, cells } => box_part(ctx, scene, &mesh::BoxGrid::new(*min, *max, cells))?,
-        MeshSpec::Gmsh { .. } => gmsh_part(ctx, scene)?,
+    let grid = match scene.mesh.as_ref().expect("an FE scene") {
+        MeshSpec::Box { min, max, cells } => Some(mesh::BoxGrid::new(*min, *max, cells)),
+        MeshSpec::Gmsh { .. } => None,
+    };
+    let ((mesh, materials), part, cells_made) = match &grid {
+        Some(grid) => box_part(ctx, scene, grid)?,
+        None => gmsh_part(ctx, scene)?,
     };
     let own = |v: usize| part.node_part[v] as usize == ctx.rank;
-    let (mine, found) = ctx.agree(constraints::dirichlet_at(scene, &mesh, |v| own(v as usize)).map_err(Error::from))?;
-    let found = ctx.sum_vec(&found.iter().map(|&f| f as u8 as f64).collect::<Vec<_>>());
-    if let Some(k) = found.iter().position(|&f| f == 0.0) {
-        return Err(Error::from(constraints::empty_boundary(scene, k)).agreed(ctx));
-    }
+    // the conditions of each rank's own nodes, on every rank
+    let anywhere = |any: bool| ctx.max(f64::from(u8::from(any))) > 0.0;
+    let mine = ctx.agree(constraints::dirichlet_at(scene, &mesh, |v| own(v as usize), anywhere).map_err(Error::from))?;
+    let materials = match (materials, &grid) {
+        (Some(m), _) => m,
+        (None, Some(grid)) => ctx.agree(cell_materials(scene, &mesh, |c| (grid.centroid(c), None)))?,
+        (None, None) => unreachable!("a Gmsh mesh's part comes with its materials"),
+    };
     let packed: Vec<f64> = mine.iter().flat_map(|c| [c.node as f64, c.comp as f64, c.value]).collect();
-    let mut all: Vec<Constraint> = ctx
-        .exchange(&vec![packed; ctx.size])
-        .chunks_exact(3)
-        .map(|c| Constraint { node: c[0] as u32, comp: c[1] as u8, value: c[2] })
-        .collect();
+    let mut all: Vec<Constraint> =
+        ctx.all_gather_vec(&packed).chunks_exact(3).map(|c| Constraint { node: c[0] as u32, comp: c[1] as u8, value: c[2] }).collect();
     all.sort_by_key(|c| (c.node, c.comp));
     let node_cells = mesh.node_cells_where(own);
     let graph = mesh.node_graph(&node_cells);
     // the springs on boundaries with facets on some rank's part
-    let here: Vec<f64> =
-        scene.springs.iter().map(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t)) as u8 as f64).collect();
-    let springs: Vec<Spring> = scene.springs.iter().zip(ctx.sum_vec(&here)).filter(|&(_, n)| n > 0.0).map(|(s, _)| s.clone()).collect();
+    let here: Vec<f64> = scene.springs.iter().map(|s| f64::from(u8::from(has_facets(&mesh, &s.boundary)))).collect();
+    let springs: Vec<Spring> = scene.springs.iter().zip(ctx.max_vec(&here)).filter(|&(_, n)| n > 0.0).map(|(s, _)| s.clone()).collect();
     // what holds the body: the rows of each rank's own nodes, about the
     // centre of every node's box
     let (mut held, mut along) = crate::springs::held_fe(&mesh, &node_cells, &springs);
     held.retain(|k| own(k.node as usize));
     along.retain(|&(v, _)| own(v as usize));
     held.extend(mine);
-    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    for x in part.owned_nodes(ctx.rank).map(|n| mesh.x(part.old_of_new[n] as usize)) {
-        (0..3).for_each(|k| (lo[k], hi[k]) = (lo[k].min(x[k]), hi[k].max(x[k])));
-    }
-    let bounds = (std::array::from_fn(|k| -ctx.max(-lo[k])), std::array::from_fn(|k| ctx.max(hi[k])));
+    let (lo, hi) = mesh::bounds_of(part.owned_nodes(ctx.rank).map(|n| mesh.x(part.old_of_new[n] as usize)));
+    let far = ctx.max_vec(&[-lo[0], -lo[1], -lo[2], hi[0], hi[1], hi[2]]);
+    let bounds = ([-far[0], -far[1], -far[2]], [far[3], far[4], far[5]]);
     let gram = ctx.sum_vec(&constraints::rigid_gram(mesh.dim, bounds, |v| *mesh.x(v as usize), &held, &along));
     ctx.agree(match constraints::free_of_gram(mesh.dim, &gram) {
         0 => Ok(()),
@@ -539,12 +546,18 @@ fn fe_by_parts(ctx: &Ctx, scene: &Scene) -> Result<FeDomain, Error> {
     })
 }
 
+/// A rank's part of the mesh, with its cells' materials where they were
+/// decided on the whole mesh (None: the caller decides them, after the
+/// Dirichlet conditions' checks, as the whole path orders its errors).
+type MeshPart = (Mesh, Option<PerCell>);
+
 /// A box's part (collective): METIS cuts the box's node graph, made from
 /// the grid on rank 0 alone ([`mesh::BoxGrid::graph`]); each rank then
 /// makes the cells around its own nodes and their nodes
-/// ([`mesh::BoxGrid::part`]), checks them and finds their materials. No
-/// rank makes the whole mesh. With the cells this rank made.
-fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<(Mesh, Partition, PerCell, usize), Error> {
+/// ([`mesh::BoxGrid::part`]) and checks them (a degenerate cell reported
+/// by the lowest id of all). No rank makes the whole mesh. With the
+/// partition and the cells this rank made.
+fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<(MeshPart, Partition, usize), Error> {
     let part = ctx.agree(partition::partition_graph(grid.n_nodes(), || (grid.graph(), Vec::new()), &ctx.world).map_err(Error::from))?;
     let mut cells = vec![false; grid.n_cells()];
     let mut around = Vec::new();
@@ -554,18 +567,25 @@ fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<(Mesh, Par
     }
     let mesh = grid.part(&cells, &(0..grid.n_nodes()).map(|v| part.node_part[v] as usize == ctx.rank).collect::<Vec<_>>());
     drop(cells);
-    let materials = ctx.agree(check_mesh(scene, &mesh).and_then(|()| cell_materials(scene, &mesh, |c| (grid.centroid(c), None))))?;
+    let first = -ctx.max(-first_degenerate(&mesh).map_or(f64::INFINITY, |c| c as f64));
+    if first.is_finite() {
+        return Err(Error::from(mesh::MeshError::Degenerate { cell: first as usize, volume: 0.0 }).agreed(ctx));
+    }
+    ctx.agree(check_mesh(scene, &mesh))?;
     let made = mesh.n_kept_cells();
-    Ok((mesh, part, materials, made))
+    Ok(((mesh, None), part, made))
 }
 
 /// A Gmsh mesh's part (collective): rank 0 alone reads and checks the
-/// whole mesh, finds its cells' materials and has METIS cut its node
-/// graph, then cuts each rank's part ([`cells_read`]) and sends it
-/// ([`Mesh::scatter`]). With the cells this rank made (read, on rank 0).
-fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<(Mesh, Partition, PerCell, usize), Error> {
+/// whole mesh (the Dirichlet conditions' names and components before the
+/// cells' materials, as on one rank), finds the materials and has METIS
+/// cut its node graph, then cuts each rank's part ([`cells_read`]) and
+/// sends it ([`Mesh::scatter`]). With the partition and the cells this
+/// rank made (read, on rank 0).
+fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<(MeshPart, Partition, usize), Error> {
     let read = || {
         let m = build_mesh(scene)?;
+        constraints::dirichlet_at(scene, &m, |_| false, |any| any)?;
         let materials = cell_materials(scene, &m, |c| (m.centroid(c), m.group_of(c)))?;
         let node_cells = m.node_cells();
         Ok(Some((m, node_cells, materials)))
@@ -580,7 +600,13 @@ fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<(Mesh, Partition, PerCell, usiz
     let marks = |r: usize| root.as_ref().map(|(m, nc, _)| cells_read(m, nc, &part, r)).expect("rank 0 holds the mesh");
     let mesh = Mesh::scatter(ctx, root.as_ref().map(|(m, _, _)| (m, &marks as mesh::Marks)));
     let made = root.as_ref().map_or(mesh.n_kept_cells(), |(m, _, _)| m.n_cells());
-    Ok((mesh, part, materials, made))
+    Ok(((mesh, Some(materials)), part, made))
+}
+
+/// Whether `mesh` holds a facet of the boundary `name` (of a cut mesh:
+/// among those it keeps).
+fn has_facets(mesh: &Mesh, name: &str) -> bool {
+    mesh.boundary_id(name, "").is_ok_and(|t| mesh.facet_tags.contains(&t))
 }
 
 fn scene_error(scene: &Scene, key: &str, value: String, why: String) -> Error {
@@ -595,8 +621,7 @@ fn fe_domain(scene: &Scene, mesh: Mesh, bcs: &Scene) -> Result<FeDomain, Error> 
     let graph = mesh.node_graph(&node_cells);
     let materials = cell_materials(scene, &mesh, |c| (mesh.centroid(c), mesh.group_of(c)))?;
     // a boundary the mesh no longer has (inside a meshfree box) has its springs on the MLS side
-    let springs =
-        bcs.springs.iter().filter(|s| mesh.boundary_id(&s.boundary, "").is_ok_and(|t| mesh.facet_tags.contains(&t))).cloned().collect();
+    let springs = bcs.springs.iter().filter(|s| has_facets(&mesh, &s.boundary)).cloned().collect();
     let cells_made = mesh.n_kept_cells();
     Ok(FeDomain { mesh, node_cells, graph, constraints, material: scene.material, materials, springs, cells_made, partition: None })
 }

@@ -253,3 +253,61 @@ fn the_williams_fields_are_in_equilibrium_with_traction_free_faces() {
         }
     }
 }
+
+/// What each rank of a box made by parts finds of the Dirichlet conditions
+/// (its own nodes', on its part) joins into the whole mesh's list, the same
+/// values in the same order, where two conditions share nodes (the later
+/// wins); and the rigid-mode Gram matrices of the parts sum to the whole's
+/// verdict.
+#[test]
+fn dirichlet_conditions_found_by_parts_join_into_the_whole_ones() {
+    use femfree::constraints::{dirichlet_at, dirichlet_constraints, free_of_gram, rigid_gram};
+    use femfree::mesh::BoxGrid;
+    let text = r#"
+name = "parts"
+[mesh]
+kind = "box"
+min = [0.0, 0.0, 0.0]
+max = [2.0, 1.0, 1.5]
+cells = [5, 3, 4]
+[material]
+E = 1.0
+nu = 0.3
+[[dirichlet]]
+boundary = "xmin"
+value = [0.0, "0.1 * y", "z * z"]
+[[dirichlet]]
+boundary = "ymin"
+components = [1]
+value = [0.0, "x + 2 * z", 0.0]
+[[dirichlet]]
+boundary = "zmax"
+components = [0, 2]
+value = ["y", 0.0, "-x"]
+"#;
+    let scene = femfree::scene::load_text(std::path::Path::new("parts.toml"), text, &[]).unwrap();
+    let cells = [5, 3, 4];
+    let (grid, whole) = (BoxGrid::new([0.0; 3], [2.0, 1.0, 1.5], &cells), box_mesh([0.0; 3], [2.0, 1.0, 1.5], &cells));
+    let want = dirichlet_constraints(&scene, &whole).unwrap();
+    let nc = whole.node_cells();
+    // three "ranks", by slabs in x
+    let rank_of = |v: usize| (whole.x(v)[0] / 0.7) as usize;
+    let (mut joined, mut gram) = (Vec::new(), vec![0.0; 36]);
+    for r in 0..3 {
+        let own: Vec<bool> = (0..whole.n_nodes()).map(|v| rank_of(v) == r).collect();
+        let mut marks = vec![false; whole.n_cells()];
+        (0..whole.n_nodes()).filter(|&v| own[v]).for_each(|v| nc.row(v).iter().for_each(|&c| marks[c as usize] = true));
+        let part = grid.part(&marks, &own);
+        let mine = dirichlet_at(&scene, &part, |v| own[v as usize], |_| true).unwrap();
+        let g = rigid_gram(3, whole.bounds(), |v| *part.x(v as usize), &mine, &[]);
+        gram.iter_mut().zip(g).for_each(|(a, b)| *a += b);
+        joined.extend(mine);
+    }
+    joined.sort_by_key(|c| (c.node, c.comp));
+    assert_eq!(joined.len(), want.len());
+    for (a, b) in joined.iter().zip(&want) {
+        assert_eq!((a.node, a.comp, a.value.to_bits()), (b.node, b.comp, b.value.to_bits()));
+    }
+    assert_eq!(free_of_gram(3, &gram), free_rigid_modes(&whole, &want));
+    assert_eq!(free_of_gram(3, &gram), 0, "a clamped face holds the body");
+}

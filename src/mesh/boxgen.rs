@@ -88,9 +88,14 @@ impl BoxGrid {
         (i + self.p[0] * (j + self.p[1] * k)) as u32
     }
 
+    /// Node v's grid indices (i, j, k).
+    fn at(&self, v: usize) -> [usize; 3] {
+        [v % self.p[0], (v / self.p[0]) % self.p[1], v / (self.p[0] * self.p[1])]
+    }
+
     /// The position of node v.
     pub fn x(&self, v: usize) -> [f64; 3] {
-        let at = [v % self.p[0], (v / self.p[0]) % self.p[1], v / (self.p[0] * self.p[1])];
+        let at = self.at(v);
         let t = |d: usize| {
             if self.n[d] == 0 {
                 self.min[d]
@@ -134,7 +139,7 @@ impl BoxGrid {
     /// The cells around node v, increasing (a row of [`Mesh::node_cells`]).
     pub fn cells_around(&self, v: usize, out: &mut Vec<u32>) {
         out.clear();
-        let at = [v % self.p[0], (v / self.p[0]) % self.p[1], v / (self.p[0] * self.p[1])];
+        let at = self.at(v);
         // the quads/hexahedra with v as a corner, in increasing order
         let span = |d: usize| if d < self.dim { at[d].saturating_sub(1)..at[d].min(self.n[d] - 1) + 1 } else { 0..1 };
         let per = self.per_cube();
@@ -158,7 +163,7 @@ impl BoxGrid {
         let mut idx = Vec::with_capacity(self.n_nodes() * self.steps.len());
         let mut row = Vec::new();
         for v in 0..self.n_nodes() {
-            let at = [v % self.p[0], (v / self.p[0]) % self.p[1], v / (self.p[0] * self.p[1])];
+            let at = self.at(v);
             row.clear();
             for s in &self.steps {
                 let w: [isize; 3] = std::array::from_fn(|d| at[d] as isize + s[d]);

@@ -39,8 +39,8 @@ pub enum MeshError {
 /// A simplicial mesh with named boundary parts, its nodes and cells by
 /// natural id (their place in the whole mesh). A mesh is whole until
 /// [`Mesh::cut`] keeps, on one rank, the cells that rank reads
-/// (`FeDomain::cells_read` and the post-process say which) and their
-/// nodes; [`Mesh::x`] and [`Mesh::cell`] then panic on a node or cell not
+/// (`problem::cells_read` and the post-process say which) and their
+/// nodes, or it is made as such a part ([`BoxGrid::part`], [`Mesh::scatter`]); [`Mesh::x`] and [`Mesh::cell`] then panic on a node or cell not
 /// kept, and [`Mesh::cell_ids`] lists the kept cells.
 #[derive(Clone, Debug)]
 pub struct Mesh {
@@ -413,16 +413,21 @@ impl Mesh {
     /// The box that holds every node: a whole mesh only.
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
         assert!(self.is_whole(), "the bounds of a whole mesh");
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for x in &self.coords {
-            for k in 0..3 {
-                lo[k] = lo[k].min(x[k]);
-                hi[k] = hi[k].max(x[k]);
-            }
-        }
-        (lo, hi)
+        bounds_of(&self.coords)
     }
+}
+
+/// The box that holds `points` (empty: lo = +∞, hi = −∞).
+pub fn bounds_of<'a>(points: impl IntoIterator<Item = &'a [f64; 3]>) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for x in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(x[k]);
+            hi[k] = hi[k].max(x[k]);
+        }
+    }
+    (lo, hi)
 }
 
 pub fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
