@@ -497,7 +497,7 @@ fn fe_by_parts(ctx: &Ctx, scene: &Scene) -> Result<FeDomain, Error> {
         MeshSpec::Box { min, max, cells } => Some(mesh::BoxGrid::new(*min, *max, cells)),
         MeshSpec::Gmsh { .. } => None,
     };
-    let ((mesh, materials), part, cells_made) = match &grid {
+    let Made { mesh, materials, part, cells_made } = match &grid {
         Some(grid) => box_part(ctx, scene, grid)?,
         None => gmsh_part(ctx, scene)?,
     };
@@ -546,18 +546,25 @@ fn fe_by_parts(ctx: &Ctx, scene: &Scene) -> Result<FeDomain, Error> {
     })
 }
 
-/// A rank's part of the mesh, with its cells' materials where they were
-/// decided on the whole mesh (None: the caller decides them, after the
-/// Dirichlet conditions' checks, as the whole path orders its errors).
-type MeshPart = (Mesh, Option<PerCell>);
+/// A rank's part of the mesh, as [`box_part`] and [`gmsh_part`] make it.
+struct Made {
+    mesh: Mesh,
+    /// The cells' materials where they were decided on the whole mesh
+    /// (None: the caller decides them, after the Dirichlet conditions'
+    /// checks, in the order of the errors on one rank).
+    materials: Option<PerCell>,
+    /// The partition the part was made from.
+    part: Partition,
+    /// The cells this rank made (read, on rank 0, for a Gmsh file).
+    cells_made: usize,
+}
 
 /// A box's part (collective): METIS cuts the box's node graph, made from
 /// the grid on rank 0 alone ([`mesh::BoxGrid::graph`]); each rank then
 /// makes the cells around its own nodes and their nodes
 /// ([`mesh::BoxGrid::part`]) and checks them (a degenerate cell reported
-/// by the lowest id of all). No rank makes the whole mesh. With the
-/// partition and the cells this rank made.
-fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<(MeshPart, Partition, usize), Error> {
+/// by the lowest id of all). No rank makes the whole mesh.
+fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<Made, Error> {
     let part = ctx.agree(partition::partition_graph(grid.n_nodes(), || (grid.graph(), Vec::new()), &ctx.world).map_err(Error::from))?;
     let mut cells = vec![false; grid.n_cells()];
     let mut around = Vec::new();
@@ -572,17 +579,15 @@ fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<(MeshPart,
         return Err(Error::from(mesh::MeshError::Degenerate { cell: first as usize, volume: 0.0 }).agreed(ctx));
     }
     ctx.agree(check_mesh(scene, &mesh))?;
-    let made = mesh.n_kept_cells();
-    Ok(((mesh, None), part, made))
+    Ok(Made { cells_made: mesh.n_kept_cells(), mesh, materials: None, part })
 }
 
 /// A Gmsh mesh's part (collective): rank 0 alone reads and checks the
 /// whole mesh (the Dirichlet conditions' names and components before the
 /// cells' materials, as on one rank), finds the materials and has METIS
 /// cut its node graph, then cuts each rank's part ([`cells_read`]) and
-/// sends it ([`Mesh::scatter`]). With the partition and the cells this
-/// rank made (read, on rank 0).
-fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<(MeshPart, Partition, usize), Error> {
+/// sends it ([`Mesh::scatter`]).
+fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<Made, Error> {
     let read = || {
         let m = build_mesh(scene)?;
         constraints::dirichlet_at(scene, &m, |_| false, |any| any)?;
@@ -599,8 +604,8 @@ fn gmsh_part(ctx: &Ctx, scene: &Scene) -> Result<(MeshPart, Partition, usize), E
     ctx.broadcast_vec(&mut materials.of_cell);
     let marks = |r: usize| root.as_ref().map(|(m, nc, _)| cells_read(m, nc, &part, r)).expect("rank 0 holds the mesh");
     let mesh = Mesh::scatter(ctx, root.as_ref().map(|(m, _, _)| (m, &marks as mesh::Marks)));
-    let made = root.as_ref().map_or(mesh.n_kept_cells(), |(m, _, _)| m.n_cells());
-    Ok(((mesh, Some(materials)), part, made))
+    let cells_made = root.as_ref().map_or(mesh.n_kept_cells(), |(m, _, _)| m.n_cells());
+    Ok(Made { mesh, materials: Some(materials), part, cells_made })
 }
 
 /// Whether `mesh` holds a facet of the boundary `name` (of a cut mesh:
