@@ -12,7 +12,7 @@
 //!   integrated from it at assembly.
 //!
 //! A plain FE scene on more than one rank is made by parts: the partition
-//! first, then each rank's part of the mesh ([`fe_by_parts`]). Every other
+//! first, then each rank's part of the mesh (`fe_by_parts`). Every other
 //! scene is built alike on every rank; once partitioned, each rank keeps
 //! the cells of Ω_I's mesh it reads (those of its own nodes, and the cells
 //! of Ξ holding its particles), the cell lists and graph of its own nodes,
@@ -39,7 +39,7 @@ use crate::Error;
 pub struct FeDomain {
     /// The mesh, cut to the cells this rank reads once partitioned
     /// ([`FeDomain::keep_own`]), or made as this rank's part
-    /// ([`fe_by_parts`]).
+    /// (`fe_by_parts`).
     pub mesh: Mesh,
     /// The cells around each node, and the nodes sharing a cell (the
     /// pattern of K_I and METIS's graph): once partitioned (or made by
@@ -57,7 +57,7 @@ pub struct FeDomain {
     /// mesh's (a coupled scene's with its core), or its part's.
     pub cells_made: usize,
     /// The partition this rank's part of the mesh was made from, until the
-    /// partition stage takes it: a mesh made by parts ([`fe_by_parts`])
+    /// partition stage takes it: a mesh made by parts (`fe_by_parts`)
     /// comes after its partition.
     pub partition: Option<Partition>,
 }
@@ -289,7 +289,7 @@ impl Problem {
     /// Once partitioned over more than one rank: Ω_I keeps the cells this
     /// rank reads and the rows of its own nodes ([`FeDomain::keep_own`]),
     /// and the cloud the particles this rank reads (`particles_read`); a
-    /// mesh made by parts ([`fe_by_parts`]) is this rank's part already.
+    /// mesh made by parts (`fe_by_parts`) is this rank's part already.
     /// `reach` is where the post-process will look, planned on the whole
     /// mesh and cloud (on a mesh made by parts, within it). Collective; gives the most FE cells and the most
     /// particles a rank keeps (None without a mesh, without a meshfree
