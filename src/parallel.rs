@@ -82,7 +82,6 @@ impl Ctx {
         let counts: Vec<i32> = to.iter().map(|b| i32::try_from(b.len()).expect("an exchange of under 2^31 values")).collect();
         let mut from_counts = vec![0i32; self.size];
         self.world.all_to_all_into(&counts[..], &mut from_counts[..]);
-        let displs = |c: &[i32]| c.iter().scan(0, |acc, &n| Some(std::mem::replace(acc, *acc + n))).collect::<Vec<i32>>();
         let send: Vec<f64> = to.concat();
         let mut recv = vec![0.0; from_counts.iter().map(|&n| n as usize).sum()];
         let (sd, rd) = (displs(&counts), displs(&from_counts));
@@ -150,9 +149,9 @@ impl Ctx {
         let count = i32::try_from(x.len()).expect("a gather of under 2^31 values per rank");
         let mut counts = vec![0i32; self.size];
         self.world.all_gather_into(&count, &mut counts[..]);
-        let displs: Vec<i32> = counts.iter().scan(0, |acc, &n| Some(std::mem::replace(acc, *acc + n))).collect();
         let mut all = vec![0.0; counts.iter().map(|&n| n as usize).sum()];
-        let mut into = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+        let at = displs(&counts);
+        let mut into = PartitionMut::new(&mut all[..], &counts[..], &at[..]);
         self.world.all_gather_varcount_into(x, &mut into);
         all
     }
@@ -175,6 +174,11 @@ impl Ctx {
 }
 
 /// A panic on any rank prints its message and aborts the whole MPI job.
+/// Each block's offset, for blocks of `counts` values in turn (MPI's displacements).
+fn displs(counts: &[i32]) -> Vec<i32> {
+    counts.iter().scan(0, |acc, &n| Some(std::mem::replace(acc, *acc + n))).collect()
+}
+
 pub fn install_panic_hook() {
     let default = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {

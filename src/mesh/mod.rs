@@ -40,8 +40,9 @@ pub enum MeshError {
 /// natural id (their place in the whole mesh). A mesh is whole until
 /// [`Mesh::cut`] keeps, on one rank, the cells that rank reads
 /// (`problem::cells_read` and the post-process say which) and their
-/// nodes, or it is made as such a part ([`BoxGrid::part`], [`Mesh::scatter`]); [`Mesh::x`] and [`Mesh::cell`] then panic on a node or cell not
-/// kept, and [`Mesh::cell_ids`] lists the kept cells.
+/// nodes, or it is made as such a part ([`BoxGrid::part`],
+/// [`Mesh::scatter`]); [`Mesh::x`] and [`Mesh::cell`] then panic on a node
+/// or cell not kept, and [`Mesh::cell_ids`] lists the kept cells.
 #[derive(Clone, Debug)]
 pub struct Mesh {
     pub dim: usize,
