@@ -291,9 +291,9 @@ impl Problem {
     /// and the cloud the particles this rank reads (`particles_read`); a
     /// mesh made by parts (`fe_by_parts`) is this rank's part already.
     /// `reach` is where the post-process will look, planned on the whole
-    /// mesh and cloud (on a mesh made by parts, within it). Collective; gives the most FE cells and the most
-    /// particles a rank keeps (None without a mesh, without a meshfree
-    /// region, or on one rank).
+    /// mesh and cloud (on a mesh made by parts, within it). Collective;
+    /// gives the most FE cells and the most particles a rank keeps (None
+    /// without a mesh, without a meshfree region, or on one rank).
     pub fn keep_own(&mut self, ctx: &Ctx, parts: &Parts, reach: &crate::post::Reach) -> (Option<usize>, Option<usize>) {
         if ctx.size == 1 {
             return (None, None);
@@ -461,6 +461,12 @@ fn check_mesh(scene: &Scene, m: &Mesh) -> Result<(), Error> {
     if let Some(cell) = first_degenerate(m) {
         return Err(mesh::MeshError::Degenerate { cell, volume: 0.0 }.into());
     }
+    check_boundaries(scene, m)
+}
+
+/// Every boundary the scene's tractions and springs name exists, and each
+/// spring gives one stiffness or one per component.
+fn check_boundaries(scene: &Scene, m: &Mesh) -> Result<(), Error> {
     for (k, n) in scene.neumann.iter().enumerate() {
         m.boundary_id(&n.boundary, &format!("neumann[{k}].boundary"))?;
     }
@@ -562,8 +568,9 @@ struct Made {
 /// A box's part (collective): METIS cuts the box's node graph, made from
 /// the grid on rank 0 alone ([`mesh::BoxGrid::graph`]); each rank then
 /// makes the cells around its own nodes and their nodes
-/// ([`mesh::BoxGrid::part`]) and checks them (a degenerate cell reported
-/// by the lowest id of all). No rank makes the whole mesh.
+/// ([`mesh::BoxGrid::part`]) and checks them as [`check_mesh`] does (a
+/// degenerate cell reported by the lowest id of all). No rank makes the
+/// whole mesh.
 fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<Made, Error> {
     let part = ctx.agree(partition::partition_graph(grid.n_nodes(), || (grid.graph(), Vec::new()), &ctx.world).map_err(Error::from))?;
     let mut cells = vec![false; grid.n_cells()];
@@ -578,7 +585,7 @@ fn box_part(ctx: &Ctx, scene: &Scene, grid: &mesh::BoxGrid) -> Result<Made, Erro
     if first.is_finite() {
         return Err(Error::from(mesh::MeshError::Degenerate { cell: first as usize, volume: 0.0 }).agreed(ctx));
     }
-    ctx.agree(check_mesh(scene, &mesh))?;
+    ctx.agree(check_boundaries(scene, &mesh))?;
     Ok(Made { cells_made: mesh.n_kept_cells(), mesh, materials: None, part })
 }
 
